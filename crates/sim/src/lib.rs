@@ -1,0 +1,1 @@
+//! flexsense-sim
