@@ -1,0 +1,1 @@
+//! Sensor models (being written).

@@ -1,0 +1,1 @@
+//! Input and external-torque signal sources (being written).
