@@ -1,1 +1,0 @@
-//! Input and external-torque signal sources (being written).
