@@ -12,8 +12,17 @@
 //! Noise is drawn from ChaCha20 seeded with [`Sensors::seed`], one stream per
 //! noise source (adding a source does not shift another). Same seed, bit-identical readings.
 
-use crate::params::Sensors;
+use std::f64::consts::TAU;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha20Rng;
+use rand_distr::StandardNormal;
+
+use crate::params::{Sensors, VelocityMeasurement};
 use crate::sample::Measured;
+
+/// ChaCha stream of the current-sensor noise (other sources get other streams).
+const CURRENT_NOISE_STREAM: u64 = 1;
 
 /// Why a sensor configuration was refused. The message names the field and the requirement.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -35,35 +44,145 @@ pub enum SensorError {
 pub struct SensorModel {
     params: Sensors,
     sample_period: f64,
+    /// Encoder step, rad (0: none).
+    angle_step: f64,
+    /// ADC step, A (0: none).
+    current_step: f64,
+    /// Lowest and highest ADC code.
+    code_range: (f64, f64),
+    previous_angle: Option<f64>,
+    current_rng: ChaCha20Rng,
+}
+
+fn current_rng(seed: u64) -> ChaCha20Rng {
+    let mut rng = ChaCha20Rng::seed_from_u64(seed);
+    rng.set_stream(CURRENT_NOISE_STREAM);
+    rng
 }
 
 impl SensorModel {
     /// Validates `params` (counts ≥ 1, noise finite ≥ 0, offset finite, ADC bits
-    /// `1..=32` with a finite range > 0) and the sample period (s, > 0).
+    /// `1..=32` with a finite range > 0) and the sample period (s, finite, > 0).
     pub fn new(params: &Sensors, sample_period: f64) -> Result<Self, SensorError> {
+        let invalid = |field, value: String, requirement| {
+            Err(SensorError::InvalidParameter {
+                field,
+                value,
+                requirement,
+            })
+        };
+        if !(sample_period.is_finite() && sample_period > 0.0) {
+            return invalid(
+                "sample_period",
+                sample_period.to_string(),
+                "must be finite and > 0 s",
+            );
+        }
+        let angle_step = match params.encoder_counts_per_rev {
+            None => 0.0,
+            Some(0) => return invalid("encoder_counts_per_rev", "0".into(), "must be ≥ 1 count"),
+            Some(counts) => TAU / counts as f64,
+        };
+        let std = params.current_noise_std;
+        if !(std.is_finite() && std >= 0.0) {
+            return invalid(
+                "current_noise_std",
+                std.to_string(),
+                "must be finite and ≥ 0 A",
+            );
+        }
+        if !params.current_offset.is_finite() {
+            return invalid(
+                "current_offset",
+                params.current_offset.to_string(),
+                "must be finite",
+            );
+        }
+        let (current_step, code_range) = match params.current_adc_bits {
+            None => (0.0, (0.0, 0.0)),
+            Some(bits) => {
+                if !(1..=32).contains(&bits) {
+                    return invalid("current_adc_bits", bits.to_string(), "must be in 1..=32");
+                }
+                let range = params.current_adc_range;
+                if !(range.is_finite() && range > 0.0) {
+                    return invalid(
+                        "current_adc_range",
+                        range.to_string(),
+                        "must be finite and > 0 A when current_adc_bits is set",
+                    );
+                }
+                let half = 2f64.powi(bits as i32 - 1);
+                (range / half, (-half, half - 1.0))
+            }
+        };
         Ok(Self {
             params: *params,
             sample_period,
+            angle_step,
+            current_step,
+            code_range,
+            previous_angle: None,
+            current_rng: current_rng(params.seed),
         })
     }
 
     /// Measures one control sample from the true motor angle (rad), velocity (rad/s) and current (A).
     pub fn measure(&mut self, true_angle: f64, true_velocity: f64, true_current: f64) -> Measured {
-        let _ = (true_angle, true_velocity, true_current);
-        todo!()
+        let angle = self.quantize_angle(true_angle);
+        let velocity = match self.params.velocity {
+            VelocityMeasurement::Ideal => true_velocity,
+            VelocityMeasurement::BackwardDifference => match self.previous_angle {
+                None => 0.0,
+                Some(previous) => (angle - previous) / self.sample_period,
+            },
+        };
+        self.previous_angle = Some(angle);
+        let mut current = true_current + self.params.current_offset;
+        if self.params.current_noise_std > 0.0 {
+            let n: f64 = self.current_rng.sample(StandardNormal);
+            current += self.params.current_noise_std * n;
+        }
+        Measured {
+            current: self.quantize_current(current),
+            angle,
+            velocity,
+        }
+    }
+
+    /// The encoder reading of `angle` (rad): `floor(angle / q) · q`, or `angle` without quantization.
+    pub fn quantize_angle(&self, angle: f64) -> f64 {
+        if self.angle_step > 0.0 {
+            (angle / self.angle_step).floor() * self.angle_step
+        } else {
+            angle
+        }
+    }
+
+    /// The ADC reading of `current` (A, noise and offset already added), saturated; or `current`.
+    pub fn quantize_current(&self, current: f64) -> f64 {
+        if self.current_step > 0.0 {
+            let (lo, hi) = self.code_range;
+            (current / self.current_step).round().clamp(lo, hi) * self.current_step
+        } else {
+            current
+        }
     }
 
     /// Back to the first sample: forgets the previous angle and restarts the noise streams.
-    pub fn reset(&mut self) {}
+    pub fn reset(&mut self) {
+        self.previous_angle = None;
+        self.current_rng = current_rng(self.params.seed);
+    }
 
     /// Encoder quantization step `2π / counts_per_rev`, rad; 0 without quantization.
     pub fn angle_resolution(&self) -> f64 {
-        todo!()
+        self.angle_step
     }
 
     /// Current ADC step `2·range / 2^bits`, A; 0 without quantization.
     pub fn current_resolution(&self) -> f64 {
-        todo!()
+        self.current_step
     }
 
     /// The sensor parameters.

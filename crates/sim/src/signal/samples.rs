@@ -11,29 +11,154 @@ use super::SignalError;
 /// value after the last time. Clones share the data.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SampledSignal {
-    pub(crate) times: Arc<[f64]>,
-    pub(crate) values: Arc<[f64]>,
+    times: Arc<[f64]>,
+    values: Arc<[f64]>,
 }
 
 impl SampledSignal {
-    /// From times (s, strictly increasing) and values of the same, non-zero length.
+    /// From times (s, finite, strictly increasing) and finite values of the same, non-zero length.
     pub fn new(times: Vec<f64>, values: Vec<f64>) -> Result<Self, SignalError> {
-        let _ = (times, values);
-        todo!()
+        if times.len() != values.len() {
+            return Err(SignalError::SampleLengthMismatch {
+                times: times.len(),
+                values: values.len(),
+            });
+        }
+        if times.is_empty() {
+            return Err(SignalError::NoSamples);
+        }
+        for (index, (&t, &v)) in times.iter().zip(&values).enumerate() {
+            if !t.is_finite() {
+                return Err(SignalError::NonFiniteSample {
+                    index,
+                    what: "time",
+                    value: t,
+                });
+            }
+            if !v.is_finite() {
+                return Err(SignalError::NonFiniteSample {
+                    index,
+                    what: "value",
+                    value: v,
+                });
+            }
+            if index > 0 && t <= times[index - 1] {
+                return Err(SignalError::NonMonotonicTime {
+                    index,
+                    previous: times[index - 1],
+                    time: t,
+                });
+            }
+        }
+        Ok(Self {
+            times: times.into(),
+            values: values.into(),
+        })
     }
 
     /// Reads two numeric columns of a CSV file with a header line.
     ///
-    /// Fields are separated by commas and trimmed; header names may be quoted
-    /// (`"time"`). Empty lines and lines starting with `#` are skipped. Errors
-    /// name the file, the line (1-based) and the column (name and 1-based number).
+    /// Fields are separated by commas and trimmed; names and fields may be
+    /// double-quoted (`"time"`). Empty lines and lines starting with `#` are
+    /// skipped. Errors name the file, the line (1-based) and the column (name
+    /// and 1-based number), e.g. `inputs.csv:17: column 2 `current`: `abc` is not a number`.
     pub fn from_csv(
         path: &Path,
         time_column: &str,
         value_column: &str,
     ) -> Result<Self, SignalError> {
-        let _ = (path, time_column, value_column);
-        todo!()
+        let text = std::fs::read_to_string(path).map_err(|source| SignalError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse_csv(&text, path, time_column, value_column)
+    }
+
+    /// [`from_csv`](Self::from_csv) on text already read; `path` only names the source in errors.
+    pub fn parse_csv(
+        text: &str,
+        path: &Path,
+        time_column: &str,
+        value_column: &str,
+    ) -> Result<Self, SignalError> {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+        let Some((header_line, header)) = lines.next() else {
+            return Err(SignalError::CsvEmpty {
+                path: path.to_owned(),
+                what: "no header line",
+            });
+        };
+        let names: Vec<&str> = header.split(',').map(unquote).collect();
+        let find = |column: &str| {
+            names
+                .iter()
+                .position(|n| *n == column)
+                .ok_or_else(|| SignalError::CsvMissingColumn {
+                    path: path.to_owned(),
+                    line: header_line,
+                    column: column.to_owned(),
+                    available: names.join(", "),
+                })
+        };
+        let columns = [
+            (find(time_column)?, time_column),
+            (find(value_column)?, value_column),
+        ];
+        let (mut times, mut values) = (Vec::new(), Vec::new());
+        for (line, row) in lines {
+            let fields: Vec<&str> = row.split(',').map(unquote).collect();
+            let mut parsed = [0.0; 2];
+            for (slot, &(index, column)) in parsed.iter_mut().zip(&columns) {
+                let Some(text) = fields.get(index) else {
+                    return Err(SignalError::CsvMissingField {
+                        path: path.to_owned(),
+                        line,
+                        column: column.to_owned(),
+                        number: index + 1,
+                        fields: fields.len(),
+                    });
+                };
+                *slot = text
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| SignalError::CsvBadNumber {
+                        path: path.to_owned(),
+                        line,
+                        column: column.to_owned(),
+                        number: index + 1,
+                        text: (*text).to_owned(),
+                    })?;
+            }
+            if let Some(&previous) = times.last()
+                && parsed[0] <= previous
+            {
+                return Err(SignalError::CsvNonMonotonicTime {
+                    path: path.to_owned(),
+                    line,
+                    column: time_column.to_owned(),
+                    number: columns[0].0 + 1,
+                    previous,
+                    time: parsed[0],
+                });
+            }
+            times.push(parsed[0]);
+            values.push(parsed[1]);
+        }
+        if times.is_empty() {
+            return Err(SignalError::CsvEmpty {
+                path: path.to_owned(),
+                what: "no data rows",
+            });
+        }
+        Ok(Self {
+            times: times.into(),
+            values: values.into(),
+        })
     }
 
     /// The sample times, s.
@@ -48,7 +173,40 @@ impl SampledSignal {
 
     /// The interpolated value at time `t` (s).
     pub fn value_at(&self, t: f64) -> f64 {
-        let _ = t;
-        todo!()
+        let mut cursor = self.times.partition_point(|&ti| ti <= t).saturating_sub(1);
+        self.value_at_from(t, &mut cursor)
     }
+
+    /// The value at `t`, starting the search at `*cursor` (amortised O(1) for increasing `t`).
+    pub(super) fn value_at_from(&self, t: f64, cursor: &mut usize) -> f64 {
+        let (times, values) = (&*self.times, &*self.values);
+        let last = times.len() - 1;
+        if t <= times[0] {
+            *cursor = 0;
+            return values[0];
+        }
+        if t >= times[last] {
+            *cursor = last;
+            return values[last];
+        }
+        let mut i = (*cursor).min(last - 1);
+        while times[i] > t {
+            i -= 1;
+        }
+        while times[i + 1] <= t {
+            i += 1;
+        }
+        *cursor = i;
+        let s = (t - times[i]) / (times[i + 1] - times[i]);
+        values[i] + s * (values[i + 1] - values[i])
+    }
+}
+
+fn unquote(field: &str) -> &str {
+    let field = field.trim();
+    field
+        .strip_prefix('"')
+        .and_then(|f| f.strip_suffix('"'))
+        .unwrap_or(field)
+        .trim()
 }
