@@ -14,7 +14,10 @@ pub struct NominalActuator {
 
 impl Default for NominalActuator {
     fn default() -> Self {
-        Self { inertia: 2.09e-5, torque_constant: 0.0406 }
+        Self {
+            inertia: 2.09e-5,
+            torque_constant: 0.0406,
+        }
     }
 }
 
@@ -75,7 +78,10 @@ impl Actuator {
             pole_pairs: 4,
             ripple: Vec::new(),
             cogging: Vec::new(),
-            friction: Friction { coulomb_velocity_scale: 0.01, ..Friction::default() },
+            friction: Friction {
+                coulomb_velocity_scale: 0.01,
+                ..Friction::default()
+            },
             current_loop_bandwidth: None,
         }
     }
@@ -198,6 +204,9 @@ pub struct Timing {
 
 impl Default for Timing {
     fn default() -> Self {
-        Self { sample_period: 1e-4, substeps: Substeps::Auto }
+        Self {
+            sample_period: 1e-4,
+            substeps: Substeps::Auto,
+        }
     }
 }

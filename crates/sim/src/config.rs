@@ -1,0 +1,313 @@
+//! The simulator's configuration: plant parameters, timing, input and external torques.
+
+use crate::error::SimError;
+use crate::params::{Actuator, Chain, Harmonic, NominalActuator, Sensors, Substeps, Timing};
+use crate::signal::Signal;
+
+/// Which side of its stop angle a [`ContactStop`] blocks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StopSide {
+    /// The stop engages when the angle exceeds the stop angle (`θ > θ_stop`) and pushes back negatively (default).
+    #[default]
+    Positive,
+    /// The stop engages when the angle is below the stop angle (`θ < θ_stop`) and pushes back positively.
+    Negative,
+}
+
+/// A compliant end stop: a unilateral penalty spring-damper on one mass.
+///
+/// With penetration `p = s (θ - θ_stop)` (`s = +1` for [`StopSide::Positive`],
+/// `-1` for [`StopSide::Negative`]), the torque on the mass is
+/// `τ = -s max(0, k p + c ṗ)` while `p > 0`, and `0` otherwise: the stop pushes,
+/// it never pulls (the damper cannot glue the mass to the stop).
+/// The torque is a function of the state, so it acts *within* each sample
+/// (it is not held over the sample like signal torques) and the plant is
+/// integrated by the substepped engine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactStop {
+    /// The mass the stop acts on, 1-based (`1..=n`); `None` (default): the last mass (the tip).
+    pub mass: Option<usize>,
+    /// Stop angle `θ_stop`, rad. Default: 0.
+    pub angle: f64,
+    /// Which side is blocked. Default: positive.
+    pub side: StopSide,
+    /// Contact stiffness `k`, N·m/rad (> 0). Default: 100.
+    pub stiffness: f64,
+    /// Contact damping `c`, N·m·s/rad (≥ 0). Default: 0.1.
+    pub damping: f64,
+}
+
+impl Default for ContactStop {
+    fn default() -> Self {
+        Self {
+            mass: None,
+            angle: 0.0,
+            side: StopSide::Positive,
+            stiffness: 100.0,
+            damping: 0.1,
+        }
+    }
+}
+
+/// An external torque acting on one mass of the chain.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ExternalTorque {
+    /// A prescribed torque (N·m) on `mass`, sampled at `t_k` and held (ZOH) over `[t_k, t_{k+1})`
+    /// like the current command. Several sources on the same mass add up.
+    Signal {
+        /// The mass, 1-based (`1..=n`).
+        mass: usize,
+        /// The torque, N·m.
+        signal: Signal,
+    },
+    /// A compliant end stop (state-dependent torque).
+    ContactStop(ContactStop),
+}
+
+/// The plant state at `t = 0`. Empty vectors mean "all zero". Default: rest at zero.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct InitialState {
+    /// Motor angle `θ_m(0)`, rad. Default: 0.
+    pub motor_angle: f64,
+    /// Motor velocity `θ̇_m(0)`, rad/s. Default: 0.
+    pub motor_velocity: f64,
+    /// Angles `θ_1..θ_n` at `t = 0`, rad; empty (default) or `n` entries.
+    pub angles: Vec<f64>,
+    /// Velocities at `t = 0`, rad/s; empty (default) or `n` entries.
+    pub velocities: Vec<f64>,
+    /// True motor current at `t = 0`, A; used only with a current loop. Default: 0.
+    pub current: f64,
+}
+
+/// Which integrator the simulator uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EngineChoice {
+    /// [`EngineChoice::Exact`] when the plant is linear (actuator linear, no contact stop)
+    /// and `n ≤` [`crate::engine::EXACT_MAX_MASSES`]; [`EngineChoice::Substepped`] otherwise (default).
+    #[default]
+    Auto,
+    /// Exact zero-order-hold discretisation (matrix exponential). Refused for a nonlinear plant.
+    Exact,
+    /// Classical fourth-order Runge-Kutta with substeps ([`Timing::substeps`]), O(n) per substep.
+    Substepped,
+}
+
+/// Everything the simulator needs. Build it in code (the runner converts scenario files into it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// The actuator model the estimators are told about.
+    pub nominal: NominalActuator,
+    /// The true actuator.
+    pub actuator: Actuator,
+    /// The driven chain (`n = 0`: unloaded actuator).
+    pub chain: Chain,
+    /// The drive's sensors.
+    pub sensors: Sensors,
+    /// Sample period and substeps.
+    pub timing: Timing,
+    /// Current command `u`, A, sampled at `t_k` and held over the sample.
+    pub input: Signal,
+    /// External torques (signals and contact stops). Default: none.
+    pub external: Vec<ExternalTorque>,
+    /// State at `t = 0`. Default: rest.
+    pub initial: InitialState,
+    /// Integrator. Default: automatic.
+    pub engine: EngineChoice,
+}
+
+impl SimConfig {
+    /// A configuration with the given chain and input, the ideal (nominal) actuator,
+    /// ideal sensors, default timing, no external torque, starting at rest.
+    pub fn new(chain: Chain, input: Signal) -> Self {
+        let nominal = NominalActuator::default();
+        Self {
+            nominal,
+            actuator: Actuator::ideal(&nominal),
+            chain,
+            sensors: Sensors::default(),
+            timing: Timing::default(),
+            input,
+            external: Vec::new(),
+            initial: InitialState::default(),
+            engine: EngineChoice::Auto,
+        }
+    }
+
+    /// True when the plant is linear: linear actuator and no contact stop.
+    pub fn is_linear(&self) -> bool {
+        self.actuator.is_linear()
+            && !self
+                .external
+                .iter()
+                .any(|e| matches!(e, ExternalTorque::ContactStop(_)))
+    }
+}
+
+fn finite(field: impl FnOnce() -> String, value: f64) -> Result<(), SimError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(SimError::NotFinite {
+            field: field(),
+            value,
+        })
+    }
+}
+
+fn positive(field: impl Fn() -> String, value: f64) -> Result<(), SimError> {
+    finite(&field, value)?;
+    if value > 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::NotPositive {
+            field: field(),
+            value,
+        })
+    }
+}
+
+fn non_negative(field: impl Fn() -> String, value: f64) -> Result<(), SimError> {
+    finite(&field, value)?;
+    if value >= 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::Negative {
+            field: field(),
+            value,
+        })
+    }
+}
+
+fn harmonics(field: &str, hs: &[Harmonic]) -> Result<(), SimError> {
+    for (j, h) in hs.iter().enumerate() {
+        if h.order == 0 {
+            return Err(SimError::Invalid {
+                field: format!("{field}[{j}].order"),
+                reason: "harmonic order must be >= 1, got 0".to_owned(),
+            });
+        }
+        finite(|| format!("{field}[{j}].cos"), h.cos)?;
+        finite(|| format!("{field}[{j}].sin"), h.sin)?;
+    }
+    Ok(())
+}
+
+/// Checks every parameter that does not need the signal/sensor modules or the
+/// eigenvalues (those are checked by [`crate::Simulator::new`]).
+pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
+    positive(|| "nominal.inertia".into(), c.nominal.inertia)?;
+    positive(
+        || "nominal.torque_constant".into(),
+        c.nominal.torque_constant,
+    )?;
+    let a = &c.actuator;
+    positive(|| "actuator.inertia".into(), a.inertia)?;
+    positive(|| "actuator.torque_constant".into(), a.torque_constant)?;
+    if a.pole_pairs == 0 {
+        return Err(SimError::Invalid {
+            field: "actuator.pole_pairs".into(),
+            reason: "must be >= 1, got 0".into(),
+        });
+    }
+    harmonics("actuator.ripple", &a.ripple)?;
+    harmonics("actuator.cogging", &a.cogging)?;
+    non_negative(|| "actuator.friction.viscous".into(), a.friction.viscous)?;
+    non_negative(|| "actuator.friction.coulomb".into(), a.friction.coulomb)?;
+    if a.friction.coulomb > 0.0 {
+        positive(
+            || "actuator.friction.coulomb_velocity_scale".into(),
+            a.friction.coulomb_velocity_scale,
+        )?;
+    }
+    if let Some(wc) = a.current_loop_bandwidth {
+        positive(|| "actuator.current_loop_bandwidth".into(), wc)?;
+    }
+
+    let n = c.chain.len();
+    if c.chain.links.len() != n {
+        return Err(SimError::LengthMismatch {
+            field: "chain.links".into(),
+            expected: n,
+            got: c.chain.links.len(),
+        });
+    }
+    for (i, &j) in c.chain.inertias.iter().enumerate() {
+        positive(|| format!("chain.inertias[{i}]"), j)?;
+    }
+    for (i, l) in c.chain.links.iter().enumerate() {
+        non_negative(|| format!("chain.links[{i}].stiffness"), l.stiffness)?;
+        non_negative(|| format!("chain.links[{i}].damping"), l.damping)?;
+    }
+
+    positive(|| "timing.sample_period".into(), c.timing.sample_period)?;
+    if c.timing.substeps == Substeps::Fixed(0) {
+        return Err(SimError::Invalid {
+            field: "timing.substeps".into(),
+            reason: "Fixed(0): must be >= 1".into(),
+        });
+    }
+
+    for (e, ext) in c.external.iter().enumerate() {
+        match ext {
+            ExternalTorque::Signal { mass, .. } => {
+                if *mass == 0 || *mass > n {
+                    return Err(SimError::MassIndex {
+                        field: format!("external[{e}].mass"),
+                        index: *mass,
+                        masses: n,
+                    });
+                }
+            }
+            ExternalTorque::ContactStop(s) => {
+                match s.mass {
+                    Some(m) if m == 0 || m > n => {
+                        return Err(SimError::MassIndex {
+                            field: format!("external[{e}].mass"),
+                            index: m,
+                            masses: n,
+                        });
+                    }
+                    None if n == 0 => {
+                        return Err(SimError::Invalid {
+                            field: format!("external[{e}]"),
+                            reason: "a contact stop needs a mass, and the chain has none (n = 0)"
+                                .into(),
+                        });
+                    }
+                    _ => {}
+                }
+                finite(|| format!("external[{e}].angle"), s.angle)?;
+                positive(|| format!("external[{e}].stiffness"), s.stiffness)?;
+                non_negative(|| format!("external[{e}].damping"), s.damping)?;
+            }
+        }
+    }
+
+    let init = &c.initial;
+    finite(|| "initial.motor_angle".into(), init.motor_angle)?;
+    finite(|| "initial.motor_velocity".into(), init.motor_velocity)?;
+    finite(|| "initial.current".into(), init.current)?;
+    for (name, v) in [("angles", &init.angles), ("velocities", &init.velocities)] {
+        if !v.is_empty() && v.len() != n {
+            return Err(SimError::LengthMismatch {
+                field: format!("initial.{name}"),
+                expected: n,
+                got: v.len(),
+            });
+        }
+        for (i, &x) in v.iter().enumerate() {
+            finite(|| format!("initial.{name}[{i}]"), x)?;
+        }
+    }
+
+    if c.engine == EngineChoice::Exact && !c.is_linear() {
+        return Err(SimError::Invalid {
+            field: "engine".into(),
+            reason:
+                "the exact (ZOH) engine needs a linear plant: no ripple, cogging, Coulomb friction \
+                     or contact stop; use EngineChoice::Substepped or Auto"
+                    .into(),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,299 @@
+//! Integrators that advance the plant state over one control sample with the
+//! inputs (current command, signal torques) held constant (zero-order hold).
+//!
+//! State layout, shared by every engine: with `N = n + 1` degrees of freedom
+//! (index 0 is the motor), `x[0..N]` are the angles `θ_m, θ_1..θ_n` (rad),
+//! `x[N..2N]` the velocities (rad/s), `x[2N]` the true motor current (A; only
+//! integrated with a current loop, otherwise set to the command each sample).
+//!
+//! - [`ExactEngine`]: linear plant only. `x_{k+1} = Φ x_k + Γ w_k` with
+//!   `Φ = e^{A dt}`, `Γ = ∫_0^dt e^{As} ds B`, computed once from the matrix
+//!   exponential of `[[A, B], [0, 0]] dt`. Exact up to rounding for any `dt`;
+//!   cost `(2N)² + 2N·m` multiply-adds per sample (`m` = 1 + masses driven by
+//!   a signal torque), so it is used for `n ≤` [`EXACT_MAX_MASSES`].
+//! - [`SubsteppedEngine`]: classical RK4 with `s` substeps per sample, O(n)
+//!   per substep (the tridiagonal chain is never assembled). With
+//!   [`Substeps::Auto`], `s = ⌈|λ|max dt / AUTO_LAMBDA_H⌉`, from the fastest
+//!   eigenvalue `λ` of the plant linearised with every nonlinear term at its
+//!   stiffest (Coulomb slope at zero speed, cogging slope, contact stops
+//!   engaged, current-loop pole): RK4's local relative error is then below
+//!   `(0.05)⁵/120 ≈ 3e-9` per substep.
+//!
+//! A future rapier3d engine implements [`Engine`] on the same state layout:
+//! it keeps its own bodies, writes the state back after each sample, and is
+//! re-synchronised by [`Engine::reset`].
+
+use nalgebra::DMatrix;
+
+use crate::error::SimError;
+use crate::modal::spectral_radius;
+use crate::params::Substeps;
+use crate::plant::Plant;
+
+/// Largest chain (masses) integrated by the exact engine under [`crate::EngineChoice::Auto`];
+/// above it the O(n) substepped engine is cheaper (see the crate README's benchmark).
+pub const EXACT_MAX_MASSES: usize = 12;
+/// Target `|λ|max h` of the automatic substep choice.
+pub const AUTO_LAMBDA_H: f64 = 0.05;
+/// Largest `|λ|max h` accepted for [`Substeps::Fixed`]; RK4's per-step amplitude
+/// error on an oscillation is then about `(λh)⁶/144 ≈ 1.1e-4`.
+pub const MAX_LAMBDA_H: f64 = 0.5;
+/// Cap on the automatic substep count per control sample.
+pub const MAX_AUTO_SUBSTEPS: u64 = 10_000;
+
+/// Which engine a simulator runs, as built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EngineKind {
+    /// Exact ZOH discretisation of the linear plant.
+    Exact,
+    /// RK4 with this many substeps per control sample.
+    Substepped {
+        /// Substeps per control sample.
+        substeps: u32,
+    },
+}
+
+/// Advances the plant state over one control sample with the inputs held.
+pub trait Engine: std::fmt::Debug + Send {
+    /// What this engine is.
+    fn kind(&self) -> EngineKind;
+    /// Integrates `state` (layout in the module docs) from `t_k` to `t_{k+1}`
+    /// with current command `command` (A) and signal torques `external`
+    /// (N·m, one per degree of freedom, `external[0]` = motor = 0) held constant.
+    /// Must not allocate.
+    fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64]);
+    /// Re-synchronises any internal state with `state` (called on reset).
+    fn reset(&mut self, state: &[f64]) {
+        let _ = state;
+    }
+}
+
+/// The dimension of the integrated state: `2N`, plus 1 with a current loop.
+fn integrated_len(plant: &Plant) -> usize {
+    2 * plant.dofs() + usize::from(plant.current_loop.is_some())
+}
+
+/// The state matrix `A` (d × d) and input matrix `B` (d × m) of a linear plant,
+/// read off its own derivative function (so both engines share one model).
+/// Input 0 is the current command; input `c ≥ 1` is a signal torque on dof `input_dofs[c-1]`.
+fn linear_matrices(plant: &Plant, input_dofs: &[usize]) -> (DMatrix<f64>, DMatrix<f64>) {
+    let d = integrated_len(plant);
+    let len = plant.state_len();
+    let nd = plant.dofs();
+    let mut x = vec![0.0; len];
+    let mut dx = vec![0.0; len];
+    let mut ext = vec![0.0; nd];
+    let mut a = DMatrix::zeros(d, d);
+    for c in 0..d {
+        x.fill(0.0);
+        x[c] = 1.0;
+        plant.derivative(&x, 0.0, &ext, &mut dx);
+        for r in 0..d {
+            a[(r, c)] = dx[r];
+        }
+    }
+    let m = 1 + input_dofs.len();
+    let mut b = DMatrix::zeros(d, m);
+    x.fill(0.0);
+    plant.derivative(&x, 1.0, &ext, &mut dx);
+    for r in 0..d {
+        b[(r, 0)] = dx[r];
+    }
+    for (c, &dof) in input_dofs.iter().enumerate() {
+        ext.fill(0.0);
+        ext[dof] = 1.0;
+        plant.derivative(&x, 0.0, &ext, &mut dx);
+        for r in 0..d {
+            b[(r, c + 1)] = dx[r];
+        }
+    }
+    (a, b)
+}
+
+/// Fastest eigenvalue magnitude `|λ|` (rad/s) of the plant linearised with its
+/// nonlinear terms at their stiffest (see the module docs).
+pub(crate) fn fastest_rate(plant: &Plant) -> f64 {
+    let mut lin = plant.clone();
+    let (k_cog, b_coul) = lin.nonlinear_slopes();
+    lin.ripple.clear();
+    lin.cogging.clear();
+    lin.coulomb = 0.0;
+    lin.viscous += b_coul;
+    let contacts = std::mem::take(&mut lin.contacts);
+    let (mut a, _) = linear_matrices(&lin, &[]);
+    let nd = lin.dofs();
+    a[(nd, 0)] -= k_cog * lin.inv_inertia[0];
+    for c in &contacts {
+        a[(nd + c.dof, c.dof)] -= c.stiffness * lin.inv_inertia[c.dof];
+        a[(nd + c.dof, nd + c.dof)] -= c.damping * lin.inv_inertia[c.dof];
+    }
+    spectral_radius(a)
+}
+
+/// Substeps per control sample for the RK4 engine, or the error that refuses them.
+pub(crate) fn choose_substeps(rate: f64, dt: f64, substeps: Substeps) -> Result<u32, SimError> {
+    let field = || "timing.substeps".to_owned();
+    match substeps {
+        Substeps::Auto => {
+            let needed = ((rate * dt / AUTO_LAMBDA_H).ceil() as u64).max(1);
+            if needed > MAX_AUTO_SUBSTEPS {
+                return Err(SimError::TooManySubsteps {
+                    field: field(),
+                    frequency: rate,
+                    step_needed: AUTO_LAMBDA_H / rate,
+                    substeps_needed: needed,
+                    cap: MAX_AUTO_SUBSTEPS,
+                });
+            }
+            Ok(needed as u32)
+        }
+        Substeps::Fixed(s) => {
+            let h = dt / f64::from(s);
+            let lambda_h = rate * h;
+            if lambda_h > MAX_LAMBDA_H {
+                return Err(SimError::UnresolvedMode {
+                    field: field(),
+                    frequency: rate,
+                    lambda_h,
+                    step: h,
+                    step_needed: MAX_LAMBDA_H / rate,
+                    substeps_needed: (rate * dt / MAX_LAMBDA_H).ceil() as u64,
+                });
+            }
+            Ok(s)
+        }
+    }
+}
+
+/// Exact zero-order-hold engine for the linear plant.
+#[derive(Debug, Clone)]
+pub struct ExactEngine {
+    d: usize,
+    m: usize,
+    /// `Φ`, d × d, row-major.
+    phi: Vec<f64>,
+    /// `Γ`, d × m, row-major.
+    gamma: Vec<f64>,
+    /// Degrees of freedom driven by inputs 1..m.
+    input_dofs: Vec<usize>,
+    w: Vec<f64>,
+    next: Vec<f64>,
+}
+
+impl ExactEngine {
+    /// Discretises the linear `plant` exactly at sample period `dt`; the signal
+    /// torques act on `input_dofs` (other entries of `external` are ignored).
+    pub(crate) fn new(plant: &Plant, dt: f64, input_dofs: Vec<usize>) -> Self {
+        let (a, b) = linear_matrices(plant, &input_dofs);
+        let d = a.nrows();
+        let m = b.ncols();
+        let mut aug = DMatrix::zeros(d + m, d + m);
+        aug.view_mut((0, 0), (d, d)).copy_from(&(a * dt));
+        aug.view_mut((0, d), (d, m)).copy_from(&(b * dt));
+        let e = aug.exp();
+        let phi = (0..d * d).map(|i| e[(i / d, i % d)]).collect();
+        let gamma = (0..d * m).map(|i| e[(i / m, d + i % m)]).collect();
+        Self {
+            d,
+            m,
+            phi,
+            gamma,
+            input_dofs,
+            w: vec![0.0; m],
+            next: vec![0.0; d],
+        }
+    }
+
+    /// The state-transition matrix `Φ = e^{A dt}` (row-major, d × d).
+    pub fn transition(&self) -> &[f64] {
+        &self.phi
+    }
+}
+
+impl Engine for ExactEngine {
+    fn kind(&self) -> EngineKind {
+        EngineKind::Exact
+    }
+
+    #[inline]
+    fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64]) {
+        self.w[0] = command;
+        for (c, &dof) in self.input_dofs.iter().enumerate() {
+            self.w[c + 1] = external[dof];
+        }
+        let x = &state[..self.d];
+        for (r, out) in self.next.iter_mut().enumerate() {
+            let row = &self.phi[r * self.d..(r + 1) * self.d];
+            let mut acc = 0.0;
+            for (p, xi) in row.iter().zip(x) {
+                acc += p * xi;
+            }
+            let grow = &self.gamma[r * self.m..(r + 1) * self.m];
+            for (g, wi) in grow.iter().zip(&self.w) {
+                acc += g * wi;
+            }
+            *out = acc;
+        }
+        state[..self.d].copy_from_slice(&self.next);
+    }
+}
+
+/// Classical RK4 with a fixed number of substeps per control sample; O(n) per substep.
+#[derive(Debug, Clone)]
+pub struct SubsteppedEngine {
+    plant: Plant,
+    substeps: u32,
+    h: f64,
+    k1: Vec<f64>,
+    k2: Vec<f64>,
+    k3: Vec<f64>,
+    k4: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+impl SubsteppedEngine {
+    pub(crate) fn new(plant: Plant, dt: f64, substeps: u32) -> Self {
+        let len = plant.state_len();
+        Self {
+            plant,
+            substeps,
+            h: dt / f64::from(substeps),
+            k1: vec![0.0; len],
+            k2: vec![0.0; len],
+            k3: vec![0.0; len],
+            k4: vec![0.0; len],
+            tmp: vec![0.0; len],
+        }
+    }
+}
+
+impl Engine for SubsteppedEngine {
+    fn kind(&self) -> EngineKind {
+        EngineKind::Substepped {
+            substeps: self.substeps,
+        }
+    }
+
+    fn advance(&mut self, x: &mut [f64], u: f64, ext: &[f64]) {
+        let h = self.h;
+        let p = &self.plant;
+        for _ in 0..self.substeps {
+            p.derivative(x, u, ext, &mut self.k1);
+            for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k1) {
+                *t = xi + 0.5 * h * k;
+            }
+            p.derivative(&self.tmp, u, ext, &mut self.k2);
+            for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k2) {
+                *t = xi + 0.5 * h * k;
+            }
+            p.derivative(&self.tmp, u, ext, &mut self.k3);
+            for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k3) {
+                *t = xi + h * k;
+            }
+            p.derivative(&self.tmp, u, ext, &mut self.k4);
+            for (j, xi) in x.iter_mut().enumerate() {
+                *xi += h / 6.0 * (self.k1[j] + 2.0 * (self.k2[j] + self.k3[j]) + self.k4[j]);
+            }
+        }
+    }
+}
