@@ -1,0 +1,55 @@
+//! The crate's error type: bad configuration or data is an error value, never a panic.
+
+/// Everything that can go wrong when building an estimator or fitting a record.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EstimatorError {
+    /// A parameter is out of its domain.
+    #[error("invalid {name} = {value}: must be {requirement}")]
+    InvalidParameter {
+        /// Which parameter.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// What it must satisfy.
+        requirement: &'static str,
+    },
+    /// A record is too short for the operation.
+    #[error("record too short: need at least {needed} samples, got {got}")]
+    RecordTooShort {
+        /// Samples needed.
+        needed: usize,
+        /// Samples given.
+        got: usize,
+    },
+    /// Two series that must have one entry per sample differ in length.
+    #[error("length mismatch: {what} has {got} entries, expected {expected}")]
+    LengthMismatch {
+        /// Which series.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// A chain description is inconsistent (e.g. one stiffness per link is required).
+    #[error("invalid chain: {0}")]
+    InvalidChain(String),
+    /// A least-squares problem whose columns are linearly dependent: the
+    /// parameters along the dependent direction are not identifiable from the data.
+    #[error(
+        "rank-deficient least squares ({rank} of {columns} columns independent): dependent columns {dependent:?}; {note}"
+    )]
+    RankDeficient {
+        /// Numerical rank found (for a structural refusal: the column count minus one).
+        rank: usize,
+        /// Number of columns.
+        columns: usize,
+        /// Names of the columns that take part in the dependence.
+        dependent: Vec<String>,
+        /// Why, and what to do about it.
+        note: &'static str,
+    },
+    /// The operation needs a causal (streaming) component and was given a non-causal one.
+    #[error("{0}")]
+    Unsupported(&'static str),
+}
