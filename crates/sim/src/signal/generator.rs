@@ -92,7 +92,7 @@ enum Node {
         log: bool,
     },
     /// One period of noise, `table[k]` at `t = k·dt`.
-    Noise(Arc<[f64]>),
+    Noise(NoiseTable),
     Samples {
         signal: SampledSignal,
         cursor: usize,
@@ -112,6 +112,16 @@ enum Node {
         end: f64,
         inner: Box<Node>,
     },
+}
+
+/// One precomputed noise period, shared by clones (its `Debug` shows only the length).
+#[derive(Clone)]
+struct NoiseTable(Arc<[f64]>);
+
+impl std::fmt::Debug for NoiseTable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "NoiseTable({} samples)", self.0.len())
+    }
 }
 
 /// `t` at or after `instant`, with the sample-instant tolerance.
@@ -169,7 +179,7 @@ impl Node {
                 };
                 *amplitude * phase.sin()
             }
-            Node::Noise(table) => {
+            Node::Noise(NoiseTable(table)) => {
                 let n = table.len() as f64;
                 let x = t / dt;
                 let r = x.round();
@@ -526,7 +536,7 @@ fn build(signal: &Signal, parent: &str, dt: f64) -> Result<Node, SignalError> {
             if std == 0.0 {
                 Node::Constant(0.0)
             } else {
-                Node::Noise(noise_table(std, first, last, seed))
+                Node::Noise(NoiseTable(noise_table(std, first, last, seed)))
             }
         }
         Signal::Shaped { signal, shapers } => {
