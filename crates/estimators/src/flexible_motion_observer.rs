@@ -1,0 +1,470 @@
+//! Flexible-motion observer chain (paper eq. 31-36), streaming, any `n`.
+//!
+//! From the link relations, mass by mass:
+//!
+//! ```text
+//! θ_0 = Q[θ_m],  τ_1 = τ̂_ref,
+//! θ_i = θ_{i-1} - τ_i/(B_i s + k_i),      τ_{i+1} = τ_i - J_i θ̈_i,
+//! ```
+//!
+//! assuming no external torque on the intermediate masses (only the sum of the
+//! external torques is observable from the motor). `1/(Bs+k)` has its pole at
+//! `k/B`, often far above the sample rate: it is discretized exactly
+//! ([`Compliance`]), stable for any `k/B·dt`.
+//!
+//! # Lags, carried consistently
+//!
+//! `θ̈_i` needs a differentiator. The causal choice
+//! ([`Differentiator::Filtered`], `D = s·P`, `P = g_d/(s+g_d)`) returns
+//! `θ̈_i` through `P²`. If `τ_i` were used without that lag, `τ_{i+1}` would mix
+//! two lags and the error would grow along the chain; so stage `i` passes
+//! `P²[θ_i]` and `P²[τ_i]` on, and every output of mass `i` carries a known
+//! low-pass relative to the truth:
+//!
+//! | output | lag relative to the truth |
+//! |---|---|
+//! | angle `θ̂_i`, link torque `τ̂_i` | `Q·P^{2(i-1)}` |
+//! | velocity `θ̂̇_i` | `Q·P^{2(i-1)+1}` |
+//! | acceleration `θ̂̈_i` | `Q·P^{2i}` |
+//! | external torque | `Q·P^{2n}` |
+//!
+//! With exact `k, B` and noise-free data the estimates equal the truth passed
+//! through that low-pass ([`FlexibleMotionObserver::reference_filter`]) up to
+//! discretization error. The chain's gain grows like `(J ω²/k)^i` above the
+//! first mode: noise, not bias, is its limit, and `g_d` is its main knob.
+//!
+//! The zero-phase [`Differentiator::SavitzkyGolay`] is non-causal: use
+//! [`observe_offline`] for it (no lag; the window's smoothing instead).
+
+use crate::error::EstimatorError;
+use crate::filters::{
+    Compliance, Differentiator, LowPass, LowPassCascade, LowPassDerivative, SavitzkyGolay,
+};
+
+/// The chain as the observers know it: inertias, and one link per mass.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainParameters {
+    /// `J_1..J_n`, kg·m² (> 0).
+    pub inertias: Vec<f64>,
+    /// `k_1..k_n`, N·m/rad (> 0); `k_i` joins mass `i-1` (0 = motor) and mass `i`.
+    pub stiffness: Vec<f64>,
+    /// `B_1..B_n`, N·m·s/rad (≥ 0).
+    pub damping: Vec<f64>,
+}
+
+impl ChainParameters {
+    /// Uniform stiffness `k` and damping `b` on every link.
+    pub fn uniform(inertias: Vec<f64>, stiffness: f64, damping: f64) -> Self {
+        let n = inertias.len();
+        Self {
+            inertias,
+            stiffness: vec![stiffness; n],
+            damping: vec![damping; n],
+        }
+    }
+
+    /// Number of masses `n`.
+    pub fn len(&self) -> usize {
+        self.inertias.len()
+    }
+
+    /// True for no masses.
+    pub fn is_empty(&self) -> bool {
+        self.inertias.is_empty()
+    }
+
+    /// Sum of the inertias, kg·m².
+    pub fn total_inertia(&self) -> f64 {
+        self.inertias.iter().sum()
+    }
+
+    fn validate(&self) -> Result<(), EstimatorError> {
+        let n = self.len();
+        if n == 0 {
+            return Err(EstimatorError::InvalidChain(
+                "the observer chain needs at least one mass".into(),
+            ));
+        }
+        if self.stiffness.len() != n || self.damping.len() != n {
+            return Err(EstimatorError::InvalidChain(format!(
+                "{n} masses need {n} stiffness and damping values, got {} and {}",
+                self.stiffness.len(),
+                self.damping.len()
+            )));
+        }
+        for i in 0..n {
+            let (j, k, b) = (self.inertias[i], self.stiffness[i], self.damping[i]);
+            if !(j.is_finite() && j > 0.0 && k.is_finite() && k > 0.0 && b.is_finite() && b >= 0.0)
+            {
+                return Err(EstimatorError::InvalidChain(format!(
+                    "mass/link {}: J = {j}, k = {k}, B = {b} (need J > 0, k > 0, B >= 0)",
+                    i + 1
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the chain takes per sample (both through `Q`, aligned: the reflected-torque observer's output).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ChainInput {
+    /// `Q[θ_m]`, rad.
+    pub motor_angle: f64,
+    /// `τ̂_ref`, N·m.
+    pub reflected_torque: f64,
+}
+
+/// Estimates for every mass (index `i-1` for mass `i`); lags as in the module docs.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ChainEstimate {
+    /// `θ̂_1..θ̂_n`, rad.
+    pub angles: Vec<f64>,
+    /// `θ̂̇_1..θ̂̇_n`, rad/s.
+    pub velocities: Vec<f64>,
+    /// `θ̂̈_1..θ̂̈_n`, rad/s².
+    pub accelerations: Vec<f64>,
+    /// `τ̂_1..τ̂_n` (`τ̂_1 = τ̂_ref`), N·m.
+    pub link_torques: Vec<f64>,
+    /// `τ̂_ext` (eq. 37), N·m.
+    pub external_torque: f64,
+}
+
+impl ChainEstimate {
+    fn zeros(n: usize) -> Self {
+        Self {
+            angles: vec![0.0; n],
+            velocities: vec![0.0; n],
+            accelerations: vec![0.0; n],
+            link_torques: vec![0.0; n],
+            external_torque: 0.0,
+        }
+    }
+}
+
+/// Which output a reference low-pass is wanted for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Angle of mass `i` (1-based).
+    Angle(usize),
+    /// Velocity of mass `i`.
+    Velocity(usize),
+    /// Acceleration of mass `i`.
+    Acceleration(usize),
+    /// Torque of link `i`.
+    LinkTorque(usize),
+    /// The external torque.
+    ExternalTorque,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Stage {
+    inertia: f64,
+    compliance: Compliance,
+    d1: LowPassDerivative,
+    d2: LowPassDerivative,
+    theta_lag2: LowPass,
+    tau_lag1: LowPass,
+    tau_lag2: LowPass,
+}
+
+impl Stage {
+    fn reset(&mut self) {
+        self.compliance.reset();
+        self.d1.reset();
+        self.d2.reset();
+        self.theta_lag2.reset();
+        self.tau_lag1.reset();
+        self.tau_lag2.reset();
+    }
+}
+
+/// The streaming observer chain (module docs). Causal differentiator only.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlexibleMotionObserver {
+    params: ChainParameters,
+    differentiator_bandwidth: f64,
+    sample_period: f64,
+    stages: Vec<Stage>,
+    estimate: ChainEstimate,
+}
+
+impl FlexibleMotionObserver {
+    /// Build the chain; refuses inconsistent parameters and the non-causal differentiator.
+    pub fn new(
+        params: ChainParameters,
+        differentiator: Differentiator,
+        dt: f64,
+    ) -> Result<Self, EstimatorError> {
+        params.validate()?;
+        let gd = match differentiator {
+            Differentiator::Filtered { bandwidth } => bandwidth,
+            Differentiator::SavitzkyGolay { .. } => {
+                return Err(EstimatorError::Unsupported(
+                    "Savitzky-Golay is zero-phase (non-causal): use flexible_motion_observer::observe_offline",
+                ));
+            }
+        };
+        let p = LowPass::new(gd, dt)?;
+        let d = LowPassDerivative::new(gd, dt)?;
+        let stages = (0..params.len())
+            .map(|i| {
+                Ok(Stage {
+                    inertia: params.inertias[i],
+                    compliance: Compliance::new(params.stiffness[i], params.damping[i], dt)?,
+                    d1: d.clone(),
+                    d2: d.clone(),
+                    theta_lag2: p.clone(),
+                    tau_lag1: p.clone(),
+                    tau_lag2: p.clone(),
+                })
+            })
+            .collect::<Result<Vec<_>, EstimatorError>>()?;
+        let n = params.len();
+        Ok(Self {
+            params,
+            differentiator_bandwidth: gd,
+            sample_period: dt,
+            stages,
+            estimate: ChainEstimate::zeros(n),
+        })
+    }
+
+    /// The chain parameters.
+    pub fn parameters(&self) -> &ChainParameters {
+        &self.params
+    }
+
+    /// Take one input; return every mass's estimate. No allocation.
+    #[inline]
+    pub fn step(&mut self, input: &ChainInput) -> &ChainEstimate {
+        let mut theta_prev = input.motor_angle;
+        let mut tau = input.reflected_torque;
+        let est = &mut self.estimate;
+        for (i, s) in self.stages.iter_mut().enumerate() {
+            let theta = theta_prev - s.compliance.step(tau);
+            let vel = s.d1.step(theta);
+            let acc = s.d2.step(vel);
+            // P[θ] is d1's own state; one more P gives P²[θ].
+            theta_prev = s.theta_lag2.step(s.d1.low_passed());
+            let tau_lagged = s.tau_lag2.step(s.tau_lag1.step(tau));
+            est.angles[i] = theta;
+            est.velocities[i] = vel;
+            est.accelerations[i] = acc;
+            est.link_torques[i] = tau;
+            tau = tau_lagged - s.inertia * acc;
+        }
+        // After the last mass, `tau` = P²τ_n - J_n θ̈_n = -τ_ext (eq. 37 by telescoping).
+        est.external_torque = -tau;
+        &self.estimate
+    }
+
+    /// The last estimate.
+    pub fn estimate(&self) -> &ChainEstimate {
+        &self.estimate
+    }
+
+    /// Forget all state.
+    pub fn reset(&mut self) {
+        self.stages.iter_mut().for_each(Stage::reset);
+        let n = self.params.len();
+        self.estimate = ChainEstimate::zeros(n);
+    }
+
+    /// The low-pass an output carries relative to the truth (module docs), given
+    /// the observers' `Q`: pass the truth through it to compare like with like.
+    pub fn reference_filter(&self, q: &LowPass, quantity: Quantity) -> LowPassCascade {
+        let n = self.params.len();
+        let order = match quantity {
+            Quantity::Angle(i) | Quantity::LinkTorque(i) => 2 * (i.max(1) - 1),
+            Quantity::Velocity(i) => 2 * (i.max(1) - 1) + 1,
+            Quantity::Acceleration(i) => 2 * i.max(1),
+            Quantity::ExternalTorque => 2 * n,
+        };
+        let p = LowPass::new(self.differentiator_bandwidth, self.sample_period)
+            .expect("validated at construction");
+        let mut q = q.clone();
+        q.reset();
+        let mut stages = vec![q];
+        stages.extend(std::iter::repeat_n(p, order));
+        LowPassCascade::new(stages)
+    }
+}
+
+/// A whole record of chain estimates (one entry per input sample).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ChainRecord {
+    /// `angles[i][k]`: mass `i+1` at sample `k`, rad.
+    pub angles: Vec<Vec<f64>>,
+    /// Velocities, rad/s.
+    pub velocities: Vec<Vec<f64>>,
+    /// Accelerations, rad/s².
+    pub accelerations: Vec<Vec<f64>>,
+    /// Link torques, N·m.
+    pub link_torques: Vec<Vec<f64>>,
+    /// External torque per sample, N·m.
+    pub external_torque: Vec<f64>,
+}
+
+/// Run the chain over a whole record. With [`Differentiator::Filtered`] this is
+/// the streaming observer; with [`Differentiator::SavitzkyGolay`] each stage is
+/// differentiated zero-phase over the record (no lag), stage after stage.
+pub fn observe_offline(
+    params: &ChainParameters,
+    differentiator: Differentiator,
+    inputs: &[ChainInput],
+    dt: f64,
+) -> Result<ChainRecord, EstimatorError> {
+    let n = params.len();
+    let mut rec = ChainRecord {
+        angles: vec![Vec::with_capacity(inputs.len()); n],
+        velocities: vec![Vec::with_capacity(inputs.len()); n],
+        accelerations: vec![Vec::with_capacity(inputs.len()); n],
+        link_torques: vec![Vec::with_capacity(inputs.len()); n],
+        external_torque: Vec::with_capacity(inputs.len()),
+    };
+    match differentiator {
+        Differentiator::Filtered { .. } => {
+            let mut obs = FlexibleMotionObserver::new(params.clone(), differentiator, dt)?;
+            for inp in inputs {
+                let e = obs.step(inp);
+                for i in 0..n {
+                    rec.angles[i].push(e.angles[i]);
+                    rec.velocities[i].push(e.velocities[i]);
+                    rec.accelerations[i].push(e.accelerations[i]);
+                    rec.link_torques[i].push(e.link_torques[i]);
+                }
+                rec.external_torque.push(e.external_torque);
+            }
+        }
+        Differentiator::SavitzkyGolay { half_window, order } => {
+            params.validate()?;
+            let sg = SavitzkyGolay::new(half_window, order)?;
+            let mut theta_prev: Vec<f64> = inputs.iter().map(|x| x.motor_angle).collect();
+            let mut tau: Vec<f64> = inputs.iter().map(|x| x.reflected_torque).collect();
+            for i in 0..n {
+                let mut c = Compliance::new(params.stiffness[i], params.damping[i], dt)?;
+                let theta: Vec<f64> = theta_prev
+                    .iter()
+                    .zip(&tau)
+                    .map(|(t, x)| t - c.step(*x))
+                    .collect();
+                let vel = sg.apply(&theta, 1, dt)?;
+                let acc = sg.apply(&theta, 2, dt)?;
+                let next: Vec<f64> = tau
+                    .iter()
+                    .zip(&acc)
+                    .map(|(t, a)| t - params.inertias[i] * a)
+                    .collect();
+                rec.link_torques[i] = std::mem::replace(&mut tau, next);
+                rec.velocities[i] = vel;
+                rec.accelerations[i] = acc;
+                rec.angles[i] = theta.clone();
+                theta_prev = theta;
+            }
+            rec.external_torque = tau.iter().map(|t| -t).collect();
+        }
+    }
+    Ok(rec)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Complex;
+
+    /// `y = x/(Bs+k)` for `x = sin(ωt)` from rest: steady state minus its decaying start.
+    #[test]
+    fn compliance_stage_is_stable_and_accurate_from_1e_minus_3_to_1e3() {
+        for &(ratio_dt, dt, w) in &[
+            (1e-3, 1e-3, 0.5),
+            (1e-2, 1e-3, 0.5),
+            (1.0, 1e-4, 2.0),
+            (1e2, 1e-4, 3.0),
+            (1e3, 1e-4, 3.0),
+        ] {
+            let k = 1.5;
+            let b = k * dt / ratio_dt; // k/B · dt = ratio_dt
+            let lam = k / b;
+            let h = Complex::new(1.0, 0.0) / Complex::new(k, w * b);
+            let mut c = Compliance::new(k, b, dt).unwrap();
+            let mut worst: f64 = 0.0;
+            let mut scale: f64 = 0.0;
+            // Start from y = 0 with x(0) = 0 (the stage primes on its first input: x/k = 0).
+            for step in 0..200_000 {
+                let t = step as f64 * dt;
+                let y = c.step((w * t).sin());
+                let ss = |t: f64| (h * Complex::new(0.0, w * t).exp()).im;
+                let exact = ss(t) - ss(0.0) * (-lam * t).exp();
+                worst = worst.max((y - exact).abs());
+                scale = scale.max(exact.abs());
+                assert!(y.is_finite());
+            }
+            eprintln!(
+                "k/B·dt = {ratio_dt:e}: max error {:.2e} of the peak",
+                worst / scale
+            );
+            assert!(
+                worst / scale < 1e-6,
+                "k/B·dt = {ratio_dt}: {worst} / {scale}"
+            );
+        }
+    }
+
+    /// A synthetic chain driven at the motor: analytic motion of a uniform 2-mass
+    /// chain at one frequency, fed through the observers' own lag: the estimates
+    /// must equal the lagged truth.
+    #[test]
+    fn chain_matches_reference_filtered_truth_for_an_analytic_mode_shape() {
+        let (dt, w) = (1e-4, 20.0);
+        let (j1, j2, k, b) = (5e-4, 6e-4, 1.5, 1e-3);
+        // Motor motion θ_m = sin(ωt); solve the 2-mass response analytically.
+        let s = Complex::new(0.0, w);
+        let kk = Complex::new(k, 0.0) + s * b;
+        // [J1 s² + 2K, -K; -K, J2 s² + K] θ = [K θ_m; 0]
+        let a11 = s * s * j1 + kk * 2.0;
+        let a22 = s * s * j2 + kk;
+        let det = a11 * a22 - kk * kk;
+        let th1 = kk * a22 / det;
+        let th2 = kk * kk / det;
+        let tau1 = kk * (Complex::new(1.0, 0.0) - th1);
+        let params = ChainParameters::uniform(vec![j1, j2], k, b);
+        let mut obs =
+            FlexibleMotionObserver::new(params, Differentiator::Filtered { bandwidth: 2000.0 }, dt)
+                .unwrap();
+        let q = LowPass::new(100.0, dt).unwrap();
+        let mut ref1 = obs.reference_filter(&q, Quantity::Angle(1));
+        let mut ref2 = obs.reference_filter(&q, Quantity::Angle(2));
+        let mut refx = obs.reference_filter(&q, Quantity::ExternalTorque);
+        let (mut q_m, mut q_t) = (q.clone(), q.clone());
+        let mut worst: f64 = 0.0;
+        let mut worst_ext: f64 = 0.0;
+        for n in 0..100_000 {
+            let t = n as f64 * dt;
+            let e = Complex::new(0.0, w * t).exp();
+            let inp = ChainInput {
+                motor_angle: q_m.step(e.im),
+                reflected_torque: q_t.step((tau1 * e).im),
+            };
+            let est = obs.step(&inp).clone();
+            let (r1, r2, rx) = (
+                ref1.step((th1 * e).im),
+                ref2.step((th2 * e).im),
+                refx.step(0.0),
+            );
+            if t > 0.5 {
+                worst = worst
+                    .max((est.angles[0] - r1).abs())
+                    .max((est.angles[1] - r2).abs());
+                worst_ext = worst_ext.max((est.external_torque - rx).abs());
+            }
+        }
+        let amp = th2.norm().max(th1.norm());
+        assert!(worst / amp < 1e-5, "{worst} vs {amp}");
+        assert!(
+            worst_ext / tau1.norm() < 1e-4,
+            "{worst_ext} vs {}",
+            tau1.norm()
+        );
+    }
+}
