@@ -1,0 +1,110 @@
+//! The runner's data model of one run: named time series from the truth, the
+//! measurements and every estimator, plus the identification reports.
+//!
+//! Every sink reads this one structure: the summary table and the JSON
+//! report ([`crate::metrics`]), the CSV files, and the Rerun recording. A
+//! quantity is a dotted path (`mass2.angle`, `external_torque`); its sources
+//! are the truth, the drive's measurement, and one estimate per method.
+
+/// Where a series comes from.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Source {
+    /// The simulator's ground truth.
+    Truth,
+    /// The ground truth passed through the same low-pass `Q` the estimator applies
+    /// (the fair reference for a filtered estimate).
+    TruthFiltered,
+    /// What the drive measured.
+    Measured,
+    /// An estimate, by method name (`observer`, `paper`, `rigid`, `kalman`, ...).
+    Estimate(String),
+}
+
+impl Source {
+    /// The label used in CSV column names and Rerun entity paths.
+    pub fn label(&self) -> &str {
+        match self {
+            Source::Truth => "truth",
+            Source::TruthFiltered => "truth_filtered",
+            Source::Measured => "measured",
+            Source::Estimate(m) => m,
+        }
+    }
+}
+
+/// One time series, sampled at [`RunData::time`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Channel {
+    /// Dotted quantity path: `motor.angle`, `motor.velocity`, `motor.current`,
+    /// `mass<i>.angle`, `mass<i>.velocity` (i from 1), `reflected_torque`,
+    /// `external_torque` (sum over the masses), ...
+    pub quantity: String,
+    /// Where it comes from.
+    pub source: Source,
+    /// SI unit, for labels (`rad`, `rad/s`, `A`, `N·m`).
+    pub unit: &'static str,
+    /// One value per sample.
+    pub values: Vec<f64>,
+}
+
+/// A text report (identification results, run summary), markdown.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TextReport {
+    /// Title, also the Rerun entity name under `reports/`.
+    pub title: String,
+    /// Markdown body.
+    pub markdown: String,
+}
+
+/// Everything one run produced, for the sinks.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunData {
+    /// Scenario name.
+    pub scenario: String,
+    /// Sample times, s (the `sim_time` timeline).
+    pub time: Vec<f64>,
+    /// Inertia of each mass `J_1..J_n`, kg·m² (for the 3D view's disk sizes).
+    pub inertias: Vec<f64>,
+    /// Motor inertia, kg·m².
+    pub motor_inertia: f64,
+    /// All series.
+    pub channels: Vec<Channel>,
+    /// Identification and summary reports.
+    pub reports: Vec<TextReport>,
+}
+
+impl RunData {
+    /// The channel of `quantity` from `source`, if present.
+    pub fn channel(&self, quantity: &str, source: &Source) -> Option<&Channel> {
+        self.channels.iter().find(|c| c.quantity == quantity && &c.source == source)
+    }
+
+    /// The distinct quantities, in first-seen order.
+    pub fn quantities(&self) -> Vec<&str> {
+        let mut out: Vec<&str> = Vec::new();
+        for c in &self.channels {
+            if !out.contains(&c.quantity.as_str()) {
+                out.push(&c.quantity);
+            }
+        }
+        out
+    }
+
+    /// The estimate methods present, in first-seen order.
+    pub fn methods(&self) -> Vec<&str> {
+        let mut out: Vec<&str> = Vec::new();
+        for c in &self.channels {
+            if let Source::Estimate(m) = &c.source {
+                if !out.contains(&m.as_str()) {
+                    out.push(m);
+                }
+            }
+        }
+        out
+    }
+
+    /// Number of masses `n`.
+    pub fn masses(&self) -> usize {
+        self.inertias.len()
+    }
+}

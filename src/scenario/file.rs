@@ -1,0 +1,585 @@
+//! The scenario file format: typed serde structs mirroring the TOML, field by field.
+//!
+//! Every quantity is SI; a unit suffix in the field name says which unit
+//! (`_s`, `_kgm2`, `_nm_per_rad`, `_rad_per_s`, `_a`, ...). Defaults exist only
+//! where they are documented here (and in the README's format section).
+//! Conversion into simulator and estimator parameters happens once, in
+//! [`super::convert`].
+
+use serde::Deserialize;
+
+/// A whole scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Name, description, duration of the main run, settling window.
+    pub scenario: Meta,
+    /// The simulated plant.
+    pub plant: Plant,
+    /// The two offline identification phases (each may be replaced by known values).
+    #[serde(default)]
+    pub identification: Identification,
+    /// The main run: current input and external torques.
+    pub run: Run,
+    /// Estimator settings.
+    #[serde(default)]
+    pub estimators: Estimators,
+    /// Expected error bounds: `"<quantity>.<method>.<metric>" = limit`.
+    #[serde(default)]
+    pub expect: std::collections::BTreeMap<String, f64>,
+}
+
+/// `[scenario]`: what the file is.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    /// Short identifier (letters, digits, `_`, `-`), used in file names and the recording id.
+    pub name: String,
+    /// One or two sentences: what the scenario shows.
+    #[serde(default)]
+    pub description: String,
+    /// Seed for every random source (sensor noise, noise inputs). Default 0; `--seed` overrides.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// `[plant]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plant {
+    /// Simulation engine: `"exact"` (default).
+    #[serde(default)]
+    pub engine: EngineChoice,
+    /// What the estimators are told about the actuator.
+    #[serde(default)]
+    pub nominal: NominalActuator,
+    /// The true actuator (defaults to the nominal one).
+    #[serde(default)]
+    pub actuator: Actuator,
+    /// The driven chain.
+    pub chain: Chain,
+    /// The drive's sensors.
+    #[serde(default)]
+    pub sensors: Sensors,
+    /// Control rate and integrator substeps.
+    #[serde(default)]
+    pub timing: Timing,
+}
+
+/// Simulation engine.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum EngineChoice {
+    /// The exact/ZOH + substepped reference engine.
+    #[default]
+    Exact,
+}
+
+/// `[plant.nominal]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NominalActuator {
+    /// `J_mo`, kg·m². Default 2.09e-5 (paper Table I).
+    #[serde(default = "default_nominal_inertia")]
+    pub inertia_kgm2: f64,
+    /// `k_to`, N·m/A. Default 0.0406 (paper Table I).
+    #[serde(default = "default_nominal_kt")]
+    pub torque_constant_nm_per_a: f64,
+}
+
+fn default_nominal_inertia() -> f64 {
+    2.09e-5
+}
+fn default_nominal_kt() -> f64 {
+    0.0406
+}
+
+impl Default for NominalActuator {
+    fn default() -> Self {
+        Self { inertia_kgm2: default_nominal_inertia(), torque_constant_nm_per_a: default_nominal_kt() }
+    }
+}
+
+/// `[plant.actuator]`: the true actuator. Absent fields equal the nominal model.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Actuator {
+    /// True `J_m`, kg·m². Default: nominal.
+    pub inertia_kgm2: Option<f64>,
+    /// True mean `k_t`, N·m/A. Default: nominal.
+    pub torque_constant_nm_per_a: Option<f64>,
+    /// Pole pairs. Default 4.
+    pub pole_pairs: Option<u32>,
+    /// Ripple harmonics on the electrical angle, relative to the mean torque.
+    #[serde(default)]
+    pub ripple: Vec<Harmonic>,
+    /// Cogging harmonics on the mechanical angle, N·m.
+    #[serde(default)]
+    pub cogging: Vec<Harmonic>,
+    /// Viscous friction `B_m`, N·m·s/rad. Default 0.
+    #[serde(default)]
+    pub viscous_friction_nms_per_rad: f64,
+    /// Coulomb friction level, N·m. Default 0.
+    #[serde(default)]
+    pub coulomb_friction_nm: f64,
+    /// Velocity scale of the smooth Coulomb term `tanh(ω/ω_s)`, rad/s. Default 0.01.
+    pub coulomb_velocity_scale_rad_per_s: Option<f64>,
+    /// First-order current-loop bandwidth, rad/s. Default: none (current = command).
+    pub current_loop_bandwidth_rad_per_s: Option<f64>,
+}
+
+/// One harmonic `cos·cos(h x) + sin·sin(h x)`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Harmonic {
+    /// Order `h` (≥ 1).
+    pub order: u32,
+    /// Cosine coefficient (ripple: relative; cogging: N·m). Default 0.
+    #[serde(default)]
+    pub cos: f64,
+    /// Sine coefficient (ripple: relative; cogging: N·m). Default 0.
+    #[serde(default)]
+    pub sin: f64,
+}
+
+/// `[plant.chain]`: uniform shorthand or per-link lists.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Chain {
+    /// `J_1..J_n`, kg·m². An empty list is the unloaded actuator.
+    pub inertias_kgm2: Vec<f64>,
+    /// Link stiffness, N·m/rad: one number (uniform) or one per link.
+    pub stiffness_nm_per_rad: Option<PerLink>,
+    /// Link damping, N·m·s/rad: one number (uniform) or one per link.
+    pub damping_nms_per_rad: Option<PerLink>,
+}
+
+/// A value for every link, or one list entry per link.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum PerLink {
+    /// The same value on every link.
+    Uniform(f64),
+    /// One value per link, motor side first.
+    PerLink(Vec<f64>),
+}
+
+/// `[plant.sensors]`: a preset, then individual overrides.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Sensors {
+    /// `"ideal"` (default), `"lab"` or `"coarse"` (README lists their values).
+    #[serde(default)]
+    pub preset: SensorPreset,
+    /// Encoder counts per revolution (0 = no quantization). Default: from the preset.
+    pub encoder_counts_per_rev: Option<u64>,
+    /// `"backward_difference"` or `"ideal"`. Default: from the preset.
+    pub velocity: Option<VelocityChoice>,
+    /// Current noise standard deviation, A. Default: from the preset.
+    pub current_noise_std_a: Option<f64>,
+    /// Current sensor offset, A. Default: from the preset.
+    pub current_offset_a: Option<f64>,
+    /// Current ADC bits (0 = no quantization). Default: from the preset.
+    pub current_adc_bits: Option<u32>,
+    /// Current ADC range ±A. Default: from the preset.
+    pub current_adc_range_a: Option<f64>,
+}
+
+/// Sensor presets.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorPreset {
+    /// No quantization, no noise, ideal velocity, 10 kHz.
+    #[default]
+    Ideal,
+    /// 16-bit encoder, 1 kHz, backward-difference velocity, 5 mA current noise, 12-bit ADC ±5 A.
+    Lab,
+    /// 2000-line encoder (8000 counts with quadrature), 1 kHz, 20 mA noise, 10-bit ADC ±5 A.
+    Coarse,
+}
+
+/// Velocity measurement.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocityChoice {
+    /// Backward difference of the quantized angle.
+    BackwardDifference,
+    /// The true velocity.
+    Ideal,
+}
+
+/// `[plant.timing]`.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Timing {
+    /// Control sample period, s. Default: from the sensor preset (1e-4 ideal, 1e-3 lab/coarse).
+    pub sample_period_s: Option<f64>,
+    /// Integrator substeps per sample: `"auto"` (default) or a number.
+    #[serde(default)]
+    pub substeps: SubstepsChoice,
+}
+
+/// Substeps: `"auto"` or a positive integer.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(untagged)]
+pub enum SubstepsChoice {
+    /// A fixed count (≥ 1).
+    Fixed(u32),
+    /// The word `"auto"` (default).
+    Word(AutoWord),
+    /// Not given: automatic.
+    #[default]
+    #[serde(skip)]
+    Default,
+}
+
+/// The word `auto`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoWord {
+    /// `"auto"`.
+    Auto,
+}
+
+/// A signal (current command in A, or torque in N·m), tagged by `kind`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SignalSpec {
+    /// A constant.
+    Constant {
+        /// Value.
+        value: f64,
+    },
+    /// A step from `before` to `after` at `time_s`.
+    Step {
+        /// Step time, s.
+        time_s: f64,
+        /// Value before, default 0.
+        #[serde(default)]
+        before: f64,
+        /// Value after.
+        after: f64,
+    },
+    /// A rectangular pulse.
+    Pulse {
+        /// Start, s.
+        start_s: f64,
+        /// Width, s.
+        width_s: f64,
+        /// Amplitude.
+        amplitude: f64,
+    },
+    /// `amplitude sin(ω t + phase)`.
+    Sine {
+        /// Amplitude.
+        amplitude: f64,
+        /// ω, rad/s.
+        frequency_rad_per_s: f64,
+        /// Phase, rad. Default 0.
+        #[serde(default)]
+        phase_rad: f64,
+    },
+    /// A sum of sines.
+    SumOfSines {
+        /// The components.
+        components: Vec<SineSpec>,
+    },
+    /// Equal-amplitude lines with Schroeder phases.
+    Multisine {
+        /// Amplitude of each line.
+        amplitude: f64,
+        /// Line frequencies, rad/s.
+        frequencies_rad_per_s: Vec<f64>,
+    },
+    /// A linear or logarithmic chirp.
+    Chirp {
+        /// Amplitude.
+        amplitude: f64,
+        /// Start frequency, rad/s.
+        start_frequency_rad_per_s: f64,
+        /// End frequency, rad/s.
+        end_frequency_rad_per_s: f64,
+        /// Sweep duration, s.
+        duration_s: f64,
+        /// Logarithmic sweep (default linear).
+        #[serde(default)]
+        logarithmic: bool,
+    },
+    /// Band-limited Gaussian noise.
+    Noise {
+        /// Standard deviation.
+        std: f64,
+        /// Lower band edge, rad/s.
+        low_rad_per_s: f64,
+        /// Upper band edge, rad/s.
+        high_rad_per_s: f64,
+        /// Seed offset (added to the scenario seed). Default 0.
+        #[serde(default)]
+        seed: u64,
+    },
+    /// Samples from a CSV file (path relative to the scenario file).
+    Csv {
+        /// File path.
+        path: String,
+        /// Time column name. Default `time`.
+        #[serde(default = "default_time_column")]
+        time_column: String,
+        /// Value column name.
+        value_column: String,
+    },
+    /// A sum of signals.
+    Sum {
+        /// Terms.
+        terms: Vec<SignalSpec>,
+    },
+    /// The inner signal shaped to carry no energy at resonances.
+    Shaped {
+        /// The signal to shape.
+        signal: Box<SignalSpec>,
+        /// `"zv"`, `"zvd"` or `"notch"`.
+        shaper: ShaperKind,
+        /// Mode frequencies to cancel, rad/s. Default: every flexible mode of the chain.
+        modes_rad_per_s: Option<Vec<f64>>,
+        /// Damping ratio assumed for the shaper. Default: each mode's computed damping ratio.
+        damping_ratio: Option<f64>,
+    },
+}
+
+fn default_time_column() -> String {
+    "time".to_owned()
+}
+
+/// One sine of a sum.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SineSpec {
+    /// Amplitude.
+    pub amplitude: f64,
+    /// ω, rad/s.
+    pub frequency_rad_per_s: f64,
+    /// Phase, rad. Default 0.
+    #[serde(default)]
+    pub phase_rad: f64,
+}
+
+/// Input shaper kinds.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ShaperKind {
+    /// Zero-vibration shaper (two impulses).
+    Zv,
+    /// Zero-vibration-derivative shaper (three impulses, robust).
+    Zvd,
+    /// Notch filter.
+    Notch,
+}
+
+/// `[identification]`.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Identification {
+    /// Phase 1: the unloaded actuator.
+    pub actuator: Option<ActuatorPhase>,
+    /// Phase 2: stiffness and damping in the rigid band.
+    pub chain: Option<ChainPhase>,
+}
+
+/// `[identification.actuator]`: excite the unloaded actuator, or give known values.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorPhase {
+    /// Record length, s.
+    pub duration_s: Option<f64>,
+    /// Samples discarded at the start (filter settling), s. Default 0.5.
+    pub settle_s: Option<f64>,
+    /// Current input of the unloaded actuator.
+    pub input: Option<SignalSpec>,
+    /// Regressor basis: any of `"current"`, `"velocity"`, `"acceleration"`, `"coulomb"`,
+    /// `"ripple:<h>"`, `"cogging:<h>"`. Default: current, velocity, acceleration
+    /// plus the plant's ripple and cogging orders.
+    pub basis: Option<Vec<String>>,
+    /// Scale anchor: `"nominal"` (default), `"truth"` (the simulator's true mean k_t),
+    /// or a table `{ torque_constant_nm_per_a = .. }` / `{ inertia_kgm2 = .. }`.
+    pub anchor: Option<AnchorSpec>,
+    /// Skip the phase: `"truth"` uses the simulator's true actuator disturbance
+    /// model; `"none"` assumes the nominal model is exact.
+    pub known: Option<KnownActuator>,
+}
+
+/// Scale anchor.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum AnchorSpec {
+    /// `"nominal"` or `"truth"`.
+    Word(AnchorWord),
+    /// An explicit value.
+    Value(AnchorValue),
+}
+
+/// Anchor words.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum AnchorWord {
+    /// The nominal torque constant.
+    Nominal,
+    /// The simulator's true mean torque constant (an oracle, for tests).
+    Truth,
+}
+
+/// An explicit anchor value.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnchorValue {
+    /// Known mean torque constant, N·m/A.
+    pub torque_constant_nm_per_a: Option<f64>,
+    /// Known rotor inertia, kg·m².
+    pub inertia_kgm2: Option<f64>,
+}
+
+/// Known actuator in place of phase 1.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum KnownActuator {
+    /// The nominal model is taken as exact (no correction).
+    None,
+    /// The simulator's true parameters (oracle).
+    Truth,
+}
+
+/// `[identification.chain]`: rigid-band excitation, or known `k`, `B`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChainPhase {
+    /// Record length, s.
+    pub duration_s: Option<f64>,
+    /// Samples discarded at the start, s. Default 1.
+    pub settle_s: Option<f64>,
+    /// Rigid-band current input (should carry no energy at the resonances).
+    pub input: Option<SignalSpec>,
+    /// Which `k`, `B` the chain observers use: `"corrected"` (default) or `"paper"`.
+    pub use_mode: Option<ModeChoice>,
+    /// Known values instead of the experiment.
+    pub known: Option<KnownChain>,
+}
+
+/// Paper or corrected stiffness identification.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeChoice {
+    /// The printed eq. 27-30.
+    Paper,
+    /// With the centroid compliance factor.
+    Corrected,
+}
+
+/// Known chain parameters.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum KnownChain {
+    /// `"truth"`: the simulator's true values (oracle).
+    Word(TruthWord),
+    /// Explicit uniform values.
+    Values {
+        /// k, N·m/rad.
+        stiffness_nm_per_rad: f64,
+        /// B, N·m·s/rad.
+        damping_nms_per_rad: f64,
+    },
+}
+
+/// The word `truth`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TruthWord {
+    /// `"truth"`.
+    Truth,
+}
+
+/// `[run]`: the main experiment.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    /// Length, s.
+    pub duration_s: f64,
+    /// Metrics ignore samples before this time, s. Default 1.
+    #[serde(default = "default_settle")]
+    pub settle_s: f64,
+    /// Current command, A.
+    pub input: SignalSpec,
+    /// External torques.
+    #[serde(default)]
+    pub external_torques: Vec<ExternalTorqueSpec>,
+}
+
+fn default_settle() -> f64 {
+    1.0
+}
+
+/// One external torque on a mass.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExternalTorqueSpec {
+    /// Mass index, 1..=n.
+    pub mass: usize,
+    /// A signal (N·m) ...
+    pub signal: Option<SignalSpec>,
+    /// ... or a penalty contact stop.
+    pub contact: Option<ContactSpec>,
+}
+
+/// A penalty spring-damper stop.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    /// Stop angle, rad.
+    pub angle_rad: f64,
+    /// Contact stiffness, N·m/rad.
+    pub stiffness_nm_per_rad: f64,
+    /// Contact damping, N·m·s/rad. Default 0.
+    #[serde(default)]
+    pub damping_nms_per_rad: f64,
+    /// `"positive"` (default: contact while angle > stop) or `"negative"`.
+    #[serde(default)]
+    pub side: ContactSide,
+}
+
+/// Which side of the stop is inside the obstacle.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactSide {
+    /// Contact while the angle exceeds the stop.
+    #[default]
+    Positive,
+    /// Contact while the angle is below the stop.
+    Negative,
+}
+
+/// `[estimators]`.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Estimators {
+    /// DOB / Q bandwidth `g`, rad/s. Default 100 (paper Table I).
+    pub bandwidth_rad_per_s: Option<f64>,
+    /// Differentiator of the chain observers.
+    pub differentiator: Option<DifferentiatorSpec>,
+    /// Methods to run: `"paper"` (chain observers, eq. 37) and `"rigid"` (baseline). Default both.
+    pub methods: Option<Vec<String>>,
+}
+
+/// Differentiator choice.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DifferentiatorSpec {
+    /// Causal filtered derivative `s ω/(s+ω)`.
+    Filtered {
+        /// Bandwidth, rad/s.
+        bandwidth_rad_per_s: f64,
+    },
+    /// Zero-phase Savitzky-Golay (offline).
+    SavitzkyGolay {
+        /// Window length, samples (odd).
+        window: usize,
+        /// Polynomial order.
+        order: usize,
+    },
+}

@@ -1,0 +1,315 @@
+//! Located errors for scenario files: file, line, column, field path, and a
+//! "did you mean" for misspelled keys.
+
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use toml::Spanned;
+use toml::de::{DeTable, DeValue};
+
+/// An error in a scenario file, located as precisely as the input allows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    /// The scenario file.
+    pub file: PathBuf,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// 1-based column, when known.
+    pub column: Option<usize>,
+    /// Field path such as `plant.chain.inertias_kgm2[2]`, when known.
+    pub field: Option<String>,
+    /// What is wrong.
+    pub message: String,
+    /// A suggestion (e.g. the closest valid key).
+    pub hint: Option<String>,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some(line) = self.line {
+            write!(f, ":{line}")?;
+            if let Some(column) = self.column {
+                write!(f, ":{column}")?;
+            }
+        }
+        write!(f, ": ")?;
+        if let Some(field) = &self.field {
+            write!(f, "{field}: ")?;
+        }
+        write!(f, "{}", self.message)?;
+        if let Some(hint) = &self.hint {
+            write!(f, " ({hint})")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+/// The source text of a scenario with its parsed, spanned table, for locating paths.
+pub struct Source<'a> {
+    /// File path, for messages.
+    pub file: &'a Path,
+    /// The text.
+    pub text: &'a str,
+    /// Parsed table with spans.
+    pub table: Option<Spanned<DeTable<'a>>>,
+}
+
+impl<'a> Source<'a> {
+    /// Parse `text` for locating (syntax errors are reported by [`Self::syntax_error`]).
+    pub fn new(file: &'a Path, text: &'a str) -> Self {
+        let table = DeTable::parse(text).ok();
+        Self { file, text, table }
+    }
+
+    /// The first TOML syntax error, located.
+    pub fn syntax_error(&self) -> Option<ScenarioError> {
+        match DeTable::parse(self.text) {
+            Ok(_) => None,
+            Err(e) => Some(self.error_at(e.span(), None, first_line(e.message()), None)),
+        }
+    }
+
+    /// An error at a byte span, with an optional field path.
+    pub fn error_at(
+        &self,
+        span: Option<Range<usize>>,
+        field: Option<String>,
+        message: impl Into<String>,
+        hint: Option<String>,
+    ) -> ScenarioError {
+        let (line, column) = match span {
+            Some(s) => {
+                let (l, c) = line_col(self.text, s.start);
+                (Some(l), Some(c))
+            }
+            None => (None, None),
+        };
+        ScenarioError { file: self.file.to_path_buf(), line, column, field, message: message.into(), hint }
+    }
+
+    /// An error about the field at `path` (e.g. `plant.chain.inertias_kgm2[2]`), located at
+    /// that field's value when it is in the file, else at its closest present parent.
+    pub fn field_error(&self, path: &str, message: impl Into<String>) -> ScenarioError {
+        let span = self.table.as_ref().and_then(|t| locate(t, path));
+        self.error_at(span, Some(path.to_owned()), message, None)
+    }
+
+    /// Convert a serde/toml deserialization error: locate it, name the field path, and
+    /// suggest the closest key for an unknown field.
+    pub fn from_toml_error(&self, e: &toml::de::Error) -> ScenarioError {
+        let message = first_line(e.message());
+        let span = e.span();
+        let mut field = match (&self.table, &span) {
+            (Some(t), Some(s)) => path_at(t, s.start),
+            _ => None,
+        };
+        let mut hint = None;
+        if let Some(unknown) = between_backticks(&message, "unknown field `") {
+            let candidates = expected_list(&message);
+            if let Some(best) = closest(&unknown, &candidates) {
+                hint = Some(format!("did you mean `{best}`?"));
+            } else if !candidates.is_empty() {
+                hint = Some(format!("valid fields: {}", candidates.join(", ")));
+            }
+            // The span points at the unknown key itself; name its parent table.
+            if let Some(f) = &field {
+                if f.ends_with(&unknown) {
+                    let parent = f[..f.len() - unknown.len()].trim_end_matches('.');
+                    field = Some(if parent.is_empty() { unknown.clone() } else { format!("{parent}.{unknown}") });
+                }
+            }
+        } else if let Some(variant) = between_backticks(&message, "unknown variant `") {
+            let candidates = expected_list(&message);
+            if let Some(best) = closest(&variant, &candidates) {
+                hint = Some(format!("did you mean `{best}`?"));
+            }
+        }
+        let message = if message.starts_with("data did not match any variant of untagged enum") {
+            untagged_explanation(&message, field.as_deref())
+        } else {
+            message
+        };
+        self.error_at(span, field, message, hint)
+    }
+}
+
+fn untagged_explanation(message: &str, field: Option<&str>) -> String {
+    let what = message.rsplit(' ').next().unwrap_or("");
+    let expect = match what {
+        "PerLink" => "expected one number (uniform) or a list with one number per link",
+        "SubstepsChoice" => "expected \"auto\" or a positive integer",
+        "AnchorSpec" => "expected \"nominal\", \"truth\", or a table with torque_constant_nm_per_a or inertia_kgm2",
+        "KnownChain" => "expected \"truth\" or a table with stiffness_nm_per_rad and damping_nms_per_rad",
+        _ => "value has the wrong shape",
+    };
+    match field {
+        Some(_) | None => format!("invalid value: {expect}"),
+    }
+}
+
+fn first_line(s: &str) -> String {
+    s.lines().next().unwrap_or("").trim().to_owned()
+}
+
+fn between_backticks(message: &str, prefix: &str) -> Option<String> {
+    let rest = &message[message.find(prefix)? + prefix.len()..];
+    Some(rest[..rest.find('`')?].to_owned())
+}
+
+/// Parse serde's "expected one of `a`, `b`" / "expected `a`" list.
+fn expected_list(message: &str) -> Vec<String> {
+    let Some(pos) = message.find("expected") else { return Vec::new() };
+    message[pos..].split('`').skip(1).step_by(2).map(str::to_owned).collect()
+}
+
+/// The closest candidate to `typed` by normalized Damerau-Levenshtein similarity, if close enough.
+pub fn closest(typed: &str, candidates: &[String]) -> Option<String> {
+    candidates
+        .iter()
+        .map(|c| {
+            let mut score = strsim::normalized_damerau_levenshtein(typed, c);
+            if c.starts_with(typed) || typed.starts_with(c.as_str()) {
+                score = score.max(0.8);
+            }
+            (score, c)
+        })
+        .filter(|(s, _)| *s >= 0.5)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c.clone())
+}
+
+/// 1-based (line, column) of a byte offset; columns count characters.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |p| p + 1);
+    (line, before[line_start..].chars().count() + 1)
+}
+
+enum Step<'p> {
+    Key(&'p str),
+    Index(usize),
+}
+
+fn parse_path(path: &str) -> Vec<Step<'_>> {
+    let mut steps = Vec::new();
+    for part in path.split('.') {
+        let (key, mut rest) = match part.find('[') {
+            Some(p) => (&part[..p], &part[p..]),
+            None => (part, ""),
+        };
+        if !key.is_empty() {
+            steps.push(Step::Key(key));
+        }
+        while let Some(close) = rest.find(']') {
+            if let Ok(i) = rest[1..close].parse() {
+                steps.push(Step::Index(i));
+            }
+            rest = &rest[close + 1..];
+        }
+    }
+    steps
+}
+
+/// Span of the value at `path`, or of the deepest parent present.
+fn locate(root: &Spanned<DeTable<'_>>, path: &str) -> Option<Range<usize>> {
+    let mut best = None;
+    let mut table: Option<&DeTable<'_>> = Some(root.get_ref());
+    let mut array: Option<&toml::de::DeArray<'_>> = None;
+    for step in parse_path(path) {
+        let value: &Spanned<DeValue<'_>> = match step {
+            Step::Key(k) => {
+                let t = table?;
+                match t.iter().find(|(key, _)| key.get_ref().as_ref() == k) {
+                    Some((key, v)) => {
+                        best = Some(if v.span().start < v.span().end { v.span() } else { key.span() });
+                        v
+                    }
+                    None => return best,
+                }
+            }
+            Step::Index(i) => {
+                let a = array?;
+                match a.get(i) {
+                    Some(v) => {
+                        best = Some(v.span());
+                        v
+                    }
+                    None => return best,
+                }
+            }
+        };
+        table = None;
+        array = None;
+        match value.get_ref() {
+            DeValue::Table(t) => table = Some(t),
+            DeValue::Array(a) => array = Some(a),
+            _ => {}
+        }
+    }
+    best
+}
+
+/// The field path of the innermost key or value whose span contains `offset`.
+fn path_at(root: &Spanned<DeTable<'_>>, offset: usize) -> Option<String> {
+    fn walk_table(t: &DeTable<'_>, offset: usize, prefix: &str, out: &mut Option<String>) {
+        for (key, value) in t.iter() {
+            let name = key.get_ref().as_ref();
+            let path = if prefix.is_empty() { name.to_owned() } else { format!("{prefix}.{name}") };
+            if key.span().contains(&offset) {
+                *out = Some(path.clone());
+            }
+            walk_value(value, offset, &path, out);
+        }
+    }
+    fn walk_value(v: &Spanned<DeValue<'_>>, offset: usize, path: &str, out: &mut Option<String>) {
+        let span = v.span();
+        let inside = span.contains(&offset) || (span.start == span.end && span.start == offset);
+        if inside {
+            *out = Some(path.to_owned());
+        }
+        match v.get_ref() {
+            DeValue::Table(t) => walk_table(t, offset, path, out),
+            DeValue::Array(a) => {
+                for (i, item) in a.iter().enumerate() {
+                    walk_value(item, offset, &format!("{path}[{i}]"), out);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut out = None;
+    walk_table(root.get_ref(), offset, "", &mut out);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_col_counts_from_one() {
+        assert_eq!(line_col("ab\ncd", 0), (1, 1));
+        assert_eq!(line_col("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn closest_suggests_near_misses_only() {
+        let c = vec!["inertias_kgm2".to_owned(), "stiffness_nm_per_rad".to_owned()];
+        assert_eq!(closest("inertia_kgm2", &c).as_deref(), Some("inertias_kgm2"));
+        assert_eq!(closest("zzz", &c), None);
+    }
+
+    #[test]
+    fn locate_finds_array_elements() {
+        let text = "[plant.chain]\ninertias_kgm2 = [1.0, -2.0]\n";
+        let src = Source::new(Path::new("x.toml"), text);
+        let e = src.field_error("plant.chain.inertias_kgm2[1]", "must be > 0");
+        assert_eq!((e.line, e.column), (Some(2), Some(23)));
+    }
+}
