@@ -169,10 +169,9 @@ pub(crate) fn choose_substeps(rate: f64, dt: f64, substeps: Substeps) -> Result<
 #[derive(Debug, Clone)]
 pub struct ExactEngine {
     d: usize,
-    m: usize,
-    /// `Φ`, d × d, row-major.
+    /// `Φ`, d × d, column-major.
     phi: Vec<f64>,
-    /// `Γ`, d × m, row-major.
+    /// `Γ`, d × m, column-major.
     gamma: Vec<f64>,
     /// Degrees of freedom driven by inputs 1..m.
     input_dofs: Vec<usize>,
@@ -191,11 +190,11 @@ impl ExactEngine {
         aug.view_mut((0, 0), (d, d)).copy_from(&(a * dt));
         aug.view_mut((0, d), (d, m)).copy_from(&(b * dt));
         let e = aug.exp();
-        let phi = (0..d * d).map(|i| e[(i / d, i % d)]).collect();
-        let gamma = (0..d * m).map(|i| e[(i / m, d + i % m)]).collect();
+        // Column-major, as `advance` reads them.
+        let phi = (0..d * d).map(|i| e[(i % d, i / d)]).collect();
+        let gamma = (0..d * m).map(|i| e[(i % d, d + i / d)]).collect();
         Self {
             d,
-            m,
             phi,
             gamma,
             input_dofs,
@@ -204,7 +203,7 @@ impl ExactEngine {
         }
     }
 
-    /// The state-transition matrix `Φ = e^{A dt}` (row-major, d × d).
+    /// The state-transition matrix `Φ = e^{A dt}` (column-major, d × d).
     pub fn transition(&self) -> &[f64] {
         &self.phi
     }
@@ -221,18 +220,20 @@ impl Engine for ExactEngine {
         for (c, &dof) in self.input_dofs.iter().enumerate() {
             self.w[c + 1] = external[dof];
         }
-        let x = &state[..self.d];
-        for (r, out) in self.next.iter_mut().enumerate() {
-            let row = &self.phi[r * self.d..(r + 1) * self.d];
-            let mut acc = 0.0;
-            for (p, xi) in row.iter().zip(x) {
-                acc += p * xi;
+        // Column-major axpy form: independent rows vectorise (no serial dependency chain).
+        let d = self.d;
+        self.next.fill(0.0);
+        for (c, &xc) in state[..d].iter().enumerate() {
+            let col = &self.phi[c * d..(c + 1) * d];
+            for (o, p) in self.next.iter_mut().zip(col) {
+                *o += p * xc;
             }
-            let grow = &self.gamma[r * self.m..(r + 1) * self.m];
-            for (g, wi) in grow.iter().zip(&self.w) {
-                acc += g * wi;
+        }
+        for (c, &wc) in self.w.iter().enumerate() {
+            let col = &self.gamma[c * d..(c + 1) * d];
+            for (o, g) in self.next.iter_mut().zip(col) {
+                *o += g * wc;
             }
-            *out = acc;
         }
         state[..self.d].copy_from_slice(&self.next);
     }

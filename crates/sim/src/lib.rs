@@ -1,5 +1,88 @@
-//! flexsense-sim: the plant simulator (ground truth for flexsense).
-#![allow(missing_docs)] // removed once the crate is filled in
+//! flexsense-sim: the plant simulator, the ground truth every estimate in
+//! flexsense is judged against.
+//!
+//! # What it does
+//!
+//! It simulates a motor (rotor inertia `J_m`) driving a chain of `n` lumped
+//! inertias joined by torsional springs and dampers, and yields one
+//! [`Sample`] per control period: what a drive measures (current, encoder
+//! angle, velocity, through [`sensors`]) and the full ground truth (every
+//! angle, velocity and acceleration, every link torque, the reflected torque,
+//! the external torque on each mass, the motor torque and each part of the
+//! actuator disturbance).
+//!
+//! # Primer: the plant (Ohnishi's sign convention, DESIGN §2)
+//!
+//! ```text
+//! link torque   τ_i = k_i (θ_{i-1} - θ_i) + B_i (θ̇_{i-1} - θ̇_i)      θ_0 ≡ θ_m, τ_ref = τ_1
+//! motor         J_m θ̈_m = τ_m(i, θ_m) - τ_f(θ̇_m) - τ_1
+//! mass i        J_i θ̈_i = τ_i - τ_{i+1} + τ_ext,i                    τ_{n+1} = 0
+//! motor torque  τ_m = k_t i (1 + Σ_h a_h cos hθ_e + b_h sin hθ_e) + Σ_h c_h cos hθ_m + d_h sin hθ_m,  θ_e = p θ_m
+//! friction      τ_f = B_m θ̇ + τ_c tanh(θ̇/ω_s)
+//! current loop  di/dt = ω_c (u - i)     (optional; otherwise i = u)
+//! disturbance   τ_dis = k_to i - J_mo θ̈_m = τ_ref + τ_par           (paper's d = -τ_dis)
+//! ```
+//!
+//! Timing (see [`sample`]): sample `k` is the state at `t_k = k·dt`; the
+//! command `u_k` and the signal torques are held (ZOH) over `[t_k, t_{k+1})`;
+//! accelerations and torques at `t_k` are those acting just after `t_k`
+//! (with `u_k` applied), so the equations above hold exactly on each sample.
+//!
+//! # Engines ([`engine`])
+//!
+//! - **Exact** (linear plant: [`params::Actuator::is_linear`] and no contact
+//!   stop): the state is advanced by the exact ZOH discretisation
+//!   `x_{k+1} = Φ x_k + Γ w_k` (matrix exponential computed once). Exact up
+//!   to rounding at any sample period.
+//! - **Substepped**: RK4 with substeps chosen from the fastest eigenvalue of
+//!   the plant linearised at its stiffest, O(n) per substep (the tridiagonal
+//!   chain is never assembled). Used for the nonlinear actuator, contact
+//!   stops, and chains longer than [`engine::EXACT_MAX_MASSES`] masses.
+//!
+//! [`EngineChoice::Auto`] picks between them; both hold the inputs the same
+//! way and agree to 1e-10 rad on Table I's chain.
+//!
+//! # Example
+//!
+//! ```
+//! use flexsense_sim::{Chain, Signal, SimConfig, Simulator};
+//!
+//! let mut config = SimConfig::new(Chain::paper_table1(8.433e-4), Signal::Constant(0.1));
+//! config.timing.sample_period = 1e-3;
+//! let mut sim = Simulator::new(config)?;
+//! let first = sim.modes().flexible[0].natural_frequency; // ≈ 51.79 rad/s
+//! assert!((first - 51.79).abs() < 0.01);
+//! let record = sim.run(1000); // 1 s
+//! // Paper eq. 2 on the truth: Σ J_i θ̈_i = τ_ref + Σ τ_ext,i
+//! let k = 500;
+//! let sum: f64 = (0..3).map(|i| sim.config().chain.inertias[i] * record.truth.accelerations[i][k]).sum();
+//! assert!((sum - record.truth.reflected_torque[k]).abs() < 1e-12);
+//! # Ok::<(), flexsense_sim::SimError>(())
+//! ```
+//!
+//! # What it does NOT do
+//!
+//! - No electrical dynamics beyond the optional first-order current loop (no
+//!   voltage limits, back-EMF, PWM); no current saturation.
+//! - No 3-D geometry or contact detection: the only contact is the penalty
+//!   [`ContactStop`] on one rotation angle (a rapier3d engine is a separate
+//!   issue; [`Engine`] is the seam for it).
+//! - No backlash, stiction (friction is smooth), or nonlinear springs.
+//! - It never parses files (except CSV samples in [`signal`]); scenario
+//!   files are the runner's job.
+//!
+//! # Limitations
+//!
+//! - The automatic substep count ignores the ripple's position slope (it
+//!   scales with the unknown current, `k_t |i| p Σ h |(a_h, b_h)|`, small next
+//!   to any realistic chain stiffness); cogging, Coulomb and contact slopes
+//!   are included at their worst.
+//! - A stiff smooth-Coulomb term (small `ω_s`) makes a fast real pole
+//!   `τ_c / (ω_s J_m)`, which can require many substeps.
+//! - Contact impacts are kinks in the dynamics; RK4 is only first-order
+//!   accurate across the instant of impact (the substep count bounds it).
+//! - `Simulator::new` does two dense eigenvalue problems (O(n³)): about 1 s
+//!   for `n = 300`.
 
 pub mod config;
 pub mod engine;

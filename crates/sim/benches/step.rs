@@ -1,0 +1,72 @@
+//! ns per control sample (`Simulator::step`: signals, engine, truth, sensors)
+//! for n = 3, 30, 300 masses, linear and nonlinear actuator.
+#![allow(missing_docs)] // criterion_group!/criterion_main! generate undocumented public items
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use flexsense_sim::signal::Sine;
+use flexsense_sim::{Chain, EngineChoice, Harmonic, Signal, SimConfig, Simulator, Substeps};
+
+fn config(n: usize, nonlinear: bool, engine: EngineChoice) -> SimConfig {
+    // Table I's links and masses, repeated: the fastest mode (the motor's, ~277 rad/s)
+    // does not change with n, so neither does the automatic substep count.
+    let chain = Chain::uniform(vec![5.1529e-4; n], 1.5465, 8.433e-4);
+    let mut c = SimConfig::new(chain, Signal::Sine(Sine::new(0.5, 3.0)));
+    c.engine = engine;
+    if nonlinear {
+        c.actuator.ripple = vec![Harmonic {
+            order: 6,
+            cos: 0.02,
+            sin: 0.01,
+        }];
+        c.actuator.cogging = vec![Harmonic {
+            order: 24,
+            cos: 1e-3,
+            sin: 0.0,
+        }];
+        c.actuator.friction.coulomb = 2e-3;
+        c.actuator.friction.coulomb_velocity_scale = 0.1;
+    }
+    c
+}
+
+fn bench(cr: &mut Criterion) {
+    for n in [3usize, 30, 300] {
+        for (name, nonlinear, engine) in [
+            ("linear_auto", false, EngineChoice::Auto),
+            ("linear_exact", false, EngineChoice::Exact),
+            ("linear_substepped", false, EngineChoice::Substepped),
+            ("nonlinear", true, EngineChoice::Auto),
+        ] {
+            if n == 300 && engine == EngineChoice::Exact {
+                continue; // dense 602 x 602 mat-vec: not a configuration anyone should run
+            }
+            let mut sim = Simulator::new(config(n, nonlinear, engine)).unwrap();
+            let id = format!("step/n={n}/{name} ({:?})", sim.engine_kind());
+            cr.bench_function(&id, |b| b.iter(|| black_box(sim.step().truth.motor_angle)));
+        }
+    }
+    // Overhead without the sine: constant input.
+    let mut c = config(3, false, EngineChoice::Exact);
+    c.input = Signal::Constant(0.5);
+    let mut sim = Simulator::new(c).unwrap();
+    cr.bench_function("step/n=3/linear_exact constant input", |b| {
+        b.iter(|| black_box(sim.step().truth.motor_angle))
+    });
+    // Cost of a single RK4 substep, for the threshold between engines.
+    let mut c = config(3, false, EngineChoice::Substepped);
+    c.timing.substeps = Substeps::Fixed(10);
+    let mut sim = Simulator::new(c).unwrap();
+    cr.bench_function("step/n=3/linear_substepped x10", |b| {
+        b.iter(|| black_box(sim.step().truth.motor_angle))
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500))
+        .measurement_time(std::time::Duration::from_secs(2));
+    targets = bench
+}
+criterion_main!(benches);
