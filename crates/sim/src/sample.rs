@@ -7,6 +7,10 @@
 //! (with no current loop that is `u_k`, the current that drives the coming interval).
 //! `measured.angle` is the encoder reading of `θ_m(t_k)`; `measured.velocity` is
 //! as configured in [`crate::params::VelocityMeasurement`].
+//! Accelerations, torques and disturbance parts in the truth are those acting
+//! just after `t_k` (with `u_k` and the held external torques applied), so the
+//! equations of motion hold exactly on every sample; a contact-stop torque is
+//! evaluated at the state at `t_k`.
 
 /// What a real drive measures at one control sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
