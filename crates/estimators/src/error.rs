@@ -37,7 +37,7 @@ pub enum EstimatorError {
     /// A least-squares problem whose columns are linearly dependent: the
     /// parameters along the dependent direction are not identifiable from the data.
     #[error(
-        "rank-deficient least squares ({rank} of {columns} columns independent): dependent columns {dependent:?}; {note}"
+        "rank-deficient least squares ({rank} of {columns} columns independent): dependent columns [{}]; {note}", .dependent.join("; ")
     )]
     RankDeficient {
         /// Numerical rank found (for a structural refusal: the column count minus one).

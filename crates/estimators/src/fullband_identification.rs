@@ -1,0 +1,1 @@
+//! Full-band stiffness and damping identification (placeholder).
