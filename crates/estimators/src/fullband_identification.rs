@@ -1,1 +1,0 @@
-//! Full-band stiffness and damping identification (placeholder).
