@@ -77,6 +77,8 @@ fn stiffness_from_a_rigid_excitation_paper_and_corrected() {
     let e_b = corrected.damping / DAMPING - 1.0;
     println!("corrected: {corrected}relative k error {e_k:+.3e}, B error {e_b:+.3e}");
     assert!(e_k.abs() < 0.01, "corrected k error {e_k}");
+    // B is a thousandth of the rigid-band signal; the band limit keeps it honest.
+    assert!(e_b.abs() < 0.05, "corrected B error {e_b}");
 
     let paper = ident.clone().mode(Mode::Paper).identify(&record).unwrap();
     let e_p = paper.stiffness / (STIFFNESS / c) - 1.0;

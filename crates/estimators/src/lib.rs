@@ -88,8 +88,9 @@
 //! - Least-squares standard errors assume white residuals; residuals of
 //!   filtered signals are correlated, so treat them as lower bounds.
 //! - The rigid-band stiffness fit carries a dynamic error of order
-//!   `(ω/ω_1)²` (≈ 0.05 % at 2 rad/s for Table I); `B` is barely observable
-//!   in the rigid band.
+//!   `(ω/ω_1)²` (≈ 0.02-0.05 % at 2 rad/s for Table I); `B` is a
+//!   thousandth of the rigid-band signal, so it is fitted after a band limit
+//!   that removes modal content (within ~2 % on Table I, noise-free).
 //! - The streaming observers assume the drive at rest, in equilibrium, before
 //!   the first sample (filters prime on the first values).
 //!
