@@ -71,6 +71,9 @@ pub struct RunData {
     pub channels: Vec<Channel>,
     /// Identification and summary reports.
     pub reports: Vec<TextReport>,
+    /// The methods whose estimates carry exactly the low-pass of the
+    /// [`Source::TruthFiltered`] channels (their `nrmse_filtered` is meaningful).
+    pub filtered_for: Vec<String>,
 }
 
 impl RunData {

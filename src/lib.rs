@@ -5,3 +5,7 @@
 
 pub mod scenario;
 pub mod channels;
+pub mod recording;
+pub mod metrics;
+pub mod experiment;
+pub mod report;

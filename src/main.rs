@@ -1,4 +1,193 @@
-//! flexsense: the scenario runner (placeholder until the runner issue lands).
-fn main() {
-    println!("flexsense runner: not yet implemented");
+//! `flexsense`: run scenario files, check their bounds, validate them.
+//!
+//! Exit status: 0 success; 1 a bound failed (`check`); 2 a usage or scenario error.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use flexsense::experiment::{self, Outcome};
+use flexsense::recording::{self, Sink};
+use flexsense::{report, scenario};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+#[derive(Parser)]
+#[command(name = "flexsense", version, about = "Sensorless torque estimation workbench for flexible multi-DoF chains")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario: identification phases, main run, estimators; print the summary, write a recording.
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Write the Rerun recording here (default: out/<scenario name>.rrd).
+        #[arg(long, value_name = "FILE.rrd")]
+        save: Option<PathBuf>,
+        /// Open the Rerun viewer (`rerun` must be on PATH) and stream to it.
+        #[arg(long, conflicts_with_all = ["connect", "no_rerun"])]
+        spawn: bool,
+        /// Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
+        #[arg(long, value_name = "URL", conflicts_with = "no_rerun")]
+        connect: Option<String>,
+        /// Write no recording at all.
+        #[arg(long)]
+        no_rerun: bool,
+        /// Write the JSON report here.
+        #[arg(long, value_name = "FILE.json")]
+        report: Option<PathBuf>,
+        /// Write signals.csv and identification.csv into this directory.
+        #[arg(long, value_name = "DIR")]
+        csv: Option<PathBuf>,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Run scenarios without Rerun and check their [expect] bounds (exit 1 if any fails).
+    Check {
+        /// Scenario files.
+        #[arg(required = true)]
+        scenarios: Vec<PathBuf>,
+        /// Override every scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Parse and validate scenarios only.
+    Validate {
+        /// Scenario files.
+        #[arg(required = true)]
+        scenarios: Vec<PathBuf>,
+    },
+}
+
+/// A scenario problem (exit 2) as opposed to a failed bound (exit 1).
+struct ScenarioFailure(anyhow::Error);
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match dispatch(cli.command) {
+        Ok(code) => code,
+        Err(ScenarioFailure(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
+    match command {
+        Command::Run { scenario, save, spawn, connect, no_rerun, report, csv, seed } => {
+            let sink = if no_rerun {
+                None
+            } else if spawn {
+                Some(Sink::Spawn)
+            } else if let Some(url) = connect {
+                Some(Sink::Connect(url))
+            } else {
+                Some(Sink::File(save.unwrap_or_default()))
+            };
+            run(&scenario, sink, report.as_deref(), csv.as_deref(), seed).map_err(ScenarioFailure)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Check { scenarios, seed } => {
+            let mut all_pass = true;
+            for path in &scenarios {
+                let (plan, outcome) = execute(path, seed).map_err(ScenarioFailure)?;
+                println!("== {} ({})", plan.name, path.display());
+                if outcome.expectations.is_empty() {
+                    println!("no [expect] bounds in this scenario");
+                } else {
+                    print!("{}", report::expectation_table(&outcome.expectations));
+                }
+                let pass = outcome.passed();
+                println!("{}: {}\n", plan.name, if pass { "PASS" } else { "FAIL" });
+                all_pass &= pass;
+            }
+            Ok(if all_pass { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+        Command::Validate { scenarios } => {
+            for path in &scenarios {
+                let plan = load(path, None).map_err(ScenarioFailure)?;
+                println!("{}: ok ({})", path.display(), plan.name);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn load(path: &Path, seed: Option<u64>) -> Result<scenario::convert::Plan> {
+    let s = scenario::load(path)?;
+    Ok(scenario::convert::plan(&s, seed)?)
+}
+
+fn execute(path: &Path, seed: Option<u64>) -> Result<(scenario::convert::Plan, Outcome)> {
+    let plan = load(path, seed)?;
+    let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+    bar.set_style(ProgressStyle::with_template("{spinner} {msg:<26} [{bar:30}] {percent:>3}% {elapsed}").expect("valid template"));
+    let mut progress = |what: &str, frac: f64| {
+        bar.set_message(what.to_owned());
+        bar.set_position((frac * 1000.0) as u64);
+    };
+    let outcome = experiment::execute(&plan, &mut progress).with_context(|| format!("{}: the run failed", path.display()))?;
+    bar.finish_and_clear();
+    Ok((plan, outcome))
+}
+
+fn run(path: &Path, sink: Option<Sink>, report_path: Option<&Path>, csv: Option<&Path>, seed: Option<u64>) -> Result<()> {
+    let (plan, outcome) = execute(path, seed)?;
+    println!("scenario {}: {}", plan.name, plan.description);
+    println!(
+        "{} samples at {} s ({} masses), seed {}\n",
+        outcome.data.time.len(),
+        plan.run.timing.sample_period,
+        outcome.data.masses(),
+        plan.seed
+    );
+    let params = report::parameter_table(&outcome.parameters);
+    if !params.is_empty() {
+        println!("identified parameters (rel.error against the simulator's truth):\n{params}");
+    }
+    println!(
+        "estimated signals (errors after the {} s settling window; NRMSE = RMSE / RMS of the truth):\n{}",
+        plan.settle,
+        report::signal_table(&outcome.signals)
+    );
+    if !outcome.expectations.is_empty() {
+        println!("bounds:\n{}", report::expectation_table(&outcome.expectations));
+    }
+    if let Some(p) = report_path {
+        report::write_json(p, &outcome)?;
+        println!("report written to {}", p.display());
+    }
+    if let Some(dir) = csv {
+        report::write_csv(dir, &outcome)?;
+        println!("CSV written to {}/signals.csv and identification.csv", dir.display());
+    }
+    match sink {
+        None => {}
+        Some(Sink::File(p)) => {
+            let p = if p.as_os_str().is_empty() { PathBuf::from("out").join(format!("{}.rrd", plan.name)) } else { p };
+            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+            }
+            recording::record(&Sink::File(p.clone()), &outcome.data)?;
+            println!("recording written to {} (open it with: rerun {})", p.display(), p.display());
+        }
+        Some(s) => {
+            recording::record(&s, &outcome.data)?;
+            println!("recording streamed to the viewer");
+        }
+    }
+    Ok(())
 }

@@ -567,7 +567,7 @@ pub struct Estimators {
 }
 
 /// Differentiator choice.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum DifferentiatorSpec {
     /// Causal filtered derivative `s ω/(s+ω)`.

@@ -1,5 +1,6 @@
 //! Scenario files: parsing (with located errors), validation and conversion.
 
+pub mod convert;
 pub mod file;
 pub mod locate;
 

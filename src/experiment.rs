@@ -1,0 +1,469 @@
+//! Running a scenario: the paper's two offline identification phases, then the
+//! main run through every selected estimator, then metrics against the truth.
+//!
+//! The estimators see only [`MeasuredSample`]s, the nominal actuator, the known
+//! inertias and the sampling convention of the drive; the simulator's truth
+//! reaches only the metrics and the sinks.
+
+use anyhow::{Context, Result};
+use flexsense_estimators::actuator_identification::{
+    ActuatorIdentification, ActuatorReport, Anchor, Basis, Regressor,
+};
+use flexsense_estimators::disturbance_observer::{NominalActuator as EstNominal, ObserverConfig};
+use flexsense_estimators::external_torque::RigidBaseline;
+use flexsense_estimators::filters::{Differentiator, LowPassCascade};
+use flexsense_estimators::flexible_motion_observer::{
+    ChainInput, ChainParameters, FlexibleMotionObserver, Quantity, observe_offline,
+};
+use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
+use flexsense_estimators::sample::{CurrentTiming, MeasuredSample, SampleTiming, VelocityTiming};
+use flexsense_estimators::stiffness_identification::{
+    Mode, RigidRecord, StiffnessIdentification, StiffnessReport,
+};
+use flexsense_sim as sim;
+
+use crate::channels::{Channel, RunData, Source, TextReport};
+use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
+use crate::scenario::convert::{ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, Plan};
+use crate::scenario::file::{DifferentiatorSpec, ModeChoice};
+
+/// `Q` bandwidth of the offline identification phases, rad/s (paper Table I).
+pub const IDENTIFICATION_BANDWIDTH: f64 = 100.0;
+
+/// A record of one offline phase, for `identification.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseRecord {
+    /// `actuator` or `chain`.
+    pub phase: &'static str,
+    /// Sample times, s.
+    pub time: Vec<f64>,
+    /// Measured current, A.
+    pub current: Vec<f64>,
+    /// Measured angle, rad.
+    pub angle: Vec<f64>,
+    /// Measured velocity, rad/s.
+    pub velocity: Vec<f64>,
+}
+
+/// Everything a run produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The main run's series and the reports.
+    pub data: RunData,
+    /// Identified parameters with their truth.
+    pub parameters: Vec<ParameterResult>,
+    /// Signal errors.
+    pub signals: Vec<SignalResult>,
+    /// `[expect]` outcomes.
+    pub expectations: Vec<Expectation>,
+    /// The offline phases' measured records.
+    pub phases: Vec<PhaseRecord>,
+}
+
+impl Outcome {
+    /// True when every bound holds.
+    pub fn passed(&self) -> bool {
+        self.expectations.iter().all(|e| e.pass)
+    }
+}
+
+/// Progress callback: phase name and fraction done.
+pub type Progress<'a> = &'a mut dyn FnMut(&str, f64);
+
+/// Execute a plan.
+pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
+    let run_cfg = &plan.run;
+    let dt = run_cfg.timing.sample_period;
+    let nominal = EstNominal {
+        inertia: run_cfg.nominal.inertia,
+        torque_constant: run_cfg.nominal.torque_constant,
+    };
+    let timing = SampleTiming {
+        current: if run_cfg.actuator.current_loop_bandwidth.is_some() {
+            CurrentTiming::Sampled
+        } else {
+            CurrentTiming::ZeroOrderHold
+        },
+        velocity: match run_cfg.sensors.velocity {
+            sim::VelocityMeasurement::BackwardDifference => VelocityTiming::BackwardDifference,
+            sim::VelocityMeasurement::Ideal => VelocityTiming::Instantaneous,
+        },
+    };
+    let ident_observer = ObserverConfig { nominal, bandwidth: IDENTIFICATION_BANDWIDTH, sample_period: dt, timing };
+    let observer = ObserverConfig { bandwidth: plan.estimators.bandwidth, ..ident_observer };
+    let mut parameters = Vec::new();
+    let mut reports = Vec::new();
+    let mut phases = Vec::new();
+
+    // Phase 1: the unloaded actuator.
+    let actuator = &run_cfg.actuator;
+    let report = match &plan.actuator {
+        ActuatorPlan::Nominal => ActuatorReport::nominal(ident_observer),
+        ActuatorPlan::Truth => truth_report(ident_observer, actuator, &run_cfg.nominal),
+        ActuatorPlan::Experiment { sim: cfg, samples, settle, basis, anchor } => {
+            let record = simulate(cfg, *samples, "actuator identification", progress)?;
+            let measured = measured(&record);
+            phases.push(phase_record("actuator", &record));
+            let mut ident = ActuatorIdentification::new(ident_observer, build_basis(basis, actuator.pole_pairs));
+            ident.anchor = match anchor {
+                AnchorPlan::Nominal => Anchor::NominalTorqueConstant,
+                AnchorPlan::TorqueConstant(k) => Anchor::TorqueConstant(*k),
+                AnchorPlan::Inertia(j) => Anchor::Inertia(*j),
+            };
+            ident.settle_time = *settle;
+            let report = ident
+                .identify(&measured)
+                .context("identification.actuator: the actuator fit failed")?;
+            actuator_parameters(&report, actuator, &run_cfg.nominal, &mut parameters);
+            reports.push(TextReport { title: "Actuator identification".into(), markdown: fenced(&report.to_string()) });
+            report
+        }
+    };
+
+    // Phase 2: stiffness and damping.
+    let inertias = run_cfg.chain.inertias.clone();
+    let true_k: Vec<f64> = run_cfg.chain.links.iter().map(|l| l.stiffness).collect();
+    let true_b: Vec<f64> = run_cfg.chain.links.iter().map(|l| l.damping).collect();
+    let chain_params = match &plan.chain {
+        None => None,
+        Some(ChainPlan::Truth) => Some(ChainParameters {
+            inertias: inertias.clone(),
+            stiffness: true_k.clone(),
+            damping: true_b.clone(),
+        }),
+        Some(ChainPlan::Known { stiffness, damping }) => {
+            Some(ChainParameters::uniform(inertias.clone(), *stiffness, *damping))
+        }
+        Some(ChainPlan::Experiment { sim: cfg, samples, settle, use_mode }) => {
+            let record = simulate(cfg, *samples, "stiffness identification", progress)?;
+            phases.push(phase_record("chain", &record));
+            let mut obs = ReflectedTorqueObserver::new(ident_observer, &report)
+                .context("identification.chain: building the reflected torque observer")?;
+            let rigid = RigidRecord::from_measurements(&mut obs, &measured(&record));
+            let ratios: Vec<f64> = true_k.iter().map(|k| k / true_k[0]).collect();
+            let fit = |mode: Mode| -> Result<StiffnessReport> {
+                let mut id = StiffnessIdentification::new(inertias.clone(), dt).mode(mode);
+                id.stiffness_ratios = ratios.clone();
+                id.settle_time = *settle;
+                id.identify(&rigid)
+                    .with_context(|| format!("identification.chain: the {mode:?} stiffness fit failed"))
+            };
+            let paper = fit(Mode::Paper)?;
+            let corrected = fit(Mode::Corrected)?;
+            for (name, r) in [("paper", &paper), ("corrected", &corrected)] {
+                parameters.push(ParameterResult::new("stiffness", name, Some(true_k[0]), r.stiffness, Some(r.stiffness_se)));
+                parameters.push(ParameterResult::new("damping", name, Some(true_b[0]), r.damping, Some(r.damping_se)));
+            }
+            reports.push(TextReport {
+                title: "Stiffness identification".into(),
+                markdown: stiffness_markdown(&paper, &corrected, true_k[0], true_b[0], *use_mode),
+            });
+            let chosen = if *use_mode == ModeChoice::Paper { &paper } else { &corrected };
+            Some(ChainParameters {
+                inertias: inertias.clone(),
+                stiffness: chosen.link_stiffness.clone(),
+                damping: chosen.link_damping.clone(),
+            })
+        }
+    };
+
+    // Main run.
+    let record = simulate(run_cfg, plan.run_samples, "main run", progress)?;
+    progress("estimators", 0.0);
+    let measured = measured(&record);
+    let n = record.masses();
+    let len = record.len().saturating_sub(1); // estimates refer to t_{k-1}: one sample latency
+    let mut data = RunData {
+        scenario: plan.name.clone(),
+        time: record.time[..len].to_vec(),
+        inertias: inertias.clone(),
+        motor_inertia: run_cfg.actuator.inertia,
+        channels: Vec::new(),
+        reports,
+        filtered_for: vec!["observer".into(), "paper".into()],
+    };
+    truth_channels(&record, len, &mut data.channels);
+
+    let mut reflected = ReflectedTorqueObserver::new(observer, &report).context("estimators: reflected torque observer")?;
+    let q = reflected.q();
+    let mut tau_ref = Vec::with_capacity(len + 1);
+    let mut inputs = Vec::with_capacity(len + 1);
+    let mut rigid_out = Vec::with_capacity(len + 1);
+    let total_inertia: f64 = inertias.iter().sum();
+    let mut rigid = if n > 0 { Some(RigidBaseline::new(total_inertia).context("estimators: rigid baseline")?) } else { None };
+    for s in &measured {
+        let r = reflected.step(s);
+        tau_ref.push(r.reflected_torque);
+        inputs.push(ChainInput { motor_angle: r.dob.motor_angle, reflected_torque: r.reflected_torque });
+        if let Some(b) = rigid.as_mut() {
+            rigid_out.push(b.step(&r));
+        }
+    }
+    let shift = |v: &[f64]| v[1..=len].to_vec();
+    data.channels.push(est("reflected_torque", "observer", "N·m", shift(&tau_ref)));
+    let truth_ref = &record.truth.reflected_torque[..len];
+    data.channels.push(Channel {
+        quantity: "reflected_torque".into(),
+        source: Source::TruthFiltered,
+        unit: "N·m",
+        values: LowPassCascade::new(vec![q.clone()]).filter(truth_ref),
+    });
+
+    let methods = &plan.estimators.methods;
+    if methods.iter().any(|m| m == "rigid") && n > 0 {
+        data.channels.push(est("external_torque", "rigid", "N·m", shift(&rigid_out)));
+    }
+    if let (true, Some(params)) = (methods.iter().any(|m| m == "paper"), chain_params.as_ref()) {
+        let differentiator = match plan.estimators.differentiator {
+            DifferentiatorSpec::Filtered { bandwidth_rad_per_s } => Differentiator::Filtered { bandwidth: bandwidth_rad_per_s },
+            DifferentiatorSpec::SavitzkyGolay { window, order } => Differentiator::SavitzkyGolay { half_window: window / 2, order },
+        };
+        let chain = observe_offline(params, differentiator, &inputs, dt).context("estimators: flexible-motion observer chain")?;
+        for i in 0..n {
+            data.channels.push(est(&format!("mass{}.angle", i + 1), "paper", "rad", shift(&chain.angles[i])));
+            data.channels.push(est(&format!("mass{}.velocity", i + 1), "paper", "rad/s", shift(&chain.velocities[i])));
+        }
+        data.channels.push(est("external_torque", "paper", "N·m", shift(&chain.external_torque)));
+        // References: the truth through the low-pass each output carries.
+        if let Differentiator::Filtered { .. } = differentiator {
+            let observer_chain = FlexibleMotionObserver::new(params.clone(), differentiator, dt)?;
+            for i in 0..n {
+                for (what, qty, unit, truth) in [
+                    ("angle", Quantity::Angle(i + 1), "rad", &record.truth.angles[i]),
+                    ("velocity", Quantity::Velocity(i + 1), "rad/s", &record.truth.velocities[i]),
+                ] {
+                    data.channels.push(Channel {
+                        quantity: format!("mass{}.{what}", i + 1),
+                        source: Source::TruthFiltered,
+                        unit,
+                        values: observer_chain.reference_filter(&q, qty).filter(&truth[..len]),
+                    });
+                }
+            }
+            let ext = external_sum(&record, len);
+            data.channels.push(Channel {
+                quantity: "external_torque".into(),
+                source: Source::TruthFiltered,
+                unit: "N·m",
+                values: observer_chain.reference_filter(&q, Quantity::ExternalTorque).filter(&ext),
+            });
+        }
+    }
+    progress("estimators", 1.0);
+
+    let signals = metrics::signal_results(&data, plan.settle);
+    let expectations = metrics::check(&plan.expect, &parameters, &signals);
+    data.reports.push(TextReport { title: "Run summary".into(), markdown: summary_markdown(plan, &parameters, &signals, &expectations) });
+    Ok(Outcome { data, parameters, signals, expectations, phases })
+}
+
+fn simulate(cfg: &sim::SimConfig, samples: usize, what: &str, progress: Progress<'_>) -> Result<sim::Record> {
+    let mut s = sim::Simulator::new(cfg.clone()).with_context(|| format!("{what}: the simulator refused the configuration"))?;
+    let mut record = sim::Record::with_capacity(cfg.chain.len(), samples, cfg.timing.sample_period);
+    let chunk = (samples / 100).max(1);
+    for k in 0..samples {
+        record.push(s.step());
+        if k % chunk == 0 {
+            progress(what, k as f64 / samples as f64);
+        }
+    }
+    progress(what, 1.0);
+    Ok(record)
+}
+
+fn measured(r: &sim::Record) -> Vec<MeasuredSample> {
+    (0..r.len())
+        .map(|k| MeasuredSample { current: r.measured.current[k], angle: r.measured.angle[k], velocity: r.measured.velocity[k] })
+        .collect()
+}
+
+fn phase_record(phase: &'static str, r: &sim::Record) -> PhaseRecord {
+    PhaseRecord {
+        phase,
+        time: r.time.clone(),
+        current: r.measured.current.clone(),
+        angle: r.measured.angle.clone(),
+        velocity: r.measured.velocity.clone(),
+    }
+}
+
+fn est(quantity: &str, method: &str, unit: &'static str, values: Vec<f64>) -> Channel {
+    Channel { quantity: quantity.into(), source: Source::Estimate(method.into()), unit, values }
+}
+
+fn external_sum(r: &sim::Record, len: usize) -> Vec<f64> {
+    (0..len).map(|k| r.truth.external_torques.iter().map(|e| e[k]).sum()).collect()
+}
+
+fn truth_channels(r: &sim::Record, len: usize, out: &mut Vec<Channel>) {
+    let ch = |quantity: &str, source: Source, unit: &'static str, v: &[f64]| Channel {
+        quantity: quantity.into(),
+        source,
+        unit,
+        values: v[..len].to_vec(),
+    };
+    out.push(ch("motor.angle", Source::Truth, "rad", &r.truth.motor_angle));
+    out.push(ch("motor.angle", Source::Measured, "rad", &r.measured.angle));
+    out.push(ch("motor.velocity", Source::Truth, "rad/s", &r.truth.motor_velocity));
+    out.push(ch("motor.velocity", Source::Measured, "rad/s", &r.measured.velocity));
+    out.push(ch("motor.current", Source::Truth, "A", &r.truth.current));
+    out.push(ch("motor.current", Source::Measured, "A", &r.measured.current));
+    for i in 0..r.masses() {
+        out.push(ch(&format!("mass{}.angle", i + 1), Source::Truth, "rad", &r.truth.angles[i]));
+        out.push(ch(&format!("mass{}.velocity", i + 1), Source::Truth, "rad/s", &r.truth.velocities[i]));
+    }
+    out.push(ch("reflected_torque", Source::Truth, "N·m", &r.truth.reflected_torque));
+    if r.masses() > 0 {
+        out.push(Channel {
+            quantity: "external_torque".into(),
+            source: Source::Truth,
+            unit: "N·m",
+            values: external_sum(r, len),
+        });
+    }
+}
+
+fn build_basis(terms: &[BasisTerm], pole_pairs: u32) -> Basis {
+    let mut b = Basis { regressors: Vec::new(), pole_pairs };
+    for t in terms {
+        b = match *t {
+            BasisTerm::Current => b.with(Regressor::TorqueConstantError),
+            BasisTerm::Velocity => b.with(Regressor::ViscousFriction),
+            BasisTerm::Acceleration => b.with(Regressor::InertiaMismatch),
+            BasisTerm::Coulomb(w) => b.with_coulomb(w),
+            BasisTerm::Ripple(h) => b.with_ripple(h, pole_pairs),
+            BasisTerm::Cogging(h) => b.with_cogging(h),
+            BasisTerm::Offset => b.with(Regressor::Offset),
+        };
+    }
+    b
+}
+
+/// The true parameter value of a regressor, in SI units (the anchor-free truth).
+fn truth_of(r: Regressor, a: &sim::Actuator, nominal: &sim::NominalActuator) -> f64 {
+    let harmonic = |list: &[sim::Harmonic], order: u32, cos: bool| {
+        list.iter().find(|h| h.order == order).map_or(0.0, |h| if cos { h.cos } else { h.sin })
+    };
+    match r {
+        Regressor::InertiaMismatch => a.inertia - nominal.inertia,
+        Regressor::ViscousFriction => a.friction.viscous,
+        Regressor::CoulombFriction { .. } => a.friction.coulomb,
+        Regressor::TorqueConstantError => a.torque_constant - nominal.torque_constant,
+        Regressor::RippleCos { order } => a.torque_constant * harmonic(&a.ripple, order, true),
+        Regressor::RippleSin { order } => a.torque_constant * harmonic(&a.ripple, order, false),
+        Regressor::CoggingCos { order } => harmonic(&a.cogging, order, true),
+        Regressor::CoggingSin { order } => harmonic(&a.cogging, order, false),
+        Regressor::Offset => 0.0,
+    }
+}
+
+fn regressor_key(r: Regressor) -> String {
+    match r {
+        Regressor::InertiaMismatch => "inertia_mismatch".into(),
+        Regressor::ViscousFriction => "viscous_friction".into(),
+        Regressor::CoulombFriction { .. } => "coulomb_friction".into(),
+        Regressor::TorqueConstantError => "torque_constant_error".into(),
+        Regressor::RippleCos { order } => format!("ripple{order}_cos"),
+        Regressor::RippleSin { order } => format!("ripple{order}_sin"),
+        Regressor::CoggingCos { order } => format!("cogging{order}_cos"),
+        Regressor::CoggingSin { order } => format!("cogging{order}_sin"),
+        Regressor::Offset => "offset".into(),
+    }
+}
+
+fn actuator_parameters(report: &ActuatorReport, a: &sim::Actuator, nominal: &sim::NominalActuator, out: &mut Vec<ParameterResult>) {
+    for (j, r) in report.basis.regressors.iter().enumerate() {
+        if report.fixed[j] {
+            continue;
+        }
+        let se = report.standard_errors[j];
+        out.push(ParameterResult::new(&regressor_key(*r), "identified", Some(truth_of(*r, a, nominal)), report.coefficients[j], Some(se)));
+    }
+    out.push(ParameterResult::new("rotor_inertia", "identified", Some(a.inertia), report.rotor_inertia(), None));
+    out.push(ParameterResult::new("torque_constant", "identified", Some(a.torque_constant), report.torque_constant(), None));
+}
+
+/// The report of the true actuator: every term the plant has, at its true value.
+fn truth_report(observer: ObserverConfig, a: &sim::Actuator, nominal: &sim::NominalActuator) -> ActuatorReport {
+    let mut regressors = vec![Regressor::TorqueConstantError, Regressor::ViscousFriction, Regressor::InertiaMismatch];
+    if a.friction.coulomb > 0.0 {
+        regressors.push(Regressor::CoulombFriction { velocity_scale: a.friction.coulomb_velocity_scale });
+    }
+    for h in &a.ripple {
+        regressors.push(Regressor::RippleCos { order: h.order });
+        regressors.push(Regressor::RippleSin { order: h.order });
+    }
+    for h in &a.cogging {
+        regressors.push(Regressor::CoggingCos { order: h.order });
+        regressors.push(Regressor::CoggingSin { order: h.order });
+    }
+    let mut report = ActuatorReport::nominal(observer);
+    report.coefficients = regressors.iter().map(|r| truth_of(*r, a, nominal)).collect();
+    report.standard_errors = vec![0.0; regressors.len()];
+    report.fixed = vec![true; regressors.len()];
+    report.basis = Basis { regressors, pole_pairs: a.pole_pairs };
+    report
+}
+
+fn fenced(s: &str) -> String {
+    format!("```text\n{}\n```\n", s.trim_end())
+}
+
+fn stiffness_markdown(paper: &StiffnessReport, corrected: &StiffnessReport, k: f64, b: f64, used: ModeChoice) -> String {
+    let row = |name: &str, r: &StiffnessReport| {
+        format!(
+            "| {name} | {:.6} ± {:.2e} | {:+.3} % | {:.4e} ± {:.2e} | {:+.1} % | {:.4} | {:.3e} |\n",
+            r.stiffness,
+            r.stiffness_se,
+            100.0 * (r.stiffness - k) / k,
+            r.damping,
+            r.damping_se,
+            100.0 * (r.damping - b) / b,
+            r.compliance_factor,
+            r.fit.condition_number,
+        )
+    };
+    format!(
+        "Truth: k = {k} N·m/rad, B = {b:e} N·m·s/rad. The chain observers use the **{used:?}** values.\n\n\
+         | mode | k (N·m/rad) | k error | B (N·m·s/rad) | B error | C | cond |\n|---|---|---|---|---|---|---|\n{}{}\n\
+         The paper's eq. 30 measures the compliance from the motor to the inertia centroid, so it returns about k/C. \
+         B is barely observable in the rigid band (Bω/k is tiny): its standard error is a lower bound.\n",
+        row("paper", paper),
+        row("corrected", corrected)
+    )
+}
+
+fn summary_markdown(plan: &Plan, params: &[ParameterResult], signals: &[SignalResult], expect: &[Expectation]) -> String {
+    let mut s = format!("# {}\n\n{}\n\n", plan.name, plan.description);
+    if !params.is_empty() {
+        s.push_str("| parameter | method | truth | estimate | rel. error |\n|---|---|---|---|---|\n");
+        for p in params {
+            s.push_str(&format!(
+                "| {} | {} | {} | {:.6e} | {} |\n",
+                p.name,
+                p.method,
+                p.truth.map_or("-".into(), |t| format!("{t:.6e}")),
+                p.estimate,
+                p.rel_error.map_or("-".into(), |e| format!("{:.3} %", 100.0 * e))
+            ));
+        }
+        s.push('\n');
+    }
+    s.push_str("| signal | method | RMSE | NRMSE | max error |\n|---|---|---|---|---|\n");
+    for r in signals {
+        s.push_str(&format!("| {} | {} | {:.3e} | {:.3} % | {:.3e} |\n", r.name, r.method, r.rmse, 100.0 * r.nrmse, r.max_error));
+    }
+    if !expect.is_empty() {
+        s.push_str("\n| bound | value | limit | pass |\n|---|---|---|---|\n");
+        for e in expect {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} |\n",
+                e.bound,
+                e.value.map_or("missing".into(), |v| format!("{v:.4e}")),
+                e.limit,
+                if e.pass { "yes" } else { "**NO**" }
+            ));
+        }
+    }
+    s
+}
