@@ -1,4 +1,11 @@
 //! flexsense-estimators: sensorless torque estimation for a motor driving a
+//!
+//! # Beyond the paper
+//!
+//! - [`kalman::KalmanEstimator`]: external torque and every mass's angle and
+//!   velocity from one linear Kalman filter on the whole drive.
+//! - [`fullband_identification::FullbandIdentification`]: `k`, `B` from the
+//!   driving-point impedance at multisine lines.
 //! flexible chain of `n` lumped inertias, from what a real drive measures —
 //! the motor **current**, **encoder angle** and **velocity** at the control
 //! rate — plus the nominal actuator parameters, the known inertias `J_1..J_n`
@@ -150,6 +157,8 @@ pub mod external_torque;
 pub mod filters;
 pub mod fit;
 pub mod flexible_motion_observer;
+pub mod fullband_identification;
+pub mod kalman;
 pub mod fullband_identification;
 pub mod kalman;
 pub mod pipeline;

@@ -1,0 +1,871 @@
+//! Kalman external-torque estimator (DESIGN §3 "Beyond the paper"), streaming.
+//!
+//! The plant is linear in the chain (known inertias, identified `k_i`, `B_i`),
+//! so the whole drive is one linear state-space model with the external torque
+//! appended as a state:
+//!
+//! ```text
+//! x = [θ_m, θ_1..θ_n, θ̇_m, θ̇_1..θ̇_n, τ_ext (, τ̇_ext)]
+//! J_m θ̈_m = u - B_m θ̇_m - τ_1,           u = k_to i - τ̂_par,nl
+//! J_i θ̈_i = τ_i - τ_{i+1} (+ τ_ext on the loaded mass)
+//! y = θ_m + v,                            v: encoder quantization (+ a floor)
+//! ```
+//!
+//! `J_m = J_mo + ΔJ` and `B_m` come from the [`ActuatorReport`] (the rotor
+//! inertia and viscous friction are linear, so they are part of the model); the
+//! remaining identified terms (torque-constant error, Coulomb friction, ripple,
+//! cogging, offset) are evaluated by [`ActuatorReport::parameter_variation`] on
+//! the measured current and angle and the filter's own motor-velocity estimate,
+//! and subtracted from `k_to i` to give the motor torque `u`. No signal is
+//! differentiated.
+//!
+//! # External-torque model ([`TorqueModel`])
+//!
+//! - [`TorqueModel::RandomWalk`]: `τ̇_ext = w`. Tracks steps and slow torques;
+//!   its error for a sine grows like `ω/ω_b` (first order in frequency).
+//! - [`TorqueModel::Harmonic`]: `τ̈_ext = -ω_0² τ_ext + w` (two states). With
+//!   `ω_0` at a known forcing frequency it tracks that sine with no lag; with
+//!   `ω_0 = 0` it is the constant-rate (integrated random walk) model, whose
+//!   error for a sine grows like `(ω/ω_b)²`: the better default for smooth
+//!   torques of unknown frequency.
+//!
+//! Only the sum of the external torques is observable from the motor; the
+//! model puts it on one mass ([`KalmanConfig::external_mass`], default the last).
+//!
+//! # Tuning, in physical terms ([`KalmanTuning`])
+//!
+//! Process noise is specified as white noise held over each sample (the
+//! convention of a sampled drive): a quantity with an "RMS rate" `ρ` changes by
+//! `ρ·dt` RMS per sample, which is a continuous spectral density `ρ² dt`.
+//! - `torque_rate` (random walk, N·m/s) or `torque_acceleration` (harmonic,
+//!   N·m/s²): how fast the external torque may change; larger is faster and noisier;
+//! - `current_noise_std` (A): current-sensor noise, a torque noise `k_to σ_i` on the motor;
+//! - `model_torque_std` (N·m): an unmodelled torque on every mass (model error floor);
+//! - the measurement variance is `q²/12 + σ_floor²` for an encoder step `q = 2π/CPR`;
+//!   floor quantization (an incremental encoder counts whole steps) also has a
+//!   mean of `-q/2`, which is added back.
+//!
+//! # Discretization and gains
+//!
+//! The current (and the external torque of a sampled simulation) is held over
+//! `[t_k, t_{k+1})` ([`crate::sample`]), so the model is discretized exactly by
+//! the matrix exponential with a zero-order hold on `u`; the process noise by
+//! Van Loan's method. [`GainMode::SteadyState`] solves the discrete algebraic
+//! Riccati equation once (structured doubling, quadratic convergence; a
+//! [`KalmanError::RiccatiNotConverged`] if it does not converge) and the
+//! filter is then a fixed gain: `O(N²)` per sample for `N = 2n + 3` states.
+//! [`GainMode::TimeVarying`] propagates the covariance from
+//! [`KalmanTuning`]'s initial uncertainty (`O(N³)` per sample): for short
+//! records, where the start-up transient matters.
+//!
+//! # Timing
+//!
+//! The estimate returned for sample `k` refers to `t_k` (no latency): it is
+//! the filtered state `x̂_{k|k}`. The filter assumes the drive at rest at the
+//! first sample's angle, with no external torque.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::actuator_identification::{ActuatorReport, Regressor};
+use crate::error::EstimatorError;
+use crate::flexible_motion_observer::ChainParameters;
+use crate::sample::{AlignedSample, MeasuredSample};
+
+/// What can go wrong building a Kalman estimator.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum KalmanError {
+    /// Bad configuration (parameter out of its domain, inconsistent chain).
+    #[error(transparent)]
+    Estimator(#[from] EstimatorError),
+    /// The discrete algebraic Riccati equation did not converge (the model is
+    /// not detectable from the encoder, or the noise does not reach every unstable mode).
+    #[error(
+        "steady-state Riccati equation did not converge after {iterations} doubling steps (relative residual {residual:.3e}); add process noise (model_torque_std) or use GainMode::TimeVarying"
+    )]
+    RiccatiNotConverged {
+        /// Doubling steps taken.
+        iterations: usize,
+        /// Relative residual of the Riccati equation at the last step.
+        residual: f64,
+    },
+}
+
+/// How the external torque evolves in the model (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TorqueModel {
+    /// `τ̇_ext = w`; `torque_rate` is the RMS rate of `w`, N·m/s (> 0).
+    RandomWalk {
+        /// Expected torque rate, N·m/s RMS.
+        torque_rate: f64,
+    },
+    /// `τ̈_ext = -ω_0² τ_ext + w`; `frequency = ω_0` (rad/s, ≥ 0; 0 = constant-rate
+    /// model), `torque_acceleration` the RMS of `w`, N·m/s² (> 0).
+    Harmonic {
+        /// `ω_0`, rad/s.
+        frequency: f64,
+        /// Expected torque acceleration, N·m/s² RMS.
+        torque_acceleration: f64,
+    },
+}
+
+impl TorqueModel {
+    /// Number of torque states (1 or 2).
+    pub fn states(&self) -> usize {
+        match self {
+            Self::RandomWalk { .. } => 1,
+            Self::Harmonic { .. } => 2,
+        }
+    }
+}
+
+impl Default for TorqueModel {
+    /// The constant-rate model (`Harmonic` at `ω_0 = 0`) with `torque_acceleration = 1` N·m/s²
+    /// (the RMS second derivative of a 0.04 N·m sine at 5 rad/s; chosen on the
+    /// `lab` preset with the Table I chain, see `tests/beyond_kalman.rs`).
+    fn default() -> Self {
+        Self::Harmonic {
+            frequency: 0.0,
+            torque_acceleration: 1.0,
+        }
+    }
+}
+
+/// The encoder as a measurement (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EncoderNoise {
+    /// Counts per mechanical revolution; `None` = no quantization. Default `Some(65536)` (16 bit).
+    pub counts_per_rev: Option<u64>,
+    /// True when the reading is `floor(θ/q)·q` (default: an incremental encoder), false for rounding.
+    pub floor_quantization: bool,
+    /// Extra white measurement noise, rad RMS (≥ 0; a floor that keeps `R > 0`). Default 1e-7.
+    pub floor_std: f64,
+}
+
+impl Default for EncoderNoise {
+    fn default() -> Self {
+        Self {
+            counts_per_rev: Some(65536),
+            floor_quantization: true,
+            floor_std: 1e-7,
+        }
+    }
+}
+
+impl EncoderNoise {
+    /// Quantization step `2π/CPR`, rad (0 without quantization).
+    pub fn step(&self) -> f64 {
+        self.counts_per_rev
+            .map_or(0.0, |c| std::f64::consts::TAU / c as f64)
+    }
+
+    /// Measurement variance `q²/12 + floor²`, rad².
+    pub fn variance(&self) -> f64 {
+        let q = self.step();
+        q * q / 12.0 + self.floor_std * self.floor_std
+    }
+
+    /// Mean correction added to a reading, rad (`q/2` for floor quantization).
+    pub fn offset(&self) -> f64 {
+        if self.floor_quantization {
+            0.5 * self.step()
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Noise and uncertainty, in physical units (module docs). `Default` gives the documented defaults.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KalmanTuning {
+    /// External-torque model. Default [`TorqueModel::default`] (constant-rate, 1 N·m/s²).
+    pub torque_model: TorqueModel,
+    /// Encoder measurement model. Default 16 bit, floor quantization, floor 1e-7 rad.
+    pub encoder: EncoderNoise,
+    /// Current-sensor noise, A RMS (≥ 0). Default 5e-3.
+    pub current_noise_std: f64,
+    /// Unmodelled torque on every mass (and the motor), N·m RMS per sample (≥ 0). Default 1e-5.
+    pub model_torque_std: f64,
+    /// Initial uncertainty of the external torque, N·m (> 0; time-varying gain only). Default 0.1.
+    pub initial_torque_std: f64,
+    /// Initial uncertainty of every angle except the motor's, rad (> 0; time-varying only). Default 1e-2.
+    pub initial_angle_std: f64,
+    /// Initial uncertainty of every velocity, rad/s (> 0; time-varying only). Default 1e-2.
+    pub initial_velocity_std: f64,
+}
+
+impl Default for KalmanTuning {
+    fn default() -> Self {
+        Self {
+            torque_model: TorqueModel::default(),
+            encoder: EncoderNoise::default(),
+            current_noise_std: 5e-3,
+            model_torque_std: 1e-5,
+            initial_torque_std: 0.1,
+            initial_angle_std: 1e-2,
+            initial_velocity_std: 1e-2,
+        }
+    }
+}
+
+/// Which gain the filter uses (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GainMode {
+    /// Fixed gain from the discrete algebraic Riccati equation, solved once. Default.
+    #[default]
+    SteadyState,
+    /// Covariance propagated every sample from the initial uncertainty.
+    TimeVarying,
+}
+
+/// Everything the Kalman estimator needs besides the actuator report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KalmanConfig {
+    /// Control sample period `dt`, s (> 0).
+    pub sample_period: f64,
+    /// The chain: known inertias, identified (or known) `k_i`, `B_i`.
+    pub chain: ChainParameters,
+    /// The mass the external torque acts on, 1-based; `None` (default): the last.
+    pub external_mass: Option<usize>,
+    /// Noise and uncertainty.
+    pub tuning: KalmanTuning,
+    /// Steady-state or time-varying gain.
+    pub gain: GainMode,
+}
+
+impl KalmanConfig {
+    /// Default tuning, steady-state gain, torque on the last mass.
+    pub fn new(chain: ChainParameters, sample_period: f64) -> Self {
+        Self {
+            sample_period,
+            chain,
+            external_mass: None,
+            tuning: KalmanTuning::default(),
+            gain: GainMode::SteadyState,
+        }
+    }
+}
+
+/// The discrete model the filter runs: `x_{k+1} = Φ x_k + Γ u_k + w_k`, `y_k = x_k[0] + v_k`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscreteModel {
+    /// Number of masses `n`.
+    pub masses: usize,
+    /// State transition `Φ` (N×N).
+    pub transition: DMatrix<f64>,
+    /// Input vector `Γ` (N) for the motor torque `u`, N·m (zero-order hold).
+    pub input: DVector<f64>,
+    /// Process-noise covariance `Q_d` (N×N).
+    pub process_noise: DMatrix<f64>,
+    /// Measurement variance `R`, rad².
+    pub measurement_variance: f64,
+    /// Index of the external-torque state.
+    pub torque_index: usize,
+    /// Rotor inertia used, kg·m².
+    pub rotor_inertia: f64,
+    /// Viscous motor friction used, N·m·s/rad.
+    pub motor_viscous: f64,
+}
+
+impl DiscreteModel {
+    /// Number of states `N`.
+    pub fn states(&self) -> usize {
+        self.input.len()
+    }
+}
+
+/// One Kalman output: the filtered state at `t_k` (no latency). Vectors: index `i-1` for mass `i`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct KalmanEstimate {
+    /// `θ̂_m`, rad.
+    pub motor_angle: f64,
+    /// `θ̂̇_m`, rad/s.
+    pub motor_velocity: f64,
+    /// `θ̂_1..θ̂_n`, rad.
+    pub angles: Vec<f64>,
+    /// `θ̂̇_1..θ̂̇_n`, rad/s.
+    pub velocities: Vec<f64>,
+    /// `τ̂_ext`, N·m.
+    pub external_torque: f64,
+    /// Standard deviation of `τ̂_ext` the filter believes, N·m.
+    pub external_torque_std: f64,
+    /// Innovation `y - ŷ` of this sample, rad.
+    pub innovation: f64,
+    /// Motor torque `u = k_to i - τ̂_par,nl` applied over the coming sample, N·m.
+    pub motor_torque: f64,
+}
+
+/// The Kalman external-torque estimator (module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct KalmanEstimator {
+    config: KalmanConfig,
+    model: DiscreteModel,
+    report: ActuatorReport,
+    torque_constant: f64,
+    offset: f64,
+    steady_gain: DVector<f64>,
+    steady_covariance: DMatrix<f64>,
+    gain: DVector<f64>,
+    x: DVector<f64>,
+    x_next: DVector<f64>,
+    p: DMatrix<f64>,
+    p_tmp: DMatrix<f64>,
+    row: DVector<f64>,
+    transition_t: DMatrix<f64>,
+    p0: DMatrix<f64>,
+    started: bool,
+    estimate: KalmanEstimate,
+}
+
+fn invalid(name: &'static str, value: f64, requirement: &'static str) -> EstimatorError {
+    EstimatorError::InvalidParameter {
+        name,
+        value,
+        requirement,
+    }
+}
+
+fn check(name: &'static str, v: f64, positive: bool) -> Result<(), EstimatorError> {
+    let ok = v.is_finite() && if positive { v > 0.0 } else { v >= 0.0 };
+    if ok {
+        Ok(())
+    } else {
+        Err(invalid(
+            name,
+            v,
+            if positive {
+                "finite and > 0"
+            } else {
+                "finite and >= 0"
+            },
+        ))
+    }
+}
+
+fn validate_chain(c: &ChainParameters) -> Result<(), EstimatorError> {
+    let n = c.len();
+    if n == 0 {
+        return Err(EstimatorError::InvalidChain(
+            "the Kalman estimator needs at least one mass".into(),
+        ));
+    }
+    if c.stiffness.len() != n || c.damping.len() != n {
+        return Err(EstimatorError::InvalidChain(format!(
+            "{n} masses need {n} stiffness and damping values, got {} and {}",
+            c.stiffness.len(),
+            c.damping.len()
+        )));
+    }
+    for i in 0..n {
+        let (j, k, b) = (c.inertias[i], c.stiffness[i], c.damping[i]);
+        if !(j.is_finite() && j > 0.0 && k.is_finite() && k > 0.0 && b.is_finite() && b >= 0.0) {
+            return Err(EstimatorError::InvalidChain(format!(
+                "mass/link {}: J = {j}, k = {k}, B = {b} (need J > 0, k > 0, B >= 0)",
+                i + 1
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Continuous model: `A`, input vector `b`, diagonal of the white-noise PSD `Q_c`, torque-state index.
+type ContinuousModel = (DMatrix<f64>, DVector<f64>, DVector<f64>, usize);
+
+/// Continuous model `(A, b, diag-PSD Q_c)` of the augmented system.
+fn continuous_model(
+    config: &KalmanConfig,
+    rotor_inertia: f64,
+    motor_viscous: f64,
+    torque_constant: f64,
+) -> Result<ContinuousModel, EstimatorError> {
+    let c = &config.chain;
+    let n = c.len();
+    let m = config.tuning.torque_model.states();
+    let big_n = 2 * (n + 1) + m;
+    let dt = config.sample_period;
+    let ext = config.external_mass.unwrap_or(n);
+    if ext == 0 || ext > n {
+        return Err(invalid(
+            "external-torque mass",
+            ext as f64,
+            "between 1 and the number of masses",
+        ));
+    }
+    let mut inertia = vec![rotor_inertia];
+    inertia.extend_from_slice(&c.inertias);
+    let v0 = n + 1;
+    let t0 = 2 * (n + 1);
+    let mut a = DMatrix::<f64>::zeros(big_n, big_n);
+    for i in 0..=n {
+        a[(i, v0 + i)] = 1.0;
+    }
+    // Link l (1..=n) joins body l-1 and body l (body 0 = motor).
+    for l in 1..=n {
+        let (k, b) = (c.stiffness[l - 1], c.damping[l - 1]);
+        for (body, sign) in [(l - 1, -1.0), (l, 1.0)] {
+            let s = sign / inertia[body];
+            // τ_l = k (θ_{l-1} - θ_l) + b (θ̇_{l-1} - θ̇_l) acts +τ_l on body l, -τ_l on body l-1.
+            a[(v0 + body, l - 1)] += s * k;
+            a[(v0 + body, l)] -= s * k;
+            a[(v0 + body, v0 + l - 1)] += s * b;
+            a[(v0 + body, v0 + l)] -= s * b;
+        }
+    }
+    a[(v0, v0)] -= motor_viscous / rotor_inertia;
+    a[(v0 + ext, t0)] = 1.0 / inertia[ext];
+    let mut qc = DVector::<f64>::zeros(big_n);
+    let t = &config.tuning;
+    let floor2 = t.model_torque_std * t.model_torque_std;
+    let cur = torque_constant * t.current_noise_std;
+    for body in 0..=n {
+        let var = floor2 + if body == 0 { cur * cur } else { 0.0 };
+        qc[v0 + body] = var * dt / (inertia[body] * inertia[body]);
+    }
+    match t.torque_model {
+        TorqueModel::RandomWalk { torque_rate } => {
+            check("torque rate", torque_rate, true)?;
+            qc[t0] = torque_rate * torque_rate * dt;
+        }
+        TorqueModel::Harmonic {
+            frequency,
+            torque_acceleration,
+        } => {
+            check("harmonic frequency", frequency, false)?;
+            check("torque acceleration", torque_acceleration, true)?;
+            a[(t0, t0 + 1)] = 1.0;
+            a[(t0 + 1, t0)] = -frequency * frequency;
+            qc[t0 + 1] = torque_acceleration * torque_acceleration * dt;
+        }
+    }
+    let mut b = DVector::<f64>::zeros(big_n);
+    b[v0] = 1.0 / rotor_inertia;
+    Ok((a, b, qc, t0))
+}
+
+/// Exact ZOH discretization (`Φ`, `Γ`) and Van Loan process noise.
+fn discretize(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    qc: &DVector<f64>,
+    dt: f64,
+) -> (DMatrix<f64>, DVector<f64>, DMatrix<f64>) {
+    let n = a.nrows();
+    let mut m = DMatrix::<f64>::zeros(n + 1, n + 1);
+    m.view_mut((0, 0), (n, n)).copy_from(&(a * dt));
+    m.view_mut((0, n), (n, 1)).copy_from(&(b * dt));
+    let e = m.exp();
+    let phi = e.view((0, 0), (n, n)).into_owned();
+    let gamma = e.view((0, n), (n, 1)).column(0).into_owned();
+    // Van Loan: exp([[-A, Qc], [0, Aᵀ]] dt) = [[·, Φ⁻¹Q_d], [0, Φᵀ]].
+    let mut v = DMatrix::<f64>::zeros(2 * n, 2 * n);
+    v.view_mut((0, 0), (n, n)).copy_from(&(-a * dt));
+    for i in 0..n {
+        v[(i, n + i)] = qc[i] * dt;
+    }
+    v.view_mut((n, n), (n, n)).copy_from(&(a.transpose() * dt));
+    let ev = v.exp();
+    let e12 = ev.view((0, n), (n, n)).into_owned();
+    let phi_v = ev.view((n, n), (n, n)).transpose();
+    let mut qd = &phi_v * e12;
+    qd = 0.5 * (&qd + qd.transpose());
+    (phi, gamma, qd)
+}
+
+/// Solve the filter DARE `P = ΦPΦᵀ - ΦPCᵀ(CPCᵀ+R)⁻¹CPΦᵀ + Q` (a-priori
+/// covariance, `C = e_0ᵀ`) by the structured doubling algorithm.
+fn solve_dare(phi: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Result<DMatrix<f64>, KalmanError> {
+    let n = phi.nrows();
+    let id = DMatrix::<f64>::identity(n, n);
+    // Control-form DARE with A = Φᵀ, B = Cᵀ.
+    let mut ak = phi.transpose();
+    let mut gk = DMatrix::<f64>::zeros(n, n);
+    gk[(0, 0)] = 1.0 / r;
+    let mut hk = q.clone();
+    let max_iter = 80;
+    let mut residual = f64::INFINITY;
+    for it in 0..max_iter {
+        let w = &id + &gk * &hk;
+        let lu = w.lu();
+        let (Some(wa), Some(wg)) = (lu.solve(&ak), lu.solve(&gk)) else {
+            return Err(KalmanError::RiccatiNotConverged {
+                iterations: it,
+                residual,
+            });
+        };
+        let a_next = &ak * &wa;
+        let g_next = &gk + &ak * &wg * ak.transpose();
+        let h_next = &hk + ak.transpose() * &hk * &wa;
+        let change = (&h_next - &hk).norm() / h_next.norm().max(f64::MIN_POSITIVE);
+        ak = a_next;
+        gk = 0.5 * (&g_next + g_next.transpose());
+        hk = 0.5 * (&h_next + h_next.transpose());
+        if !hk.iter().all(|x| x.is_finite()) {
+            break;
+        }
+        if change < 1e-13 {
+            // Check the Riccati residual itself.
+            let p = &hk;
+            let s = p[(0, 0)] + r;
+            let pc = p.column(0).into_owned();
+            let rhs = phi * (p - &pc * pc.transpose() / s) * phi.transpose() + q;
+            residual = (&rhs - p).norm() / p.norm();
+            if residual < 1e-8 {
+                return Ok(hk);
+            }
+        }
+    }
+    Err(KalmanError::RiccatiNotConverged {
+        iterations: max_iter,
+        residual,
+    })
+}
+
+/// `P ← (P + Pᵀ)/2` in place.
+fn symmetrize(p: &mut DMatrix<f64>) {
+    let n = p.nrows();
+    for j in 0..n {
+        for i in (j + 1)..n {
+            let m = 0.5 * (p[(i, j)] + p[(j, i)]);
+            p[(i, j)] = m;
+            p[(j, i)] = m;
+        }
+    }
+}
+
+impl KalmanEstimator {
+    /// Build the estimator: discretize, and for [`GainMode::SteadyState`] solve the Riccati equation.
+    ///
+    /// `report` gives the rotor inertia, viscous friction and the nonlinear
+    /// actuator terms; use [`ActuatorReport::nominal`] for a nominal actuator.
+    pub fn new(config: KalmanConfig, report: &ActuatorReport) -> Result<Self, KalmanError> {
+        check("sample period", config.sample_period, true)?;
+        validate_chain(&config.chain)?;
+        let t = &config.tuning;
+        check("current noise std", t.current_noise_std, false)?;
+        check("model torque std", t.model_torque_std, false)?;
+        check("encoder floor std", t.encoder.floor_std, false)?;
+        check("initial torque std", t.initial_torque_std, true)?;
+        check("initial angle std", t.initial_angle_std, true)?;
+        check("initial velocity std", t.initial_velocity_std, true)?;
+        let r = t.encoder.variance();
+        check("measurement variance", r, true)?;
+        let rotor_inertia = report.rotor_inertia();
+        check("identified rotor inertia", rotor_inertia, true)?;
+        let motor_viscous = report
+            .coefficient(Regressor::ViscousFriction)
+            .map_or(0.0, |c| c.0);
+        let torque_constant = report.nominal.torque_constant;
+        let (a, b, qc, t0) =
+            continuous_model(&config, rotor_inertia, motor_viscous, torque_constant)?;
+        let (phi, gamma, qd) = discretize(&a, &b, &qc, config.sample_period);
+        let n_states = phi.nrows();
+        let n = config.chain.len();
+        let model = DiscreteModel {
+            masses: n,
+            transition: phi,
+            input: gamma,
+            process_noise: qd,
+            measurement_variance: r,
+            torque_index: t0,
+            rotor_inertia,
+            motor_viscous,
+        };
+        let (steady_covariance, steady_gain) = match config.gain {
+            GainMode::SteadyState => {
+                let p = solve_dare(&model.transition, &model.process_noise, r)?;
+                let k = p.column(0) / (p[(0, 0)] + r);
+                (p, k)
+            }
+            GainMode::TimeVarying => (DMatrix::zeros(n_states, n_states), DVector::zeros(n_states)),
+        };
+        let mut p0 = DMatrix::<f64>::zeros(n_states, n_states);
+        for i in 0..n_states {
+            p0[(i, i)] = if i == 0 {
+                r
+            } else if i <= n {
+                t.initial_angle_std.powi(2)
+            } else if i < t0 {
+                t.initial_velocity_std.powi(2)
+            } else if i == t0 {
+                t.initial_torque_std.powi(2)
+            } else {
+                // Torque rate of the harmonic model: the initial torque over 0.1 s.
+                (10.0 * t.initial_torque_std).powi(2)
+            };
+        }
+        let transition_t = model.transition.transpose();
+        Ok(Self {
+            offset: t.encoder.offset(),
+            gain: steady_gain.clone(),
+            steady_gain,
+            steady_covariance,
+            x: DVector::zeros(n_states),
+            x_next: DVector::zeros(n_states),
+            p: p0.clone(),
+            p_tmp: DMatrix::zeros(n_states, n_states),
+            row: DVector::zeros(n_states),
+            transition_t,
+            p0,
+            started: false,
+            estimate: KalmanEstimate {
+                angles: vec![0.0; n],
+                velocities: vec![0.0; n],
+                ..KalmanEstimate::default()
+            },
+            report: report.clone(),
+            torque_constant,
+            config,
+            model,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &KalmanConfig {
+        &self.config
+    }
+
+    /// The discrete model.
+    pub fn model(&self) -> &DiscreteModel {
+        &self.model
+    }
+
+    /// The steady-state gain `K` (zeros in time-varying mode).
+    pub fn steady_state_gain(&self) -> &DVector<f64> {
+        &self.steady_gain
+    }
+
+    /// The steady-state a-priori covariance (zeros in time-varying mode).
+    pub fn steady_state_covariance(&self) -> &DMatrix<f64> {
+        &self.steady_covariance
+    }
+
+    /// The gain used at the last step (the steady-state gain, or the current time-varying gain).
+    pub fn gain(&self) -> &DVector<f64> {
+        &self.gain
+    }
+
+    /// The current state estimate `x̂_{k+1|k}` (after the last step's prediction).
+    pub fn state(&self) -> &DVector<f64> {
+        &self.x
+    }
+
+    /// The motor torque `u = k_to i - τ̂_par,nl` for one sample at motor velocity `velocity`, N·m.
+    #[inline]
+    fn motor_torque(&self, s: &MeasuredSample, velocity: f64) -> f64 {
+        let a = AlignedSample {
+            current: s.current,
+            angle: s.angle,
+            velocity,
+            acceleration: 0.0,
+        };
+        // parameter_variation includes B_m θ̇, which the model already carries.
+        let nonlinear = self.report.parameter_variation(&a) - self.model.motor_viscous * velocity;
+        self.torque_constant * s.current - nonlinear
+    }
+
+    /// Take sample `k`; return the filtered state at `t_k`. No allocation.
+    pub fn step(&mut self, sample: &MeasuredSample) -> &KalmanEstimate {
+        let n = self.model.masses;
+        let t0 = self.model.torque_index;
+        let y = sample.angle + self.offset;
+        if !self.started {
+            self.started = true;
+            self.x.fill(0.0);
+            for i in 0..=n {
+                self.x[i] = y;
+            }
+            if self.config.gain == GainMode::TimeVarying {
+                self.p.copy_from(&self.p0);
+            }
+        }
+        let innovation = y - self.x[0];
+        if self.config.gain == GainMode::TimeVarying {
+            let r = self.model.measurement_variance;
+            let s = self.p[(0, 0)] + r;
+            self.gain.copy_from(&self.p.column(0));
+            self.gain /= s;
+            // Joseph form P ← (I - K Cᵀ) P (I - K Cᵀ)ᵀ + R K Kᵀ (C = e_0): keeps P
+            // symmetric positive semi-definite in floating point, which the short
+            // form P - K S Kᵀ does not when the variances span ten decades.
+            self.row.copy_from(&self.p.row(0).transpose());
+            self.p.ger(-1.0, &self.gain, &self.row, 1.0);
+            self.row.copy_from(&self.p.column(0));
+            self.p.ger(-1.0, &self.row, &self.gain, 1.0);
+            self.p.ger(r, &self.gain, &self.gain, 1.0);
+            symmetrize(&mut self.p);
+        }
+        self.x.axpy(innovation, &self.gain, 1.0);
+        let e = &mut self.estimate;
+        e.motor_angle = self.x[0];
+        e.motor_velocity = self.x[n + 1];
+        for i in 0..n {
+            e.angles[i] = self.x[1 + i];
+            e.velocities[i] = self.x[n + 2 + i];
+        }
+        e.external_torque = self.x[t0];
+        let p_tt = match self.config.gain {
+            GainMode::TimeVarying => self.p[(t0, t0)],
+            GainMode::SteadyState => {
+                let p = &self.steady_covariance;
+                p[(t0, t0)] - p[(t0, 0)].powi(2) / (p[(0, 0)] + self.model.measurement_variance)
+            }
+        };
+        e.external_torque_std = p_tt.max(0.0).sqrt();
+        e.innovation = innovation;
+        let u = self.motor_torque(sample, self.x[n + 1]);
+        self.estimate.motor_torque = u;
+        self.x_next.gemv(1.0, &self.model.transition, &self.x, 0.0);
+        self.x_next.axpy(u, &self.model.input, 1.0);
+        std::mem::swap(&mut self.x, &mut self.x_next);
+        if self.config.gain == GainMode::TimeVarying {
+            self.p_tmp.gemm(1.0, &self.model.transition, &self.p, 0.0);
+            self.p.copy_from(&self.model.process_noise);
+            self.p.gemm(1.0, &self.p_tmp, &self.transition_t, 1.0);
+            symmetrize(&mut self.p);
+        }
+        &self.estimate
+    }
+
+    /// Forget all state (the next sample restarts the filter at rest).
+    pub fn reset(&mut self) {
+        self.started = false;
+        self.x.fill(0.0);
+        if self.config.gain == GainMode::TimeVarying {
+            self.gain.fill(0.0);
+        }
+    }
+
+    /// Run a whole record from a fresh state; one estimate per sample.
+    pub fn filter(&mut self, record: &[MeasuredSample]) -> Vec<KalmanEstimate> {
+        self.reset();
+        record.iter().map(|s| self.step(s).clone()).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::disturbance_observer::ObserverConfig;
+
+    fn nominal_report(dt: f64) -> ActuatorReport {
+        ActuatorReport::nominal(ObserverConfig::paper(dt))
+    }
+
+    fn ideal_encoder() -> EncoderNoise {
+        EncoderNoise {
+            counts_per_rev: None,
+            floor_quantization: false,
+            floor_std: 1e-6,
+        }
+    }
+
+    #[test]
+    fn steady_state_gain_equals_the_converged_time_varying_gain() {
+        let dt = 1e-3;
+        for model in [
+            TorqueModel::RandomWalk { torque_rate: 1.0 },
+            TorqueModel::default(),
+            TorqueModel::Harmonic {
+                frequency: 20.0,
+                torque_acceleration: 100.0,
+            },
+        ] {
+            let chain = ChainParameters::uniform(vec![5e-4, 6e-4], 1.5, 1e-3);
+            let mut cfg = KalmanConfig::new(chain, dt);
+            cfg.tuning.torque_model = model;
+            let report = nominal_report(dt);
+            let ss = KalmanEstimator::new(cfg.clone(), &report).unwrap();
+            cfg.gain = GainMode::TimeVarying;
+            let mut tv = KalmanEstimator::new(cfg, &report).unwrap();
+            let s = MeasuredSample::default();
+            for _ in 0..40_000 {
+                tv.step(&s);
+            }
+            let (k_ss, k_tv) = (ss.steady_state_gain(), tv.gain());
+            let rel = (k_ss - k_tv).norm() / k_ss.norm();
+            eprintln!("{model:?}: |K_ss - K_tv|/|K_ss| = {rel:.3e}");
+            assert!(rel < 1e-6, "{model:?}: {rel}");
+        }
+    }
+
+    /// Simulate the filter's own discrete model with a constant external torque
+    /// and no noise: the estimate converges to the torque, with no bias.
+    #[test]
+    fn constant_torque_estimate_is_unbiased_on_a_noise_free_model() {
+        let dt = 1e-3;
+        let tau = 0.0123;
+        for model in [
+            TorqueModel::RandomWalk { torque_rate: 2.0 },
+            TorqueModel::default(),
+        ] {
+            let chain = ChainParameters {
+                inertias: vec![5e-4, 5e-4, 6e-4],
+                stiffness: vec![1.5, 2.0, 1.2],
+                damping: vec![8e-4, 1e-3, 6e-4],
+            };
+            let mut cfg = KalmanConfig::new(chain, dt);
+            cfg.tuning.torque_model = model;
+            cfg.tuning.encoder = ideal_encoder();
+            let report = nominal_report(dt);
+            let mut f = KalmanEstimator::new(cfg.clone(), &report).unwrap();
+            let m = f.model().clone();
+            let mut x = DVector::<f64>::zeros(m.states());
+            x[m.torque_index] = tau;
+            let kt = report.nominal.torque_constant;
+            let (mut worst, mut worst_angle) = (0.0f64, 0.0f64);
+            for k in 0..20_000 {
+                let t = k as f64 * dt;
+                let current = 0.2 * (3.0 * t).sin() + 0.05 * (40.0 * t).cos();
+                let s = MeasuredSample {
+                    current,
+                    angle: x[0],
+                    velocity: 0.0,
+                };
+                let e = f.step(&s);
+                if k > 15_000 {
+                    worst = worst.max((e.external_torque - tau).abs());
+                    for i in 0..3 {
+                        worst_angle = worst_angle.max((e.angles[i] - x[1 + i]).abs());
+                    }
+                }
+                x = &m.transition * &x + &m.input * (kt * current);
+            }
+            eprintln!(
+                "{model:?}: worst |τ̂ - τ| = {worst:.3e}, worst angle error {worst_angle:.3e} rad"
+            );
+            assert!(worst_angle < 1e-8, "{model:?}: angle error {worst_angle}");
+            // Rounding only: the angles are ~1 rad, the gains up to ~1e4.
+            assert!(worst < 1e-6 * tau, "{model:?}: {worst}");
+        }
+    }
+
+    #[test]
+    fn discretization_matches_the_continuous_rigid_body() {
+        // One mass, very stiff link: Γ of the velocity ≈ dt/(J_m + J_1) after many steps;
+        // here check one step of a free motor-plus-mass against the exact ZOH formula
+        // for the centroid (which sees no spring): Δθ_c = u dt²/(2 ΣJ).
+        let dt = 1e-3;
+        let cfg = KalmanConfig::new(ChainParameters::uniform(vec![4e-4], 3.0, 1e-3), dt);
+        let f = KalmanEstimator::new(cfg, &nominal_report(dt)).unwrap();
+        let m = f.model();
+        let (jm, j1) = (2.09e-5, 4e-4);
+        let dc = (jm * m.input[0] + j1 * m.input[1]) / (jm + j1);
+        let dv = (jm * m.input[2] + j1 * m.input[3]) / (jm + j1);
+        assert!(
+            (dc / (dt * dt / (2.0 * (jm + j1))) - 1.0).abs() < 1e-9,
+            "{dc}"
+        );
+        assert!((dv / (dt / (jm + j1)) - 1.0).abs() < 1e-9, "{dv}");
+    }
+
+    #[test]
+    fn refuses_bad_configuration() {
+        let dt = 1e-3;
+        let chain = ChainParameters::uniform(vec![5e-4], 1.0, 0.0);
+        let mut cfg = KalmanConfig::new(chain, dt);
+        cfg.external_mass = Some(2);
+        assert!(KalmanEstimator::new(cfg.clone(), &nominal_report(dt)).is_err());
+        cfg.external_mass = None;
+        cfg.tuning.torque_model = TorqueModel::RandomWalk { torque_rate: 0.0 };
+        assert!(KalmanEstimator::new(cfg, &nominal_report(dt)).is_err());
+    }
+}

@@ -1,0 +1,97 @@
+//! Shared plant for the `beyond_*` end-to-end tests: the true actuator of
+//! `tests/common/plant.rs` (inertia +15 %, 6th/12th ripple, viscous and
+//! Coulomb friction; reused read-only) at the `lab` sensor preset: 16-bit
+//! encoder (floor), 1 kHz, backward-difference velocity, 5 mA current noise,
+//! 12-bit current ADC over ±5 A.
+// Each test file uses a different subset of the helpers.
+#![allow(dead_code)]
+
+#[path = "../common/plant.rs"]
+pub mod plant;
+
+use flexsense_estimators::actuator_identification::{
+    ActuatorIdentification, ActuatorReport, Anchor,
+};
+use flexsense_estimators::disturbance_observer::{NominalActuator as EstNominal, ObserverConfig};
+use flexsense_estimators::sample::{MeasuredSample, SampleTiming};
+use flexsense_sim::{
+    Chain, Record, Sensors, Signal, SimConfig, Simulator, Substeps, Timing, VelocityMeasurement,
+};
+
+/// `lab` control period, s.
+pub const DT: f64 = 1e-3;
+
+/// The `lab` sensor preset with the given noise seed.
+pub fn lab_sensors(seed: u64) -> Sensors {
+    Sensors {
+        encoder_counts_per_rev: Some(65536),
+        velocity: VelocityMeasurement::BackwardDifference,
+        current_noise_std: 5e-3,
+        current_offset: 0.0,
+        current_adc_bits: Some(12),
+        current_adc_range: 5.0,
+        seed,
+    }
+}
+
+/// A `lab` configuration: the given chain and current, the true actuator of `plant`.
+pub fn lab_config(chain: Chain, input: Signal, seed: u64) -> SimConfig {
+    let mut c = SimConfig::new(chain, input);
+    c.actuator = plant::actuator(1.0);
+    c.sensors = lab_sensors(seed);
+    c.timing = Timing {
+        sample_period: DT,
+        substeps: Substeps::Auto,
+    };
+    c
+}
+
+/// Run a configuration for `seconds`.
+pub fn run(config: SimConfig, seconds: f64) -> Record {
+    let mut sim = Simulator::new(config).expect("valid simulator configuration");
+    sim.run((seconds / DT).round() as usize)
+}
+
+/// The measured stream of a record.
+pub fn measured(rec: &Record) -> Vec<MeasuredSample> {
+    (0..rec.time.len())
+        .map(|k| MeasuredSample {
+            current: rec.measured.current[k],
+            angle: rec.measured.angle[k],
+            velocity: rec.measured.velocity[k],
+        })
+        .collect()
+}
+
+/// Observer settings at the `lab` rate: Table I nominal actuator, `Q` bandwidth `g`.
+pub fn observer(g: f64) -> ObserverConfig {
+    ObserverConfig {
+        nominal: EstNominal::PAPER_TABLE1,
+        bandwidth: g,
+        sample_period: DT,
+        timing: SampleTiming::default(),
+    }
+}
+
+/// Identify the actuator on a 12 s unloaded `lab` record (anchor: the nominal torque constant).
+pub fn identify_actuator() -> ActuatorReport {
+    let rec = run(
+        lab_config(Chain::default(), plant::unloaded_input(), 11),
+        12.0,
+    );
+    ActuatorIdentification::new(observer(100.0), plant::basis())
+        .anchor(Anchor::NominalTorqueConstant)
+        .identify(&measured(&rec))
+        .expect("identification of the unloaded actuator")
+}
+
+/// RMSE / RMS of the truth over `from..`, comparing `estimate[k + lag]` with `truth[k]`.
+pub fn nrmse(estimate: &[f64], truth: &[f64], lag: usize, from: usize) -> f64 {
+    let n = truth.len().min(estimate.len() - lag);
+    let (mut se, mut st) = (0.0, 0.0);
+    for k in from..n {
+        se += (estimate[k + lag] - truth[k]).powi(2);
+        st += truth[k].powi(2);
+    }
+    (se / st).sqrt()
+}
