@@ -79,8 +79,111 @@ pub struct InitialState {
     pub current: f64,
 }
 
-/// Which integrator the simulator uses.
+/// How the rapier engine models the chain's springs and dampers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RapierSprings {
+    /// Link torques `k Δθ + B Δω` computed from the bodies' angles and velocities at the start of
+    /// every rapier step and applied with `add_torque` (symplectic Euler: no numerical damping,
+    /// frequency error `≈ (ωh)²/24`). Default: the accurate choice (crate README, "rapier engine").
+    #[default]
+    AppliedTorques,
+    /// Each link a revolute impulse joint with a `MotorModel::ForceBased` position motor of
+    /// stiffness `k` and damping `B`: rapier's own implicit spring, which adds numerical damping
+    /// of about `ωh/2` per mode (kept for comparison; see the README for its measured error).
+    JointMotors,
+}
+
+/// The environment of the rapier engine: a lever on the last disk that strikes a fixed,
+/// compliant obstacle (a rapier contact). The truth external torque on the last mass is the
+/// torque about the axis of the contact impulses rapier reports, averaged over each sample.
+///
+/// Geometry (metres, visual scale only: the dynamics depend on the angles): the lever is a box
+/// from `0.2·lever_length` to `lever_length` along the disk's +x axis, `lever_width` thick;
+/// the obstacle is a fixed box whose face meets the lever's leading face when the last mass
+/// is at `angle`, covering the outer quarter of the lever.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RapierContact {
+    /// Lever length (tip radius), m (> 0). Default: 0.1.
+    pub lever_length: f64,
+    /// Lever thickness (and height along the axis), m (> 0, < `lever_length`). Default: 0.01.
+    pub lever_width: f64,
+    /// Last-mass angle at which the lever touches the obstacle, rad (|angle| < π). Default: 0.2.
+    pub angle: f64,
+    /// Which way the lever must turn to strike (positive: `θ_n` increasing). Default: positive.
+    pub side: StopSide,
+    /// Contact softness natural frequency, Hz (> 0): rapier's `contact_softness` and
+    /// `static_contact_softness`. Default: 100.
+    pub natural_frequency: f64,
+    /// Contact softness damping ratio (≥ 0). Default: 1.
+    pub damping_ratio: f64,
+    /// Restitution coefficient of both colliders, in `[0, 1]`. Default: 0. Friction is always 0.
+    pub restitution: f64,
+}
+
+impl Default for RapierContact {
+    fn default() -> Self {
+        Self {
+            lever_length: 0.1,
+            lever_width: 0.01,
+            angle: 0.2,
+            side: StopSide::Positive,
+            natural_frequency: 100.0,
+            damping_ratio: 1.0,
+            restitution: 0.0,
+        }
+    }
+}
+
+impl RapierContact {
+    /// The exact engine's penalty [`ContactStop`] matching this contact on a mass of inertia
+    /// `inertia` (kg·m², the last mass's): stiffness `k = J (2πf)²` (the softness frequency),
+    /// damping `c = 2 ζ_e J (2πf)` with `ζ_e = -ln e / √(π² + ln² e)` the damping ratio whose
+    /// free bounce has rapier's restitution `e` (`e = 0`: `ζ_e = 1`). rapier's contact is not
+    /// this spring (it removes the approach velocity in the velocity solve and corrects the
+    /// penetration softly); the README reports how close the two runs come.
+    pub fn equivalent_stop(&self, inertia: f64) -> ContactStop {
+        let w = std::f64::consts::TAU * self.natural_frequency;
+        let zeta = if self.restitution <= 0.0 {
+            1.0
+        } else {
+            let l = -self.restitution.ln();
+            l / (std::f64::consts::PI.powi(2) + l * l).sqrt()
+        };
+        ContactStop {
+            mass: None,
+            angle: self.angle,
+            side: self.side,
+            stiffness: inertia * w * w,
+            damping: 2.0 * zeta * inertia * w,
+        }
+    }
+}
+
+/// Settings of the rapier3d-f64 engine ([`EngineChoice::Rapier`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RapierSettings {
+    /// rapier steps per control sample (≥ 1); each is one `PhysicsPipeline` step of
+    /// `h = dt / substeps` with one solver iteration. Default: 10 (h = 10 µs at 10 kHz; the
+    /// README's table shows agreement and cost against this).
+    pub substeps: u32,
+    /// How the springs and dampers are modelled. Default: applied torques.
+    pub springs: RapierSprings,
+    /// The lever-and-obstacle contact; `None` (default): no environment.
+    pub contact: Option<RapierContact>,
+}
+
+impl Default for RapierSettings {
+    fn default() -> Self {
+        Self {
+            substeps: 10,
+            springs: RapierSprings::AppliedTorques,
+            contact: None,
+        }
+    }
+}
+
+/// Which integrator the simulator uses.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum EngineChoice {
     /// [`EngineChoice::Exact`] when the plant is linear (actuator linear, no contact stop)
     /// and `n ≤` [`crate::engine::EXACT_MAX_MASSES`]; [`EngineChoice::Substepped`] otherwise (default).
@@ -90,6 +193,9 @@ pub enum EngineChoice {
     Exact,
     /// Classical fourth-order Runge-Kutta with substeps ([`Timing::substeps`]), O(n) per substep.
     Substepped,
+    /// The chain as rapier3d-f64 rigid disks (crate feature `rapier`, on by default; without it
+    /// [`crate::Simulator::new`] refuses this choice). [`Timing::substeps`] is not used.
+    Rapier(RapierSettings),
 }
 
 /// Everything the simulator needs. Build it in code (the runner converts scenario files into it).
@@ -307,6 +413,77 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
                 "the exact (ZOH) engine needs a linear plant: no ripple, cogging, Coulomb friction \
                      or contact stop; use EngineChoice::Substepped or Auto"
                     .into(),
+        });
+    }
+    Ok(())
+}
+
+/// Largest `|λ|max h` the rapier engine accepts: with applied spring torques rapier's
+/// symplectic Euler is stable for `ωh < 2` and its frequency error is `(ωh)²/24` (1 % here).
+pub const RAPIER_MAX_LAMBDA_H: f64 = 0.5;
+
+/// Checks the rapier settings against the plant: `rate` is the fastest eigenvalue magnitude
+/// of the linearised plant (rad/s), `dt` the sample period (s).
+pub(crate) fn validate_rapier(
+    plant: &crate::plant::Plant,
+    dt: f64,
+    rate: f64,
+    s: &RapierSettings,
+) -> Result<(), SimError> {
+    if s.substeps == 0 {
+        return Err(SimError::Invalid {
+            field: "engine.rapier.substeps".into(),
+            reason: "must be >= 1, got 0".into(),
+        });
+    }
+    let mut fastest = rate;
+    if let Some(c) = &s.contact {
+        let f = |name: &str| format!("engine.rapier.contact.{name}");
+        if plant.n == 0 {
+            return Err(SimError::Invalid {
+                field: "engine.rapier.contact".into(),
+                reason: "the lever sits on the last mass, and the chain has none (n = 0)".into(),
+            });
+        }
+        positive(|| f("lever_length"), c.lever_length)?;
+        positive(|| f("lever_width"), c.lever_width)?;
+        if c.lever_width >= c.lever_length {
+            return Err(SimError::Invalid {
+                field: f("lever_width"),
+                reason: format!(
+                    "must be below lever_length ({} m), got {} m",
+                    c.lever_length, c.lever_width
+                ),
+            });
+        }
+        finite(|| f("angle"), c.angle)?;
+        if c.angle.abs() >= std::f64::consts::PI {
+            return Err(SimError::Invalid {
+                field: f("angle"),
+                reason: format!("must be in (-pi, pi), got {}", c.angle),
+            });
+        }
+        positive(|| f("natural_frequency"), c.natural_frequency)?;
+        non_negative(|| f("damping_ratio"), c.damping_ratio)?;
+        non_negative(|| f("restitution"), c.restitution)?;
+        if c.restitution > 1.0 {
+            return Err(SimError::Invalid {
+                field: f("restitution"),
+                reason: format!("must be <= 1, got {}", c.restitution),
+            });
+        }
+        fastest = fastest.max(std::f64::consts::TAU * c.natural_frequency);
+    }
+    let h = dt / f64::from(s.substeps);
+    let lambda_h = fastest * h;
+    if lambda_h > RAPIER_MAX_LAMBDA_H {
+        return Err(SimError::UnresolvedMode {
+            field: "engine.rapier.substeps".into(),
+            frequency: fastest,
+            lambda_h,
+            step: h,
+            step_needed: RAPIER_MAX_LAMBDA_H / fastest,
+            substeps_needed: (fastest * dt / RAPIER_MAX_LAMBDA_H).ceil() as u64,
         });
     }
     Ok(())

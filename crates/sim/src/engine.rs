@@ -19,9 +19,11 @@
 //!   engaged, current-loop pole): RK4's local relative error is then below
 //!   `(0.05)⁵/120 ≈ 3e-9` per substep.
 //!
-//! A future rapier3d engine implements [`Engine`] on the same state layout:
-//! it keeps its own bodies, writes the state back after each sample, and is
-//! re-synchronised by [`Engine::reset`].
+//! - `RapierEngine` (module `rapier_engine`, crate feature `rapier`): the chain as
+//!   rapier3d-f64 rigid disks, with an optional lever-and-obstacle contact. It keeps
+//!   its own bodies, writes the state back after each sample, is re-synchronised by
+//!   [`Engine::reset`], and reports the contact torque it generated
+//!   ([`Engine::environment_torques`]) and the poses of its bodies ([`Engine::bodies`]).
 
 use nalgebra::DMatrix;
 
@@ -51,6 +53,71 @@ pub enum EngineKind {
         /// Substeps per control sample.
         substeps: u32,
     },
+    /// rapier3d-f64 rigid bodies, this many rapier steps per control sample.
+    Rapier {
+        /// rapier steps per control sample.
+        substeps: u32,
+        /// How the springs are modelled.
+        springs: crate::config::RapierSprings,
+    },
+}
+
+/// What a body of the rapier engine's scene stands for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BodyRole {
+    /// The actuator rotor (degree of freedom 0).
+    Motor,
+    /// Lumped mass `i`, 1-based.
+    Mass(usize),
+    /// The lever on the last disk (moves with it).
+    Lever,
+    /// The fixed obstacle.
+    Obstacle,
+}
+
+/// The shape drawn for a body (the dynamics depend only on the inertias; sizes are visual,
+/// except the lever's and the obstacle's, which are the colliders).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BodyShape {
+    /// A cylinder (disk) along the body's local +z axis.
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+        /// Half of the length along z, m.
+        half_height: f64,
+    },
+    /// A box centred on the body's pose.
+    Cuboid {
+        /// Half extents along the local x, y, z axes, m.
+        half_extents: [f64; 3],
+    },
+}
+
+/// The world pose of one body at the sample instant `t_k` (the common axis is world +z).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyPose {
+    /// What the body is.
+    pub role: BodyRole,
+    /// Its shape, in its own frame.
+    pub shape: BodyShape,
+    /// Position of the shape's centre, m.
+    pub translation: [f64; 3],
+    /// Orientation as a unit quaternion `[x, y, z, w]`.
+    pub rotation: [f64; 4],
+}
+
+/// One contact point rapier solved in the last rapier step of the control interval
+/// `[t_k, t_{k+1})` in which the lever touched the obstacle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactPoint {
+    /// The solver contact point (midpoint of the two surface points), world frame, m.
+    pub point: [f64; 3],
+    /// Unit normal of the force on the lever, world frame.
+    pub normal: [f64; 3],
+    /// Normal force on the lever in that rapier step (impulse / step), N (≥ 0).
+    pub force: f64,
+    /// Its torque about the axis (+z), N·m.
+    pub torque: f64,
 }
 
 /// Advances the plant state over one control sample with the inputs held.
@@ -65,6 +132,26 @@ pub trait Engine: std::fmt::Debug + Send {
     /// Re-synchronises any internal state with `state` (called on reset).
     fn reset(&mut self, state: &[f64]) {
         let _ = state;
+    }
+    /// True when the engine generates external torques of its own (contact with an
+    /// environment it simulates); the simulator then advances before filling the truth,
+    /// so that the sample carries the torque acting over `[t_k, t_{k+1})`.
+    fn has_environment(&self) -> bool {
+        false
+    }
+    /// Adds to `out` (N·m, one per degree of freedom) the mean external torque the engine's
+    /// environment applied over the last [`advance`](Self::advance). Default: none.
+    fn environment_torques(&self, out: &mut [f64]) {
+        let _ = out;
+    }
+    /// The poses of the engine's bodies at the start of the last advance (`t_k`); empty for
+    /// engines without bodies.
+    fn bodies(&self) -> &[BodyPose] {
+        &[]
+    }
+    /// The contact points solved during the last advance; empty without contact.
+    fn contacts(&self) -> &[ContactPoint] {
+        &[]
     }
 }
 

@@ -42,6 +42,13 @@
 //! [`EngineChoice::Auto`] picks between them; both hold the inputs the same
 //! way and agree to 1e-10 rad on Table I's chain.
 //!
+//! - **Rapier** ([`EngineChoice::Rapier`], crate feature `rapier`, on by default): the
+//!   chain as rapier3d-f64 rigid disks, spring torques applied per rapier step (or rapier
+//!   joint motors), and optionally a lever on the last disk striking a fixed compliant
+//!   obstacle ([`RapierContact`]), whose reported contact impulses give the truth external
+//!   torque. Never chosen by `Auto`. [`Simulator::bodies`] and [`Simulator::contacts`]
+//!   give its poses and contact points for a 3D view.
+//!
 //! # Example
 //!
 //! ```
@@ -64,9 +71,9 @@
 //!
 //! - No electrical dynamics beyond the optional first-order current loop (no
 //!   voltage limits, back-EMF, PWM); no current saturation.
-//! - No 3-D geometry or contact detection: the only contact is the penalty
-//!   [`ContactStop`] on one rotation angle (a rapier3d engine is a separate
-//!   issue; [`Engine`] is the seam for it).
+//! - No 3-D geometry or contact detection in the exact and RK4 engines: their only
+//!   contact is the penalty [`ContactStop`] on one rotation angle. The rapier engine
+//!   has one lever and one obstacle, nothing more general.
 //! - No backlash, stiction (friction is smooth), or nonlinear springs.
 //! - It never parses files (except CSV samples in [`signal`]); scenario
 //!   files are the runner's job.
@@ -90,14 +97,19 @@ pub mod error;
 pub mod modal;
 pub mod params;
 mod plant;
+#[cfg(feature = "rapier")]
+mod rapier_engine;
 pub mod record;
 pub mod sample;
 pub mod sensors;
 pub mod signal;
 pub mod simulator;
 
-pub use config::{ContactStop, EngineChoice, ExternalTorque, InitialState, SimConfig, StopSide};
-pub use engine::{Engine, EngineKind};
+pub use config::{
+    ContactStop, EngineChoice, ExternalTorque, InitialState, RapierContact, RapierSettings,
+    RapierSprings, SimConfig, StopSide,
+};
+pub use engine::{BodyPose, BodyRole, BodyShape, ContactPoint, Engine, EngineKind};
 pub use error::SimError;
 pub use modal::{Mode, Modes, modal_analysis};
 pub use params::*;

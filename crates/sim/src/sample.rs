@@ -10,7 +10,9 @@
 //! Accelerations, torques and disturbance parts in the truth are those acting
 //! just after `t_k` (with `u_k` and the held external torques applied), so the
 //! equations of motion hold exactly on every sample; a contact-stop torque is
-//! evaluated at the state at `t_k`.
+//! evaluated at the state at `t_k`. With the rapier engine's lever contact, the
+//! external torque on the last mass is the mean contact torque over `[t_k, t_{k+1})`
+//! (its impulse over the sample divided by `dt`), held like a signal torque.
 
 /// What a real drive measures at one control sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -2,9 +2,10 @@
 //! producing the [`Sample`] stream.
 
 use crate::config::{EngineChoice, ExternalTorque, SimConfig, validate_parameters};
+use crate::config::{RapierSettings, validate_rapier};
 use crate::engine::{
-    EXACT_MAX_MASSES, Engine, EngineKind, ExactEngine, SubsteppedEngine, choose_substeps,
-    fastest_rate,
+    BodyPose, ContactPoint, EXACT_MAX_MASSES, Engine, EngineKind, ExactEngine, SubsteppedEngine,
+    choose_substeps, fastest_rate,
 };
 use crate::error::SimError;
 use crate::modal::{Modes, modal_analysis};
@@ -34,6 +35,10 @@ pub struct Simulator {
     state: Vec<f64>,
     /// Held signal torque per degree of freedom (index 0, the motor, stays 0).
     ext: Vec<f64>,
+    /// Signal plus engine-environment torques of the sample (engines with an environment).
+    ext_truth: Vec<f64>,
+    /// The state at `t_k`, kept while an engine with an environment advances.
+    previous: Vec<f64>,
     sample: Sample,
     index: u64,
 }
@@ -70,11 +75,13 @@ impl Simulator {
         let modes = modal_analysis(config.actuator.inertia, &config.chain);
         let exact = match config.engine {
             EngineChoice::Exact => true,
-            EngineChoice::Substepped => false,
+            EngineChoice::Substepped | EngineChoice::Rapier(_) => false,
             EngineChoice::Auto => config.is_linear() && n <= EXACT_MAX_MASSES,
         };
         let rate = fastest_rate(&plant);
-        let engine: Box<dyn Engine> = if exact {
+        let engine: Box<dyn Engine> = if let EngineChoice::Rapier(settings) = config.engine {
+            rapier_engine(&plant, dt, rate, settings)?
+        } else if exact {
             let mut dofs: Vec<usize> = externals.iter().map(|(m, _)| *m).collect();
             dofs.sort_unstable();
             dofs.dedup();
@@ -85,6 +92,7 @@ impl Simulator {
         };
 
         let nd = plant.dofs();
+        let plant_state_len = plant.state_len();
         let mut initial_state = vec![0.0; plant.state_len()];
         let init = &config.initial;
         initial_state[0] = init.motor_angle;
@@ -117,6 +125,8 @@ impl Simulator {
             state: initial_state.clone(),
             initial_state,
             ext: vec![0.0; nd],
+            ext_truth: vec![0.0; nd],
+            previous: vec![0.0; plant_state_len],
             sample: Sample {
                 truth,
                 ..Sample::default()
@@ -139,15 +149,26 @@ impl Simulator {
         if self.plant.current_loop.is_none() {
             self.state[2 * nd] = u;
         }
-        self.plant
-            .truth(&self.state, u, &self.ext, &mut self.sample.truth);
+        if self.engine.has_environment() {
+            // The environment's torque over [t_k, t_{k+1}) is known only once the engine has
+            // advanced: advance first, then fill the truth at t_k with it (like a held signal).
+            self.previous.copy_from_slice(&self.state);
+            self.engine.advance(&mut self.state, u, &self.ext);
+            self.ext_truth.copy_from_slice(&self.ext);
+            self.engine.environment_torques(&mut self.ext_truth);
+            self.plant
+                .truth(&self.previous, u, &self.ext_truth, &mut self.sample.truth);
+        } else {
+            self.plant
+                .truth(&self.state, u, &self.ext, &mut self.sample.truth);
+            self.engine.advance(&mut self.state, u, &self.ext);
+        }
         let t = &self.sample.truth;
         self.sample.measured = self
             .sensors
             .measure(t.motor_angle, t.motor_velocity, t.current);
         self.sample.index = self.index;
         self.sample.time = self.index as f64 * self.config.timing.sample_period;
-        self.engine.advance(&mut self.state, u, &self.ext);
         self.index += 1;
         &self.sample
     }
@@ -205,4 +226,50 @@ impl Simulator {
     pub fn sample(&self) -> &Sample {
         &self.sample
     }
+
+    /// The world poses of the rapier engine's bodies (motor and mass disks, lever,
+    /// obstacle) at the instant of the last sample returned by [`step`](Self::step)
+    /// (after [`new`](Self::new) or [`reset`](Self::reset): at `t = 0`); `None` for the
+    /// engines without bodies.
+    pub fn bodies(&self) -> Option<&[BodyPose]> {
+        let b = self.engine.bodies();
+        (!b.is_empty()).then_some(b)
+    }
+
+    /// The contact points of the rapier engine's lever and obstacle during the interval
+    /// after the last sample (empty when not touching or for other engines).
+    pub fn contacts(&self) -> &[ContactPoint] {
+        self.engine.contacts()
+    }
+}
+
+/// Builds the rapier engine, or the error that refuses the configuration.
+#[cfg(feature = "rapier")]
+fn rapier_engine(
+    plant: &Plant,
+    dt: f64,
+    rate: f64,
+    settings: RapierSettings,
+) -> Result<Box<dyn Engine>, SimError> {
+    validate_rapier(plant, dt, rate, &settings)?;
+    Ok(Box::new(crate::rapier_engine::RapierEngine::new(
+        plant.clone(),
+        dt,
+        settings,
+    )))
+}
+
+/// Without the `rapier` feature the choice is refused.
+#[cfg(not(feature = "rapier"))]
+fn rapier_engine(
+    plant: &Plant,
+    dt: f64,
+    rate: f64,
+    settings: RapierSettings,
+) -> Result<Box<dyn Engine>, SimError> {
+    validate_rapier(plant, dt, rate, &settings)?;
+    Err(SimError::Invalid {
+        field: "engine".into(),
+        reason: "flexsense-sim was built without its `rapier` feature".into(),
+    })
 }
