@@ -1,11 +1,4 @@
 //! flexsense-estimators: sensorless torque estimation for a motor driving a
-//!
-//! # Beyond the paper
-//!
-//! - [`kalman::KalmanEstimator`]: external torque and every mass's angle and
-//!   velocity from one linear Kalman filter on the whole drive.
-//! - [`fullband_identification::FullbandIdentification`]: `k`, `B` from the
-//!   driving-point impedance at multisine lines.
 //! flexible chain of `n` lumped inertias, from what a real drive measures —
 //! the motor **current**, **encoder angle** and **velocity** at the control
 //! rate — plus the nominal actuator parameters, the known inertias `J_1..J_n`
@@ -149,6 +142,21 @@
 //! }
 //! # Ok::<(), flexsense_estimators::EstimatorError>(())
 //! ```
+//!
+//! # Beyond the paper
+//!
+//! For comparison on the same data (DESIGN §3):
+//! - [`kalman::KalmanEstimator`]: external torque and every mass's angle and
+//!   velocity from one linear Kalman filter on the whole drive (identified
+//!   actuator, known inertias, identified `k`, `B`), the external torque a
+//!   random walk, a constant-rate or a harmonic state; steady-state gain from
+//!   the Riccati equation (streaming) or time-varying (short records); no
+//!   differentiators, no latency.
+//! - [`fullband_identification::FullbandIdentification`]: `k`, `B` (uniform
+//!   or per link) from the driving-point impedance `τ_ref/θ_m` at the lines of
+//!   a periodic multisine ([`fullband_identification::ExcitationDesign`]),
+//!   Levenberg-Marquardt on log-parameters, with standard errors; needs no
+//!   rigid assumption and has no integration drift.
 
 pub mod actuator_identification;
 pub mod disturbance_observer;
@@ -157,8 +165,6 @@ pub mod external_torque;
 pub mod filters;
 pub mod fit;
 pub mod flexible_motion_observer;
-pub mod fullband_identification;
-pub mod kalman;
 pub mod fullband_identification;
 pub mod kalman;
 pub mod pipeline;
