@@ -79,7 +79,9 @@ pub struct RunData {
 impl RunData {
     /// The channel of `quantity` from `source`, if present.
     pub fn channel(&self, quantity: &str, source: &Source) -> Option<&Channel> {
-        self.channels.iter().find(|c| c.quantity == quantity && &c.source == source)
+        self.channels
+            .iter()
+            .find(|c| c.quantity == quantity && &c.source == source)
     }
 
     /// The distinct quantities, in first-seen order.

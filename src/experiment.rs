@@ -16,6 +16,7 @@ use flexsense_estimators::flexible_motion_observer::{
     ChainInput, ChainParameters, FlexibleMotionObserver, Quantity, observe_offline,
 };
 use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
+use flexsense_estimators::rigid_motion::RigidMotion;
 use flexsense_estimators::sample::{CurrentTiming, MeasuredSample, SampleTiming, VelocityTiming};
 use flexsense_estimators::stiffness_identification::{
     Mode, RigidRecord, StiffnessIdentification, StiffnessReport,
@@ -89,8 +90,16 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             sim::VelocityMeasurement::Ideal => VelocityTiming::Instantaneous,
         },
     };
-    let ident_observer = ObserverConfig { nominal, bandwidth: IDENTIFICATION_BANDWIDTH, sample_period: dt, timing };
-    let observer = ObserverConfig { bandwidth: plan.estimators.bandwidth, ..ident_observer };
+    let ident_observer = ObserverConfig {
+        nominal,
+        bandwidth: IDENTIFICATION_BANDWIDTH,
+        sample_period: dt,
+        timing,
+    };
+    let observer = ObserverConfig {
+        bandwidth: plan.estimators.bandwidth,
+        ..ident_observer
+    };
     let mut parameters = Vec::new();
     let mut reports = Vec::new();
     let mut phases = Vec::new();
@@ -100,11 +109,20 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     let report = match &plan.actuator {
         ActuatorPlan::Nominal => ActuatorReport::nominal(ident_observer),
         ActuatorPlan::Truth => truth_report(ident_observer, actuator, &run_cfg.nominal),
-        ActuatorPlan::Experiment { sim: cfg, samples, settle, basis, anchor } => {
+        ActuatorPlan::Experiment {
+            sim: cfg,
+            samples,
+            settle,
+            basis,
+            anchor,
+        } => {
             let record = simulate(cfg, *samples, "actuator identification", progress)?;
             let measured = measured(&record);
             phases.push(phase_record("actuator", &record));
-            let mut ident = ActuatorIdentification::new(ident_observer, build_basis(basis, actuator.pole_pairs));
+            let mut ident = ActuatorIdentification::new(
+                ident_observer,
+                build_basis(basis, actuator.pole_pairs),
+            );
             ident.anchor = match anchor {
                 AnchorPlan::Nominal => Anchor::NominalTorqueConstant,
                 AnchorPlan::TorqueConstant(k) => Anchor::TorqueConstant(*k),
@@ -115,7 +133,10 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
                 .identify(&measured)
                 .context("identification.actuator: the actuator fit failed")?;
             actuator_parameters(&report, actuator, &run_cfg.nominal, &mut parameters);
-            reports.push(TextReport { title: "Actuator identification".into(), markdown: fenced(&report.to_string()) });
+            reports.push(TextReport {
+                title: "Actuator identification".into(),
+                markdown: fenced(&report.to_string()),
+            });
             report
         }
     };
@@ -131,10 +152,18 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             stiffness: true_k.clone(),
             damping: true_b.clone(),
         }),
-        Some(ChainPlan::Known { stiffness, damping }) => {
-            Some(ChainParameters::uniform(inertias.clone(), *stiffness, *damping))
-        }
-        Some(ChainPlan::Experiment { sim: cfg, samples, settle, use_mode }) => {
+        Some(ChainPlan::Known { stiffness, damping }) => Some(ChainParameters::uniform(
+            inertias.clone(),
+            *stiffness,
+            *damping,
+        )),
+        Some(ChainPlan::Experiment {
+            sim: cfg,
+            samples,
+            settle,
+            use_mode,
+            phasor_lines,
+        }) => {
             let record = simulate(cfg, *samples, "stiffness identification", progress)?;
             phases.push(phase_record("chain", &record));
             let mut obs = ReflectedTorqueObserver::new(ident_observer, &report)
@@ -145,20 +174,55 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
                 let mut id = StiffnessIdentification::new(inertias.clone(), dt).mode(mode);
                 id.stiffness_ratios = ratios.clone();
                 id.settle_time = *settle;
-                id.identify(&rigid)
-                    .with_context(|| format!("identification.chain: the {mode:?} stiffness fit failed"))
+                match phasor_lines {
+                    None => id.identify(&rigid),
+                    Some(lines) => id.identify_phasor(&rigid, lines),
+                }
+                .with_context(|| format!("identification.chain: the {mode:?} stiffness fit failed"))
             };
             let paper = fit(Mode::Paper)?;
             let corrected = fit(Mode::Corrected)?;
+            // The printed eq. 30 measures the compliance from the motor to the centroid: k/C.
+            parameters.push(ParameterResult::new(
+                "centroid_stiffness",
+                "paper",
+                Some(true_k[0] / paper.compliance_factor),
+                paper.stiffness,
+                Some(paper.stiffness_se),
+            ));
             for (name, r) in [("paper", &paper), ("corrected", &corrected)] {
-                parameters.push(ParameterResult::new("stiffness", name, Some(true_k[0]), r.stiffness, Some(r.stiffness_se)));
-                parameters.push(ParameterResult::new("damping", name, Some(true_b[0]), r.damping, Some(r.damping_se)));
+                parameters.push(ParameterResult::new(
+                    "stiffness",
+                    name,
+                    Some(true_k[0]),
+                    r.stiffness,
+                    Some(r.stiffness_se),
+                ));
+                parameters.push(ParameterResult::new(
+                    "damping",
+                    name,
+                    Some(true_b[0]),
+                    r.damping,
+                    Some(r.damping_se),
+                ));
             }
             reports.push(TextReport {
                 title: "Stiffness identification".into(),
-                markdown: stiffness_markdown(&paper, &corrected, true_k[0], true_b[0], *use_mode),
+                markdown: format!(
+                    "Fit: {}.\n\n{}",
+                    match phasor_lines {
+                        None =>
+                            "time domain (trapezoidal double integration, eq. 26-30)".to_owned(),
+                        Some(l) => format!("phasors at the excitation lines {l:?} rad/s"),
+                    },
+                    stiffness_markdown(&paper, &corrected, true_k[0], true_b[0], *use_mode)
+                ),
             });
-            let chosen = if *use_mode == ModeChoice::Paper { &paper } else { &corrected };
+            let chosen = if *use_mode == ModeChoice::Paper {
+                &paper
+            } else {
+                &corrected
+            };
             Some(ChainParameters {
                 inertias: inertias.clone(),
                 stiffness: chosen.link_stiffness.clone(),
@@ -180,27 +244,36 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         motor_inertia: run_cfg.actuator.inertia,
         channels: Vec::new(),
         reports,
-        filtered_for: vec!["observer".into(), "paper".into()],
+        filtered_for: vec!["observer".into(), "paper".into(), "rigid_motion".into()],
     };
     truth_channels(&record, len, &mut data.channels);
 
-    let mut reflected = ReflectedTorqueObserver::new(observer, &report).context("estimators: reflected torque observer")?;
+    let mut reflected = ReflectedTorqueObserver::new(observer, &report)
+        .context("estimators: reflected torque observer")?;
     let q = reflected.q();
     let mut tau_ref = Vec::with_capacity(len + 1);
     let mut inputs = Vec::with_capacity(len + 1);
     let mut rigid_out = Vec::with_capacity(len + 1);
     let total_inertia: f64 = inertias.iter().sum();
-    let mut rigid = if n > 0 { Some(RigidBaseline::new(total_inertia).context("estimators: rigid baseline")?) } else { None };
+    let mut rigid = if n > 0 {
+        Some(RigidBaseline::new(total_inertia).context("estimators: rigid baseline")?)
+    } else {
+        None
+    };
     for s in &measured {
         let r = reflected.step(s);
         tau_ref.push(r.reflected_torque);
-        inputs.push(ChainInput { motor_angle: r.dob.motor_angle, reflected_torque: r.reflected_torque });
+        inputs.push(ChainInput {
+            motor_angle: r.dob.motor_angle,
+            reflected_torque: r.reflected_torque,
+        });
         if let Some(b) = rigid.as_mut() {
             rigid_out.push(b.step(&r));
         }
     }
     let shift = |v: &[f64]| v[1..=len].to_vec();
-    data.channels.push(est("reflected_torque", "observer", "N·m", shift(&tau_ref)));
+    data.channels
+        .push(est("reflected_torque", "observer", "N·m", shift(&tau_ref)));
     let truth_ref = &record.truth.reflected_torque[..len];
     data.channels.push(Channel {
         quantity: "reflected_torque".into(),
@@ -210,33 +283,101 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     });
 
     let methods = &plan.estimators.methods;
+    if methods.iter().any(|m| m == "rigid_motion") && n > 0 {
+        // Eq. 26: θ̂_c = ∬τ̂_ref/ΣJ + c1 t + c2, the constants fitted to Q[θ_m]
+        // (θ_m - θ_c is small where this estimate is meant to be used).
+        let tau = shift(&tau_ref);
+        let qm: Vec<f64> = inputs[1..=len].iter().map(|i| i.motor_angle).collect();
+        let rigid = RigidMotion::integrate(&tau, total_inertia, dt)
+            .context("estimators: rigid motion (eq. 26)")?;
+        let (c1, c2) = fit_line(&data.time, &qm, &rigid.angle);
+        let (angle, _) = rigid.with_constants(c1, c2 + c1 * data.time[0]);
+        data.channels
+            .push(est("centroid.angle", "rigid_motion", "rad", angle));
+        let truth: Vec<f64> = (0..len)
+            .map(|k| {
+                (0..n)
+                    .map(|i| inertias[i] * record.truth.angles[i][k])
+                    .sum::<f64>()
+                    / total_inertia
+            })
+            .collect();
+        data.channels.push(Channel {
+            quantity: "centroid.angle".into(),
+            source: Source::TruthFiltered,
+            unit: "rad",
+            values: LowPassCascade::new(vec![q.clone()]).filter(&truth),
+        });
+        data.channels.push(Channel {
+            quantity: "centroid.angle".into(),
+            source: Source::Truth,
+            unit: "rad",
+            values: truth,
+        });
+    }
     if methods.iter().any(|m| m == "rigid") && n > 0 {
-        data.channels.push(est("external_torque", "rigid", "N·m", shift(&rigid_out)));
+        data.channels
+            .push(est("external_torque", "rigid", "N·m", shift(&rigid_out)));
     }
     if let (true, Some(params)) = (methods.iter().any(|m| m == "paper"), chain_params.as_ref()) {
         let differentiator = match plan.estimators.differentiator {
-            DifferentiatorSpec::Filtered { bandwidth_rad_per_s } => Differentiator::Filtered { bandwidth: bandwidth_rad_per_s },
-            DifferentiatorSpec::SavitzkyGolay { window, order } => Differentiator::SavitzkyGolay { half_window: window / 2, order },
+            DifferentiatorSpec::Filtered {
+                bandwidth_rad_per_s,
+            } => Differentiator::Filtered {
+                bandwidth: bandwidth_rad_per_s,
+            },
+            DifferentiatorSpec::SavitzkyGolay { window, order } => Differentiator::SavitzkyGolay {
+                half_window: window / 2,
+                order,
+            },
         };
-        let chain = observe_offline(params, differentiator, &inputs, dt).context("estimators: flexible-motion observer chain")?;
+        let chain = observe_offline(params, differentiator, &inputs, dt)
+            .context("estimators: flexible-motion observer chain")?;
         for i in 0..n {
-            data.channels.push(est(&format!("mass{}.angle", i + 1), "paper", "rad", shift(&chain.angles[i])));
-            data.channels.push(est(&format!("mass{}.velocity", i + 1), "paper", "rad/s", shift(&chain.velocities[i])));
+            data.channels.push(est(
+                &format!("mass{}.angle", i + 1),
+                "paper",
+                "rad",
+                shift(&chain.angles[i]),
+            ));
+            data.channels.push(est(
+                &format!("mass{}.velocity", i + 1),
+                "paper",
+                "rad/s",
+                shift(&chain.velocities[i]),
+            ));
         }
-        data.channels.push(est("external_torque", "paper", "N·m", shift(&chain.external_torque)));
+        data.channels.push(est(
+            "external_torque",
+            "paper",
+            "N·m",
+            shift(&chain.external_torque),
+        ));
         // References: the truth through the low-pass each output carries.
         if let Differentiator::Filtered { .. } = differentiator {
             let observer_chain = FlexibleMotionObserver::new(params.clone(), differentiator, dt)?;
             for i in 0..n {
                 for (what, qty, unit, truth) in [
-                    ("angle", Quantity::Angle(i + 1), "rad", &record.truth.angles[i]),
-                    ("velocity", Quantity::Velocity(i + 1), "rad/s", &record.truth.velocities[i]),
+                    (
+                        "angle",
+                        Quantity::Angle(i + 1),
+                        "rad",
+                        &record.truth.angles[i],
+                    ),
+                    (
+                        "velocity",
+                        Quantity::Velocity(i + 1),
+                        "rad/s",
+                        &record.truth.velocities[i],
+                    ),
                 ] {
                     data.channels.push(Channel {
                         quantity: format!("mass{}.{what}", i + 1),
                         source: Source::TruthFiltered,
                         unit,
-                        values: observer_chain.reference_filter(&q, qty).filter(&truth[..len]),
+                        values: observer_chain
+                            .reference_filter(&q, qty)
+                            .filter(&truth[..len]),
                     });
                 }
             }
@@ -245,7 +386,9 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
                 quantity: "external_torque".into(),
                 source: Source::TruthFiltered,
                 unit: "N·m",
-                values: observer_chain.reference_filter(&q, Quantity::ExternalTorque).filter(&ext),
+                values: observer_chain
+                    .reference_filter(&q, Quantity::ExternalTorque)
+                    .filter(&ext),
             });
         }
     }
@@ -253,12 +396,46 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
 
     let signals = metrics::signal_results(&data, plan.settle);
     let expectations = metrics::check(&plan.expect, &parameters, &signals);
-    data.reports.push(TextReport { title: "Run summary".into(), markdown: summary_markdown(plan, &parameters, &signals, &expectations) });
-    Ok(Outcome { data, parameters, signals, expectations, phases })
+    data.reports.push(TextReport {
+        title: "Run summary".into(),
+        markdown: summary_markdown(plan, &parameters, &signals, &expectations),
+    });
+    Ok(Outcome {
+        data,
+        parameters,
+        signals,
+        expectations,
+        phases,
+    })
 }
 
-fn simulate(cfg: &sim::SimConfig, samples: usize, what: &str, progress: Progress<'_>) -> Result<sim::Record> {
-    let mut s = sim::Simulator::new(cfg.clone()).with_context(|| format!("{what}: the simulator refused the configuration"))?;
+/// Least-squares `c1, c2` of `y - x ≈ c1 t + c2`.
+fn fit_line(t: &[f64], y: &[f64], x: &[f64]) -> (f64, f64) {
+    let n = t.len() as f64;
+    let (mut st, mut sr, mut stt, mut str_) = (0.0, 0.0, 0.0, 0.0);
+    for k in 0..t.len() {
+        let r = y[k] - x[k];
+        st += t[k];
+        sr += r;
+        stt += t[k] * t[k];
+        str_ += t[k] * r;
+    }
+    let den = n * stt - st * st;
+    if den.abs() < f64::MIN_POSITIVE {
+        return (0.0, sr / n);
+    }
+    let c1 = (n * str_ - st * sr) / den;
+    (c1, (sr - c1 * st) / n)
+}
+
+fn simulate(
+    cfg: &sim::SimConfig,
+    samples: usize,
+    what: &str,
+    progress: Progress<'_>,
+) -> Result<sim::Record> {
+    let mut s = sim::Simulator::new(cfg.clone())
+        .with_context(|| format!("{what}: the simulator refused the configuration"))?;
     let mut record = sim::Record::with_capacity(cfg.chain.len(), samples, cfg.timing.sample_period);
     let chunk = (samples / 100).max(1);
     for k in 0..samples {
@@ -273,7 +450,11 @@ fn simulate(cfg: &sim::SimConfig, samples: usize, what: &str, progress: Progress
 
 fn measured(r: &sim::Record) -> Vec<MeasuredSample> {
     (0..r.len())
-        .map(|k| MeasuredSample { current: r.measured.current[k], angle: r.measured.angle[k], velocity: r.measured.velocity[k] })
+        .map(|k| MeasuredSample {
+            current: r.measured.current[k],
+            angle: r.measured.angle[k],
+            velocity: r.measured.velocity[k],
+        })
         .collect()
 }
 
@@ -288,11 +469,18 @@ fn phase_record(phase: &'static str, r: &sim::Record) -> PhaseRecord {
 }
 
 fn est(quantity: &str, method: &str, unit: &'static str, values: Vec<f64>) -> Channel {
-    Channel { quantity: quantity.into(), source: Source::Estimate(method.into()), unit, values }
+    Channel {
+        quantity: quantity.into(),
+        source: Source::Estimate(method.into()),
+        unit,
+        values,
+    }
 }
 
 fn external_sum(r: &sim::Record, len: usize) -> Vec<f64> {
-    (0..len).map(|k| r.truth.external_torques.iter().map(|e| e[k]).sum()).collect()
+    (0..len)
+        .map(|k| r.truth.external_torques.iter().map(|e| e[k]).sum())
+        .collect()
 }
 
 fn truth_channels(r: &sim::Record, len: usize, out: &mut Vec<Channel>) {
@@ -302,17 +490,57 @@ fn truth_channels(r: &sim::Record, len: usize, out: &mut Vec<Channel>) {
         unit,
         values: v[..len].to_vec(),
     };
-    out.push(ch("motor.angle", Source::Truth, "rad", &r.truth.motor_angle));
-    out.push(ch("motor.angle", Source::Measured, "rad", &r.measured.angle));
-    out.push(ch("motor.velocity", Source::Truth, "rad/s", &r.truth.motor_velocity));
-    out.push(ch("motor.velocity", Source::Measured, "rad/s", &r.measured.velocity));
+    out.push(ch(
+        "motor.angle",
+        Source::Truth,
+        "rad",
+        &r.truth.motor_angle,
+    ));
+    out.push(ch(
+        "motor.angle",
+        Source::Measured,
+        "rad",
+        &r.measured.angle,
+    ));
+    out.push(ch(
+        "motor.velocity",
+        Source::Truth,
+        "rad/s",
+        &r.truth.motor_velocity,
+    ));
+    out.push(ch(
+        "motor.velocity",
+        Source::Measured,
+        "rad/s",
+        &r.measured.velocity,
+    ));
     out.push(ch("motor.current", Source::Truth, "A", &r.truth.current));
-    out.push(ch("motor.current", Source::Measured, "A", &r.measured.current));
+    out.push(ch(
+        "motor.current",
+        Source::Measured,
+        "A",
+        &r.measured.current,
+    ));
     for i in 0..r.masses() {
-        out.push(ch(&format!("mass{}.angle", i + 1), Source::Truth, "rad", &r.truth.angles[i]));
-        out.push(ch(&format!("mass{}.velocity", i + 1), Source::Truth, "rad/s", &r.truth.velocities[i]));
+        out.push(ch(
+            &format!("mass{}.angle", i + 1),
+            Source::Truth,
+            "rad",
+            &r.truth.angles[i],
+        ));
+        out.push(ch(
+            &format!("mass{}.velocity", i + 1),
+            Source::Truth,
+            "rad/s",
+            &r.truth.velocities[i],
+        ));
     }
-    out.push(ch("reflected_torque", Source::Truth, "N·m", &r.truth.reflected_torque));
+    out.push(ch(
+        "reflected_torque",
+        Source::Truth,
+        "N·m",
+        &r.truth.reflected_torque,
+    ));
     if r.masses() > 0 {
         out.push(Channel {
             quantity: "external_torque".into(),
@@ -324,7 +552,10 @@ fn truth_channels(r: &sim::Record, len: usize, out: &mut Vec<Channel>) {
 }
 
 fn build_basis(terms: &[BasisTerm], pole_pairs: u32) -> Basis {
-    let mut b = Basis { regressors: Vec::new(), pole_pairs };
+    let mut b = Basis {
+        regressors: Vec::new(),
+        pole_pairs,
+    };
     for t in terms {
         b = match *t {
             BasisTerm::Current => b.with(Regressor::TorqueConstantError),
@@ -342,7 +573,9 @@ fn build_basis(terms: &[BasisTerm], pole_pairs: u32) -> Basis {
 /// The true parameter value of a regressor, in SI units (the anchor-free truth).
 fn truth_of(r: Regressor, a: &sim::Actuator, nominal: &sim::NominalActuator) -> f64 {
     let harmonic = |list: &[sim::Harmonic], order: u32, cos: bool| {
-        list.iter().find(|h| h.order == order).map_or(0.0, |h| if cos { h.cos } else { h.sin })
+        list.iter()
+            .find(|h| h.order == order)
+            .map_or(0.0, |h| if cos { h.cos } else { h.sin })
     };
     match r {
         Regressor::InertiaMismatch => a.inertia - nominal.inertia,
@@ -371,23 +604,56 @@ fn regressor_key(r: Regressor) -> String {
     }
 }
 
-fn actuator_parameters(report: &ActuatorReport, a: &sim::Actuator, nominal: &sim::NominalActuator, out: &mut Vec<ParameterResult>) {
+fn actuator_parameters(
+    report: &ActuatorReport,
+    a: &sim::Actuator,
+    nominal: &sim::NominalActuator,
+    out: &mut Vec<ParameterResult>,
+) {
     for (j, r) in report.basis.regressors.iter().enumerate() {
         if report.fixed[j] {
             continue;
         }
         let se = report.standard_errors[j];
-        out.push(ParameterResult::new(&regressor_key(*r), "identified", Some(truth_of(*r, a, nominal)), report.coefficients[j], Some(se)));
+        out.push(ParameterResult::new(
+            &regressor_key(*r),
+            "identified",
+            Some(truth_of(*r, a, nominal)),
+            report.coefficients[j],
+            Some(se),
+        ));
     }
-    out.push(ParameterResult::new("rotor_inertia", "identified", Some(a.inertia), report.rotor_inertia(), None));
-    out.push(ParameterResult::new("torque_constant", "identified", Some(a.torque_constant), report.torque_constant(), None));
+    out.push(ParameterResult::new(
+        "rotor_inertia",
+        "identified",
+        Some(a.inertia),
+        report.rotor_inertia(),
+        None,
+    ));
+    out.push(ParameterResult::new(
+        "torque_constant",
+        "identified",
+        Some(a.torque_constant),
+        report.torque_constant(),
+        None,
+    ));
 }
 
 /// The report of the true actuator: every term the plant has, at its true value.
-fn truth_report(observer: ObserverConfig, a: &sim::Actuator, nominal: &sim::NominalActuator) -> ActuatorReport {
-    let mut regressors = vec![Regressor::TorqueConstantError, Regressor::ViscousFriction, Regressor::InertiaMismatch];
+fn truth_report(
+    observer: ObserverConfig,
+    a: &sim::Actuator,
+    nominal: &sim::NominalActuator,
+) -> ActuatorReport {
+    let mut regressors = vec![
+        Regressor::TorqueConstantError,
+        Regressor::ViscousFriction,
+        Regressor::InertiaMismatch,
+    ];
     if a.friction.coulomb > 0.0 {
-        regressors.push(Regressor::CoulombFriction { velocity_scale: a.friction.coulomb_velocity_scale });
+        regressors.push(Regressor::CoulombFriction {
+            velocity_scale: a.friction.coulomb_velocity_scale,
+        });
     }
     for h in &a.ripple {
         regressors.push(Regressor::RippleCos { order: h.order });
@@ -398,10 +664,16 @@ fn truth_report(observer: ObserverConfig, a: &sim::Actuator, nominal: &sim::Nomi
         regressors.push(Regressor::CoggingSin { order: h.order });
     }
     let mut report = ActuatorReport::nominal(observer);
-    report.coefficients = regressors.iter().map(|r| truth_of(*r, a, nominal)).collect();
+    report.coefficients = regressors
+        .iter()
+        .map(|r| truth_of(*r, a, nominal))
+        .collect();
     report.standard_errors = vec![0.0; regressors.len()];
     report.fixed = vec![true; regressors.len()];
-    report.basis = Basis { regressors, pole_pairs: a.pole_pairs };
+    report.basis = Basis {
+        regressors,
+        pole_pairs: a.pole_pairs,
+    };
     report
 }
 
@@ -409,7 +681,13 @@ fn fenced(s: &str) -> String {
     format!("```text\n{}\n```\n", s.trim_end())
 }
 
-fn stiffness_markdown(paper: &StiffnessReport, corrected: &StiffnessReport, k: f64, b: f64, used: ModeChoice) -> String {
+fn stiffness_markdown(
+    paper: &StiffnessReport,
+    corrected: &StiffnessReport,
+    k: f64,
+    b: f64,
+    used: ModeChoice,
+) -> String {
     let row = |name: &str, r: &StiffnessReport| {
         format!(
             "| {name} | {:.6} ± {:.2e} | {:+.3} % | {:.4e} ± {:.2e} | {:+.1} % | {:.4} | {:.3e} |\n",
@@ -433,10 +711,17 @@ fn stiffness_markdown(paper: &StiffnessReport, corrected: &StiffnessReport, k: f
     )
 }
 
-fn summary_markdown(plan: &Plan, params: &[ParameterResult], signals: &[SignalResult], expect: &[Expectation]) -> String {
+fn summary_markdown(
+    plan: &Plan,
+    params: &[ParameterResult],
+    signals: &[SignalResult],
+    expect: &[Expectation],
+) -> String {
     let mut s = format!("# {}\n\n{}\n\n", plan.name, plan.description);
     if !params.is_empty() {
-        s.push_str("| parameter | method | truth | estimate | rel. error |\n|---|---|---|---|---|\n");
+        s.push_str(
+            "| parameter | method | truth | estimate | rel. error |\n|---|---|---|---|---|\n",
+        );
         for p in params {
             s.push_str(&format!(
                 "| {} | {} | {} | {:.6e} | {} |\n",
@@ -444,14 +729,22 @@ fn summary_markdown(plan: &Plan, params: &[ParameterResult], signals: &[SignalRe
                 p.method,
                 p.truth.map_or("-".into(), |t| format!("{t:.6e}")),
                 p.estimate,
-                p.rel_error.map_or("-".into(), |e| format!("{:.3} %", 100.0 * e))
+                p.rel_error
+                    .map_or("-".into(), |e| format!("{:.3} %", 100.0 * e))
             ));
         }
         s.push('\n');
     }
     s.push_str("| signal | method | RMSE | NRMSE | max error |\n|---|---|---|---|---|\n");
     for r in signals {
-        s.push_str(&format!("| {} | {} | {:.3e} | {:.3} % | {:.3e} |\n", r.name, r.method, r.rmse, 100.0 * r.nrmse, r.max_error));
+        s.push_str(&format!(
+            "| {} | {} | {:.3e} | {:.3} % | {:.3e} |\n",
+            r.name,
+            r.method,
+            r.rmse,
+            100.0 * r.nrmse,
+            r.max_error
+        ));
     }
     if !expect.is_empty() {
         s.push_str("\n| bound | value | limit | pass |\n|---|---|---|---|\n");

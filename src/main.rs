@@ -13,7 +13,11 @@ use flexsense::{report, scenario};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 #[derive(Parser)]
-#[command(name = "flexsense", version, about = "Sensorless torque estimation workbench for flexible multi-DoF chains")]
+#[command(
+    name = "flexsense",
+    version,
+    about = "Sensorless torque estimation workbench for flexible multi-DoF chains"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -87,7 +91,16 @@ fn main() -> ExitCode {
 
 fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
     match command {
-        Command::Run { scenario, save, spawn, connect, no_rerun, report, csv, seed } => {
+        Command::Run {
+            scenario,
+            save,
+            spawn,
+            connect,
+            no_rerun,
+            report,
+            csv,
+            seed,
+        } => {
             let sink = if no_rerun {
                 None
             } else if spawn {
@@ -97,7 +110,8 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
             } else {
                 Some(Sink::File(save.unwrap_or_default()))
             };
-            run(&scenario, sink, report.as_deref(), csv.as_deref(), seed).map_err(ScenarioFailure)?;
+            run(&scenario, sink, report.as_deref(), csv.as_deref(), seed)
+                .map_err(ScenarioFailure)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Check { scenarios, seed } => {
@@ -114,7 +128,11 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
                 println!("{}: {}\n", plan.name, if pass { "PASS" } else { "FAIL" });
                 all_pass &= pass;
             }
-            Ok(if all_pass { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            Ok(if all_pass {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
         }
         Command::Validate { scenarios } => {
             for path in &scenarios {
@@ -134,17 +152,27 @@ fn load(path: &Path, seed: Option<u64>) -> Result<scenario::convert::Plan> {
 fn execute(path: &Path, seed: Option<u64>) -> Result<(scenario::convert::Plan, Outcome)> {
     let plan = load(path, seed)?;
     let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
-    bar.set_style(ProgressStyle::with_template("{spinner} {msg:<26} [{bar:30}] {percent:>3}% {elapsed}").expect("valid template"));
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg:<26} [{bar:30}] {percent:>3}% {elapsed}")
+            .expect("valid template"),
+    );
     let mut progress = |what: &str, frac: f64| {
         bar.set_message(what.to_owned());
         bar.set_position((frac * 1000.0) as u64);
     };
-    let outcome = experiment::execute(&plan, &mut progress).with_context(|| format!("{}: the run failed", path.display()))?;
+    let outcome = experiment::execute(&plan, &mut progress)
+        .with_context(|| format!("{}: the run failed", path.display()))?;
     bar.finish_and_clear();
     Ok((plan, outcome))
 }
 
-fn run(path: &Path, sink: Option<Sink>, report_path: Option<&Path>, csv: Option<&Path>, seed: Option<u64>) -> Result<()> {
+fn run(
+    path: &Path,
+    sink: Option<Sink>,
+    report_path: Option<&Path>,
+    csv: Option<&Path>,
+    seed: Option<u64>,
+) -> Result<()> {
     let (plan, outcome) = execute(path, seed)?;
     println!("scenario {}: {}", plan.name, plan.description);
     println!(
@@ -164,7 +192,10 @@ fn run(path: &Path, sink: Option<Sink>, report_path: Option<&Path>, csv: Option<
         report::signal_table(&outcome.signals)
     );
     if !outcome.expectations.is_empty() {
-        println!("bounds:\n{}", report::expectation_table(&outcome.expectations));
+        println!(
+            "bounds:\n{}",
+            report::expectation_table(&outcome.expectations)
+        );
     }
     if let Some(p) = report_path {
         report::write_json(p, &outcome)?;
@@ -172,17 +203,29 @@ fn run(path: &Path, sink: Option<Sink>, report_path: Option<&Path>, csv: Option<
     }
     if let Some(dir) = csv {
         report::write_csv(dir, &outcome)?;
-        println!("CSV written to {}/signals.csv and identification.csv", dir.display());
+        println!(
+            "CSV written to {}/signals.csv and identification.csv",
+            dir.display()
+        );
     }
     match sink {
         None => {}
         Some(Sink::File(p)) => {
-            let p = if p.as_os_str().is_empty() { PathBuf::from("out").join(format!("{}.rrd", plan.name)) } else { p };
+            let p = if p.as_os_str().is_empty() {
+                PathBuf::from("out").join(format!("{}.rrd", plan.name))
+            } else {
+                p
+            };
             if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
             }
             recording::record(&Sink::File(p.clone()), &outcome.data)?;
-            println!("recording written to {} (open it with: rerun {})", p.display(), p.display());
+            println!(
+                "recording written to {} (open it with: rerun {})",
+                p.display(),
+                p.display()
+            );
         }
         Some(s) => {
             recording::record(&s, &outcome.data)?;

@@ -28,9 +28,24 @@ pub struct ParameterResult {
 
 impl ParameterResult {
     /// A row; the relative error is derived.
-    pub fn new(name: &str, method: &str, truth: Option<f64>, estimate: f64, std_error: Option<f64>) -> Self {
-        let rel_error = truth.filter(|t| *t != 0.0).map(|t| ((estimate - t) / t).abs());
-        Self { name: name.into(), method: method.into(), truth, estimate, rel_error, std_error }
+    pub fn new(
+        name: &str,
+        method: &str,
+        truth: Option<f64>,
+        estimate: f64,
+        std_error: Option<f64>,
+    ) -> Self {
+        let rel_error = truth
+            .filter(|t| *t != 0.0)
+            .map(|t| ((estimate - t) / t).abs());
+        Self {
+            name: name.into(),
+            method: method.into(),
+            truth,
+            estimate,
+            rel_error,
+            std_error,
+        }
     }
 }
 
@@ -66,23 +81,44 @@ pub fn errors(estimate: &[f64], truth: &[f64], start: usize) -> (f64, f64, f64) 
     }
     let rmse = (se / count).sqrt();
     let rms = (st / count).sqrt();
-    let nrmse = if rms > 0.0 { rmse / rms } else if rmse == 0.0 { 0.0 } else { f64::INFINITY };
+    let nrmse = if rms > 0.0 {
+        rmse / rms
+    } else if rmse == 0.0 {
+        0.0
+    } else {
+        f64::INFINITY
+    };
     (rmse, nrmse, max)
 }
 
 /// Errors of every estimate that has a truth of the same quantity, after `settle` seconds.
 pub fn signal_results(data: &RunData, settle: f64) -> Vec<SignalResult> {
-    let start = data.time.iter().position(|&t| t >= settle).unwrap_or(data.time.len());
+    let start = data
+        .time
+        .iter()
+        .position(|&t| t >= settle)
+        .unwrap_or(data.time.len());
     let mut out = Vec::new();
     for c in &data.channels {
-        let Source::Estimate(method) = &c.source else { continue };
-        let Some(truth) = data.channel(&c.quantity, &Source::Truth) else { continue };
+        let Source::Estimate(method) = &c.source else {
+            continue;
+        };
+        let Some(truth) = data.channel(&c.quantity, &Source::Truth) else {
+            continue;
+        };
         let (rmse, nrmse, max_error) = errors(&c.values, &truth.values, start);
         let nrmse_filtered = data
             .channel(&c.quantity, &Source::TruthFiltered)
             .filter(|_| data.filtered_for.iter().any(|m| m == method))
             .map(|f| errors(&c.values, &f.values, start).1);
-        out.push(SignalResult { name: c.quantity.clone(), method: method.clone(), rmse, nrmse, max_error, nrmse_filtered });
+        out.push(SignalResult {
+            name: c.quantity.clone(),
+            method: method.clone(),
+            rmse,
+            nrmse,
+            max_error,
+            nrmse_filtered,
+        });
     }
     out
 }
@@ -119,7 +155,9 @@ impl Bound {
     pub fn parse(key: &str) -> Result<Self, String> {
         let parts: Vec<&str> = key.split('.').collect();
         if parts.len() < 3 || parts.iter().any(|p| p.is_empty()) {
-            return Err(format!("bound {key:?} must read \"<quantity>.<method>.<metric>\""));
+            return Err(format!(
+                "bound {key:?} must read \"<quantity>.<method>.<metric>\""
+            ));
         }
         let metric = match parts[parts.len() - 1] {
             "rel_error" => Metric::RelError,
@@ -155,7 +193,11 @@ pub struct Expectation {
 }
 
 /// Evaluate every bound against the results.
-pub fn check(expect: &[(String, f64)], params: &[ParameterResult], signals: &[SignalResult]) -> Vec<Expectation> {
+pub fn check(
+    expect: &[(String, f64)],
+    params: &[ParameterResult],
+    signals: &[SignalResult],
+) -> Vec<Expectation> {
     expect
         .iter()
         .map(|(key, limit)| {
@@ -164,16 +206,24 @@ pub fn check(expect: &[(String, f64)], params: &[ParameterResult], signals: &[Si
                     .iter()
                     .find(|p| p.name == b.quantity && p.method == b.method)
                     .and_then(|p| p.rel_error),
-                m => signals.iter().find(|s| s.name == b.quantity && s.method == b.method).and_then(|s| match m {
-                    Metric::Rmse => Some(s.rmse),
-                    Metric::Nrmse => Some(s.nrmse),
-                    Metric::NrmseFiltered => s.nrmse_filtered,
-                    Metric::MaxError => Some(s.max_error),
-                    Metric::RelError => None,
-                }),
+                m => signals
+                    .iter()
+                    .find(|s| s.name == b.quantity && s.method == b.method)
+                    .and_then(|s| match m {
+                        Metric::Rmse => Some(s.rmse),
+                        Metric::Nrmse => Some(s.nrmse),
+                        Metric::NrmseFiltered => s.nrmse_filtered,
+                        Metric::MaxError => Some(s.max_error),
+                        Metric::RelError => None,
+                    }),
             });
             let pass = value.is_some_and(|v| v.is_finite() && v <= *limit);
-            Expectation { bound: key.clone(), value, limit: *limit, pass }
+            Expectation {
+                bound: key.clone(),
+                value,
+                limit: *limit,
+                pass,
+            }
         })
         .collect()
 }
@@ -194,9 +244,16 @@ mod tests {
     #[test]
     fn bound_keys_split_quantity_method_metric() {
         let b = Bound::parse("mass3.angle.paper.nrmse").unwrap();
-        assert_eq!((b.quantity.as_str(), b.method.as_str(), b.metric), ("mass3.angle", "paper", Metric::Nrmse));
+        assert_eq!(
+            (b.quantity.as_str(), b.method.as_str(), b.metric),
+            ("mass3.angle", "paper", Metric::Nrmse)
+        );
         assert!(Bound::parse("stiffness.rel_error").is_err());
-        assert!(Bound::parse("k.paper.nrmsee").unwrap_err().contains("unknown metric"));
+        assert!(
+            Bound::parse("k.paper.nrmsee")
+                .unwrap_err()
+                .contains("unknown metric")
+        );
     }
 
     #[test]

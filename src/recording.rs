@@ -174,13 +174,16 @@ fn rgba(c: [u8; 3], alpha: f32) -> Color {
     )
 }
 
-/// Opens a recording stream on `sink` with the default [`blueprint`] of
-/// `data` attached (it becomes the default; a user's own layout stays active
-/// until reset). `app_id` is sanitized with the same rules as [`app_id`]
-/// (without the prefix).
+/// Opens a recording stream on `sink` with the [`blueprint`] of `data`
+/// attached, both as the active and as the default layout of the app id
+/// (`RecordingStreamBuilder::with_blueprint`). Default-only
+/// (`with_default_blueprint`) was ignored by the 0.36.3 web viewer when it
+/// loaded a file: the recording arrives before the blueprint, the viewer
+/// builds its heuristic layout first and keeps it. `app_id` is sanitized with
+/// the rules of [`app_id`] (without the prefix).
 pub fn open(app_id: &str, sink: &Sink, data: &RunData) -> anyhow::Result<RecordingStream> {
-    let builder = RecordingStreamBuilder::new(application_id(app_id)?)
-        .with_default_blueprint(blueprint(data));
+    let builder =
+        RecordingStreamBuilder::new(application_id(app_id)?).with_blueprint(blueprint(data));
     let rec = match sink {
         Sink::File(path) => builder
             .save(path)
@@ -236,7 +239,7 @@ pub fn record(sink: &Sink, data: &RunData) -> anyhow::Result<()> {
 /// blueprint), through an in-memory sink.
 pub fn record_to_bytes(data: &RunData) -> anyhow::Result<Vec<u8>> {
     let (rec, storage) = RecordingStreamBuilder::new(application_id(&app_id(&data.scenario))?)
-        .with_default_blueprint(blueprint(data))
+        .with_blueprint(blueprint(data))
         .memory()
         .context("opening a Rerun memory sink")?;
     log_run(&rec, data)?;
@@ -533,7 +536,7 @@ fn log_torque_arrows(
             &Arrows3D::update_fields()
                 .with_origins([origin])
                 .with_colors([rgb(source_color(&c.source))])
-                .with_radii([0.012_f32])
+                .with_radii([0.02_f32])
                 .with_labels([c.source.label()])
                 .with_show_labels(false),
         )?;

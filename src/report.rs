@@ -32,7 +32,8 @@ pub fn write_json(path: &Path, outcome: &Outcome) -> Result<()> {
         expectations: &outcome.expectations,
     };
     let text = serde_json::to_string_pretty(&doc)?;
-    std::fs::write(path, text + "\n").with_context(|| format!("cannot write the report {}", path.display()))
+    std::fs::write(path, text + "\n")
+        .with_context(|| format!("cannot write the report {}", path.display()))
 }
 
 fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
@@ -45,7 +46,11 @@ pub fn parameter_table(params: &[ParameterResult]) -> String {
     if params.is_empty() {
         return s;
     }
-    let _ = writeln!(s, "{:<22} {:<11} {:>13} {:>13} {:>10} {:>11}", "parameter", "method", "truth", "estimate", "rel.error", "std.error");
+    let _ = writeln!(
+        s,
+        "{:<22} {:<11} {:>13} {:>13} {:>10} {:>11}",
+        "parameter", "method", "truth", "estimate", "rel.error", "std.error"
+    );
     for p in params {
         let _ = writeln!(
             s,
@@ -67,7 +72,11 @@ pub fn signal_table(signals: &[SignalResult]) -> String {
     if signals.is_empty() {
         return s;
     }
-    let _ = writeln!(s, "{:<20} {:<9} {:>11} {:>9} {:>11} {:>13}", "signal", "method", "RMSE", "NRMSE", "max error", "NRMSE vs Q[.]");
+    let _ = writeln!(
+        s,
+        "{:<20} {:<9} {:>11} {:>9} {:>11} {:>13}",
+        "signal", "method", "RMSE", "NRMSE", "max error", "NRMSE vs Q[.]"
+    );
     for r in signals {
         let _ = writeln!(
             s,
@@ -94,7 +103,13 @@ pub fn expectation_table(expect: &[Expectation]) -> String {
             e.bound,
             fmt_opt(e.value, |v| format!("{v:.4e}")),
             format!("{}", e.limit),
-            if e.pass { "pass" } else if e.value.is_none() { "FAIL (not produced by this run)" } else { "FAIL" }
+            if e.pass {
+                "pass"
+            } else if e.value.is_none() {
+                "FAIL (not produced by this run)"
+            } else {
+                "FAIL"
+            }
         );
     }
     s
@@ -105,7 +120,8 @@ pub fn write_csv(dir: &Path, outcome: &Outcome) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let data = &outcome.data;
     let path = dir.join("signals.csv");
-    let mut w = csv::Writer::from_path(&path).with_context(|| format!("cannot write {}", path.display()))?;
+    let mut w = csv::Writer::from_path(&path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
     // Column order: time, truth.*, measured.*, estimate.<method>.* (the filtered truth is a reference, named truth_filtered.*).
     let mut cols: Vec<(String, &[f64])> = Vec::new();
     let rank = |s: &Source| match s {
@@ -140,8 +156,15 @@ pub fn write_csv(dir: &Path, outcome: &Outcome) -> Result<()> {
     w.flush()?;
 
     let path = dir.join("identification.csv");
-    let mut w = csv::Writer::from_path(&path).with_context(|| format!("cannot write {}", path.display()))?;
-    w.write_record(["phase", "time", "measured.current", "measured.angle", "measured.velocity"])?;
+    let mut w = csv::Writer::from_path(&path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    w.write_record([
+        "phase",
+        "time",
+        "measured.current",
+        "measured.angle",
+        "measured.velocity",
+    ])?;
     for p in &outcome.phases {
         for k in 0..p.time.len() {
             w.write_record([

@@ -6,11 +6,13 @@
 use std::path::Path;
 
 use flexsense_sim as sim;
-use flexsense_sim::signal::{MultisineAmplitude, MultisinePhases, SampledSignal, Shaper, Sine, Sweep};
+use flexsense_sim::signal::{
+    MultisineAmplitude, MultisinePhases, SampledSignal, Shaper, Sine, Sweep,
+};
 
+use super::Scenario;
 use super::file::*;
 use super::locate::{ScenarioError, Source};
-use super::Scenario;
 
 /// A term of the actuator regressor basis, as named in scenario files.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,6 +79,8 @@ pub enum ChainPlan {
         settle: f64,
         /// Which identified values the observers use.
         use_mode: ModeChoice,
+        /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines (rad/s).
+        phasor_lines: Option<Vec<f64>>,
     },
     /// Known uniform values.
     Known {
@@ -126,7 +130,7 @@ pub struct Plan {
 }
 
 /// The methods the runner knows.
-pub const METHODS: &[&str] = &["paper", "rigid"];
+pub const METHODS: &[&str] = &["paper", "rigid", "rigid_motion"];
 
 struct Ctx<'a> {
     src: Source<'a>,
@@ -174,14 +178,25 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     };
     let f = &scenario.file;
     let name = &f.scenario.name;
-    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') || name.len() > 100 {
-        return Err(ctx.err("scenario.name", format!("must be 1-100 letters, digits, `_` or `-`, got {name:?}")));
+    if name.is_empty()
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        || name.len() > 100
+    {
+        return Err(ctx.err(
+            "scenario.name",
+            format!("must be 1-100 letters, digits, `_` or `-`, got {name:?}"),
+        ));
     }
     let seed = seed_override.unwrap_or(f.scenario.seed);
 
     let nominal = sim::NominalActuator {
         inertia: ctx.positive("plant.nominal.inertia_kgm2", f.plant.nominal.inertia_kgm2)?,
-        torque_constant: ctx.positive("plant.nominal.torque_constant_nm_per_a", f.plant.nominal.torque_constant_nm_per_a)?,
+        torque_constant: ctx.positive(
+            "plant.nominal.torque_constant_nm_per_a",
+            f.plant.nominal.torque_constant_nm_per_a,
+        )?,
     };
     let actuator = actuator(&ctx, &f.plant.actuator, &nominal)?;
     let chain = chain(&ctx, &f.plant.chain)?;
@@ -191,11 +206,16 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         None => preset_period,
     };
     let substeps = match f.plant.timing.substeps {
-        SubstepsChoice::Fixed(0) => return Err(ctx.err("plant.timing.substeps", "must be >= 1 or \"auto\", got 0")),
+        SubstepsChoice::Fixed(0) => {
+            return Err(ctx.err("plant.timing.substeps", "must be >= 1 or \"auto\", got 0"));
+        }
         SubstepsChoice::Fixed(n) => sim::Substeps::Fixed(n),
         SubstepsChoice::Word(_) | SubstepsChoice::Default => sim::Substeps::Auto,
     };
-    let timing = sim::Timing { sample_period, substeps };
+    let timing = sim::Timing {
+        sample_period,
+        substeps,
+    };
     let modes = sim::modal_analysis(actuator.inertia, &chain);
 
     let base = |chain: sim::Chain, input: sim::Signal, phase_seed: u64| {
@@ -212,17 +232,26 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         let d = ctx.positive(path, duration)?;
         let n = (d / sample_period).round();
         if n < 10.0 {
-            return Err(ctx.err(path, format!("{d} s is fewer than 10 samples at {sample_period} s per sample")));
+            return Err(ctx.err(
+                path,
+                format!("{d} s is fewer than 10 samples at {sample_period} s per sample"),
+            ));
         }
         if n > 5e8 {
-            return Err(ctx.err(path, format!("{d} s is {n:e} samples: more than 5e8 would not fit in memory")));
+            return Err(ctx.err(
+                path,
+                format!("{d} s is {n:e} samples: more than 5e8 would not fit in memory"),
+            ));
         }
         Ok(n as usize)
     };
     let settle_check = |path: &str, settle: f64, duration: f64| -> Result<f64, ScenarioError> {
         let s = ctx.non_negative(path, settle)?;
         if s >= duration {
-            return Err(ctx.err(path, format!("settling window {s} s leaves nothing of the {duration} s record")));
+            return Err(ctx.err(
+                path,
+                format!("settling window {s} s leaves nothing of the {duration} s record"),
+            ));
         }
         Ok(s)
     };
@@ -235,16 +264,33 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
             Some(KnownActuator::Truth) => ActuatorPlan::Truth,
             None => {
                 let pre = "identification.actuator";
-                let duration = p.duration_s.ok_or_else(|| ctx.err(&format!("{pre}.duration_s"), "required unless `known` is given"))?;
-                let input = p.input.as_ref().ok_or_else(|| ctx.err(&format!("{pre}.input"), "required unless `known` is given"))?;
+                let duration = p.duration_s.ok_or_else(|| {
+                    ctx.err(
+                        &format!("{pre}.duration_s"),
+                        "required unless `known` is given",
+                    )
+                })?;
+                let input = p.input.as_ref().ok_or_else(|| {
+                    ctx.err(&format!("{pre}.input"), "required unless `known` is given")
+                })?;
                 let n = samples(&format!("{pre}.duration_s"), duration)?;
-                let settle = settle_check(&format!("{pre}.settle_s"), p.settle_s.unwrap_or(0.5), duration)?;
+                let settle = settle_check(
+                    &format!("{pre}.settle_s"),
+                    p.settle_s.unwrap_or(0.5),
+                    duration,
+                )?;
                 let signal = signal(&ctx, &format!("{pre}.input"), input, &modes, seed)?;
                 let cfg = base(sim::Chain::default(), signal, seed.wrapping_add(1));
                 let basis = basis(&ctx, p.basis.as_deref(), &actuator)?;
                 let anchor = anchor(&ctx, p.anchor.as_ref(), &actuator)?;
                 check_sim(&ctx, &cfg, pre)?;
-                ActuatorPlan::Experiment { sim: Box::new(cfg), samples: n, settle, basis, anchor }
+                ActuatorPlan::Experiment {
+                    sim: Box::new(cfg),
+                    samples: n,
+                    settle,
+                    basis,
+                    anchor,
+                }
             }
         },
     };
@@ -263,20 +309,76 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
             None => ChainPlan::Truth,
             Some(p) => match &p.known {
                 Some(KnownChain::Word(_)) => ChainPlan::Truth,
-                Some(KnownChain::Values { stiffness_nm_per_rad, damping_nms_per_rad }) => ChainPlan::Known {
-                    stiffness: ctx.positive("identification.chain.known.stiffness_nm_per_rad", *stiffness_nm_per_rad)?,
-                    damping: ctx.non_negative("identification.chain.known.damping_nms_per_rad", *damping_nms_per_rad)?,
+                Some(KnownChain::Values {
+                    stiffness_nm_per_rad,
+                    damping_nms_per_rad,
+                }) => ChainPlan::Known {
+                    stiffness: ctx.positive(
+                        "identification.chain.known.stiffness_nm_per_rad",
+                        *stiffness_nm_per_rad,
+                    )?,
+                    damping: ctx.non_negative(
+                        "identification.chain.known.damping_nms_per_rad",
+                        *damping_nms_per_rad,
+                    )?,
                 },
                 None => {
                     let pre = "identification.chain";
-                    let duration = p.duration_s.ok_or_else(|| ctx.err(&format!("{pre}.duration_s"), "required unless `known` is given"))?;
-                    let input = p.input.as_ref().ok_or_else(|| ctx.err(&format!("{pre}.input"), "required unless `known` is given"))?;
+                    let duration = p.duration_s.ok_or_else(|| {
+                        ctx.err(
+                            &format!("{pre}.duration_s"),
+                            "required unless `known` is given",
+                        )
+                    })?;
+                    let input = p.input.as_ref().ok_or_else(|| {
+                        ctx.err(&format!("{pre}.input"), "required unless `known` is given")
+                    })?;
                     let n = samples(&format!("{pre}.duration_s"), duration)?;
-                    let settle = settle_check(&format!("{pre}.settle_s"), p.settle_s.unwrap_or(1.0), duration)?;
+                    let settle = settle_check(
+                        &format!("{pre}.settle_s"),
+                        p.settle_s.unwrap_or(1.0),
+                        duration,
+                    )?;
                     let signal = signal(&ctx, &format!("{pre}.input"), input, &modes, seed)?;
+                    let phasor_lines = match p.fit.unwrap_or(ChainFit::TimeDomain) {
+                        ChainFit::TimeDomain => {
+                            if p.lines_rad_per_s.is_some() {
+                                return Err(ctx.err(
+                                    &format!("{pre}.lines_rad_per_s"),
+                                    "only used with fit = \"phasor\"",
+                                ));
+                            }
+                            None
+                        }
+                        ChainFit::Phasor => {
+                            let lines = match &p.lines_rad_per_s {
+                                Some(l) => l
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(i, &w)| {
+                                        ctx.positive(&format!("{pre}.lines_rad_per_s[{i}]"), w)
+                                    })
+                                    .collect::<Result<Vec<_>, _>>()?,
+                                None => sine_lines(&signal),
+                            };
+                            if lines.is_empty() {
+                                return Err(ctx.err(
+                                    &format!("{pre}.fit"),
+                                    "the phasor fit needs excitation lines: the input has no sine to take them from; give lines_rad_per_s",
+                                ));
+                            }
+                            Some(lines)
+                        }
+                    };
                     let cfg = base(chain.clone(), signal, seed.wrapping_add(2));
                     check_sim(&ctx, &cfg, pre)?;
-                    ChainPlan::Experiment { sim: Box::new(cfg), samples: n, settle, use_mode: p.use_mode.unwrap_or(ModeChoice::Corrected) }
+                    ChainPlan::Experiment {
+                        sim: Box::new(cfg),
+                        samples: n,
+                        settle,
+                        use_mode: p.use_mode.unwrap_or(ModeChoice::Corrected),
+                        phasor_lines,
+                    }
                 }
             },
         })
@@ -290,26 +392,45 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     for (i, e) in f.run.external_torques.iter().enumerate() {
         let pre = format!("run.external_torques[{i}]");
         if chain.is_empty() {
-            return Err(ctx.err(&format!("{pre}.mass"), "the chain has zero masses: an external torque needs a mass to act on"));
+            return Err(ctx.err(
+                &format!("{pre}.mass"),
+                "the chain has zero masses: an external torque needs a mass to act on",
+            ));
         }
         if e.mass == 0 || e.mass > chain.len() {
-            return Err(ctx.err(&format!("{pre}.mass"), format!("must be in 1..={} (1-based mass index), got {}", chain.len(), e.mass)));
+            return Err(ctx.err(
+                &format!("{pre}.mass"),
+                format!(
+                    "must be in 1..={} (1-based mass index), got {}",
+                    chain.len(),
+                    e.mass
+                ),
+            ));
         }
         match (&e.signal, &e.contact) {
             (Some(s), None) => run.external.push(sim::ExternalTorque::Signal {
                 mass: e.mass,
                 signal: signal(&ctx, &format!("{pre}.signal"), s, &modes, seed)?,
             }),
-            (None, Some(c)) => run.external.push(sim::ExternalTorque::ContactStop(sim::ContactStop {
-                mass: Some(e.mass),
-                angle: ctx.finite(&format!("{pre}.contact.angle_rad"), c.angle_rad)?,
-                side: match c.side {
-                    ContactSide::Positive => sim::StopSide::Positive,
-                    ContactSide::Negative => sim::StopSide::Negative,
-                },
-                stiffness: ctx.positive(&format!("{pre}.contact.stiffness_nm_per_rad"), c.stiffness_nm_per_rad)?,
-                damping: ctx.non_negative(&format!("{pre}.contact.damping_nms_per_rad"), c.damping_nms_per_rad)?,
-            })),
+            (None, Some(c)) => {
+                run.external
+                    .push(sim::ExternalTorque::ContactStop(sim::ContactStop {
+                        mass: Some(e.mass),
+                        angle: ctx.finite(&format!("{pre}.contact.angle_rad"), c.angle_rad)?,
+                        side: match c.side {
+                            ContactSide::Positive => sim::StopSide::Positive,
+                            ContactSide::Negative => sim::StopSide::Negative,
+                        },
+                        stiffness: ctx.positive(
+                            &format!("{pre}.contact.stiffness_nm_per_rad"),
+                            c.stiffness_nm_per_rad,
+                        )?,
+                        damping: ctx.non_negative(
+                            &format!("{pre}.contact.damping_nms_per_rad"),
+                            c.damping_nms_per_rad,
+                        )?,
+                    }))
+            }
             _ => return Err(ctx.err(&pre, "give exactly one of `signal` and `contact`")),
         }
     }
@@ -317,34 +438,64 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
 
     // Estimators.
     let e = &f.estimators;
-    let bandwidth = ctx.positive("estimators.bandwidth_rad_per_s", e.bandwidth_rad_per_s.unwrap_or(100.0))?;
+    let bandwidth = ctx.positive(
+        "estimators.bandwidth_rad_per_s",
+        e.bandwidth_rad_per_s.unwrap_or(100.0),
+    )?;
     if bandwidth * sample_period > 1.0 {
         return Err(ctx.err(
             "estimators.bandwidth_rad_per_s",
-            format!("{bandwidth} rad/s is above the control rate's reach (g·dt = {:.3} > 1)", bandwidth * sample_period),
+            format!(
+                "{bandwidth} rad/s is above the control rate's reach (g·dt = {:.3} > 1)",
+                bandwidth * sample_period
+            ),
         ));
     }
-    let differentiator = e.differentiator.clone().unwrap_or(DifferentiatorSpec::Filtered { bandwidth_rad_per_s: 300.0 });
+    let differentiator = e
+        .differentiator
+        .clone()
+        .unwrap_or(DifferentiatorSpec::Filtered {
+            bandwidth_rad_per_s: 300.0,
+        });
     match &differentiator {
-        DifferentiatorSpec::Filtered { bandwidth_rad_per_s } => {
-            ctx.positive("estimators.differentiator.bandwidth_rad_per_s", *bandwidth_rad_per_s)?;
+        DifferentiatorSpec::Filtered {
+            bandwidth_rad_per_s,
+        } => {
+            ctx.positive(
+                "estimators.differentiator.bandwidth_rad_per_s",
+                *bandwidth_rad_per_s,
+            )?;
         }
         DifferentiatorSpec::SavitzkyGolay { window, order } => {
             if *window < 3 || window % 2 == 0 {
-                return Err(ctx.err("estimators.differentiator.window", format!("must be an odd number >= 3, got {window}")));
+                return Err(ctx.err(
+                    "estimators.differentiator.window",
+                    format!("must be an odd number >= 3, got {window}"),
+                ));
             }
             if *order < 2 || order >= window {
-                return Err(ctx.err("estimators.differentiator.order", format!("must be in 2..{window} (second derivatives need order >= 2), got {order}")));
+                return Err(ctx.err(
+                    "estimators.differentiator.order",
+                    format!(
+                        "must be in 2..{window} (second derivatives need order >= 2), got {order}"
+                    ),
+                ));
             }
         }
     }
     let methods = match &e.methods {
-        None => METHODS.iter().map(|s| s.to_string()).collect(),
+        None => vec!["paper".to_owned(), "rigid".to_owned()],
         Some(m) => {
             for (i, name) in m.iter().enumerate() {
                 if !METHODS.contains(&name.as_str()) {
-                    let hint = super::locate::closest(name, &METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>());
-                    let mut err = ctx.err(&format!("estimators.methods[{i}]"), format!("unknown method {name:?}; known: {}", METHODS.join(", ")));
+                    let hint = super::locate::closest(
+                        name,
+                        &METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+                    );
+                    let mut err = ctx.err(
+                        &format!("estimators.methods[{i}]"),
+                        format!("unknown method {name:?}; known: {}", METHODS.join(", ")),
+                    );
                     err.hint = hint.map(|h| format!("did you mean `{h}`?"));
                     return Err(err);
                 }
@@ -353,9 +504,16 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         }
     };
     if chain.is_empty() && methods.iter().any(|m| m == "paper") && e.methods.is_some() {
-        return Err(ctx.err("estimators.methods", "method \"paper\" needs a chain with at least one mass"));
+        return Err(ctx.err(
+            "estimators.methods",
+            "method \"paper\" needs a chain with at least one mass",
+        ));
     }
-    let methods = if chain.is_empty() { methods.into_iter().filter(|m| m != "paper").collect() } else { methods };
+    let methods = if chain.is_empty() {
+        methods.into_iter().filter(|m| m != "paper").collect()
+    } else {
+        methods
+    };
 
     let expect: Vec<(String, f64)> = f.expect.iter().map(|(k, v)| (k.clone(), *v)).collect();
     for (k, v) in &expect {
@@ -373,12 +531,20 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         run: Box::new(run),
         run_samples,
         settle,
-        estimators: EstimatorPlan { bandwidth, differentiator, methods },
+        estimators: EstimatorPlan {
+            bandwidth,
+            differentiator,
+            methods,
+        },
         expect,
     })
 }
 
-fn actuator(ctx: &Ctx<'_>, a: &Actuator, nominal: &sim::NominalActuator) -> Result<sim::Actuator, ScenarioError> {
+fn actuator(
+    ctx: &Ctx<'_>,
+    a: &Actuator,
+    nominal: &sim::NominalActuator,
+) -> Result<sim::Actuator, ScenarioError> {
     let pre = "plant.actuator";
     let harmonics = |name: &str, list: &[Harmonic]| -> Result<Vec<sim::Harmonic>, ScenarioError> {
         list.iter()
@@ -400,14 +566,25 @@ fn actuator(ctx: &Ctx<'_>, a: &Actuator, nominal: &sim::NominalActuator) -> Resu
         return Err(ctx.err(&format!("{pre}.pole_pairs"), "must be >= 1, got 0"));
     }
     Ok(sim::Actuator {
-        inertia: ctx.positive(&format!("{pre}.inertia_kgm2"), a.inertia_kgm2.unwrap_or(nominal.inertia))?,
-        torque_constant: ctx.positive(&format!("{pre}.torque_constant_nm_per_a"), a.torque_constant_nm_per_a.unwrap_or(nominal.torque_constant))?,
+        inertia: ctx.positive(
+            &format!("{pre}.inertia_kgm2"),
+            a.inertia_kgm2.unwrap_or(nominal.inertia),
+        )?,
+        torque_constant: ctx.positive(
+            &format!("{pre}.torque_constant_nm_per_a"),
+            a.torque_constant_nm_per_a
+                .unwrap_or(nominal.torque_constant),
+        )?,
         pole_pairs,
         ripple: harmonics("ripple", &a.ripple)?,
         cogging: harmonics("cogging", &a.cogging)?,
         friction: sim::Friction {
-            viscous: ctx.non_negative(&format!("{pre}.viscous_friction_nms_per_rad"), a.viscous_friction_nms_per_rad)?,
-            coulomb: ctx.non_negative(&format!("{pre}.coulomb_friction_nm"), a.coulomb_friction_nm)?,
+            viscous: ctx.non_negative(
+                &format!("{pre}.viscous_friction_nms_per_rad"),
+                a.viscous_friction_nms_per_rad,
+            )?,
+            coulomb: ctx
+                .non_negative(&format!("{pre}.coulomb_friction_nm"), a.coulomb_friction_nm)?,
             coulomb_velocity_scale: ctx.positive(
                 &format!("{pre}.coulomb_velocity_scale_rad_per_s"),
                 a.coulomb_velocity_scale_rad_per_s.unwrap_or(0.01),
@@ -432,7 +609,10 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
     let per_link = |name: &str, v: &Option<PerLink>| -> Result<Vec<f64>, ScenarioError> {
         match v {
             None if n == 0 => Ok(Vec::new()),
-            None => Err(ctx.err(&format!("{pre}.{name}"), format!("required: the chain has {n} links"))),
+            None => Err(ctx.err(
+                &format!("{pre}.{name}"),
+                format!("required: the chain has {n} links"),
+            )),
             Some(PerLink::Uniform(x)) => {
                 let x = ctx.non_negative(&format!("{pre}.{name}"), *x)?;
                 Ok(vec![x; n])
@@ -441,10 +621,16 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
                 if list.len() != n {
                     return Err(ctx.err(
                         &format!("{pre}.{name}"),
-                        format!("expected one value per link ({n}, as many as inertias_kgm2), got {}", list.len()),
+                        format!(
+                            "expected one value per link ({n}, as many as inertias_kgm2), got {}",
+                            list.len()
+                        ),
                     ));
                 }
-                list.iter().enumerate().map(|(i, &x)| ctx.non_negative(&format!("{pre}.{name}[{i}]"), x)).collect()
+                list.iter()
+                    .enumerate()
+                    .map(|(i, &x)| ctx.non_negative(&format!("{pre}.{name}[{i}]"), x))
+                    .collect()
             }
         }
     };
@@ -456,12 +642,19 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
                 Some(PerLink::PerLink(_)) => format!("{pre}.stiffness_nm_per_rad[{i}]"),
                 _ => format!("{pre}.stiffness_nm_per_rad"),
             };
-            return Err(ctx.err(&path, "must be > 0: a link without stiffness detaches the rest of the chain"));
+            return Err(ctx.err(
+                &path,
+                "must be > 0: a link without stiffness detaches the rest of the chain",
+            ));
         }
     }
     Ok(sim::Chain {
         inertias,
-        links: k.into_iter().zip(b).map(|(stiffness, damping)| sim::Link { stiffness, damping }).collect(),
+        links: k
+            .into_iter()
+            .zip(b)
+            .map(|(stiffness, damping)| sim::Link { stiffness, damping })
+            .collect(),
     })
 }
 
@@ -469,7 +662,10 @@ fn sensors(ctx: &Ctx<'_>, s: &Sensors, seed: u64) -> Result<(sim::Sensors, f64),
     let pre = "plant.sensors";
     let (mut out, period) = match s.preset {
         SensorPreset::Ideal => (
-            sim::Sensors { velocity: sim::VelocityMeasurement::Ideal, ..sim::Sensors::default() },
+            sim::Sensors {
+                velocity: sim::VelocityMeasurement::Ideal,
+                ..sim::Sensors::default()
+            },
             1e-4,
         ),
         SensorPreset::Lab => (
@@ -514,7 +710,10 @@ fn sensors(ctx: &Ctx<'_>, s: &Sensors, seed: u64) -> Result<(sim::Sensors, f64),
     }
     if let Some(b) = s.current_adc_bits {
         if b > 32 {
-            return Err(ctx.err(&format!("{pre}.current_adc_bits"), format!("must be in 0..=32 (0 = no quantization), got {b}")));
+            return Err(ctx.err(
+                &format!("{pre}.current_adc_bits"),
+                format!("must be in 0..=32 (0 = no quantization), got {b}"),
+            ));
         }
         out.current_adc_bits = if b == 0 { None } else { Some(b) };
     }
@@ -525,10 +724,18 @@ fn sensors(ctx: &Ctx<'_>, s: &Sensors, seed: u64) -> Result<(sim::Sensors, f64),
     Ok((out, period))
 }
 
-fn basis(ctx: &Ctx<'_>, names: Option<&[String]>, a: &sim::Actuator) -> Result<Vec<BasisTerm>, ScenarioError> {
+fn basis(
+    ctx: &Ctx<'_>,
+    names: Option<&[String]>,
+    a: &sim::Actuator,
+) -> Result<Vec<BasisTerm>, ScenarioError> {
     let path = "identification.actuator.basis";
     let Some(names) = names else {
-        let mut out = vec![BasisTerm::Current, BasisTerm::Velocity, BasisTerm::Acceleration];
+        let mut out = vec![
+            BasisTerm::Current,
+            BasisTerm::Velocity,
+            BasisTerm::Acceleration,
+        ];
         if a.friction.coulomb > 0.0 {
             out.push(BasisTerm::Coulomb(a.friction.coulomb_velocity_scale));
         }
@@ -536,7 +743,15 @@ fn basis(ctx: &Ctx<'_>, names: Option<&[String]>, a: &sim::Actuator) -> Result<V
         out.extend(a.cogging.iter().map(|h| BasisTerm::Cogging(h.order)));
         return Ok(out);
     };
-    const WORDS: &[&str] = &["current", "velocity", "acceleration", "coulomb", "offset", "ripple:<h>", "cogging:<h>"];
+    const WORDS: &[&str] = &[
+        "current",
+        "velocity",
+        "acceleration",
+        "coulomb",
+        "offset",
+        "ripple:<h>",
+        "cogging:<h>",
+    ];
     names
         .iter()
         .enumerate()
@@ -545,7 +760,10 @@ fn basis(ctx: &Ctx<'_>, names: Option<&[String]>, a: &sim::Actuator) -> Result<V
             let order = |s: &str| -> Result<u32, ScenarioError> {
                 match s.parse::<u32>() {
                     Ok(h) if h >= 1 => Ok(h),
-                    _ => Err(ctx.err(&here, format!("harmonic order must be an integer >= 1, got {s:?}"))),
+                    _ => Err(ctx.err(
+                        &here,
+                        format!("harmonic order must be an integer >= 1, got {s:?}"),
+                    )),
                 }
             };
             Ok(match n.as_str() {
@@ -556,38 +774,83 @@ fn basis(ctx: &Ctx<'_>, names: Option<&[String]>, a: &sim::Actuator) -> Result<V
                 "offset" => BasisTerm::Offset,
                 s if s.starts_with("ripple:") => BasisTerm::Ripple(order(&s[7..])?),
                 s if s.starts_with("cogging:") => BasisTerm::Cogging(order(&s[8..])?),
-                other => return Err(ctx.err(&here, format!("unknown regressor {other:?}; known: {}", WORDS.join(", ")))),
+                other => {
+                    return Err(ctx.err(
+                        &here,
+                        format!("unknown regressor {other:?}; known: {}", WORDS.join(", ")),
+                    ));
+                }
             })
         })
         .collect()
 }
 
-fn anchor(ctx: &Ctx<'_>, a: Option<&AnchorSpec>, actuator: &sim::Actuator) -> Result<AnchorPlan, ScenarioError> {
+fn anchor(
+    ctx: &Ctx<'_>,
+    a: Option<&AnchorSpec>,
+    actuator: &sim::Actuator,
+) -> Result<AnchorPlan, ScenarioError> {
     let path = "identification.actuator.anchor";
     Ok(match a {
         None | Some(AnchorSpec::Word(AnchorWord::Nominal)) => AnchorPlan::Nominal,
-        Some(AnchorSpec::Word(AnchorWord::Truth)) => AnchorPlan::TorqueConstant(actuator.torque_constant),
+        Some(AnchorSpec::Word(AnchorWord::Truth)) => {
+            AnchorPlan::TorqueConstant(actuator.torque_constant)
+        }
         Some(AnchorSpec::Value(v)) => match (v.torque_constant_nm_per_a, v.inertia_kgm2) {
-            (Some(k), None) => AnchorPlan::TorqueConstant(ctx.positive(&format!("{path}.torque_constant_nm_per_a"), k)?),
-            (None, Some(j)) => AnchorPlan::Inertia(ctx.positive(&format!("{path}.inertia_kgm2"), j)?),
-            _ => return Err(ctx.err(path, "give exactly one of torque_constant_nm_per_a and inertia_kgm2")),
+            (Some(k), None) => AnchorPlan::TorqueConstant(
+                ctx.positive(&format!("{path}.torque_constant_nm_per_a"), k)?,
+            ),
+            (None, Some(j)) => {
+                AnchorPlan::Inertia(ctx.positive(&format!("{path}.inertia_kgm2"), j)?)
+            }
+            _ => {
+                return Err(ctx.err(
+                    path,
+                    "give exactly one of torque_constant_nm_per_a and inertia_kgm2",
+                ));
+            }
         },
     })
 }
 
 /// Convert a signal spec. Shaped signals default to every flexible mode of the chain.
-fn signal(ctx: &Ctx<'_>, path: &str, s: &SignalSpec, modes: &sim::Modes, seed: u64) -> Result<sim::Signal, ScenarioError> {
+fn signal(
+    ctx: &Ctx<'_>,
+    path: &str,
+    s: &SignalSpec,
+    modes: &sim::Modes,
+    seed: u64,
+) -> Result<sim::Signal, ScenarioError> {
     Ok(match s {
-        SignalSpec::Constant { value } => sim::Signal::Constant(ctx.finite(&format!("{path}.value"), *value)?),
-        SignalSpec::Step { time_s, before, after } => sim::Signal::Step { time: *time_s, before: *before, after: *after },
-        SignalSpec::Pulse { start_s, width_s, amplitude } => sim::Signal::Pulse {
+        SignalSpec::Constant { value } => {
+            sim::Signal::Constant(ctx.finite(&format!("{path}.value"), *value)?)
+        }
+        SignalSpec::Step {
+            time_s,
+            before,
+            after,
+        } => sim::Signal::Step {
+            time: *time_s,
+            before: *before,
+            after: *after,
+        },
+        SignalSpec::Pulse {
+            start_s,
+            width_s,
+            amplitude,
+        } => sim::Signal::Pulse {
             start: *start_s,
             width: ctx.positive(&format!("{path}.width_s"), *width_s)?,
             amplitude: *amplitude,
         },
-        SignalSpec::Sine { amplitude, frequency_rad_per_s, phase_rad } => sim::Signal::Sine(Sine {
+        SignalSpec::Sine {
+            amplitude,
+            frequency_rad_per_s,
+            phase_rad,
+        } => sim::Signal::Sine(Sine {
             amplitude: *amplitude,
-            frequency: ctx.non_negative(&format!("{path}.frequency_rad_per_s"), *frequency_rad_per_s)?,
+            frequency: ctx
+                .non_negative(&format!("{path}.frequency_rad_per_s"), *frequency_rad_per_s)?,
             phase: *phase_rad,
         }),
         SignalSpec::SumOfSines { components } => sim::Signal::SumOfSines(
@@ -597,36 +860,68 @@ fn signal(ctx: &Ctx<'_>, path: &str, s: &SignalSpec, modes: &sim::Modes, seed: u
                 .map(|(i, c)| {
                     Ok(Sine {
                         amplitude: c.amplitude,
-                        frequency: ctx.non_negative(&format!("{path}.components[{i}].frequency_rad_per_s"), c.frequency_rad_per_s)?,
+                        frequency: ctx.non_negative(
+                            &format!("{path}.components[{i}].frequency_rad_per_s"),
+                            c.frequency_rad_per_s,
+                        )?,
                         phase: c.phase_rad,
                     })
                 })
                 .collect::<Result<_, ScenarioError>>()?,
         ),
-        SignalSpec::Multisine { amplitude, frequencies_rad_per_s } => {
+        SignalSpec::Multisine {
+            amplitude,
+            frequencies_rad_per_s,
+        } => {
             if frequencies_rad_per_s.is_empty() {
-                return Err(ctx.err(&format!("{path}.frequencies_rad_per_s"), "needs at least one line"));
+                return Err(ctx.err(
+                    &format!("{path}.frequencies_rad_per_s"),
+                    "needs at least one line",
+                ));
             }
             sim::Signal::Multisine {
-                amplitude: MultisineAmplitude::PerLine(ctx.non_negative(&format!("{path}.amplitude"), *amplitude)?),
+                amplitude: MultisineAmplitude::PerLine(
+                    ctx.non_negative(&format!("{path}.amplitude"), *amplitude)?,
+                ),
                 lines: frequencies_rad_per_s.clone(),
                 phases: MultisinePhases::Schroeder,
             }
         }
-        SignalSpec::Chirp { amplitude, start_frequency_rad_per_s, end_frequency_rad_per_s, duration_s, logarithmic } => sim::Signal::Chirp {
+        SignalSpec::Chirp {
+            amplitude,
+            start_frequency_rad_per_s,
+            end_frequency_rad_per_s,
+            duration_s,
+            logarithmic,
+        } => sim::Signal::Chirp {
             amplitude: *amplitude,
             start_frequency: *start_frequency_rad_per_s,
             end_frequency: *end_frequency_rad_per_s,
             duration: ctx.positive(&format!("{path}.duration_s"), *duration_s)?,
-            sweep: if *logarithmic { Sweep::Logarithmic } else { Sweep::Linear },
+            sweep: if *logarithmic {
+                Sweep::Logarithmic
+            } else {
+                Sweep::Linear
+            },
         },
-        SignalSpec::Noise { std, low_rad_per_s, high_rad_per_s, seed: offset } => sim::Signal::BandLimitedNoise {
+        SignalSpec::Noise {
+            std,
+            low_rad_per_s,
+            high_rad_per_s,
+            seed: offset,
+        } => sim::Signal::BandLimitedNoise {
             std: ctx.non_negative(&format!("{path}.std"), *std)?,
             low: *low_rad_per_s,
             high: *high_rad_per_s,
-            seed: seed.wrapping_add(*offset).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            seed: seed
+                .wrapping_add(*offset)
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15),
         },
-        SignalSpec::Csv { path: file, time_column, value_column } => {
+        SignalSpec::Csv {
+            path: file,
+            time_column,
+            value_column,
+        } => {
             let full = ctx.dir.join(file);
             let samples = SampledSignal::from_csv(&full, time_column, value_column)
                 .map_err(|e| ctx.err(&format!("{path}.path"), e.to_string()))?;
@@ -639,35 +934,90 @@ fn signal(ctx: &Ctx<'_>, path: &str, s: &SignalSpec, modes: &sim::Modes, seed: u
                 .map(|(i, t)| signal(ctx, &format!("{path}.terms[{i}]"), t, modes, seed))
                 .collect::<Result<_, _>>()?,
         ),
-        SignalSpec::Shaped { signal: inner, shaper, modes_rad_per_s, damping_ratio } => {
+        SignalSpec::Shaped {
+            signal: inner,
+            shaper,
+            modes_rad_per_s,
+            damping_ratio,
+        } => {
             let inner = signal(ctx, &format!("{path}.signal"), inner, modes, seed)?;
             let targets: Vec<(f64, f64)> = match modes_rad_per_s {
                 Some(list) => list
                     .iter()
                     .enumerate()
-                    .map(|(i, &w)| Ok((ctx.positive(&format!("{path}.modes_rad_per_s[{i}]"), w)?, damping_ratio.unwrap_or(0.0))))
+                    .map(|(i, &w)| {
+                        Ok((
+                            ctx.positive(&format!("{path}.modes_rad_per_s[{i}]"), w)?,
+                            damping_ratio.unwrap_or(0.0),
+                        ))
+                    })
                     .collect::<Result<_, ScenarioError>>()?,
-                None => modes.flexible.iter().map(|m| (m.natural_frequency, damping_ratio.unwrap_or(m.damping_ratio))).collect(),
+                None => modes
+                    .flexible
+                    .iter()
+                    .map(|m| {
+                        (
+                            m.natural_frequency,
+                            damping_ratio.unwrap_or(m.damping_ratio),
+                        )
+                    })
+                    .collect(),
             };
             if targets.is_empty() {
-                return Err(ctx.err(&format!("{path}.modes_rad_per_s"), "the chain has no flexible mode to shape for: list the frequencies"));
+                return Err(ctx.err(
+                    &format!("{path}.modes_rad_per_s"),
+                    "the chain has no flexible mode to shape for: list the frequencies",
+                ));
             }
             if let Some(z) = damping_ratio {
                 if !(0.0..1.0).contains(z) {
-                    return Err(ctx.err(&format!("{path}.damping_ratio"), format!("must be in [0, 1), got {z}")));
+                    return Err(ctx.err(
+                        &format!("{path}.damping_ratio"),
+                        format!("must be in [0, 1), got {z}"),
+                    ));
                 }
             }
             let shapers = targets
                 .into_iter()
                 .map(|(frequency, damping_ratio)| match shaper {
-                    ShaperKind::Zv => Shaper::Zv { frequency, damping_ratio },
-                    ShaperKind::Zvd => Shaper::Zvd { frequency, damping_ratio },
-                    ShaperKind::Notch => Shaper::Notch { frequency, width: 0.5 * frequency },
+                    ShaperKind::Zv => Shaper::Zv {
+                        frequency,
+                        damping_ratio,
+                    },
+                    ShaperKind::Zvd => Shaper::Zvd {
+                        frequency,
+                        damping_ratio,
+                    },
+                    ShaperKind::Notch => Shaper::Notch {
+                        frequency,
+                        width: 0.5 * frequency,
+                    },
                 })
                 .collect();
-            sim::Signal::Shaped { signal: Box::new(inner), shapers }
+            sim::Signal::Shaped {
+                signal: Box::new(inner),
+                shapers,
+            }
         }
     })
+}
+
+/// The sine frequencies a signal is made of (through shaping, sums and scaling).
+fn sine_lines(s: &sim::Signal) -> Vec<f64> {
+    let mut out: Vec<f64> = match s {
+        sim::Signal::Sine(x) => vec![x.frequency],
+        sim::Signal::SumOfSines(v) => v.iter().map(|x| x.frequency).collect(),
+        sim::Signal::Multisine { lines, .. } => lines.clone(),
+        sim::Signal::Shaped { signal, .. }
+        | sim::Signal::Scaled { signal, .. }
+        | sim::Signal::Delayed { signal, .. } => sine_lines(signal),
+        sim::Signal::Sum(v) => v.iter().flat_map(sine_lines).collect(),
+        _ => Vec::new(),
+    };
+    out.retain(|w| *w > 0.0);
+    out.sort_by(f64::total_cmp);
+    out.dedup();
+    out
 }
 
 /// Build the simulator once to surface every remaining error (signals,
@@ -678,7 +1028,10 @@ fn check_sim(ctx: &Ctx<'_>, cfg: &sim::SimConfig, phase: &str) -> Result<(), Sce
         Err(e) => {
             let field = scenario_field(e.field(), phase);
             let full = e.to_string();
-            let message = full.strip_prefix(&format!("{}: ", e.field())).unwrap_or(&full).to_owned();
+            let message = full
+                .strip_prefix(&format!("{}: ", e.field()))
+                .unwrap_or(&full)
+                .to_owned();
             Err(ctx.err(&field, message))
         }
     }
@@ -697,7 +1050,11 @@ pub fn scenario_field(sim_field: &str, phase: &str) -> String {
     ];
     if let Some(rest) = sim_field.strip_prefix("chain.links[") {
         let idx = rest.split(']').next().unwrap_or("0");
-        let what = if rest.contains("damping") { "damping_nms_per_rad" } else { "stiffness_nm_per_rad" };
+        let what = if rest.contains("damping") {
+            "damping_nms_per_rad"
+        } else {
+            "stiffness_nm_per_rad"
+        };
         return format!("plant.chain.{what}[{idx}]");
     }
     if let Some(rest) = sim_field.strip_prefix("external[") {

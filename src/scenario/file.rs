@@ -96,7 +96,10 @@ fn default_nominal_kt() -> f64 {
 
 impl Default for NominalActuator {
     fn default() -> Self {
-        Self { inertia_kgm2: default_nominal_inertia(), torque_constant_nm_per_a: default_nominal_kt() }
+        Self {
+            inertia_kgm2: default_nominal_inertia(),
+            torque_constant_nm_per_a: default_nominal_kt(),
+        }
     }
 }
 
@@ -458,8 +461,24 @@ pub struct ChainPhase {
     pub input: Option<SignalSpec>,
     /// Which `k`, `B` the chain observers use: `"corrected"` (default) or `"paper"`.
     pub use_mode: Option<ModeChoice>,
+    /// `"time_domain"` (default: the paper's double integration, eq. 26-30) or
+    /// `"phasor"` (fit at the excitation lines: drift-free, for noisy sensors).
+    pub fit: Option<ChainFit>,
+    /// Excitation lines for the phasor fit, rad/s. Default: the sine
+    /// frequencies of `input` (sines, sums of sines, multisines, through shaping).
+    pub lines_rad_per_s: Option<Vec<f64>>,
     /// Known values instead of the experiment.
     pub known: Option<KnownChain>,
+}
+
+/// How the rigid-band fit integrates.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ChainFit {
+    /// Trapezoidal double integration in the time domain (paper eq. 26).
+    TimeDomain,
+    /// Phasors at the excitation lines.
+    Phasor,
 }
 
 /// Paper or corrected stiffness identification.
@@ -562,7 +581,8 @@ pub struct Estimators {
     pub bandwidth_rad_per_s: Option<f64>,
     /// Differentiator of the chain observers.
     pub differentiator: Option<DifferentiatorSpec>,
-    /// Methods to run: `"paper"` (chain observers, eq. 37) and `"rigid"` (baseline). Default both.
+    /// Methods to run: `"paper"` (chain observers, eq. 31-37), `"rigid"` (the rigid
+    /// baseline) and `"rigid_motion"` (the centroid estimate of eq. 26). Default: paper and rigid.
     pub methods: Option<Vec<String>>,
 }
 

@@ -88,7 +88,14 @@ impl<'a> Source<'a> {
             }
             None => (None, None),
         };
-        ScenarioError { file: self.file.to_path_buf(), line, column, field, message: message.into(), hint }
+        ScenarioError {
+            file: self.file.to_path_buf(),
+            line,
+            column,
+            field,
+            message: message.into(),
+            hint,
+        }
     }
 
     /// An error about the field at `path` (e.g. `plant.chain.inertias_kgm2[2]`), located at
@@ -119,7 +126,11 @@ impl<'a> Source<'a> {
             if let Some(f) = &field {
                 if f.ends_with(&unknown) {
                     let parent = f[..f.len() - unknown.len()].trim_end_matches('.');
-                    field = Some(if parent.is_empty() { unknown.clone() } else { format!("{parent}.{unknown}") });
+                    field = Some(if parent.is_empty() {
+                        unknown.clone()
+                    } else {
+                        format!("{parent}.{unknown}")
+                    });
                 }
             }
         } else if let Some(variant) = between_backticks(&message, "unknown variant `") {
@@ -142,8 +153,12 @@ fn untagged_explanation(message: &str, field: Option<&str>) -> String {
     let expect = match what {
         "PerLink" => "expected one number (uniform) or a list with one number per link",
         "SubstepsChoice" => "expected \"auto\" or a positive integer",
-        "AnchorSpec" => "expected \"nominal\", \"truth\", or a table with torque_constant_nm_per_a or inertia_kgm2",
-        "KnownChain" => "expected \"truth\" or a table with stiffness_nm_per_rad and damping_nms_per_rad",
+        "AnchorSpec" => {
+            "expected \"nominal\", \"truth\", or a table with torque_constant_nm_per_a or inertia_kgm2"
+        }
+        "KnownChain" => {
+            "expected \"truth\" or a table with stiffness_nm_per_rad and damping_nms_per_rad"
+        }
         _ => "value has the wrong shape",
     };
     match field {
@@ -162,8 +177,15 @@ fn between_backticks(message: &str, prefix: &str) -> Option<String> {
 
 /// Parse serde's "expected one of `a`, `b`" / "expected `a`" list.
 fn expected_list(message: &str) -> Vec<String> {
-    let Some(pos) = message.find("expected") else { return Vec::new() };
-    message[pos..].split('`').skip(1).step_by(2).map(str::to_owned).collect()
+    let Some(pos) = message.find("expected") else {
+        return Vec::new();
+    };
+    message[pos..]
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(str::to_owned)
+        .collect()
 }
 
 /// The closest candidate to `typed` by normalized Damerau-Levenshtein similarity, if close enough.
@@ -227,7 +249,11 @@ fn locate(root: &Spanned<DeTable<'_>>, path: &str) -> Option<Range<usize>> {
                 let t = table?;
                 match t.iter().find(|(key, _)| key.get_ref().as_ref() == k) {
                     Some((key, v)) => {
-                        best = Some(if v.span().start < v.span().end { v.span() } else { key.span() });
+                        best = Some(if v.span().start < v.span().end {
+                            v.span()
+                        } else {
+                            key.span()
+                        });
                         v
                     }
                     None => return best,
@@ -260,7 +286,11 @@ fn path_at(root: &Spanned<DeTable<'_>>, offset: usize) -> Option<String> {
     fn walk_table(t: &DeTable<'_>, offset: usize, prefix: &str, out: &mut Option<String>) {
         for (key, value) in t.iter() {
             let name = key.get_ref().as_ref();
-            let path = if prefix.is_empty() { name.to_owned() } else { format!("{prefix}.{name}") };
+            let path = if prefix.is_empty() {
+                name.to_owned()
+            } else {
+                format!("{prefix}.{name}")
+            };
             if key.span().contains(&offset) {
                 *out = Some(path.clone());
             }
@@ -300,8 +330,14 @@ mod tests {
 
     #[test]
     fn closest_suggests_near_misses_only() {
-        let c = vec!["inertias_kgm2".to_owned(), "stiffness_nm_per_rad".to_owned()];
-        assert_eq!(closest("inertia_kgm2", &c).as_deref(), Some("inertias_kgm2"));
+        let c = vec![
+            "inertias_kgm2".to_owned(),
+            "stiffness_nm_per_rad".to_owned(),
+        ];
+        assert_eq!(
+            closest("inertia_kgm2", &c).as_deref(),
+            Some("inertias_kgm2")
+        );
         assert_eq!(closest("zzz", &c), None);
     }
 

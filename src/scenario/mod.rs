@@ -47,7 +47,9 @@ pub fn parse(path: &Path, bytes: Vec<u8>) -> Result<Scenario, ScenarioError> {
                 line: Some(line),
                 column: Some(column),
                 field: None,
-                message: format!("not UTF-8 text (byte {valid} is invalid): is this a binary file?"),
+                message: format!(
+                    "not UTF-8 text (byte {valid} is invalid): is this a binary file?"
+                ),
                 hint: None,
             });
         }
@@ -81,5 +83,9 @@ pub fn parse(path: &Path, bytes: Vec<u8>) -> Result<Scenario, ScenarioError> {
     }
     let file: ScenarioFile = toml::from_str(&text).map_err(|e| source.from_toml_error(&e))?;
     drop(source);
-    Ok(Scenario { path: path.to_path_buf(), text, file })
+    Ok(Scenario {
+        path: path.to_path_buf(),
+        text,
+        file,
+    })
 }

@@ -41,6 +41,24 @@
 //! band limit, −2.3 % with it (−1.3 % from the estimated signals), `k` error
 //! −0.046 % → −0.022 %.
 //!
+//! # Phasor fit
+//!
+//! Noise integrated twice drifts like `T^{3/2}`, which `c1 t + c2` cannot
+//! remove: on a real drive (quantized encoder, current noise) the time-domain
+//! fit fails (measured, `lab` preset at 1 kHz: `k` 76 % off).
+//! [`StiffnessIdentification::identify_phasor`] instead computes the deflection
+//! `Δ(t) = Q[θ_m] - ∬τ̂_ref/ΣJ` in the time domain (the rigid motion cancels
+//! there exactly, whatever its drift), fits the phasors `T` of `τ̂_ref` and `Δ`
+//! of the deflection at the known excitation lines, the latter jointly with a
+//! polynomial ([`DRIFT_DEGREE`]) that takes the integration constants and the
+//! slow drift of the twice-integrated noise, and solves `T = (k' + jωB') Δ` over
+//! the lines by least squares. `Q` multiplies both sides and cancels; the
+//! phasor at a line rejects modal content, so no band limit is needed.
+//! (Fitting phasors of `θ_m` and `τ̂_ref` separately and integrating by
+//! `-1/(ΣJω²)` does not work: the deflection is 0.3 % of the motion, and the
+//! motion's drift, exponential through the motor friction, leaks into the low
+//! lines far above that.)
+//!
 //! # Sensitivity
 //!
 //! The deflection `θ_m - θ_c` is 0.2-1.5 % of the motion, so the estimate needs
@@ -252,6 +270,135 @@ impl StiffnessIdentification {
         self.fit(record, centroid_angle, centroid_velocity)
     }
 
+    /// The drift-free alternative for noisy records: fit phasors of `τ̂_ref` and
+    /// `Q[θ_m]` at the known excitation `lines` (rad/s), and do the double
+    /// integration there, where it is the division `Θ_c = -T/(ΣJ ω²)`
+    /// (module docs, "Phasor fit"). Needs at least one line; two or more give
+    /// standard errors. The record's settle window is left out as in [`Self::identify`].
+    pub fn identify_phasor(
+        &self,
+        record: &RigidRecord,
+        lines: &[f64],
+    ) -> Result<StiffnessReport, EstimatorError> {
+        let n = record.validate()?;
+        let dt = self.sample_period;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(EstimatorError::InvalidParameter {
+                name: "sample period",
+                value: dt,
+                requirement: "finite and > 0",
+            });
+        }
+        if lines.is_empty() {
+            return Err(EstimatorError::InvalidParameter {
+                name: "number of excitation lines",
+                value: 0.0,
+                requirement: "at least 1",
+            });
+        }
+        for &w in lines {
+            if !(w.is_finite() && w > 0.0 && w * dt < std::f64::consts::PI) {
+                return Err(EstimatorError::InvalidParameter {
+                    name: "excitation line (rad/s)",
+                    value: w,
+                    requirement: "finite, > 0 and below Nyquist",
+                });
+            }
+        }
+        let c = compliance_factor(&self.inertias, &self.stiffness_ratios)?;
+        let total: f64 = self.inertias.iter().sum();
+        let skip = (self.settle_time.max(0.0) / dt).round() as usize;
+        let m = n.saturating_sub(skip);
+        if m < 2 * lines.len() + 8 {
+            return Err(EstimatorError::RecordTooShort {
+                needed: skip + 2 * lines.len() + 8,
+                got: n,
+            });
+        }
+        // The deflection in the time domain: Δ(t) = Q[θ_m] - ∬τ̂_ref/ΣJ. The rigid
+        // motion cancels exactly here (whatever its drift); what is left is the
+        // deflection, the integration constants c1 t + c2 and the integrated
+        // noise, smooth and slow: a polynomial drift beside the lines takes both.
+        let rigid = RigidMotion::integrate(&record.reflected_torque, total, dt)?;
+        let delta: Vec<f64> = (0..n)
+            .map(|k| record.motor_angle[k] - rigid.angle[k])
+            .collect();
+        let t0 = (skip + n - 1) as f64 * dt / 2.0;
+        let span = (m as f64 * dt / 2.0).max(dt);
+        let tk = |k: usize| (k as f64 * dt - t0) / span;
+        let design = |degree: i32| {
+            let mut columns: Vec<Vec<f64>> = Vec::new();
+            let mut names: Vec<String> = Vec::new();
+            for &w in lines {
+                columns.push((skip..n).map(|k| (w * k as f64 * dt).cos()).collect());
+                columns.push((skip..n).map(|k| (w * k as f64 * dt).sin()).collect());
+                names.push(format!("cos({w} t)"));
+                names.push(format!("sin({w} t)"));
+            }
+            for p in 0..=degree {
+                columns.push((skip..n).map(|k| tk(k).powi(p)).collect());
+                names.push(format!("t^{p}"));
+            }
+            (names, columns)
+        };
+        let phasors = |x: &[f64], degree: i32| -> Result<Vec<(f64, f64)>, EstimatorError> {
+            let (names, columns) = design(degree);
+            let f = fit::least_squares(&names, &columns, &x[skip..n], self.rcond)?;
+            // x = a cos + b sin = Re(X e^{jωt}) with X = a - j b.
+            Ok((0..lines.len())
+                .map(|l| (f.values[2 * l], -f.values[2 * l + 1]))
+                .collect())
+        };
+        let tau = phasors(&record.reflected_torque, 0)?;
+        let deflection = phasors(&delta, DRIFT_DEGREE)?;
+        // Per line: T = (k' + jωB') Δ, two real rows.
+        let (mut col_k, mut col_b, mut rhs) = (Vec::new(), Vec::new(), Vec::new());
+        for (l, &w) in lines.iter().enumerate() {
+            let (tr, ti) = tau[l];
+            let (dr, di) = deflection[l];
+            col_k.push(dr);
+            col_b.push(-w * di);
+            rhs.push(tr);
+            col_k.push(di);
+            col_b.push(w * dr);
+            rhs.push(ti);
+        }
+        let fit_names = vec![
+            "stiffness k' [Re/Im Δ]".to_owned(),
+            "damping B' [jω Δ]".to_owned(),
+        ];
+        let fit = fit::least_squares(&fit_names, &[col_k, col_b], &rhs, self.rcond)?;
+        Ok(self.report(c, fit, 0.0, 0.0))
+    }
+
+    fn report(&self, c: f64, fit: LeastSquaresReport, c1: f64, c2: f64) -> StiffnessReport {
+        let (kp, bp) = (fit.values[0], fit.values[1]);
+        let (kp_se, bp_se) = (fit.standard_errors[0], fit.standard_errors[1]);
+        let factor = match self.mode {
+            Mode::Paper => 1.0,
+            Mode::Corrected => c,
+        };
+        let stiffness = factor * kp;
+        let damping = factor * bp;
+        StiffnessReport {
+            mode: self.mode,
+            compliance_factor: c,
+            stiffness,
+            stiffness_se: factor * kp_se,
+            damping,
+            damping_se: factor * bp_se,
+            link_stiffness: self
+                .stiffness_ratios
+                .iter()
+                .map(|r| r * stiffness)
+                .collect(),
+            link_damping: self.stiffness_ratios.iter().map(|r| r * damping).collect(),
+            c1,
+            c2,
+            fit,
+        }
+    }
+
     fn fit(
         &self,
         record: &RigidRecord,
@@ -334,35 +481,17 @@ impl StiffnessIdentification {
         .map(|s| s.to_string())
         .collect();
         let fit = fit::least_squares(&names, &[xi, eta, t, one], &rhs, self.rcond)?;
-        let (kp, bp) = (fit.values[0], fit.values[1]);
-        let (kp_se, bp_se) = (fit.standard_errors[0], fit.standard_errors[1]);
+        let kp = fit.values[0];
         let c1 = -fit.values[2] / kp;
-        let c2 = -(fit.values[3] + bp * c1) / kp;
-        let factor = match self.mode {
-            Mode::Paper => 1.0,
-            Mode::Corrected => c,
-        };
-        let stiffness = factor * kp;
-        let damping = factor * bp;
-        Ok(StiffnessReport {
-            mode: self.mode,
-            compliance_factor: c,
-            stiffness,
-            stiffness_se: factor * kp_se,
-            damping,
-            damping_se: factor * bp_se,
-            link_stiffness: self
-                .stiffness_ratios
-                .iter()
-                .map(|r| r * stiffness)
-                .collect(),
-            link_damping: self.stiffness_ratios.iter().map(|r| r * damping).collect(),
-            c1,
-            c2,
-            fit,
-        })
+        let c2 = -(fit.values[3] + fit.values[1] * c1) / kp;
+        Ok(self.report(c, fit, c1, c2))
     }
 }
+
+/// Degree of the polynomial fitted beside the lines to the time-domain
+/// deflection `Q[θ_m] - ∬τ̂_ref/ΣJ` in the phasor fit: it takes the
+/// integration constants (degree 1) and the slow drift of twice-integrated noise.
+pub const DRIFT_DEGREE: i32 = 3;
 
 /// Identified stiffness and damping, and how far to trust them.
 #[derive(Debug, Clone, PartialEq)]
