@@ -27,9 +27,10 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context as _, ensure};
+use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
-    Blueprint, ContainerLike, Grid, Horizontal, Spatial3DView, Tabs, TextDocumentView, TimePanel,
-    TimeSeriesView, Vertical,
+    Blueprint, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial3DView, Tabs,
+    TextDocumentView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::{
     Arrows3D, Boxes3D, Color, Cylinders3D, FillMode, LineStrips3D, RecordingStream,
@@ -708,7 +709,10 @@ pub fn blueprint(data: &RunData) -> Blueprint {
         .with_column_shares(vec![3.0, 2.0])
         .into()
     };
-    Blueprint::new(root).with_time_panel(TimePanel::new().with_timeline(TIMELINE))
+    Blueprint::new(root)
+        .with_time_panel(TimePanel::new().with_timeline(TIMELINE))
+        // The plots need the width; the selection panel opens on a click.
+        .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
 }
 
 /// Reading a recording back: which entities it holds, how many rows each has
