@@ -99,10 +99,10 @@ impl RunData {
     pub fn methods(&self) -> Vec<&str> {
         let mut out: Vec<&str> = Vec::new();
         for c in &self.channels {
-            if let Source::Estimate(m) = &c.source {
-                if !out.contains(&m.as_str()) {
-                    out.push(m);
-                }
+            if let Source::Estimate(m) = &c.source
+                && !out.contains(&m.as_str())
+            {
+                out.push(m);
             }
         }
         out

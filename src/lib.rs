@@ -3,6 +3,10 @@
 //! The binary (`src/main.rs`) is a thin clap front end over this library, so
 //! the regression tests in `tests/` can drive the same code.
 
+// ScenarioError carries the file, line, column, field path and hint; errors are
+// cold, one per run, so their size does not matter.
+#![allow(clippy::result_large_err)]
+
 pub mod channels;
 pub mod experiment;
 pub mod metrics;

@@ -969,13 +969,13 @@ fn signal(
                     "the chain has no flexible mode to shape for: list the frequencies",
                 ));
             }
-            if let Some(z) = damping_ratio {
-                if !(0.0..1.0).contains(z) {
-                    return Err(ctx.err(
-                        &format!("{path}.damping_ratio"),
-                        format!("must be in [0, 1), got {z}"),
-                    ));
-                }
+            if let Some(z) = damping_ratio
+                && !(0.0..1.0).contains(z)
+            {
+                return Err(ctx.err(
+                    &format!("{path}.damping_ratio"),
+                    format!("must be in [0, 1), got {z}"),
+                ));
             }
             let shapers = targets
                 .into_iter()

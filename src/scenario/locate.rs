@@ -123,15 +123,15 @@ impl<'a> Source<'a> {
                 hint = Some(format!("valid fields: {}", candidates.join(", ")));
             }
             // The span points at the unknown key itself; name its parent table.
-            if let Some(f) = &field {
-                if f.ends_with(&unknown) {
-                    let parent = f[..f.len() - unknown.len()].trim_end_matches('.');
-                    field = Some(if parent.is_empty() {
-                        unknown.clone()
-                    } else {
-                        format!("{parent}.{unknown}")
-                    });
-                }
+            if let Some(f) = &field
+                && f.ends_with(&unknown)
+            {
+                let parent = f[..f.len() - unknown.len()].trim_end_matches('.');
+                field = Some(if parent.is_empty() {
+                    unknown.clone()
+                } else {
+                    format!("{parent}.{unknown}")
+                });
             }
         } else if let Some(variant) = between_backticks(&message, "unknown variant `") {
             let candidates = expected_list(&message);

@@ -1,0 +1,210 @@
+//! The built `flexsense` binary, as a user runs it: exit statuses and output of
+//! `validate`, `check` and `run`, and the files `run` writes (JSON report, CSV,
+//! a recording that reads back with one row per control sample).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use flexsense::recording::readback;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_flexsense"))
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn scenario(name: &str) -> PathBuf {
+    root().join("scenarios").join(format!("{name}.toml"))
+}
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn validate_accepts_every_shipped_scenario() {
+    let mut cmd = bin();
+    cmd.arg("validate");
+    for e in std::fs::read_dir(root().join("scenarios")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            cmd.arg(p);
+        }
+    }
+    let o = cmd.output().unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{out}{err}");
+    assert!(out.contains("paper_ivd_external_torque.toml: ok"), "{out}");
+}
+
+#[test]
+fn validate_reports_a_located_error_with_status_2() {
+    let bad = root().join("tests/malformed/negative_inertia.toml");
+    let o = bin().arg("validate").arg(&bad).output().unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("negative_inertia.toml:7:"), "{err}");
+    assert!(
+        err.contains("plant.chain.inertias_kgm2[1]: must be > 0, got -1e-4"),
+        "{err}"
+    );
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    let o = bin().arg("run").output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let o = bin().arg("frobnicate").output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let o = bin().args(["run", "does/not/exist.toml"]).output().unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("does/not/exist.toml") && err.contains("cannot read"),
+        "{err}"
+    );
+}
+
+/// A copy of the one-mass scenario with one bound made impossible.
+fn failing_copy(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(scenario("one_mass_sanity")).unwrap();
+    let text = text.replace(
+        "\"mass1.angle.paper.nrmse_filtered\" = 0.0001",
+        "\"mass1.angle.paper.nrmse_filtered\" = 1e-15",
+    );
+    assert!(text.contains("1e-15"));
+    let p = dir.join("failing.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn check_passes_and_fails_with_the_right_status() {
+    let o = bin()
+        .arg("check")
+        .arg(scenario("one_mass_sanity"))
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{out}{err}");
+    assert!(out.contains("one_mass_sanity: PASS"), "{out}");
+    assert!(out.contains("mass1.angle.paper.nrmse_filtered"), "{out}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let bad = failing_copy(dir.path());
+    let o = bin()
+        .arg("check")
+        .arg(scenario("one_mass_sanity"))
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{out}{err}");
+    assert!(
+        out.contains("one_mass_sanity: PASS") && out.contains("FAIL"),
+        "{out}"
+    );
+}
+
+#[test]
+fn run_prints_the_summary_and_writes_report_csv_and_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("run.rrd");
+    let json = dir.path().join("report.json");
+    let csv = dir.path().join("csv");
+    let o = bin()
+        .arg("run")
+        .arg(scenario("one_mass_sanity"))
+        .arg("--save")
+        .arg(&rrd)
+        .arg("--report")
+        .arg(&json)
+        .arg("--csv")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{out}{err}");
+    for needle in [
+        "estimated signals",
+        "external_torque",
+        "NRMSE",
+        "recording written to",
+        "bounds:",
+    ] {
+        assert!(out.contains(needle), "summary lacks {needle:?}:\n{out}");
+    }
+
+    // JSON report: the documented schema.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(report["scenario"], "one_mass_sanity");
+    let signals = report["signals"].as_array().unwrap();
+    let ext = signals
+        .iter()
+        .find(|s| s["name"] == "external_torque" && s["method"] == "paper")
+        .expect("paper external torque");
+    for f in ["rmse", "nrmse", "max_error"] {
+        assert!(ext[f].as_f64().is_some(), "signals[].{f}");
+    }
+    let exp = report["expectations"].as_array().unwrap();
+    assert!(
+        !exp.is_empty() && exp.iter().all(|e| e["pass"] == true),
+        "{exp:?}"
+    );
+    for f in ["bound", "value", "limit", "pass"] {
+        assert!(!exp[0][f].is_null(), "expectations[].{f}");
+    }
+    assert!(report["parameters"].is_array());
+
+    // CSV: the documented columns, one row per estimated sample.
+    let signals_csv = std::fs::read_to_string(csv.join("signals.csv")).unwrap();
+    let header: Vec<&str> = signals_csv.lines().next().unwrap().split(',').collect();
+    for col in [
+        "time",
+        "truth.motor.angle",
+        "truth.motor.velocity",
+        "truth.motor.current",
+        "truth.mass1.angle",
+        "truth.mass1.velocity",
+        "truth.reflected_torque",
+        "truth.external_torque",
+        "measured.current",
+        "measured.angle",
+        "measured.velocity",
+        "estimate.paper.mass1.angle",
+        "estimate.paper.external_torque",
+        "estimate.rigid.external_torque",
+        "estimate.observer.reflected_torque",
+    ] {
+        assert!(header.contains(&col), "signals.csv lacks {col}: {header:?}");
+    }
+    let rows = signals_csv.lines().count() - 1;
+    // 5 s at 10 kHz = 50000 samples; estimates refer to t_{k-1}, so 49999 rows.
+    assert_eq!(rows, 49_999);
+    assert!(
+        std::fs::read_to_string(csv.join("identification.csv"))
+            .unwrap()
+            .starts_with("phase,time")
+    );
+
+    // The recording: truth and estimate entities with one row per sample.
+    let rec = readback::load(&rrd).expect("the recording reads back");
+    let counts = rec.row_counts();
+    for entity in [
+        "/signals/mass1/angle/truth",
+        "/signals/mass1/angle/paper",
+        "/signals/external_torque/truth",
+        "/signals/external_torque/paper",
+        "/signals/external_torque/rigid",
+        "/signals/reflected_torque/observer",
+    ] {
+        assert_eq!(counts.get(entity), Some(&(rows as u64)), "{entity}");
+    }
+    assert!(rec.has_blueprint);
+}

@@ -1,0 +1,72 @@
+//! Malformed scenario files (`tests/malformed/*.toml`) each give the located
+//! error they announce, never a panic. Each file starts with `# expect: TEXT`
+//! lines: every TEXT must appear in the error message (file, line and column,
+//! field path, reason, "did you mean" hint). The binary file has no header and
+//! is listed here.
+
+use std::path::Path;
+
+use flexsense::scenario::{self, convert};
+
+/// Parse and convert; the error as the CLI would print it.
+fn error_of(path: &Path) -> Option<String> {
+    let result = std::panic::catch_unwind(|| match scenario::load(path) {
+        Err(e) => Some(e.to_string()),
+        Ok(s) => convert::plan(&s, None).err().map(|e| e.to_string()),
+    });
+    result.unwrap_or_else(|_| panic!("{}: panicked instead of reporting an error", path.display()))
+}
+
+fn expectations(path: &Path) -> Vec<String> {
+    if path.file_name().is_some_and(|n| n == "binary_garbage.toml") {
+        return vec![
+            "binary_garbage.toml:1:".into(),
+            "not UTF-8".into(),
+            "binary".into(),
+        ];
+    }
+    std::fs::read_to_string(path)
+        .expect("readable")
+        .lines()
+        .filter_map(|l| l.strip_prefix("# expect: ").map(str::to_owned))
+        .collect()
+}
+
+#[test]
+fn every_malformed_scenario_gives_its_located_error() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/malformed");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .expect("tests/malformed exists")
+        .filter_map(|e| Some(e.ok()?.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(
+        files.len() >= 20,
+        "only {} malformed scenarios",
+        files.len()
+    );
+    let mut failures = Vec::new();
+    for path in &files {
+        let expect = expectations(path);
+        assert!(
+            !expect.is_empty(),
+            "{}: no `# expect:` lines",
+            path.display()
+        );
+        match error_of(path) {
+            None => failures.push(format!("{}: accepted, expected an error", path.display())),
+            Some(msg) => {
+                for e in &expect {
+                    if !msg.contains(e.as_str()) {
+                        failures.push(format!(
+                            "{}: message lacks {e:?}:\n    {msg}",
+                            path.display()
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

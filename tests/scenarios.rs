@@ -1,0 +1,72 @@
+//! Every shipped scenario runs and meets its `[expect]` bounds: one test per
+//! file, so a failure names the scenario. A bound is a regression test: it
+//! fails when an estimator gets worse on that experiment.
+
+use std::path::{Path, PathBuf};
+
+use flexsense::experiment;
+use flexsense::scenario::{self, convert};
+
+fn scenario_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")
+}
+
+fn check(name: &str) {
+    let path = scenario_dir().join(format!("{name}.toml"));
+    let s = scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let plan = convert::plan(&s, None).unwrap_or_else(|e| panic!("{e}"));
+    let outcome =
+        experiment::execute(&plan, &mut |_, _| {}).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+    assert!(
+        !outcome.expectations.is_empty(),
+        "{name}: a shipped scenario must carry [expect] bounds"
+    );
+    let failed: Vec<String> = outcome
+        .expectations
+        .iter()
+        .filter(|e| !e.pass)
+        .map(|e| format!("{} = {:?} > {}", e.bound, e.value, e.limit))
+        .collect();
+    assert!(failed.is_empty(), "{name}: bounds failed: {failed:#?}");
+}
+
+macro_rules! scenario_tests {
+    ($($name:ident),* $(,)?) => {
+        $( #[test] fn $name() { check(stringify!($name)); } )*
+        const LISTED: &[&str] = &[$(stringify!($name)),*];
+    };
+}
+
+scenario_tests!(
+    one_mass_sanity,
+    paper_iva_rigid_motion,
+    paper_ivb_stiffness,
+    paper_ivc_flexible_motion,
+    paper_ivd_external_torque,
+    paper_ivd_external_torque_4rad,
+    paper_ivd_printed_damping,
+    sensors_coarse,
+    sensors_ideal,
+    sensors_lab,
+    ten_mass_chain,
+);
+
+/// A scenario added to `scenarios/` without a test here fails this test.
+#[test]
+fn every_shipped_scenario_has_a_test() {
+    let mut shipped: Vec<String> = std::fs::read_dir(scenario_dir())
+        .expect("scenarios/ exists")
+        .filter_map(|e| {
+            let p = e.ok()?.path();
+            let stem = p.file_stem()?.to_string_lossy().into_owned();
+            (p.extension()? == "toml").then_some(stem)
+        })
+        .collect();
+    shipped.sort();
+    let mut listed: Vec<String> = LISTED.iter().map(|s| s.to_string()).collect();
+    listed.sort();
+    assert_eq!(
+        shipped, listed,
+        "scenarios/ and the tests in tests/scenarios.rs differ"
+    );
+}
