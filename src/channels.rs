@@ -56,6 +56,55 @@ pub struct TextReport {
     pub markdown: String,
 }
 
+/// The shape of a [`BodyTrack`], in the body's own frame, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BodyShape {
+    /// A cylinder along the body's local +z axis.
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+        /// Half of the length along z, m.
+        half_height: f64,
+    },
+    /// A box centred on the body's pose.
+    Cuboid {
+        /// Half extents along the local x, y, z axes, m.
+        half_extents: [f64; 3],
+    },
+}
+
+/// The world poses of one body of a physics engine's scene (the rapier engine: the motor,
+/// the masses, the lever, the obstacle), one per sample of [`RunData::time`]. The engine's
+/// frame: the chain axis is world +z.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyTrack {
+    /// Entity name: `motor`, `mass<i>`, `lever`, `obstacle`.
+    pub name: String,
+    /// Its shape.
+    pub shape: BodyShape,
+    /// Position of the shape's centre at each sample, m.
+    pub translations: Vec<[f64; 3]>,
+    /// Orientation at each sample, unit quaternion `[x, y, z, w]`.
+    pub rotations: Vec<[f64; 4]>,
+}
+
+/// The contact points the engine solved in `[t_k, t_{k+1})`, for each sample `k` of
+/// [`RunData::time`] (empty lists while not touching).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ContactTrack {
+    /// Contact points per sample, world frame (the engine's), m.
+    pub points: Vec<Vec<[f64; 3]>>,
+    /// The normal force of each point (N, ≥ 0), same layout as `points`.
+    pub forces: Vec<Vec<f64>>,
+}
+
+impl ContactTrack {
+    /// Number of samples with at least one contact point.
+    pub fn touching_samples(&self) -> usize {
+        self.points.iter().filter(|p| !p.is_empty()).count()
+    }
+}
+
 /// Everything one run produced, for the sinks.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RunData {
@@ -74,6 +123,10 @@ pub struct RunData {
     /// The methods whose estimates carry exactly the low-pass of the
     /// [`Source::TruthFiltered`] channels (their `nrmse_filtered` is meaningful).
     pub filtered_for: Vec<String>,
+    /// The physics engine's bodies (rapier engine only; empty otherwise).
+    pub bodies: Vec<BodyTrack>,
+    /// The engine's contact points (rapier engine with a contact only; empty otherwise).
+    pub contacts: ContactTrack,
 }
 
 impl RunData {

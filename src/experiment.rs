@@ -23,7 +23,7 @@ use flexsense_estimators::stiffness_identification::{
 };
 use flexsense_sim as sim;
 
-use crate::channels::{Channel, RunData, Source, TextReport};
+use crate::channels::{BodyShape, BodyTrack, Channel, ContactTrack, RunData, Source, TextReport};
 use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
 use crate::scenario::convert::{ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, Plan};
 use crate::scenario::file::{DifferentiatorSpec, ModeChoice};
@@ -116,7 +116,7 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             basis,
             anchor,
         } => {
-            let record = simulate(cfg, *samples, "actuator identification", progress)?;
+            let record = simulate(cfg, *samples, "actuator identification", progress, None)?;
             let measured = measured(&record);
             phases.push(phase_record("actuator", &record));
             let mut ident = ActuatorIdentification::new(
@@ -164,7 +164,7 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             use_mode,
             phasor_lines,
         }) => {
-            let record = simulate(cfg, *samples, "stiffness identification", progress)?;
+            let record = simulate(cfg, *samples, "stiffness identification", progress, None)?;
             phases.push(phase_record("chain", &record));
             let mut obs = ReflectedTorqueObserver::new(ident_observer, &report)
                 .context("identification.chain: building the reflected torque observer")?;
@@ -232,7 +232,14 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     };
 
     // Main run.
-    let record = simulate(run_cfg, plan.run_samples, "main run", progress)?;
+    let mut scene = Scene::default();
+    let record = simulate(
+        run_cfg,
+        plan.run_samples,
+        "main run",
+        progress,
+        Some(&mut scene),
+    )?;
     progress("estimators", 0.0);
     let measured = measured(&record);
     let n = record.masses();
@@ -245,7 +252,15 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         channels: Vec::new(),
         reports,
         filtered_for: vec!["observer".into(), "paper".into(), "rigid_motion".into()],
+        bodies: scene.bodies,
+        contacts: scene.contacts,
     };
+    for b in &mut data.bodies {
+        b.translations.truncate(len);
+        b.rotations.truncate(len);
+    }
+    data.contacts.points.truncate(len);
+    data.contacts.forces.truncate(len);
     truth_channels(&record, len, &mut data.channels);
 
     let mut reflected = ReflectedTorqueObserver::new(observer, &report)
@@ -428,11 +443,67 @@ fn fit_line(t: &[f64], y: &[f64], x: &[f64]) -> (f64, f64) {
     (c1, (sr - c1 * st) / n)
 }
 
+/// The physics engine's scene over a run (rapier engine only): body poses and contact points.
+#[derive(Debug, Default)]
+struct Scene {
+    bodies: Vec<BodyTrack>,
+    contacts: ContactTrack,
+}
+
+impl Scene {
+    /// Appends the poses of sample `k` (after [`sim::Simulator::step`] returned it) and the
+    /// contact points of the interval after it.
+    fn push(&mut self, s: &sim::Simulator, samples: usize) {
+        let Some(poses) = s.bodies() else {
+            return;
+        };
+        if self.bodies.is_empty() {
+            self.bodies = poses
+                .iter()
+                .map(|p| BodyTrack {
+                    name: match p.role {
+                        sim::BodyRole::Motor => "motor".to_owned(),
+                        sim::BodyRole::Mass(i) => format!("mass{i}"),
+                        sim::BodyRole::Lever => "lever".to_owned(),
+                        sim::BodyRole::Obstacle => "obstacle".to_owned(),
+                    },
+                    shape: match p.shape {
+                        sim::BodyShape::Cylinder {
+                            radius,
+                            half_height,
+                        } => BodyShape::Cylinder {
+                            radius,
+                            half_height,
+                        },
+                        sim::BodyShape::Cuboid { half_extents } => {
+                            BodyShape::Cuboid { half_extents }
+                        }
+                    },
+                    translations: Vec::with_capacity(samples),
+                    rotations: Vec::with_capacity(samples),
+                })
+                .collect();
+        }
+        for (track, p) in self.bodies.iter_mut().zip(poses) {
+            track.translations.push(p.translation);
+            track.rotations.push(p.rotation);
+        }
+        let c = s.contacts();
+        self.contacts
+            .points
+            .push(c.iter().map(|c| c.point).collect());
+        self.contacts
+            .forces
+            .push(c.iter().map(|c| c.force).collect());
+    }
+}
+
 fn simulate(
     cfg: &sim::SimConfig,
     samples: usize,
     what: &str,
     progress: Progress<'_>,
+    mut scene: Option<&mut Scene>,
 ) -> Result<sim::Record> {
     let mut s = sim::Simulator::new(cfg.clone())
         .with_context(|| format!("{what}: the simulator refused the configuration"))?;
@@ -440,6 +511,9 @@ fn simulate(
     let chunk = (samples / 100).max(1);
     for k in 0..samples {
         record.push(s.step());
+        if let Some(scene) = scene.as_deref_mut() {
+            scene.push(&s, samples);
+        }
         if k % chunk == 0 {
             progress(what, k as f64 / samples as f64);
         }

@@ -17,6 +17,10 @@
 //!   torque is drawn at `world/external_torque/<source>` as a tangential
 //!   arrow above the last disk, one arrow per sample, length ∝ torque (the
 //!   arrow points where a positive torque pushes the rim).
+//! * `world/rapier/`: with the rapier engine, its own scene (its axis turned onto +X,
+//!   scaled ×4, beside the chain): `motor`, `mass<i>`, `lever` posed per sample
+//!   (translation and quaternion columns), the fixed `obstacle`, and `contacts`, the
+//!   solved contact points ([`rerun::Points3D`], one batch per sample).
 //! * `reports/<title slug>`: each [`TextReport`] as a static markdown
 //!   [`rerun::TextDocument`].
 //!
@@ -33,7 +37,7 @@ use rerun::blueprint::{
     TextDocumentView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::{
-    Arrows3D, Boxes3D, Color, Cylinders3D, FillMode, LineStrips3D, RecordingStream,
+    Arrows3D, Boxes3D, Color, Cylinders3D, FillMode, LineStrips3D, Points3D, RecordingStream,
     RecordingStreamBuilder, RotationAxisAngle, Scalars, SeriesLines, TextDocument, TimeColumn,
     Transform3D, ViewCoordinates,
 };
@@ -318,6 +322,8 @@ struct ChainGeometry {
 const SPACING: f32 = 1.0;
 /// Axial thickness of a mass disk.
 const THICKNESS: f32 = 0.08;
+/// Scale of the engine's scene (metres) in the 3D view (`world/rapier`).
+const ENGINE_SCENE_SCALE: f32 = 4.0;
 /// Axial length of the motor rotor.
 const ROTOR_LENGTH: f32 = 0.3;
 
@@ -485,6 +491,108 @@ fn log_world(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
     }
 
     log_torque_arrows(rec, data, &geo)?;
+    log_engine_scene(rec, data, &geo)?;
+    Ok(())
+}
+
+/// The physics engine's scene ([`RunData::bodies`], [`RunData::contacts`]: the rapier
+/// engine) under `world/rapier`: each body a solid shape posed per sample
+/// (translation + quaternion columns; a body that never moves, the obstacle, gets one
+/// static pose), and the contact points as [`rerun::Points3D`], one batch per sample
+/// (empty while not touching). The engine's axis is its +z: `world/rapier` turns it onto
+/// the chain's +X, scales it ×[`ENGINE_SCENE_SCALE`] and sets it beyond the last disk.
+fn log_engine_scene(
+    rec: &RecordingStream,
+    data: &RunData,
+    geo: &ChainGeometry,
+) -> anyhow::Result<()> {
+    if data.bodies.is_empty() || data.time.is_empty() {
+        return Ok(());
+    }
+    let n = data.masses();
+    rec.log_static(
+        "world/rapier",
+        &Transform3D::from_translation([geo.x[n] + 1.5 * SPACING, 0.0, 0.0])
+            .with_quaternion(rerun::Quaternion::from_xyzw([
+                0.0,
+                std::f32::consts::FRAC_1_SQRT_2,
+                0.0,
+                std::f32::consts::FRAC_1_SQRT_2,
+            ]))
+            .with_scale(ENGINE_SCENE_SCALE),
+    )?;
+    let len = data.time.len();
+    for b in &data.bodies {
+        ensure!(
+            b.translations.len() == len && b.rotations.len() == len,
+            "body {} has {} poses for {} samples",
+            b.name,
+            b.translations.len(),
+            len
+        );
+        let entity = format!("world/rapier/{}", sanitize_part(&b.name));
+        let color = match b.name.as_str() {
+            "lever" => Color::from_rgb(255, 140, 0),
+            "obstacle" => Color::from_rgb(150, 60, 60),
+            "motor" => Color::from_rgb(95, 120, 160),
+            _ => Color::from_rgb(175, 175, 180),
+        };
+        match b.shape {
+            crate::channels::BodyShape::Cylinder {
+                radius,
+                half_height,
+            } => rec.log_static(
+                entity.as_str(),
+                &Cylinders3D::from_lengths_and_radii([2.0 * half_height as f32], [radius as f32])
+                    .with_colors([color])
+                    .with_fill_mode(FillMode::Solid),
+            )?,
+            crate::channels::BodyShape::Cuboid { half_extents } => rec.log_static(
+                entity.as_str(),
+                &Boxes3D::from_half_sizes([half_extents.map(|h| h as f32)])
+                    .with_colors([color])
+                    .with_fill_mode(FillMode::Solid),
+            )?,
+        }
+        let quat = |q: &[f64; 4]| rerun::Quaternion::from_xyzw(q.map(|x| x as f32));
+        let fixed = b.translations.iter().all(|t| *t == b.translations[0])
+            && b.rotations.iter().all(|r| *r == b.rotations[0]);
+        if fixed {
+            rec.log_static(
+                entity.as_str(),
+                &Transform3D::from_translation(b.translations[0].map(|x| x as f32))
+                    .with_quaternion(quat(&b.rotations[0])),
+            )?;
+            continue;
+        }
+        rec.send_columns(
+            entity.as_str(),
+            [time_column(data)],
+            Transform3D::update_fields()
+                .with_many_translation(b.translations.iter().map(|t| t.map(|x| x as f32)))
+                .with_many_quaternion(b.rotations.iter().map(quat))
+                .columns_of_unit_batches()?,
+        )
+        .with_context(|| format!("sending the poses of {entity}"))?;
+    }
+    let c = &data.contacts;
+    if c.points.len() == len && c.touching_samples() > 0 {
+        let entity = "world/rapier/contacts";
+        rec.log_static(
+            entity,
+            &Points3D::update_fields()
+                .with_colors([Color::from_rgb(255, 40, 40)])
+                .with_radii([0.004_f32]),
+        )?;
+        rec.send_columns(
+            entity,
+            [time_column(data)],
+            Points3D::update_fields()
+                .with_positions(c.points.iter().flatten().map(|p| p.map(|x| x as f32)))
+                .columns(c.points.iter().map(Vec::len))?,
+        )
+        .with_context(|| format!("sending {entity}"))?;
+    }
     Ok(())
 }
 

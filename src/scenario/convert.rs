@@ -434,6 +434,35 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
             _ => return Err(ctx.err(&pre, "give exactly one of `signal` and `contact`")),
         }
     }
+    let contact = match &f.run.contact {
+        Some(c) => Some(lever_contact(&ctx, c, chain.len())?),
+        None => None,
+    };
+    match f.plant.engine {
+        EngineChoice::Exact => {
+            if let (Some(c), Some(&j_n)) = (&contact, chain.inertias.last()) {
+                let mut stop = c.equivalent_stop(j_n);
+                stop.mass = Some(chain.len());
+                run.external.push(sim::ExternalTorque::ContactStop(stop));
+            }
+        }
+        EngineChoice::Rapier => {
+            let r = &f.plant.rapier;
+            let substeps = match r.substeps {
+                Some(0) => return Err(ctx.err("plant.rapier.substeps", "must be >= 1, got 0")),
+                Some(s) => s,
+                None => sim::RapierSettings::default().substeps,
+            };
+            run.engine = sim::EngineChoice::Rapier(sim::RapierSettings {
+                substeps,
+                springs: match r.springs {
+                    RapierSpringsChoice::AppliedTorques => sim::RapierSprings::AppliedTorques,
+                    RapierSpringsChoice::JointMotors => sim::RapierSprings::JointMotors,
+                },
+                contact,
+            });
+        }
+    }
     check_sim(&ctx, &run, "run")?;
 
     // Estimators.
@@ -537,6 +566,58 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
             methods,
         },
         expect,
+    })
+}
+
+/// `[run.contact]`, validated (the same checks on both engines).
+fn lever_contact(
+    ctx: &Ctx<'_>,
+    c: &LeverContactSpec,
+    masses: usize,
+) -> Result<sim::RapierContact, ScenarioError> {
+    let pre = "run.contact";
+    if masses == 0 {
+        return Err(ctx.err(
+            pre,
+            "the lever sits on the last mass, and the chain has none (plant.chain.inertias_kgm2 = [])",
+        ));
+    }
+    let lever_length = ctx.positive(&format!("{pre}.lever_length_m"), c.lever_length_m)?;
+    let lever_width = ctx.positive(&format!("{pre}.lever_width_m"), c.lever_width_m)?;
+    if lever_width >= lever_length {
+        return Err(ctx.err(
+            &format!("{pre}.lever_width_m"),
+            format!("must be below lever_length_m ({lever_length} m), got {lever_width} m"),
+        ));
+    }
+    let angle = ctx.finite(&format!("{pre}.angle_rad"), c.angle_rad)?;
+    if angle.abs() >= std::f64::consts::PI {
+        return Err(ctx.err(
+            &format!("{pre}.angle_rad"),
+            format!("must be in (-pi, pi), got {angle}"),
+        ));
+    }
+    let restitution = ctx.non_negative(&format!("{pre}.restitution"), c.restitution)?;
+    if restitution > 1.0 {
+        return Err(ctx.err(
+            &format!("{pre}.restitution"),
+            format!("must be in [0, 1], got {restitution}"),
+        ));
+    }
+    Ok(sim::RapierContact {
+        lever_length,
+        lever_width,
+        angle,
+        side: match c.side {
+            ContactSide::Positive => sim::StopSide::Positive,
+            ContactSide::Negative => sim::StopSide::Negative,
+        },
+        natural_frequency: ctx.positive(
+            &format!("{pre}.natural_frequency_hz"),
+            c.natural_frequency_hz,
+        )?,
+        damping_ratio: ctx.non_negative(&format!("{pre}.damping_ratio"), c.damping_ratio)?,
+        restitution,
     })
 }
 
@@ -1048,6 +1129,25 @@ pub fn scenario_field(sim_field: &str, phase: &str) -> String {
         ("actuator", "plant.actuator"),
         ("nominal", "plant.nominal"),
     ];
+    if let Some(name) = sim_field.strip_prefix("engine.rapier.contact.") {
+        let suffixed = match name {
+            "lever_length" => "lever_length_m",
+            "lever_width" => "lever_width_m",
+            "angle" => "angle_rad",
+            "natural_frequency" => "natural_frequency_hz",
+            other => other,
+        };
+        return format!("run.contact.{suffixed}");
+    }
+    if sim_field == "engine.rapier.contact" {
+        return "run.contact".to_owned();
+    }
+    if let Some(rest) = sim_field.strip_prefix("engine.rapier.") {
+        return format!("plant.rapier.{rest}");
+    }
+    if sim_field == "engine" || sim_field.starts_with("engine.") {
+        return "plant.engine".to_owned();
+    }
     if let Some(rest) = sim_field.strip_prefix("chain.links[") {
         let idx = rest.split(']').next().unwrap_or("0");
         let what = if rest.contains("damping") {

@@ -47,9 +47,14 @@ pub struct Meta {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Plant {
-    /// Simulation engine: `"exact"` (default).
+    /// Simulation engine of the main run: `"exact"` (default) or `"rapier"`. The two
+    /// identification phases always run on the exact engine.
     #[serde(default)]
     pub engine: EngineChoice,
+    /// `[plant.rapier]`: settings of the rapier engine. Ignored by the exact engine, so a
+    /// file switches engine with its `engine` line alone. Default: every field's default.
+    #[serde(default)]
+    pub rapier: RapierPlant,
     /// What the estimators are told about the actuator.
     #[serde(default)]
     pub nominal: NominalActuator,
@@ -70,9 +75,36 @@ pub struct Plant {
 #[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum EngineChoice {
-    /// The exact/ZOH + substepped reference engine.
+    /// The exact/ZOH + substepped reference engine (default).
     #[default]
     Exact,
+    /// The chain as rapier3d-f64 rigid disks (`[plant.rapier]`); with `[run.contact]`, a
+    /// lever on the last disk striking a compliant obstacle (a real rapier contact).
+    Rapier,
+}
+
+/// `[plant.rapier]`: the rapier engine (used only with `engine = "rapier"`).
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RapierPlant {
+    /// rapier steps per control sample (≥ 1). Default 10 (10 µs at 10 kHz).
+    pub substeps: Option<u32>,
+    /// `"applied_torques"` (default: link torques applied every rapier step, no numerical
+    /// damping) or `"joint_motors"` (rapier's implicit joint springs, which damp each mode
+    /// numerically by about ωh/2).
+    #[serde(default)]
+    pub springs: RapierSpringsChoice,
+}
+
+/// How the rapier engine models the links.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RapierSpringsChoice {
+    /// Link torques applied with `add_torque` (default).
+    #[default]
+    AppliedTorques,
+    /// Revolute joints with force-based position motors.
+    JointMotors,
 }
 
 /// `[plant.nominal]`.
@@ -528,6 +560,58 @@ pub struct Run {
     /// External torques.
     #[serde(default)]
     pub external_torques: Vec<ExternalTorqueSpec>,
+    /// `[run.contact]`: a lever on the last mass striking a fixed, compliant obstacle.
+    /// Default: none.
+    pub contact: Option<LeverContactSpec>,
+}
+
+/// `[run.contact]`: a lever on the last mass that strikes a fixed, compliant obstacle.
+///
+/// With `engine = "rapier"` it is a rapier contact between two boxes (the truth external
+/// torque comes from rapier's contact impulses); with `engine = "exact"` it is the
+/// equivalent penalty stop on the last mass: stiffness `J_n (2πf)²`, and the damping whose
+/// free bounce has restitution `e` (`e = 0`: critical). The same table runs on both.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeverContactSpec {
+    /// Lever length (tip radius), m (> 0). Default 0.1. Geometry only (rapier engine).
+    #[serde(default = "default_lever_length")]
+    pub lever_length_m: f64,
+    /// Lever thickness, m (> 0, < `lever_length_m`). Default 0.01. Geometry only (rapier engine).
+    #[serde(default = "default_lever_width")]
+    pub lever_width_m: f64,
+    /// Last-mass angle at which the lever touches the obstacle, rad (|angle| < π). Default 0.2.
+    #[serde(default = "default_lever_angle")]
+    pub angle_rad: f64,
+    /// `"positive"` (default: struck while the angle increases past `angle_rad`) or `"negative"`.
+    #[serde(default)]
+    pub side: ContactSide,
+    /// Contact softness natural frequency, Hz (> 0). Default 100.
+    #[serde(default = "default_contact_frequency")]
+    pub natural_frequency_hz: f64,
+    /// Contact softness damping ratio (≥ 0). Default 1. Used by the rapier engine only (the
+    /// exact engine's penalty damping follows from `restitution`).
+    #[serde(default = "default_contact_damping_ratio")]
+    pub damping_ratio: f64,
+    /// Restitution coefficient, in [0, 1]. Default 0.
+    #[serde(default)]
+    pub restitution: f64,
+}
+
+fn default_lever_length() -> f64 {
+    0.1
+}
+fn default_lever_width() -> f64 {
+    0.01
+}
+fn default_lever_angle() -> f64 {
+    0.2
+}
+fn default_contact_frequency() -> f64 {
+    100.0
+}
+fn default_contact_damping_ratio() -> f64 {
+    1.0
 }
 
 fn default_settle() -> f64 {
