@@ -256,6 +256,26 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         Ok(s)
     };
 
+    // An identification experiment: its length in samples, settling window and input.
+    let experiment = |pre: &str,
+                      duration: Option<f64>,
+                      settle: f64,
+                      input: Option<&SignalSpec>|
+     -> Result<(usize, f64, sim::Signal), ScenarioError> {
+        let required = |field: &str| {
+            ctx.err(
+                &format!("{pre}.{field}"),
+                "required unless `known` is given",
+            )
+        };
+        let duration = duration.ok_or_else(|| required("duration_s"))?;
+        let input = input.ok_or_else(|| required("input"))?;
+        let n = samples(&format!("{pre}.duration_s"), duration)?;
+        let settle = settle_check(&format!("{pre}.settle_s"), settle, duration)?;
+        let signal = signal(&ctx, &format!("{pre}.input"), input, &modes, seed)?;
+        Ok((n, settle, signal))
+    };
+
     // Phase 1.
     let actuator_plan = match &f.identification.actuator {
         None => ActuatorPlan::Nominal,
@@ -264,22 +284,12 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
             Some(KnownActuator::Truth) => ActuatorPlan::Truth,
             None => {
                 let pre = "identification.actuator";
-                let duration = p.duration_s.ok_or_else(|| {
-                    ctx.err(
-                        &format!("{pre}.duration_s"),
-                        "required unless `known` is given",
-                    )
-                })?;
-                let input = p.input.as_ref().ok_or_else(|| {
-                    ctx.err(&format!("{pre}.input"), "required unless `known` is given")
-                })?;
-                let n = samples(&format!("{pre}.duration_s"), duration)?;
-                let settle = settle_check(
-                    &format!("{pre}.settle_s"),
+                let (n, settle, signal) = experiment(
+                    pre,
+                    p.duration_s,
                     p.settle_s.unwrap_or(0.5),
-                    duration,
+                    p.input.as_ref(),
                 )?;
-                let signal = signal(&ctx, &format!("{pre}.input"), input, &modes, seed)?;
                 let cfg = base(sim::Chain::default(), signal, seed.wrapping_add(1));
                 let basis = basis(&ctx, p.basis.as_deref(), &actuator)?;
                 let anchor = anchor(&ctx, p.anchor.as_ref(), &actuator)?;
@@ -324,22 +334,12 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                 },
                 None => {
                     let pre = "identification.chain";
-                    let duration = p.duration_s.ok_or_else(|| {
-                        ctx.err(
-                            &format!("{pre}.duration_s"),
-                            "required unless `known` is given",
-                        )
-                    })?;
-                    let input = p.input.as_ref().ok_or_else(|| {
-                        ctx.err(&format!("{pre}.input"), "required unless `known` is given")
-                    })?;
-                    let n = samples(&format!("{pre}.duration_s"), duration)?;
-                    let settle = settle_check(
-                        &format!("{pre}.settle_s"),
+                    let (n, settle, signal) = experiment(
+                        pre,
+                        p.duration_s,
                         p.settle_s.unwrap_or(1.0),
-                        duration,
+                        p.input.as_ref(),
                     )?;
-                    let signal = signal(&ctx, &format!("{pre}.input"), input, &modes, seed)?;
                     let phasor_lines = match p.fit.unwrap_or(ChainFit::TimeDomain) {
                         ChainFit::TimeDomain => {
                             if p.lines_rad_per_s.is_some() {
