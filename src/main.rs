@@ -60,11 +60,52 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Monte Carlo over parameter perturbations and noise seeds, parallel; one CSV row per run.
+    #[command(args_conflicts_with_subcommands = true)]
+    Sweep {
+        /// `sweep merge`: join shard CSVs.
+        #[command(subcommand)]
+        merge: Option<SweepCommand>,
+        /// Scenario file (TOML).
+        #[arg(required = true)]
+        scenario: Option<PathBuf>,
+        /// FIELD=LO..HI or FIELD=-30%..+30% (a scenario TOML path, e.g. plant.chain.stiffness_nm_per_rad).
+        #[arg(long, value_name = "FIELD=RANGE")]
+        vary: Vec<String>,
+        /// Number of runs.
+        #[arg(long, default_value_t = 100)]
+        samples: u64,
+        /// Sweep seed (perturbations and noise seeds derive from it and the run index).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Number of distinct noise seeds, cycled over the runs (default: one per run).
+        #[arg(long)]
+        seeds: Option<u64>,
+        /// Run only the slice K of N (indices i with i mod N = K-1).
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Write the rows here (default: out/<scenario>_sweep.csv, with _K_of_N for a shard).
+        #[arg(long, value_name = "FILE.csv")]
+        out: Option<PathBuf>,
+    },
     /// Parse and validate scenarios only.
     Validate {
         /// Scenario files.
         #[arg(required = true)]
         scenarios: Vec<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum SweepCommand {
+    /// Join the CSVs of a sharded sweep; prints the same summary as the unsharded sweep.
+    Merge {
+        /// Shard CSV files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Write the merged CSV here.
+        #[arg(long, value_name = "FILE.csv")]
+        out: Option<PathBuf>,
     },
 }
 
@@ -133,6 +174,28 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
             } else {
                 ExitCode::from(1)
             })
+        }
+        Command::Sweep {
+            merge: Some(SweepCommand::Merge { files, out }),
+            ..
+        } => {
+            flexsense::sweep::merge_cli(&files, out.as_deref()).map_err(ScenarioFailure)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Sweep {
+            merge: None,
+            scenario,
+            vary,
+            samples,
+            seed,
+            seeds,
+            shard,
+            out,
+        } => {
+            let scenario = scenario.expect("clap requires the scenario");
+            flexsense::sweep::run_cli(&scenario, &vary, samples, seed, seeds, shard, out)
+                .map_err(ScenarioFailure)?;
+            Ok(ExitCode::SUCCESS)
         }
         Command::Validate { scenarios } => {
             for path in &scenarios {

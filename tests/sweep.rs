@@ -1,0 +1,103 @@
+//! `flexsense sweep`: a 200-run Monte Carlo over ±30 % stiffness and 20 noise
+//! seeds on a short scenario (`tests/data/sweep_small.toml`) finishes, every
+//! run produces its metrics, and its four shards merge into exactly the
+//! unsharded CSV and summary; merge names missing and duplicated runs; a
+//! perturbation that makes the plant invalid is a row with an error.
+
+use std::path::PathBuf;
+
+use flexsense::sweep::{self, SweepSpec, Vary};
+
+fn spec(shard: Option<(u64, u64)>) -> SweepSpec {
+    SweepSpec {
+        scenario: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/sweep_small.toml"),
+        vary: vec![Vary::parse("plant.chain.stiffness_nm_per_rad=-30%..+30%").unwrap()],
+        samples: 200,
+        seed: 7,
+        seeds: Some(20),
+        shard,
+    }
+}
+
+#[test]
+fn a_200_run_sweep_and_its_shards_merge_into_the_same_result() {
+    let start = std::time::Instant::now();
+    let whole = sweep::run(&spec(None), &|| {}).expect("sweep");
+    let secs = start.elapsed().as_secs_f64();
+    println!("200 runs in {secs:.2} s ({:.1} runs/s)", 200.0 / secs);
+    assert_eq!(whole.rows.len(), 200);
+    assert!(
+        whole.rows.iter().all(|r| r.error.is_empty()),
+        "a run failed"
+    );
+    let seeds: std::collections::BTreeSet<u64> = whole.rows.iter().map(|r| r.noise_seed).collect();
+    assert_eq!(seeds.len(), 20, "20 noise seeds");
+    let k: Vec<f64> = whole
+        .rows
+        .iter()
+        .map(|r| r.values[0].parse().unwrap())
+        .collect();
+    assert!(
+        k.iter()
+            .all(|&k| (1.5465 * 0.7..=1.5465 * 1.3).contains(&k))
+    );
+    assert!(k.iter().cloned().fold(f64::MAX, f64::min) < 1.5465 * 0.75);
+    assert!(k.iter().cloned().fold(f64::MIN, f64::max) > 1.5465 * 1.25);
+    let csv = whole.to_csv().unwrap();
+    for col in [
+        "external_torque.paper.nrmse",
+        "external_torque.rigid.nrmse",
+        "reflected_torque.observer.rmse",
+    ] {
+        assert!(csv.lines().nth(1).unwrap().contains(col), "column {col}");
+    }
+    let summary = whole.summary();
+    print!("{summary}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let mut files = Vec::new();
+    for k in 1..=4 {
+        let part = sweep::run(&spec(Some((k, 4))), &|| {}).expect("shard");
+        assert_eq!(part.rows.len(), 50);
+        let f = dir.path().join(format!("shard{k}.csv"));
+        std::fs::write(&f, part.to_csv().unwrap()).unwrap();
+        files.push(f);
+    }
+    files.reverse(); // the order of the files does not matter
+    let merged = sweep::merge(&files).expect("merge");
+    assert_eq!(merged.to_csv().unwrap(), csv, "merged CSV differs");
+    assert_eq!(merged.summary(), summary, "merged summary differs");
+    // The unsharded CSV read back is the same sweep.
+    let f = dir.path().join("whole.csv");
+    std::fs::write(&f, &csv).unwrap();
+    assert_eq!(sweep::Sweep::from_csv(&f).unwrap().to_csv().unwrap(), csv);
+
+    let err = sweep::merge(&files[..3]).unwrap_err().to_string();
+    assert!(err.contains("50 of 200 runs missing"), "{err}");
+    assert!(err.contains(": 0, 4, 8, 12,"), "{err}");
+    let dup = sweep::merge(&[files[0].clone(), files[0].clone()])
+        .unwrap_err()
+        .to_string();
+    assert!(dup.contains("more than once"), "{dup}");
+}
+
+#[test]
+fn an_invalid_perturbation_is_a_row_with_an_error() {
+    let mut s = spec(None);
+    s.samples = 4;
+    s.vary = vec![Vary::parse("plant.chain.inertias_kgm2[1]=-1e-3..1e-3").unwrap()];
+    let r = sweep::run(&s, &|| {}).expect("sweep");
+    let failed: Vec<_> = r.rows.iter().filter(|r| !r.error.is_empty()).collect();
+    let ok = r.rows.len() - failed.len();
+    println!("{}", r.summary());
+    assert!(!failed.is_empty() && ok > 0, "{} failed of 4", failed.len());
+    assert!(
+        failed[0].error.contains("inertias_kgm2[1]"),
+        "{}",
+        failed[0].error
+    );
+    assert!(failed[0].metrics.is_empty());
+    // A typo in the field fails the sweep up front, not every run.
+    s.vary = vec![Vary::parse("plant.chian.stiffness_nm_per_rad=-1%..1%").unwrap()];
+    assert!(sweep::run(&s, &|| {}).is_err());
+}
