@@ -11,7 +11,7 @@ use flexsense_estimators::actuator_identification::{
 };
 use flexsense_estimators::disturbance_observer::{NominalActuator as EstNominal, ObserverConfig};
 use flexsense_estimators::external_torque::RigidBaseline;
-use flexsense_estimators::filters::{Differentiator, LowPassCascade};
+use flexsense_estimators::filters::{Differentiator, LowPass, LowPassCascade};
 use flexsense_estimators::flexible_motion_observer::{
     ChainInput, ChainParameters, FlexibleMotionObserver, Quantity, observe_offline,
 };
@@ -71,57 +71,211 @@ impl Outcome {
 /// Progress callback: phase name and fraction done.
 pub type Progress<'a> = &'a mut dyn FnMut(&str, f64);
 
-/// Execute a plan.
-pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
-    let run_cfg = &plan.run;
-    let dt = run_cfg.timing.sample_period;
-    let nominal = EstNominal {
-        inertia: run_cfg.nominal.inertia,
-        torque_constant: run_cfg.nominal.torque_constant,
-    };
-    let timing = SampleTiming {
-        current: if run_cfg.actuator.current_loop_bandwidth.is_some() {
-            CurrentTiming::Sampled
-        } else {
-            CurrentTiming::ZeroOrderHold
-        },
-        velocity: match run_cfg.sensors.velocity {
-            sim::VelocityMeasurement::BackwardDifference => VelocityTiming::BackwardDifference,
-            sim::VelocityMeasurement::Ideal => VelocityTiming::Instantaneous,
-        },
-    };
-    let ident_observer = ObserverConfig {
-        nominal,
-        bandwidth: IDENTIFICATION_BANDWIDTH,
-        sample_period: dt,
-        timing,
-    };
+/// What the estimators are told about the drive and the chain: the sampling convention,
+/// the nominal actuator, the known inertias and link stiffness ratios, and the estimator
+/// settings. Nothing here is the truth: a rig file ([`crate::rig`]) gives the same.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// Sample period of the drive, s.
+    pub sample_period: f64,
+    /// The nominal actuator `J_mo`, `k_to`.
+    pub nominal: EstNominal,
+    /// When the drive samples the current and the velocity.
+    pub timing: SampleTiming,
+    /// Motor pole pairs (ripple regressors act on the electrical angle).
+    pub pole_pairs: u32,
+    /// Known inertias `J_1..J_n`, kg·m² (`[]`: the unloaded actuator).
+    pub inertias: Vec<f64>,
+    /// `k_i / k_1` for every link, motor side first (a design input; all 1 for a uniform chain).
+    pub stiffness_ratios: Vec<f64>,
+    /// Bandwidth `g` of the main run's streaming observers, rad/s.
+    pub bandwidth: f64,
+    /// Differentiator of the chain observers.
+    pub differentiator: DifferentiatorSpec,
+    /// Methods to run (`paper`, `rigid`, `rigid_motion`).
+    pub methods: Vec<String>,
+}
+
+impl Settings {
+    /// The settings a scenario's estimators get: the plan's nominal actuator, sampling,
+    /// inertias and estimator choices; the stiffness ratios of its chain's links.
+    pub fn of_plan(plan: &Plan) -> Self {
+        let run_cfg = &plan.run;
+        let k: Vec<f64> = run_cfg.chain.links.iter().map(|l| l.stiffness).collect();
+        Self {
+            sample_period: run_cfg.timing.sample_period,
+            nominal: EstNominal {
+                inertia: run_cfg.nominal.inertia,
+                torque_constant: run_cfg.nominal.torque_constant,
+            },
+            timing: SampleTiming {
+                current: if run_cfg.actuator.current_loop_bandwidth.is_some() {
+                    CurrentTiming::Sampled
+                } else {
+                    CurrentTiming::ZeroOrderHold
+                },
+                velocity: match run_cfg.sensors.velocity {
+                    sim::VelocityMeasurement::BackwardDifference => {
+                        VelocityTiming::BackwardDifference
+                    }
+                    sim::VelocityMeasurement::Ideal => VelocityTiming::Instantaneous,
+                },
+            },
+            pole_pairs: run_cfg.actuator.pole_pairs,
+            inertias: run_cfg.chain.inertias.clone(),
+            stiffness_ratios: k.iter().map(|ki| ki / k[0]).collect(),
+            bandwidth: plan.estimators.bandwidth,
+            differentiator: plan.estimators.differentiator.clone(),
+            methods: plan.estimators.methods.clone(),
+        }
+    }
+
+    /// The observer of the identification phases (bandwidth [`IDENTIFICATION_BANDWIDTH`]).
+    pub fn identification_observer(&self) -> ObserverConfig {
+        ObserverConfig {
+            nominal: self.nominal,
+            bandwidth: IDENTIFICATION_BANDWIDTH,
+            sample_period: self.sample_period,
+            timing: self.timing,
+        }
+    }
+
+    fn has(&self, method: &str) -> bool {
+        self.methods.iter().any(|m| m == method)
+    }
+}
+
+/// Phase 1 (the unloaded actuator), as the estimators receive it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ActuatorPhase {
+    /// Take the nominal model as exact.
+    Nominal,
+    /// Known parameter variation: these regressors at these values (SI units), not fitted.
+    Known {
+        /// The terms.
+        regressors: Vec<Regressor>,
+        /// Their values.
+        values: Vec<f64>,
+    },
+    /// Fit the parameter variation to a measured unloaded record (paper eq. 15-21).
+    Measured {
+        /// The record, one sample per period.
+        samples: Vec<MeasuredSample>,
+        /// Settling time excluded from the fit, s.
+        settle: f64,
+        /// Regressor basis.
+        basis: Vec<BasisTerm>,
+        /// Scale anchor.
+        anchor: AnchorPlan,
+    },
+}
+
+/// Phase 2 (stiffness and damping), as the estimators receive it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ChainPhase {
+    /// Known per-link values, motor side first.
+    Known {
+        /// `k_i`, N·m/rad.
+        stiffness: Vec<f64>,
+        /// `B_i`, N·m·s/rad.
+        damping: Vec<f64>,
+    },
+    /// Fit k and B to a measured rigid-band record (paper eq. 24-30).
+    Measured {
+        /// The record, one sample per period.
+        samples: Vec<MeasuredSample>,
+        /// Settling time excluded from the fit, s.
+        settle: f64,
+        /// Which identified values the chain observers use.
+        use_mode: ModeChoice,
+        /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines, rad/s.
+        phasor_lines: Option<Vec<f64>>,
+    },
+}
+
+/// The two stiffness fits of phase 2.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StiffnessFit {
+    /// The printed eq. 30.
+    pub paper: StiffnessReport,
+    /// The corrected form.
+    pub corrected: StiffnessReport,
+    /// Which one the observers use.
+    pub use_mode: ModeChoice,
+    /// The phasor lines, if the phasor fit was used.
+    pub phasor_lines: Option<Vec<f64>>,
+}
+
+/// What the estimators produced from measured samples alone.
+#[derive(Debug, Clone)]
+pub struct Estimation {
+    /// The actuator model of the reflected torque observer.
+    pub actuator: ActuatorReport,
+    /// True when phase 1 was fitted to a record (its rows go in the parameter table).
+    pub actuator_identified: bool,
+    /// Phase 2's fits, when it was measured.
+    pub stiffness: Option<StiffnessFit>,
+    /// The chain parameters the observers used.
+    pub chain: Option<ChainParameters>,
+    /// Estimate times, s: the run's times without the last sample (one sample latency).
+    pub time: Vec<f64>,
+    /// The measured channels and every estimate, sampled at [`Estimation::time`].
+    pub channels: Vec<Channel>,
+    /// The main run's low-pass `Q`.
+    pub q: LowPass,
+    /// The chain observers' differentiator.
+    pub differentiator: Differentiator,
+}
+
+/// The estimation part of an experiment, from measured samples and [`Settings`] only:
+/// phase 1 and phase 2 from their records (or known values), then every selected
+/// estimator on the main run (`time` and `run` sample by sample). `run` and `estimate`
+/// both go through here.
+pub fn estimate(
+    settings: &Settings,
+    actuator_phase: &ActuatorPhase,
+    chain_phase: Option<&ChainPhase>,
+    time: &[f64],
+    run: &[MeasuredSample],
+    progress: Progress<'_>,
+) -> Result<Estimation> {
+    anyhow::ensure!(
+        run.len() >= 2 && time.len() == run.len(),
+        "estimators: the main run needs at least two samples and one time per sample (got {} samples, {} times)",
+        run.len(),
+        time.len()
+    );
+    let dt = settings.sample_period;
+    let ident_observer = settings.identification_observer();
     let observer = ObserverConfig {
-        bandwidth: plan.estimators.bandwidth,
+        bandwidth: settings.bandwidth,
         ..ident_observer
     };
-    let mut parameters = Vec::new();
-    let mut reports = Vec::new();
-    let mut phases = Vec::new();
+    let inertias = &settings.inertias;
 
     // Phase 1: the unloaded actuator.
-    let actuator = &run_cfg.actuator;
-    let report = match &plan.actuator {
-        ActuatorPlan::Nominal => ActuatorReport::nominal(ident_observer),
-        ActuatorPlan::Truth => truth_report(ident_observer, actuator, &run_cfg.nominal),
-        ActuatorPlan::Experiment {
-            sim: cfg,
+    let (report, actuator_identified) = match actuator_phase {
+        ActuatorPhase::Nominal => (ActuatorReport::nominal(ident_observer), false),
+        ActuatorPhase::Known { regressors, values } => {
+            let mut report = ActuatorReport::nominal(ident_observer);
+            report.coefficients = values.clone();
+            report.standard_errors = vec![0.0; regressors.len()];
+            report.fixed = vec![true; regressors.len()];
+            report.basis = Basis {
+                regressors: regressors.clone(),
+                pole_pairs: settings.pole_pairs,
+            };
+            (report, false)
+        }
+        ActuatorPhase::Measured {
             samples,
             settle,
             basis,
             anchor,
         } => {
-            let record = simulate(cfg, *samples, "actuator identification", progress, None)?;
-            let measured = measured(&record);
-            phases.push(phase_record("actuator", &record));
             let mut ident = ActuatorIdentification::new(
                 ident_observer,
-                build_basis(basis, actuator.pole_pairs),
+                build_basis(basis, settings.pole_pairs),
             );
             ident.anchor = match anchor {
                 AnchorPlan::Nominal => Anchor::NominalTorqueConstant,
@@ -130,49 +284,33 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             };
             ident.settle_time = *settle;
             let report = ident
-                .identify(&measured)
+                .identify(samples)
                 .context("identification.actuator: the actuator fit failed")?;
-            actuator_parameters(&report, actuator, &run_cfg.nominal, &mut parameters);
-            reports.push(TextReport {
-                title: "Actuator identification".into(),
-                markdown: fenced(&report.to_string()),
-            });
-            report
+            (report, true)
         }
     };
 
     // Phase 2: stiffness and damping.
-    let inertias = run_cfg.chain.inertias.clone();
-    let true_k: Vec<f64> = run_cfg.chain.links.iter().map(|l| l.stiffness).collect();
-    let true_b: Vec<f64> = run_cfg.chain.links.iter().map(|l| l.damping).collect();
-    let chain_params = match &plan.chain {
+    let mut stiffness = None;
+    let chain = match chain_phase {
         None => None,
-        Some(ChainPlan::Truth) => Some(ChainParameters {
+        Some(ChainPhase::Known { stiffness, damping }) => Some(ChainParameters {
             inertias: inertias.clone(),
-            stiffness: true_k.clone(),
-            damping: true_b.clone(),
+            stiffness: stiffness.clone(),
+            damping: damping.clone(),
         }),
-        Some(ChainPlan::Known { stiffness, damping }) => Some(ChainParameters::uniform(
-            inertias.clone(),
-            *stiffness,
-            *damping,
-        )),
-        Some(ChainPlan::Experiment {
-            sim: cfg,
+        Some(ChainPhase::Measured {
             samples,
             settle,
             use_mode,
             phasor_lines,
         }) => {
-            let record = simulate(cfg, *samples, "stiffness identification", progress, None)?;
-            phases.push(phase_record("chain", &record));
             let mut obs = ReflectedTorqueObserver::new(ident_observer, &report)
                 .context("identification.chain: building the reflected torque observer")?;
-            let rigid = RigidRecord::from_measurements(&mut obs, &measured(&record));
-            let ratios: Vec<f64> = true_k.iter().map(|k| k / true_k[0]).collect();
+            let rigid = RigidRecord::from_measurements(&mut obs, samples);
             let fit = |mode: Mode| -> Result<StiffnessReport> {
                 let mut id = StiffnessIdentification::new(inertias.clone(), dt).mode(mode);
-                id.stiffness_ratios = ratios.clone();
+                id.stiffness_ratios = settings.stiffness_ratios.clone();
                 id.settle_time = *settle;
                 match phasor_lines {
                     None => id.identify(&rigid),
@@ -182,51 +320,275 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             };
             let paper = fit(Mode::Paper)?;
             let corrected = fit(Mode::Corrected)?;
-            // The printed eq. 30 measures the compliance from the motor to the centroid: k/C.
-            parameters.push(ParameterResult::new(
-                "centroid_stiffness",
-                "paper",
-                Some(true_k[0] / paper.compliance_factor),
-                paper.stiffness,
-                Some(paper.stiffness_se),
-            ));
-            for (name, r) in [("paper", &paper), ("corrected", &corrected)] {
-                parameters.push(ParameterResult::new(
-                    "stiffness",
-                    name,
-                    Some(true_k[0]),
-                    r.stiffness,
-                    Some(r.stiffness_se),
-                ));
-                parameters.push(ParameterResult::new(
-                    "damping",
-                    name,
-                    Some(true_b[0]),
-                    r.damping,
-                    Some(r.damping_se),
-                ));
-            }
-            reports.push(TextReport {
-                title: "Stiffness identification".into(),
-                markdown: format!(
-                    "Fit: {}.\n\n{}",
-                    match phasor_lines {
-                        None =>
-                            "time domain (trapezoidal double integration, eq. 26-30)".to_owned(),
-                        Some(l) => format!("phasors at the excitation lines {l:?} rad/s"),
-                    },
-                    stiffness_markdown(&paper, &corrected, true_k[0], true_b[0], *use_mode)
-                ),
-            });
             let chosen = if *use_mode == ModeChoice::Paper {
                 &paper
             } else {
                 &corrected
             };
-            Some(ChainParameters {
+            let params = ChainParameters {
                 inertias: inertias.clone(),
                 stiffness: chosen.link_stiffness.clone(),
                 damping: chosen.link_damping.clone(),
+            };
+            stiffness = Some(StiffnessFit {
+                paper,
+                corrected,
+                use_mode: *use_mode,
+                phasor_lines: phasor_lines.clone(),
+            });
+            Some(params)
+        }
+    };
+
+    // Main run.
+    progress("estimators", 0.0);
+    let n = inertias.len();
+    let len = run.len() - 1; // estimates refer to t_{k-1}: one sample latency
+    let time = time[..len].to_vec();
+    let mut channels = Vec::new();
+    for (quantity, unit, values) in [
+        (
+            "motor.angle",
+            "rad",
+            run[..len].iter().map(|s| s.angle).collect::<Vec<_>>(),
+        ),
+        (
+            "motor.velocity",
+            "rad/s",
+            run[..len].iter().map(|s| s.velocity).collect(),
+        ),
+        (
+            "motor.current",
+            "A",
+            run[..len].iter().map(|s| s.current).collect(),
+        ),
+    ] {
+        channels.push(Channel {
+            quantity: quantity.into(),
+            source: Source::Measured,
+            unit,
+            values,
+        });
+    }
+
+    let mut reflected = ReflectedTorqueObserver::new(observer, &report)
+        .context("estimators: reflected torque observer")?;
+    let q = reflected.q();
+    let mut tau_ref = Vec::with_capacity(len + 1);
+    let mut inputs = Vec::with_capacity(len + 1);
+    let mut rigid_out = Vec::with_capacity(len + 1);
+    let total_inertia: f64 = inertias.iter().sum();
+    let mut rigid = if n > 0 {
+        Some(RigidBaseline::new(total_inertia).context("estimators: rigid baseline")?)
+    } else {
+        None
+    };
+    for s in run {
+        let r = reflected.step(s);
+        tau_ref.push(r.reflected_torque);
+        inputs.push(ChainInput {
+            motor_angle: r.dob.motor_angle,
+            reflected_torque: r.reflected_torque,
+        });
+        if let Some(b) = rigid.as_mut() {
+            rigid_out.push(b.step(&r));
+        }
+    }
+    let shift = |v: &[f64]| v[1..=len].to_vec();
+    channels.push(est("reflected_torque", "observer", "N·m", shift(&tau_ref)));
+
+    if settings.has("rigid_motion") && n > 0 {
+        // Eq. 26: θ̂_c = ∬τ̂_ref/ΣJ + c1 t + c2, the constants fitted to Q[θ_m]
+        // (θ_m - θ_c is small where this estimate is meant to be used).
+        let tau = shift(&tau_ref);
+        let qm: Vec<f64> = inputs[1..=len].iter().map(|i| i.motor_angle).collect();
+        let rigid = RigidMotion::integrate(&tau, total_inertia, dt)
+            .context("estimators: rigid motion (eq. 26)")?;
+        let (c1, c2) = fit_line(&time, &qm, &rigid.angle);
+        let (angle, _) = rigid.with_constants(c1, c2 + c1 * time[0]);
+        channels.push(est("centroid.angle", "rigid_motion", "rad", angle));
+    }
+    if settings.has("rigid") && n > 0 {
+        channels.push(est("external_torque", "rigid", "N·m", shift(&rigid_out)));
+    }
+    let differentiator = match settings.differentiator {
+        DifferentiatorSpec::Filtered {
+            bandwidth_rad_per_s,
+        } => Differentiator::Filtered {
+            bandwidth: bandwidth_rad_per_s,
+        },
+        DifferentiatorSpec::SavitzkyGolay { window, order } => Differentiator::SavitzkyGolay {
+            half_window: window / 2,
+            order,
+        },
+    };
+    if let (true, Some(params)) = (settings.has("paper"), chain.as_ref()) {
+        let out = observe_offline(params, differentiator, &inputs, dt)
+            .context("estimators: flexible-motion observer chain")?;
+        for i in 0..n {
+            channels.push(est(
+                &format!("mass{}.angle", i + 1),
+                "paper",
+                "rad",
+                shift(&out.angles[i]),
+            ));
+            channels.push(est(
+                &format!("mass{}.velocity", i + 1),
+                "paper",
+                "rad/s",
+                shift(&out.velocities[i]),
+            ));
+        }
+        channels.push(est(
+            "external_torque",
+            "paper",
+            "N·m",
+            shift(&out.external_torque),
+        ));
+    }
+    progress("estimators", 1.0);
+    Ok(Estimation {
+        actuator: report,
+        actuator_identified,
+        stiffness,
+        chain,
+        time,
+        channels,
+        q,
+        differentiator,
+    })
+}
+
+/// The simulator's true values of the identified parameters, for the parameter table.
+#[derive(Debug, Clone, Copy)]
+pub struct PhaseTruth<'a> {
+    /// The true actuator.
+    pub actuator: &'a sim::Actuator,
+    /// The nominal actuator (truth of the variation terms is relative to it).
+    pub nominal: &'a sim::NominalActuator,
+    /// True `k_1`, N·m/rad.
+    pub stiffness: f64,
+    /// True `B_1`, N·m·s/rad.
+    pub damping: f64,
+}
+
+/// The parameter rows and report texts of the identification phases; `truth: None` (measured
+/// data) leaves every `truth` and relative error empty.
+pub fn identification_results(
+    est: &Estimation,
+    truth: Option<PhaseTruth<'_>>,
+) -> (Vec<ParameterResult>, Vec<TextReport>) {
+    let mut parameters = Vec::new();
+    let mut reports = Vec::new();
+    if est.actuator_identified {
+        actuator_parameters(&est.actuator, truth, &mut parameters);
+        reports.push(TextReport {
+            title: "Actuator identification".into(),
+            markdown: fenced(&est.actuator.to_string()),
+        });
+    }
+    if let Some(fit) = &est.stiffness {
+        let (paper, corrected) = (&fit.paper, &fit.corrected);
+        let k = truth.map(|t| t.stiffness);
+        let b = truth.map(|t| t.damping);
+        // The printed eq. 30 measures the compliance from the motor to the centroid: k/C.
+        parameters.push(ParameterResult::new(
+            "centroid_stiffness",
+            "paper",
+            k.map(|k| k / paper.compliance_factor),
+            paper.stiffness,
+            Some(paper.stiffness_se),
+        ));
+        for (name, r) in [("paper", paper), ("corrected", corrected)] {
+            parameters.push(ParameterResult::new(
+                "stiffness",
+                name,
+                k,
+                r.stiffness,
+                Some(r.stiffness_se),
+            ));
+            parameters.push(ParameterResult::new(
+                "damping",
+                name,
+                b,
+                r.damping,
+                Some(r.damping_se),
+            ));
+        }
+        reports.push(TextReport {
+            title: "Stiffness identification".into(),
+            markdown: format!(
+                "Fit: {}.\n\n{}",
+                match &fit.phasor_lines {
+                    None => "time domain (trapezoidal double integration, eq. 26-30)".to_owned(),
+                    Some(l) => format!("phasors at the excitation lines {l:?} rad/s"),
+                },
+                stiffness_markdown(paper, corrected, k.zip(b), fit.use_mode)
+            ),
+        });
+    }
+    (parameters, reports)
+}
+
+/// Execute a plan: simulate each phase, hand the drive's measurements to [`estimate`], then
+/// add the truth channels and the metrics.
+pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
+    let run_cfg = &plan.run;
+    let settings = Settings::of_plan(plan);
+    let dt = settings.sample_period;
+    let mut phases = Vec::new();
+
+    // Phase 1: the unloaded actuator.
+    let actuator_phase = match &plan.actuator {
+        ActuatorPlan::Nominal => ActuatorPhase::Nominal,
+        ActuatorPlan::Truth => truth_phase(&run_cfg.actuator, &run_cfg.nominal),
+        ActuatorPlan::Experiment {
+            sim: cfg,
+            samples,
+            settle,
+            basis,
+            anchor,
+        } => {
+            let record = simulate(cfg, *samples, "actuator identification", progress, None)?;
+            phases.push(phase_record("actuator", &record));
+            ActuatorPhase::Measured {
+                samples: measured(&record),
+                settle: *settle,
+                basis: basis.clone(),
+                anchor: *anchor,
+            }
+        }
+    };
+
+    // Phase 2: stiffness and damping.
+    let inertias = run_cfg.chain.inertias.clone();
+    let n = inertias.len();
+    let true_k: Vec<f64> = run_cfg.chain.links.iter().map(|l| l.stiffness).collect();
+    let true_b: Vec<f64> = run_cfg.chain.links.iter().map(|l| l.damping).collect();
+    let chain_phase = match &plan.chain {
+        None => None,
+        Some(ChainPlan::Truth) => Some(ChainPhase::Known {
+            stiffness: true_k.clone(),
+            damping: true_b.clone(),
+        }),
+        Some(ChainPlan::Known { stiffness, damping }) => Some(ChainPhase::Known {
+            stiffness: vec![*stiffness; n],
+            damping: vec![*damping; n],
+        }),
+        Some(ChainPlan::Experiment {
+            sim: cfg,
+            samples,
+            settle,
+            use_mode,
+            phasor_lines,
+        }) => {
+            let record = simulate(cfg, *samples, "stiffness identification", progress, None)?;
+            phases.push(phase_record("chain", &record));
+            Some(ChainPhase::Measured {
+                samples: measured(&record),
+                settle: *settle,
+                use_mode: *use_mode,
+                phasor_lines: phasor_lines.clone(),
             })
         }
     };
@@ -240,13 +602,25 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         progress,
         Some(&mut scene),
     )?;
-    progress("estimators", 0.0);
-    let measured = measured(&record);
-    let n = record.masses();
-    let len = record.len().saturating_sub(1); // estimates refer to t_{k-1}: one sample latency
+    let est = estimate(
+        &settings,
+        &actuator_phase,
+        chain_phase.as_ref(),
+        &record.time,
+        &measured(&record),
+        progress,
+    )?;
+    let truth = PhaseTruth {
+        actuator: &run_cfg.actuator,
+        nominal: &run_cfg.nominal,
+        stiffness: true_k.first().copied().unwrap_or(0.0),
+        damping: true_b.first().copied().unwrap_or(0.0),
+    };
+    let (parameters, reports) = identification_results(&est, Some(truth));
+    let len = est.time.len();
     let mut data = RunData {
         scenario: plan.name.clone(),
-        time: record.time[..len].to_vec(),
+        time: est.time.clone(),
         inertias: inertias.clone(),
         motor_inertia: run_cfg.actuator.inertia,
         channels: Vec::new(),
@@ -262,53 +636,18 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     data.contacts.points.truncate(len);
     data.contacts.forces.truncate(len);
     truth_channels(&record, len, &mut data.channels);
+    data.channels.extend(est.channels.iter().cloned());
 
-    let mut reflected = ReflectedTorqueObserver::new(observer, &report)
-        .context("estimators: reflected torque observer")?;
-    let q = reflected.q();
-    let mut tau_ref = Vec::with_capacity(len + 1);
-    let mut inputs = Vec::with_capacity(len + 1);
-    let mut rigid_out = Vec::with_capacity(len + 1);
-    let total_inertia: f64 = inertias.iter().sum();
-    let mut rigid = if n > 0 {
-        Some(RigidBaseline::new(total_inertia).context("estimators: rigid baseline")?)
-    } else {
-        None
-    };
-    for s in &measured {
-        let r = reflected.step(s);
-        tau_ref.push(r.reflected_torque);
-        inputs.push(ChainInput {
-            motor_angle: r.dob.motor_angle,
-            reflected_torque: r.reflected_torque,
-        });
-        if let Some(b) = rigid.as_mut() {
-            rigid_out.push(b.step(&r));
-        }
-    }
-    let shift = |v: &[f64]| v[1..=len].to_vec();
-    data.channels
-        .push(est("reflected_torque", "observer", "N·m", shift(&tau_ref)));
-    let truth_ref = &record.truth.reflected_torque[..len];
+    // References: the truth through the low-pass each estimate carries.
+    let q = &est.q;
     data.channels.push(Channel {
         quantity: "reflected_torque".into(),
         source: Source::TruthFiltered,
         unit: "N·m",
-        values: LowPassCascade::new(vec![q.clone()]).filter(truth_ref),
+        values: LowPassCascade::new(vec![q.clone()]).filter(&record.truth.reflected_torque[..len]),
     });
-
-    let methods = &plan.estimators.methods;
-    if methods.iter().any(|m| m == "rigid_motion") && n > 0 {
-        // Eq. 26: θ̂_c = ∬τ̂_ref/ΣJ + c1 t + c2, the constants fitted to Q[θ_m]
-        // (θ_m - θ_c is small where this estimate is meant to be used).
-        let tau = shift(&tau_ref);
-        let qm: Vec<f64> = inputs[1..=len].iter().map(|i| i.motor_angle).collect();
-        let rigid = RigidMotion::integrate(&tau, total_inertia, dt)
-            .context("estimators: rigid motion (eq. 26)")?;
-        let (c1, c2) = fit_line(&data.time, &qm, &rigid.angle);
-        let (angle, _) = rigid.with_constants(c1, c2 + c1 * data.time[0]);
-        data.channels
-            .push(est("centroid.angle", "rigid_motion", "rad", angle));
+    if settings.has("rigid_motion") && n > 0 {
+        let total_inertia: f64 = inertias.iter().sum();
         let truth: Vec<f64> = (0..len)
             .map(|k| {
                 (0..n)
@@ -330,84 +669,47 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             values: truth,
         });
     }
-    if methods.iter().any(|m| m == "rigid") && n > 0 {
-        data.channels
-            .push(est("external_torque", "rigid", "N·m", shift(&rigid_out)));
-    }
-    if let (true, Some(params)) = (methods.iter().any(|m| m == "paper"), chain_params.as_ref()) {
-        let differentiator = match plan.estimators.differentiator {
-            DifferentiatorSpec::Filtered {
-                bandwidth_rad_per_s,
-            } => Differentiator::Filtered {
-                bandwidth: bandwidth_rad_per_s,
-            },
-            DifferentiatorSpec::SavitzkyGolay { window, order } => Differentiator::SavitzkyGolay {
-                half_window: window / 2,
-                order,
-            },
-        };
-        let chain = observe_offline(params, differentiator, &inputs, dt)
-            .context("estimators: flexible-motion observer chain")?;
+    if let (true, Some(params), Differentiator::Filtered { .. }) = (
+        settings.has("paper"),
+        est.chain.as_ref(),
+        est.differentiator,
+    ) {
+        let observer_chain = FlexibleMotionObserver::new(params.clone(), est.differentiator, dt)?;
         for i in 0..n {
-            data.channels.push(est(
-                &format!("mass{}.angle", i + 1),
-                "paper",
-                "rad",
-                shift(&chain.angles[i]),
-            ));
-            data.channels.push(est(
-                &format!("mass{}.velocity", i + 1),
-                "paper",
-                "rad/s",
-                shift(&chain.velocities[i]),
-            ));
-        }
-        data.channels.push(est(
-            "external_torque",
-            "paper",
-            "N·m",
-            shift(&chain.external_torque),
-        ));
-        // References: the truth through the low-pass each output carries.
-        if let Differentiator::Filtered { .. } = differentiator {
-            let observer_chain = FlexibleMotionObserver::new(params.clone(), differentiator, dt)?;
-            for i in 0..n {
-                for (what, qty, unit, truth) in [
-                    (
-                        "angle",
-                        Quantity::Angle(i + 1),
-                        "rad",
-                        &record.truth.angles[i],
-                    ),
-                    (
-                        "velocity",
-                        Quantity::Velocity(i + 1),
-                        "rad/s",
-                        &record.truth.velocities[i],
-                    ),
-                ] {
-                    data.channels.push(Channel {
-                        quantity: format!("mass{}.{what}", i + 1),
-                        source: Source::TruthFiltered,
-                        unit,
-                        values: observer_chain
-                            .reference_filter(&q, qty)
-                            .filter(&truth[..len]),
-                    });
-                }
+            for (what, qty, unit, truth) in [
+                (
+                    "angle",
+                    Quantity::Angle(i + 1),
+                    "rad",
+                    &record.truth.angles[i],
+                ),
+                (
+                    "velocity",
+                    Quantity::Velocity(i + 1),
+                    "rad/s",
+                    &record.truth.velocities[i],
+                ),
+            ] {
+                data.channels.push(Channel {
+                    quantity: format!("mass{}.{what}", i + 1),
+                    source: Source::TruthFiltered,
+                    unit,
+                    values: observer_chain
+                        .reference_filter(q, qty)
+                        .filter(&truth[..len]),
+                });
             }
-            let ext = external_sum(&record, len);
-            data.channels.push(Channel {
-                quantity: "external_torque".into(),
-                source: Source::TruthFiltered,
-                unit: "N·m",
-                values: observer_chain
-                    .reference_filter(&q, Quantity::ExternalTorque)
-                    .filter(&ext),
-            });
         }
+        let ext = external_sum(&record, len);
+        data.channels.push(Channel {
+            quantity: "external_torque".into(),
+            source: Source::TruthFiltered,
+            unit: "N·m",
+            values: observer_chain
+                .reference_filter(q, Quantity::ExternalTorque)
+                .filter(&ext),
+        });
     }
-    progress("estimators", 1.0);
 
     let signals = metrics::signal_results(&data, plan.settle);
     let expectations = metrics::check(&plan.expect, &parameters, &signals);
@@ -571,30 +873,12 @@ fn truth_channels(r: &sim::Record, len: usize, out: &mut Vec<Channel>) {
         &r.truth.motor_angle,
     ));
     out.push(ch(
-        "motor.angle",
-        Source::Measured,
-        "rad",
-        &r.measured.angle,
-    ));
-    out.push(ch(
         "motor.velocity",
         Source::Truth,
         "rad/s",
         &r.truth.motor_velocity,
     ));
-    out.push(ch(
-        "motor.velocity",
-        Source::Measured,
-        "rad/s",
-        &r.measured.velocity,
-    ));
     out.push(ch("motor.current", Source::Truth, "A", &r.truth.current));
-    out.push(ch(
-        "motor.current",
-        Source::Measured,
-        "A",
-        &r.measured.current,
-    ));
     for i in 0..r.masses() {
         out.push(ch(
             &format!("mass{}.angle", i + 1),
@@ -680,8 +964,7 @@ fn regressor_key(r: Regressor) -> String {
 
 fn actuator_parameters(
     report: &ActuatorReport,
-    a: &sim::Actuator,
-    nominal: &sim::NominalActuator,
+    truth: Option<PhaseTruth<'_>>,
     out: &mut Vec<ParameterResult>,
 ) {
     for (j, r) in report.basis.regressors.iter().enumerate() {
@@ -692,7 +975,7 @@ fn actuator_parameters(
         out.push(ParameterResult::new(
             &regressor_key(*r),
             "identified",
-            Some(truth_of(*r, a, nominal)),
+            truth.map(|t| truth_of(*r, t.actuator, t.nominal)),
             report.coefficients[j],
             Some(se),
         ));
@@ -700,25 +983,21 @@ fn actuator_parameters(
     out.push(ParameterResult::new(
         "rotor_inertia",
         "identified",
-        Some(a.inertia),
+        truth.map(|t| t.actuator.inertia),
         report.rotor_inertia(),
         None,
     ));
     out.push(ParameterResult::new(
         "torque_constant",
         "identified",
-        Some(a.torque_constant),
+        truth.map(|t| t.actuator.torque_constant),
         report.torque_constant(),
         None,
     ));
 }
 
-/// The report of the true actuator: every term the plant has, at its true value.
-fn truth_report(
-    observer: ObserverConfig,
-    a: &sim::Actuator,
-    nominal: &sim::NominalActuator,
-) -> ActuatorReport {
+/// The true actuator as known values: every term the plant has, at its true value.
+fn truth_phase(a: &sim::Actuator, nominal: &sim::NominalActuator) -> ActuatorPhase {
     let mut regressors = vec![
         Regressor::TorqueConstantError,
         Regressor::ViscousFriction,
@@ -737,18 +1016,11 @@ fn truth_report(
         regressors.push(Regressor::CoggingCos { order: h.order });
         regressors.push(Regressor::CoggingSin { order: h.order });
     }
-    let mut report = ActuatorReport::nominal(observer);
-    report.coefficients = regressors
+    let values = regressors
         .iter()
         .map(|r| truth_of(*r, a, nominal))
         .collect();
-    report.standard_errors = vec![0.0; regressors.len()];
-    report.fixed = vec![true; regressors.len()];
-    report.basis = Basis {
-        regressors,
-        pole_pairs: a.pole_pairs,
-    };
-    report
+    ActuatorPhase::Known { regressors, values }
 }
 
 fn fenced(s: &str) -> String {
@@ -758,25 +1030,33 @@ fn fenced(s: &str) -> String {
 fn stiffness_markdown(
     paper: &StiffnessReport,
     corrected: &StiffnessReport,
-    k: f64,
-    b: f64,
+    truth: Option<(f64, f64)>,
     used: ModeChoice,
 ) -> String {
     let row = |name: &str, r: &StiffnessReport| {
+        let (k_error, b_error) = match truth {
+            Some((k, b)) => (
+                format!("{:+.3} %", 100.0 * (r.stiffness - k) / k),
+                format!("{:+.1} %", 100.0 * (r.damping - b) / b),
+            ),
+            None => ("-".to_owned(), "-".to_owned()),
+        };
         format!(
-            "| {name} | {:.6} ± {:.2e} | {:+.3} % | {:.4e} ± {:.2e} | {:+.1} % | {:.4} | {:.3e} |\n",
+            "| {name} | {:.6} ± {:.2e} | {k_error} | {:.4e} ± {:.2e} | {b_error} | {:.4} | {:.3e} |\n",
             r.stiffness,
             r.stiffness_se,
-            100.0 * (r.stiffness - k) / k,
             r.damping,
             r.damping_se,
-            100.0 * (r.damping - b) / b,
             r.compliance_factor,
             r.fit.condition_number,
         )
     };
+    let truth = match truth {
+        Some((k, b)) => format!("Truth: k = {k} N·m/rad, B = {b:e} N·m·s/rad. "),
+        None => "Measured data: no truth. ".to_owned(),
+    };
     format!(
-        "Truth: k = {k} N·m/rad, B = {b:e} N·m·s/rad. The chain observers use the **{used:?}** values.\n\n\
+        "{truth}The chain observers use the **{used:?}** values.\n\n\
          | mode | k (N·m/rad) | k error | B (N·m·s/rad) | B error | C | cond |\n|---|---|---|---|---|---|---|\n{}{}\n\
          The paper's eq. 30 measures the compliance from the motor to the inertia centroid, so it returns about k/C. \
          B is barely observable in the rigid band (Bω/k is tiny): its standard error is a lower bound.\n",
