@@ -121,20 +121,21 @@ fn sanitize_part(s: &str) -> String {
     if out.is_empty() { "_".to_owned() } else { out }
 }
 
-/// The colour of a source in plots and in the 3D view: truth near white,
-/// filtered truth light steel blue, measured grey, known methods fixed
-/// colours (`paper` orange, `corrected` sky blue, `observer` green, `rigid`
-/// red, `kalman` violet), other methods a palette colour chosen by a hash of
-/// the name (stable across runs).
+/// The colour of a source in plots and in the 3D view, chosen to read on the
+/// viewer's light and dark themes alike: truth green (the widest line),
+/// filtered truth light green, measured grey, known methods fixed colours
+/// (`paper` orange, `corrected` sky blue, `observer` blue, `rigid` red,
+/// `kalman` violet), other methods a palette colour chosen by a hash of the
+/// name (stable across runs).
 pub fn source_color(source: &Source) -> [u8; 3] {
     match source {
-        Source::Truth => [235, 235, 235],
-        Source::TruthFiltered => [150, 185, 225],
+        Source::Truth => [20, 160, 75],
+        Source::TruthFiltered => [130, 205, 150],
         Source::Measured => [140, 140, 140],
         Source::Estimate(m) => match m.as_str() {
             "paper" => [255, 145, 30],
             "corrected" => [40, 190, 255],
-            "observer" => [70, 205, 95],
+            "observer" => [40, 110, 230],
             "rigid" => [235, 70, 70],
             "kalman" => [185, 110, 255],
             other => {
