@@ -5,6 +5,8 @@
 
 use std::path::Path;
 
+use flexsense_estimators::fullband_identification::Parameterization;
+use flexsense_estimators::kalman::{EncoderNoise, GainMode, KalmanTuning, TorqueModel};
 use flexsense_sim as sim;
 use flexsense_sim::signal::{
     MultisineAmplitude, MultisinePhases, SampledSignal, Shaper, Sine, Sweep,
@@ -93,6 +95,51 @@ pub enum ChainPlan {
     Truth,
 }
 
+/// Phase 2b, the full-band fit, ready to run (its multisine is designed at run time,
+/// from the guess and the identified rotor inertia).
+#[derive(Debug, Clone)]
+pub struct FullbandPlan {
+    /// Loaded simulation; its `input` is replaced by the designed multisine.
+    pub sim: Box<sim::SimConfig>,
+    /// Multisine period, s.
+    pub period: f64,
+    /// Whole periods fitted.
+    pub periods: usize,
+    /// Settling window, s.
+    pub settle: f64,
+    /// Peak current, A.
+    pub peak_current: f64,
+    /// Relative half-width of the lines around each resonance.
+    pub resonance_span: f64,
+    /// Lines per resonance.
+    pub lines_per_resonance: usize,
+    /// `None`: phase 2's values; `Some((k, B))`: a uniform guess.
+    pub guess: Option<(f64, f64)>,
+    /// Uniform or per-link.
+    pub parameterization: Parameterization,
+}
+
+impl FullbandPlan {
+    /// Record length, samples.
+    pub fn samples(&self) -> usize {
+        ((self.settle + self.periods as f64 * self.period) / self.sim.timing.sample_period).round()
+            as usize
+            + 2
+    }
+}
+
+/// The Kalman method's settings (defaults resolved against the sensors). `Default`: the
+/// estimator crate's default tuning (16-bit encoder, 5 mA), steady-state gain, last mass.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct KalmanPlan {
+    /// Tuning.
+    pub tuning: KalmanTuning,
+    /// Gain.
+    pub gain: GainMode,
+    /// Loaded mass, 1-based (`None`: the last).
+    pub external_mass: Option<usize>,
+}
+
 /// Estimator settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorPlan {
@@ -100,8 +147,10 @@ pub struct EstimatorPlan {
     pub bandwidth: f64,
     /// Differentiator of the chain observers.
     pub differentiator: DifferentiatorSpec,
-    /// Methods to run (`paper`, `rigid`).
+    /// Methods to run (`paper`, `rigid`, `rigid_motion`, `kalman`).
     pub methods: Vec<String>,
+    /// Settings of `kalman`.
+    pub kalman: KalmanPlan,
 }
 
 /// The whole experiment, converted and validated.
@@ -117,6 +166,8 @@ pub struct Plan {
     pub actuator: ActuatorPlan,
     /// Phase 2 (`None` for an unloaded actuator, which has no chain).
     pub chain: Option<ChainPlan>,
+    /// Phase 2b, the full-band fit.
+    pub fullband: Option<FullbandPlan>,
     /// Main run simulation.
     pub run: Box<sim::SimConfig>,
     /// Main run length, samples.
@@ -130,7 +181,7 @@ pub struct Plan {
 }
 
 /// The methods the runner knows.
-pub const METHODS: &[&str] = &["paper", "rigid", "rigid_motion"];
+pub const METHODS: &[&str] = &["paper", "rigid", "rigid_motion", "kalman"];
 
 struct Ctx<'a> {
     src: Source<'a>,
@@ -551,12 +602,93 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         crate::metrics::Bound::parse(k).map_err(|m| ctx.err(&path, m))?;
     }
 
+    if chain.is_empty() && methods.iter().any(|m| m == "kalman") && e.methods.is_some() {
+        return Err(ctx.err(
+            "estimators.methods",
+            "method \"kalman\" needs a chain with at least one mass",
+        ));
+    }
+    let methods: Vec<String> = if chain.is_empty() {
+        methods.into_iter().filter(|m| m != "kalman").collect()
+    } else {
+        methods
+    };
+    let kalman = kalman_plan(&ctx, e.kalman.as_ref(), &sensors, chain.len())?;
+
+    // Phase 2b.
+    let fullband = match &f.identification.fullband {
+        None => None,
+        Some(p) => {
+            let pre = "identification.fullband";
+            if chain.is_empty() {
+                return Err(ctx.err(pre, "the chain has zero masses: there is nothing to fit"));
+            }
+            let period = ctx.positive(&format!("{pre}.period_s"), p.period_s.unwrap_or(10.0))?;
+            let per_sample = period / sample_period;
+            if (per_sample - per_sample.round()).abs() > 1e-6 * per_sample {
+                return Err(ctx.err(
+                    &format!("{pre}.period_s"),
+                    format!("{period} s is not a whole number of {sample_period} s samples"),
+                ));
+            }
+            let periods = p.periods.unwrap_or(3);
+            if periods == 0 {
+                return Err(ctx.err(&format!("{pre}.periods"), "must be >= 1, got 0"));
+            }
+            let settle =
+                ctx.non_negative(&format!("{pre}.settle_s"), p.settle_s.unwrap_or(period))?;
+            let guess = match &p.guess {
+                None | Some(FullbandGuess::Word(_)) => None,
+                Some(FullbandGuess::Values {
+                    stiffness_nm_per_rad,
+                    damping_nms_per_rad,
+                }) => Some((
+                    ctx.positive(
+                        &format!("{pre}.guess.stiffness_nm_per_rad"),
+                        *stiffness_nm_per_rad,
+                    )?,
+                    ctx.positive(
+                        &format!("{pre}.guess.damping_nms_per_rad"),
+                        *damping_nms_per_rad,
+                    )?,
+                )),
+            };
+            let cfg = base(
+                chain.clone(),
+                sim::Signal::Constant(0.0),
+                seed.wrapping_add(4),
+            );
+            check_sim(&ctx, &cfg, pre)?;
+            Some(FullbandPlan {
+                sim: Box::new(cfg),
+                period,
+                periods,
+                settle,
+                peak_current: ctx.positive(
+                    &format!("{pre}.peak_current_a"),
+                    p.peak_current_a.unwrap_or(0.5),
+                )?,
+                resonance_span: ctx.positive(
+                    &format!("{pre}.resonance_span"),
+                    p.resonance_span.unwrap_or(0.2),
+                )?,
+                lines_per_resonance: p.lines_per_resonance.unwrap_or(15).max(1),
+                guess,
+                parameterization: match p.parameterization {
+                    None | Some(ParameterizationChoice::Uniform) => Parameterization::Uniform,
+                    Some(ParameterizationChoice::PerLink) => Parameterization::PerLink,
+                },
+            })
+        }
+    };
+
     Ok(Plan {
         name: name.clone(),
         description: f.scenario.description.clone(),
         seed,
         actuator: actuator_plan,
         chain: chain_plan,
+        fullband,
         run: Box::new(run),
         run_samples,
         settle,
@@ -564,8 +696,87 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
             bandwidth,
             differentiator,
             methods,
+            kalman,
         },
         expect,
+    })
+}
+
+/// `[estimators.kalman]` with its defaults resolved against the sensors.
+fn kalman_plan(
+    ctx: &Ctx<'_>,
+    k: Option<&KalmanSpec>,
+    sensors: &sim::Sensors,
+    masses: usize,
+) -> Result<KalmanPlan, ScenarioError> {
+    let default = KalmanSpec::default();
+    let k = k.unwrap_or(&default);
+    let pre = "estimators.kalman";
+    let acceleration = ctx.positive(
+        &format!("{pre}.torque_acceleration_nm_per_s2"),
+        k.torque_acceleration_nm_per_s2.unwrap_or(1.0),
+    )?;
+    let torque_model = match k.torque_model {
+        None | Some(TorqueModelSpec::Word(TorqueModelWord::ConstantRate)) => {
+            TorqueModel::Harmonic {
+                frequency: 0.0,
+                torque_acceleration: acceleration,
+            }
+        }
+        Some(TorqueModelSpec::Word(TorqueModelWord::RandomWalk)) => TorqueModel::RandomWalk {
+            torque_rate: ctx.positive(
+                &format!("{pre}.torque_rate_nm_per_s"),
+                k.torque_rate_nm_per_s.unwrap_or(0.5),
+            )?,
+        },
+        Some(TorqueModelSpec::Harmonic { harmonic_rad_per_s }) => TorqueModel::Harmonic {
+            frequency: ctx.non_negative(
+                &format!("{pre}.torque_model.harmonic_rad_per_s"),
+                harmonic_rad_per_s,
+            )?,
+            torque_acceleration: acceleration,
+        },
+    };
+    let adc_step = sensors
+        .current_adc_bits
+        .map_or(0.0, |b| sensors.current_adc_range / 2f64.powi(b as i32 - 1));
+    let current_noise_std = match k.current_noise_std_a {
+        Some(v) => ctx.non_negative(&format!("{pre}.current_noise_std_a"), v)?,
+        None => (sensors.current_noise_std.powi(2) + adc_step * adc_step / 12.0).sqrt(),
+    };
+    let counts = match k.encoder_counts_per_rev {
+        Some(0) => None,
+        Some(c) => Some(c),
+        None => sensors.encoder_counts_per_rev,
+    };
+    let tuning = KalmanTuning {
+        torque_model,
+        encoder: EncoderNoise {
+            counts_per_rev: counts,
+            ..EncoderNoise::default()
+        },
+        current_noise_std,
+        model_torque_std: ctx.non_negative(
+            &format!("{pre}.model_torque_std_nm"),
+            k.model_torque_std_nm.unwrap_or(1e-5),
+        )?,
+        ..KalmanTuning::default()
+    };
+    if let Some(m) = k.external_mass
+        && (m == 0 || m > masses)
+    {
+        return Err(ctx.err(
+            &format!("{pre}.external_mass"),
+            format!("must be in 1..={masses}, got {m}"),
+        ));
+    }
+    Ok(KalmanPlan {
+        tuning,
+        gain: match k.gain {
+            None | Some(GainChoice::SteadyState) => GainMode::SteadyState,
+            Some(GainChoice::TimeVarying) => GainMode::TimeVarying,
+        },
+        external_mass: k.external_mass,
     })
 }
 

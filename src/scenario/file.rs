@@ -417,6 +417,67 @@ pub struct Identification {
     pub actuator: Option<ActuatorPhase>,
     /// Phase 2: stiffness and damping in the rigid band.
     pub chain: Option<ChainPhase>,
+    /// Phase 2b: full-band stiffness and damping (driving-point impedance fit at multisine lines).
+    pub fullband: Option<FullbandPhase>,
+}
+
+/// `[identification.fullband]`: a multisine designed around the chain's resonances
+/// (from a first guess), and a fit of the driving-point impedance at its lines. Its
+/// k and B are reported beside phase 2's (method `fullband`); the observers keep phase 2's.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FullbandPhase {
+    /// Multisine period `T`, s (line spacing `2π/T`; a whole number of samples). Default 10.
+    pub period_s: Option<f64>,
+    /// Whole periods fitted after the settling window (>= 1; two or more weight the lines by
+    /// their spread). Default 3.
+    pub periods: Option<usize>,
+    /// Settling window before the first fitted period, s. Default one period.
+    pub settle_s: Option<f64>,
+    /// Peak current of the multisine, A. Default 0.5.
+    pub peak_current_a: Option<f64>,
+    /// Relative half-width of the band of lines around each expected resonance. Default 0.2.
+    pub resonance_span: Option<f64>,
+    /// Lines through each expected resonance. Default 15.
+    pub lines_per_resonance: Option<usize>,
+    /// First guess of k and B (it places the resonance lines): `"chain"` (default: the
+    /// values phase 2 produced) or `{ stiffness_nm_per_rad, damping_nms_per_rad }`.
+    pub guess: Option<FullbandGuess>,
+    /// `"uniform"` (default: one scale for every k and one for every B) or `"per_link"`.
+    pub parameterization: Option<ParameterizationChoice>,
+}
+
+/// First guess of the full-band fit.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum FullbandGuess {
+    /// `"chain"`: phase 2's values.
+    Word(ChainWord),
+    /// Explicit uniform values.
+    Values {
+        /// k, N·m/rad.
+        stiffness_nm_per_rad: f64,
+        /// B, N·m·s/rad.
+        damping_nms_per_rad: f64,
+    },
+}
+
+/// The word `chain`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ChainWord {
+    /// `"chain"`.
+    Chain,
+}
+
+/// Uniform or per-link full-band values.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ParameterizationChoice {
+    /// One scale for all k, one for all B.
+    Uniform,
+    /// `k_i`, `B_i` per link.
+    PerLink,
 }
 
 /// `[identification.actuator]`: excite the unloaded actuator, or give known values.
@@ -666,8 +727,68 @@ pub struct Estimators {
     /// Differentiator of the chain observers.
     pub differentiator: Option<DifferentiatorSpec>,
     /// Methods to run: `"paper"` (chain observers, eq. 31-37), `"rigid"` (the rigid
-    /// baseline) and `"rigid_motion"` (the centroid estimate of eq. 26). Default: paper and rigid.
+    /// baseline), `"rigid_motion"` (the centroid estimate of eq. 26) and `"kalman"` (the
+    /// Kalman external-torque estimator). Default: paper and rigid.
     pub methods: Option<Vec<String>>,
+    /// Tuning of the `"kalman"` method.
+    pub kalman: Option<KalmanSpec>,
+}
+
+/// `[estimators.kalman]`: tuning of the Kalman estimator, in physical units.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct KalmanSpec {
+    /// `"constant_rate"` (default: `τ̈_ext = w`), `"random_walk"` (`τ̇_ext = w`) or
+    /// `{ harmonic_rad_per_s = ω_0 }` (`τ̈_ext = -ω_0² τ_ext + w`: a sine at a known frequency).
+    pub torque_model: Option<TorqueModelSpec>,
+    /// RMS rate of the random walk, N·m/s. Default 0.5.
+    pub torque_rate_nm_per_s: Option<f64>,
+    /// RMS torque acceleration of the constant-rate and harmonic models, N·m/s². Default 1.
+    pub torque_acceleration_nm_per_s2: Option<f64>,
+    /// Unmodelled torque on every body, N·m RMS per sample. Default 1e-5.
+    pub model_torque_std_nm: Option<f64>,
+    /// Current noise the filter assumes, A RMS. Default: the sensors' noise and ADC
+    /// quantization (`σ² + q²/12`).
+    pub current_noise_std_a: Option<f64>,
+    /// Encoder resolution the filter assumes (0 = none). Default: the sensors'.
+    pub encoder_counts_per_rev: Option<u64>,
+    /// `"steady_state"` (default) or `"time_varying"` gain.
+    pub gain: Option<GainChoice>,
+    /// The mass the modelled external torque acts on (1..n). Default: the last.
+    pub external_mass: Option<usize>,
+}
+
+/// External-torque model of the Kalman estimator.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum TorqueModelSpec {
+    /// `"random_walk"` or `"constant_rate"`.
+    Word(TorqueModelWord),
+    /// A harmonic model at a known frequency.
+    Harmonic {
+        /// `ω_0`, rad/s.
+        harmonic_rad_per_s: f64,
+    },
+}
+
+/// Named torque models.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TorqueModelWord {
+    /// `τ̇_ext = w`.
+    RandomWalk,
+    /// `τ̈_ext = w`.
+    ConstantRate,
+}
+
+/// Kalman gain.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum GainChoice {
+    /// Fixed gain from the Riccati equation.
+    SteadyState,
+    /// Covariance propagated every sample.
+    TimeVarying,
 }
 
 /// Differentiator choice.

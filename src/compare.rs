@@ -1,0 +1,399 @@
+//! `flexsense compare`: every estimator and every identification method side by
+//! side on the same run.
+//!
+//! The scenario is run as written, except that `estimators.methods` lists every
+//! method the runner knows ([`METHODS`]; those that need a chain are dropped for
+//! an unloaded actuator) and `[identification.fullband]` is added with its
+//! defaults when the file has none (and phase 2 runs, so there is a chain to
+//! fit). Every method sees the same measurements: the phases and the main run
+//! are simulated once. The tables put the methods in columns:
+//! parameters (estimate and relative error against the truth) and signals
+//! (RMSE, NRMSE, max error and lag). The lag is the least-squares delay `τ` of
+//! `e(t) ≈ a·x(t - τ)` to first order in `τ` (error regressed on the detrended truth
+//! and its derivative after the settling window; positive: the estimate is late,
+//! exact for `ωτ ≪ 1`), on top of the one-sample latency the
+//! runner already aligns.
+
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+
+use crate::channels::Source;
+use crate::experiment::{self, Outcome};
+use crate::metrics::{Expectation, ParameterResult, SignalResult};
+use crate::scenario::{self, convert::METHODS};
+
+/// Errors of one signal of one method, with its lag.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CompareSignal {
+    /// RMSE, NRMSE, max error (and NRMSE against the lagged truth).
+    #[serde(flatten)]
+    pub errors: SignalResult,
+    /// Lag of the estimate behind the truth, samples (`null` when the truth has no variation).
+    pub lag_samples: Option<f64>,
+    /// The same in seconds.
+    pub lag_s: Option<f64>,
+}
+
+/// The `compare --report FILE.json` document: the `run --report` one, with lags.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Methods in the run, in column order.
+    pub methods: Vec<String>,
+    /// Identified parameters.
+    pub parameters: Vec<ParameterResult>,
+    /// Signal errors and lags.
+    pub signals: Vec<CompareSignal>,
+    /// `[expect]` outcomes.
+    pub expectations: Vec<Expectation>,
+}
+
+/// The scenario with every method on (module docs).
+pub fn scenario_with_everything(path: &Path) -> Result<scenario::Scenario> {
+    let base = scenario::load(path)?;
+    let mut doc: toml::Table = base
+        .text
+        .parse()
+        .with_context(|| format!("{}: not a TOML table", path.display()))?;
+    let masses = base.file.plant.chain.inertias_kgm2.len();
+    let methods: Vec<toml::Value> = METHODS
+        .iter()
+        .filter(|m| masses > 0 || !matches!(**m, "paper" | "kalman"))
+        .map(|m| toml::Value::String((*m).to_owned()))
+        .collect();
+    let table = |doc: &mut toml::Table, key: &str| -> Result<toml::Table> {
+        match doc.remove(key) {
+            None => Ok(toml::Table::new()),
+            Some(toml::Value::Table(t)) => Ok(t),
+            Some(_) => anyhow::bail!("{}: [{key}] is not a table", path.display()),
+        }
+    };
+    let mut est = table(&mut doc, "estimators")?;
+    est.insert("methods".into(), toml::Value::Array(methods));
+    doc.insert("estimators".into(), toml::Value::Table(est));
+    // A chain phase that runs an experiment: add the full-band fit beside it.
+    let chain_runs = base
+        .file
+        .identification
+        .chain
+        .as_ref()
+        .is_some_and(|c| c.known.is_none());
+    if masses > 0 && chain_runs && base.file.identification.fullband.is_none() {
+        let mut ident = table(&mut doc, "identification")?;
+        ident.insert("fullband".into(), toml::Value::Table(toml::Table::new()));
+        doc.insert("identification".into(), toml::Value::Table(ident));
+    }
+    let text = toml::to_string(&doc).context("re-serializing the scenario")?;
+    Ok(scenario::parse(path, text.into_bytes())?)
+}
+
+/// Lag of `estimate` behind `truth` from index `start`, samples (module docs): the
+/// least-squares fit `e ≈ g x + c ẋ` (`e ≈ a x(t - τ)` to first order in `τ`: `g = a`,
+/// `c = -a τ`), `τ = -c/g`, `x` the detrended truth, `ẋ` its central difference. `None` when the truth does
+/// not vary or an estimate is not finite.
+pub fn lag(estimate: &[f64], truth: &[f64], start: usize) -> Option<f64> {
+    let n = estimate.len().min(truth.len());
+    if start >= n || n - start < 8 {
+        return None;
+    }
+    let (e, t) = (&estimate[start..n], &truth[start..n]);
+    if !e.iter().chain(t).all(|x| x.is_finite()) {
+        return None;
+    }
+    // Detrend both with the truth's line (a drift common to both is not a lag).
+    let line = trend(t);
+    let x: Vec<f64> = t.iter().zip(&line).map(|(a, b)| a - b).collect();
+    let y: Vec<f64> = e.iter().zip(&line).map(|(a, b)| a - b).collect();
+    let (mut sxx, mut sxd, mut sdd, mut sxy, mut sdy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for k in 1..x.len() - 1 {
+        let d = 0.5 * (x[k + 1] - x[k - 1]);
+        sxx += x[k] * x[k];
+        sxd += x[k] * d;
+        sdd += d * d;
+        sxy += x[k] * y[k];
+        sdy += d * y[k];
+    }
+    let det = sxx * sdd - sxd * sxd;
+    if !(sdd > 0.0 && det > 1e-12 * sxx * sdd) {
+        return None;
+    }
+    // [sxx sxd; sxd sdd] [g; c] = [sxy; sdy]: e ≈ g x + c ẋ, and for e = a x(t - τ),
+    // g ≈ a, c ≈ -a τ (exactly a cos ωτ and -a sin(ωτ)/ω for a sine): τ = -c/g.
+    let g = (sdd * sxy - sxd * sdy) / det;
+    let c = (sxx * sdy - sxd * sxy) / det;
+    (g > 0.0).then(|| -c / g)
+}
+
+/// The least-squares line through `v`, sampled at its indices.
+fn trend(v: &[f64]) -> Vec<f64> {
+    let n = v.len() as f64;
+    let tm = (n - 1.0) / 2.0;
+    let vm = v.iter().sum::<f64>() / n;
+    let (mut stv, mut stt) = (0.0, 0.0);
+    for (k, x) in v.iter().enumerate() {
+        let d = k as f64 - tm;
+        stv += d * (x - vm);
+        stt += d * d;
+    }
+    let slope = if stt > 0.0 { stv / stt } else { 0.0 };
+    (0..v.len()).map(|k| vm + slope * (k as f64 - tm)).collect()
+}
+
+/// The lags of every estimated signal.
+pub fn report(outcome: &Outcome, settle: f64, dt: f64) -> CompareReport {
+    let data = &outcome.data;
+    let start = data
+        .time
+        .iter()
+        .position(|&t| t >= settle)
+        .unwrap_or(data.time.len());
+    let signals = outcome
+        .signals
+        .iter()
+        .map(|s| {
+            let est = data.channel(&s.name, &Source::Estimate(s.method.clone()));
+            let truth = data.channel(&s.name, &Source::Truth);
+            let lag_samples = match (est, truth) {
+                (Some(e), Some(t)) => lag(&e.values, &t.values, start),
+                _ => None,
+            };
+            CompareSignal {
+                errors: s.clone(),
+                lag_samples,
+                lag_s: lag_samples.map(|l| l * dt),
+            }
+        })
+        .collect();
+    let mut methods: Vec<String> = Vec::new();
+    for m in outcome
+        .parameters
+        .iter()
+        .map(|p| &p.method)
+        .chain(outcome.signals.iter().map(|s| &s.method))
+    {
+        if !methods.contains(m) {
+            methods.push(m.clone());
+        }
+    }
+    CompareReport {
+        scenario: data.scenario.clone(),
+        methods,
+        parameters: outcome.parameters.clone(),
+        signals,
+        expectations: outcome.expectations.clone(),
+    }
+}
+
+impl CompareReport {
+    /// The signal row of `name` and `method`.
+    pub fn signal(&self, name: &str, method: &str) -> Option<&CompareSignal> {
+        self.signals
+            .iter()
+            .find(|s| s.errors.name == name && s.errors.method == method)
+    }
+
+    /// Parameters × methods: `estimate (rel. error)`, with the truth.
+    pub fn parameter_table(&self) -> String {
+        let mut s = String::new();
+        if self.parameters.is_empty() {
+            return s;
+        }
+        let methods: Vec<&str> = ordered(self.parameters.iter().map(|p| p.method.as_str()));
+        let names: Vec<&str> = ordered(self.parameters.iter().map(|p| p.name.as_str()));
+        let _ = write!(s, "{:<22} {:>13}", "parameter", "truth");
+        for m in &methods {
+            let _ = write!(s, " {m:>23}");
+        }
+        let _ = writeln!(s);
+        for n in names {
+            let truth = self
+                .parameters
+                .iter()
+                .find(|p| p.name == n)
+                .and_then(|p| p.truth);
+            let _ = write!(
+                s,
+                "{n:<22} {:>13}",
+                truth.map_or("-".into(), |t| format!("{t:.6e}"))
+            );
+            for m in &methods {
+                let cell = self
+                    .parameters
+                    .iter()
+                    .find(|p| p.name == n && p.method == *m)
+                    .map_or("-".to_owned(), |p| {
+                        format!(
+                            "{:.5e} ({})",
+                            p.estimate,
+                            p.rel_error
+                                .map_or("-".into(), |e| format!("{:.3}%", 100.0 * e))
+                        )
+                    });
+                let _ = write!(s, " {cell:>23}");
+            }
+            let _ = writeln!(s);
+        }
+        s
+    }
+
+    /// Signals × methods: RMSE, NRMSE, max error, lag.
+    pub fn signal_table(&self) -> String {
+        let mut s = String::new();
+        if self.signals.is_empty() {
+            return s;
+        }
+        let methods: Vec<&str> = ordered(self.signals.iter().map(|r| r.errors.method.as_str()));
+        let names: Vec<&str> = ordered(self.signals.iter().map(|r| r.errors.name.as_str()));
+        let _ = write!(s, "{:<20} {:<10}", "signal", "metric");
+        for m in &methods {
+            let _ = write!(s, " {m:>12}");
+        }
+        let _ = writeln!(s);
+        type Cell = fn(&CompareSignal) -> String;
+        let metrics: [(&str, Cell); 5] = [
+            ("rmse", |r| format!("{:.3e}", r.errors.rmse)),
+            ("nrmse", |r| format!("{:.3}%", 100.0 * r.errors.nrmse)),
+            ("max_error", |r| format!("{:.3e}", r.errors.max_error)),
+            ("lag", |r| {
+                r.lag_samples.map_or("-".into(), |l| format!("{l:.1} smp"))
+            }),
+            ("lag_ms", |r| {
+                r.lag_s.map_or("-".into(), |l| format!("{:.2} ms", 1e3 * l))
+            }),
+        ];
+        for n in names {
+            for (i, (metric, cell)) in metrics.iter().enumerate() {
+                let _ = write!(s, "{:<20} {metric:<10}", if i == 0 { n } else { "" });
+                for m in &methods {
+                    let c = self.signal(n, m).map_or("".to_owned(), cell);
+                    let _ = write!(s, " {c:>12}");
+                }
+                let _ = writeln!(s);
+            }
+        }
+        s
+    }
+}
+
+/// Distinct values in first-seen order.
+fn ordered<'a>(it: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
+    let mut seen = BTreeSet::new();
+    it.filter(|x| seen.insert(*x)).collect()
+}
+
+/// Run a scenario with everything on; returns the plan's settle and sample period with the outcome.
+pub fn execute(
+    path: &Path,
+    seed: Option<u64>,
+    progress: experiment::Progress<'_>,
+) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
+    let s = scenario_with_everything(path)?;
+    let plan = scenario::convert::plan(&s, seed)?;
+    let outcome = experiment::execute(&plan, progress)
+        .with_context(|| format!("{}: the run failed", path.display()))?;
+    let report = report(&outcome, plan.settle, plan.run.timing.sample_period);
+    Ok((plan, outcome, report))
+}
+
+/// Write the JSON report.
+pub fn write_json(path: &Path, report: &CompareReport) -> Result<()> {
+    let text = serde_json::to_string_pretty(report)?;
+    std::fs::write(path, text + "\n")
+        .with_context(|| format!("cannot write the report {}", path.display()))
+}
+
+/// `flexsense compare SCENARIO`: run, print both tables, write the report and the recording.
+pub fn run_cli(
+    path: &Path,
+    save: Option<std::path::PathBuf>,
+    no_rerun: bool,
+    report_path: Option<&Path>,
+    seed: Option<u64>,
+) -> Result<()> {
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(1000),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {msg:<26} [{bar:30}] {percent:>3}% {elapsed}",
+        )
+        .expect("valid template"),
+    );
+    let mut progress = |what: &str, frac: f64| {
+        bar.set_message(what.to_owned());
+        bar.set_position((frac * 1000.0) as u64);
+    };
+    let (plan, outcome, report) = execute(path, seed, &mut progress)?;
+    bar.finish_and_clear();
+    println!("scenario {}: {}", plan.name, plan.description);
+    println!(
+        "compare: methods {} on the same measurements; seed {}\n",
+        report.methods.join(", "),
+        plan.seed
+    );
+    let params = report.parameter_table();
+    if !params.is_empty() {
+        println!("identified parameters: estimate (rel. error against the truth)\n{params}");
+    }
+    println!(
+        "estimated signals (after the {} s settling window; NRMSE = RMSE / RMS of the truth; lag = cross-correlation peak, estimate behind truth):\n{}",
+        plan.settle,
+        report.signal_table()
+    );
+    if !outcome.expectations.is_empty() {
+        println!(
+            "bounds:\n{}",
+            crate::report::expectation_table(&outcome.expectations)
+        );
+    }
+    if let Some(p) = report_path {
+        write_json(p, &report)?;
+        println!("report written to {}", p.display());
+    }
+    if !no_rerun {
+        let p = save.unwrap_or_else(|| {
+            std::path::PathBuf::from("out").join(format!("{}_compare.rrd", plan.name))
+        });
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        crate::recording::record(&crate::recording::Sink::File(p.clone()), &outcome.data)?;
+        println!(
+            "recording written to {} (every method overlaid; open it with: rerun {})",
+            p.display(),
+            p.display()
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lag_of_a_delayed_sine_is_its_delay() {
+        let t: Vec<f64> = (0..4000).map(|k| (k as f64 * 0.01).sin()).collect();
+        let e: Vec<f64> = (0..4000)
+            .map(|k| 0.9 * ((k as f64 - 12.3) * 0.01).sin())
+            .collect();
+        let l = lag(&e, &t, 100).unwrap();
+        assert!((l - 12.3).abs() < 0.1, "lag {l}");
+        let early = lag(&t, &e, 100).unwrap();
+        assert!((early + 12.3).abs() < 0.1, "lag {early}");
+        assert_eq!(lag(&e, &vec![1.0; 4000], 0), None);
+        // A drift common to both is not a lag.
+        let ramp: Vec<f64> = (0..4000).map(|k| 0.01 * k as f64).collect();
+        let te: Vec<f64> = t.iter().zip(&ramp).map(|(a, b)| a + b).collect();
+        let ee: Vec<f64> = e.iter().zip(&ramp).map(|(a, b)| a + b).collect();
+        let l = lag(&ee, &te, 100).unwrap();
+        assert!((l - 12.3).abs() < 0.3, "lag with drift {l}");
+    }
+}

@@ -1,0 +1,87 @@
+//! `flexsense compare`: every estimator and identification method on one run.
+//!
+//! Pinned on the paper's IV.D scenario at 4 rad/s (the fastest of the paper's
+//! external torques): the ordering the physics predicts, not fixed numbers. The
+//! rigid baseline ignores the chain's flexibility (the modes the torque ripple
+//! keeps ringing, the deflection the torque builds), so its external-torque
+//! error is the worst of the three estimators; the chain observers and the
+//! Kalman estimator model the chain. (Measured: paper 4.4 %, rigid 22 %,
+//! Kalman 2.5 %. With the torque at 12 rad/s the default constant-rate Kalman
+//! model, tuned for slow torques, falls behind: paper 12.5 %, rigid 11 %,
+//! Kalman 22 %; not pinned.) The table has every method's column, the full-band fit's
+//! k and B rows, a lag per signal, and the JSON report carries the lags.
+
+use std::path::{Path, PathBuf};
+
+use flexsense::compare::{self, CompareReport};
+
+fn scenario() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper_ivd_external_torque_4rad.toml")
+}
+
+fn run(path: &Path) -> CompareReport {
+    let (_, _, report) = compare::execute(path, None, &mut |_, _| {}).expect("compare");
+    report
+}
+
+fn ordering(report: &CompareReport) {
+    let e = |m: &str| {
+        report
+            .signal("external_torque", m)
+            .unwrap_or_else(|| panic!("no external_torque for {m}"))
+            .errors
+            .nrmse
+    };
+    let (paper, rigid, kalman) = (e("paper"), e("rigid"), e("kalman"));
+    println!(
+        "external torque NRMSE: paper {:.3} %, rigid {:.3} %, kalman {:.3} %",
+        100.0 * paper,
+        100.0 * rigid,
+        100.0 * kalman
+    );
+    assert!(rigid > paper && rigid > kalman, "rigid is not the worst");
+}
+
+#[test]
+fn compare_on_ivd_puts_every_method_side_by_side_and_the_rigid_baseline_last() {
+    let report = run(&scenario());
+    print!("{}\n{}", report.parameter_table(), report.signal_table());
+    for m in [
+        "identified",
+        "paper",
+        "corrected",
+        "fullband",
+        "observer",
+        "rigid",
+        "kalman",
+    ] {
+        assert!(report.methods.iter().any(|x| x == m), "method {m} missing");
+    }
+    let fullband = report
+        .parameters
+        .iter()
+        .find(|p| p.name == "stiffness" && p.method == "fullband")
+        .expect("full-band stiffness row");
+    assert!(fullband.rel_error.unwrap() < 0.05, "{fullband:?}");
+    let table = report.signal_table();
+    assert!(table.contains("lag_ms") && table.contains("kalman"));
+    // The lags the filters predict: the chain observers' differentiators delay each
+    // stage, so mass 3 lags mass 1; the Kalman filter has no differentiator.
+    let lag = |q: &str, m: &str| report.signal(q, m).unwrap().lag_s.unwrap();
+    assert!(lag("mass3.angle", "paper") > lag("mass1.angle", "paper"));
+    assert!(lag("mass3.angle", "kalman").abs() < lag("mass3.angle", "paper"));
+    ordering(&report);
+
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("compare.json");
+    compare::write_json(&json, &report).unwrap();
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let sig = doc["signals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "external_torque" && s["method"] == "kalman")
+        .expect("kalman row in the JSON");
+    assert!(sig["nrmse"].is_number() && sig["lag_s"].is_number());
+}
