@@ -8,10 +8,12 @@
 #![allow(clippy::result_large_err)]
 
 pub mod channels;
-pub mod compare;
+pub mod estimate;
 pub mod experiment;
+pub mod logs;
 pub mod metrics;
 pub mod recording;
 pub mod report;
+pub mod rig;
 pub mod scenario;
 pub mod sweep;

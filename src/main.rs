@@ -50,6 +50,37 @@ enum Command {
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Also write the run as measured logs plus a matching rig file into DIR (for `estimate`).
+        #[arg(long, value_name = "DIR")]
+        export_logs: Option<PathBuf>,
+    },
+    /// Run the estimators on measured logs from a rig: the two identification phases from their
+    /// logs (or the rig file's known values), then every selected estimator on the run log.
+    Estimate {
+        /// Rig file (TOML): nominal actuator, inertias, encoder, sampling, estimator settings.
+        #[arg(long, value_name = "RIG.toml")]
+        rig: PathBuf,
+        /// Phase 1 log: the unloaded actuator.
+        #[arg(long, value_name = "LOG.csv")]
+        unloaded: Option<PathBuf>,
+        /// Phase 2 log: the rigid-band excitation.
+        #[arg(long, value_name = "LOG.csv")]
+        rigid: Option<PathBuf>,
+        /// The main run's log.
+        #[arg(long, value_name = "LOG.csv")]
+        run: PathBuf,
+        /// Write the Rerun recording here (default: out/<rig name>.rrd).
+        #[arg(long, value_name = "FILE.rrd", conflicts_with = "no_rerun")]
+        save: Option<PathBuf>,
+        /// Write no recording.
+        #[arg(long)]
+        no_rerun: bool,
+        /// Write the JSON report here.
+        #[arg(long, value_name = "FILE.json")]
+        report: Option<PathBuf>,
+        /// Write signals.csv and identification.csv into this directory.
+        #[arg(long, value_name = "DIR")]
+        csv: Option<PathBuf>,
     },
     /// Run scenarios without Rerun and check their [expect] bounds (exit 1 if any fails).
     Check {
@@ -57,23 +88,6 @@ enum Command {
         #[arg(required = true)]
         scenarios: Vec<PathBuf>,
         /// Override every scenario's seed.
-        #[arg(long)]
-        seed: Option<u64>,
-    },
-    /// Every estimator and identification method side by side on one run of a scenario.
-    Compare {
-        /// Scenario file (TOML).
-        scenario: PathBuf,
-        /// Write the Rerun recording here (default: out/<scenario name>_compare.rrd).
-        #[arg(long, value_name = "FILE.rrd", conflicts_with = "no_rerun")]
-        save: Option<PathBuf>,
-        /// Write no recording.
-        #[arg(long)]
-        no_rerun: bool,
-        /// Write the JSON report (the `run --report` document with each signal's lag).
-        #[arg(long, value_name = "FILE.json")]
-        report: Option<PathBuf>,
-        /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
     },
@@ -158,6 +172,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
             report,
             csv,
             seed,
+            export_logs,
         } => {
             let sink = if no_rerun {
                 None
@@ -169,7 +184,47 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
                 Some(Sink::File(save.unwrap_or_default()))
             };
             run(&scenario, sink, report.as_deref(), csv.as_deref(), seed)
+                .and_then(|(plan, outcome)| {
+                    let Some(dir) = export_logs else {
+                        return Ok(());
+                    };
+                    let files = flexsense::estimate::export_logs(&dir, &plan, &outcome)?;
+                    println!("logs and rig file written to {}: {}", dir.display(), {
+                        let names: Vec<String> = files
+                            .iter()
+                            .filter_map(|f| Some(f.file_name()?.to_string_lossy().into_owned()))
+                            .collect();
+                        names.join(", ")
+                    });
+                    Ok(())
+                })
                 .map_err(ScenarioFailure)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Estimate {
+            rig,
+            unloaded,
+            rigid,
+            run,
+            save,
+            no_rerun,
+            report,
+            csv,
+        } => {
+            let paths = flexsense::estimate::LogPaths {
+                unloaded,
+                rigid,
+                run,
+            };
+            flexsense::estimate::run_cli(
+                &rig,
+                &paths,
+                save,
+                no_rerun,
+                report.as_deref(),
+                csv.as_deref(),
+            )
+            .map_err(ScenarioFailure)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Check { scenarios, seed } => {
@@ -191,17 +246,6 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
             } else {
                 ExitCode::from(1)
             })
-        }
-        Command::Compare {
-            scenario,
-            save,
-            no_rerun,
-            report,
-            seed,
-        } => {
-            flexsense::compare::run_cli(&scenario, save, no_rerun, report.as_deref(), seed)
-                .map_err(ScenarioFailure)?;
-            Ok(ExitCode::SUCCESS)
         }
         Command::Sweep {
             merge: Some(SweepCommand::Merge { files, out }),
@@ -263,7 +307,7 @@ fn run(
     report_path: Option<&Path>,
     csv: Option<&Path>,
     seed: Option<u64>,
-) -> Result<()> {
+) -> Result<(scenario::convert::Plan, Outcome)> {
     let (plan, outcome) = execute(path, seed)?;
     println!("scenario {}: {}", plan.name, plan.description);
     println!(
@@ -323,5 +367,5 @@ fn run(
             println!("recording streamed to the viewer");
         }
     }
-    Ok(())
+    Ok((plan, outcome))
 }

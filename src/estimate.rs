@@ -1,0 +1,435 @@
+//! Measured data: the estimators on logs from a real rig (`flexsense estimate`), and the
+//! simulated experiment written as such logs (`flexsense run --export-logs`).
+//!
+//! [`estimate_logs`] reads the rig file's settings and the logs, and hands the measured
+//! samples to [`experiment::estimate`], the function the simulated `run` uses, so that
+//! exported logs reproduce a run's estimates exactly. Without a truth there are no errors:
+//! the parameters carry `truth: null`, and each estimated signal is summarised by its RMS
+//! and largest magnitude after the rig's `run.settle_s`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use flexsense_estimators::sample::MeasuredSample;
+use serde::Serialize;
+
+use crate::channels::{RunData, Source, TextReport};
+use crate::experiment::{self, ActuatorPhase, ChainPhase, Outcome, PhaseRecord, Progress};
+use crate::logs::{self, Encoder, Warning};
+use crate::metrics::ParameterResult;
+use crate::rig::{self, ActuatorSetup, ChainSetup, LogKind, Rig};
+use crate::scenario::convert::Plan;
+
+/// The logs of one experiment on a rig.
+#[derive(Debug, Clone, Default)]
+pub struct LogPaths {
+    /// Phase 1: the unloaded actuator (required unless the rig file knows the actuator).
+    pub unloaded: Option<PathBuf>,
+    /// Phase 2: the rigid-band excitation (required unless the rig file knows k and B).
+    pub rigid: Option<PathBuf>,
+    /// The main run.
+    pub run: PathBuf,
+}
+
+/// One estimated signal on measured data: no truth, so its size instead of its error.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SignalSummary {
+    /// Quantity (`mass2.angle`, `external_torque`, ...).
+    pub name: String,
+    /// Method.
+    pub method: String,
+    /// RMS of the estimate after the settling window, SI unit of the quantity.
+    pub rms: f64,
+    /// Largest magnitude after the settling window.
+    pub max_abs: f64,
+}
+
+/// What `estimate` produced.
+#[derive(Debug, Clone)]
+pub struct Estimated {
+    /// The run's series (measured and estimated; no truth) and the reports, for the sinks.
+    pub data: RunData,
+    /// Identified parameters (`truth: null`).
+    pub parameters: Vec<ParameterResult>,
+    /// RMS of every estimate.
+    pub signals: Vec<SignalSummary>,
+    /// The identification logs' samples, for `identification.csv`.
+    pub phases: Vec<PhaseRecord>,
+    /// What the log reader tolerated.
+    pub warnings: Vec<Warning>,
+}
+
+/// The `--report FILE.json` document of `estimate`: the schema of `run`'s report, where
+/// every `truth` and `rel_error` is `null`, signals give `rms` and `max_abs` instead of
+/// errors, and there are no bounds.
+#[derive(Debug, Serialize)]
+struct JsonReport<'a> {
+    scenario: &'a str,
+    parameters: &'a [ParameterResult],
+    signals: &'a [SignalSummary],
+    expectations: [(); 0],
+}
+
+fn read_log(
+    rig: &Rig,
+    path: &Path,
+    kind: LogKind,
+    warnings: &mut Vec<Warning>,
+) -> Result<logs::Log> {
+    let (log, w) = logs::read(path, &rig.log_spec(kind))?;
+    warnings.extend(w);
+    Ok(log)
+}
+
+fn phase_record(phase: &'static str, log: &logs::Log) -> PhaseRecord {
+    PhaseRecord {
+        phase,
+        time: log.time.clone(),
+        current: log.samples.iter().map(|s| s.current).collect(),
+        angle: log.samples.iter().map(|s| s.angle).collect(),
+        velocity: log.samples.iter().map(|s| s.velocity).collect(),
+    }
+}
+
+/// Run the estimators on measured logs with a rig file's settings.
+pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Result<Estimated> {
+    let mut warnings = Vec::new();
+    let mut phases = Vec::new();
+    let actuator = match (&rig.actuator, &paths.unloaded) {
+        (ActuatorSetup::Measured { .. }, None) => bail!(
+            "the rig file fits phase 1 to a log (identification.actuator has no `known`): give --unloaded LOG.csv"
+        ),
+        (ActuatorSetup::Nominal | ActuatorSetup::Known { .. }, Some(p)) => bail!(
+            "{}: --unloaded given, but the rig file knows the actuator (identification.actuator.known): drop one",
+            p.display()
+        ),
+        (ActuatorSetup::Nominal, None) => ActuatorPhase::Nominal,
+        (ActuatorSetup::Known { regressors, values }, None) => ActuatorPhase::Known {
+            regressors: regressors.clone(),
+            values: values.clone(),
+        },
+        (
+            ActuatorSetup::Measured {
+                settle,
+                basis,
+                anchor,
+            },
+            Some(p),
+        ) => {
+            let log = read_log(rig, p, LogKind::Unloaded, &mut warnings)?;
+            phases.push(phase_record("actuator", &log));
+            ActuatorPhase::Measured {
+                samples: log.samples,
+                settle: *settle,
+                basis: basis.clone(),
+                anchor: *anchor,
+            }
+        }
+    };
+    let chain = match (&rig.chain, &paths.rigid) {
+        (None, Some(p)) => bail!(
+            "{}: --rigid given, but the rig's chain has no masses",
+            p.display()
+        ),
+        (None, None) => None,
+        (Some(ChainSetup::Measured { .. }), None) => bail!(
+            "the rig file fits phase 2 to a log (identification.chain has no `known`): give --rigid LOG.csv"
+        ),
+        (Some(ChainSetup::Known { .. }), Some(p)) => bail!(
+            "{}: --rigid given, but the rig file knows the chain (identification.chain.known): drop one",
+            p.display()
+        ),
+        (Some(ChainSetup::Known { stiffness, damping }), None) => Some(ChainPhase::Known {
+            stiffness: stiffness.clone(),
+            damping: damping.clone(),
+        }),
+        (
+            Some(ChainSetup::Measured {
+                settle,
+                use_mode,
+                phasor_lines,
+            }),
+            Some(p),
+        ) => {
+            let log = read_log(rig, p, LogKind::Rigid, &mut warnings)?;
+            phases.push(phase_record("chain", &log));
+            Some(ChainPhase::Measured {
+                samples: log.samples,
+                settle: *settle,
+                use_mode: *use_mode,
+                phasor_lines: phasor_lines.clone(),
+            })
+        }
+    };
+    let run = read_log(rig, &paths.run, LogKind::Run, &mut warnings)?;
+    let est = experiment::estimate(
+        &rig.settings,
+        &actuator,
+        chain.as_ref(),
+        &run.time,
+        &run.samples,
+        progress,
+    )
+    .with_context(|| format!("{}: the estimators failed", paths.run.display()))?;
+    let (parameters, mut reports) = experiment::identification_results(&est, None);
+    let mut data = RunData {
+        scenario: rig.name.clone(),
+        time: est.time.clone(),
+        inertias: rig.settings.inertias.clone(),
+        motor_inertia: est.actuator.rotor_inertia(),
+        channels: est.channels,
+        reports: Vec::new(),
+        filtered_for: vec!["observer".into(), "paper".into(), "rigid_motion".into()],
+        bodies: Vec::new(),
+        contacts: Default::default(),
+    };
+    let signals = signal_summaries(&data, rig.settle);
+    reports.push(TextReport {
+        title: "Run summary".into(),
+        markdown: summary_markdown(rig, paths, &parameters, &signals),
+    });
+    data.reports = reports;
+    Ok(Estimated {
+        data,
+        parameters,
+        signals,
+        phases,
+        warnings,
+    })
+}
+
+/// RMS and largest magnitude of every estimate from `settle` seconds after the first sample.
+pub fn signal_summaries(data: &RunData, settle: f64) -> Vec<SignalSummary> {
+    let t0 = data.time.first().copied().unwrap_or(0.0);
+    let start = data
+        .time
+        .iter()
+        .position(|&t| t - t0 >= settle)
+        .unwrap_or(data.time.len());
+    data.channels
+        .iter()
+        .filter_map(|c| {
+            let Source::Estimate(method) = &c.source else {
+                return None;
+            };
+            let v = &c.values[start.min(c.values.len())..];
+            let count = v.len().max(1) as f64;
+            Some(SignalSummary {
+                name: c.quantity.clone(),
+                method: method.clone(),
+                rms: (v.iter().map(|x| x * x).sum::<f64>() / count).sqrt(),
+                max_abs: v.iter().fold(0.0, |m, x| m.max(x.abs())),
+            })
+        })
+        .collect()
+}
+
+/// The signal table of `estimate`.
+pub fn signal_table(signals: &[SignalSummary]) -> String {
+    let mut s = format!(
+        "{:<20} {:<12} {:>12} {:>12}\n",
+        "signal", "method", "RMS", "max |x|"
+    );
+    for r in signals {
+        s.push_str(&format!(
+            "{:<20} {:<12} {:>12.4e} {:>12.4e}\n",
+            r.name, r.method, r.rms, r.max_abs
+        ));
+    }
+    s
+}
+
+fn summary_markdown(
+    rig: &Rig,
+    paths: &LogPaths,
+    params: &[ParameterResult],
+    signals: &[SignalSummary],
+) -> String {
+    let mut s = format!(
+        "# {} (measured)\n\n{}\n\nRun log: `{}`. No truth: parameters without errors, signals by their RMS after {} s.\n\n",
+        rig.name,
+        rig.description,
+        paths.run.display(),
+        rig.settle
+    );
+    if !params.is_empty() {
+        s.push_str("| parameter | method | estimate | std. error |\n|---|---|---|---|\n");
+        for p in params {
+            s.push_str(&format!(
+                "| {} | {} | {:.6e} | {} |\n",
+                p.name,
+                p.method,
+                p.estimate,
+                p.std_error.map_or("-".into(), |e| format!("{e:.3e}"))
+            ));
+        }
+        s.push('\n');
+    }
+    s.push_str("| signal | method | RMS | max abs |\n|---|---|---|---|\n");
+    for r in signals {
+        s.push_str(&format!(
+            "| {} | {} | {:.4e} | {:.4e} |\n",
+            r.name, r.method, r.rms, r.max_abs
+        ));
+    }
+    s
+}
+
+/// Write the JSON report of `estimate`.
+pub fn write_json(path: &Path, e: &Estimated) -> Result<()> {
+    let doc = JsonReport {
+        scenario: &e.data.scenario,
+        parameters: &e.parameters,
+        signals: &e.signals,
+        expectations: [],
+    };
+    let text = serde_json::to_string_pretty(&doc)?;
+    std::fs::write(path, text + "\n")
+        .with_context(|| format!("cannot write the report {}", path.display()))
+}
+
+/// Write `signals.csv` and `identification.csv` as `run --csv` does (no truth columns).
+pub fn write_csv(dir: &Path, e: &Estimated) -> Result<()> {
+    let outcome = Outcome {
+        data: e.data.clone(),
+        parameters: e.parameters.clone(),
+        signals: Vec::new(),
+        expectations: Vec::new(),
+        phases: e.phases.clone(),
+        run_record: PhaseRecord {
+            phase: "run",
+            time: Vec::new(),
+            current: Vec::new(),
+            angle: Vec::new(),
+            velocity: Vec::new(),
+        },
+    };
+    crate::report::write_csv(dir, &outcome)
+}
+
+/// The file names `--export-logs` writes into its directory.
+pub const EXPORTED: [&str; 4] = ["rig.toml", "unloaded.csv", "rigid.csv", "run.csv"];
+
+/// Write a simulated experiment as logs plus a matching rig file into `dir`: `rig.toml`,
+/// `run.csv`, and `unloaded.csv` / `rigid.csv` for the phases the scenario measures. The
+/// logs hold exactly the samples the estimators consumed. Returns the files written.
+pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<PathBuf>> {
+    let rig = Rig::of_plan(plan)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut written = Vec::new();
+    let rig_path = rig::rig_path(dir);
+    let header = format!(
+        "flexsense rig file, exported by `flexsense run --export-logs` from scenario {:?}\n\
+         ({}). In this directory, try:\n\
+         flexsense estimate --rig rig.toml{}{} --run run.csv",
+        plan.name,
+        plan.description.lines().next().unwrap_or(""),
+        if outcome.phases.iter().any(|p| p.phase == "actuator") {
+            " --unloaded unloaded.csv"
+        } else {
+            ""
+        },
+        if outcome.phases.iter().any(|p| p.phase == "chain") {
+            " --rigid rigid.csv"
+        } else {
+            ""
+        },
+    );
+    let mut text: String = header.lines().map(|l| format!("# {l}\n")).collect();
+    text.push('\n');
+    text.push_str(&rig.to_toml());
+    std::fs::write(&rig_path, text)
+        .with_context(|| format!("cannot write {}", rig_path.display()))?;
+    written.push(rig_path);
+    let mut write = |name: &str, what: &str, r: &PhaseRecord| -> Result<()> {
+        let path = dir.join(name);
+        let samples: Vec<MeasuredSample> = (0..r.time.len())
+            .map(|k| MeasuredSample {
+                current: r.current[k],
+                angle: r.angle[k],
+                velocity: r.velocity[k],
+            })
+            .collect();
+        let comment = format!(
+            "{what} of scenario {:?}, simulated by flexsense (seed {}); position in {}",
+            plan.name,
+            plan.seed,
+            match rig.encoder {
+                Encoder::Counts(c) => format!("counts ({c} per revolution)"),
+                Encoder::Rad => "rad".to_owned(),
+            }
+        );
+        logs::write(&path, &comment, &r.time, &samples, rig.encoder)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        written.push(path);
+        Ok(())
+    };
+    for p in &outcome.phases {
+        match p.phase {
+            "actuator" => write("unloaded.csv", "phase 1 (unloaded actuator)", p)?,
+            "chain" => write("rigid.csv", "phase 2 (rigid-band excitation)", p)?,
+            other => bail!("unknown phase {other:?}"),
+        }
+    }
+    write("run.csv", "main run", &outcome.run_record)?;
+    Ok(written)
+}
+
+/// `flexsense estimate`: read the rig file and the logs, run the estimators, print the
+/// warnings and the summary, write the report, the CSV files and the recording
+/// (`out/<rig name>.rrd` unless `save` or `no_rerun`).
+pub fn run_cli(
+    rig_path: &Path,
+    paths: &LogPaths,
+    save: Option<PathBuf>,
+    no_rerun: bool,
+    report: Option<&Path>,
+    csv: Option<&Path>,
+) -> Result<()> {
+    let rig = rig::load(rig_path)?;
+    let e = estimate_logs(&rig, paths, &mut |_, _| {})?;
+    for w in &e.warnings {
+        eprintln!("warning: {w}");
+    }
+    println!("rig {}: {}", rig.name, rig.description);
+    println!(
+        "{} samples at {} s ({} masses), measured logs (no truth)\n",
+        e.data.time.len(),
+        rig.settings.sample_period,
+        e.data.masses()
+    );
+    let params = crate::report::parameter_table(&e.parameters);
+    if !params.is_empty() {
+        println!("identified parameters (no truth: no errors):\n{params}");
+    }
+    println!(
+        "estimated signals (RMS and largest magnitude after the {} s settling window):\n{}",
+        rig.settle,
+        signal_table(&e.signals)
+    );
+    if let Some(p) = report {
+        write_json(p, &e)?;
+        println!("report written to {}", p.display());
+    }
+    if let Some(dir) = csv {
+        write_csv(dir, &e)?;
+        println!(
+            "CSV written to {}/signals.csv and identification.csv",
+            dir.display()
+        );
+    }
+    if !no_rerun {
+        let p = save.unwrap_or_else(|| PathBuf::from("out").join(format!("{}.rrd", rig.name)));
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        crate::recording::record(&crate::recording::Sink::File(p.clone()), &e.data)?;
+        println!(
+            "recording written to {} (open it with: rerun {})",
+            p.display(),
+            p.display()
+        );
+    }
+    Ok(())
+}

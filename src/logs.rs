@@ -1,0 +1,576 @@
+//! Measured logs from a rig: reading (with located errors and warnings) and writing.
+//!
+//! A log is CSV text with a header row; the README gives the format field by field:
+//!
+//! ```text
+//! # optional comment lines, before the header only
+//! time,current,position,velocity
+//! 0,0.0123,15,0
+//! 0.001,0.0125,16,0.0958737992428526
+//! ```
+//!
+//! `time` in s, `current` in A, `position` in encoder counts or rad (the rig file says
+//! which), `velocity` in rad/s (optional: without it the velocity is the backward
+//! difference of the position, exactly as the simulator's sensor computes it, 0 at the
+//! first sample). Cells are separated by commas, surrounding spaces are ignored.
+//!
+//! Every problem is an error located at file, line (the file's own 1-based line numbers:
+//! the header is line 1 unless comment lines precede it), column name and reason. What is
+//! tolerated (trailing empty lines, columns the estimators do not use) is returned as a
+//! [`Warning`], never dropped silently. The reader does not resample, unwrap, filter or
+//! fill gaps: a log that needs any of it is refused with the reason.
+
+use std::f64::consts::{PI, TAU};
+use std::fmt;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use flexsense_estimators::sample::MeasuredSample;
+
+/// The columns a log may have, in the order [`write`] emits them.
+pub const COLUMNS: &[&str] = &["time", "current", "position", "velocity"];
+
+/// The unit of the `position` column.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Encoder {
+    /// Integer encoder counts, `counts_per_rev` per mechanical revolution; the angle is
+    /// `counts · 2π / counts_per_rev`.
+    Counts(u64),
+    /// Radians.
+    Rad,
+}
+
+impl Encoder {
+    /// Half a revolution in the column's unit.
+    fn half_revolution(self) -> f64 {
+        match self {
+            Encoder::Counts(c) => c as f64 / 2.0,
+            Encoder::Rad => PI,
+        }
+    }
+}
+
+/// What a log must satisfy, from the rig file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogSpec {
+    /// Nominal sample period `T`, s.
+    pub sample_period: f64,
+    /// Largest accepted `|Δt - T| / T` between consecutive samples.
+    pub tolerance: f64,
+    /// Unit of the position column.
+    pub encoder: Encoder,
+    /// Shortest accepted log, s (the filters must settle: see [`crate::rig`]).
+    pub min_duration: f64,
+    /// True when the estimators expect an instantaneous velocity: a log without a
+    /// velocity column (which would be differenced) is then refused.
+    pub velocity_required: bool,
+}
+
+/// A log problem, located.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct LogError {
+    /// The log file.
+    pub file: PathBuf,
+    /// 1-based line of the file, when the problem has one.
+    pub line: Option<usize>,
+    /// Column name, when the problem is in one column.
+    pub column: Option<String>,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl fmt::Display for LogError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        located(
+            f,
+            &self.file,
+            self.line,
+            self.column.as_deref(),
+            &self.reason,
+        )
+    }
+}
+
+/// Something a log has that the reader tolerated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Warning {
+    /// The log file.
+    pub file: PathBuf,
+    /// 1-based line, when it has one.
+    pub line: Option<usize>,
+    /// Column name, when it concerns one.
+    pub column: Option<String>,
+    /// What was tolerated.
+    pub message: String,
+}
+
+impl fmt::Display for Warning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        located(
+            f,
+            &self.file,
+            self.line,
+            self.column.as_deref(),
+            &self.message,
+        )
+    }
+}
+
+fn located(
+    f: &mut fmt::Formatter<'_>,
+    file: &Path,
+    line: Option<usize>,
+    column: Option<&str>,
+    text: &str,
+) -> fmt::Result {
+    write!(f, "{}", file.display())?;
+    if let Some(l) = line {
+        write!(f, ":{l}")?;
+    }
+    write!(f, ": ")?;
+    if let Some(c) = column {
+        write!(f, "column `{c}`: ")?;
+    }
+    write!(f, "{text}")
+}
+
+/// A log, read and checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Log {
+    /// Sample times, s.
+    pub time: Vec<f64>,
+    /// The drive's samples: current (A), angle (rad), velocity (rad/s).
+    pub samples: Vec<MeasuredSample>,
+    /// True when the velocity was differenced from the position (no `velocity` column).
+    pub velocity_differenced: bool,
+}
+
+/// Read and check the log at `path`.
+pub fn read(path: &Path, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError> {
+    let bytes = std::fs::read(path).map_err(|e| LogError {
+        file: path.to_path_buf(),
+        line: None,
+        column: None,
+        reason: format!("cannot read the log: {e}"),
+    })?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let valid = e.utf8_error().valid_up_to();
+        let line = 1 + e.as_bytes()[..valid]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        LogError {
+            file: path.to_path_buf(),
+            line: Some(line),
+            column: None,
+            reason: format!("not UTF-8 text (byte {valid} is invalid): is this a binary file?"),
+        }
+    })?;
+    parse(path, &text, spec)
+}
+
+/// Parse and check log text (the contents of `path`, named in messages).
+pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError> {
+    let err = |line: Option<usize>, column: Option<&str>, reason: String| LogError {
+        file: path.to_path_buf(),
+        line,
+        column: column.map(str::to_owned),
+        reason,
+    };
+    if text.trim().is_empty() {
+        return Err(err(
+            None,
+            None,
+            format!(
+                "the log is empty: it needs a header row ({}) and samples",
+                COLUMNS.join(",")
+            ),
+        ));
+    }
+    let mut warnings = Vec::new();
+    let mut lines = text.split('\n').enumerate().map(|(i, l)| {
+        (
+            i + 1,
+            l.strip_suffix('\r').unwrap_or(l), // CRLF files are fine
+        )
+    });
+
+    // Comment lines, then the header.
+    let (header_line, header) = loop {
+        match lines.next() {
+            None => {
+                return Err(err(
+                    None,
+                    None,
+                    format!(
+                        "the log is empty: it needs a header row ({}) and samples",
+                        COLUMNS.join(",")
+                    ),
+                ));
+            }
+            Some((_, l)) if l.trim_start().starts_with('#') => continue,
+            Some((n, l)) if l.trim().is_empty() => {
+                return Err(err(
+                    Some(n),
+                    None,
+                    "empty line before the header (comment lines start with `#`)".into(),
+                ));
+            }
+            Some((n, l)) => break (n, l),
+        }
+    };
+    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let mut index = [None::<usize>; 4];
+    for (c, name) in names.iter().enumerate() {
+        match COLUMNS.iter().position(|k| k == name) {
+            Some(k) if index[k].is_some() => {
+                return Err(err(
+                    Some(header_line),
+                    Some(name),
+                    "the column appears twice in the header".into(),
+                ));
+            }
+            Some(k) => index[k] = Some(c),
+            None if name.is_empty() => {
+                return Err(err(
+                    Some(header_line),
+                    None,
+                    format!("header cell {} is empty", c + 1),
+                ));
+            }
+            None => {
+                let mut message = format!(
+                    "column not used by the estimators (known: {}), ignored",
+                    COLUMNS.join(", ")
+                );
+                if let Some(best) = crate::scenario::locate::closest(
+                    name,
+                    &COLUMNS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+                ) {
+                    let _ = write!(message, "; did you mean `{best}`?");
+                }
+                warnings.push(Warning {
+                    file: path.to_path_buf(),
+                    line: Some(header_line),
+                    column: Some((*name).to_owned()),
+                    message,
+                });
+            }
+        }
+    }
+    for k in 0..3 {
+        if index[k].is_none() {
+            let known: Vec<String> = names.iter().map(|s| s.to_string()).collect();
+            let hint = crate::scenario::locate::closest(COLUMNS[k], &known)
+                .filter(|h| !COLUMNS.contains(&h.as_str()))
+                .map(|h| format!(" (is `{h}` meant to be `{}`?)", COLUMNS[k]))
+                .unwrap_or_default();
+            return Err(err(
+                Some(header_line),
+                Some(COLUMNS[k]),
+                format!(
+                    "missing column; the header must name time, current, position and optionally velocity, got {header:?}{hint}"
+                ),
+            ));
+        }
+    }
+    let [Some(ti), Some(ci), Some(pi), vi] = index else {
+        unreachable!("checked above")
+    };
+    if vi.is_none() && spec.velocity_required {
+        return Err(err(
+            Some(header_line),
+            Some("velocity"),
+            "missing column: the rig file says the velocity is instantaneous \
+             (sensors.velocity = \"instantaneous\"), and differencing the position would give a \
+             backward difference"
+                .into(),
+        ));
+    }
+
+    // Rows.
+    let mut time = Vec::new();
+    let mut samples: Vec<MeasuredSample> = Vec::new();
+    let mut positions: Vec<f64> = Vec::new();
+    let mut last_data_line = header_line;
+    let mut trailing_empty: Option<usize> = None;
+    let half_rev = spec.encoder.half_revolution();
+    let t_step = match spec.encoder {
+        Encoder::Counts(c) => TAU / c as f64,
+        Encoder::Rad => 1.0,
+    };
+    let mut cells: Vec<&str> = Vec::with_capacity(names.len());
+    for (n, l) in lines {
+        if l.trim().is_empty() {
+            trailing_empty.get_or_insert(n);
+            continue;
+        }
+        if let Some(first) = trailing_empty {
+            return Err(err(
+                Some(first),
+                None,
+                "empty line inside the data (a gap or a truncated write?)".into(),
+            ));
+        }
+        if l.trim_start().starts_with('#') {
+            return Err(err(
+                Some(n),
+                None,
+                "comment lines are allowed only before the header".into(),
+            ));
+        }
+        last_data_line = n;
+        cells.clear();
+        cells.extend(l.split(',').map(str::trim));
+        if cells.len() != names.len() {
+            return Err(err(
+                Some(n),
+                None,
+                format!(
+                    "{} cells, the header has {} columns",
+                    cells.len(),
+                    names.len()
+                ),
+            ));
+        }
+        let number = |c: usize| -> Result<f64, LogError> {
+            let cell = cells[c];
+            let v: f64 = cell.parse().map_err(|_| {
+                err(
+                    Some(n),
+                    Some(names[c]),
+                    if cell.is_empty() {
+                        "empty cell".to_owned()
+                    } else {
+                        format!("not a number: {cell:?}")
+                    },
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(err(
+                    Some(n),
+                    Some(names[c]),
+                    format!("{cell} is not a finite number"),
+                ));
+            }
+            Ok(v)
+        };
+        let t = number(ti)?;
+        let current = number(ci)?;
+        let position = match spec.encoder {
+            Encoder::Counts(_) => {
+                let cell = cells[pi];
+                match cell.parse::<i64>() {
+                    Ok(c) => c as f64,
+                    Err(_) => {
+                        number(pi)?; // non-numeric or non-finite: say so first
+                        return Err(err(
+                            Some(n),
+                            Some("position"),
+                            format!(
+                                "encoder counts must be integers, got {cell:?} (the rig file says sensors.encoder = \"counts\")"
+                            ),
+                        ));
+                    }
+                }
+            }
+            Encoder::Rad => number(pi)?,
+        };
+        let velocity = match vi {
+            Some(v) => Some(number(v)?),
+            None => None,
+        };
+        if let Some(&prev_t) = time.last() {
+            let dt: f64 = t - prev_t;
+            let period = spec.sample_period;
+            if dt <= 0.0 {
+                return Err(err(
+                    Some(n),
+                    Some("time"),
+                    format!(
+                        "time must increase strictly: {t} s after {prev_t} s on line {}",
+                        n - 1
+                    ),
+                ));
+            }
+            if ((dt - period) / period).abs() > spec.tolerance {
+                let missing = (dt / period).round();
+                let reason = if missing >= 2.0
+                    && ((dt - missing * period) / period).abs() <= spec.tolerance
+                {
+                    format!(
+                        "gap: {} missing samples between {prev_t} s and {t} s (sample period {period} s)",
+                        missing - 1.0
+                    )
+                } else {
+                    format!(
+                        "irregular sampling: {dt:e} s since the previous sample, the sample period is {period} s (tolerance ±{} %)",
+                        100.0 * spec.tolerance
+                    )
+                };
+                return Err(err(Some(n), Some("time"), reason));
+            }
+            let prev_p = *positions.last().expect("one per sample");
+            if (position - prev_p).abs() > half_rev {
+                return Err(err(
+                    Some(n),
+                    Some("position"),
+                    format!(
+                        "the encoder jumps by {} {} in one sample, more than half a revolution: \
+                         a wrap-around or a glitch (unwrap the position before logging it)",
+                        position - prev_p,
+                        match spec.encoder {
+                            Encoder::Counts(_) => "counts",
+                            Encoder::Rad => "rad",
+                        }
+                    ),
+                ));
+            }
+        }
+        let angle = match spec.encoder {
+            Encoder::Counts(_) => position * t_step,
+            Encoder::Rad => position,
+        };
+        let velocity = velocity.unwrap_or_else(|| match samples.last() {
+            None => 0.0,
+            Some(prev) => (angle - prev.angle) / spec.sample_period,
+        });
+        time.push(t);
+        positions.push(position);
+        samples.push(MeasuredSample {
+            current,
+            angle,
+            velocity,
+        });
+    }
+    if let Some(first) = trailing_empty {
+        // An empty last line is just the final newline; more are tolerated, and said.
+        let count = empty_lines_from(text, first);
+        if count > 0 {
+            warnings.push(Warning {
+                file: path.to_path_buf(),
+                line: Some(first),
+                column: None,
+                message: format!("{count} trailing empty line(s) ignored"),
+            });
+        }
+    }
+    let duration = match (time.first(), time.last()) {
+        (Some(a), Some(b)) => b - a + spec.sample_period,
+        _ => 0.0,
+    };
+    if duration < spec.min_duration || samples.len() < 3 {
+        return Err(err(
+            Some(last_data_line),
+            None,
+            format!(
+                "the log is too short for the filters to settle: {} samples ({duration:.4} s), at least {:.4} s needed (the phase's settle_s plus five time constants of the slowest filter)",
+                samples.len(),
+                spec.min_duration
+            ),
+        ));
+    }
+    Ok((
+        Log {
+            time,
+            samples,
+            velocity_differenced: vi.is_none(),
+        },
+        warnings,
+    ))
+}
+
+/// Number of lines of `text` from line `first` on (a final newline ends the last line, it
+/// does not start an empty one).
+fn empty_lines_from(text: &str, first: usize) -> usize {
+    let pieces = text.split('\n').count();
+    (pieces + 1).saturating_sub(first + usize::from(text.ends_with('\n')))
+}
+
+/// Write a log: a comment line, the header, one row per sample. Every number is written in
+/// Rust's shortest round-trip form, so reading it back gives the same `f64`s; with
+/// [`Encoder::Counts`] the angles (which must be whole multiples of the count) are written
+/// as integer counts.
+pub fn write(
+    path: &Path,
+    comment: &str,
+    time: &[f64],
+    samples: &[MeasuredSample],
+    encoder: Encoder,
+) -> std::io::Result<()> {
+    let mut s = String::with_capacity(samples.len() * 64);
+    for line in comment.lines() {
+        let _ = writeln!(s, "# {line}");
+    }
+    s.push_str("time,current,position,velocity\n");
+    let step = match encoder {
+        Encoder::Counts(c) => TAU / c as f64,
+        Encoder::Rad => 1.0,
+    };
+    for (t, m) in time.iter().zip(samples) {
+        match encoder {
+            Encoder::Counts(_) => {
+                let counts = (m.angle / step).round();
+                if counts * step != m.angle {
+                    return Err(std::io::Error::new(
+                        std::io::ErrorKind::InvalidData,
+                        format!(
+                            "angle {} rad at t = {t} s is not a whole number of encoder counts",
+                            m.angle
+                        ),
+                    ));
+                }
+                let _ = writeln!(s, "{t},{},{},{}", m.current, counts as i64, m.velocity);
+            }
+            Encoder::Rad => {
+                let _ = writeln!(s, "{t},{},{},{}", m.current, m.angle, m.velocity);
+            }
+        }
+    }
+    std::fs::write(path, s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> LogSpec {
+        LogSpec {
+            sample_period: 0.001,
+            tolerance: 0.01,
+            encoder: Encoder::Counts(4096),
+            min_duration: 0.0,
+            velocity_required: false,
+        }
+    }
+
+    #[test]
+    fn a_written_log_reads_back_bit_for_bit() {
+        let step = TAU / 4096.0;
+        let time: Vec<f64> = (0..50).map(|k| k as f64 * 0.001).collect();
+        let samples: Vec<MeasuredSample> = (0..50)
+            .map(|k| MeasuredSample {
+                current: (k as f64 * 0.37).sin() / 3.0,
+                angle: (k as f64 * 7.3).floor() * step,
+                velocity: 1.0 / (k as f64 + 3.0),
+            })
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("log.csv");
+        write(&p, "test", &time, &samples, Encoder::Counts(4096)).unwrap();
+        let (log, warnings) = read(&p, &spec()).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(log.time, time);
+        assert_eq!(log.samples, samples);
+    }
+
+    #[test]
+    fn without_velocity_the_position_is_differenced_like_the_sensor() {
+        let text = "time,current,position\n0,0,0\n0.001,0,2\n0.002,0,5\n";
+        let (log, _) = parse(Path::new("x.csv"), text, &spec()).unwrap();
+        let step = TAU / 4096.0;
+        assert!(log.velocity_differenced);
+        assert_eq!(log.samples[0].velocity, 0.0);
+        assert_eq!(log.samples[2].velocity, (5.0 * step - 2.0 * step) / 0.001);
+    }
+}

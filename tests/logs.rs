@@ -1,0 +1,301 @@
+//! Measured logs: `run --export-logs` then `estimate` reproduces the run's estimates (same
+//! samples, same code path); malformed logs (`tests/malformed_logs/`) each give the located
+//! error listed here, never a panic; the `estimate` command's exit statuses.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use flexsense::channels::Source;
+use flexsense::estimate::{self, LogPaths};
+use flexsense::experiment;
+use flexsense::logs::{self, Encoder, LogSpec};
+use flexsense::rig::{self, Rig};
+use flexsense::scenario::{self, convert};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn paths(dir: &Path) -> LogPaths {
+    LogPaths {
+        unloaded: Some(dir.join("unloaded.csv")),
+        rigid: Some(dir.join("rigid.csv")),
+        run: dir.join("run.csv"),
+    }
+}
+
+/// The round trip, and the shipped `scenarios/logs/` set is what the scenario exports today.
+#[test]
+fn exported_logs_reproduce_the_run_estimates() {
+    let s = scenario::load(&root().join("scenarios/logs_demo.toml")).unwrap();
+    let plan = convert::plan(&s, None).unwrap();
+    let outcome = experiment::execute(&plan, &mut |_, _| {}).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let files = estimate::export_logs(dir.path(), &plan, &outcome).unwrap();
+    assert_eq!(files.len(), 4);
+
+    let rig = rig::load(&dir.path().join("rig.toml")).unwrap();
+    assert_eq!(
+        rig,
+        Rig::of_plan(&plan).unwrap(),
+        "the rig file round-trips"
+    );
+    let est = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();
+    assert!(est.warnings.is_empty(), "{:?}", est.warnings);
+    assert_eq!(est.data.time, outcome.data.time);
+
+    let mut worst = 0.0_f64;
+    let mut compared = 0;
+    for c in &outcome.data.channels {
+        if !matches!(c.source, Source::Estimate(_) | Source::Measured) {
+            continue;
+        }
+        let e = est
+            .data
+            .channel(&c.quantity, &c.source)
+            .unwrap_or_else(|| panic!("estimate lacks {} {:?}", c.quantity, c.source));
+        assert_eq!(e.values.len(), c.values.len());
+        for (a, b) in e.values.iter().zip(&c.values) {
+            worst = worst.max((a - b).abs());
+        }
+        compared += 1;
+    }
+    assert!(compared >= 10, "only {compared} channels compared");
+    for p in &outcome.parameters {
+        let q = est
+            .parameters
+            .iter()
+            .find(|q| q.name == p.name && q.method == p.method)
+            .unwrap_or_else(|| panic!("estimate lacks parameter {} {}", p.name, p.method));
+        assert!(q.truth.is_none() && q.rel_error.is_none());
+        worst = worst.max((p.estimate - q.estimate).abs());
+    }
+    println!("round trip: largest difference {worst:e}");
+    assert!(worst <= 1e-9, "round trip differs by {worst:e}");
+
+    for name in estimate::EXPORTED {
+        let shipped = std::fs::read(root().join("scenarios/logs").join(name)).unwrap();
+        let fresh = std::fs::read(dir.path().join(name)).unwrap();
+        assert!(
+            shipped == fresh,
+            "scenarios/logs/{name} is stale: re-export with `flexsense run scenarios/logs_demo.toml --export-logs scenarios/logs`"
+        );
+    }
+}
+
+/// The malformed logs and the substrings their error must contain (file:line, column, reason).
+const MALFORMED: &[(&str, &[&str])] = &[
+    (
+        "binary_garbage.csv",
+        &["binary_garbage.csv:2:", "not UTF-8"],
+    ),
+    (
+        "comment_after_header.csv",
+        &[":122:", "only before the header"],
+    ),
+    (
+        "duplicate_column.csv",
+        &[":1:", "column `position`", "appears twice"],
+    ),
+    (
+        "empty_cell.csv",
+        &[":112:", "column `current`", "empty cell"],
+    ),
+    ("empty_file.csv", &["empty_file.csv:", "the log is empty"]),
+    (
+        "empty_line_inside.csv",
+        &[":102:", "empty line inside the data"],
+    ),
+    (
+        "encoder_jump.csv",
+        &[":72:", "column `position`", "more than half a revolution"],
+    ),
+    (
+        "fractional_counts.csv",
+        &[":82:", "column `position`", "must be integers"],
+    ),
+    (
+        "gap.csv",
+        &[":62:", "column `time`", "gap: 5 missing samples"],
+    ),
+    ("header_only.csv", &[":1:", "too short", "0 samples"]),
+    (
+        "infinite_current.csv",
+        &[":32:", "column `current`", "not a finite number"],
+    ),
+    (
+        "irregular_sampling.csv",
+        &[":52:", "column `time`", "irregular sampling"],
+    ),
+    (
+        "misnamed_column.csv",
+        &[":1:", "column `current`", "missing column", "`curent`"],
+    ),
+    (
+        "missing_column.csv",
+        &[
+            "missing_column.csv:1:",
+            "column `position`",
+            "missing column",
+        ],
+    ),
+    (
+        "nan_velocity.csv",
+        &[":22:", "column `velocity`", "not a finite number"],
+    ),
+    (
+        "non_numeric_current.csv",
+        &[":12:", "column `current`", "not a number: \"abc\""],
+    ),
+    ("short_row.csv", &[":92:", "3 cells, the header has 4"]),
+    (
+        "time_not_increasing.csv",
+        &[":42:", "column `time`", "must increase strictly"],
+    ),
+    ("too_short.csv", &[":21:", "too short", "20 samples"]),
+];
+
+fn malformed_spec() -> LogSpec {
+    LogSpec {
+        sample_period: 1e-3,
+        tolerance: 0.01,
+        encoder: Encoder::Counts(65536),
+        min_duration: 0.1,
+        velocity_required: false,
+    }
+}
+
+#[test]
+fn every_malformed_log_gives_its_located_error() {
+    let dir = root().join("tests/malformed_logs");
+    let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| Some(e.ok()?.file_name().to_string_lossy().into_owned()))
+        .collect();
+    on_disk.sort();
+    let listed: Vec<String> = MALFORMED.iter().map(|(n, _)| n.to_string()).collect();
+    assert_eq!(
+        on_disk, listed,
+        "tests/malformed_logs/ and MALFORMED differ"
+    );
+    assert!(MALFORMED.len() >= 15);
+    let mut failures = Vec::new();
+    for (name, expect) in MALFORMED {
+        let path = dir.join(name);
+        let result = std::panic::catch_unwind(|| logs::read(&path, &malformed_spec()));
+        match result {
+            Err(_) => failures.push(format!("{name}: panicked")),
+            Ok(Ok(_)) => failures.push(format!("{name}: accepted")),
+            Ok(Err(e)) => {
+                let msg = e.to_string();
+                for x in *expect {
+                    if !msg.contains(x) {
+                        failures.push(format!("{name}: {msg:?} lacks {x:?}"));
+                    }
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn tolerated_oddities_are_warnings() {
+    let mut text = String::from("# a comment\ntime,current,position,temperature\n");
+    for k in 0..200 {
+        text.push_str(&format!("{},0.1,{k},25\n", k as f64 * 1e-3));
+    }
+    text.push_str("\n\n");
+    let (log, warnings) =
+        logs::parse(Path::new("w.csv"), &text, &malformed_spec()).expect("accepted");
+    assert!(log.velocity_differenced);
+    assert_eq!(log.samples.len(), 200);
+    let all: Vec<String> = warnings.iter().map(|w| w.to_string()).collect();
+    assert_eq!(all.len(), 2, "{all:?}");
+    assert!(all[0].contains("w.csv:2: column `temperature`: column not used"));
+    assert!(all[1].contains("2 trailing empty line(s)"));
+}
+
+#[test]
+fn a_bad_rig_file_gives_a_located_error() {
+    let text = std::fs::read_to_string(root().join("scenarios/logs/rig.toml"))
+        .unwrap()
+        .replace("sample_period_s", "sample_periode_s");
+    let e = rig::parse(Path::new("rig.toml"), &text)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("rig.toml:") && e.contains("did you mean `sample_period_s`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn estimate_command_exit_statuses() {
+    let bin = env!("CARGO_BIN_EXE_flexsense");
+    let logs = root().join("scenarios/logs");
+    let out_dir = tempfile::tempdir().unwrap();
+    let report = out_dir.path().join("r.json");
+    let rrd = out_dir.path().join("r.rrd");
+    let ok = Command::new(bin)
+        .current_dir(&logs)
+        .args([
+            "estimate",
+            "--rig",
+            "rig.toml",
+            "--unloaded",
+            "unloaded.csv",
+            "--rigid",
+            "rigid.csv",
+            "--run",
+            "run.csv",
+        ])
+        .arg("--report")
+        .arg(&report)
+        .arg("--save")
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&ok.stdout);
+    assert_eq!(
+        ok.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(stdout.contains("stiffness") && stdout.contains("external_torque"));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(json["parameters"][0]["truth"].is_null());
+    assert!(json["signals"][0]["rms"].is_number());
+    let rec = flexsense::recording::readback::load(&rrd).unwrap();
+    let entities = rec.entities();
+    assert!(
+        entities
+            .iter()
+            .any(|e| e == "/signals/external_torque/paper"),
+        "{entities:?}"
+    );
+    assert!(
+        !entities.iter().any(|e| e.ends_with("/truth")),
+        "{entities:?}"
+    );
+
+    let bad = Command::new(bin)
+        .args(["estimate", "--no-rerun", "--rig"])
+        .arg(logs.join("rig.toml"))
+        .arg("--unloaded")
+        .arg(logs.join("unloaded.csv"))
+        .arg("--rigid")
+        .arg(logs.join("rigid.csv"))
+        .arg("--run")
+        .arg(root().join("tests/malformed_logs/nan_velocity.csv"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("nan_velocity.csv:22: column `velocity`"),
+        "{stderr}"
+    );
+}
