@@ -15,6 +15,10 @@ use flexsense_estimators::filters::{Differentiator, LowPass, LowPassCascade};
 use flexsense_estimators::flexible_motion_observer::{
     ChainInput, ChainParameters, FlexibleMotionObserver, Quantity, observe_offline,
 };
+use flexsense_estimators::fullband_identification::{
+    ExcitationDesign, FullbandIdentification, FullbandReport, chain_resonances,
+};
+use flexsense_estimators::kalman::{KalmanConfig, KalmanEstimator};
 use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
 use flexsense_estimators::rigid_motion::RigidMotion;
 use flexsense_estimators::sample::{CurrentTiming, MeasuredSample, SampleTiming, VelocityTiming};
@@ -25,7 +29,9 @@ use flexsense_sim as sim;
 
 use crate::channels::{BodyShape, BodyTrack, Channel, ContactTrack, RunData, Source, TextReport};
 use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
-use crate::scenario::convert::{ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, Plan};
+use crate::scenario::convert::{
+    ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, FullbandPlan, KalmanPlan, Plan,
+};
 use crate::scenario::file::{DifferentiatorSpec, ModeChoice};
 
 /// `Q` bandwidth of the offline identification phases, rad/s (paper Table I).
@@ -94,7 +100,7 @@ pub struct Settings {
     pub bandwidth: f64,
     /// Differentiator of the chain observers.
     pub differentiator: DifferentiatorSpec,
-    /// Methods to run (`paper`, `rigid`, `rigid_motion`).
+    /// Methods to run (`paper`, `rigid`, `rigid_motion`, `kalman`).
     pub methods: Vec<String>,
 }
 
@@ -236,6 +242,27 @@ pub struct Estimation {
 /// both go through here.
 pub fn estimate(
     settings: &Settings,
+    actuator_phase: &ActuatorPhase,
+    chain_phase: Option<&ChainPhase>,
+    time: &[f64],
+    run: &[MeasuredSample],
+    progress: Progress<'_>,
+) -> Result<Estimation> {
+    estimate_with(
+        settings,
+        &KalmanPlan::default(),
+        actuator_phase,
+        chain_phase,
+        time,
+        run,
+        progress,
+    )
+}
+
+/// [`estimate`] with the `kalman` method's tuning (`estimate` uses [`KalmanPlan::default`]).
+pub fn estimate_with(
+    settings: &Settings,
+    kalman: &KalmanPlan,
     actuator_phase: &ActuatorPhase,
     chain_phase: Option<&ChainPhase>,
     time: &[f64],
@@ -449,6 +476,40 @@ pub fn estimate(
             shift(&out.external_torque),
         ));
     }
+    if let (true, Some(params)) = (settings.has("kalman"), chain.as_ref()) {
+        // The filtered state x̂_{k|k} refers to t_k; its torque is the one held over
+        // [t_{k-1}, t_k) (the last the encoder has seen): shifted like the observers'.
+        let config = KalmanConfig {
+            sample_period: dt,
+            chain: params.clone(),
+            external_mass: kalman.external_mass,
+            tuning: kalman.tuning,
+            gain: kalman.gain,
+        };
+        let mut filter =
+            KalmanEstimator::new(config, &report).context("estimators: Kalman estimator")?;
+        let out = filter.filter(run);
+        for i in 0..n {
+            channels.push(est(
+                &format!("mass{}.angle", i + 1),
+                "kalman",
+                "rad",
+                out[..len].iter().map(|e| e.angles[i]).collect(),
+            ));
+            channels.push(est(
+                &format!("mass{}.velocity", i + 1),
+                "kalman",
+                "rad/s",
+                out[..len].iter().map(|e| e.velocities[i]).collect(),
+            ));
+        }
+        channels.push(est(
+            "external_torque",
+            "kalman",
+            "N·m",
+            out[1..=len].iter().map(|e| e.external_torque).collect(),
+        ));
+    }
     progress("estimators", 1.0);
     Ok(Estimation {
         actuator: report,
@@ -605,8 +666,9 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         progress,
         Some(&mut scene),
     )?;
-    let est = estimate(
+    let est = estimate_with(
         &settings,
+        &plan.estimators.kalman,
         &actuator_phase,
         chain_phase.as_ref(),
         &record.time,
@@ -619,7 +681,12 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         stiffness: true_k.first().copied().unwrap_or(0.0),
         damping: true_b.first().copied().unwrap_or(0.0),
     };
-    let (parameters, reports) = identification_results(&est, Some(truth));
+    let (mut parameters, mut reports) = identification_results(&est, Some(truth));
+    if let (Some(fb), Some(chain)) = (&plan.fullband, est.chain.as_ref()) {
+        let (record, fit) = fullband_phase(&settings, fb, &est.actuator, chain, progress)?;
+        phases.push(phase_record("fullband", &record));
+        fullband_results(&fit, &true_k, &true_b, &mut parameters, &mut reports);
+    }
     let len = est.time.len();
     let mut data = RunData {
         scenario: plan.name.clone(),
@@ -728,6 +795,102 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         phases,
         run_record: phase_record("run", &record),
     })
+}
+
+/// Phase 2b: design the multisine from the guess (`plan.guess`, else `chain`, the values
+/// phase 2 produced) and the identified rotor inertia, simulate it, fit the driving-point
+/// impedance. Returns the record and the fit.
+pub fn fullband_phase(
+    settings: &Settings,
+    plan: &FullbandPlan,
+    actuator: &ActuatorReport,
+    chain: &ChainParameters,
+    progress: Progress<'_>,
+) -> Result<(sim::Record, FullbandReport)> {
+    let dt = settings.sample_period;
+    let guess = match plan.guess {
+        None => chain.clone(),
+        Some((k, b)) => ChainParameters {
+            inertias: settings.inertias.clone(),
+            stiffness: settings.stiffness_ratios.iter().map(|r| r * k).collect(),
+            damping: vec![b; settings.inertias.len()],
+        },
+    };
+    // Lines through the free-motor modes only: at the clamped-motor modes the motor
+    // barely moves and the impedance ratio is encoder noise.
+    let (free, _clamped) = chain_resonances(actuator.rotor_inertia(), &guess);
+    let mut design = ExcitationDesign::new(dt, plan.period, free, plan.peak_current);
+    design.resonance_span = plan.resonance_span;
+    design.lines_per_resonance = plan.lines_per_resonance;
+    let exc = design
+        .design()
+        .context("identification.fullband: designing the multisine")?;
+    let mut cfg = (*plan.sim).clone();
+    cfg.input = sim::Signal::SumOfSines(
+        exc.lines
+            .iter()
+            .zip(&exc.phases)
+            .map(|(&frequency, &phase)| sim::signal::Sine {
+                amplitude: exc.amplitude,
+                frequency,
+                phase,
+            })
+            .collect(),
+    );
+    let record = simulate(
+        &cfg,
+        plan.samples(),
+        "full-band identification",
+        progress,
+        None,
+    )?;
+    let mut obs = ReflectedTorqueObserver::new(settings.identification_observer(), actuator)
+        .context("identification.fullband: building the reflected torque observer")?;
+    let rigid = RigidRecord::from_measurements(&mut obs, &measured(&record));
+    let fit = FullbandIdentification::new(dt, guess, &exc, plan.settle)
+        .parameterization(plan.parameterization)
+        .identify(&rigid)
+        .context("identification.fullband: the impedance fit failed")?;
+    Ok((record, fit))
+}
+
+/// Parameter rows (`stiffness`/`damping`, method `fullband`, link 1; `stiffness<i>` and
+/// `damping<i>` for the other links of a per-link fit) and the report text of phase 2b.
+fn fullband_results(
+    fit: &FullbandReport,
+    true_k: &[f64],
+    true_b: &[f64],
+    parameters: &mut Vec<ParameterResult>,
+    reports: &mut Vec<TextReport>,
+) {
+    let per_link = fit.parameterization
+        == flexsense_estimators::fullband_identification::Parameterization::PerLink;
+    let links = if per_link { fit.stiffness.len() } else { 1 };
+    for i in 0..links {
+        let suffix = if i == 0 {
+            String::new()
+        } else {
+            format!("{}", i + 1)
+        };
+        parameters.push(ParameterResult::new(
+            &format!("stiffness{suffix}"),
+            "fullband",
+            true_k.get(i).copied(),
+            fit.stiffness[i],
+            Some(fit.stiffness_se[i]),
+        ));
+        parameters.push(ParameterResult::new(
+            &format!("damping{suffix}"),
+            "fullband",
+            true_b.get(i).copied(),
+            fit.damping[i],
+            Some(fit.damping_se[i]),
+        ));
+    }
+    reports.push(TextReport {
+        title: "Full-band identification".into(),
+        markdown: fenced(&fit.to_string()),
+    });
 }
 
 /// Least-squares `c1, c2` of `y - x ≈ c1 t + c2`.

@@ -8,6 +8,7 @@
 #![allow(clippy::result_large_err)]
 
 pub mod channels;
+pub mod compare;
 pub mod estimate;
 pub mod experiment;
 pub mod logs;

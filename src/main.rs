@@ -91,6 +91,23 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Every estimator and identification method side by side on one run of a scenario.
+    Compare {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Write the Rerun recording here (default: out/<scenario name>_compare.rrd).
+        #[arg(long, value_name = "FILE.rrd", conflicts_with = "no_rerun")]
+        save: Option<PathBuf>,
+        /// Write no recording.
+        #[arg(long)]
+        no_rerun: bool,
+        /// Write the JSON report (the `run --report` document with each signal's lag).
+        #[arg(long, value_name = "FILE.json")]
+        report: Option<PathBuf>,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
     /// Monte Carlo over parameter perturbations and noise seeds, parallel; one CSV row per run.
     #[command(args_conflicts_with_subcommands = true)]
     Sweep {
@@ -246,6 +263,17 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
             } else {
                 ExitCode::from(1)
             })
+        }
+        Command::Compare {
+            scenario,
+            save,
+            no_rerun,
+            report,
+            seed,
+        } => {
+            flexsense::compare::run_cli(&scenario, save, no_rerun, report.as_deref(), seed)
+                .map_err(ScenarioFailure)?;
+            Ok(ExitCode::SUCCESS)
         }
         Command::Sweep {
             merge: Some(SweepCommand::Merge { files, out }),
