@@ -342,7 +342,7 @@ pub fn run_cli(
         println!("identified parameters: estimate (rel. error against the truth)\n{params}");
     }
     println!(
-        "estimated signals (after the {} s settling window; NRMSE = RMSE / RMS of the truth; lag = cross-correlation peak, estimate behind truth):\n{}",
+        "estimated signals (after the {} s settling window; NRMSE = RMSE / RMS of the truth; lag = least-squares delay of the estimate behind the truth):\n{}",
         plan.settle,
         report.signal_table()
     );

@@ -806,7 +806,15 @@ fn ranges(v: &[usize]) -> String {
         });
         i = j + 1;
     }
-    out.join(", ")
+    if out.len() > 30 {
+        format!(
+            "{}, ... ({} more ranges)",
+            out[..30].join(", "),
+            out.len() - 30
+        )
+    } else {
+        out.join(", ")
+    }
 }
 
 /// `flexsense sweep SCENARIO ...`: run, write the CSV, print the summary.
