@@ -1,0 +1,54 @@
+//! `flexsense estimate` on a 10-minute 1 kHz run log (600 000 samples): reading the three
+//! logs and running every estimator (`paper`, `rigid`, `rigid_motion`) after both
+//! identification phases. The logs are exported from `scenarios/logs_demo.toml` with the run
+//! lengthened to 600 s, into a temporary directory, in the setup.
+
+// `criterion_group!` generates an undocumented public function.
+#![allow(missing_docs)]
+
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use flexsense::estimate::{self, LogPaths};
+use flexsense::rig::{self, LogKind};
+use flexsense::{experiment, logs, scenario};
+
+fn bench(c: &mut Criterion) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("scenarios/logs_demo.toml");
+    let text = std::fs::read_to_string(&path)
+        .expect("logs_demo.toml")
+        .replace("[run]\nduration_s = 8.0", "[run]\nduration_s = 600.0")
+        .replace(
+            "methods = [\"paper\", \"rigid\"]",
+            "methods = [\"paper\", \"rigid\", \"rigid_motion\"]",
+        );
+    assert!(
+        text.contains("duration_s = 600.0"),
+        "the run length did not change"
+    );
+    let s = scenario::parse(&path, text.into_bytes()).expect("scenario");
+    let plan = scenario::convert::plan(&s, None).expect("plan");
+    let outcome = experiment::execute(&plan, &mut |_, _| {}).expect("simulation");
+    let dir = tempfile::tempdir().expect("tempdir");
+    estimate::export_logs(dir.path(), &plan, &outcome).expect("export");
+    let paths = LogPaths {
+        unloaded: Some(dir.path().join("unloaded.csv")),
+        rigid: Some(dir.path().join("rigid.csv")),
+        run: dir.path().join("run.csv"),
+    };
+    let rig = rig::load(&dir.path().join("rig.toml")).expect("rig");
+
+    let mut g = c.benchmark_group("estimate");
+    g.sample_size(10);
+    g.bench_function("read_run_log_600k", |b| {
+        b.iter(|| logs::read(&paths.run, &rig.log_spec(LogKind::Run)).expect("log"))
+    });
+    g.bench_function("estimate_10min_1khz_all_methods", |b| {
+        b.iter(|| estimate::estimate_logs(&rig, &paths, &mut |_, _| {}).expect("estimate"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
