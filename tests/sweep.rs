@@ -101,3 +101,54 @@ fn an_invalid_perturbation_is_a_row_with_an_error() {
     s.vary = vec![Vary::parse("plant.chian.stiffness_nm_per_rad=-1%..1%").unwrap()];
     assert!(sweep::run(&s, &|| {}).is_err());
 }
+
+#[test]
+fn the_cli_shards_merges_and_names_missing_runs() {
+    let bin = env!("CARGO_BIN_EXE_flexsense");
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = spec(None).scenario;
+    let shard = |k: u32| {
+        let out = dir.path().join(format!("s{k}.csv"));
+        let o = std::process::Command::new(bin)
+            .arg("sweep")
+            .arg(&scenario)
+            .args(["--vary", "plant.chain.stiffness_nm_per_rad=-30%..+30%"])
+            .args(["--samples", "6", "--seed", "7", "--seeds", "2"])
+            .args(["--shard", &format!("{k}/2")])
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out
+    };
+    let (a, b) = (shard(1), shard(2));
+    let merged = dir.path().join("m.csv");
+    let o = std::process::Command::new(bin)
+        .args(["sweep", "merge"])
+        .arg(&a)
+        .arg(&b)
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("6 runs, 0 failed"), "{stdout}");
+    assert!(stdout.contains("external_torque"), "{stdout}");
+    assert_eq!(
+        std::fs::read_to_string(&merged).unwrap().lines().count(),
+        2 + 6
+    );
+    let o = std::process::Command::new(bin)
+        .args(["sweep", "merge"])
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("3 of 6 runs missing") && err.contains("1, 3, 5"),
+        "{err}"
+    );
+}
