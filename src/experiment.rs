@@ -809,7 +809,23 @@ pub fn fullband_phase(
 ) -> Result<(sim::Record, FullbandReport)> {
     let dt = settings.sample_period;
     let guess = match plan.guess {
-        None => chain.clone(),
+        // Phase 2's k, but not its B: B is barely observable in the rigid band (its
+        // relative error there can be 10x), and a damping guess that far off lands the
+        // fit in the wrong valley (measured at the lab preset: k 85 % off). Instead B
+        // for a 1 % damping ratio at the guess's first free-motor mode, ζ ≈ Bω/2k.
+        None => {
+            let (free, _) = chain_resonances(actuator.rotor_inertia(), chain);
+            let w1 = free.first().copied().unwrap_or(1.0);
+            ChainParameters {
+                inertias: chain.inertias.clone(),
+                stiffness: chain.stiffness.clone(),
+                damping: chain
+                    .stiffness
+                    .iter()
+                    .map(|k| 2.0 * 0.01 * k / w1)
+                    .collect(),
+            }
+        }
         Some((k, b)) => ChainParameters {
             inertias: settings.inertias.clone(),
             stiffness: settings.stiffness_ratios.iter().map(|r| r * k).collect(),

@@ -85,3 +85,29 @@ fn compare_on_ivd_puts_every_method_side_by_side_and_the_rigid_baseline_last() {
         .expect("kalman row in the JSON");
     assert!(sig["nrmse"].is_number() && sig["lag_s"].is_number());
 }
+
+#[test]
+fn compare_at_the_lab_preset_fits_the_full_band_and_keeps_the_ordering() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/sensors_lab.toml");
+    let report = run(&path);
+    print!("{}", report.parameter_table());
+    let row = |name: &str, method: &str| {
+        report
+            .parameters
+            .iter()
+            .find(|p| p.name == name && p.method == method)
+            .unwrap_or_else(|| panic!("no {name} {method}"))
+            .rel_error
+            .unwrap()
+    };
+    // Phase 2's B is far off at this preset (rigid band); the full-band fit is not.
+    println!(
+        "damping: corrected {:.1} %, fullband {:.2} %",
+        100.0 * row("damping", "corrected"),
+        100.0 * row("damping", "fullband")
+    );
+    assert!(row("stiffness", "fullband") < 0.01);
+    assert!(row("damping", "fullband") < 0.05);
+    assert!(row("damping", "fullband") < row("damping", "corrected"));
+    ordering(&report);
+}

@@ -440,8 +440,9 @@ pub struct FullbandPhase {
     pub resonance_span: Option<f64>,
     /// Lines through each expected resonance. Default 15.
     pub lines_per_resonance: Option<usize>,
-    /// First guess of k and B (it places the resonance lines): `"chain"` (default: the
-    /// values phase 2 produced) or `{ stiffness_nm_per_rad, damping_nms_per_rad }`.
+    /// First guess of k and B (it places the resonance lines): `"chain"` (default: phase
+    /// 2's k, and B for a 1 % damping ratio at the first mode, since phase 2's B is barely
+    /// observable) or `{ stiffness_nm_per_rad, damping_nms_per_rad }`.
     pub guess: Option<FullbandGuess>,
     /// `"uniform"` (default: one scale for every k and one for every B) or `"per_link"`.
     pub parameterization: Option<ParameterizationChoice>,
