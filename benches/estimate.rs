@@ -1,5 +1,5 @@
 //! `flexsense estimate` on a 10-minute 1 kHz run log (600 000 samples): reading the three
-//! logs and running every estimator (`paper`, `rigid`, `rigid_motion`) after both
+//! logs and running every estimator (`paper`, `rigid`, `rigid_motion`, `kalman`) after both
 //! identification phases. The logs are exported from `scenarios/logs_demo.toml` with the run
 //! lengthened to 600 s, into a temporary directory, in the setup.
 
@@ -37,7 +37,20 @@ fn bench(c: &mut Criterion) {
         rigid: Some(dir.path().join("rigid.csv")),
         run: dir.path().join("run.csv"),
     };
-    let rig = rig::load(&dir.path().join("rig.toml")).expect("rig");
+    // The Kalman estimator too (a rig file runs it with its default tuning; an
+    // exported rig file cannot carry a scenario's Kalman settings).
+    let rig_path = dir.path().join("rig.toml");
+    let rig_text = std::fs::read_to_string(&rig_path).expect("rig.toml");
+    let rig_text = rig_text.replace(
+        "methods = [\"paper\", \"rigid\", \"rigid_motion\"]",
+        "methods = [\"paper\", \"rigid\", \"rigid_motion\", \"kalman\"]",
+    );
+    assert!(
+        rig_text.contains("\"kalman\"]"),
+        "the rig's methods did not change"
+    );
+    std::fs::write(&rig_path, rig_text).expect("rig.toml");
+    let rig = rig::load(&rig_path).expect("rig");
 
     let mut g = c.benchmark_group("estimate");
     g.sample_size(10);
