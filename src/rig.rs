@@ -19,7 +19,9 @@ use serde::Deserialize;
 
 use crate::experiment::{self, ActuatorPhase, IDENTIFICATION_BANDWIDTH, Settings};
 use crate::logs::{Encoder, LogSpec};
-use crate::scenario::convert::{ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, METHODS, Plan};
+use crate::scenario::convert::{
+    ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, Plan, estimator_settings,
+};
 use crate::scenario::file::{DifferentiatorSpec, ModeChoice};
 use crate::scenario::locate::{ScenarioError, Source};
 
@@ -477,72 +479,20 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
     // Run and estimators.
     let settle = non_negative(src, "run.settle_s", f.run.settle_s)?;
     let e = &f.estimators;
-    let bandwidth = positive(
+    let (bandwidth, differentiator, methods) = estimator_settings(
         src,
-        "estimators.bandwidth_rad_per_s",
-        e.bandwidth_rad_per_s.unwrap_or(100.0),
+        e.bandwidth_rad_per_s,
+        e.differentiator.as_ref(),
+        e.methods.as_deref(),
+        dt,
     )?;
-    if bandwidth * dt > 1.0 {
-        return Err(src.field_error(
-            "estimators.bandwidth_rad_per_s",
-            format!(
-                "{bandwidth} rad/s is above the control rate's reach (g·dt = {:.3} > 1)",
-                bandwidth * dt
-            ),
-        ));
-    }
-    let differentiator = e
-        .differentiator
-        .clone()
-        .unwrap_or(DifferentiatorSpec::Filtered {
-            bandwidth_rad_per_s: 300.0,
-        });
-    match &differentiator {
-        DifferentiatorSpec::Filtered {
-            bandwidth_rad_per_s,
-        } => {
-            positive(
-                src,
-                "estimators.differentiator.bandwidth_rad_per_s",
-                *bandwidth_rad_per_s,
-            )?;
+    let methods = methods.unwrap_or_else(|| {
+        if n > 0 {
+            vec!["paper".to_owned(), "rigid".to_owned()]
+        } else {
+            Vec::new()
         }
-        DifferentiatorSpec::SavitzkyGolay { window, order } => {
-            if *window < 3 || window % 2 == 0 {
-                return Err(src.field_error(
-                    "estimators.differentiator.window",
-                    format!("must be an odd number >= 3, got {window}"),
-                ));
-            }
-            if *order < 2 || order >= window {
-                return Err(src.field_error(
-                    "estimators.differentiator.order",
-                    format!("must be in 2..{window}, got {order}"),
-                ));
-            }
-        }
-    }
-    let methods = match &e.methods {
-        None if n > 0 => vec!["paper".to_owned(), "rigid".to_owned()],
-        None => Vec::new(),
-        Some(m) => {
-            for (i, name) in m.iter().enumerate() {
-                if !METHODS.contains(&name.as_str()) {
-                    let mut err = src.field_error(
-                        &format!("estimators.methods[{i}]"),
-                        format!("unknown method {name:?}; known: {}", METHODS.join(", ")),
-                    );
-                    err.hint = crate::scenario::locate::closest(
-                        name,
-                        &METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
-                    )
-                    .map(|h| format!("did you mean `{h}`?"));
-                    return Err(err);
-                }
-            }
-            m.clone()
-        }
-    };
+    });
     Ok(Rig {
         name: name.clone(),
         description: f.rig.description.clone(),

@@ -518,71 +518,14 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
 
     // Estimators.
     let e = &f.estimators;
-    let bandwidth = ctx.positive(
-        "estimators.bandwidth_rad_per_s",
-        e.bandwidth_rad_per_s.unwrap_or(100.0),
+    let (bandwidth, differentiator, methods) = estimator_settings(
+        &ctx.src,
+        e.bandwidth_rad_per_s,
+        e.differentiator.as_ref(),
+        e.methods.as_deref(),
+        sample_period,
     )?;
-    if bandwidth * sample_period > 1.0 {
-        return Err(ctx.err(
-            "estimators.bandwidth_rad_per_s",
-            format!(
-                "{bandwidth} rad/s is above the control rate's reach (g·dt = {:.3} > 1)",
-                bandwidth * sample_period
-            ),
-        ));
-    }
-    let differentiator = e
-        .differentiator
-        .clone()
-        .unwrap_or(DifferentiatorSpec::Filtered {
-            bandwidth_rad_per_s: 300.0,
-        });
-    match &differentiator {
-        DifferentiatorSpec::Filtered {
-            bandwidth_rad_per_s,
-        } => {
-            ctx.positive(
-                "estimators.differentiator.bandwidth_rad_per_s",
-                *bandwidth_rad_per_s,
-            )?;
-        }
-        DifferentiatorSpec::SavitzkyGolay { window, order } => {
-            if *window < 3 || window % 2 == 0 {
-                return Err(ctx.err(
-                    "estimators.differentiator.window",
-                    format!("must be an odd number >= 3, got {window}"),
-                ));
-            }
-            if *order < 2 || order >= window {
-                return Err(ctx.err(
-                    "estimators.differentiator.order",
-                    format!(
-                        "must be in 2..{window} (second derivatives need order >= 2), got {order}"
-                    ),
-                ));
-            }
-        }
-    }
-    let methods = match &e.methods {
-        None => vec!["paper".to_owned(), "rigid".to_owned()],
-        Some(m) => {
-            for (i, name) in m.iter().enumerate() {
-                if !METHODS.contains(&name.as_str()) {
-                    let hint = super::locate::closest(
-                        name,
-                        &METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
-                    );
-                    let mut err = ctx.err(
-                        &format!("estimators.methods[{i}]"),
-                        format!("unknown method {name:?}; known: {}", METHODS.join(", ")),
-                    );
-                    err.hint = hint.map(|h| format!("did you mean `{h}`?"));
-                    return Err(err);
-                }
-            }
-            m.clone()
-        }
-    };
+    let methods = methods.unwrap_or_else(|| vec!["paper".to_owned(), "rigid".to_owned()]);
     if chain.is_empty() && methods.iter().any(|m| m == "paper") && e.methods.is_some() {
         return Err(ctx.err(
             "estimators.methods",
@@ -830,6 +773,85 @@ fn lever_contact(
         damping_ratio: ctx.non_negative(&format!("{pre}.damping_ratio"), c.damping_ratio)?,
         restitution,
     })
+}
+
+/// The estimator settings scenario and rig files share, validated and located:
+/// the `Q` bandwidth (default 100 rad/s, `g·dt ≤ 1`), the differentiator
+/// (default filtered at 300 rad/s) and the methods (`None` when not given).
+pub fn estimator_settings(
+    src: &Source<'_>,
+    bandwidth: Option<f64>,
+    differentiator: Option<&DifferentiatorSpec>,
+    methods: Option<&[String]>,
+    dt: f64,
+) -> Result<(f64, DifferentiatorSpec, Option<Vec<String>>), ScenarioError> {
+    let positive = |path: &str, v: f64| {
+        if !v.is_finite() {
+            return Err(src.field_error(path, format!("must be a finite number, got {v}")));
+        }
+        if v <= 0.0 {
+            return Err(src.field_error(path, format!("must be > 0, got {v:e}")));
+        }
+        Ok(v)
+    };
+    let bandwidth = positive("estimators.bandwidth_rad_per_s", bandwidth.unwrap_or(100.0))?;
+    if bandwidth * dt > 1.0 {
+        return Err(src.field_error(
+            "estimators.bandwidth_rad_per_s",
+            format!(
+                "{bandwidth} rad/s is above the control rate's reach (g·dt = {:.3} > 1)",
+                bandwidth * dt
+            ),
+        ));
+    }
+    let differentiator = differentiator
+        .cloned()
+        .unwrap_or(DifferentiatorSpec::Filtered {
+            bandwidth_rad_per_s: 300.0,
+        });
+    match &differentiator {
+        DifferentiatorSpec::Filtered {
+            bandwidth_rad_per_s,
+        } => {
+            positive(
+                "estimators.differentiator.bandwidth_rad_per_s",
+                *bandwidth_rad_per_s,
+            )?;
+        }
+        DifferentiatorSpec::SavitzkyGolay { window, order } => {
+            if *window < 3 || window % 2 == 0 {
+                return Err(src.field_error(
+                    "estimators.differentiator.window",
+                    format!("must be an odd number >= 3, got {window}"),
+                ));
+            }
+            if *order < 2 || order >= window {
+                return Err(src.field_error(
+                    "estimators.differentiator.order",
+                    format!(
+                        "must be in 2..{window} (second derivatives need order >= 2), got {order}"
+                    ),
+                ));
+            }
+        }
+    }
+    if let Some(m) = methods {
+        for (i, name) in m.iter().enumerate() {
+            if !METHODS.contains(&name.as_str()) {
+                let mut err = src.field_error(
+                    &format!("estimators.methods[{i}]"),
+                    format!("unknown method {name:?}; known: {}", METHODS.join(", ")),
+                );
+                err.hint = super::locate::closest(
+                    name,
+                    &METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+                )
+                .map(|h| format!("did you mean `{h}`?"));
+                return Err(err);
+            }
+        }
+    }
+    Ok((bandwidth, differentiator, methods.map(<[String]>::to_vec)))
 }
 
 fn actuator(
