@@ -1131,7 +1131,9 @@ fn truth_of(r: Regressor, a: &sim::Actuator, nominal: &sim::NominalActuator) -> 
     }
 }
 
-fn regressor_key(r: Regressor) -> String {
+/// The name of a regressor's coefficient in reports and rig files
+/// (`inertia_mismatch`, `ripple6_cos`, ...).
+pub fn regressor_key(r: Regressor) -> String {
     match r {
         Regressor::InertiaMismatch => "inertia_mismatch".into(),
         Regressor::ViscousFriction => "viscous_friction".into(),

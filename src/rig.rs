@@ -781,20 +781,6 @@ fn regressor_of(term: &str, coulomb_scale: f64) -> Option<Regressor> {
     })
 }
 
-fn regressor_name(r: Regressor) -> String {
-    match r {
-        Regressor::InertiaMismatch => "inertia_mismatch".into(),
-        Regressor::ViscousFriction => "viscous_friction".into(),
-        Regressor::CoulombFriction { .. } => "coulomb_friction".into(),
-        Regressor::TorqueConstantError => "torque_constant_error".into(),
-        Regressor::RippleCos { order } => format!("ripple{order}_cos"),
-        Regressor::RippleSin { order } => format!("ripple{order}_sin"),
-        Regressor::CoggingCos { order } => format!("cogging{order}_cos"),
-        Regressor::CoggingSin { order } => format!("cogging{order}_sin"),
-        Regressor::Offset => "offset".into(),
-    }
-}
-
 impl Rig {
     /// What the log of `kind` must satisfy. The shortest accepted log is the phase's
     /// settling time plus five time constants of its slowest filter (and a Savitzky-Golay
@@ -982,7 +968,7 @@ impl Rig {
                     let _ = writeln!(
                         t,
                         "  {{ term = \"{}\", value = {} }},",
-                        regressor_name(*r),
+                        experiment::regressor_key(*r),
                         f(*v)
                     );
                 }
