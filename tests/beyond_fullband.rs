@@ -9,8 +9,13 @@
 //! Pins:
 //! - Table I chain (`B = 8.433e-4`), uniform fit: k within 0.2 %, B within 2 %;
 //! - a 5-mass chain with non-uniform inertias and per-link stiffness and
-//!   damping, per-link fit: every k_i within 0.2 %, every B_i within 2 %
-//!   (ignored for now: not met yet, see the attribute).
+//!   damping, per-link fit: every k_i within 0.2 %, every B_i within 2 %.
+//!
+//! Each on 8 noise seeds. Measured (worst |error| over the seeds): Table I
+//! k 0.013 %, B 0.32 %; 5 masses k_1 0.074 %, B_4 1.0 %. Before the phasors were
+//! taken of differenced signals (`fullband_identification::DIFFERENCES`), the
+//! motor's creeping drift leaked onto the lines and k_1 of the 5-mass chain
+//! came out -6.7 %.
 
 mod common_beyond;
 
@@ -111,12 +116,13 @@ fn check(r: &flexsense_estimators::fullband_identification::FullbandReport, trut
 fn fullband_fit_of_the_table1_chain_at_the_lab_preset() {
     let report = identify_actuator();
     let truth = Chain::paper_table1(8.433e-4);
-    let r = fit(&report, &truth, Parameterization::Uniform, 5, 51);
-    check(&r, &truth);
+    for seed in 51..59 {
+        let r = fit(&report, &truth, Parameterization::Uniform, 5, seed);
+        check(&r, &truth);
+    }
 }
 
 #[test]
-#[ignore = "not yet within bounds: measured k_1 -6.7 % (2.1 SE), cond 221; per-link lines and weighting need work"]
 fn fullband_per_link_fit_of_a_five_mass_non_uniform_chain() {
     let report = identify_actuator();
     let stiffness = [3.0, 2.0, 2.5, 1.5, 1.0];
@@ -129,6 +135,8 @@ fn fullband_per_link_fit_of_a_five_mass_non_uniform_chain() {
             .map(|(&stiffness, &damping)| Link { stiffness, damping })
             .collect(),
     };
-    let r = fit(&report, &truth, Parameterization::PerLink, 5, 52);
-    check(&r, &truth);
+    for seed in 52..60 {
+        let r = fit(&report, &truth, Parameterization::PerLink, 5, seed);
+        check(&r, &truth);
+    }
 }

@@ -22,8 +22,16 @@
 //! `[t_{k-2}, t_k]` ([`crate::sample`]), whose response to a line at `ω` is
 //! `sinc²(ω dt/2)` (real, 0.6 % at 277 rad/s and 1 kHz): it is divided out.
 //! Phasors are taken over whole periods of the multisine after a settling
-//! window; a linear trend (the drive drifting) is removed jointly with the
-//! lines (it is not orthogonal to them). With two or more periods, the spread
+//! window, of the **first differences** of both signals ([`DIFFERENCES`];
+//! the ratio is unchanged, and each phasor is divided by `1 - e^{-jω dt}` to
+//! restore it). The motor wanders: its rigid mode creeps under the rectified
+//! ripple and friction torques, a non-periodic drift of tenths of a radian,
+//! a thousand times the response at the mid lines, and its leakage onto the
+//! lines ruined the fit (k off by 7 %). Differencing cuts that leakage by
+//! `ω_drift/ω`; the chain is linear, so `τ_ref = Z'_1 θ_m` holds for the
+//! drift as well and nothing else is lost. A linear trend of the differenced
+//! signals (a quadratic drift) is removed jointly with the lines (it is not
+//! orthogonal to them). With two or more periods, the spread
 //! of the per-period impedances gives each line its own noise level, which
 //! weights the fit; with one period every line counts the same.
 //!
@@ -271,6 +279,12 @@ impl ExcitationDesign {
     }
 }
 
+/// How many times both signals are differenced before their phasors are taken
+/// (module docs, "The measurement"): 1. Measured on the 5-mass chain of
+/// `tests/beyond_fullband.rs` at the `lab` preset: none, k_1 -6.7 %; once, -0.07 %;
+/// twice, the same k but the lowest lines 10× noisier (encoder quantization).
+pub const DIFFERENCES: usize = 1;
+
 /// Measured phasors at one excited line.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinePhasor {
@@ -367,7 +381,7 @@ impl FullbandIdentification {
             });
         }
         let p = (self.period / dt).round() as usize;
-        let skip = (self.settle_time.max(0.0) / dt).round() as usize;
+        let skip = ((self.settle_time.max(0.0) / dt).round() as usize).max(DIFFERENCES);
         let periods = n_all.saturating_sub(skip) / p.max(1);
         if periods == 0 || p < 4 {
             return Err(EstimatorError::RecordTooShort {
@@ -432,8 +446,22 @@ impl FullbandIdentification {
             let b = x.iter().zip(&t_res).map(|(a, b)| a * b).sum::<f64>() / tt;
             x.iter().zip(&t).map(|(v, t)| v - b * t).collect()
         };
-        let tau = detrend(&record.reflected_torque[skip..skip + n]);
-        let th = detrend(&record.motor_angle[skip..skip + n]);
+        let d = DIFFERENCES;
+        let difference = |x: &[f64]| -> Vec<f64> {
+            (skip..skip + n)
+                .map(|k| {
+                    let mut c = 1.0;
+                    let mut acc = 0.0;
+                    for i in 0..=d {
+                        acc += c * x[k - i];
+                        c *= -((d - i) as f64) / (i + 1) as f64;
+                    }
+                    acc
+                })
+                .collect()
+        };
+        let tau = detrend(&difference(&record.reflected_torque));
+        let th = detrend(&difference(&record.motor_angle));
         // Per-period phasors X = c - j s (x = c cos + s sin).
         let phasor = |x: &[f64], j: usize| -> Complex<f64> {
             let (mut c, mut s) = (0.0, 0.0);
@@ -453,15 +481,18 @@ impl FullbandIdentification {
             } else {
                 1.0
             };
-            let torque = phasor(&tau, j) / hat;
-            let angle = phasor(&th, j);
+            let undo = (Complex::new(1.0, 0.0) - Complex::from_polar(1.0, -w * dt)).powi(d as i32);
+            let torque = phasor(&tau, j) / hat / undo;
+            let angle = phasor(&th, j) / undo;
             let log_std = if periods >= 2 {
-                let z_mean = (torque / angle).ln();
+                // ln(z_q / z̄), not ln z_q - ln z̄: the difference of two logs wraps by
+                // 2πj when z sits near the negative real axis.
+                let z_mean = torque / angle;
                 let var: f64 = (0..periods)
                     .map(|q| {
                         let r = q * p..(q + 1) * p;
                         let zq = (phasor(&tau[r.clone()], j) / hat) / phasor(&th[r], j);
-                        (zq.ln() - z_mean).norm_sqr()
+                        (zq / z_mean).ln().norm_sqr()
                     })
                     .sum::<f64>()
                     / ((periods - 1) * periods) as f64;
@@ -965,6 +996,56 @@ mod tests {
                 "{}: {}",
                 p.frequency,
                 p.impedance() / z
+            );
+            // Z is near the negative real axis here: the per-period spread must not
+            // see the 2π wrap of ln (it did: log_std 2π/√12).
+            assert!(p.log_std < 1e-6, "{}: log_std {}", p.frequency, p.log_std);
+        }
+    }
+
+    /// The motor creeps: a slow, non-periodic motion 200× the line amplitude, to
+    /// which the chain responds with its own impedance. Differencing keeps most of
+    /// its leakage off the lines.
+    #[test]
+    fn phasors_ignore_a_slow_non_periodic_drift() {
+        let dt = 1e-3;
+        let exc = ExcitationDesign::new(dt, 4.0, vec![60.0], 1.0)
+            .design()
+            .unwrap();
+        let chain = ChainParameters::uniform(vec![4e-4, 3e-4], 2.0, 1e-3);
+        let z_of =
+            |w: f64| driving_point_impedance(&chain.inertias, &chain.stiffness, &chain.damping, w);
+        let drift = [(0.2, 0.37), (0.05, 0.81)];
+        let mut rec = RigidRecord::default();
+        for k in 0..(4 * 4000 + 500) {
+            let t = k as f64 * dt;
+            let (mut th, mut tau) = (0.0, 0.0);
+            let lines = exc
+                .lines
+                .iter()
+                .zip(&exc.phases)
+                .map(|(w, p)| (1e-3, *w, *p));
+            for (a, w, p) in lines.chain(drift.iter().map(|&(a, w)| (a, w, 0.3))) {
+                let x = Complex::from_polar(a, p) * Complex::from_polar(1.0, w * t);
+                th += x.re;
+                tau += (z_of(w) * x).re;
+            }
+            rec.reflected_torque.push(tau);
+            rec.motor_angle.push(th);
+            rec.motor_velocity.push(0.0);
+        }
+        let mut ident = FullbandIdentification::new(dt, chain.clone(), &exc, 0.5);
+        ident.hat_window_correction = false;
+        let (ph, _) = ident.phasors(&rec).unwrap();
+        // The leakage left falls like (ω_drift/ω)²: measured 0.40 at 6 rad/s, 8e-3 at
+        // 49 rad/s, 1.4e-3 at 119 rad/s; without differencing 1.7, 0.51 and 0.16.
+        for p in &ph {
+            let e = (p.impedance() / z_of(p.frequency)).ln().norm();
+            let bound = 0.7 * (6.0 / p.frequency).powi(2);
+            assert!(
+                e < bound,
+                "{} rad/s: |ln Z/Z_true| {e} > {bound}",
+                p.frequency
             );
         }
     }
