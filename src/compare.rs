@@ -5,7 +5,10 @@
 //! method the runner knows ([`METHODS`]; those that need a chain are dropped for
 //! an unloaded actuator) and `[identification.fullband]` is added with its
 //! defaults when the file has none (and phase 2 runs, so there is a chain to
-//! fit). Every method sees the same measurements: the phases and the main run
+//! fit), and phase 2 is fitted both in the time domain and by phasors (at the
+//! sines of its input; the main run's observers use the scenario's choice, the
+//! other fit's rows are methods `paper_time`/`corrected_time` or
+//! `paper_phasor`/`corrected_phasor`). Every method sees the same measurements: the phases and the main run
 //! are simulated once. The tables put the methods in columns:
 //! parameters (estimate and relative error against the truth) and signals
 //! (RMSE, NRMSE, max error and lag). The lag is the least-squares delay `τ` of
@@ -286,6 +289,27 @@ fn ordered<'a>(it: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
     it.filter(|x| seen.insert(*x)).collect()
 }
 
+/// Phase 2 fitted both ways (module docs): a time-domain fit gains a phasor fit at the
+/// sines of its input (when it has any), a phasor fit gains a time-domain fit.
+pub fn add_other_fit(plan: &mut scenario::convert::Plan) {
+    if let Some(scenario::convert::ChainPlan::Experiment {
+        sim,
+        phasor_lines,
+        extra_fits,
+        ..
+    }) = &mut plan.chain
+    {
+        let other = match phasor_lines {
+            Some(_) => Some(None),
+            None => {
+                let lines = scenario::convert::sine_lines(&sim.input);
+                (!lines.is_empty()).then_some(Some(lines))
+            }
+        };
+        extra_fits.extend(other);
+    }
+}
+
 /// Run a scenario with everything on; returns the plan's settle and sample period with the outcome.
 pub fn execute(
     path: &Path,
@@ -293,7 +317,8 @@ pub fn execute(
     progress: experiment::Progress<'_>,
 ) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
     let s = scenario_with_everything(path)?;
-    let plan = scenario::convert::plan(&s, seed)?;
+    let mut plan = scenario::convert::plan(&s, seed)?;
+    add_other_fit(&mut plan);
     let outcome = experiment::execute(&plan, progress)
         .with_context(|| format!("{}: the run failed", path.display()))?;
     let report = report(&outcome, plan.settle, plan.run.timing.sample_period);

@@ -158,6 +158,7 @@ pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Res
                 settle: *settle,
                 use_mode: *use_mode,
                 phasor_lines: phasor_lines.clone(),
+                extra_fits: Vec::new(),
             })
         }
     };

@@ -199,6 +199,9 @@ pub enum ChainPhase {
         use_mode: ModeChoice,
         /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines, rad/s.
         phasor_lines: Option<Vec<f64>>,
+        /// More fits of the same record, reported beside the main one (`compare`); same
+        /// meaning as `phasor_lines`. The observers use the main fit.
+        extra_fits: Vec<Option<Vec<f64>>>,
     },
 }
 
@@ -213,6 +216,17 @@ pub struct StiffnessFit {
     pub use_mode: ModeChoice,
     /// The phasor lines, if the phasor fit was used.
     pub phasor_lines: Option<Vec<f64>>,
+    /// The extra fits: method suffix (`time` or `phasor`), paper and corrected report.
+    pub extra: Vec<(&'static str, StiffnessReport, StiffnessReport)>,
+}
+
+/// The method suffix of a phase-2 fit: `time` (time domain) or `phasor`.
+pub fn fit_suffix(phasor_lines: Option<&Vec<f64>>) -> &'static str {
+    if phasor_lines.is_some() {
+        "phasor"
+    } else {
+        "time"
+    }
 }
 
 /// What the estimators produced from measured samples alone.
@@ -253,11 +267,17 @@ pub fn estimate(
         &KalmanPlan::default(),
         actuator_phase,
         chain_phase,
+        None,
         time,
         run,
         progress,
     )
 }
+
+/// A step between phase 2 and the main run that replaces the chain parameters the
+/// estimators use, given the actuator model and phase 2's values (the full-band fit).
+pub type RefineChain<'a> =
+    &'a mut dyn FnMut(&ActuatorReport, &ChainParameters, Progress<'_>) -> Result<ChainParameters>;
 
 /// [`estimate`] with the `kalman` method's tuning (`estimate` uses [`KalmanPlan::default`]).
 pub fn estimate_with(
@@ -265,6 +285,7 @@ pub fn estimate_with(
     kalman: &KalmanPlan,
     actuator_phase: &ActuatorPhase,
     chain_phase: Option<&ChainPhase>,
+    refine_chain: Option<RefineChain<'_>>,
     time: &[f64],
     run: &[MeasuredSample],
     progress: Progress<'_>,
@@ -334,22 +355,38 @@ pub fn estimate_with(
             settle,
             use_mode,
             phasor_lines,
+            extra_fits,
         }) => {
             let mut obs = ReflectedTorqueObserver::new(ident_observer, &report)
                 .context("identification.chain: building the reflected torque observer")?;
             let rigid = RigidRecord::from_measurements(&mut obs, samples);
-            let fit = |mode: Mode| -> Result<StiffnessReport> {
+            let fit = |mode: Mode, lines: Option<&Vec<f64>>| -> Result<StiffnessReport> {
                 let mut id = StiffnessIdentification::new(inertias.clone(), dt).mode(mode);
                 id.stiffness_ratios = settings.stiffness_ratios.clone();
                 id.settle_time = *settle;
-                match phasor_lines {
+                match lines {
                     None => id.identify(&rigid),
                     Some(lines) => id.identify_phasor(&rigid, lines),
                 }
-                .with_context(|| format!("identification.chain: the {mode:?} stiffness fit failed"))
+                .with_context(|| {
+                    format!(
+                        "identification.chain: the {mode:?} stiffness fit ({}) failed",
+                        fit_suffix(lines)
+                    )
+                })
             };
-            let paper = fit(Mode::Paper)?;
-            let corrected = fit(Mode::Corrected)?;
+            let paper = fit(Mode::Paper, phasor_lines.as_ref())?;
+            let corrected = fit(Mode::Corrected, phasor_lines.as_ref())?;
+            let extra = extra_fits
+                .iter()
+                .map(|lines| {
+                    Ok((
+                        fit_suffix(lines.as_ref()),
+                        fit(Mode::Paper, lines.as_ref())?,
+                        fit(Mode::Corrected, lines.as_ref())?,
+                    ))
+                })
+                .collect::<Result<Vec<_>>>()?;
             let chosen = if *use_mode == ModeChoice::Paper {
                 &paper
             } else {
@@ -365,9 +402,14 @@ pub fn estimate_with(
                 corrected,
                 use_mode: *use_mode,
                 phasor_lines: phasor_lines.clone(),
+                extra,
             });
             Some(params)
         }
+    };
+    let chain = match (chain, refine_chain) {
+        (Some(c), Some(refine)) => Some(refine(&report, &c, progress)?),
+        (c, _) => c,
     };
 
     // Main run.
@@ -579,6 +621,25 @@ pub fn identification_results(
                 Some(r.damping_se),
             ));
         }
+        for (suffix, paper, corrected) in &fit.extra {
+            for (name, r) in [("paper", paper), ("corrected", corrected)] {
+                let method = format!("{name}_{suffix}");
+                parameters.push(ParameterResult::new(
+                    "stiffness",
+                    &method,
+                    k,
+                    r.stiffness,
+                    Some(r.stiffness_se),
+                ));
+                parameters.push(ParameterResult::new(
+                    "damping",
+                    &method,
+                    b,
+                    r.damping,
+                    Some(r.damping_se),
+                ));
+            }
+        }
         reports.push(TextReport {
             title: "Stiffness identification".into(),
             markdown: format!(
@@ -645,6 +706,7 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             settle,
             use_mode,
             phasor_lines,
+            extra_fits,
         }) => {
             let record = simulate(cfg, *samples, "stiffness identification", progress, None)?;
             phases.push(phase_record("chain", &record));
@@ -653,6 +715,7 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
                 settle: *settle,
                 use_mode: *use_mode,
                 phasor_lines: phasor_lines.clone(),
+                extra_fits: extra_fits.clone(),
             })
         }
     };
@@ -666,11 +729,31 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         progress,
         Some(&mut scene),
     )?;
+    // Phase 2b, the full-band fit: before the main run's estimators when they use its
+    // values, else after them (its guess is then the chain they used).
+    let mut fullband: Option<(sim::Record, FullbandReport)> = None;
+    let early = plan.fullband.as_ref().filter(|fb| fb.use_for_estimators);
+    let mut refine =
+        |actuator: &ActuatorReport, chain: &ChainParameters, progress: Progress<'_>| {
+            let Some(fb) = early else {
+                return Ok(chain.clone());
+            };
+            let (record, fit) = fullband_phase(&settings, fb, actuator, chain, progress)?;
+            let used = ChainParameters {
+                inertias: chain.inertias.clone(),
+                stiffness: fit.stiffness.clone(),
+                damping: fit.damping.clone(),
+            };
+            fullband = Some((record, fit));
+            Ok(used)
+        };
+    let refine_chain: Option<RefineChain<'_>> = early.map(|_| &mut refine as RefineChain<'_>);
     let est = estimate_with(
         &settings,
         &plan.estimators.kalman,
         &actuator_phase,
         chain_phase.as_ref(),
+        refine_chain,
         &record.time,
         &measured(&record),
         progress,
@@ -682,10 +765,18 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         damping: true_b.first().copied().unwrap_or(0.0),
     };
     let (mut parameters, mut reports) = identification_results(&est, Some(truth));
-    if let (Some(fb), Some(chain)) = (&plan.fullband, est.chain.as_ref()) {
-        let (record, fit) = fullband_phase(&settings, fb, &est.actuator, chain, progress)?;
-        phases.push(phase_record("fullband", &record));
-        fullband_results(&fit, &true_k, &true_b, &mut parameters, &mut reports);
+    if let (None, Some(fb), Some(chain)) = (&fullband, &plan.fullband, est.chain.as_ref()) {
+        fullband = Some(fullband_phase(
+            &settings,
+            fb,
+            &est.actuator,
+            chain,
+            progress,
+        )?);
+    }
+    if let Some((record, fit)) = &fullband {
+        phases.push(phase_record("fullband", record));
+        fullband_results(fit, &true_k, &true_b, &mut parameters, &mut reports);
     }
     let len = est.time.len();
     let mut data = RunData {

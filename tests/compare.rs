@@ -8,8 +8,9 @@
 //! Kalman estimator model the chain. (Measured: paper 4.4 %, rigid 22 %,
 //! Kalman 2.5 %. With the torque at 12 rad/s the default constant-rate Kalman
 //! model, tuned for slow torques, falls behind: paper 12.5 %, rigid 11 %,
-//! Kalman 22 %; not pinned.) The table has every method's column, the full-band fit's
-//! k and B rows, a lag per signal, and the JSON report carries the lags.
+//! Kalman 22 %; not pinned.) The table has every method's column, phase 2
+//! fitted both in the time domain and by phasors, the full-band fit's k and B
+//! rows, a lag per signal, and the JSON report carries the lags.
 
 use std::path::{Path, PathBuf};
 
@@ -50,6 +51,8 @@ fn compare_on_ivd_puts_every_method_side_by_side_and_the_rigid_baseline_last() {
         "identified",
         "paper",
         "corrected",
+        "paper_phasor",
+        "corrected_phasor",
         "fullband",
         "observer",
         "rigid",
@@ -106,8 +109,17 @@ fn compare_at_the_lab_preset_fits_the_full_band_and_keeps_the_ordering() {
         100.0 * row("damping", "corrected"),
         100.0 * row("damping", "fullband")
     );
-    assert!(row("stiffness", "fullband") < 0.01);
-    assert!(row("damping", "fullband") < 0.05);
+    assert!(row("stiffness", "fullband") < 0.002);
+    assert!(row("damping", "fullband") < 0.02);
     assert!(row("damping", "fullband") < row("damping", "corrected"));
+    // The scenario fits phase 2 by phasors because the time-domain fit drowns in
+    // the integrated current noise here; compare shows both (measured: k 1.1 %
+    // against 87 %).
+    println!(
+        "stiffness: corrected (phasor) {:.2} %, corrected_time {:.1} %",
+        100.0 * row("stiffness", "corrected"),
+        100.0 * row("stiffness", "corrected_time")
+    );
+    assert!(row("stiffness", "corrected") < row("stiffness", "corrected_time"));
     ordering(&report);
 }

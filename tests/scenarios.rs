@@ -51,6 +51,7 @@ scenario_tests!(
     sensors_coarse,
     sensors_ideal,
     sensors_lab,
+    sensors_lab_fullband,
     ten_mass_chain,
 );
 

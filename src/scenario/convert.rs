@@ -83,6 +83,8 @@ pub enum ChainPlan {
         use_mode: ModeChoice,
         /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines (rad/s).
         phasor_lines: Option<Vec<f64>>,
+        /// More fits of the same record reported beside it (`compare` adds the other kind).
+        extra_fits: Vec<Option<Vec<f64>>>,
     },
     /// Known uniform values.
     Known {
@@ -117,6 +119,8 @@ pub struct FullbandPlan {
     pub guess: Option<(f64, f64)>,
     /// Uniform or per-link.
     pub parameterization: Parameterization,
+    /// The main run's estimators use the full-band k and B (else phase 2's).
+    pub use_for_estimators: bool,
 }
 
 impl FullbandPlan {
@@ -429,6 +433,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                         settle,
                         use_mode: p.use_mode.unwrap_or(ModeChoice::Corrected),
                         phasor_lines,
+                        extra_fits: Vec::new(),
                     }
                 }
             },
@@ -621,6 +626,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                     None | Some(ParameterizationChoice::Uniform) => Parameterization::Uniform,
                     Some(ParameterizationChoice::PerLink) => Parameterization::PerLink,
                 },
+                use_for_estimators: p.use_for_estimators.unwrap_or(false),
             })
         }
     };
@@ -1317,7 +1323,8 @@ fn signal(
 }
 
 /// The sine frequencies a signal is made of (through shaping, sums and scaling).
-fn sine_lines(s: &sim::Signal) -> Vec<f64> {
+/// The sine frequencies in a signal (rad/s, ascending, positive, deduplicated).
+pub(crate) fn sine_lines(s: &sim::Signal) -> Vec<f64> {
     let mut out: Vec<f64> = match s {
         sim::Signal::Sine(x) => vec![x.frequency],
         sim::Signal::SumOfSines(v) => v.iter().map(|x| x.frequency).collect(),

@@ -423,7 +423,8 @@ pub struct Identification {
 
 /// `[identification.fullband]`: a multisine designed around the chain's resonances
 /// (from a first guess), and a fit of the driving-point impedance at its lines. Its
-/// k and B are reported beside phase 2's (method `fullband`); the observers keep phase 2's.
+/// k and B are reported beside phase 2's (method `fullband`); the estimators use phase 2's
+/// unless `use_for_estimators = true`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FullbandPhase {
@@ -446,6 +447,9 @@ pub struct FullbandPhase {
     pub guess: Option<FullbandGuess>,
     /// `"uniform"` (default: one scale for every k and one for every B) or `"per_link"`.
     pub parameterization: Option<ParameterizationChoice>,
+    /// `true`: the estimators of the main run (flexible motion observer, external torque,
+    /// Kalman) use the full-band k and B instead of phase 2's. Default `false`.
+    pub use_for_estimators: Option<bool>,
 }
 
 /// First guess of the full-band fit.
