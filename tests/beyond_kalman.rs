@@ -8,6 +8,10 @@
 //! one the encoder has seen):
 //! - the harmonic model at the forcing frequency: ≤ 3 % for sines at 1, 3 and
 //!   5 rad/s, ≤ 10 % for a sine at half the first mode (25.9 rad/s);
+//! - the same bounds with the frequency unknown: two passes
+//!   (`KalmanEstimator::filter_detecting_frequency`, the constant-rate model,
+//!   then the harmonic model at the strongest line of its estimate), and the
+//!   frequency found within 5 %;
 //! - the default tuning (constant-rate model, frequency unknown): ≤ 3 % at
 //!   1 rad/s, ≤ 10 % at 3 and 5 rad/s (its error is a gain error growing like
 //!   `ω²`: the encoder and current noise at `lab` keep its bandwidth low);
@@ -98,6 +102,10 @@ fn kalman_tracks_slow_and_fast_tip_torques_at_the_lab_preset() {
         let e_default = nrmse(&torque(&est), &truth, 1, SETTLE);
         let (est_h, truth_h, _) = run_case(&report, &harmonic_at(w), w, 0.02, 10.0, seed);
         let e_harm = nrmse(&torque(&est_h), &truth_h, 1, SETTLE);
+        let (est_d, found) =
+            KalmanEstimator::filter_detecting_frequency(&config, &report, &measured(&rec), SETTLE)
+                .expect("two-pass Kalman");
+        let e_detect = nrmse(&torque(&est_d), &truth, 1, SETTLE);
         // State estimates, for the record: motor-to-tip deflection.
         let defl_truth: Vec<f64> = (0..rec.len())
             .map(|k| rec.truth.angles[2][k] - rec.truth.motor_angle[k])
@@ -111,9 +119,21 @@ fn kalman_tracks_slow_and_fast_tip_torques_at_the_lab_preset() {
             100.0 * e_harm,
             100.0 * e_defl
         );
+        println!(
+            "  frequency unknown, detected {found:.4} rad/s: τ_ext NRMSE {:.3} %",
+            100.0 * e_detect
+        );
         assert!(
             e_harm <= bound_harmonic,
             "harmonic NRMSE {e_harm} at {w} rad/s"
+        );
+        assert!(
+            e_detect <= bound_harmonic,
+            "detected-frequency NRMSE {e_detect} at {w} rad/s"
+        );
+        assert!(
+            (found / w - 1.0).abs() < 0.05,
+            "detected {found} rad/s for {w}"
         );
         assert!(
             e_default <= bound_default,
@@ -148,4 +168,37 @@ fn time_varying_filter_on_a_short_record_ends_at_the_steady_state_estimate() {
         last < 1e-3,
         "time-varying and steady-state differ by {last} after 0.5 s"
     );
+}
+
+/// The ripple is evaluated at the mid-sample angle (`kalman` module, `motor_torque`):
+/// with ideal sensors and a fast torque model the filter's own model error shows.
+/// Measured at 3 rad/s, `torque_acceleration` 100 N·m/s²: 1.1 % (8.8 % with the
+/// ripple at the sample angle).
+#[test]
+fn fast_tuning_on_ideal_sensors_is_not_limited_by_the_ripple_model() {
+    let report = plant::identify_actuator(
+        1.0,
+        flexsense_estimators::actuator_identification::Anchor::NominalTorqueConstant,
+    );
+    let mut config = KalmanConfig::new(chain(), DT);
+    config.tuning.torque_model = TorqueModel::Harmonic {
+        frequency: 0.0,
+        torque_acceleration: 100.0,
+    };
+    let mut sim = lab_config(Chain::paper_table1(DAMPING), plant::flexible_input(), 23);
+    sim.sensors = flexsense_sim::Sensors::default();
+    sim.external.push(ExternalTorque::Signal {
+        mass: 3,
+        signal: Signal::Sine(Sine::new(0.02, 3.0)),
+    });
+    let rec = run(sim, 10.0);
+    let est = KalmanEstimator::new(config, &report)
+        .unwrap()
+        .filter(&measured(&rec));
+    let e = nrmse(&torque(&est), &rec.truth.external_torques[2], 1, SETTLE);
+    println!(
+        "ideal sensors, 3 rad/s, 100 N·m/s²: τ_ext NRMSE {:.3} %",
+        100.0 * e
+    );
+    assert!(e < 0.02, "NRMSE {e}");
 }
