@@ -240,6 +240,9 @@ pub struct Estimation {
     pub stiffness: Option<StiffnessFit>,
     /// The chain parameters the observers used.
     pub chain: Option<ChainParameters>,
+    /// The external torque's frequency the Kalman method found and used, rad/s
+    /// (`torque_model = "harmonic_detect"`; 0: none found, the constant-rate pass kept).
+    pub kalman_frequency: Option<f64>,
     /// Estimate times, s: the run's times without the last sample (one sample latency).
     pub time: Vec<f64>,
     /// The measured channels and every estimate, sampled at [`Estimation::time`].
@@ -518,6 +521,7 @@ pub fn estimate_with(
             shift(&out.external_torque),
         ));
     }
+    let mut kalman_frequency = None;
     if let (true, Some(params)) = (settings.has("kalman"), chain.as_ref()) {
         // The filtered state x̂_{k|k} refers to t_k; its torque is the one held over
         // [t_{k-1}, t_k) (the last the encoder has seen): shifted like the observers'.
@@ -528,9 +532,19 @@ pub fn estimate_with(
             tuning: kalman.tuning,
             gain: kalman.gain,
         };
-        let mut filter =
-            KalmanEstimator::new(config, &report).context("estimators: Kalman estimator")?;
-        let out = filter.filter(run);
+        let out = match kalman.detect_frequency_after {
+            None => KalmanEstimator::new(config, &report)
+                .context("estimators: Kalman estimator")?
+                .filter(run),
+            Some(skip) => {
+                let skip = ((skip / dt).round() as usize).min(run.len());
+                let (out, w) =
+                    KalmanEstimator::filter_detecting_frequency(&config, &report, run, skip)
+                        .context("estimators: Kalman estimator")?;
+                kalman_frequency = Some(w);
+                out
+            }
+        };
         for i in 0..n {
             channels.push(est(
                 &format!("mass{}.angle", i + 1),
@@ -558,6 +572,7 @@ pub fn estimate_with(
         actuator_identified,
         stiffness,
         chain,
+        kalman_frequency,
         time,
         channels,
         q,
@@ -592,6 +607,15 @@ pub fn identification_results(
             title: "Actuator identification".into(),
             markdown: fenced(&est.actuator.to_string()),
         });
+    }
+    if let Some(w) = est.kalman_frequency {
+        parameters.push(ParameterResult::new(
+            "torque_frequency",
+            "kalman",
+            None,
+            w,
+            None,
+        ));
     }
     if let Some(fit) = &est.stiffness {
         let (paper, corrected) = (&fit.paper, &fit.corrected);

@@ -142,6 +142,9 @@ pub struct KalmanPlan {
     pub gain: GainMode,
     /// Loaded mass, 1-based (`None`: the last).
     pub external_mass: Option<usize>,
+    /// `Some(skip)`: detect the torque's frequency after `skip` s and run the harmonic
+    /// model at it (`torque_model = "harmonic_detect"`); `None`: `tuning` as it is.
+    pub detect_frequency_after: Option<f64>,
 }
 
 /// Estimator settings.
@@ -561,7 +564,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     } else {
         methods
     };
-    let kalman = kalman_plan(&ctx, e.kalman.as_ref(), &sensors, chain.len())?;
+    let kalman = kalman_plan(&ctx, e.kalman.as_ref(), &sensors, chain.len(), settle)?;
 
     // Phase 2b.
     let fullband = match &f.identification.fullband {
@@ -657,6 +660,7 @@ fn kalman_plan(
     k: Option<&KalmanSpec>,
     sensors: &sim::Sensors,
     masses: usize,
+    run_settle: f64,
 ) -> Result<KalmanPlan, ScenarioError> {
     let default = KalmanSpec::default();
     let k = k.unwrap_or(&default);
@@ -666,12 +670,13 @@ fn kalman_plan(
         k.torque_acceleration_nm_per_s2.unwrap_or(1.0),
     )?;
     let torque_model = match k.torque_model {
-        None | Some(TorqueModelSpec::Word(TorqueModelWord::ConstantRate)) => {
-            TorqueModel::Harmonic {
-                frequency: 0.0,
-                torque_acceleration: acceleration,
-            }
-        }
+        None
+        | Some(TorqueModelSpec::Word(
+            TorqueModelWord::ConstantRate | TorqueModelWord::HarmonicDetect,
+        )) => TorqueModel::Harmonic {
+            frequency: 0.0,
+            torque_acceleration: acceleration,
+        },
         Some(TorqueModelSpec::Word(TorqueModelWord::RandomWalk)) => TorqueModel::RandomWalk {
             torque_rate: ctx.positive(
                 &format!("{pre}.torque_rate_nm_per_s"),
@@ -726,6 +731,11 @@ fn kalman_plan(
             Some(GainChoice::TimeVarying) => GainMode::TimeVarying,
         },
         external_mass: k.external_mass,
+        detect_frequency_after: matches!(
+            k.torque_model,
+            Some(TorqueModelSpec::Word(TorqueModelWord::HarmonicDetect))
+        )
+        .then_some(run_settle),
     })
 }
 

@@ -784,6 +784,10 @@ pub enum TorqueModelWord {
     RandomWalk,
     /// `τ̈_ext = w`.
     ConstantRate,
+    /// The harmonic model at a frequency found in the record: a first pass with the
+    /// constant-rate model, then the harmonic model at the strongest line of its
+    /// torque estimate after the settling window (offline; for periodic torques).
+    HarmonicDetect,
 }
 
 /// Kalman gain.
