@@ -40,6 +40,7 @@ macro_rules! scenario_tests {
 scenario_tests!(
     contact_lever_exact,
     contact_lever_rapier,
+    fullband_five_mass,
     kalman_half_first_mode,
     logs_demo,
     one_mass_sanity,
