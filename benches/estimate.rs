@@ -1,6 +1,6 @@
 //! `flexsense estimate` on a 10-minute 1 kHz run log (600 000 samples): reading the three
-//! logs and running every estimator (`paper`, `rigid`, `rigid_motion`, `kalman`) after both
-//! identification phases. The logs are exported from `scenarios/logs_demo.toml` with the run
+//! logs and running every estimator (`paper`, `rigid`, `rigid_motion`, `kalman` with its
+//! frequency detected, two passes) after both identification phases. The logs are exported from `scenarios/logs_demo.toml` with the run
 //! lengthened to 600 s, into a temporary directory, in the setup.
 
 // `criterion_group!` generates an undocumented public function.
@@ -20,12 +20,12 @@ fn bench(c: &mut Criterion) {
         .expect("logs_demo.toml")
         .replace("[run]\nduration_s = 8.0", "[run]\nduration_s = 600.0")
         .replace(
-            "methods = [\"paper\", \"rigid\"]",
-            "methods = [\"paper\", \"rigid\", \"rigid_motion\"]",
+            "methods = [\"paper\", \"rigid\", \"kalman\"]",
+            "methods = [\"paper\", \"rigid\", \"rigid_motion\", \"kalman\"]",
         );
     assert!(
-        text.contains("duration_s = 600.0"),
-        "the run length did not change"
+        text.contains("duration_s = 600.0") && text.contains("\"rigid_motion\", \"kalman\"]"),
+        "the run length or the methods did not change"
     );
     let s = scenario::parse(&path, text.into_bytes()).expect("scenario");
     let plan = scenario::convert::plan(&s, None).expect("plan");
@@ -37,19 +37,8 @@ fn bench(c: &mut Criterion) {
         rigid: Some(dir.path().join("rigid.csv")),
         run: dir.path().join("run.csv"),
     };
-    // The Kalman estimator too (a rig file runs it with its default tuning; an
-    // exported rig file cannot carry a scenario's Kalman settings).
+    // The rig file carries the scenario's Kalman tuning (two passes: "harmonic_detect").
     let rig_path = dir.path().join("rig.toml");
-    let rig_text = std::fs::read_to_string(&rig_path).expect("rig.toml");
-    let rig_text = rig_text.replace(
-        "methods = [\"paper\", \"rigid\", \"rigid_motion\"]",
-        "methods = [\"paper\", \"rigid\", \"rigid_motion\", \"kalman\"]",
-    );
-    assert!(
-        rig_text.contains("\"kalman\"]"),
-        "the rig's methods did not change"
-    );
-    std::fs::write(&rig_path, rig_text).expect("rig.toml");
     let rig = rig::load(&rig_path).expect("rig");
 
     let mut g = c.benchmark_group("estimate");

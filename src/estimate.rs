@@ -163,10 +163,12 @@ pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Res
         }
     };
     let run = read_log(rig, &paths.run, LogKind::Run, &mut warnings)?;
-    let est = experiment::estimate(
+    let est = experiment::estimate_with(
         &rig.settings,
+        &rig.kalman,
         &actuator,
         chain.as_ref(),
+        None,
         &run.time,
         &run.samples,
         progress,

@@ -20,10 +20,12 @@ use serde::Deserialize;
 use crate::experiment::{self, ActuatorPhase, IDENTIFICATION_BANDWIDTH, Settings};
 use crate::logs::{Encoder, LogSpec};
 use crate::scenario::convert::{
-    ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, Plan, estimator_settings,
+    ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, KalmanDefaults, KalmanPlan, Plan,
+    estimator_settings, kalman_plan,
 };
-use crate::scenario::file::{DifferentiatorSpec, ModeChoice};
+use crate::scenario::file::{DifferentiatorSpec, KalmanSpec, ModeChoice};
 use crate::scenario::locate::{ScenarioError, Source};
+use flexsense_estimators::kalman::{GainMode, TorqueModel};
 
 // ---------------------------------------------------------------- file format
 
@@ -219,7 +221,11 @@ struct EstimatorsSection {
     bandwidth_rad_per_s: Option<f64>,
     differentiator: Option<DifferentiatorSpec>,
     methods: Option<Vec<String>>,
+    kalman: Option<KalmanSpec>,
 }
+
+/// The current noise the Kalman method assumes on a rig whose file does not say, A RMS.
+pub const RIG_CURRENT_NOISE_DEFAULT: f64 = 5e-3;
 
 // ---------------------------------------------------------------- validated rig
 
@@ -297,6 +303,8 @@ pub struct Rig {
     pub tolerance: f64,
     /// The summary's RMS values skip the run log's first `settle` seconds.
     pub settle: f64,
+    /// The `kalman` method's tuning (`[estimators.kalman]`).
+    pub kalman: KalmanPlan,
 }
 
 /// Read and validate a rig file.
@@ -493,6 +501,25 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
             Vec::new()
         }
     });
+    if n == 0 && methods.iter().any(|m| m == "kalman") {
+        return Err(src.field_error(
+            "estimators.methods",
+            "method \"kalman\" needs a chain with at least one mass",
+        ));
+    }
+    let kalman = kalman_plan(
+        src,
+        e.kalman.as_ref(),
+        KalmanDefaults {
+            encoder_counts_per_rev: match encoder {
+                Encoder::Counts(c) => Some(c),
+                Encoder::Rad => None,
+            },
+            current_noise_std: RIG_CURRENT_NOISE_DEFAULT,
+        },
+        n,
+        settle,
+    )?;
     Ok(Rig {
         name: name.clone(),
         description: f.rig.description.clone(),
@@ -512,6 +539,7 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
         encoder,
         tolerance,
         settle,
+        kalman,
     })
 }
 
@@ -889,8 +917,8 @@ impl Rig {
             }
         };
         anyhow::ensure!(
-            !settings.has("kalman"),
-            "the scenario runs the kalman method: a rig file does not carry its tuning yet"
+            !plan.fullband.as_ref().is_some_and(|f| f.use_for_estimators),
+            "identification.fullband.use_for_estimators: a rig file has no full-band phase, so the estimate of the exported logs would not use its k and B"
         );
         let coulomb: Vec<f64> = basis_scales(&actuator);
         anyhow::ensure!(
@@ -906,6 +934,7 @@ impl Rig {
             encoder,
             tolerance: 1e-6,
             settle: plan.settle,
+            kalman: plan.estimators.kalman.clone(),
         })
     }
 
@@ -1056,6 +1085,50 @@ impl Rig {
         }
         let methods: Vec<String> = s.methods.iter().map(|m| format!("{m:?}")).collect();
         let _ = writeln!(t, "methods = [{}]", methods.join(", "));
+        // The Kalman tuning, every default resolved (so it reads back the same).
+        let k = &self.kalman;
+        let _ = writeln!(t, "\n[estimators.kalman]");
+        match k.tuning.torque_model {
+            TorqueModel::RandomWalk { torque_rate } => {
+                let _ = writeln!(
+                    t,
+                    "torque_model = \"random_walk\"\ntorque_rate_nm_per_s = {}",
+                    f(torque_rate)
+                );
+            }
+            TorqueModel::Harmonic {
+                frequency,
+                torque_acceleration,
+            } => {
+                let model = if k.detect_frequency_after.is_some() {
+                    "\"harmonic_detect\"".to_owned()
+                } else if frequency == 0.0 {
+                    "\"constant_rate\"".to_owned()
+                } else {
+                    format!("{{ harmonic_rad_per_s = {} }}", f(frequency))
+                };
+                let _ = writeln!(
+                    t,
+                    "torque_model = {model}\ntorque_acceleration_nm_per_s2 = {}",
+                    f(torque_acceleration)
+                );
+            }
+        }
+        let _ = writeln!(
+            t,
+            "model_torque_std_nm = {}\ncurrent_noise_std_a = {}\nencoder_counts_per_rev = {}",
+            f(k.tuning.model_torque_std),
+            f(k.tuning.current_noise_std),
+            k.tuning.encoder.counts_per_rev.unwrap_or(0)
+        );
+        let gain = match k.gain {
+            GainMode::SteadyState => "steady_state",
+            GainMode::TimeVarying => "time_varying",
+        };
+        let _ = writeln!(t, "gain = \"{gain}\"");
+        if let Some(m) = k.external_mass {
+            let _ = writeln!(t, "external_mass = {m}");
+        }
         t
     }
 }

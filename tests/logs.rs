@@ -299,3 +299,29 @@ fn estimate_command_exit_statuses() {
         "{stderr}"
     );
 }
+
+/// A rig file's Kalman tuning is validated and located like a scenario's.
+#[test]
+fn a_bad_kalman_tuning_in_a_rig_file_gives_a_located_error() {
+    let shipped = std::fs::read_to_string(root().join("scenarios/logs/rig.toml")).unwrap();
+    let text = shipped.replace("model_torque_std_nm = 1e-5", "model_torque_std_nm = -1e-5");
+    assert_ne!(text, shipped);
+    let e = rig::parse(Path::new("rig.toml"), &text)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("rig.toml:")
+            && e.contains("estimators.kalman.model_torque_std_nm")
+            && e.contains(">= 0"),
+        "{e}"
+    );
+    let text = shipped.replace(
+        "torque_model = \"harmonic_detect\"",
+        "torque_model = \"harmonic_detekt\"",
+    );
+    assert_ne!(text, shipped);
+    let e = rig::parse(Path::new("rig.toml"), &text)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rig.toml:") && e.contains("torque_model"), "{e}");
+}

@@ -195,29 +195,42 @@ struct Ctx<'a> {
     dir: &'a Path,
 }
 
+/// The field checks of [`Ctx`] on a borrowed source (for sections rig files share).
+struct FieldCheck<'a, 'b>(&'a Source<'b>);
+
+impl FieldCheck<'_, '_> {
+    fn err(&self, path: &str, message: impl Into<String>) -> ScenarioError {
+        self.0.field_error(path, message)
+    }
+
+    fn positive(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
+        match v {
+            v if !v.is_finite() => Err(self.err(path, format!("must be a finite number, got {v}"))),
+            v if v <= 0.0 => Err(self.err(path, format!("must be > 0, got {v:e}"))),
+            v => Ok(v),
+        }
+    }
+
+    fn non_negative(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
+        match v {
+            v if !v.is_finite() => Err(self.err(path, format!("must be a finite number, got {v}"))),
+            v if v < 0.0 => Err(self.err(path, format!("must be >= 0, got {v:e}"))),
+            v => Ok(v),
+        }
+    }
+}
+
 impl Ctx<'_> {
     fn err(&self, path: &str, message: impl Into<String>) -> ScenarioError {
         self.src.field_error(path, message)
     }
 
     fn positive(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
-        if !v.is_finite() {
-            return Err(self.err(path, format!("must be a finite number, got {v}")));
-        }
-        if v <= 0.0 {
-            return Err(self.err(path, format!("must be > 0, got {v:e}")));
-        }
-        Ok(v)
+        FieldCheck(&self.src).positive(path, v)
     }
 
     fn non_negative(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
-        if !v.is_finite() {
-            return Err(self.err(path, format!("must be a finite number, got {v}")));
-        }
-        if v < 0.0 {
-            return Err(self.err(path, format!("must be >= 0, got {v:e}")));
-        }
-        Ok(v)
+        FieldCheck(&self.src).non_negative(path, v)
     }
 
     fn finite(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
@@ -564,7 +577,13 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     } else {
         methods
     };
-    let kalman = kalman_plan(&ctx, e.kalman.as_ref(), &sensors, chain.len(), settle)?;
+    let kalman = kalman_plan(
+        &ctx.src,
+        e.kalman.as_ref(),
+        KalmanDefaults::of_sensors(&sensors),
+        chain.len(),
+        settle,
+    )?;
 
     // Phase 2b.
     let fullband = match &f.identification.fullband {
@@ -654,14 +673,39 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     })
 }
 
-/// `[estimators.kalman]` with its defaults resolved against the sensors.
-fn kalman_plan(
-    ctx: &Ctx<'_>,
+/// What `[estimators.kalman]` defaults to when it does not say: the drive's sensors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KalmanDefaults {
+    /// Encoder resolution, counts per revolution (`None`: no quantization).
+    pub encoder_counts_per_rev: Option<u64>,
+    /// Current noise, A RMS.
+    pub current_noise_std: f64,
+}
+
+impl KalmanDefaults {
+    /// The simulated sensors': their encoder, their noise with the ADC step (`√(σ² + q²/12)`).
+    pub fn of_sensors(sensors: &sim::Sensors) -> Self {
+        let adc_step = sensors
+            .current_adc_bits
+            .map_or(0.0, |b| sensors.current_adc_range / 2f64.powi(b as i32 - 1));
+        Self {
+            encoder_counts_per_rev: sensors.encoder_counts_per_rev,
+            current_noise_std: (sensors.current_noise_std.powi(2) + adc_step * adc_step / 12.0)
+                .sqrt(),
+        }
+    }
+}
+
+/// `[estimators.kalman]` of a scenario or rig file (`src`), validated, with its defaults
+/// resolved against `defaults`; `run_settle` (s) is where `"harmonic_detect"` starts looking.
+pub fn kalman_plan(
+    src: &Source<'_>,
     k: Option<&KalmanSpec>,
-    sensors: &sim::Sensors,
+    defaults: KalmanDefaults,
     masses: usize,
     run_settle: f64,
 ) -> Result<KalmanPlan, ScenarioError> {
+    let ctx = FieldCheck(src);
     let default = KalmanSpec::default();
     let k = k.unwrap_or(&default);
     let pre = "estimators.kalman";
@@ -691,17 +735,14 @@ fn kalman_plan(
             torque_acceleration: acceleration,
         },
     };
-    let adc_step = sensors
-        .current_adc_bits
-        .map_or(0.0, |b| sensors.current_adc_range / 2f64.powi(b as i32 - 1));
     let current_noise_std = match k.current_noise_std_a {
         Some(v) => ctx.non_negative(&format!("{pre}.current_noise_std_a"), v)?,
-        None => (sensors.current_noise_std.powi(2) + adc_step * adc_step / 12.0).sqrt(),
+        None => defaults.current_noise_std,
     };
     let counts = match k.encoder_counts_per_rev {
         Some(0) => None,
         Some(c) => Some(c),
-        None => sensors.encoder_counts_per_rev,
+        None => defaults.encoder_counts_per_rev,
     };
     let tuning = KalmanTuning {
         torque_model,
