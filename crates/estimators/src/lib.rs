@@ -69,11 +69,16 @@
 //!
 //! # What it does not do (yet)
 //!
-//! - No Kalman estimator and no full-band identification of `k, B` (output
-//!   error or driving-point impedance at multisine lines): planned, as new
-//!   modules next to these.
-//! - No phasor (frequency-domain) stiffness fit: with measurement noise the
-//!   time-domain double integral drifts like `T^{3/2}`; fit short records.
+//! - No output-error (time-domain simulation) fit of `k, B`: the full-band
+//!   fit is a driving-point impedance fit at multisine lines.
+//! - No online frequency tracking: the Kalman filter's harmonic model takes a
+//!   given frequency, or one found offline in a whole record
+//!   ([`kalman::KalmanEstimator::filter_detecting_frequency`], for a
+//!   stationary periodic torque).
+//! - The paper's observer chain on an accurate, light `B` amplifies current
+//!   noise that a too-high `B` happened to filter (measured at the `lab`
+//!   preset: 165 % against 19 % external-torque NRMSE); nothing here tunes
+//!   that trade-off for you beyond `g_d`.
 //! - External torques on intermediate masses are not separable: only their sum
 //!   acts on the chain as the estimator models it (on the last mass).
 //! - No nonlinear parameters are fitted (the Coulomb velocity scale is given).
@@ -149,14 +154,19 @@
 //! - [`kalman::KalmanEstimator`]: external torque and every mass's angle and
 //!   velocity from one linear Kalman filter on the whole drive (identified
 //!   actuator, known inertias, identified `k`, `B`), the external torque a
-//!   random walk, a constant-rate or a harmonic state; steady-state gain from
-//!   the Riccati equation (streaming) or time-varying (short records); no
+//!   random walk, a constant-rate or a harmonic state (at a given frequency,
+//!   or at one detected in the record); steady-state gain from the Riccati
+//!   equation (streaming) or time-varying (short records); no
 //!   differentiators, no latency.
 //! - [`fullband_identification::FullbandIdentification`]: `k`, `B` (uniform
 //!   or per link) from the driving-point impedance `τ_ref/θ_m` at the lines of
 //!   a periodic multisine ([`fullband_identification::ExcitationDesign`]),
 //!   Levenberg-Marquardt on log-parameters, with standard errors; needs no
-//!   rigid assumption and has no integration drift.
+//!   rigid assumption and has no integration drift; phasors of differenced
+//!   signals, so the motor's creeping does not leak onto the lines.
+//! - [`stiffness_identification`] also fits the rigid band by phasors at the
+//!   excitation lines (drift-free under noise, where the time-domain double
+//!   integral drifts like `T^{3/2}`).
 
 pub mod actuator_identification;
 pub mod disturbance_observer;
