@@ -159,6 +159,12 @@ fn untagged_explanation(message: &str, field: Option<&str>) -> String {
         "KnownChain" => {
             "expected \"truth\" or a table with stiffness_nm_per_rad and damping_nms_per_rad"
         }
+        "TorqueModelSpec" => {
+            "expected \"constant_rate\", \"random_walk\", \"harmonic_detect\" or { harmonic_rad_per_s = .. }"
+        }
+        "FullbandGuess" => {
+            "expected \"chain\" or a table with stiffness_nm_per_rad and damping_nms_per_rad"
+        }
         _ => "value has the wrong shape",
     };
     match field {
