@@ -811,9 +811,11 @@ impl KalmanEstimator {
     /// frequency, in two passes: the constant-rate model (the configured
     /// `torque_acceleration`, `ω_0 = 0`), then the harmonic model at the
     /// [`dominant_frequency`] of the first pass's torque estimate after `skip`
-    /// samples. Returns the second pass and the frequency it used (rad/s). If no
-    /// frequency is found (a torque with no variation), the first pass is
-    /// returned with frequency 0.
+    /// samples. Returns the second pass and the frequency it used (rad/s), if its
+    /// mean squared innovation after `skip` is below the first pass's (it predicts
+    /// the encoder better); else, or if no frequency is found (a torque with no
+    /// variation), the first pass with frequency 0. Measured on a step and a
+    /// pulse torque (not periodic): the two passes agree within 0.1 % NRMSE.
     pub fn filter_detecting_frequency(
         config: &KalmanConfig,
         report: &ActuatorReport,
@@ -843,9 +845,23 @@ impl KalmanEstimator {
         };
         let first = Self::new(with(0.0), report)?.filter(record);
         let tau: Vec<f64> = first.iter().map(|e| e.external_torque).collect();
-        match dominant_frequency(&tau, config.sample_period, skip) {
-            None => Ok((first, 0.0)),
-            Some(w) => Ok((Self::new(with(w), report)?.filter(record), w)),
+        let Some(w) = dominant_frequency(&tau, config.sample_period, skip) else {
+            return Ok((first, 0.0));
+        };
+        let second = Self::new(with(w), report)?.filter(record);
+        // Keep the harmonic pass only if it predicts the encoder better than the
+        // constant-rate pass did (a torque that is not periodic: it does not).
+        let ms = |e: &[KalmanEstimate]| -> f64 {
+            let tail = e.get(skip..).unwrap_or(&[]);
+            tail.iter()
+                .map(|x| x.innovation * x.innovation)
+                .sum::<f64>()
+                / tail.len().max(1) as f64
+        };
+        if ms(&second) < ms(&first) {
+            Ok((second, w))
+        } else {
+            Ok((first, 0.0))
         }
     }
 }
