@@ -752,8 +752,8 @@ impl KalmanEstimator {
 }
 
 /// Frequency of the strongest line of `x` (rad/s) after its first `skip`
-/// samples, sampled every `dt` s: the peak of a Hann-windowed, 8× zero-padded
-/// periodogram of the detrended record, refined by a parabola through the peak
+/// samples, sampled every `dt` s: the peak of a Hann-windowed, zero-padded
+/// (8×, at most to 2^22 points) periodogram of the detrended record, refined by a parabola through the peak
 /// and its neighbours (log magnitude), searched above one cycle per record.
 /// `None` for fewer than 64 samples, a non-finite value or a record with no
 /// variation.
@@ -774,7 +774,11 @@ pub fn dominant_frequency(x: &[f64], dt: f64, skip: usize) -> Option<f64> {
         sxx += t * t;
     }
     let slope = sxy / sxx;
-    let m = (8 * n).next_power_of_two();
+    // 8× zero padding, but no more than 2^22 points (64 MiB) unless the record itself
+    // is longer: a long record resolves its lines without padding.
+    let m = (8 * n)
+        .next_power_of_two()
+        .min((1 << 22).max(n.next_power_of_two()));
     let mut buf: Vec<rustfft::num_complex::Complex<f64>> = (0..m)
         .map(|k| {
             let v = if k < n {
