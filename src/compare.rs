@@ -366,6 +366,11 @@ pub fn run_cli(
     if !params.is_empty() {
         println!("identified parameters: estimate (rel. error against the truth)\n{params}");
     }
+    for r in &outcome.data.reports {
+        for line in r.markdown.lines().filter(|l| l.starts_with("An extra fit")) {
+            eprintln!("note: {line}");
+        }
+    }
     println!(
         "estimated signals (after the {} s settling window; NRMSE = RMSE / RMS of the truth; lag = least-squares delay of the estimate behind the truth):\n{}",
         plan.settle,

@@ -2,7 +2,7 @@
 //! simulated experiment written as such logs (`flexsense run --export-logs`).
 //!
 //! [`estimate_logs`] reads the rig file's settings and the logs, and hands the measured
-//! samples to [`experiment::estimate`], the function the simulated `run` uses, so that
+//! samples to [`experiment::estimate_with`] (with the rig's Kalman tuning), the function the simulated `run` uses, so that
 //! exported logs reproduce a run's estimates exactly. Without a truth there are no errors:
 //! the parameters carry `truth: null`, and each estimated signal is summarised by its RMS
 //! and largest magnitude after the rig's `run.settle_s`.

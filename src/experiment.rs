@@ -218,6 +218,8 @@ pub struct StiffnessFit {
     pub phasor_lines: Option<Vec<f64>>,
     /// The extra fits: method suffix (`time` or `phasor`), paper and corrected report.
     pub extra: Vec<(&'static str, StiffnessReport, StiffnessReport)>,
+    /// Why an extra fit failed (they are only reported, so this is not an error).
+    pub extra_failed: Vec<String>,
 }
 
 /// The method suffix of a phase-2 fit: `time` (time domain) or `phasor`.
@@ -380,16 +382,17 @@ pub fn estimate_with(
             };
             let paper = fit(Mode::Paper, phasor_lines.as_ref())?;
             let corrected = fit(Mode::Corrected, phasor_lines.as_ref())?;
-            let extra = extra_fits
-                .iter()
-                .map(|lines| {
-                    Ok((
-                        fit_suffix(lines.as_ref()),
-                        fit(Mode::Paper, lines.as_ref())?,
-                        fit(Mode::Corrected, lines.as_ref())?,
-                    ))
-                })
-                .collect::<Result<Vec<_>>>()?;
+            // The extra fits are only reported: one that fails is a note, not an error.
+            let mut extra = Vec::new();
+            let mut extra_failed = Vec::new();
+            for lines in extra_fits {
+                let both = fit(Mode::Paper, lines.as_ref())
+                    .and_then(|p| Ok((p, fit(Mode::Corrected, lines.as_ref())?)));
+                match both {
+                    Ok((p, c)) => extra.push((fit_suffix(lines.as_ref()), p, c)),
+                    Err(e) => extra_failed.push(format!("{e:#}")),
+                }
+            }
             let chosen = if *use_mode == ModeChoice::Paper {
                 &paper
             } else {
@@ -406,6 +409,7 @@ pub fn estimate_with(
                 use_mode: *use_mode,
                 phasor_lines: phasor_lines.clone(),
                 extra,
+                extra_failed,
             });
             Some(params)
         }
@@ -664,10 +668,15 @@ pub fn identification_results(
                 ));
             }
         }
+        let failed: String = fit
+            .extra_failed
+            .iter()
+            .map(|e| format!("\n\nAn extra fit was left out: {e}"))
+            .collect();
         reports.push(TextReport {
             title: "Stiffness identification".into(),
             markdown: format!(
-                "Fit: {}.\n\n{}",
+                "Fit: {}.\n\n{}{failed}",
                 match &fit.phasor_lines {
                     None => "time domain (trapezoidal double integration, eq. 26-30)".to_owned(),
                     Some(l) => format!("phasors at the excitation lines {l:?} rad/s"),

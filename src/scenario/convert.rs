@@ -1373,8 +1373,8 @@ fn signal(
     })
 }
 
-/// The sine frequencies a signal is made of (through shaping, sums and scaling).
-/// The sine frequencies in a signal (rad/s, ascending, positive, deduplicated).
+/// The sine frequencies a signal is made of (through shaping, sums and scaling), rad/s,
+/// ascending, positive, deduplicated.
 pub(crate) fn sine_lines(s: &sim::Signal) -> Vec<f64> {
     let mut out: Vec<f64> = match s {
         sim::Signal::Sine(x) => vec![x.frequency],

@@ -743,8 +743,9 @@ pub struct Estimators {
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct KalmanSpec {
-    /// `"constant_rate"` (default: `τ̈_ext = w`), `"random_walk"` (`τ̇_ext = w`) or
-    /// `{ harmonic_rad_per_s = ω_0 }` (`τ̈_ext = -ω_0² τ_ext + w`: a sine at a known frequency).
+    /// `"constant_rate"` (default: `τ̈_ext = w`), `"random_walk"` (`τ̇_ext = w`),
+    /// `{ harmonic_rad_per_s = ω_0 }` (`τ̈_ext = -ω_0² τ_ext + w`: a sine at a known frequency)
+    /// or `"harmonic_detect"` (the harmonic model at a frequency found in the record).
     pub torque_model: Option<TorqueModelSpec>,
     /// RMS rate of the random walk, N·m/s. Default 0.5.
     pub torque_rate_nm_per_s: Option<f64>,
@@ -767,7 +768,7 @@ pub struct KalmanSpec {
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
 #[serde(untagged)]
 pub enum TorqueModelSpec {
-    /// `"random_walk"` or `"constant_rate"`.
+    /// `"random_walk"`, `"constant_rate"` or `"harmonic_detect"`.
     Word(TorqueModelWord),
     /// A harmonic model at a known frequency.
     Harmonic {

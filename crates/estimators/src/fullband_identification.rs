@@ -280,6 +280,8 @@ impl ExcitationDesign {
 }
 
 /// How many times both signals are differenced before their phasors are taken
+/// (the settling window is at least this many samples, since each difference
+/// needs the sample before)
 /// (module docs, "The measurement"): 1. Measured on the 5-mass chain of
 /// `tests/beyond_fullband.rs` at the `lab` preset: none, k_1 -6.7 %; once, -0.07 %;
 /// twice, the same k but the lowest lines 10× noisier (encoder quantization).
@@ -405,6 +407,9 @@ impl FullbandIdentification {
         }
         let n = periods * p;
         let l = self.lines.len();
+        if l == 0 {
+            return Err(invalid("number of lines", 0.0, "at least one excited line"));
+        }
         // Basis values: cos/sin of every line over one period (the same in every period).
         let (cosb, sinb): (Vec<Vec<f64>>, Vec<Vec<f64>>) = self
             .lines

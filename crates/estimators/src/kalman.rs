@@ -17,7 +17,8 @@
 //! cogging, offset) are evaluated by [`ActuatorReport::parameter_variation`] on
 //! the measured current, the filter's own motor-velocity estimate and the
 //! mid-sample angle `θ_k + θ̂̇ dt/2` (the current is held over the sample while
-//! the rotor turns: the midpoint rule for the ripple's mean over the hold), and
+//! the rotor turns: the midpoint rule for the ripple's mean over the hold; `θ_k`
+//! with the encoder's floor offset `q/2` added back, as for the measurement), and
 //! subtracted from `k_to i` to give the motor torque `u`. No signal is
 //! differentiated.
 //!
@@ -800,14 +801,27 @@ pub fn dominant_frequency(x: &[f64], dt: f64, skip: usize) -> Option<f64> {
         .iter()
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(b.1))?;
-    if top <= 0.0 || top.is_nan() {
+    // No line: what the trend leaves is rounding (below 1e-9 of the record's size).
+    let spread = x
+        .iter()
+        .enumerate()
+        .map(|(k, v)| (v - xm - slope * (k as f64 - tm)).abs())
+        .fold(0.0, f64::max);
+    let size = x.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    if top.is_nan() || top <= 0.0 || spread <= 1e-9 * size {
         return None;
     }
     let i = peak + lo;
     let (a, b, c) = (mag[i - 1].ln(), mag[i].ln(), mag[i + 1].ln());
     let den = a - 2.0 * b + c;
-    let delta = if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
-    Some(std::f64::consts::TAU * (i as f64 + delta.clamp(-0.5, 0.5)) / (m as f64 * dt))
+    let delta = 0.5 * (a - c) / den;
+    let delta = if den < 0.0 && delta.is_finite() {
+        delta.clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
+    let w = std::f64::consts::TAU * (i as f64 + delta) / (m as f64 * dt);
+    w.is_finite().then_some(w)
 }
 
 impl KalmanEstimator {
@@ -819,7 +833,9 @@ impl KalmanEstimator {
     /// mean squared innovation after `skip` is below the first pass's (it predicts
     /// the encoder better); else, or if no frequency is found (a torque with no
     /// variation), the first pass with frequency 0. Measured on a step and a
-    /// pulse torque (not periodic): the two passes agree within 0.1 % NRMSE.
+    /// pulse torque (not periodic): the two passes agree within 0.1 % NRMSE. If
+    /// the harmonic model cannot be built (its Riccati equation does not
+    /// converge), the first pass is kept too.
     pub fn filter_detecting_frequency(
         config: &KalmanConfig,
         report: &ActuatorReport,
@@ -852,7 +868,12 @@ impl KalmanEstimator {
         let Some(w) = dominant_frequency(&tau, config.sample_period, skip) else {
             return Ok((first, 0.0));
         };
-        let second = Self::new(with(w), report)?.filter(record);
+        // A harmonic model the Riccati equation cannot solve (the line sits where
+        // the encoder barely sees the torque) keeps the first pass.
+        let Ok(mut harmonic) = Self::new(with(w), report) else {
+            return Ok((first, 0.0));
+        };
+        let second = harmonic.filter(record);
         // Keep the harmonic pass only if it predicts the encoder better than the
         // constant-rate pass did (a torque that is not periodic: it does not).
         let ms = |e: &[KalmanEstimate]| -> f64 {
@@ -889,6 +910,7 @@ mod tests {
             assert!((f / w - 1.0).abs() < 5e-3, "{w}: found {f}");
         }
         assert_eq!(dominant_frequency(&[1.0; 500], dt, 0), None);
+        assert_eq!(dominant_frequency(&[0.1; 500], dt, 0), None);
         assert_eq!(dominant_frequency(&[f64::NAN; 500], dt, 0), None);
         assert_eq!(dominant_frequency(&[0.0; 50], dt, 0), None);
     }
