@@ -68,10 +68,11 @@ pub fn config(chain: Chain, input: Signal, kt_scale: f64) -> SimConfig {
     c
 }
 
-/// Run a configuration for `seconds`.
+/// Run a configuration for `seconds` (at its own sample period).
 pub fn run(config: SimConfig, seconds: f64) -> Record {
+    let samples = (seconds / config.timing.sample_period).round() as usize;
     let mut sim = Simulator::new(config).expect("valid simulator configuration");
-    sim.run((seconds / DT).round() as usize)
+    sim.run(samples)
 }
 
 /// The measured stream of a record, as the estimators take it.
@@ -87,10 +88,15 @@ pub fn measured(rec: &Record) -> Vec<MeasuredSample> {
 
 /// Observer settings: the nominal actuator of Table I, `Q` bandwidth `g`.
 pub fn observer(g: f64) -> ObserverConfig {
+    observer_at(g, DT)
+}
+
+/// [`observer`] at sample period `dt`, s.
+pub fn observer_at(g: f64, dt: f64) -> ObserverConfig {
     ObserverConfig {
         nominal: EstNominal::PAPER_TABLE1,
         bandwidth: g,
-        sample_period: DT,
+        sample_period: dt,
         timing: SampleTiming::default(),
     }
 }

@@ -12,11 +12,8 @@ pub mod plant;
 use flexsense_estimators::actuator_identification::{
     ActuatorIdentification, ActuatorReport, Anchor,
 };
-use flexsense_estimators::disturbance_observer::{NominalActuator as EstNominal, ObserverConfig};
-use flexsense_estimators::sample::{MeasuredSample, SampleTiming};
-use flexsense_sim::{
-    Chain, Record, Sensors, Signal, SimConfig, Simulator, Substeps, Timing, VelocityMeasurement,
-};
+use flexsense_estimators::disturbance_observer::ObserverConfig;
+use flexsense_sim::{Chain, Sensors, Signal, SimConfig, Substeps, Timing, VelocityMeasurement};
 
 /// `lab` control period, s.
 pub const DT: f64 = 1e-3;
@@ -46,31 +43,11 @@ pub fn lab_config(chain: Chain, input: Signal, seed: u64) -> SimConfig {
     c
 }
 
-/// Run a configuration for `seconds`.
-pub fn run(config: SimConfig, seconds: f64) -> Record {
-    let mut sim = Simulator::new(config).expect("valid simulator configuration");
-    sim.run((seconds / DT).round() as usize)
-}
-
-/// The measured stream of a record.
-pub fn measured(rec: &Record) -> Vec<MeasuredSample> {
-    (0..rec.time.len())
-        .map(|k| MeasuredSample {
-            current: rec.measured.current[k],
-            angle: rec.measured.angle[k],
-            velocity: rec.measured.velocity[k],
-        })
-        .collect()
-}
+pub use plant::{measured, run};
 
 /// Observer settings at the `lab` rate: Table I nominal actuator, `Q` bandwidth `g`.
 pub fn observer(g: f64) -> ObserverConfig {
-    ObserverConfig {
-        nominal: EstNominal::PAPER_TABLE1,
-        bandwidth: g,
-        sample_period: DT,
-        timing: SampleTiming::default(),
-    }
+    plant::observer_at(g, DT)
 }
 
 /// Identify the actuator on a 12 s unloaded `lab` record (anchor: the nominal torque constant).
