@@ -29,7 +29,7 @@
 //! is refused with [`EstimatorError::RankDeficient`].
 
 use crate::disturbance_observer::{DisturbanceObserver, NominalActuator, ObserverConfig};
-use crate::error::EstimatorError;
+use crate::error::{EstimatorError, positive};
 use crate::filters::LowPass;
 use crate::fit::{self, LeastSquaresReport};
 use crate::sample::{AlignedSample, MeasuredSample, SampleAligner};
@@ -344,18 +344,6 @@ impl ActuatorIdentification {
             standard_errors,
             fixed,
             fit,
-        })
-    }
-}
-
-fn positive(name: &'static str, v: f64) -> Result<(), EstimatorError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(EstimatorError::InvalidParameter {
-            name,
-            value: v,
-            requirement: "finite and > 0",
         })
     }
 }

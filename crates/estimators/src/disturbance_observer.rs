@@ -11,7 +11,7 @@
 //! the same `Q`, since everything downstream compares against `τ̂_dis` and must
 //! carry the same lag.
 
-use crate::error::EstimatorError;
+use crate::error::{EstimatorError, positive};
 use crate::filters::LowPass;
 use crate::sample::{AlignedSample, MeasuredSample, SampleAligner, SampleTiming};
 
@@ -36,13 +36,7 @@ impl NominalActuator {
             ("nominal inertia", self.inertia),
             ("nominal torque constant", self.torque_constant),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(EstimatorError::InvalidParameter {
-                    name,
-                    value: v,
-                    requirement: "finite and > 0",
-                });
-            }
+            positive(name, v)?;
         }
         Ok(())
     }

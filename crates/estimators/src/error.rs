@@ -53,3 +53,17 @@ pub enum EstimatorError {
     #[error("{0}")]
     Unsupported(&'static str),
 }
+
+/// `Ok` for a finite `value > 0`; else [`EstimatorError::InvalidParameter`] naming it
+/// (the check every estimator runs on its periods, bandwidths and inertias).
+pub(crate) fn positive(name: &'static str, value: f64) -> Result<(), EstimatorError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(EstimatorError::InvalidParameter {
+            name,
+            value,
+            requirement: "finite and > 0",
+        })
+    }
+}

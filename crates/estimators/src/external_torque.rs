@@ -9,7 +9,7 @@
 //!   rigid body moving with the motor: right below the first mode, wrong above.
 //!   It is what the observer chain buys (lag `Q`).
 
-use crate::error::EstimatorError;
+use crate::error::{EstimatorError, positive};
 use crate::flexible_motion_observer::ChainEstimate;
 use crate::reflected_torque_observer::ReflectedTorqueEstimate;
 
@@ -27,13 +27,7 @@ pub struct RigidBaseline {
 impl RigidBaseline {
     /// Baseline for a chain of total inertia `ΣJ` (kg·m², > 0).
     pub fn new(total_inertia: f64) -> Result<Self, EstimatorError> {
-        if !(total_inertia.is_finite() && total_inertia > 0.0) {
-            return Err(EstimatorError::InvalidParameter {
-                name: "total inertia",
-                value: total_inertia,
-                requirement: "finite and > 0",
-            });
-        }
+        positive("total inertia", total_inertia)?;
         Ok(Self { total_inertia })
     }
 

@@ -23,7 +23,7 @@
 //! for that input), so a record that does not start at zero does not start with
 //! a filter transient.
 
-use crate::error::EstimatorError;
+use crate::error::{EstimatorError, positive};
 
 /// Coefficients `(a, b0, b1)` of the exact first-order-hold discretization of
 /// `λ/(s+λ)` with sample period `dt` (see the module docs).
@@ -40,18 +40,6 @@ fn foh_coefficients(lambda: f64, dt: f64) -> (f64, f64, f64) {
         let one_minus_a = -(-x).exp_m1();
         let r = one_minus_a / x;
         (a, 1.0 - r, r - a)
-    }
-}
-
-fn check_positive(name: &'static str, value: f64) -> Result<(), EstimatorError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(EstimatorError::InvalidParameter {
-            name,
-            value,
-            requirement: "finite and > 0",
-        })
     }
 }
 
@@ -78,8 +66,8 @@ impl LowPass {
 
     /// `gain · g/(s+g)`: bandwidth `g` (rad/s, > 0), static gain (finite), sample period `dt` (s, > 0).
     pub fn with_gain(bandwidth: f64, gain: f64, dt: f64) -> Result<Self, EstimatorError> {
-        check_positive("low-pass bandwidth", bandwidth)?;
-        check_positive("sample period", dt)?;
+        positive("low-pass bandwidth", bandwidth)?;
+        positive("sample period", dt)?;
         if !gain.is_finite() {
             return Err(EstimatorError::InvalidParameter {
                 name: "low-pass gain",
@@ -190,8 +178,8 @@ pub struct Compliance {
 impl Compliance {
     /// Stiffness `k` (N·m/rad, > 0), damping `B` (N·m·s/rad, ≥ 0), sample period `dt` (s, > 0).
     pub fn new(stiffness: f64, damping: f64, dt: f64) -> Result<Self, EstimatorError> {
-        check_positive("stiffness", stiffness)?;
-        check_positive("sample period", dt)?;
+        positive("stiffness", stiffness)?;
+        positive("sample period", dt)?;
         if !(damping.is_finite() && damping >= 0.0) {
             return Err(EstimatorError::InvalidParameter {
                 name: "damping",
@@ -242,7 +230,7 @@ pub struct TrapezoidalIntegrator {
 impl TrapezoidalIntegrator {
     /// Integrator at sample period `dt` (s, > 0).
     pub fn new(dt: f64) -> Result<Self, EstimatorError> {
-        check_positive("sample period", dt)?;
+        positive("sample period", dt)?;
         Ok(Self {
             dt,
             y: 0.0,
@@ -411,7 +399,7 @@ impl SavitzkyGolay {
         derivative: usize,
         dt: f64,
     ) -> Result<Vec<f64>, EstimatorError> {
-        check_positive("sample period", dt)?;
+        positive("sample period", dt)?;
         if derivative > 2 {
             return Err(EstimatorError::InvalidParameter {
                 name: "Savitzky-Golay derivative",

@@ -56,7 +56,7 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::error::EstimatorError;
+use crate::error::{EstimatorError, positive};
 use crate::flexible_motion_observer::ChainParameters;
 use crate::stiffness_identification::RigidRecord;
 
@@ -65,14 +65,6 @@ fn invalid(name: &'static str, value: f64, requirement: &'static str) -> Estimat
         name,
         value,
         requirement,
-    }
-}
-
-fn positive(name: &'static str, v: f64) -> Result<(), EstimatorError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(name, v, "finite and > 0"))
     }
 }
 

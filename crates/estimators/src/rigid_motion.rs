@@ -15,7 +15,7 @@
 //! response has no phase error (a rectangle rule's half-sample phase error is
 //! as large as the deflection being measured).
 
-use crate::error::EstimatorError;
+use crate::error::{EstimatorError, positive};
 use crate::filters::TrapezoidalIntegrator;
 
 /// `(1/ΣJ)∫τ̂_ref` and `(1/ΣJ)∬τ̂_ref` over a record, both starting at zero
@@ -38,13 +38,7 @@ impl RigidMotion {
         total_inertia: f64,
         dt: f64,
     ) -> Result<Self, EstimatorError> {
-        if !(total_inertia.is_finite() && total_inertia > 0.0) {
-            return Err(EstimatorError::InvalidParameter {
-                name: "total inertia",
-                value: total_inertia,
-                requirement: "finite and > 0",
-            });
-        }
+        positive("total inertia", total_inertia)?;
         let acc: Vec<f64> = reflected_torque.iter().map(|t| t / total_inertia).collect();
         let velocity = TrapezoidalIntegrator::integrate(&acc, dt)?;
         let angle = TrapezoidalIntegrator::integrate(&velocity, dt)?;

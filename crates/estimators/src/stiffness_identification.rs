@@ -68,7 +68,7 @@
 //! `T^{3/2}`; the constants cannot remove it). With noisy data, fit short
 //! records, or a phasor fit at the excitation lines (not implemented yet).
 
-use crate::error::EstimatorError;
+use crate::error::{EstimatorError, positive};
 use crate::filters::{LowPass, LowPassCascade};
 use crate::fit::{self, LeastSquaresReport};
 use crate::reflected_torque_observer::ReflectedTorqueObserver;
@@ -282,13 +282,7 @@ impl StiffnessIdentification {
     ) -> Result<StiffnessReport, EstimatorError> {
         let n = record.validate()?;
         let dt = self.sample_period;
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(EstimatorError::InvalidParameter {
-                name: "sample period",
-                value: dt,
-                requirement: "finite and > 0",
-            });
-        }
+        positive("sample period", dt)?;
         if lines.is_empty() {
             return Err(EstimatorError::InvalidParameter {
                 name: "number of excitation lines",
@@ -420,13 +414,7 @@ impl StiffnessIdentification {
         }
         let c = compliance_factor(&self.inertias, &self.stiffness_ratios)?;
         let dt = self.sample_period;
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(EstimatorError::InvalidParameter {
-                name: "sample period",
-                value: dt,
-                requirement: "finite and > 0",
-            });
-        }
+        positive("sample period", dt)?;
         let skip = (self.settle_time.max(0.0) / dt).round() as usize;
         if n <= skip + 5 {
             return Err(EstimatorError::RecordTooShort {
