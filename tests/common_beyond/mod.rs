@@ -4,7 +4,7 @@
 //! encoder (floor), 1 kHz, backward-difference velocity, 5 mA current noise,
 //! 12-bit current ADC over ±5 A.
 // Each test file uses a different subset of the helpers.
-#![allow(dead_code)]
+#![allow(dead_code, unused_imports)]
 
 #[path = "../common/plant.rs"]
 pub mod plant;
@@ -43,7 +43,7 @@ pub fn lab_config(chain: Chain, input: Signal, seed: u64) -> SimConfig {
     c
 }
 
-pub use plant::{measured, run};
+pub use plant::{measured, nrmse, run};
 
 /// Observer settings at the `lab` rate: Table I nominal actuator, `Q` bandwidth `g`.
 pub fn observer(g: f64) -> ObserverConfig {
@@ -60,15 +60,4 @@ pub fn identify_actuator() -> ActuatorReport {
         .anchor(Anchor::NominalTorqueConstant)
         .identify(&measured(&rec))
         .expect("identification of the unloaded actuator")
-}
-
-/// RMSE / RMS of the truth over `from..`, comparing `estimate[k + lag]` with `truth[k]`.
-pub fn nrmse(estimate: &[f64], truth: &[f64], lag: usize, from: usize) -> f64 {
-    let n = truth.len().min(estimate.len() - lag);
-    let (mut se, mut st) = (0.0, 0.0);
-    for k in from..n {
-        se += (estimate[k + lag] - truth[k]).powi(2);
-        st += truth[k].powi(2);
-    }
-    (se / st).sqrt()
 }
