@@ -56,22 +56,8 @@ pub struct TextReport {
     pub markdown: String,
 }
 
-/// The shape of a [`BodyTrack`], in the body's own frame, m.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum BodyShape {
-    /// A cylinder along the body's local +z axis.
-    Cylinder {
-        /// Radius, m.
-        radius: f64,
-        /// Half of the length along z, m.
-        half_height: f64,
-    },
-    /// A box centred on the body's pose.
-    Cuboid {
-        /// Half extents along the local x, y, z axes, m.
-        half_extents: [f64; 3],
-    },
-}
+/// The shape of a [`BodyTrack`], in the body's own frame, m: the simulator's own type.
+pub use flexsense_sim::BodyShape;
 
 /// The world poses of one body of a physics engine's scene (the rapier engine: the motor,
 /// the masses, the lever, the obstacle), one per sample of [`RunData::time`]. The engine's

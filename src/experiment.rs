@@ -27,7 +27,7 @@ use flexsense_estimators::stiffness_identification::{
 };
 use flexsense_sim as sim;
 
-use crate::channels::{BodyShape, BodyTrack, Channel, ContactTrack, RunData, Source, TextReport};
+use crate::channels::{BodyTrack, Channel, ContactTrack, RunData, Source, TextReport};
 use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
 use crate::scenario::convert::{
     ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, FullbandPlan, KalmanPlan, Plan,
@@ -1076,18 +1076,7 @@ impl Scene {
                         sim::BodyRole::Lever => "lever".to_owned(),
                         sim::BodyRole::Obstacle => "obstacle".to_owned(),
                     },
-                    shape: match p.shape {
-                        sim::BodyShape::Cylinder {
-                            radius,
-                            half_height,
-                        } => BodyShape::Cylinder {
-                            radius,
-                            half_height,
-                        },
-                        sim::BodyShape::Cuboid { half_extents } => {
-                            BodyShape::Cuboid { half_extents }
-                        }
-                    },
+                    shape: p.shape,
                     translations: Vec::with_capacity(samples),
                     rotations: Vec::with_capacity(samples),
                 })
