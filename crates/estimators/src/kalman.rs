@@ -131,10 +131,13 @@ impl Default for TorqueModel {
     fn default() -> Self {
         Self::Harmonic {
             frequency: 0.0,
-            torque_acceleration: 1.0,
+            torque_acceleration: DEFAULT_TORQUE_ACCELERATION,
         }
     }
 }
+
+/// The default model's torque acceleration, N·m/s² RMS ([`TorqueModel::default`]).
+pub const DEFAULT_TORQUE_ACCELERATION: f64 = 1.0;
 
 /// The encoder as a measurement (module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -827,7 +830,8 @@ pub fn dominant_frequency(x: &[f64], dt: f64, skip: usize) -> Option<f64> {
 impl KalmanEstimator {
     /// Filter a whole record whose external torque is a sine of unknown
     /// frequency, in two passes: the constant-rate model (the configured
-    /// `torque_acceleration`, `ω_0 = 0`), then the harmonic model at the
+    /// `torque_acceleration`, or [`DEFAULT_TORQUE_ACCELERATION`] for a random-walk
+    /// configuration; `ω_0 = 0`), then the harmonic model at the
     /// [`dominant_frequency`] of the first pass's torque estimate after `skip`
     /// samples. Returns the second pass and the frequency it used (rad/s), if its
     /// mean squared innovation after `skip` is below the first pass's (it predicts
@@ -847,13 +851,7 @@ impl KalmanEstimator {
                 torque_acceleration,
                 ..
             } => torque_acceleration,
-            TorqueModel::RandomWalk { .. } => match TorqueModel::default() {
-                TorqueModel::Harmonic {
-                    torque_acceleration,
-                    ..
-                } => torque_acceleration,
-                TorqueModel::RandomWalk { .. } => unreachable!("the default is harmonic"),
-            },
+            TorqueModel::RandomWalk { .. } => DEFAULT_TORQUE_ACCELERATION,
         };
         let with = |frequency: f64| {
             let mut c = config.clone();
