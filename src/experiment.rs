@@ -766,21 +766,20 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     // values, else after them (its guess is then the chain they used).
     let mut fullband: Option<(sim::Record, FullbandReport)> = None;
     let early = plan.fullband.as_ref().filter(|fb| fb.use_for_estimators);
-    let mut refine =
-        |actuator: &ActuatorReport, chain: &ChainParameters, progress: Progress<'_>| {
-            let Some(fb) = early else {
-                return Ok(chain.clone());
-            };
-            let (record, fit) = fullband_phase(&settings, fb, actuator, chain, progress)?;
+    let (slot, settings_ref) = (&mut fullband, &settings);
+    let mut refine = early.map(|fb| {
+        move |actuator: &ActuatorReport, chain: &ChainParameters, progress: Progress<'_>| {
+            let (record, fit) = fullband_phase(settings_ref, fb, actuator, chain, progress)?;
             let used = ChainParameters {
                 inertias: chain.inertias.clone(),
                 stiffness: fit.stiffness.clone(),
                 damping: fit.damping.clone(),
             };
-            fullband = Some((record, fit));
+            *slot = Some((record, fit));
             Ok(used)
-        };
-    let refine_chain: Option<RefineChain<'_>> = early.map(|_| &mut refine as RefineChain<'_>);
+        }
+    });
+    let refine_chain = refine.as_mut().map(|r| r as RefineChain<'_>);
     let est = estimate_with(
         &settings,
         &plan.estimators.kalman,
