@@ -292,21 +292,15 @@ fn ordered<'a>(it: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
 /// Phase 2 fitted both ways (module docs): a time-domain fit gains a phasor fit at the
 /// sines of its input (when it has any), a phasor fit gains a time-domain fit.
 pub fn add_other_fit(plan: &mut scenario::convert::Plan) {
-    if let Some(scenario::convert::ChainPlan::Experiment {
-        sim,
-        phasor_lines,
-        extra_fits,
-        ..
-    }) = &mut plan.chain
-    {
-        let other = match phasor_lines {
+    if let Some(scenario::convert::ChainPlan::Experiment { sim, spec, .. }) = &mut plan.chain {
+        let other = match spec.phasor_lines {
             Some(_) => Some(None),
             None => {
                 let lines = scenario::convert::sine_lines(&sim.input);
                 (!lines.is_empty()).then_some(Some(lines))
             }
         };
-        extra_fits.extend(other);
+        spec.extra_fits.extend(other);
     }
 }
 

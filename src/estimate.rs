@@ -132,7 +132,7 @@ pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Res
             p.display()
         ),
         (None, None) => None,
-        (Some(ChainSetup::Measured { .. }), None) => bail!(
+        (Some(ChainSetup::Measured(_)), None) => bail!(
             "the rig file fits phase 2 to a log (identification.chain has no `known`): give --rigid LOG.csv"
         ),
         (Some(ChainSetup::Known { .. }), Some(p)) => bail!(
@@ -143,22 +143,12 @@ pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Res
             stiffness: stiffness.clone(),
             damping: damping.clone(),
         }),
-        (
-            Some(ChainSetup::Measured {
-                settle,
-                use_mode,
-                phasor_lines,
-            }),
-            Some(p),
-        ) => {
+        (Some(ChainSetup::Measured(spec)), Some(p)) => {
             let log = read_log(rig, p, LogKind::Rigid, &mut warnings)?;
             phases.push(phase_record("chain", &log));
             Some(ChainPhase::Measured {
                 samples: log.samples,
-                settle: *settle,
-                use_mode: *use_mode,
-                phasor_lines: phasor_lines.clone(),
-                extra_fits: Vec::new(),
+                spec: spec.clone(),
             })
         }
     };

@@ -30,7 +30,7 @@ use flexsense_sim as sim;
 use crate::channels::{BodyTrack, Channel, ContactTrack, RunData, Source, TextReport};
 use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
 use crate::scenario::convert::{
-    ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, FullbandPlan, KalmanPlan, Plan,
+    ActuatorPlan, AnchorPlan, BasisTerm, ChainFitSpec, ChainPlan, FullbandPlan, KalmanPlan, Plan,
 };
 use crate::scenario::file::{DifferentiatorSpec, ModeChoice};
 
@@ -193,15 +193,8 @@ pub enum ChainPhase {
     Measured {
         /// The record, one sample per period.
         samples: Vec<MeasuredSample>,
-        /// Settling time excluded from the fit, s.
-        settle: f64,
-        /// Which identified values the chain observers use.
-        use_mode: ModeChoice,
-        /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines, rad/s.
-        phasor_lines: Option<Vec<f64>>,
-        /// More fits of the same record, reported beside the main one (`compare`); same
-        /// meaning as `phasor_lines`. The observers use the main fit.
-        extra_fits: Vec<Option<Vec<f64>>>,
+        /// How k and B are fitted.
+        spec: ChainFitSpec,
     },
 }
 
@@ -357,10 +350,13 @@ pub fn estimate_with(
         }),
         Some(ChainPhase::Measured {
             samples,
-            settle,
-            use_mode,
-            phasor_lines,
-            extra_fits,
+            spec:
+                ChainFitSpec {
+                    settle,
+                    use_mode,
+                    phasor_lines,
+                    extra_fits,
+                },
         }) => {
             let mut obs = ReflectedTorqueObserver::new(ident_observer, &report)
                 .context("identification.chain: building the reflected torque observer")?;
@@ -736,19 +732,13 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         Some(ChainPlan::Experiment {
             sim: cfg,
             samples,
-            settle,
-            use_mode,
-            phasor_lines,
-            extra_fits,
+            spec,
         }) => {
             let record = simulate(cfg, *samples, "stiffness identification", progress, None)?;
             phases.push(phase_record("chain", &record));
             Some(ChainPhase::Measured {
                 samples: measured(&record),
-                settle: *settle,
-                use_mode: *use_mode,
-                phasor_lines: phasor_lines.clone(),
-                extra_fits: extra_fits.clone(),
+                spec: spec.clone(),
             })
         }
     };

@@ -20,7 +20,7 @@ use serde::Deserialize;
 use crate::experiment::{self, ActuatorPhase, IDENTIFICATION_BANDWIDTH, Settings};
 use crate::logs::{Encoder, LogSpec};
 use crate::scenario::convert::{
-    ActuatorPlan, AnchorPlan, BasisTerm, ChainPlan, KalmanDefaults, KalmanPlan, Plan,
+    ActuatorPlan, AnchorPlan, BasisTerm, ChainFitSpec, ChainPlan, KalmanDefaults, KalmanPlan, Plan,
     estimator_settings, kalman_plan,
 };
 use crate::scenario::file::{DifferentiatorSpec, KalmanSpec, ModeChoice};
@@ -262,15 +262,8 @@ pub enum ChainSetup {
         /// `B_i`, N·m·s/rad.
         damping: Vec<f64>,
     },
-    /// Fitted to the rigid-band log.
-    Measured {
-        /// Settling time excluded from the fit, s.
-        settle: f64,
-        /// Which identified values the chain observers use.
-        use_mode: ModeChoice,
-        /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines, rad/s.
-        phasor_lines: Option<Vec<f64>>,
-    },
+    /// Fitted to the rigid-band log (`extra_fits` empty: a rig fits it once).
+    Measured(ChainFitSpec),
 }
 
 /// Which log a [`LogSpec`] is for.
@@ -476,11 +469,12 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
             ));
         }
         (_, 0) => None,
-        (None, _) => Some(ChainSetup::Measured {
+        (None, _) => Some(ChainSetup::Measured(ChainFitSpec {
             settle: 1.0,
             use_mode: ModeChoice::Corrected,
             phasor_lines: None,
-        }),
+            extra_fits: Vec::new(),
+        })),
         (Some(c), _) => Some(chain_setup(src, c, n)?),
     };
 
@@ -738,11 +732,12 @@ fn chain_setup(
             Some(lines.clone())
         }
     };
-    Ok(ChainSetup::Measured {
+    Ok(ChainSetup::Measured(ChainFitSpec {
         settle,
         use_mode: c.use_mode.unwrap_or(ModeChoice::Corrected),
         phasor_lines,
-    })
+        extra_fits: Vec::new(),
+    }))
 }
 
 fn harmonic(s: &str) -> Option<u32> {
@@ -827,7 +822,7 @@ impl Rig {
             }
             LogKind::Rigid => {
                 let settle = match &self.chain {
-                    Some(ChainSetup::Measured { settle, .. }) => *settle,
+                    Some(ChainSetup::Measured(spec)) => spec.settle,
                     _ => 0.0,
                 };
                 settle + five_tau(IDENTIFICATION_BANDWIDTH)
@@ -901,19 +896,13 @@ impl Rig {
                 stiffness: vec![*stiffness; n],
                 damping: vec![*damping; n],
             }),
-            Some(ChainPlan::Experiment {
-                sim,
-                settle,
-                use_mode,
-                phasor_lines,
-                ..
-            }) => {
+            Some(ChainPlan::Experiment { sim, spec, .. }) => {
                 check_same_sensors(plan, sim, "identification.chain")?;
-                Some(ChainSetup::Measured {
-                    settle: *settle,
-                    use_mode: *use_mode,
-                    phasor_lines: phasor_lines.clone(),
-                })
+                // The extra fits are `compare`'s; a rig file fits phase 2 once.
+                Some(ChainSetup::Measured(ChainFitSpec {
+                    extra_fits: Vec::new(),
+                    ..spec.clone()
+                }))
             }
         };
         anyhow::ensure!(
@@ -1038,11 +1027,12 @@ impl Rig {
                     list(damping)
                 );
             }
-            Some(ChainSetup::Measured {
+            Some(ChainSetup::Measured(ChainFitSpec {
                 settle,
                 use_mode,
                 phasor_lines,
-            }) => {
+                ..
+            })) => {
                 let _ = writeln!(
                     t,
                     "\n[identification.chain]\nsettle_s = {}\nuse_mode = \"{}\"",

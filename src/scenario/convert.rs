@@ -68,6 +68,21 @@ pub enum ActuatorPlan {
     Truth,
 }
 
+/// How phase 2 fits k and B to its rigid-band record: the same for a simulated
+/// experiment, a measured record and a rig file's log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainFitSpec {
+    /// Settling time excluded from the fit, s.
+    pub settle: f64,
+    /// Which identified values the observers use.
+    pub use_mode: ModeChoice,
+    /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines (rad/s).
+    pub phasor_lines: Option<Vec<f64>>,
+    /// More fits of the same record reported beside it, same meaning as `phasor_lines`
+    /// (`compare` adds the other kind). The observers use the main fit.
+    pub extra_fits: Vec<Option<Vec<f64>>>,
+}
+
 /// Phase 2, ready to run.
 #[derive(Debug, Clone)]
 pub enum ChainPlan {
@@ -77,14 +92,8 @@ pub enum ChainPlan {
         sim: Box<sim::SimConfig>,
         /// Number of samples.
         samples: usize,
-        /// Settling time excluded from the fit, s.
-        settle: f64,
-        /// Which identified values the observers use.
-        use_mode: ModeChoice,
-        /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines (rad/s).
-        phasor_lines: Option<Vec<f64>>,
-        /// More fits of the same record reported beside it (`compare` adds the other kind).
-        extra_fits: Vec<Option<Vec<f64>>>,
+        /// How k and B are fitted.
+        spec: ChainFitSpec,
     },
     /// Known uniform values.
     Known {
@@ -446,10 +455,12 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                     ChainPlan::Experiment {
                         sim: Box::new(cfg),
                         samples: n,
-                        settle,
-                        use_mode: p.use_mode.unwrap_or(ModeChoice::Corrected),
-                        phasor_lines,
-                        extra_fits: Vec::new(),
+                        spec: ChainFitSpec {
+                            settle,
+                            use_mode: p.use_mode.unwrap_or(ModeChoice::Corrected),
+                            phasor_lines,
+                            extra_fits: Vec::new(),
+                        },
                     }
                 }
             },
