@@ -40,7 +40,10 @@
 //! Levenberg-Marquardt on the log-parameters (`ln k_i`, `ln B_i`: positive by
 //! construction, relative steps), residual `ln(Z_model/Z_measured)` (real part:
 //! log-magnitude error, imaginary part: phase error) at every line, uniform or
-//! per-link values ([`Parameterization`]), started from the best point of a
+//! per-link values ([`Parameterization`]), and by default one scale of all the
+//! inertias ([`FullbandIdentification::fit_inertia`]: the initial inertias give
+//! the shape; the mass line below the first mode fixes `ΣJ`, the resonances
+//! `k/J`), started from the best point of a
 //! coarse scan of the overall stiffness scale so a guess off by a factor of
 //! two still lands in the right valley. Standard errors come from the Jacobian
 //! at the optimum (`σ̂² (JᵀJ)⁻¹`, `σ̂²` the weighted residual variance), with
@@ -330,6 +333,10 @@ pub struct FullbandIdentification {
     pub max_iterations: usize,
     /// Divide out the observer's hat window `sinc²(ω dt/2)` from the torque phasors. Default true.
     pub hat_window_correction: bool,
+    /// Fit one scale of every inertia (`initial.inertias` give the shape) beside the
+    /// stiffness and damping: below the first mode `Z'_1 → -ΣJ ω²` fixes it, and a
+    /// CAD model's inertias are a few percent off. Default true.
+    pub fit_inertia: bool,
 }
 
 impl FullbandIdentification {
@@ -349,6 +356,7 @@ impl FullbandIdentification {
             parameterization: Parameterization::Uniform,
             max_iterations: 200,
             hat_window_correction: true,
+            fit_inertia: true,
         }
     }
 
@@ -524,9 +532,18 @@ impl FullbandIdentification {
         Ok(r)
     }
 
-    fn expand(&self, theta: &[f64]) -> (Vec<f64>, Vec<f64>) {
-        let n = self.initial.len();
+    /// Number of stiffness and damping parameters.
+    fn chain_parameters(&self) -> usize {
         match self.parameterization {
+            Parameterization::Uniform => 2,
+            Parameterization::PerLink => 2 * self.initial.len(),
+        }
+    }
+
+    /// Inertias, stiffnesses and dampings of the log-parameters `theta`.
+    fn expand(&self, theta: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let n = self.initial.len();
+        let (k, b) = match self.parameterization {
             Parameterization::Uniform => (
                 self.initial
                     .stiffness
@@ -543,13 +560,20 @@ impl FullbandIdentification {
                 (0..n).map(|i| theta[i].exp()).collect(),
                 (0..n).map(|i| theta[n + i].exp()).collect(),
             ),
-        }
+        };
+        let scale = if self.fit_inertia {
+            theta[self.chain_parameters()].exp()
+        } else {
+            1.0
+        };
+        let j = self.initial.inertias.iter().map(|j| j * scale).collect();
+        (j, k, b)
     }
 
     fn residuals(&self, phasors: &[LinePhasor], theta: &[f64], out: &mut DVector<f64>) {
-        let (k, b) = self.expand(theta);
+        let (j, k, b) = self.expand(theta);
         for (l, ph) in phasors.iter().enumerate() {
-            let z = driving_point_impedance(&self.initial.inertias, &k, &b, ph.frequency);
+            let z = driving_point_impedance(&j, &k, &b, ph.frequency);
             let r = (z / ph.impedance()).ln() / ph.log_std;
             out[2 * l] = r.re;
             out[2 * l + 1] = r.im;
@@ -573,10 +597,7 @@ impl FullbandIdentification {
             positive("initial stiffness", c.stiffness[i])?;
             positive("initial damping (the fit is on ln B)", c.damping[i])?;
         }
-        let np = match self.parameterization {
-            Parameterization::Uniform => 2,
-            Parameterization::PerLink => 2 * n,
-        };
+        let np = self.chain_parameters() + usize::from(self.fit_inertia);
         let m = 2 * phasors.len();
         if m <= np {
             return Err(EstimatorError::RecordTooShort {
@@ -594,7 +615,7 @@ impl FullbandIdentification {
                 ));
             }
         }
-        let mut theta = match self.parameterization {
+        let mut theta: Vec<f64> = match self.parameterization {
             Parameterization::Uniform => vec![0.0, 0.0],
             Parameterization::PerLink => c
                 .stiffness
@@ -603,6 +624,9 @@ impl FullbandIdentification {
                 .map(|v| v.ln())
                 .collect(),
         };
+        if self.fit_inertia {
+            theta.push(0.0);
+        }
         let mut r = DVector::<f64>::zeros(m);
         let cost = |s: &Self, th: &[f64], r: &mut DVector<f64>| -> f64 {
             s.residuals(phasors, th, r);
@@ -716,8 +740,14 @@ impl FullbandIdentification {
             .try_inverse()
             .unwrap_or_else(|| DMatrix::from_element(np, np, f64::INFINITY))
             * sigma2;
-        let (stiffness, damping) = self.expand(&theta);
+        let (inertias, stiffness, damping) = self.expand(&theta);
         let se = |q: usize| cov[(q, q)].max(0.0).sqrt();
+        let (inertia_scale, inertia_scale_se) = if self.fit_inertia {
+            let q = self.chain_parameters();
+            (theta[q].exp(), theta[q].exp() * se(q))
+        } else {
+            (1.0, 0.0)
+        };
         let (stiffness_se, damping_se): (Vec<f64>, Vec<f64>) = match self.parameterization {
             Parameterization::Uniform => (
                 stiffness.iter().map(|k| k * se(0)).collect(),
@@ -730,7 +760,7 @@ impl FullbandIdentification {
         };
         let model: Vec<Complex<f64>> = phasors
             .iter()
-            .map(|ph| driving_point_impedance(&c.inertias, &stiffness, &damping, ph.frequency))
+            .map(|ph| driving_point_impedance(&inertias, &stiffness, &damping, ph.frequency))
             .collect();
         let rel_err: f64 = phasors
             .iter()
@@ -740,6 +770,10 @@ impl FullbandIdentification {
             / phasors.len() as f64;
         Ok(FullbandReport {
             parameterization: self.parameterization,
+            inertias,
+            inertia_scale,
+            inertia_scale_se,
+            inertia_fitted: self.fit_inertia,
             stiffness,
             stiffness_se,
             damping,
@@ -761,6 +795,15 @@ impl FullbandIdentification {
 pub struct FullbandReport {
     /// Uniform or per-link.
     pub parameterization: Parameterization,
+    /// `J_1..J_n`, kg·m²: the initial inertias times [`Self::inertia_scale`] (in the
+    /// actuator anchor's torque scale, like `k` and `B`).
+    pub inertias: Vec<f64>,
+    /// The fitted scale of the initial inertias (1 when not fitted), dimensionless.
+    pub inertia_scale: f64,
+    /// Its standard error (0 when not fitted).
+    pub inertia_scale_se: f64,
+    /// True when the inertia scale was fitted.
+    pub inertia_fitted: bool,
     /// `k_1..k_n`, N·m/rad (in the actuator anchor's torque scale).
     pub stiffness: Vec<f64>,
     /// Standard error of each `k_i`, N·m/rad.
@@ -789,10 +832,10 @@ pub struct FullbandReport {
 }
 
 impl FullbandReport {
-    /// The identified chain (inertias from `inertias`, kg·m²).
-    pub fn chain(&self, inertias: &[f64]) -> ChainParameters {
+    /// The identified chain: fitted inertias, stiffness and damping.
+    pub fn chain(&self) -> ChainParameters {
         ChainParameters {
-            inertias: inertias.to_vec(),
+            inertias: self.inertias.clone(),
             stiffness: self.stiffness.clone(),
             damping: self.damping.clone(),
         }
@@ -818,6 +861,15 @@ impl std::fmt::Display for FullbandReport {
             self.weighted_residual_variance,
             self.log_residual_rms
         )?;
+        if self.inertia_fitted {
+            writeln!(
+                f,
+                "  inertia scale {:.6} ± {:.2e} (ΣJ = {:.6e} kg·m²)",
+                self.inertia_scale,
+                self.inertia_scale_se,
+                self.inertias.iter().sum::<f64>()
+            )?;
+        }
         for i in 0..self.stiffness.len() {
             writeln!(
                 f,
@@ -930,6 +982,16 @@ mod tests {
         assert!((r.stiffness[0] / 1.5465 - 1.0).abs() < 1e-9, "{r}");
         assert!((r.damping[0] / 8.433e-4 - 1.0).abs() < 1e-7, "{r}");
         assert!(r.stiffness_se[0] < 1e-9, "{r}");
+        // Inertias given 7 % high (a CAD model): the scale is fitted with k and B.
+        ident.initial.inertias = TABLE1.iter().map(|j| 1.07 * j).collect();
+        let r = ident.identify_phasors(&ph).unwrap();
+        assert!((r.inertia_scale * 1.07 - 1.0).abs() < 1e-9, "{r}");
+        assert!((r.stiffness[0] / 1.5465 - 1.0).abs() < 1e-8, "{r}");
+        assert!((r.inertias[2] / TABLE1[2] - 1.0).abs() < 1e-9, "{r}");
+        // Held at the given inertias, the same phasors give a k off by about as much.
+        ident.fit_inertia = false;
+        let r = ident.identify_phasors(&ph).unwrap();
+        assert!((r.stiffness[0] / 1.5465 - 1.0).abs() > 0.02, "{r}");
     }
 
     #[test]

@@ -59,18 +59,58 @@
 //! motion's drift, exponential through the motor friction, leaks into the low
 //! lines far above that.)
 //!
+//! # Total inertia
+//!
+//! The centroid `θ_c = ∬τ̂_ref/ΣJ` takes `ΣJ` from the given inertias, and the
+//! deflection `θ_m - θ_c` is (ω/ω_1)²-small beside the motion: a CAD model 0.1 %
+//! off in `ΣJ` leaves 0.1 % of the motion in the "deflection", several times the
+//! deflection itself at 1-2 rad/s (measured through the runner on the paper's chain:
+//! k +50 % at +0.1 %, negative at +0.3 %). So by default
+//! ([`StiffnessIdentification::fit_total_inertia`]) `ΣJ` is fitted with `k'` and
+//! `B'`: with `θ_c = (1+α) θ̂_c + c1 t + c2`, the time-domain fit gets a column
+//! `θ̂_c` (coefficient `-k'α`), the phasor fit solves, per line,
+//! `Δ_l = r_l T_l (z0 - jω z1) + α P_l` (`P_l` the phasor of `θ̂_c`, `z0 ≈ 1/k'`,
+//! `z1 ≈ B'/k'²`), and `ΣJ ← ΣJ/(1+α)` is repeated until `α` vanishes, so the
+//! final fit is the fixed-inertia one at the fitted `ΣJ`. `∬τ` and `τ` scale
+//! differently across the lines (`1/ω²` against 1), so two or more lines separate
+//! them; one sine does not (`τ` and its double integral are proportional), and the
+//! fit then keeps the given `ΣJ` and says so in [`StiffnessReport::notes`]. The
+//! given inertias still set the shape `J_i/ΣJ` (and so `C`, which depends on the
+//! shape only). Measured on the `lab` preset (1 kHz, 16-bit encoder, 5 mA), lines at
+//! 2, 4 and 6 rad/s, three seeds: k within 0.35 % and ΣJ within 0.05 % for inertias
+//! given exactly or 5 % off (the fitted values do not depend on the given total);
+//! with `ΣJ` held at the exact value, 0.9-2.9 %; held 5 % off, -118 %. Like every
+//! torque, `ΣJ` is in the actuator anchor's torque scale.
+//!
+//! # Dynamic correction
+//!
+//! The quasi-static relation `θ_m - θ_c = C τ_ref/k` has an error of order
+//! `(ω/ω_1)²` (0.4 % in k at 2-6 rad/s on the paper's chain). The phasor fit divides
+//! it out: at each line, `r_l` is the deflection compliance `1/Z'_1 + 1/(ΣJω²)` of
+//! the undamped chain of the given shape at the fitted `k` and `ΣJ`
+//! ([`crate::fullband_identification::driving_point_impedance`]) over `C/k`, and the
+//! fit is repeated three times with the updated `r_l`
+//! ([`StiffnessIdentification::dynamic_correction`]). On the chain's own impedance
+//! the k error falls from 0.24 % to the 1e-4 floor of the trapezoidal double integral.
+//!
 //! # Sensitivity
 //!
 //! The deflection `θ_m - θ_c` is 0.2-1.5 % of the motion, so the estimate needs
 //! `τ̂_ref` and `Q[θ_m]` aligned to the same instants (the crate's
 //! [`crate::sample::SampleAligner`] and one `Q`), and noise-free enough that
 //! the double integral does not drift (noise integrated twice grows like
-//! `T^{3/2}`; the constants cannot remove it). With noisy data, fit short
-//! records, or a phasor fit at the excitation lines (not implemented yet).
+//! `T^{3/2}`; the constants cannot remove it). With noisy data use the phasor
+//! fit. What is left at the `lab` preset is the actuator model: `τ̂_ref` is
+//! 1-2e-4 off at the lines even noise-free (phase 1's fit), and a torque error
+//! that varies across the lines maps onto `k` through the deflection ratio; lines
+//! from 2 to 6 rad/s, where the deflection is 0.7-6 % of the motion, keep it
+//! below 0.4 % (1 to 5 rad/s at low amplitude: 9 %). In the rigid band `B` is
+//! rarely identified under noise ([`StiffnessReport::damping_identified`]).
 
 use crate::error::{EstimatorError, positive};
 use crate::filters::{LowPass, LowPassCascade};
 use crate::fit::{self, LeastSquaresReport};
+use crate::fullband_identification::driving_point_impedance;
 use crate::reflected_torque_observer::ReflectedTorqueObserver;
 use crate::rigid_motion::RigidMotion;
 use crate::sample::MeasuredSample;
@@ -198,6 +238,15 @@ pub struct StiffnessIdentification {
     /// Band limit applied to the regressors and the reflected torque alike
     /// before the fit (module docs, "Band limit"). Default: 4th order at 5 rad/s.
     pub band_limit: Option<BandLimit>,
+    /// Fit the chain's total inertia `ΣJ` jointly with `k` and `B` (module docs, "Total
+    /// inertia"); `inertias` then give only the shape (`J_i/ΣJ`) and the starting value.
+    /// Default true. With one excitation line (or a fit that cannot separate the two) the
+    /// report keeps `ΣJ` of `inertias` and says so in [`StiffnessReport::notes`].
+    pub fit_total_inertia: bool,
+    /// Phasor fit: divide out the chain's own departure from the quasi-static relation at
+    /// each line, computed from the given shape (inertias and stiffness ratios) at the
+    /// fitted `k` and `ΣJ` (module docs, "Dynamic correction"). Default true.
+    pub dynamic_correction: bool,
 }
 
 /// A low-pass cascade `(g/(s+g))^order` applied identically to every column
@@ -240,7 +289,15 @@ impl StiffnessIdentification {
             settle_time: 0.0,
             rcond: fit::DEFAULT_RCOND,
             band_limit: Some(BandLimit::default()),
+            fit_total_inertia: true,
+            dynamic_correction: true,
         }
+    }
+
+    /// Set whether the total inertia is fitted (builder style).
+    pub fn fit_total_inertia(mut self, fit: bool) -> Self {
+        self.fit_total_inertia = fit;
+        self
     }
 
     /// Set the mode (builder style).
@@ -249,32 +306,71 @@ impl StiffnessIdentification {
         self
     }
 
-    /// Fit a rigid-excitation record, with the centroid from eq. 26.
+    /// Fit a rigid-excitation record, with the centroid from eq. 26 (and, when
+    /// [`Self::fit_total_inertia`], the total inertia with it).
     pub fn identify(&self, record: &RigidRecord) -> Result<StiffnessReport, EstimatorError> {
-        let n = record.validate()?;
-        let total: f64 = self.inertias.iter().sum();
-        let rigid = RigidMotion::integrate(&record.reflected_torque, total, self.sample_period)?;
-        let _ = n;
-        self.fit(record, &rigid.angle, &rigid.velocity)
+        record.validate()?;
+        let model_total = self.model_total()?;
+        if !self.fit_total_inertia {
+            return self.time_domain(record, model_total, false);
+        }
+        // The centroid is ∬τ̂_ref/ΣJ: a wrong ΣJ leaves a part of the motion, a hundred
+        // times the deflection, in θ_m - θ̂_c. Fit the correction α of θ_c = (1+α) θ̂_c
+        // beside k', B', rescale ΣJ and refit until α vanishes.
+        let mut total = model_total;
+        let mut last = None;
+        for _ in 0..MAX_INERTIA_ITERATIONS {
+            let r = match self.time_domain(record, total, true) {
+                Ok(r) => r,
+                Err(e @ EstimatorError::RankDeficient { .. }) => {
+                    return self.fixed_inertia_fallback(
+                        record,
+                        model_total,
+                        format!("the total inertia could not be fitted ({e})"),
+                    );
+                }
+                Err(e) => return Err(e),
+            };
+            let alpha = r.inertia_correction;
+            if !(alpha.is_finite() && alpha > -0.9) {
+                return self.fixed_inertia_fallback(
+                    record,
+                    model_total,
+                    format!("the total-inertia fit diverged (correction {alpha:e})"),
+                );
+            }
+            total /= 1.0 + alpha;
+            let done = alpha.abs() < 1e-10;
+            last = Some(r);
+            if done {
+                break;
+            }
+        }
+        let mut r = last.expect("at least one iteration");
+        r.total_inertia = total;
+        r.model_total_inertia = model_total;
+        Ok(r)
     }
 
     /// The same fit with the centroid angle and velocity supplied (e.g. the true,
     /// `Q`-filtered centroid: the self-check that separates fit error from
-    /// observer error). The constants `c1, c2` are still fitted.
+    /// observer error). The constants `c1, c2` are still fitted; the total inertia is not.
     pub fn identify_with_centroid(
         &self,
         record: &RigidRecord,
         centroid_angle: &[f64],
         centroid_velocity: &[f64],
     ) -> Result<StiffnessReport, EstimatorError> {
-        self.fit(record, centroid_angle, centroid_velocity)
+        let total = self.model_total()?;
+        self.fit(record, centroid_angle, centroid_velocity, total, false)
     }
 
-    /// The drift-free alternative for noisy records: fit phasors of `τ̂_ref` and
-    /// `Q[θ_m]` at the known excitation `lines` (rad/s), and do the double
-    /// integration there, where it is the division `Θ_c = -T/(ΣJ ω²)`
-    /// (module docs, "Phasor fit"). Needs at least one line; two or more give
-    /// standard errors. The record's settle window is left out as in [`Self::identify`].
+    /// The drift-free alternative for noisy records: fit phasors of `τ̂_ref` and of the
+    /// deflection at the known excitation `lines` (rad/s) (module docs, "Phasor fit"),
+    /// with the total inertia when [`Self::fit_total_inertia`]. Needs at least two lines
+    /// (one line's two real rows determine `k'` and `B'` exactly, with nothing left for
+    /// a standard error or `ΣJ`). The record's settle window is left out as in
+    /// [`Self::identify`].
     pub fn identify_phasor(
         &self,
         record: &RigidRecord,
@@ -283,11 +379,11 @@ impl StiffnessIdentification {
         let n = record.validate()?;
         let dt = self.sample_period;
         positive("sample period", dt)?;
-        if lines.is_empty() {
+        if lines.len() < 2 {
             return Err(EstimatorError::InvalidParameter {
                 name: "number of excitation lines",
-                value: 0.0,
-                requirement: "at least 1",
+                value: lines.len() as f64,
+                requirement: "at least 2 (k' and B', and the total inertia, from two real rows per line)",
             });
         }
         for &w in lines {
@@ -300,7 +396,7 @@ impl StiffnessIdentification {
             }
         }
         let c = compliance_factor(&self.inertias, &self.stiffness_ratios)?;
-        let total: f64 = self.inertias.iter().sum();
+        let model_total = self.model_total()?;
         let skip = (self.settle_time.max(0.0) / dt).round() as usize;
         let m = n.saturating_sub(skip);
         if m < 2 * lines.len() + 8 {
@@ -309,14 +405,6 @@ impl StiffnessIdentification {
                 got: n,
             });
         }
-        // The deflection in the time domain: Δ(t) = Q[θ_m] - ∬τ̂_ref/ΣJ. The rigid
-        // motion cancels exactly here (whatever its drift); what is left is the
-        // deflection, the integration constants c1 t + c2 and the integrated
-        // noise, smooth and slow: a polynomial drift beside the lines takes both.
-        let rigid = RigidMotion::integrate(&record.reflected_torque, total, dt)?;
-        let delta: Vec<f64> = (0..n)
-            .map(|k| record.motor_angle[k] - rigid.angle[k])
-            .collect();
         let t0 = (skip + n - 1) as f64 * dt / 2.0;
         let span = (m as f64 * dt / 2.0).max(dt);
         let tk = |k: usize| (k as f64 * dt - t0) / span;
@@ -335,37 +423,203 @@ impl StiffnessIdentification {
             }
             (names, columns)
         };
-        let phasors = |x: &[f64], degree: i32| -> Result<Vec<(f64, f64)>, EstimatorError> {
+        let phasors = |x: &[f64], degree: i32| -> Result<Vec<Complex>, EstimatorError> {
             let (names, columns) = design(degree);
             let f = fit::least_squares(&names, &columns, &x[skip..n], self.rcond)?;
             // x = a cos + b sin = Re(X e^{jωt}) with X = a - j b.
             Ok((0..lines.len())
-                .map(|l| (f.values[2 * l], -f.values[2 * l + 1]))
+                .map(|l| Complex(f.values[2 * l], -f.values[2 * l + 1]))
                 .collect())
         };
         let tau = phasors(&record.reflected_torque, 0)?;
-        let deflection = phasors(&delta, DRIFT_DEGREE)?;
-        // Per line: T = (k' + jωB') Δ, two real rows.
-        let (mut col_k, mut col_b, mut rhs) = (Vec::new(), Vec::new(), Vec::new());
-        for (l, &w) in lines.iter().enumerate() {
-            let (tr, ti) = tau[l];
-            let (dr, di) = deflection[l];
-            col_k.push(dr);
-            col_b.push(-w * di);
-            rhs.push(tr);
-            col_k.push(di);
-            col_b.push(w * dr);
-            rhs.push(ti);
+        // ∬τ̂_ref (the centroid times ΣJ), once: every total inertia tried divides it.
+        let integral = RigidMotion::integrate(&record.reflected_torque, 1.0, dt)?;
+        // The deflection in the time domain, Δ(t) = Q[θ_m] - ∬τ̂_ref/ΣJ: the rigid motion
+        // cancels there exactly (whatever its drift) when ΣJ is right; what is left is the
+        // deflection, the integration constants c1 t + c2 and the integrated noise, smooth
+        // and slow: a polynomial drift beside the lines takes both.
+        let deflection_at = |total: f64| -> Result<Vec<Complex>, EstimatorError> {
+            let delta: Vec<f64> = (0..n)
+                .map(|k| record.motor_angle[k] - integral.angle[k] / total)
+                .collect();
+            phasors(&delta, DRIFT_DEGREE)
+        };
+        let centroid = if self.fit_total_inertia {
+            phasors(&integral.angle, DRIFT_DEGREE)?
+        } else {
+            Vec::new()
+        };
+        let mut notes = Vec::new();
+        let mut total = model_total;
+        let mut total_se = 0.0;
+        let mut fitted = false;
+        // r_l: the chain's deflection compliance at each line relative to the quasi-static
+        // C/k (module docs, "Dynamic correction"); 1 on the first pass.
+        let mut ratio = vec![1.0; lines.len()];
+        let passes = if self.dynamic_correction { 3 } else { 1 };
+        let mut report = None;
+        for _ in 0..passes {
+            if self.fit_total_inertia && !centroid.is_empty() {
+                // Per line, in compliance form: Δ_l = r_l T_l (z0 - jω z1) + α P_l, P_l the
+                // phasor of ∬τ̂_ref/ΣJ and θ_c = (1+α) ∬τ̂_ref/ΣJ + c1 t + c2; linear in
+                // z0 ≈ 1/k', z1 ≈ B'/k'², α. Rescale ΣJ by 1/(1+α) and repeat until α vanishes.
+                let mut outcome: Result<(), String> = Ok(());
+                for _ in 0..MAX_INERTIA_ITERATIONS {
+                    let delta = deflection_at(total)?;
+                    let (mut cz0, mut cz1, mut ca, mut rhs) =
+                        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                    for (l, &w) in lines.iter().enumerate() {
+                        let p = centroid[l].scale(1.0 / total);
+                        let t = tau[l].scale(ratio[l]);
+                        let jwt = Complex(w * t.1, -w * t.0); // -jω r T
+                        cz0.extend([t.0, t.1]);
+                        cz1.extend([jwt.0, jwt.1]);
+                        ca.extend([p.0, p.1]);
+                        rhs.extend([delta[l].0, delta[l].1]);
+                    }
+                    let names = vec![
+                        "compliance z0 [r T]".to_owned(),
+                        "damping z1 [-jω r T]".to_owned(),
+                        "centroid correction α [P]".to_owned(),
+                    ];
+                    match fit::least_squares(&names, &[cz0, cz1, ca], &rhs, self.rcond) {
+                        Ok(f) => {
+                            let alpha = f.values[2];
+                            if !(alpha.is_finite() && alpha > -0.9 && f.values[0] > 0.0) {
+                                outcome = Err(format!(
+                                    "the total-inertia fit diverged (correction {alpha:e}, compliance {:e})",
+                                    f.values[0]
+                                ));
+                                break;
+                            }
+                            total /= 1.0 + alpha;
+                            // se of ΣJ/(1+α) at α ≈ 0.
+                            total_se = total * f.standard_errors[2];
+                            if alpha.abs() < 1e-10 {
+                                break;
+                            }
+                        }
+                        Err(e) => {
+                            outcome = Err(format!("the total inertia could not be fitted ({e})"));
+                            break;
+                        }
+                    }
+                }
+                match outcome {
+                    Ok(()) => fitted = true,
+                    Err(why) => {
+                        notes.push(format!(
+                            "{why}; ΣJ = {model_total:e} kg·m² of the given inertias is used"
+                        ));
+                        total = model_total;
+                        total_se = 0.0;
+                        fitted = false;
+                    }
+                }
+            }
+            let deflection = deflection_at(total)?;
+            // Per line: T = (k' + jωB') Δ/r, two real rows.
+            let (mut col_k, mut col_b, mut rhs) = (Vec::new(), Vec::new(), Vec::new());
+            for (l, &w) in lines.iter().enumerate() {
+                let Complex(tr, ti) = tau[l];
+                let Complex(dr, di) = deflection[l].scale(1.0 / ratio[l]);
+                col_k.push(dr);
+                col_b.push(-w * di);
+                rhs.push(tr);
+                col_k.push(di);
+                col_b.push(w * dr);
+                rhs.push(ti);
+            }
+            let fit_names = vec![
+                "stiffness k' [Re/Im Δ]".to_owned(),
+                "damping B' [jω Δ]".to_owned(),
+            ];
+            let fit = fit::least_squares(&fit_names, &[col_k, col_b], &rhs, self.rcond)?;
+            let k_link = c * fit.values[0];
+            report = Some(self.report(c, fit, 0.0, 0.0, 0.0));
+            if !(k_link.is_finite() && k_link > 0.0) {
+                break;
+            }
+            ratio = self.dynamic_ratio(total, k_link, lines);
         }
-        let fit_names = vec![
-            "stiffness k' [Re/Im Δ]".to_owned(),
-            "damping B' [jω Δ]".to_owned(),
-        ];
-        let fit = fit::least_squares(&fit_names, &[col_k, col_b], &rhs, self.rcond)?;
-        Ok(self.report(c, fit, 0.0, 0.0))
+        let mut r = report.expect("at least one pass");
+        r.total_inertia = total;
+        r.total_inertia_se = total_se;
+        r.total_inertia_fitted = fitted;
+        r.model_total_inertia = model_total;
+        if notes.len() > 1 {
+            notes.truncate(1);
+        }
+        r.notes = notes;
+        Ok(r)
     }
 
-    fn report(&self, c: f64, fit: LeastSquaresReport, c1: f64, c2: f64) -> StiffnessReport {
+    /// `r_l`: the deflection compliance `1/Z'_1 + 1/(ΣJ ω²)` of the undamped chain of the
+    /// given shape at total inertia `total` and link-1 stiffness `k`, over its quasi-static
+    /// value `C/k`, at each line (module docs, "Dynamic correction"; 1 for one mass).
+    fn dynamic_ratio(&self, total: f64, k: f64, lines: &[f64]) -> Vec<f64> {
+        let shape_total: f64 = self.inertias.iter().sum();
+        let inertias: Vec<f64> = self.inertias.iter().map(|j| j * total / shape_total).collect();
+        let stiffness: Vec<f64> = self.stiffness_ratios.iter().map(|r| r * k).collect();
+        let damping = vec![0.0; inertias.len()];
+        let c = compliance_factor(&self.inertias, &self.stiffness_ratios).unwrap_or(1.0);
+        lines
+            .iter()
+            .map(|&w| {
+                let z = driving_point_impedance(&inertias, &stiffness, &damping, w);
+                let compliance = 1.0 / z.re + 1.0 / (total * w * w);
+                let r = compliance * k / c;
+                if r.is_finite() && r > 0.0 { r } else { 1.0 }
+            })
+            .collect()
+    }
+
+    fn model_total(&self) -> Result<f64, EstimatorError> {
+        if self.inertias.is_empty() {
+            return Err(EstimatorError::InvalidChain(
+                "a chain needs at least one mass".into(),
+            ));
+        }
+        let total: f64 = self.inertias.iter().sum();
+        positive("total inertia", total)?;
+        Ok(total)
+    }
+
+    /// The time-domain fit with the centroid `∬τ̂_ref/total`.
+    fn time_domain(
+        &self,
+        record: &RigidRecord,
+        total: f64,
+        with_inertia: bool,
+    ) -> Result<StiffnessReport, EstimatorError> {
+        let rigid = RigidMotion::integrate(&record.reflected_torque, total, self.sample_period)?;
+        let mut r = self.fit(record, &rigid.angle, &rigid.velocity, total, with_inertia)?;
+        r.total_inertia = total;
+        Ok(r)
+    }
+
+    fn fixed_inertia_fallback(
+        &self,
+        record: &RigidRecord,
+        model_total: f64,
+        why: String,
+    ) -> Result<StiffnessReport, EstimatorError> {
+        let mut r = self.time_domain(record, model_total, false)?;
+        r.model_total_inertia = model_total;
+        r.notes.push(format!(
+            "{why}; ΣJ = {model_total:e} kg·m² of the given inertias is used"
+        ));
+        Ok(r)
+    }
+
+    fn report(
+        &self,
+        c: f64,
+        fit: LeastSquaresReport,
+        c1: f64,
+        c2: f64,
+        inertia_correction: f64,
+    ) -> StiffnessReport {
         let (kp, bp) = (fit.values[0], fit.values[1]);
         let (kp_se, bp_se) = (fit.standard_errors[0], fit.standard_errors[1]);
         let factor = match self.mode {
@@ -374,6 +628,7 @@ impl StiffnessIdentification {
         };
         let stiffness = factor * kp;
         let damping = factor * bp;
+        let total: f64 = self.inertias.iter().sum();
         StiffnessReport {
             mode: self.mode,
             compliance_factor: c,
@@ -387,6 +642,13 @@ impl StiffnessIdentification {
                 .map(|r| r * stiffness)
                 .collect(),
             link_damping: self.stiffness_ratios.iter().map(|r| r * damping).collect(),
+            total_inertia: total,
+            total_inertia_se: 0.0,
+            total_inertia_fitted: false,
+            model_total_inertia: total,
+            inertia_shape: self.inertias.iter().map(|j| j / total).collect(),
+            inertia_correction,
+            notes: Vec::new(),
             c1,
             c2,
             fit,
@@ -398,6 +660,8 @@ impl StiffnessIdentification {
         record: &RigidRecord,
         centroid: &[f64],
         centroid_velocity: &[f64],
+        total: f64,
+        with_inertia: bool,
     ) -> Result<StiffnessReport, EstimatorError> {
         let n = record.validate()?;
         for (what, len) in [
@@ -416,9 +680,9 @@ impl StiffnessIdentification {
         let dt = self.sample_period;
         positive("sample period", dt)?;
         let skip = (self.settle_time.max(0.0) / dt).round() as usize;
-        if n <= skip + 5 {
+        if n <= skip + 6 {
             return Err(EstimatorError::RecordTooShort {
-                needed: skip + 6,
+                needed: skip + 7,
                 got: n,
             });
         }
@@ -433,6 +697,11 @@ impl StiffnessIdentification {
             .collect();
         let mut t: Vec<f64> = range.clone().map(|k| k as f64 * dt).collect();
         let mut one = vec![1.0; t.len()];
+        let mut motion: Vec<f64> = if with_inertia {
+            centroid[range.clone()].to_vec()
+        } else {
+            Vec::new()
+        };
         let mut rhs: Vec<f64> = record.reflected_torque[range].to_vec();
         if let Some(b) = self.band_limit {
             if !(b.bandwidth.is_finite() && b.bandwidth > 0.0) || b.order == 0 {
@@ -444,22 +713,23 @@ impl StiffnessIdentification {
             }
             let stage = LowPass::new(b.bandwidth, dt)?;
             let cascade = LowPassCascade::new(vec![stage; b.order]);
-            for col in [&mut xi, &mut eta, &mut t, &mut one, &mut rhs] {
-                *col = cascade.filter(col);
-            }
             // The filter's own start-up (5 time constants per stage) is left out too.
             let warm = ((5.0 * b.order as f64 / b.bandwidth) / dt).ceil() as usize;
-            if xi.len() <= warm + 5 {
+            if xi.len() <= warm + 6 {
                 return Err(EstimatorError::RecordTooShort {
-                    needed: skip + warm + 6,
+                    needed: skip + warm + 7,
                     got: n,
                 });
             }
-            for col in [&mut xi, &mut eta, &mut t, &mut one, &mut rhs] {
+            for col in [&mut xi, &mut eta, &mut t, &mut one, &mut rhs, &mut motion] {
+                if col.is_empty() {
+                    continue;
+                }
+                *col = cascade.filter(col);
                 col.drain(..warm);
             }
         }
-        let names: Vec<String> = [
+        let mut names: Vec<String> = [
             "stiffness k' [θ_m - θ̂_c]",
             "damping B' [θ̇_m - θ̂̇_c]",
             "-k' c1 [t]",
@@ -468,11 +738,43 @@ impl StiffnessIdentification {
         .iter()
         .map(|s| s.to_string())
         .collect();
-        let fit = fit::least_squares(&names, &[xi, eta, t, one], &rhs, self.rcond)?;
+        let mut columns = vec![xi, eta, t, one];
+        if with_inertia {
+            names.push("-k' α [θ̂_c]".to_owned());
+            columns.push(motion);
+        }
+        let fit = fit::least_squares(&names, &columns, &rhs, self.rcond)?;
         let kp = fit.values[0];
+        let alpha = if with_inertia {
+            -fit.values[4] / kp
+        } else {
+            0.0
+        };
         let c1 = -fit.values[2] / kp;
         let c2 = -(fit.values[3] + fit.values[1] * c1) / kp;
-        Ok(self.report(c, fit, c1, c2))
+        let mut r = self.report(c, fit, c1, c2, alpha);
+        r.total_inertia = total;
+        if with_inertia {
+            // θ_c = (1+α) θ̂_c: ΣJ_fit = total/(1+α), its relative se that of α.
+            let se_alpha = r.fit.standard_errors[4] / kp.abs();
+            r.total_inertia_se = total * se_alpha;
+            r.total_inertia_fitted = true;
+        }
+        Ok(r)
+    }
+}
+
+/// Most rescalings of the total inertia (each converges the correction by orders of
+/// magnitude; 8 is far more than the fits need).
+pub const MAX_INERTIA_ITERATIONS: usize = 8;
+
+/// A complex number as (re, im), for the per-line algebra of the phasor fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Complex(f64, f64);
+
+impl Complex {
+    fn scale(self, s: f64) -> Self {
+        Complex(self.0 * s, self.1 * s)
     }
 }
 
@@ -500,12 +802,55 @@ pub struct StiffnessReport {
     pub link_stiffness: Vec<f64>,
     /// Per-link damping `r_j · B`, N·m·s/rad.
     pub link_damping: Vec<f64>,
+    /// Total inertia `ΣJ` of the centroid the fit used, kg·m² (in the anchor's torque
+    /// scale, like `k`): fitted when [`Self::total_inertia_fitted`], else the given one.
+    pub total_inertia: f64,
+    /// Its standard error, kg·m² (0 when not fitted).
+    pub total_inertia_se: f64,
+    /// True when `ΣJ` was fitted with `k` and `B`.
+    pub total_inertia_fitted: bool,
+    /// `ΣJ` of the inertias the fit was given (the model's), kg·m².
+    pub model_total_inertia: f64,
+    /// The given inertias' shape `J_i/ΣJ` (sums to 1): [`Self::inertias`] scales it.
+    pub inertia_shape: Vec<f64>,
+    /// The last centroid correction `α` of the time-domain fit (`θ_c = (1+α) θ̂_c`; 0 when
+    /// converged or not fitted), dimensionless.
+    pub inertia_correction: f64,
+    /// What the fit could not do and what it used instead (e.g. a total inertia that one
+    /// excitation line cannot separate from the deflection).
+    pub notes: Vec<String>,
     /// Integration constant `c1` of eq. 26, rad/s.
     pub c1: f64,
     /// Integration constant `c2` of eq. 26, rad.
     pub c2: f64,
     /// The least-squares report (columns `k'`, `B'`, constants).
     pub fit: LeastSquaresReport,
+}
+
+impl StiffnessReport {
+    /// The chain inertias `J_i` the fit implies: the given shape at the fitted total, kg·m².
+    pub fn inertias(&self) -> Vec<f64> {
+        self.inertia_shape
+            .iter()
+            .map(|s| s * self.total_inertia)
+            .collect()
+    }
+
+    /// `k` is identified: finite, positive and larger than its standard error.
+    pub fn stiffness_identified(&self) -> bool {
+        significant(self.stiffness, self.stiffness_se)
+    }
+
+    /// `B` is identified: finite, positive and larger than its standard error. In the
+    /// rigid band `Bω/k` is about 1e-3, so under sensor noise it often is not.
+    pub fn damping_identified(&self) -> bool {
+        significant(self.damping, self.damping_se)
+    }
+}
+
+/// A fitted value that means something: finite, positive and above its standard error.
+pub fn significant(value: f64, standard_error: f64) -> bool {
+    value.is_finite() && value > 0.0 && standard_error.is_finite() && standard_error < value
 }
 
 impl std::fmt::Display for StiffnessReport {
@@ -520,6 +865,19 @@ impl std::fmt::Display for StiffnessReport {
             self.damping,
             self.damping_se
         )?;
+        if self.total_inertia_fitted {
+            writeln!(
+                f,
+                "total inertia ΣJ = {:.6e} ± {:.2e} kg·m² (given {:.6e}, {:+.3} %)",
+                self.total_inertia,
+                self.total_inertia_se,
+                self.model_total_inertia,
+                100.0 * (self.total_inertia / self.model_total_inertia - 1.0)
+            )?;
+        }
+        for n in &self.notes {
+            writeln!(f, "note: {n}")?;
+        }
         write!(f, "{}", self.fit)
     }
 }
@@ -589,5 +947,134 @@ mod tests {
             .identify(&rec)
             .unwrap();
         assert!((corr.stiffness / paper.stiffness - corr.compliance_factor).abs() < 1e-12);
+    }
+
+    /// The record of [`recovers_exact_stiffness_damping_and_constants_from_analytic_signals`]:
+    /// eq. 27 exact in paper form, three lines.
+    fn analytic_record(kp: f64, bp: f64, dt: f64, n: usize) -> (RigidRecord, Vec<f64>) {
+        let total: f64 = TABLE1.iter().sum();
+        let (c1, c2) = (0.7, -0.2);
+        let lines = [(1.0, 2e-3, 0.3), (1.7, 1.2e-3, 1.1), (2.4, 0.8e-3, 2.0)];
+        let mut rec = RigidRecord::default();
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let (mut d, mut dd, mut th, mut thd) = (0.0, 0.0, 0.0, 0.0);
+            for &(w, a, ph) in &lines {
+                let s: f64 = w * t + ph;
+                d += a * s.sin();
+                dd += a * w * s.cos();
+                let (s0, c0) = ph.sin_cos();
+                let ii_sin = -s.sin() / (w * w) + c0 * t / w + s0 / (w * w);
+                let ii_cos = -s.cos() / (w * w) - s0 * t / w + c0 / (w * w);
+                th += a * (kp * ii_sin + bp * w * ii_cos) / total;
+                thd += a * (kp * (c0 - s.cos()) / w + bp * w * (s.sin() - s0) / w) / total;
+            }
+            rec.reflected_torque.push(kp * d + bp * dd);
+            rec.motor_angle.push(th + c1 * t + c2 + d);
+            rec.motor_velocity.push(thd + c1 + dd);
+        }
+        (rec, lines.iter().map(|l| l.0).collect())
+    }
+
+    /// The given inertias 5 % high or 10 % low (a CAD model): with ΣJ fixed the
+    /// deflection is swamped by the motion left in θ_m - θ̂_c; fitted, k, B and ΣJ come
+    /// back exactly, in the time domain and by phasors.
+    #[test]
+    fn a_wrong_total_inertia_is_fitted_in_both_forms() {
+        let (dt, n) = (1e-3, 40_000);
+        let (kp, bp) = (0.958, 5.2e-4);
+        let (rec, lines) = analytic_record(kp, bp, dt, n);
+        let total: f64 = TABLE1.iter().sum();
+        for scale in [1.05, 0.9] {
+            let model: Vec<f64> = TABLE1.iter().map(|j| j * scale).collect();
+            let mut ident = StiffnessIdentification::new(model.clone(), dt).mode(Mode::Paper);
+            // The record is quasi-static by construction (no chain behind it).
+            ident.dynamic_correction = false;
+            for (form, r) in [
+                ("time domain", ident.identify(&rec).unwrap()),
+                ("phasor", ident.identify_phasor(&rec, &lines).unwrap()),
+            ] {
+                assert!(r.total_inertia_fitted, "{form}: {r}");
+                assert!(
+                    ((r.total_inertia - total) / total).abs() < 1e-6,
+                    "{form} ×{scale}: {r}"
+                );
+                assert!(((r.stiffness - kp) / kp).abs() < 1e-4, "{form} ×{scale}: {r}");
+                assert!(((r.damping - bp) / bp).abs() < 2e-2, "{form} ×{scale}: {r}");
+                let sum: f64 = r.inertias().iter().sum();
+                assert!((sum / total - 1.0).abs() < 1e-6);
+                assert!(r.stiffness_identified() && r.damping_identified());
+            }
+            // Held at the given ΣJ, the same record gives a k far off.
+            let fixed = ident.clone().fit_total_inertia(false).identify(&rec).unwrap();
+            assert!(((fixed.stiffness - kp) / kp).abs() > 0.5, "{fixed}");
+        }
+    }
+
+    /// A record from the chain itself (Table I, its exact driving-point impedance at
+    /// lines up to 6 rad/s, where the quasi-static relation is 0.4 % off): with the
+    /// dynamic correction k comes back within 3e-4 (the trapezoidal double integral at
+    /// 1 kHz is (ω dt)²/6 off the motion, 1e-4 of the deflection at 2 rad/s) and ΣJ
+    /// within 1e-5, from inertias 5 % high; without it k carries the (ω/ω_1)² error.
+    #[test]
+    fn the_dynamic_correction_removes_the_quasi_static_error_of_a_real_chain() {
+        let dt = 1e-3;
+        let (k, b) = (1.5465, 8.433e-4);
+        let lines = [2.0, 4.0, 6.0];
+        let mut rec = RigidRecord::default();
+        for n in 0..60_000 {
+            let t = n as f64 * dt;
+            let (mut th, mut tau) = (0.0, 0.0);
+            for (l, &w) in lines.iter().enumerate() {
+                let z = driving_point_impedance(&TABLE1, &[k; 3], &[b; 3], w);
+                let x = nalgebra::Complex::from_polar(1.0 / (1.0 + l as f64), 0.7 * l as f64)
+                    * nalgebra::Complex::from_polar(1.0, w * t);
+                th += x.re;
+                tau += (z * x).re;
+            }
+            rec.reflected_torque.push(tau);
+            rec.motor_angle.push(th);
+            rec.motor_velocity.push(0.0);
+        }
+        let total: f64 = TABLE1.iter().sum();
+        let model: Vec<f64> = TABLE1.iter().map(|j| 1.05 * j).collect();
+        let mut ident = StiffnessIdentification::new(model, dt);
+        let r = ident.identify_phasor(&rec, &lines).unwrap();
+        assert!((r.stiffness / k - 1.0).abs() < 3e-4, "{r}");
+        assert!((r.total_inertia / total - 1.0).abs() < 1e-5, "{r}");
+        ident.dynamic_correction = false;
+        let r = ident.identify_phasor(&rec, &lines).unwrap();
+        let e = r.stiffness / k - 1.0;
+        assert!(e.abs() > 2e-3 && e.abs() < 1e-2, "{e}: {r}");
+    }
+
+    /// One sine cannot separate ∬τ/ΣJ from the deflection (τ and its double integral
+    /// are proportional): the time-domain fit keeps the given ΣJ and says so; the phasor
+    /// fit refuses one line. A negative or noise-sized value is not "identified".
+    #[test]
+    fn one_line_keeps_the_given_inertia_with_a_note_and_significance_is_checked() {
+        let (dt, total) = (1e-3, TABLE1.iter().sum::<f64>());
+        let (kp, w, a) = (0.958, 1.7, 2e-3);
+        let mut rec = RigidRecord::default();
+        for k in 0..40_000 {
+            let t = k as f64 * dt;
+            let d = a * (w * t).sin();
+            let tau = kp * d;
+            // θ_c = ∬τ/ΣJ (from rest at sin, so the constants are c1 = kp a/(w ΣJ), c2 = 0).
+            let th = kp * a * (-(w * t).sin() / (w * w) + t / w) / total;
+            rec.reflected_torque.push(tau);
+            rec.motor_angle.push(th + d);
+            rec.motor_velocity.push(kp * a * (1.0 - (w * t).cos()) / (w * total) + a * w * (w * t).cos());
+        }
+        let ident = StiffnessIdentification::new(TABLE1.to_vec(), dt).mode(Mode::Paper);
+        let r = ident.identify(&rec).unwrap();
+        assert!(!r.total_inertia_fitted, "{r}");
+        assert!(r.notes[0].contains("could not be fitted"), "{:?}", r.notes);
+        assert!(((r.stiffness - kp) / kp).abs() < 1e-4, "{r}");
+        assert!(ident.identify_phasor(&rec, &[w]).is_err());
+        assert!(!significant(-1.0, 0.1));
+        assert!(!significant(1.0, 1.0));
+        assert!(!significant(f64::NAN, 0.1));
+        assert!(significant(1.0, 0.5));
     }
 }
