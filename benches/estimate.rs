@@ -11,7 +11,7 @@ use std::path::Path;
 use criterion::{Criterion, criterion_group, criterion_main};
 use flexsense::estimate::{self, LogPaths};
 use flexsense::rig::{self, LogKind};
-use flexsense::{experiment, logs, scenario};
+use flexsense::{logs, scenario, simulated};
 
 fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -29,7 +29,7 @@ fn bench(c: &mut Criterion) {
     );
     let s = scenario::parse(&path, text.into_bytes()).expect("scenario");
     let plan = scenario::convert::plan(&s, None).expect("plan");
-    let outcome = experiment::execute(&plan, &mut |_, _| {}).expect("simulation");
+    let outcome = simulated::execute(&plan, &mut |_, _| {}).expect("simulation");
     let dir = tempfile::tempdir().expect("tempdir");
     estimate::export_logs(dir.path(), &plan, &outcome).expect("export");
     let paths = LogPaths {

@@ -109,6 +109,10 @@ pub struct RunData {
     /// The methods whose estimates carry exactly the low-pass of the
     /// [`Source::TruthFiltered`] channels (their `nrmse_filtered` is meaningful).
     pub filtered_for: Vec<String>,
+    /// The methods whose estimates depend on an oracle (a model field the scenario took
+    /// from the simulator's truth), with those fields: the sinks mark them
+    /// ([`RunData::label`]).
+    pub oracle_methods: Vec<(String, Vec<String>)>,
     /// The physics engine's bodies (rapier engine only; empty otherwise).
     pub bodies: Vec<BodyTrack>,
     /// The engine's contact points (rapier engine with a contact only; empty otherwise).
@@ -151,4 +155,37 @@ impl RunData {
     pub fn masses(&self) -> usize {
         self.inertias.len()
     }
+
+    /// The oracle fields `method`'s estimates depend on (empty: none).
+    pub fn oracle_fields(&self, method: &str) -> &[String] {
+        self.oracle_methods
+            .iter()
+            .find(|(m, _)| m == method)
+            .map_or(&[], |(_, f)| f.as_slice())
+    }
+
+    /// The label of a source in CSV column names and Rerun entity paths: [`Source::label`],
+    /// with `_oracle` appended for an estimate that depends on an oracle.
+    pub fn label(&self, source: &Source) -> String {
+        match source {
+            Source::Estimate(m) if !self.oracle_fields(m).is_empty() => format!("{m}_oracle"),
+            s => s.label().to_owned(),
+        }
+    }
+}
+
+/// A record of one offline phase (or the main run) as the drive measured it, for
+/// `identification.csv` and exported logs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseRecord {
+    /// `actuator`, `chain`, `fullband` or `run`.
+    pub phase: &'static str,
+    /// Sample times, s.
+    pub time: Vec<f64>,
+    /// Measured current, A.
+    pub current: Vec<f64>,
+    /// Measured angle, rad.
+    pub angle: Vec<f64>,
+    /// Measured velocity, rad/s.
+    pub velocity: Vec<f64>,
 }

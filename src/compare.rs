@@ -25,9 +25,11 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use crate::channels::Source;
-use crate::experiment::{self, Outcome};
+use crate::estimation::Progress;
 use crate::metrics::{Expectation, ParameterResult, SignalResult};
-use crate::scenario::{self, convert::METHODS};
+use crate::scenario;
+use crate::setup::{ChainSetup, METHODS};
+use crate::simulated::{self, Outcome};
 
 /// Errors of one signal of one method, with its lag.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -258,9 +260,16 @@ impl CompareReport {
         }
         let _ = writeln!(s);
         type Cell = fn(&CompareSignal) -> String;
-        let metrics: [(&str, Cell); 5] = [
+        let metrics: [(&str, Cell); 6] = [
             ("rmse", |r| format!("{:.3e}", r.errors.rmse)),
-            ("nrmse", |r| format!("{:.3}%", 100.0 * r.errors.nrmse)),
+            ("nrmse", |r| {
+                r.errors
+                    .nrmse
+                    .map_or("n/a".into(), |v| format!("{:.3}%", 100.0 * v))
+            }),
+            ("skill", |r| {
+                r.errors.skill.map_or("n/a".into(), |v| format!("{v:.3}"))
+            }),
             ("max_error", |r| format!("{:.3e}", r.errors.max_error)),
             ("lag", |r| {
                 r.lag_samples.map_or("-".into(), |l| format!("{l:.1} smp"))
@@ -292,12 +301,14 @@ fn ordered<'a>(it: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
 /// Phase 2 fitted both ways (module docs): a time-domain fit gains a phasor fit at the
 /// sines of its input (when it has any), a phasor fit gains a time-domain fit.
 pub fn add_other_fit(plan: &mut scenario::convert::Plan) {
-    if let Some(scenario::convert::ChainPlan::Experiment { sim, spec, .. }) = &mut plan.chain {
+    if let (Some(ChainSetup::Measured(spec)), Some(sim)) =
+        (&mut plan.setup.chain, plan.chain_sim.as_ref())
+    {
         let other = match spec.phasor_lines {
             Some(_) => Some(None),
             None => {
-                let lines = scenario::convert::sine_lines(&sim.input);
-                (!lines.is_empty()).then_some(Some(lines))
+                let lines = scenario::convert::sine_lines(&sim.sim.input);
+                (lines.len() >= 2).then_some(Some(lines))
             }
         };
         spec.extra_fits.extend(other);
@@ -308,14 +319,14 @@ pub fn add_other_fit(plan: &mut scenario::convert::Plan) {
 pub fn execute(
     path: &Path,
     seed: Option<u64>,
-    progress: experiment::Progress<'_>,
+    progress: Progress<'_>,
 ) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
     let s = scenario_with_everything(path)?;
     let mut plan = scenario::convert::plan(&s, seed)?;
     add_other_fit(&mut plan);
-    let outcome = experiment::execute(&plan, progress)
+    let outcome = simulated::execute(&plan, progress)
         .with_context(|| format!("{}: the run failed", path.display()))?;
-    let report = report(&outcome, plan.settle, plan.run.timing.sample_period);
+    let report = report(&outcome, plan.settle(), plan.run.timing.sample_period);
     Ok((plan, outcome, report))
 }
 
@@ -367,7 +378,7 @@ pub fn run_cli(
     }
     println!(
         "estimated signals (after the {} s settling window; NRMSE = RMSE / RMS of the truth; lag = least-squares delay of the estimate behind the truth):\n{}",
-        plan.settle,
+        plan.settle(),
         report.signal_table()
     );
     if !outcome.expectations.is_empty() {

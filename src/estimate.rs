@@ -2,8 +2,8 @@
 //! simulated experiment written as such logs (`flexsense run --export-logs`).
 //!
 //! [`estimate_logs`] reads the rig file's settings and the logs, and hands the measured
-//! samples to [`experiment::estimate_with`] (with the rig's Kalman tuning), the function the simulated `run` uses, so that
-//! exported logs reproduce a run's estimates exactly. Without a truth there are no errors:
+//! samples to the stages of [`crate::estimation`], the ones the simulated `run` uses, so
+//! that exported logs reproduce a run's estimates exactly. Without a truth there are no errors:
 //! the parameters carry `truth: null`, and each estimated signal is summarised by its RMS
 //! and largest magnitude after the rig's `run.settle_s`.
 
@@ -13,12 +13,14 @@ use anyhow::{Context, Result, bail};
 use flexsense_estimators::sample::MeasuredSample;
 use serde::Serialize;
 
-use crate::channels::{RunData, Source, TextReport};
-use crate::experiment::{self, ActuatorPhase, ChainPhase, Outcome, PhaseRecord, Progress};
+use crate::channels::{PhaseRecord, RunData, Source, TextReport};
+use crate::estimation::{self, Identified, Progress};
 use crate::logs::{self, Encoder, Warning};
 use crate::metrics::ParameterResult;
-use crate::rig::{self, ActuatorSetup, ChainSetup, LogKind, Rig};
+use crate::rig::{self, LogKind, Rig};
 use crate::scenario::convert::Plan;
+use crate::setup::{ActuatorSetup, ChainSetup};
+use crate::simulated::Outcome;
 
 /// The logs of one experiment on a rig.
 #[derive(Debug, Clone, Default)]
@@ -57,6 +59,8 @@ pub struct Estimated {
     pub phases: Vec<PhaseRecord>,
     /// What the log reader tolerated.
     pub warnings: Vec<Warning>,
+    /// What could not be identified or run, and what was used instead.
+    pub notes: Vec<String>,
 }
 
 /// The `--report FILE.json` document of `estimate`: the schema of `run`'s report, where
@@ -91,95 +95,94 @@ fn phase_record(phase: &'static str, log: &logs::Log) -> PhaseRecord {
     }
 }
 
-/// Run the estimators on measured logs with a rig file's settings.
+/// Run the estimators on measured logs with a rig file's settings: the same stages as a
+/// simulated run ([`crate::estimation`]), without the full-band phase.
 pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Result<Estimated> {
+    let setup = &rig.setup;
     let mut warnings = Vec::new();
     let mut phases = Vec::new();
-    let actuator = match (&rig.actuator, &paths.unloaded) {
-        (ActuatorSetup::Measured { .. }, None) => bail!(
+    let measured_actuator = matches!(setup.actuator, ActuatorSetup::Measured { .. });
+    let unloaded = match (measured_actuator, &paths.unloaded) {
+        (true, None) => bail!(
             "the rig file fits phase 1 to a log (identification.actuator has no `known`): give --unloaded LOG.csv"
         ),
-        (ActuatorSetup::Nominal | ActuatorSetup::Known { .. }, Some(p)) => bail!(
+        (false, Some(p)) => bail!(
             "{}: --unloaded given, but the rig file knows the actuator (identification.actuator.known): drop one",
             p.display()
         ),
-        (ActuatorSetup::Nominal, None) => ActuatorPhase::Nominal,
-        (ActuatorSetup::Known { regressors, values }, None) => ActuatorPhase::Known {
-            regressors: regressors.clone(),
-            values: values.clone(),
-        },
-        (
-            ActuatorSetup::Measured {
-                settle,
-                basis,
-                anchor,
-            },
-            Some(p),
-        ) => {
+        (false, None) => None,
+        (true, Some(p)) => {
             let log = read_log(rig, p, LogKind::Unloaded, &mut warnings)?;
             phases.push(phase_record("actuator", &log));
-            ActuatorPhase::Measured {
-                samples: log.samples,
-                settle: *settle,
-                basis: basis.clone(),
-                anchor: *anchor,
-            }
+            Some(log.samples)
         }
     };
-    let chain = match (&rig.chain, &paths.rigid) {
-        (None, Some(p)) => bail!(
+    let measured_chain = matches!(setup.chain, Some(ChainSetup::Measured(_)));
+    let rigid = match (&setup.chain, measured_chain, &paths.rigid) {
+        (None, _, Some(p)) => bail!(
             "{}: --rigid given, but the rig's chain has no masses",
             p.display()
         ),
-        (None, None) => None,
-        (Some(ChainSetup::Measured(_)), None) => bail!(
+        (Some(_), true, None) => bail!(
             "the rig file fits phase 2 to a log (identification.chain has no `known`): give --rigid LOG.csv"
         ),
-        (Some(ChainSetup::Known { .. }), Some(p)) => bail!(
+        (Some(_), false, Some(p)) => bail!(
             "{}: --rigid given, but the rig file knows the chain (identification.chain.known): drop one",
             p.display()
         ),
-        (Some(ChainSetup::Known { stiffness, damping }), None) => Some(ChainPhase::Known {
-            stiffness: stiffness.clone(),
-            damping: damping.clone(),
-        }),
-        (Some(ChainSetup::Measured(spec)), Some(p)) => {
+        (_, true, Some(p)) => {
             let log = read_log(rig, p, LogKind::Rigid, &mut warnings)?;
             phases.push(phase_record("chain", &log));
-            Some(ChainPhase::Measured {
-                samples: log.samples,
-                spec: spec.clone(),
-            })
+            Some(log.samples)
         }
+        _ => None,
     };
     let run = read_log(rig, &paths.run, LogKind::Run, &mut warnings)?;
-    let est = experiment::estimate_with(
-        &rig.settings,
-        &rig.kalman,
-        &actuator,
-        chain.as_ref(),
-        None,
+    let actuator = estimation::identify_actuator(setup, unloaded.as_deref())
+        .with_context(|| unloaded_context(paths))?;
+    let stiffness = estimation::identify_chain(setup, &actuator.report, rigid.as_deref())
+        .with_context(|| rigid_context(paths))?;
+    let chain = estimation::choose_chain(setup, &actuator.report, stiffness.as_ref(), None);
+    let est = estimation::run_estimators(
+        setup,
+        &actuator.report,
+        chain.params.as_ref(),
         &run.time,
         &run.samples,
         progress,
     )
     .with_context(|| format!("{}: the estimators failed", paths.run.display()))?;
-    let (parameters, mut reports) = experiment::identification_results(&est, None);
+    let mut notes = chain.warnings.clone();
+    notes.extend(est.warnings.iter().cloned());
+    let motor_inertia = actuator.report.rotor_inertia();
+    let identified = Identified {
+        actuator,
+        stiffness,
+        fullband: None,
+        chain,
+    };
+    let (parameters, mut reports) =
+        estimation::identification_results(&identified, est.kalman_frequency, &setup.model);
     let mut data = RunData {
         scenario: rig.name.clone(),
         time: est.time.clone(),
-        inertias: rig.settings.inertias.clone(),
-        motor_inertia: est.actuator.rotor_inertia(),
+        inertias: identified
+            .chain
+            .params
+            .as_ref()
+            .map_or_else(|| setup.model.inertias.clone(), |c| c.inertias.clone()),
+        motor_inertia,
         channels: est.channels,
         reports: Vec::new(),
         filtered_for: vec!["observer".into(), "paper".into(), "rigid_motion".into()],
+        oracle_methods: Vec::new(),
         bodies: Vec::new(),
         contacts: Default::default(),
     };
-    let signals = signal_summaries(&data, rig.settle);
+    let signals = signal_summaries(&data, setup.settle);
     reports.push(TextReport {
         title: "Run summary".into(),
-        markdown: summary_markdown(rig, paths, &parameters, &signals),
+        markdown: summary_markdown(rig, paths, &parameters, &signals, &notes),
     });
     data.reports = reports;
     Ok(Estimated {
@@ -188,7 +191,22 @@ pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Res
         signals,
         phases,
         warnings,
+        notes,
     })
+}
+
+fn unloaded_context(paths: &LogPaths) -> String {
+    match &paths.unloaded {
+        Some(p) => format!("{}: phase 1 failed", p.display()),
+        None => "phase 1 failed".to_owned(),
+    }
+}
+
+fn rigid_context(paths: &LogPaths) -> String {
+    match &paths.rigid {
+        Some(p) => format!("{}: phase 2 failed", p.display()),
+        None => "phase 2 failed".to_owned(),
+    }
 }
 
 /// RMS and largest magnitude of every estimate from `settle` seconds after the first sample.
@@ -237,14 +255,18 @@ fn summary_markdown(
     paths: &LogPaths,
     params: &[ParameterResult],
     signals: &[SignalSummary],
+    notes: &[String],
 ) -> String {
     let mut s = format!(
         "# {} (measured)\n\n{}\n\nRun log: `{}`. No truth: parameters without errors, signals by their RMS after {} s.\n\n",
         rig.name,
         rig.description,
         paths.run.display(),
-        rig.settle
+        rig.setup.settle
     );
+    for n in notes {
+        s.push_str(&format!("Warning: {n}\n\n"));
+    }
     if !params.is_empty() {
         s.push_str("| parameter | method | estimate | std. error |\n|---|---|---|---|\n");
         for p in params {
@@ -296,6 +318,7 @@ pub fn write_csv(dir: &Path, e: &Estimated) -> Result<()> {
             angle: Vec::new(),
             velocity: Vec::new(),
         },
+        warnings: e.notes.clone(),
     };
     crate::report::write_csv(dir, &outcome)
 }
@@ -330,7 +353,7 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
     );
     let mut text: String = header.lines().map(|l| format!("# {l}\n")).collect();
     text.push('\n');
-    text.push_str(&rig.to_toml());
+    text.push_str(&rig.to_toml()?);
     std::fs::write(&rig_path, text)
         .with_context(|| format!("cannot write {}", rig_path.display()))?;
     written.push(rig_path);
@@ -361,7 +384,8 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
         match p.phase {
             "actuator" => write("unloaded.csv", "phase 1 (unloaded actuator)", p)?,
             "chain" => write("rigid.csv", "phase 2 (rigid-band excitation)", p)?,
-            other => bail!("unknown phase {other:?}"),
+            // A reported-only full-band fit has no rig-file phase (Rig::of_plan).
+            _ => {}
         }
     }
     write("run.csv", "main run", &outcome.run_record)?;
@@ -384,11 +408,14 @@ pub fn run_cli(
     for w in &e.warnings {
         eprintln!("warning: {w}");
     }
+    for n in &e.notes {
+        eprintln!("warning: {n}");
+    }
     println!("rig {}: {}", rig.name, rig.description);
     println!(
         "{} samples at {} s ({} masses), measured logs (no truth)\n",
         e.data.time.len(),
-        rig.settings.sample_period,
+        rig.setup.sample_period,
         e.data.masses()
     );
     let params = crate::report::parameter_table(&e.parameters);
@@ -397,7 +424,7 @@ pub fn run_cli(
     }
     println!(
         "estimated signals (RMS and largest magnitude after the {} s settling window):\n{}",
-        rig.settle,
+        rig.setup.settle,
         signal_table(&e.signals)
     );
     if let Some(p) = report {

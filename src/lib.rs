@@ -10,11 +10,15 @@
 pub mod channels;
 pub mod compare;
 pub mod estimate;
-pub mod experiment;
+pub mod estimation;
+pub mod estimators_section;
 pub mod logs;
 pub mod metrics;
+pub mod model_section;
 pub mod recording;
 pub mod report;
 pub mod rig;
 pub mod scenario;
+pub mod setup;
+pub mod simulated;
 pub mod sweep;

@@ -7,8 +7,8 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use flexsense::experiment::{self, Outcome};
 use flexsense::recording::{self, Sink};
+use flexsense::simulated::{self, Outcome};
 use flexsense::{report, scenario};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -323,9 +323,10 @@ fn execute(path: &Path, seed: Option<u64>) -> Result<(scenario::convert::Plan, O
         bar.set_message(what.to_owned());
         bar.set_position((frac * 1000.0) as u64);
     };
-    let outcome = experiment::execute(&plan, &mut progress)
+    let outcome = simulated::execute(&plan, &mut progress)
         .with_context(|| format!("{}: the run failed", path.display()))?;
     bar.finish_and_clear();
+    eprint!("{}", report::warning_lines(&outcome.warnings));
     Ok((plan, outcome))
 }
 
@@ -347,11 +348,13 @@ fn run(
     );
     let params = report::parameter_table(&outcome.parameters);
     if !params.is_empty() {
-        println!("identified parameters (rel.error against the simulator's truth):\n{params}");
+        println!(
+            "identified parameters (rel.error against the simulator's truth; model: the estimators' prior or nominal):\n{params}"
+        );
     }
     println!(
-        "estimated signals (errors after the {} s settling window; NRMSE = RMSE / RMS of the truth):\n{}",
-        plan.settle,
+        "estimated signals (errors after the {} s settling window; NRMSE = RMSE / RMS of the truth, detrended for motion; zero NRMSE: the estimate 0, i.e. τ_ext = 0 or mass angle = motor angle; skill = 1 - NRMSE/zero NRMSE):\n{}",
+        plan.settle(),
         report::signal_table(&outcome.signals)
     );
     if !outcome.expectations.is_empty() {

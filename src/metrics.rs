@@ -1,9 +1,23 @@
-//! Error metrics against the simulator's ground truth, and `[expect]` bounds.
+//! Error metrics against a truth, and `[expect]` bounds.
 //!
-//! Signals: RMSE, NRMSE (RMSE / RMS of the truth) and max error over the
-//! samples after the settling window; where a Q-filtered truth exists
-//! (`Source::TruthFiltered`), also the NRMSE against it. Parameters: relative
-//! error `|estimate - truth| / |truth|`.
+//! **What is judged.** The chain observers exist to estimate how the chain deflects
+//! from the motor, not the rigid motion (tens of radians, which the motor encoder
+//! already measures): mass motion is judged on `mass<i>.deflection` (`θ_m - θ_i`),
+//! `mass<i>.deflection_rate` (`θ̇_m - θ̇_i`) and `link<i>.twist` (`θ_{i-1} - θ_i`), the
+//! centroid estimate on `centroid.deflection` (`θ_m - θ_c`), torques as they are
+//! ([`JUDGED`]). Absolute mass angles stay in the recording and the CSV, unjudged.
+//!
+//! **The numbers.** Over the samples after the settling window: RMSE; NRMSE = RMSE /
+//! RMS of the truth, the truth detrended (its least-squares line removed) for the
+//! kinematic quantities, so a static offset does not inflate the denominator; `None`
+//! ("n/a") when that RMS is zero; max error; where a lagged truth exists
+//! (`Source::TruthFiltered`), the NRMSE against it. Every signal has its naive
+//! **baseline** beside it: zero (external torque = 0; mass angle = motor angle, the
+//! rigid assumption, so zero deflection), whose NRMSE is `RMS(truth)/normaliser` (1
+//! for a torque), and a **skill** `1 - NRMSE/NRMSE_baseline` (1 perfect, 0 no better
+//! than the baseline, negative worse). A non-finite estimate gives NaN metrics, which
+//! fail every bound: a NaN is never a pass. Parameters: relative error
+//! `|estimate - truth| / |truth|`.
 
 use serde::Serialize;
 
@@ -12,18 +26,28 @@ use crate::channels::{RunData, Source};
 /// One identified parameter.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ParameterResult {
-    /// Parameter name (`stiffness`, `damping`, `inertia_mismatch`, `ripple6_cos`, ...).
+    /// Parameter name (`stiffness`, `damping`, `total_inertia`, `inertia_mismatch`, ...).
     pub name: String,
-    /// Method (`paper`, `corrected`, `identified`, ...).
+    /// Method (`paper`, `corrected`, `identified`, `fullband`, ...).
     pub method: String,
     /// True value, when the truth is known.
     pub truth: Option<f64>,
+    /// The model's value (its prior, or the nominal), when it has one.
+    pub model: Option<f64>,
     /// Estimate.
     pub estimate: f64,
     /// `|estimate - truth| / |truth|`, when the truth is known and non-zero.
     pub rel_error: Option<f64>,
     /// Standard error of the estimate, when the fit provides one.
     pub std_error: Option<f64>,
+    /// False when the fit could not identify it (negative, or its standard error not below
+    /// its magnitude): the estimators then used a fallback (see `note`).
+    pub identified: bool,
+    /// Why it is not identified, or what was used instead.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+    /// The oracle fields (taken from the simulator's truth) this value depends on.
+    pub oracle: Vec<String>,
 }
 
 impl ParameterResult {
@@ -35,89 +59,207 @@ impl ParameterResult {
         estimate: f64,
         std_error: Option<f64>,
     ) -> Self {
-        let rel_error = truth
-            .filter(|t| *t != 0.0)
-            .map(|t| ((estimate - t) / t).abs());
-        Self {
+        let mut r = Self {
             name: name.into(),
             method: method.into(),
-            truth,
+            truth: None,
+            model: None,
             estimate,
-            rel_error,
+            rel_error: None,
             std_error,
-        }
+            identified: true,
+            note: None,
+            oracle: Vec::new(),
+        };
+        r.set_truth(truth);
+        r
+    }
+
+    /// Set the truth and the relative error.
+    pub fn set_truth(&mut self, truth: Option<f64>) {
+        self.truth = truth;
+        self.rel_error = truth.filter(|t| *t != 0.0).map(|t| {
+            let e = ((self.estimate - t) / t).abs();
+            if self.estimate.is_finite() {
+                e
+            } else {
+                f64::NAN
+            }
+        });
+    }
+
+    /// The model's value (builder style).
+    pub fn with_model(mut self, model: Option<f64>) -> Self {
+        self.model = model;
+        self
+    }
+
+    /// Whether it was identified, and why not (builder style).
+    pub fn with_identified(mut self, identified: bool, note: Option<String>) -> Self {
+        self.identified = identified;
+        self.note = note;
+        self
     }
 }
 
 /// Errors of one estimated signal.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SignalResult {
-    /// Quantity (`mass2.angle`, `external_torque`, ...).
+    /// Quantity (`mass2.deflection`, `external_torque`, ...).
     pub name: String,
     /// Method.
     pub method: String,
     /// Root-mean-square error against the truth, SI unit of the quantity.
     pub rmse: f64,
-    /// RMSE / RMS of the truth.
-    pub nrmse: f64,
+    /// RMSE / RMS of the (detrended) truth; `null` when that is zero.
+    pub nrmse: Option<f64>,
     /// Largest absolute error.
     pub max_error: f64,
     /// NRMSE against the truth passed through the estimator's low-pass, when logged.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub nrmse_filtered: Option<f64>,
+    /// The naive baseline (`zero`: τ_ext = 0, or mass angle = motor angle).
+    pub baseline: &'static str,
+    /// NRMSE of the baseline (1 for a torque; `null` for a zero truth).
+    pub baseline_nrmse: Option<f64>,
+    /// `1 - nrmse / baseline_nrmse`: 1 perfect, 0 no better than the baseline.
+    pub skill: Option<f64>,
+    /// The oracle fields (taken from the simulator's truth) this estimate depends on.
+    pub oracle: Vec<String>,
 }
 
-/// RMSE, NRMSE and max error of `estimate` against `truth` from index `start`.
-pub fn errors(estimate: &[f64], truth: &[f64], start: usize) -> (f64, f64, f64) {
+/// The quantities a run is judged on (module docs): torques and chain-relative motion.
+pub const JUDGED: &[&str] = &[
+    "external_torque",
+    "reflected_torque",
+    "centroid.deflection",
+    "deflection",
+    "deflection_rate",
+    "twist",
+];
+
+/// True when `quantity` is judged (module docs).
+pub fn is_judged(quantity: &str) -> bool {
+    let last = quantity.rsplit('.').next().unwrap_or(quantity);
+    JUDGED.contains(&quantity) || matches!(last, "deflection" | "deflection_rate" | "twist")
+}
+
+/// True for the kinematic quantities whose NRMSE normaliser is the detrended truth.
+pub fn is_kinematic(quantity: &str) -> bool {
+    !quantity.ends_with("torque")
+}
+
+/// The least-squares line through `v` (against the index), sampled at its indices.
+pub fn trend(v: &[f64]) -> Vec<f64> {
+    let n = v.len() as f64;
+    if v.is_empty() {
+        return Vec::new();
+    }
+    let tm = (n - 1.0) / 2.0;
+    let vm = v.iter().sum::<f64>() / n;
+    let (mut stv, mut stt) = (0.0, 0.0);
+    for (k, x) in v.iter().enumerate() {
+        let d = k as f64 - tm;
+        stv += d * (x - vm);
+        stt += d * d;
+    }
+    let slope = if stt > 0.0 { stv / stt } else { 0.0 };
+    (0..v.len()).map(|k| vm + slope * (k as f64 - tm)).collect()
+}
+
+/// Errors of `estimate` against `truth` from index `start`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Errors {
+    /// RMSE.
+    pub rmse: f64,
+    /// RMSE / normaliser (`None` for a zero normaliser).
+    pub nrmse: Option<f64>,
+    /// Largest absolute error (NaN when any error is not finite).
+    pub max_error: f64,
+    /// The zero estimate's NRMSE (`RMS(truth)/normaliser`).
+    pub baseline_nrmse: Option<f64>,
+}
+
+/// RMSE, NRMSE, max error and the zero baseline of `estimate` against `truth` from index
+/// `start`; `detrend`: normalise by the RMS of the detrended truth (module docs).
+pub fn errors(estimate: &[f64], truth: &[f64], start: usize, detrend: bool) -> Errors {
     let n = estimate.len().min(truth.len());
     let start = start.min(n);
     let count = (n - start).max(1) as f64;
-    let (mut se, mut st, mut max) = (0.0, 0.0, 0.0_f64);
+    let t = &truth[start..n];
+    let line = if detrend {
+        trend(t)
+    } else {
+        vec![0.0; t.len()]
+    };
+    let (mut se, mut st, mut sd, mut max) = (0.0, 0.0, 0.0, 0.0_f64);
+    let mut finite = true;
     for k in start..n {
         let e = estimate[k] - truth[k];
+        finite &= e.is_finite();
         se += e * e;
         st += truth[k] * truth[k];
+        let d = truth[k] - line[k - start];
+        sd += d * d;
         max = max.max(e.abs());
     }
     let rmse = (se / count).sqrt();
     let rms = (st / count).sqrt();
-    let nrmse = if rms > 0.0 {
-        rmse / rms
-    } else if rmse == 0.0 {
-        0.0
-    } else {
-        f64::INFINITY
-    };
-    (rmse, nrmse, max)
+    let norm = (sd / count).sqrt();
+    let ratio = |x: f64| (norm > 0.0 && norm.is_finite()).then(|| x / norm);
+    Errors {
+        rmse: if finite { rmse } else { f64::NAN },
+        nrmse: ratio(if finite { rmse } else { f64::NAN }),
+        max_error: if finite { max } else { f64::NAN },
+        baseline_nrmse: ratio(rms),
+    }
 }
 
-/// Errors of every estimate that has a truth of the same quantity, after `settle` seconds.
-pub fn signal_results(data: &RunData, settle: f64) -> Vec<SignalResult> {
-    let start = data
-        .time
-        .iter()
-        .position(|&t| t >= settle)
-        .unwrap_or(data.time.len());
+/// The first index at or after `settle` seconds.
+pub fn settle_index(time: &[f64], settle: f64) -> usize {
+    time.iter().position(|&t| t >= settle).unwrap_or(time.len())
+}
+
+/// Errors of every judged estimate that has a truth of the same quantity, after `settle`
+/// seconds; `oracle_of(method)` lists the oracle fields an estimate depends on.
+pub fn signal_results(
+    data: &RunData,
+    settle: f64,
+    oracle_of: &dyn Fn(&str) -> Vec<String>,
+) -> Vec<SignalResult> {
+    let start = settle_index(&data.time, settle);
     let mut out = Vec::new();
     for c in &data.channels {
         let Source::Estimate(method) = &c.source else {
             continue;
         };
+        if !is_judged(&c.quantity) {
+            continue;
+        }
         let Some(truth) = data.channel(&c.quantity, &Source::Truth) else {
             continue;
         };
-        let (rmse, nrmse, max_error) = errors(&c.values, &truth.values, start);
+        let detrend = is_kinematic(&c.quantity);
+        let e = errors(&c.values, &truth.values, start, detrend);
         let nrmse_filtered = data
             .channel(&c.quantity, &Source::TruthFiltered)
             .filter(|_| data.filtered_for.iter().any(|m| m == method))
-            .map(|f| errors(&c.values, &f.values, start).1);
+            .and_then(|f| errors(&c.values, &f.values, start, detrend).nrmse);
+        let skill = match (e.nrmse, e.baseline_nrmse) {
+            (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
+            _ => None,
+        };
         out.push(SignalResult {
             name: c.quantity.clone(),
             method: method.clone(),
-            rmse,
-            nrmse,
-            max_error,
+            rmse: e.rmse,
+            nrmse: e.nrmse,
+            max_error: e.max_error,
             nrmse_filtered,
+            baseline: "zero",
+            baseline_nrmse: e.baseline_nrmse,
+            skill,
+            oracle: oracle_of(method),
         });
     }
     out
@@ -139,7 +281,7 @@ pub enum Metric {
 }
 
 /// An `[expect]` bound: `"<quantity>.<method>.<metric>" = limit`, e.g.
-/// `"stiffness.corrected.rel_error" = 0.01` or `"mass3.angle.paper.nrmse" = 0.05`.
+/// `"stiffness.corrected.rel_error" = 0.01` or `"mass3.deflection.paper.nrmse" = 0.05`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Bound {
     /// Quantity or parameter name (may contain dots).
@@ -171,8 +313,25 @@ impl Bound {
                 ));
             }
         };
+        let quantity = parts[..parts.len() - 2].join(".");
+        if metric != Metric::RelError {
+            let last = quantity.rsplit('.').next().unwrap_or(&quantity);
+            if matches!(last, "angle" | "velocity") && quantity != "centroid.angle" {
+                return Err(format!(
+                    "{key:?}: mass angles and velocities are judged on the deflection from the motor: use {}.deflection or .deflection_rate (or link<i>.twist)",
+                    quantity
+                        .rsplit_once('.')
+                        .map_or(quantity.as_str(), |(m, _)| m)
+                ));
+            }
+            if !is_judged(&quantity) {
+                return Err(format!(
+                    "{key:?}: {quantity:?} is not a judged signal; known: external_torque, reflected_torque, centroid.deflection, mass<i>.deflection, mass<i>.deflection_rate, link<i>.twist"
+                ));
+            }
+        }
         Ok(Self {
-            quantity: parts[..parts.len() - 2].join("."),
+            quantity,
             method: parts[parts.len() - 2].to_owned(),
             metric,
         })
@@ -188,8 +347,28 @@ pub struct Expectation {
     pub value: Option<f64>,
     /// The limit.
     pub limit: f64,
-    /// `value <= limit`.
+    /// `value <= limit` (false for a missing or non-finite value).
     pub pass: bool,
+}
+
+/// The value a bound reads from the results.
+pub fn bound_value(b: &Bound, params: &[ParameterResult], signals: &[SignalResult]) -> Option<f64> {
+    match b.metric {
+        Metric::RelError => params
+            .iter()
+            .find(|p| p.name == b.quantity && p.method == b.method)
+            .and_then(|p| p.rel_error),
+        m => signals
+            .iter()
+            .find(|s| s.name == b.quantity && s.method == b.method)
+            .and_then(|s| match m {
+                Metric::Rmse => Some(s.rmse),
+                Metric::Nrmse => s.nrmse,
+                Metric::NrmseFiltered => s.nrmse_filtered,
+                Metric::MaxError => Some(s.max_error),
+                Metric::RelError => None,
+            }),
+    }
 }
 
 /// Evaluate every bound against the results.
@@ -201,22 +380,9 @@ pub fn check(
     expect
         .iter()
         .map(|(key, limit)| {
-            let value = Bound::parse(key).ok().and_then(|b| match b.metric {
-                Metric::RelError => params
-                    .iter()
-                    .find(|p| p.name == b.quantity && p.method == b.method)
-                    .and_then(|p| p.rel_error),
-                m => signals
-                    .iter()
-                    .find(|s| s.name == b.quantity && s.method == b.method)
-                    .and_then(|s| match m {
-                        Metric::Rmse => Some(s.rmse),
-                        Metric::Nrmse => Some(s.nrmse),
-                        Metric::NrmseFiltered => s.nrmse_filtered,
-                        Metric::MaxError => Some(s.max_error),
-                        Metric::RelError => None,
-                    }),
-            });
+            let value = Bound::parse(key)
+                .ok()
+                .and_then(|b| bound_value(&b, params, signals));
             let pass = value.is_some_and(|v| v.is_finite() && v <= *limit);
             Expectation {
                 bound: key.clone(),
@@ -233,20 +399,75 @@ mod tests {
     use super::*;
 
     #[test]
-    fn nrmse_of_a_scaled_signal_is_the_scale_error() {
+    fn nrmse_of_a_scaled_signal_is_the_scale_error_and_zero_scores_one() {
         let t: Vec<f64> = (0..1000).map(|k| (k as f64 * 0.01).sin()).collect();
         let e: Vec<f64> = t.iter().map(|x| 1.1 * x).collect();
-        let (_, nrmse, max) = errors(&e, &t, 0);
-        assert!((nrmse - 0.1).abs() < 1e-12);
-        assert!((max - 0.1).abs() < 1e-3);
+        let r = errors(&e, &t, 0, false);
+        assert!((r.nrmse.unwrap() - 0.1).abs() < 1e-12);
+        assert!((r.max_error - 0.1).abs() < 1e-3);
+        assert!((r.baseline_nrmse.unwrap() - 1.0).abs() < 1e-12);
+        let zero = errors(&vec![0.0; 1000], &t, 0, false);
+        assert!((zero.nrmse.unwrap() - 1.0).abs() < 1e-12);
+    }
+
+    /// A drifting truth: the detrended normaliser is the oscillation's RMS, not the
+    /// drift's, so an error the size of the oscillation scores about 1, not 0.01.
+    #[test]
+    fn kinematic_nrmse_normalises_by_the_detrended_truth() {
+        let t: Vec<f64> = (0..2000)
+            .map(|k| 0.05 * k as f64 + 0.01 * (k as f64 * 0.05).sin())
+            .collect();
+        let e: Vec<f64> = t
+            .iter()
+            .enumerate()
+            .map(|(k, x)| x - 0.01 * (k as f64 * 0.05).sin())
+            .collect();
+        let raw = errors(&e, &t, 0, false).nrmse.unwrap();
+        let det = errors(&e, &t, 0, true);
+        assert!(raw < 1e-3, "{raw}");
+        assert!((det.nrmse.unwrap() - 1.0).abs() < 0.05, "{det:?}");
+        assert!(det.baseline_nrmse.unwrap() > 100.0);
+    }
+
+    #[test]
+    fn zero_truth_is_not_applicable_and_nan_never_passes() {
+        let r = errors(&[1.0, 2.0], &[0.0, 0.0], 0, false);
+        assert_eq!(r.nrmse, None);
+        assert_eq!(r.baseline_nrmse, None);
+        let nan = errors(&[1.0, f64::NAN, 0.0], &[1.0, 1.0, 1.0], 0, false);
+        assert!(nan.rmse.is_nan() && nan.max_error.is_nan() && nan.nrmse.unwrap().is_nan());
+        let s = SignalResult {
+            name: "external_torque".into(),
+            method: "paper".into(),
+            rmse: nan.rmse,
+            nrmse: nan.nrmse,
+            max_error: nan.max_error,
+            nrmse_filtered: None,
+            baseline: "zero",
+            baseline_nrmse: Some(1.0),
+            skill: None,
+            oracle: Vec::new(),
+        };
+        for metric in ["rmse", "nrmse", "max_error"] {
+            let r = check(
+                &[(format!("external_torque.paper.{metric}"), 1e9)],
+                &[],
+                std::slice::from_ref(&s),
+            );
+            assert!(!r[0].pass, "{metric}");
+        }
+        let mut p = ParameterResult::new("stiffness", "paper", Some(1.0), f64::NAN, None);
+        assert!(p.rel_error.unwrap().is_nan());
+        p.set_truth(Some(0.0));
+        assert_eq!(p.rel_error, None);
     }
 
     #[test]
     fn bound_keys_split_quantity_method_metric() {
-        let b = Bound::parse("mass3.angle.paper.nrmse").unwrap();
+        let b = Bound::parse("mass3.deflection.paper.nrmse").unwrap();
         assert_eq!(
             (b.quantity.as_str(), b.method.as_str(), b.metric),
-            ("mass3.angle", "paper", Metric::Nrmse)
+            ("mass3.deflection", "paper", Metric::Nrmse)
         );
         assert!(Bound::parse("stiffness.rel_error").is_err());
         assert!(
@@ -254,6 +475,12 @@ mod tests {
                 .unwrap_err()
                 .contains("unknown metric")
         );
+        assert!(
+            Bound::parse("mass3.angle.paper.nrmse")
+                .unwrap_err()
+                .contains("deflection")
+        );
+        assert!(Bound::parse("link2.twist.kalman.rmse").is_ok());
     }
 
     #[test]

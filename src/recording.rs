@@ -73,14 +73,11 @@ pub fn app_id(scenario: &str) -> String {
 
 /// The entity path of one series: `signals/<quantity>/<source label>`, dots
 /// in the quantity becoming path separators (`mass2.angle` from `paper` →
-/// `signals/mass2/angle/paper`). Characters other than ASCII letters, digits,
+/// `signals/mass2/angle/paper`; an estimate that depends on an oracle has the label
+/// `paper_oracle`, [`RunData::label`]). Characters other than ASCII letters, digits,
 /// `_` and `-` become `_`.
-pub fn series_entity(quantity: &str, source: &Source) -> String {
-    format!(
-        "{}/{}",
-        quantity_entity(quantity),
-        sanitize_part(source.label())
-    )
+pub fn series_entity(quantity: &str, label: &str) -> String {
+    format!("{}/{}", quantity_entity(quantity), sanitize_part(label))
 }
 
 /// The parent entity of every series of a quantity (`signals/mass2/angle`).
@@ -285,11 +282,12 @@ fn time_column(data: &RunData) -> TimeColumn {
 
 fn log_signals(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
     for c in &data.channels {
-        let entity = series_entity(&c.quantity, &c.source);
+        let label = data.label(&c.source);
+        let entity = series_entity(&c.quantity, &label);
         let name = if c.unit.is_empty() {
-            c.source.label().to_owned()
+            label
         } else {
-            format!("{} [{}]", c.source.label(), c.unit)
+            format!("{label} [{}]", c.unit)
         };
         rec.log_static(
             entity.as_str(),
@@ -472,7 +470,10 @@ fn log_world(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
             continue;
         }
         let name = body_name(i);
-        let entity = format!("world/ghosts/{}/{name}", sanitize_part(c.source.label()));
+        let entity = format!(
+            "world/ghosts/{}/{name}",
+            sanitize_part(&data.label(&c.source))
+        );
         let col = source_color(&c.source);
         let (len, rad) = if i == 0 {
             (ROTOR_LENGTH * 1.1, geo.r[i] * 1.08)
@@ -639,7 +640,10 @@ fn log_torque_arrows(
         0.0
     };
     for (k, c) in torques.iter().enumerate() {
-        let entity = format!("world/external_torque/{}", sanitize_part(c.source.label()));
+        let entity = format!(
+            "world/external_torque/{}",
+            sanitize_part(&data.label(&c.source))
+        );
         let origin = [geo.x[n] + 0.1 * k as f32, 0.0, r * 1.25];
         rec.log_static(
             entity.as_str(),

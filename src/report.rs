@@ -7,8 +7,8 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use crate::channels::Source;
-use crate::experiment::Outcome;
 use crate::metrics::{Expectation, ParameterResult, SignalResult};
+use crate::simulated::Outcome;
 
 /// The `--report FILE.json` document (schema in the README).
 #[derive(Debug, Serialize)]
@@ -40,7 +40,38 @@ fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map_or_else(|| "-".to_owned(), f)
 }
 
-/// The parameter table.
+/// The warnings of a run, one line each, for the console (stderr).
+pub fn warning_lines(warnings: &[String]) -> String {
+    warnings.iter().map(|w| format!("warning: {w}\n")).collect()
+}
+
+/// `*` for a row that depends on an oracle.
+fn star(oracle: &[String]) -> &'static str {
+    if oracle.is_empty() { "" } else { "*" }
+}
+
+/// The footnote that names the oracle fields of starred rows (empty without any).
+pub fn oracle_footnote<'a>(oracles: impl Iterator<Item = &'a [String]>) -> String {
+    let mut fields: Vec<&str> = Vec::new();
+    for o in oracles {
+        for f in o {
+            if !fields.contains(&f.as_str()) {
+                fields.push(f);
+            }
+        }
+    }
+    if fields.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "* depends on an oracle (the simulator's truth given to the estimators): {}\n",
+            fields.join(", ")
+        )
+    }
+}
+
+/// The parameter table: truth, the model's value, estimate, relative error, standard
+/// error, whether it was identified.
 pub fn parameter_table(params: &[ParameterResult]) -> String {
     let mut s = String::new();
     if params.is_empty() {
@@ -48,25 +79,33 @@ pub fn parameter_table(params: &[ParameterResult]) -> String {
     }
     let _ = writeln!(
         s,
-        "{:<22} {:<11} {:>13} {:>13} {:>10} {:>11}",
-        "parameter", "method", "truth", "estimate", "rel.error", "std.error"
+        "{:<22} {:<12} {:>13} {:>13} {:>13} {:>10} {:>10} {:>10}",
+        "parameter", "method", "truth", "model", "estimate", "rel.error", "std.error", "identified"
     );
     for p in params {
         let _ = writeln!(
             s,
-            "{:<22} {:<11} {:>13} {:>13.6e} {:>10} {:>11}",
+            "{:<22} {:<12} {:>13} {:>13} {:>13.6e} {:>10} {:>10} {:>10}",
             p.name,
-            p.method,
+            format!("{}{}", p.method, star(&p.oracle)),
             fmt_opt(p.truth, |t| format!("{t:.6e}")),
+            fmt_opt(p.model, |t| format!("{t:.6e}")),
             p.estimate,
             fmt_opt(p.rel_error, |e| format!("{:.3}%", 100.0 * e)),
             fmt_opt(p.std_error, |e| format!("{e:.2e}")),
+            if p.identified { "yes" } else { "NO" },
         );
     }
+    s.push_str(&oracle_footnote(params.iter().map(|p| p.oracle.as_slice())));
     s
 }
 
-/// The signal-error table.
+fn pct(v: Option<f64>) -> String {
+    v.map_or_else(|| "n/a".to_owned(), |v| format!("{:.3}%", 100.0 * v))
+}
+
+/// The signal-error table: RMSE, NRMSE, NRMSE against the lagged truth, the zero
+/// baseline's NRMSE and the skill against it, max error.
 pub fn signal_table(signals: &[SignalResult]) -> String {
     let mut s = String::new();
     if signals.is_empty() {
@@ -74,21 +113,27 @@ pub fn signal_table(signals: &[SignalResult]) -> String {
     }
     let _ = writeln!(
         s,
-        "{:<20} {:<9} {:>11} {:>9} {:>11} {:>13}",
-        "signal", "method", "RMSE", "NRMSE", "max error", "NRMSE vs Q[.]"
+        "{:<22} {:<13} {:>10} {:>9} {:>13} {:>10} {:>7} {:>10}",
+        "signal", "method", "RMSE", "NRMSE", "NRMSE vs Q[.]", "zero NRMSE", "skill", "max error"
     );
     for r in signals {
         let _ = writeln!(
             s,
-            "{:<20} {:<9} {:>11.3e} {:>8.3}% {:>11.3e} {:>13}",
+            "{:<22} {:<13} {:>10.3e} {:>9} {:>13} {:>10} {:>7} {:>10.3e}",
             r.name,
-            r.method,
+            format!("{}{}", r.method, star(&r.oracle)),
             r.rmse,
-            100.0 * r.nrmse,
+            pct(r.nrmse),
+            r.nrmse_filtered
+                .map_or("-".into(), |v| format!("{:.3}%", 100.0 * v)),
+            pct(r.baseline_nrmse),
+            r.skill.map_or("n/a".into(), |v| format!("{v:.3}")),
             r.max_error,
-            fmt_opt(r.nrmse_filtered, |v| format!("{:.3}%", 100.0 * v)),
         );
     }
+    s.push_str(&oracle_footnote(
+        signals.iter().map(|p| p.oracle.as_slice()),
+    ));
     s
 }
 
@@ -137,7 +182,8 @@ pub fn write_csv(dir: &Path, outcome: &Outcome) -> Result<()> {
             Source::Truth => format!("truth.{}", c.quantity),
             Source::Measured => format!("measured.{}", c.quantity.trim_start_matches("motor.")),
             Source::TruthFiltered => format!("truth_filtered.{}", c.quantity),
-            Source::Estimate(m) => format!("estimate.{m}.{}", c.quantity),
+            // `estimate.paper_oracle.external_torque` when it depends on an oracle.
+            Source::Estimate(_) => format!("estimate.{}.{}", data.label(&c.source), c.quantity),
         };
         cols.push((name, &c.values));
     }

@@ -3,39 +3,36 @@
 //!
 //! TOML, SI units, unknown fields refused, errors located like a scenario's (file, line,
 //! column, field path, "did you mean"); the README describes every field. A rig file holds
-//! no truth: the nominal actuator, the known inertias and link stiffness ratios (design
-//! inputs), the encoder and the sampling, how each identification phase is done, and the
-//! estimator settings. [`Rig::of_plan`] writes the rig of a simulated scenario
-//! (`flexsense run --export-logs`), [`Rig::to_toml`] renders it so that [`parse`] gives the
-//! same settings back bit for bit.
+//! no truth: the same `[model]` section as a scenario ([`crate::model_section`], without
+//! `"truth"`), the log format, how each identification phase is done, and the same
+//! `[estimators]` section ([`crate::estimators_section`]). The file types serialize
+//! themselves: [`Rig::to_toml`] writes a rig that [`parse`] reads back bit for bit, and
+//! [`Rig::of_plan`] makes the rig of a simulated scenario (`flexsense run --export-logs`).
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use flexsense_estimators::actuator_identification::Regressor;
-use flexsense_estimators::disturbance_observer::NominalActuator;
-use flexsense_estimators::sample::{CurrentTiming, SampleTiming, VelocityTiming};
-use serde::Deserialize;
+use flexsense_estimators::sample::VelocityTiming;
+use flexsense_estimators::stiffness_identification::Mode;
+use serde::{Deserialize, Serialize};
 
-use crate::experiment::{self, ActuatorPhase, IDENTIFICATION_BANDWIDTH, Settings};
+use crate::estimators_section::{self, EstimatorsSection};
 use crate::logs::{Encoder, LogSpec};
-use crate::scenario::convert::{
-    ActuatorPlan, AnchorPlan, BasisTerm, ChainFitSpec, ChainPlan, KalmanDefaults, KalmanPlan, Plan,
-    estimator_settings, kalman_plan,
-};
-use crate::scenario::file::{DifferentiatorSpec, KalmanSpec, ModeChoice};
+use crate::model_section::{self, ModelSection, PerLink};
+use crate::scenario::convert::Plan;
 use crate::scenario::locate::{ScenarioError, Source};
-use flexsense_estimators::kalman::{GainMode, TorqueModel};
+use crate::setup::{
+    ActuatorSetup, AnchorPlan, ChainFitSpec, ChainSetup, IDENTIFICATION_BANDWIDTH, Setup,
+    regressor_key, regressor_of_key,
+};
 
 // ---------------------------------------------------------------- file format
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RigFile {
     rig: RigSection,
-    actuator: ActuatorSection,
-    chain: ChainSection,
-    sensors: SensorsSection,
+    model: ModelSection,
+    log: LogSection,
     #[serde(default)]
     identification: IdentificationSection,
     #[serde(default)]
@@ -44,7 +41,7 @@ struct RigFile {
     estimators: EstimatorsSection,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RigSection {
     name: String,
@@ -52,151 +49,130 @@ struct RigSection {
     description: String,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ActuatorSection {
-    inertia_kgm2: f64,
-    torque_constant_nm_per_a: f64,
-    #[serde(default = "default_pole_pairs")]
-    pole_pairs: u32,
-}
-
-fn default_pole_pairs() -> u32 {
-    4
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ChainSection {
-    inertias_kgm2: Vec<f64>,
-    stiffness_ratios: Option<Vec<f64>>,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
-enum EncoderWord {
+enum PositionWord {
     Counts,
     Rad,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-enum VelocityWord {
-    #[default]
-    BackwardDifference,
-    Instantaneous,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-enum CurrentWord {
-    #[default]
-    ZeroOrderHold,
-    Sampled,
-}
-
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
-struct SensorsSection {
+struct LogSection {
     sample_period_s: f64,
     #[serde(default = "default_tolerance")]
     sample_tolerance: f64,
-    encoder: EncoderWord,
-    encoder_counts_per_rev: Option<u64>,
-    #[serde(default)]
-    velocity: VelocityWord,
-    #[serde(default)]
-    current: CurrentWord,
+    position: PositionWord,
 }
 
 fn default_tolerance() -> f64 {
     0.01
 }
 
-#[derive(Debug, Deserialize, Default)]
+#[derive(Debug, Deserialize, Serialize, Default)]
 #[serde(deny_unknown_fields)]
 struct IdentificationSection {
+    #[serde(skip_serializing_if = "Option::is_none")]
     actuator: Option<ActuatorIdentSection>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     chain: Option<ChainIdentSection>,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 enum KnownActuatorWord {
     Nominal,
     Values,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct TermValue {
     term: String,
     value: f64,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(untagged)]
 enum AnchorSection {
     Word(AnchorWord),
     Value(AnchorValue),
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 enum AnchorWord {
     Nominal,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct AnchorValue {
+    #[serde(skip_serializing_if = "Option::is_none")]
     torque_constant_nm_per_a: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     inertia_kgm2: Option<f64>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct ActuatorIdentSection {
+    #[serde(skip_serializing_if = "Option::is_none")]
     known: Option<KnownActuatorWord>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     values: Option<Vec<TermValue>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     settle_s: Option<f64>,
-    basis: Option<Vec<String>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     anchor: Option<AnchorSection>,
-    coulomb_velocity_scale_rad_per_s: Option<f64>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+enum PriorWord {
+    Prior,
+}
+
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(untagged)]
-enum PerLink {
-    One(f64),
-    List(Vec<f64>),
+enum KnownChain {
+    Word(PriorWord),
+    Values {
+        stiffness_nm_per_rad: PerLink,
+        damping_nms_per_rad: PerLink,
+    },
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct KnownChain {
-    stiffness_nm_per_rad: PerLink,
-    damping_nms_per_rad: PerLink,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 enum FitWord {
     TimeDomain,
     Phasor,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+enum ModeWord {
+    Paper,
+    Corrected,
+}
+
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct ChainIdentSection {
+    #[serde(skip_serializing_if = "Option::is_none")]
     known: Option<KnownChain>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     settle_s: Option<f64>,
-    use_mode: Option<ModeChoice>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    use_mode: Option<ModeWord>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     fit: Option<FitWord>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     lines_rad_per_s: Option<Vec<f64>>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RunSection {
     #[serde(default = "default_run_settle")]
@@ -215,56 +191,7 @@ fn default_run_settle() -> f64 {
     1.0
 }
 
-#[derive(Debug, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct EstimatorsSection {
-    bandwidth_rad_per_s: Option<f64>,
-    differentiator: Option<DifferentiatorSpec>,
-    methods: Option<Vec<String>>,
-    kalman: Option<KalmanSpec>,
-}
-
-/// The current noise the Kalman method assumes on a rig whose file does not say, A RMS.
-pub const RIG_CURRENT_NOISE_DEFAULT: f64 = 5e-3;
-
 // ---------------------------------------------------------------- validated rig
-
-/// How phase 1 is done on a rig.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ActuatorSetup {
-    /// The nominal model is taken as exact (no log).
-    Nominal,
-    /// Known parameter variation (no log): these regressors at these values, SI units.
-    Known {
-        /// The terms.
-        regressors: Vec<Regressor>,
-        /// Their values.
-        values: Vec<f64>,
-    },
-    /// Fitted to the unloaded log.
-    Measured {
-        /// Settling time excluded from the fit, s.
-        settle: f64,
-        /// Regressor basis.
-        basis: Vec<BasisTerm>,
-        /// Scale anchor.
-        anchor: AnchorPlan,
-    },
-}
-
-/// How phase 2 is done on a rig.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ChainSetup {
-    /// Known per-link values (no log).
-    Known {
-        /// `k_i`, N·m/rad.
-        stiffness: Vec<f64>,
-        /// `B_i`, N·m·s/rad.
-        damping: Vec<f64>,
-    },
-    /// Fitted to the rigid-band log (`extra_fits` empty: a rig fits it once).
-    Measured(ChainFitSpec),
-}
 
 /// Which log a [`LogSpec`] is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -284,40 +211,27 @@ pub struct Rig {
     pub name: String,
     /// Free text.
     pub description: String,
-    /// What the estimators are told.
-    pub settings: Settings,
-    /// Phase 1.
-    pub actuator: ActuatorSetup,
-    /// Phase 2 (`None` for an unloaded actuator).
-    pub chain: Option<ChainSetup>,
+    /// What the estimators are told (no full-band phase: a rig file has none).
+    pub setup: Setup,
     /// Unit of the logs' position column.
     pub encoder: Encoder,
     /// Accepted relative sampling jitter `|Δt - T| / T`.
     pub tolerance: f64,
-    /// The summary's RMS values skip the run log's first `settle` seconds.
-    pub settle: f64,
-    /// The `kalman` method's tuning (`[estimators.kalman]`).
-    pub kalman: KalmanPlan,
 }
 
 /// Read and validate a rig file.
 pub fn load(path: &Path) -> Result<Rig, ScenarioError> {
-    let bytes = std::fs::read(path).map_err(|e| ScenarioError {
+    let whole = |message: String| ScenarioError {
         file: path.to_path_buf(),
         line: None,
         column: None,
         field: None,
-        message: format!("cannot read the rig file: {e}"),
+        message,
         hint: None,
-    })?;
-    let text = String::from_utf8(bytes).map_err(|_| ScenarioError {
-        file: path.to_path_buf(),
-        line: None,
-        column: None,
-        field: None,
-        message: "not UTF-8 text: is this a binary file?".into(),
-        hint: None,
-    })?;
+    };
+    let bytes = std::fs::read(path).map_err(|e| whole(format!("cannot read the rig file: {e}")))?;
+    let text = String::from_utf8(bytes)
+        .map_err(|_| whole("not UTF-8 text: is this a binary file?".into()))?;
     parse(path, &text)
 }
 
@@ -358,106 +272,44 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
             format!("must be 1-100 letters, digits, `_` or `-`, got {name:?}"),
         ));
     }
-    let nominal = NominalActuator {
-        inertia: positive(src, "actuator.inertia_kgm2", f.actuator.inertia_kgm2)?,
-        torque_constant: positive(
-            src,
-            "actuator.torque_constant_nm_per_a",
-            f.actuator.torque_constant_nm_per_a,
-        )?,
-    };
-    if f.actuator.pole_pairs == 0 {
-        return Err(src.field_error("actuator.pole_pairs", "must be >= 1"));
-    }
-    let inertias = f.chain.inertias_kgm2.clone();
-    for (i, j) in inertias.iter().enumerate() {
-        positive(src, &format!("chain.inertias_kgm2[{i}]"), *j)?;
-    }
-    let n = inertias.len();
-    let ratios = match &f.chain.stiffness_ratios {
-        None => vec![1.0; n],
-        Some(r) => {
-            if r.len() != n {
-                return Err(src.field_error(
-                    "chain.stiffness_ratios",
-                    format!("needs one ratio per link ({n}), got {}", r.len()),
-                ));
-            }
-            for (i, v) in r.iter().enumerate() {
-                positive(src, &format!("chain.stiffness_ratios[{i}]"), *v)?;
-            }
-            if n > 0 && r[0] != 1.0 {
-                return Err(src.field_error(
-                    "chain.stiffness_ratios[0]",
-                    format!("ratios are k_i / k_1, so the first must be 1, got {}", r[0]),
-                ));
-            }
-            r.clone()
-        }
-    };
+    let model = model_section::validate(src, &f.model, None, None)?;
+    let n = model.masses();
 
-    let s = &f.sensors;
-    let dt = positive(src, "sensors.sample_period_s", s.sample_period_s)?;
-    let tolerance = positive(src, "sensors.sample_tolerance", s.sample_tolerance)?;
+    let l = &f.log;
+    let dt = positive(src, "log.sample_period_s", l.sample_period_s)?;
+    let tolerance = positive(src, "log.sample_tolerance", l.sample_tolerance)?;
     if tolerance >= 0.5 {
         return Err(src.field_error(
-            "sensors.sample_tolerance",
+            "log.sample_tolerance",
             format!("must be < 0.5 (a relative jitter of the sample period), got {tolerance}"),
         ));
     }
     if IDENTIFICATION_BANDWIDTH * dt > 1.0 {
         return Err(src.field_error(
-            "sensors.sample_period_s",
+            "log.sample_period_s",
             format!(
                 "{dt} s is too long for the identification observers ({IDENTIFICATION_BANDWIDTH} rad/s: g·dt > 1)"
             ),
         ));
     }
-    let encoder = match (s.encoder, s.encoder_counts_per_rev) {
-        (EncoderWord::Counts, Some(c)) if c >= 2 => Encoder::Counts(c),
-        (EncoderWord::Counts, Some(c)) => {
+    let encoder = match (l.position, model.encoder_counts_per_rev) {
+        (PositionWord::Counts, Some(c)) => Encoder::Counts(c),
+        (PositionWord::Counts, None) => {
             return Err(src.field_error(
-                "sensors.encoder_counts_per_rev",
-                format!("must be >= 2, got {c}"),
+                "log.position",
+                "\"counts\" needs model.sensors.encoder_counts_per_rev (the counts per revolution)",
             ));
         }
-        (EncoderWord::Counts, None) => {
-            return Err(src.field_error(
-                "sensors.encoder",
-                "\"counts\" needs sensors.encoder_counts_per_rev",
-            ));
-        }
-        (EncoderWord::Rad, Some(_)) => {
-            return Err(src.field_error(
-                "sensors.encoder_counts_per_rev",
-                "given with sensors.encoder = \"rad\": the position column is in radians, so the count would be unused",
-            ));
-        }
-        (EncoderWord::Rad, None) => Encoder::Rad,
-    };
-    let timing = SampleTiming {
-        current: match s.current {
-            CurrentWord::ZeroOrderHold => CurrentTiming::ZeroOrderHold,
-            CurrentWord::Sampled => CurrentTiming::Sampled,
-        },
-        velocity: match s.velocity {
-            VelocityWord::BackwardDifference => VelocityTiming::BackwardDifference,
-            VelocityWord::Instantaneous => VelocityTiming::Instantaneous,
-        },
+        (PositionWord::Rad, _) => Encoder::Rad,
     };
 
     // Phase 1.
     let actuator = match &f.identification.actuator {
         None => ActuatorSetup::Measured {
             settle: 0.5,
-            basis: vec![
-                BasisTerm::Current,
-                BasisTerm::Velocity,
-                BasisTerm::Acceleration,
-            ],
             anchor: AnchorPlan::Nominal,
         },
-        Some(a) => actuator_setup(src, a)?,
+        Some(a) => actuator_setup(src, a, model.basis_coulomb_scale())?,
     };
 
     // Phase 2.
@@ -465,90 +317,53 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
         (Some(_), 0) => {
             return Err(src.field_error(
                 "identification.chain",
-                "the chain has no masses (chain.inertias_kgm2 = []): there is nothing to identify",
+                "the chain has no masses (model.chain.inertias_kgm2 = []): there is nothing to identify",
             ));
         }
         (_, 0) => None,
         (None, _) => Some(ChainSetup::Measured(ChainFitSpec {
             settle: 1.0,
-            use_mode: ModeChoice::Corrected,
+            use_mode: Mode::Corrected,
             phasor_lines: None,
             extra_fits: Vec::new(),
         })),
-        (Some(c), _) => Some(chain_setup(src, c, n)?),
+        (Some(c), _) => Some(chain_setup(src, c, n, dt)?),
     };
+    if matches!(chain, Some(ChainSetup::Prior)) && model.stiffness_prior.is_none() {
+        return Err(src.field_error(
+            "identification.chain.known",
+            "\"prior\" needs model.chain.stiffness_nm_per_rad (and damping_nms_per_rad)",
+        ));
+    }
 
     // Run and estimators.
     let settle = non_negative(src, "run.settle_s", f.run.settle_s)?;
-    let e = &f.estimators;
-    let (bandwidth, differentiator, methods) = estimator_settings(
-        src,
-        e.bandwidth_rad_per_s,
-        e.differentiator.as_ref(),
-        e.methods.as_deref(),
-        dt,
-    )?;
-    let methods = methods.unwrap_or_else(|| {
-        if n > 0 {
-            vec!["paper".to_owned(), "rigid".to_owned()]
-        } else {
-            Vec::new()
-        }
-    });
-    if n == 0 && methods.iter().any(|m| m == "kalman") {
-        return Err(src.field_error(
-            "estimators.methods",
-            "method \"kalman\" needs a chain with at least one mass",
-        ));
-    }
-    let kalman = kalman_plan(
-        src,
-        e.kalman.as_ref(),
-        KalmanDefaults {
-            encoder_counts_per_rev: match encoder {
-                Encoder::Counts(c) => Some(c),
-                Encoder::Rad => None,
-            },
-            current_noise_std: RIG_CURRENT_NOISE_DEFAULT,
-        },
-        n,
-        settle,
-    )?;
+    let estimators = estimators_section::validate(src, &f.estimators, &model, dt, settle)?;
     Ok(Rig {
         name: name.clone(),
         description: f.rig.description.clone(),
-        settings: Settings {
+        setup: Setup {
             sample_period: dt,
-            nominal,
-            timing,
-            pole_pairs: f.actuator.pole_pairs,
-            inertias,
-            stiffness_ratios: ratios,
-            bandwidth,
-            differentiator,
-            methods,
+            model,
+            estimators,
+            actuator,
+            chain,
+            fullband: None,
+            settle,
         },
-        actuator,
-        chain,
         encoder,
         tolerance,
-        settle,
-        kalman,
     })
 }
 
 fn actuator_setup(
     src: &Source<'_>,
     a: &ActuatorIdentSection,
+    coulomb_scale: f64,
 ) -> Result<ActuatorSetup, ScenarioError> {
     let pre = "identification.actuator";
-    let scale = match a.coulomb_velocity_scale_rad_per_s {
-        None => 0.01,
-        Some(v) => positive(src, &format!("{pre}.coulomb_velocity_scale_rad_per_s"), v)?,
-    };
     let measured_only = [
         ("settle_s", a.settle_s.is_some()),
-        ("basis", a.basis.is_some()),
         ("anchor", a.anchor.is_some()),
     ];
     match a.known {
@@ -574,7 +389,7 @@ fn actuator_setup(
                     let mut values = Vec::new();
                     for (i, tv) in list.iter().enumerate() {
                         let here = format!("{pre}.values[{i}]");
-                        let r = regressor_of(&tv.term, scale).ok_or_else(|| {
+                        let r = regressor_of_key(&tv.term, coulomb_scale).ok_or_else(|| {
                             src.field_error(
                                 &format!("{here}.term"),
                                 format!(
@@ -607,27 +422,6 @@ fn actuator_setup(
                 );
             }
             let settle = non_negative(src, &format!("{pre}.settle_s"), a.settle_s.unwrap_or(0.5))?;
-            let basis = match &a.basis {
-                None => vec![
-                    BasisTerm::Current,
-                    BasisTerm::Velocity,
-                    BasisTerm::Acceleration,
-                ],
-                Some(names) => names
-                    .iter()
-                    .enumerate()
-                    .map(|(i, name)| {
-                        basis_term(name, scale).ok_or_else(|| {
-                            src.field_error(
-                                &format!("{pre}.basis[{i}]"),
-                                format!(
-                                    "unknown regressor {name:?}; known: current, velocity, acceleration, coulomb, offset, ripple:<h>, cogging:<h>"
-                                ),
-                            )
-                        })
-                    })
-                    .collect::<Result<_, _>>()?,
-            };
             let anchor = match &a.anchor {
                 None | Some(AnchorSection::Word(AnchorWord::Nominal)) => AnchorPlan::Nominal,
                 Some(AnchorSection::Value(v)) => match (v.torque_constant_nm_per_a, v.inertia_kgm2)
@@ -650,11 +444,7 @@ fn actuator_setup(
                     }
                 },
             };
-            Ok(ActuatorSetup::Measured {
-                settle,
-                basis,
-                anchor,
-            })
+            Ok(ActuatorSetup::Measured { settle, anchor })
         }
     }
 }
@@ -663,6 +453,7 @@ fn chain_setup(
     src: &Source<'_>,
     c: &ChainIdentSection,
     n: usize,
+    dt: f64,
 ) -> Result<ChainSetup, ScenarioError> {
     let pre = "identification.chain";
     if let Some(k) = &c.known {
@@ -679,12 +470,19 @@ fn chain_setup(
                 ));
             }
         }
+        let KnownChain::Values {
+            stiffness_nm_per_rad,
+            damping_nms_per_rad,
+        } = k
+        else {
+            return Ok(ChainSetup::Prior);
+        };
         let per_link =
             |field: &str, v: &PerLink, zero_ok: bool| -> Result<Vec<f64>, ScenarioError> {
                 let list = match v {
-                    PerLink::One(x) => vec![*x; n],
-                    PerLink::List(l) if l.len() == n => l.clone(),
-                    PerLink::List(l) => {
+                    PerLink::Uniform(x) => vec![*x; n],
+                    PerLink::PerLink(l) if l.len() == n => l.clone(),
+                    PerLink::PerLink(l) => {
                         return Err(src.field_error(
                             &format!("{pre}.known.{field}"),
                             format!("needs one value per link ({n}), got {}", l.len()),
@@ -701,8 +499,8 @@ fn chain_setup(
                 Ok(list)
             };
         return Ok(ChainSetup::Known {
-            stiffness: per_link("stiffness_nm_per_rad", &k.stiffness_nm_per_rad, false)?,
-            damping: per_link("damping_nms_per_rad", &k.damping_nms_per_rad, true)?,
+            stiffness: per_link("stiffness_nm_per_rad", stiffness_nm_per_rad, false)?,
+            damping: per_link("damping_nms_per_rad", damping_nms_per_rad, true)?,
         });
     }
     let settle = non_negative(src, &format!("{pre}.settle_s"), c.settle_s.unwrap_or(1.0))?;
@@ -721,87 +519,40 @@ fn chain_setup(
             ));
         }
         (FitWord::Phasor, Some(lines)) => {
-            if lines.is_empty() {
-                return Err(
-                    src.field_error(&format!("{pre}.lines_rad_per_s"), "needs at least one line")
-                );
+            if lines.len() < 2 {
+                return Err(src.field_error(
+                    &format!("{pre}.lines_rad_per_s"),
+                    format!(
+                        "needs two or more lines (k' and B', and the total inertia), got {}",
+                        lines.len()
+                    ),
+                ));
             }
+            let nyquist = std::f64::consts::PI / dt;
             for (i, l) in lines.iter().enumerate() {
-                positive(src, &format!("{pre}.lines_rad_per_s[{i}]"), *l)?;
+                let here = format!("{pre}.lines_rad_per_s[{i}]");
+                positive(src, &here, *l)?;
+                if *l >= nyquist {
+                    return Err(src.field_error(
+                        &here,
+                        format!(
+                            "{l} rad/s is at or above Nyquist ({nyquist:.1} rad/s at log.sample_period_s = {dt} s)"
+                        ),
+                    ));
+                }
             }
             Some(lines.clone())
         }
     };
     Ok(ChainSetup::Measured(ChainFitSpec {
         settle,
-        use_mode: c.use_mode.unwrap_or(ModeChoice::Corrected),
+        use_mode: match c.use_mode.unwrap_or(ModeWord::Corrected) {
+            ModeWord::Paper => Mode::Paper,
+            ModeWord::Corrected => Mode::Corrected,
+        },
         phasor_lines,
         extra_fits: Vec::new(),
     }))
-}
-
-fn harmonic(s: &str) -> Option<u32> {
-    s.parse::<u32>().ok().filter(|h| *h >= 1)
-}
-
-fn basis_term(name: &str, coulomb_scale: f64) -> Option<BasisTerm> {
-    Some(match name {
-        "current" => BasisTerm::Current,
-        "velocity" => BasisTerm::Velocity,
-        "acceleration" => BasisTerm::Acceleration,
-        "coulomb" => BasisTerm::Coulomb(coulomb_scale),
-        "offset" => BasisTerm::Offset,
-        s if s.starts_with("ripple:") => BasisTerm::Ripple(harmonic(&s[7..])?),
-        s if s.starts_with("cogging:") => BasisTerm::Cogging(harmonic(&s[8..])?),
-        _ => return None,
-    })
-}
-
-fn basis_name(t: BasisTerm) -> String {
-    match t {
-        BasisTerm::Current => "current".into(),
-        BasisTerm::Velocity => "velocity".into(),
-        BasisTerm::Acceleration => "acceleration".into(),
-        BasisTerm::Coulomb(_) => "coulomb".into(),
-        BasisTerm::Offset => "offset".into(),
-        BasisTerm::Ripple(h) => format!("ripple:{h}"),
-        BasisTerm::Cogging(h) => format!("cogging:{h}"),
-    }
-}
-
-/// A regressor from its report key (`ripple6_cos`, ...), the inverse of the parameter names.
-fn regressor_of(term: &str, coulomb_scale: f64) -> Option<Regressor> {
-    let order = |rest: &str, suffix: &str| rest.strip_suffix(suffix).and_then(harmonic);
-    Some(match term {
-        "inertia_mismatch" => Regressor::InertiaMismatch,
-        "viscous_friction" => Regressor::ViscousFriction,
-        "coulomb_friction" => Regressor::CoulombFriction {
-            velocity_scale: coulomb_scale,
-        },
-        "torque_constant_error" => Regressor::TorqueConstantError,
-        "offset" => Regressor::Offset,
-        t => {
-            if let Some(rest) = t.strip_prefix("ripple") {
-                if let Some(h) = order(rest, "_cos") {
-                    Regressor::RippleCos { order: h }
-                } else {
-                    Regressor::RippleSin {
-                        order: order(rest, "_sin")?,
-                    }
-                }
-            } else if let Some(rest) = t.strip_prefix("cogging") {
-                if let Some(h) = order(rest, "_cos") {
-                    Regressor::CoggingCos { order: h }
-                } else {
-                    Regressor::CoggingSin {
-                        order: order(rest, "_sin")?,
-                    }
-                }
-            } else {
-                return None;
-            }
-        }
-    })
 }
 
 impl Rig {
@@ -810,37 +561,33 @@ impl Rig {
     /// window for the run), so that every filter has settled on what the fit or the
     /// summary uses.
     pub fn log_spec(&self, kind: LogKind) -> LogSpec {
-        let s = &self.settings;
+        let s = &self.setup;
         let five_tau = |g: f64| 5.0 / g;
         let min_duration = match kind {
             LogKind::Unloaded => {
-                let settle = match &self.actuator {
+                let settle = match &s.actuator {
                     ActuatorSetup::Measured { settle, .. } => *settle,
                     _ => 0.0,
                 };
                 settle + five_tau(IDENTIFICATION_BANDWIDTH)
             }
             LogKind::Rigid => {
-                let settle = match &self.chain {
+                let settle = match &s.chain {
                     Some(ChainSetup::Measured(spec)) => spec.settle,
                     _ => 0.0,
                 };
                 settle + five_tau(IDENTIFICATION_BANDWIDTH)
             }
             LogKind::Run => {
-                let g = match s.differentiator {
-                    DifferentiatorSpec::Filtered {
-                        bandwidth_rad_per_s,
-                    } => s.bandwidth.min(bandwidth_rad_per_s),
-                    DifferentiatorSpec::SavitzkyGolay { .. } => s.bandwidth,
-                };
-                let window = match s.differentiator {
-                    DifferentiatorSpec::SavitzkyGolay { window, .. } => {
-                        window as f64 * s.sample_period
+                use flexsense_estimators::filters::Differentiator;
+                let e = &s.estimators;
+                let (g, window) = match e.differentiator {
+                    Differentiator::Filtered { bandwidth } => (e.bandwidth.min(bandwidth), 0.0),
+                    Differentiator::SavitzkyGolay { half_window, .. } => {
+                        (e.bandwidth, (2 * half_window + 1) as f64 * s.sample_period)
                     }
-                    DifferentiatorSpec::Filtered { .. } => 0.0,
                 };
-                self.settle + five_tau(g) + window
+                s.settle + five_tau(g) + window
             }
         };
         LogSpec {
@@ -848,335 +595,170 @@ impl Rig {
             tolerance: self.tolerance,
             encoder: self.encoder,
             min_duration,
-            velocity_required: s.timing.velocity == VelocityTiming::Instantaneous,
+            velocity_required: s.model.timing.velocity == VelocityTiming::Instantaneous,
         }
     }
 
-    /// The rig of a simulated scenario: its nominal actuator, inertias, link stiffness
-    /// ratios, sensors, phases and estimator settings, as `--export-logs` writes them.
-    /// Fails where a scenario's setup has no rig-file equivalent.
+    /// The rig of a simulated scenario: its model, phases and estimator settings, as
+    /// `--export-logs` writes them; positions in counts when the model's encoder is the
+    /// plant's, else in radians. Fails where a scenario's setup has no rig-file
+    /// equivalent (a full-band phase the estimators use, an oracle).
     pub fn of_plan(plan: &Plan) -> anyhow::Result<Rig> {
-        let run = &plan.run;
-        let settings = Settings::of_plan(plan);
-        let encoder = match run.sensors.encoder_counts_per_rev {
-            Some(c) => Encoder::Counts(c),
-            None => Encoder::Rad,
-        };
-        let actuator = match &plan.actuator {
-            ActuatorPlan::Nominal => ActuatorSetup::Nominal,
-            ActuatorPlan::Truth => match experiment::truth_phase(&run.actuator, &run.nominal) {
-                ActuatorPhase::Known { regressors, values } => {
-                    ActuatorSetup::Known { regressors, values }
-                }
-                _ => unreachable!("truth_phase gives known values"),
-            },
-            ActuatorPlan::Experiment {
-                sim,
-                settle,
-                basis,
-                anchor,
-                ..
-            } => {
-                check_same_sensors(plan, sim, "identification.actuator")?;
-                ActuatorSetup::Measured {
-                    settle: *settle,
-                    basis: basis.clone(),
-                    anchor: *anchor,
-                }
-            }
-        };
-        let n = run.chain.inertias.len();
-        let chain = match &plan.chain {
-            None => None,
-            Some(ChainPlan::Truth) => Some(ChainSetup::Known {
-                stiffness: run.chain.links.iter().map(|l| l.stiffness).collect(),
-                damping: run.chain.links.iter().map(|l| l.damping).collect(),
-            }),
-            Some(ChainPlan::Known { stiffness, damping }) => Some(ChainSetup::Known {
-                stiffness: vec![*stiffness; n],
-                damping: vec![*damping; n],
-            }),
-            Some(ChainPlan::Experiment { sim, spec, .. }) => {
-                check_same_sensors(plan, sim, "identification.chain")?;
-                // The extra fits are `compare`'s; a rig file fits phase 2 once.
-                Some(ChainSetup::Measured(ChainFitSpec {
-                    extra_fits: Vec::new(),
-                    ..spec.clone()
-                }))
-            }
-        };
+        let setup = &plan.setup;
         anyhow::ensure!(
-            !plan.fullband.as_ref().is_some_and(|f| f.use_for_estimators),
+            setup.model.oracles.is_empty(),
+            "the scenario gives the estimators the simulator's truth ({}); a rig file holds what an engineer knows: write the values into [model] instead",
+            setup
+                .model
+                .oracles
+                .iter()
+                .map(|o| o.field.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        anyhow::ensure!(
+            !setup
+                .fullband
+                .as_ref()
+                .is_some_and(|f| f.use_for_estimators),
             "identification.fullband.use_for_estimators: a rig file has no full-band phase, so the estimate of the exported logs would not use its k and B"
         );
-        let coulomb: Vec<f64> = basis_scales(&actuator);
-        anyhow::ensure!(
-            coulomb.windows(2).all(|w| w[0] == w[1]),
-            "the actuator basis uses several Coulomb velocity scales; a rig file has one"
-        );
+        for (what, sim) in [
+            ("identification.actuator", plan.actuator_sim.as_ref()),
+            ("identification.chain", plan.chain_sim.as_ref()),
+        ] {
+            if let Some(p) = sim {
+                let (a, b) = (&plan.run, &p.sim);
+                anyhow::ensure!(
+                    a.timing.sample_period == b.timing.sample_period
+                        && a.sensors.encoder_counts_per_rev == b.sensors.encoder_counts_per_rev
+                        && a.sensors.velocity == b.sensors.velocity,
+                    "{what}: the phase's sampling or sensors differ from the main run's; one rig file describes one drive"
+                );
+            }
+        }
+        let mut setup = setup.clone();
+        // A reported-only full-band fit is left out; `compare`'s extra fits too.
+        setup.fullband = None;
+        if let Some(ChainSetup::Measured(spec)) = &mut setup.chain {
+            spec.extra_fits.clear();
+        }
+        let plant_counts = plan.run.sensors.encoder_counts_per_rev;
+        let encoder = match (setup.model.encoder_counts_per_rev, plant_counts) {
+            (Some(c), Some(p)) if c == p => Encoder::Counts(c),
+            _ => Encoder::Rad,
+        };
         Ok(Rig {
             name: plan.name.clone(),
             description: plan.description.clone(),
-            settings,
-            actuator,
-            chain,
+            setup,
             encoder,
             tolerance: 1e-6,
-            settle: plan.settle,
-            kalman: plan.estimators.kalman.clone(),
         })
     }
 
-    /// The rig file's text; [`parse`] of it gives `self` back exactly (every float is
-    /// written in its shortest round-trip form).
-    pub fn to_toml(&self) -> String {
-        let f = |x: f64| format!("{x:?}");
-        let list = |v: &[f64]| {
-            format!(
-                "[{}]",
-                v.iter().map(|x| f(*x)).collect::<Vec<_>>().join(", ")
-            )
-        };
-        let s = &self.settings;
-        let mut t = String::new();
-        let _ = writeln!(t, "[rig]\nname = {:?}", self.name);
-        let _ = writeln!(t, "description = {}", toml_string(&self.description));
-        let _ = writeln!(
-            t,
-            "\n[actuator]\ninertia_kgm2 = {}\ntorque_constant_nm_per_a = {}\npole_pairs = {}",
-            f(s.nominal.inertia),
-            f(s.nominal.torque_constant),
-            s.pole_pairs
-        );
-        let _ = writeln!(
-            t,
-            "\n[chain]\ninertias_kgm2 = {}\nstiffness_ratios = {}",
-            list(&s.inertias),
-            list(&s.stiffness_ratios)
-        );
-        let _ = writeln!(t, "\n[sensors]\nsample_period_s = {}", f(s.sample_period));
-        let _ = writeln!(t, "sample_tolerance = {}", f(self.tolerance));
-        match self.encoder {
-            Encoder::Counts(c) => {
-                let _ = writeln!(t, "encoder = \"counts\"\nencoder_counts_per_rev = {c}");
-            }
-            Encoder::Rad => {
-                let _ = writeln!(t, "encoder = \"rad\"");
-            }
-        }
-        let _ = writeln!(
-            t,
-            "velocity = \"{}\"\ncurrent = \"{}\"",
-            match s.timing.velocity {
-                VelocityTiming::BackwardDifference => "backward_difference",
-                VelocityTiming::Instantaneous => "instantaneous",
+    fn file(&self) -> RigFile {
+        let s = &self.setup;
+        let actuator = match &s.actuator {
+            ActuatorSetup::Nominal => ActuatorIdentSection {
+                known: Some(KnownActuatorWord::Nominal),
+                values: None,
+                settle_s: None,
+                anchor: None,
             },
-            match s.timing.current {
-                CurrentTiming::ZeroOrderHold => "zero_order_hold",
-                CurrentTiming::Sampled => "sampled",
-            }
-        );
-        t.push_str("\n[identification.actuator]\n");
-        let scale = basis_scales(&self.actuator).first().copied();
-        match &self.actuator {
-            ActuatorSetup::Nominal => t.push_str("known = \"nominal\"\n"),
-            ActuatorSetup::Known { regressors, values } => {
-                t.push_str("known = \"values\"\nvalues = [\n");
-                for (r, v) in regressors.iter().zip(values) {
-                    let _ = writeln!(
-                        t,
-                        "  {{ term = \"{}\", value = {} }},",
-                        experiment::regressor_key(*r),
-                        f(*v)
-                    );
-                }
-                t.push_str("]\n");
-            }
-            ActuatorSetup::Measured {
-                settle,
-                basis,
-                anchor,
-            } => {
-                let _ = writeln!(t, "settle_s = {}", f(*settle));
-                let names: Vec<String> = basis
-                    .iter()
-                    .map(|b| format!("{:?}", basis_name(*b)))
-                    .collect();
-                let _ = writeln!(t, "basis = [{}]", names.join(", "));
-                match anchor {
-                    AnchorPlan::Nominal => t.push_str("anchor = \"nominal\"\n"),
-                    AnchorPlan::TorqueConstant(k) => {
-                        let _ = writeln!(t, "anchor = {{ torque_constant_nm_per_a = {} }}", f(*k));
-                    }
-                    AnchorPlan::Inertia(j) => {
-                        let _ = writeln!(t, "anchor = {{ inertia_kgm2 = {} }}", f(*j));
-                    }
-                }
-            }
-        }
-        if let Some(v) = scale {
-            let _ = writeln!(t, "coulomb_velocity_scale_rad_per_s = {}", f(v));
-        }
-        match &self.chain {
-            None => {}
-            Some(ChainSetup::Known { stiffness, damping }) => {
-                let _ = writeln!(
-                    t,
-                    "\n[identification.chain]\nknown = {{ stiffness_nm_per_rad = {}, damping_nms_per_rad = {} }}",
-                    list(stiffness),
-                    list(damping)
-                );
-            }
-            Some(ChainSetup::Measured(ChainFitSpec {
-                settle,
-                use_mode,
-                phasor_lines,
-                ..
-            })) => {
-                let _ = writeln!(
-                    t,
-                    "\n[identification.chain]\nsettle_s = {}\nuse_mode = \"{}\"",
-                    f(*settle),
-                    match use_mode {
-                        ModeChoice::Paper => "paper",
-                        ModeChoice::Corrected => "corrected",
-                    }
-                );
-                match phasor_lines {
-                    None => t.push_str("fit = \"time_domain\"\n"),
-                    Some(l) => {
-                        let _ = writeln!(t, "fit = \"phasor\"\nlines_rad_per_s = {}", list(l));
-                    }
-                }
-            }
-        }
-        let _ = writeln!(t, "\n[run]\nsettle_s = {}", f(self.settle));
-        let _ = writeln!(
-            t,
-            "\n[estimators]\nbandwidth_rad_per_s = {}",
-            f(s.bandwidth)
-        );
-        match s.differentiator {
-            DifferentiatorSpec::Filtered {
-                bandwidth_rad_per_s,
-            } => {
-                let _ = writeln!(
-                    t,
-                    "differentiator = {{ kind = \"filtered\", bandwidth_rad_per_s = {} }}",
-                    f(bandwidth_rad_per_s)
-                );
-            }
-            DifferentiatorSpec::SavitzkyGolay { window, order } => {
-                let _ = writeln!(
-                    t,
-                    "differentiator = {{ kind = \"savitzky_golay\", window = {window}, order = {order} }}"
-                );
-            }
-        }
-        let methods: Vec<String> = s.methods.iter().map(|m| format!("{m:?}")).collect();
-        let _ = writeln!(t, "methods = [{}]", methods.join(", "));
-        // The Kalman tuning, every default resolved (so it reads back the same).
-        let k = &self.kalman;
-        let _ = writeln!(t, "\n[estimators.kalman]");
-        match k.tuning.torque_model {
-            TorqueModel::RandomWalk { torque_rate } => {
-                let _ = writeln!(
-                    t,
-                    "torque_model = \"random_walk\"\ntorque_rate_nm_per_s = {}",
-                    f(torque_rate)
-                );
-            }
-            TorqueModel::Harmonic {
-                frequency,
-                torque_acceleration,
-            } => {
-                let model = if k.detect_frequency_after.is_some() {
-                    "\"harmonic_detect\"".to_owned()
-                } else if frequency == 0.0 {
-                    "\"constant_rate\"".to_owned()
-                } else {
-                    format!("{{ harmonic_rad_per_s = {} }}", f(frequency))
-                };
-                let _ = writeln!(
-                    t,
-                    "torque_model = {model}\ntorque_acceleration_nm_per_s2 = {}",
-                    f(torque_acceleration)
-                );
-            }
-        }
-        let _ = writeln!(
-            t,
-            "model_torque_std_nm = {}\ncurrent_noise_std_a = {}\nencoder_counts_per_rev = {}",
-            f(k.tuning.model_torque_std),
-            f(k.tuning.current_noise_std),
-            k.tuning.encoder.counts_per_rev.unwrap_or(0)
-        );
-        let gain = match k.gain {
-            GainMode::SteadyState => "steady_state",
-            GainMode::TimeVarying => "time_varying",
+            ActuatorSetup::Known { regressors, values } => ActuatorIdentSection {
+                known: Some(KnownActuatorWord::Values),
+                values: Some(
+                    regressors
+                        .iter()
+                        .zip(values)
+                        .map(|(r, v)| TermValue {
+                            term: regressor_key(*r),
+                            value: *v,
+                        })
+                        .collect(),
+                ),
+                settle_s: None,
+                anchor: None,
+            },
+            ActuatorSetup::Measured { settle, anchor } => ActuatorIdentSection {
+                known: None,
+                values: None,
+                settle_s: Some(*settle),
+                anchor: Some(match anchor {
+                    AnchorPlan::Nominal => AnchorSection::Word(AnchorWord::Nominal),
+                    AnchorPlan::TorqueConstant(k) => AnchorSection::Value(AnchorValue {
+                        torque_constant_nm_per_a: Some(*k),
+                        inertia_kgm2: None,
+                    }),
+                    AnchorPlan::Inertia(j) => AnchorSection::Value(AnchorValue {
+                        torque_constant_nm_per_a: None,
+                        inertia_kgm2: Some(*j),
+                    }),
+                }),
+            },
         };
-        let _ = writeln!(t, "gain = \"{gain}\"");
-        if let Some(m) = k.external_mass {
-            let _ = writeln!(t, "external_mass = {m}");
-        }
-        t
-    }
-}
-
-/// The Coulomb velocity scales a phase-1 setup uses.
-fn basis_scales(a: &ActuatorSetup) -> Vec<f64> {
-    match a {
-        ActuatorSetup::Nominal => Vec::new(),
-        ActuatorSetup::Known { regressors, .. } => regressors
-            .iter()
-            .filter_map(|r| match r {
-                Regressor::CoulombFriction { velocity_scale } => Some(*velocity_scale),
-                _ => None,
-            })
-            .collect(),
-        ActuatorSetup::Measured { basis, .. } => basis
-            .iter()
-            .filter_map(|b| match b {
-                BasisTerm::Coulomb(s) => Some(*s),
-                _ => None,
-            })
-            .collect(),
-    }
-}
-
-fn check_same_sensors(
-    plan: &Plan,
-    phase: &flexsense_sim::SimConfig,
-    what: &str,
-) -> anyhow::Result<()> {
-    let (a, b) = (&plan.run, phase);
-    anyhow::ensure!(
-        a.timing.sample_period == b.timing.sample_period
-            && a.sensors.encoder_counts_per_rev == b.sensors.encoder_counts_per_rev
-            && a.sensors.velocity == b.sensors.velocity
-            && a.actuator.current_loop_bandwidth.is_some()
-                == b.actuator.current_loop_bandwidth.is_some(),
-        "{what}: the phase's sampling or sensors differ from the main run's; one rig file describes one drive"
-    );
-    Ok(())
-}
-
-fn toml_string(s: &str) -> String {
-    let mut out = String::from("\"");
-    for c in s.chars() {
-        match c {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            '\n' => out.push_str("\\n"),
-            '\t' => out.push_str("\\t"),
-            c if c.is_control() => {
-                let _ = write!(out, "\\u{:04X}", c as u32);
-            }
-            c => out.push(c),
+        let chain = s.chain.as_ref().map(|c| match c {
+            ChainSetup::Known { stiffness, damping } => ChainIdentSection {
+                known: Some(KnownChain::Values {
+                    stiffness_nm_per_rad: PerLink::PerLink(stiffness.clone()),
+                    damping_nms_per_rad: PerLink::PerLink(damping.clone()),
+                }),
+                settle_s: None,
+                use_mode: None,
+                fit: None,
+                lines_rad_per_s: None,
+            },
+            ChainSetup::Prior => ChainIdentSection {
+                known: Some(KnownChain::Word(PriorWord::Prior)),
+                settle_s: None,
+                use_mode: None,
+                fit: None,
+                lines_rad_per_s: None,
+            },
+            ChainSetup::Measured(spec) => ChainIdentSection {
+                known: None,
+                settle_s: Some(spec.settle),
+                use_mode: Some(match spec.use_mode {
+                    Mode::Paper => ModeWord::Paper,
+                    Mode::Corrected => ModeWord::Corrected,
+                }),
+                fit: Some(if spec.phasor_lines.is_some() {
+                    FitWord::Phasor
+                } else {
+                    FitWord::TimeDomain
+                }),
+                lines_rad_per_s: spec.phasor_lines.clone(),
+            },
+        });
+        RigFile {
+            rig: RigSection {
+                name: self.name.clone(),
+                description: self.description.clone(),
+            },
+            model: model_section::section_of(&s.model),
+            log: LogSection {
+                sample_period_s: s.sample_period,
+                sample_tolerance: self.tolerance,
+                position: match self.encoder {
+                    Encoder::Counts(_) => PositionWord::Counts,
+                    Encoder::Rad => PositionWord::Rad,
+                },
+            },
+            identification: IdentificationSection {
+                actuator: Some(actuator),
+                chain,
+            },
+            run: RunSection { settle_s: s.settle },
+            estimators: estimators_section::section_of(&s.estimators),
         }
     }
-    out.push('"');
-    out
+
+    /// The rig file's text, serialized from the file types; [`parse`] of it gives `self`
+    /// back exactly (floats in their shortest round-trip form).
+    pub fn to_toml(&self) -> anyhow::Result<String> {
+        Ok(toml::to_string(&self.file())?)
+    }
 }
 
 /// The path of the rig file next to exported logs.

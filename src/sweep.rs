@@ -51,8 +51,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::experiment;
 use crate::scenario;
+use crate::simulated;
 
 /// One segment of a TOML path.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -156,8 +156,10 @@ fn parse_path(field: &str) -> Result<Vec<Segment>> {
     Ok(out)
 }
 
-/// Draw and set one field in a TOML document; returns the value set (the first, for a list).
-fn apply(doc: &mut toml::Table, vary: &Vary, u: f64) -> Result<f64> {
+/// Draw and set one field in a TOML document (`u` in `[0, 1)` across the range); returns
+/// the value set (the first, for a list). `plant.*` fields reach the simulator only and
+/// `model.*` fields the estimators only: the two are separate sections of the scenario.
+pub fn apply(doc: &mut toml::Table, vary: &Vary, u: f64) -> Result<f64> {
     let mut root = toml::Value::Table(std::mem::take(doc));
     let r = apply_value(&mut root, vary, u);
     if let toml::Value::Table(t) = root {
@@ -343,11 +345,11 @@ pub struct Column {
     pub method: String,
     /// Quantity or parameter.
     pub quantity: String,
-    /// Metric order index (`rel_error`, `rmse`, `nrmse`, `max_error`).
+    /// Metric order index (`rel_error`, `rmse`, `nrmse`, `max_error`, `skill`).
     pub metric: u8,
 }
 
-const METRICS: [&str; 4] = ["rel_error", "rmse", "nrmse", "max_error"];
+const METRICS: [&str; 5] = ["rel_error", "rmse", "nrmse", "max_error", "skill"];
 
 impl Column {
     fn new(quantity: &str, method: &str, metric: &str) -> Self {
@@ -486,7 +488,7 @@ fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u
         let text = toml::to_string(&doc).context("re-serializing the scenario")?;
         let s = scenario::parse(path, text.into_bytes())?;
         let plan = scenario::convert::plan(&s, Some(seed))?;
-        let outcome = experiment::execute(&plan, &mut |_, _| {})?;
+        let outcome = simulated::execute(&plan, &mut |_, _| {})?;
         Ok((outcome.parameters, outcome.signals, outcome.expectations))
     }));
     match result {
@@ -499,12 +501,16 @@ fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u
             }
             for s in &signals {
                 for (m, v) in [
-                    ("rmse", s.rmse),
+                    ("rmse", Some(s.rmse)),
                     ("nrmse", s.nrmse),
-                    ("max_error", s.max_error),
+                    ("max_error", Some(s.max_error)),
+                    ("skill", s.skill),
                 ] {
-                    row.metrics
-                        .insert(Column::new(&s.name, &s.method, m), num(v));
+                    // A zero truth has no NRMSE or skill: the cell stays empty ("n/a").
+                    if let Some(v) = v {
+                        row.metrics
+                            .insert(Column::new(&s.name, &s.method, m), num(v));
+                    }
                 }
             }
             if !expect.is_empty() {

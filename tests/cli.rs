@@ -73,10 +73,17 @@ fn usage_errors_exit_2() {
 /// A copy of the one-mass scenario with one bound made impossible.
 fn failing_copy(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(scenario("one_mass_sanity")).unwrap();
-    let text = text.replace(
-        "\"mass1.angle.paper.nrmse_filtered\" = 0.0001",
-        "\"mass1.angle.paper.nrmse_filtered\" = 1e-15",
-    );
+    let text: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("\"mass1.deflection.paper.nrmse\" = ") {
+                "\"mass1.deflection.paper.nrmse\" = 1e-15".to_owned()
+            } else {
+                l.to_owned()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
     assert!(text.contains("1e-15"));
     let p = dir.join("failing.toml");
     std::fs::write(&p, text).unwrap();
@@ -93,7 +100,7 @@ fn check_passes_and_fails_with_the_right_status() {
     let (out, err) = text(&o);
     assert_eq!(o.status.code(), Some(0), "{out}{err}");
     assert!(out.contains("one_mass_sanity: PASS"), "{out}");
-    assert!(out.contains("mass1.angle.paper.nrmse_filtered"), "{out}");
+    assert!(out.contains("mass1.deflection.paper.nrmse"), "{out}");
 
     let dir = tempfile::tempdir().unwrap();
     let bad = failing_copy(dir.path());
@@ -207,4 +214,84 @@ fn run_prints_the_summary_and_writes_report_csv_and_recording() {
         assert_eq!(counts.get(entity), Some(&(rows as u64)), "{entity}");
     }
     assert!(rec.has_blueprint);
+}
+
+/// An oracle run marks every output that depends on the truth it was given: `*` and a
+/// footnote naming the fields in the console tables, an `oracle` list in the JSON rows,
+/// `_oracle` in the CSV columns and the Rerun entities; the summary says so. An honest
+/// run marks nothing.
+#[test]
+fn an_oracle_run_is_marked_in_the_console_json_csv_and_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("oracle.rrd");
+    let json = dir.path().join("oracle.json");
+    let csv = dir.path().join("csv");
+    let o = bin()
+        .arg("run")
+        .arg(scenario("sensors_lab_oracle"))
+        .arg("--save")
+        .arg(&rrd)
+        .arg("--report")
+        .arg(&json)
+        .arg("--csv")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{out}{err}");
+    assert!(
+        out.contains("kalman*") && out.contains("corrected*"),
+        "{out}"
+    );
+    assert!(
+        out.contains("* depends on an oracle") && out.contains("model.chain.inertias_kgm2"),
+        "{out}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let kalman = report["signals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "external_torque" && s["method"] == "kalman")
+        .unwrap();
+    let fields: Vec<&str> = kalman["oracle"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_str().unwrap())
+        .collect();
+    assert!(
+        fields.contains(&"model.sensors.current_noise_std_a")
+            && fields.contains(&"model.chain.inertias_kgm2"),
+        "{fields:?}"
+    );
+    let header = std::fs::read_to_string(csv.join("signals.csv")).unwrap();
+    let header = header.lines().next().unwrap();
+    assert!(
+        header.contains("estimate.kalman_oracle.external_torque"),
+        "{header}"
+    );
+    let rec = readback::load(&rrd).expect("the recording reads back");
+    assert!(
+        rec.entities()
+            .iter()
+            .any(|e| e == "/signals/external_torque/kalman_oracle"),
+        "{:?}",
+        rec.entities()
+    );
+    let summary = rec
+        .text("/reports/run_summary")
+        .unwrap()
+        .unwrap_or_default();
+    assert!(summary.contains("Oracle run"), "{summary}");
+
+    // The honest twin marks nothing.
+    let o = bin()
+        .args(["run", "--no-rerun"])
+        .arg(scenario("sensors_lab"))
+        .output()
+        .unwrap();
+    let (out, _) = text(&o);
+    assert!(!out.contains("oracle") && !out.contains("kalman*"), "{out}");
 }

@@ -1,16 +1,18 @@
 //! `flexsense compare`: every estimator and identification method on one run.
 //!
 //! Pinned on the paper's IV.D scenario at 4 rad/s (the fastest of the paper's
-//! external torques): the ordering the physics predicts, not fixed numbers. The
-//! rigid baseline ignores the chain's flexibility (the modes the torque ripple
-//! keeps ringing, the deflection the torque builds), so its external-torque
-//! error is the worst of the three estimators; the chain observers and the
-//! Kalman estimator model the chain. (Measured: paper 4.4 %, rigid 22 %,
-//! Kalman 2.5 %. With the torque at 12 rad/s the default constant-rate Kalman
-//! model, tuned for slow torques, falls behind: paper 12.5 %, rigid 11 %,
-//! Kalman 22 %; not pinned.) The table has every method's column, phase 2
-//! fitted both in the time domain and by phasors, the full-band fit's k and B
-//! rows, a lag per signal, and the JSON report carries the lags.
+//! external torques) and on the `lab` preset: the ordering the physics predicts,
+//! not fixed numbers. The Kalman estimator models the chain and differentiates
+//! nothing, so it is the best of the three; the rigid baseline ignores the
+//! chain's flexibility (the modes the torque ripple keeps ringing, the deflection
+//! the torque builds). With the honest model the paper's observer chain needs a
+//! slow differentiator (g_d = 100 rad/s: at 600 it amplifies the unmodelled 12th
+//! ripple 8000 %), whose lag costs it more than the rigid baseline loses at
+//! 4 rad/s (measured: paper 23.7 %, rigid 21.6 %, Kalman 2.6 %); at 2 rad/s on
+//! the `lab` preset the rigid baseline is the worst (paper 16 %, rigid 75 %,
+//! Kalman 2.1 %). The table has every method's column, phase 2 fitted both by
+//! phasors and in the time domain, the full-band fit's k and B rows, a lag per
+//! signal, and the JSON report carries the lags.
 
 use std::path::{Path, PathBuf};
 
@@ -25,13 +27,14 @@ fn run(path: &Path) -> CompareReport {
     report
 }
 
-fn ordering(report: &CompareReport) {
+fn ordering(report: &CompareReport) -> (f64, f64) {
     let e = |m: &str| {
         report
             .signal("external_torque", m)
             .unwrap_or_else(|| panic!("no external_torque for {m}"))
             .errors
             .nrmse
+            .expect("a non-zero truth")
     };
     let (paper, rigid, kalman) = (e("paper"), e("rigid"), e("kalman"));
     println!(
@@ -40,19 +43,20 @@ fn ordering(report: &CompareReport) {
         100.0 * rigid,
         100.0 * kalman
     );
-    assert!(rigid > paper && rigid > kalman, "rigid is not the worst");
+    assert!(kalman < paper && kalman < rigid, "Kalman is not the best");
+    (paper, rigid)
 }
 
 #[test]
-fn compare_on_ivd_puts_every_method_side_by_side_and_the_rigid_baseline_last() {
+fn compare_on_ivd_puts_every_method_side_by_side_with_kalman_first() {
     let report = run(&scenario());
     print!("{}\n{}", report.parameter_table(), report.signal_table());
     for m in [
         "identified",
         "paper",
         "corrected",
-        "paper_phasor",
-        "corrected_phasor",
+        "paper_time",
+        "corrected_time",
         "fullband",
         "observer",
         "rigid",
@@ -71,8 +75,8 @@ fn compare_on_ivd_puts_every_method_side_by_side_and_the_rigid_baseline_last() {
     // The lags the filters predict: the chain observers' differentiators delay each
     // stage, so mass 3 lags mass 1; the Kalman filter has no differentiator.
     let lag = |q: &str, m: &str| report.signal(q, m).unwrap().lag_s.unwrap();
-    assert!(lag("mass3.angle", "paper") > lag("mass1.angle", "paper"));
-    assert!(lag("mass3.angle", "kalman").abs() < lag("mass3.angle", "paper"));
+    assert!(lag("mass3.deflection", "paper") > lag("mass1.deflection", "paper"));
+    assert!(lag("mass3.deflection", "kalman").abs() < lag("mass3.deflection", "paper"));
     ordering(&report);
 
     let dir = tempfile::tempdir().unwrap();
@@ -109,17 +113,19 @@ fn compare_at_the_lab_preset_fits_the_full_band_and_keeps_the_ordering() {
         100.0 * row("damping", "corrected"),
         100.0 * row("damping", "fullband")
     );
-    assert!(row("stiffness", "fullband") < 0.002);
-    assert!(row("damping", "fullband") < 0.02);
+    // Both carry the anchor's 2.9 % (the true k_t is 3 % above the nominal).
+    assert!(row("stiffness", "fullband") < 0.04);
+    assert!(row("damping", "fullband") < 0.04);
     assert!(row("damping", "fullband") < row("damping", "corrected"));
     // The scenario fits phase 2 by phasors because the time-domain fit drowns in
-    // the integrated current noise here; compare shows both (measured: k 1.1 %
-    // against 87 %).
+    // the integrated current noise here; compare shows both (measured: k 1.4 %
+    // against 96 %).
     println!(
         "stiffness: corrected (phasor) {:.2} %, corrected_time {:.1} %",
         100.0 * row("stiffness", "corrected"),
         100.0 * row("stiffness", "corrected_time")
     );
     assert!(row("stiffness", "corrected") < row("stiffness", "corrected_time"));
-    ordering(&report);
+    let (paper, rigid) = ordering(&report);
+    assert!(rigid > paper, "rigid is not the worst at the lab preset");
 }

@@ -8,9 +8,9 @@
 use std::path::Path;
 
 use flexsense::channels::{RunData, Source};
-use flexsense::experiment::{self, Outcome};
 use flexsense::recording::{Sink, readback, record};
 use flexsense::scenario::{self, convert};
+use flexsense::simulated::{self as experiment, Outcome};
 
 /// The stop angle of both scenarios' `[run.contact]`, rad.
 const CONTACT_ANGLE: f64 = 0.2;

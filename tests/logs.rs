@@ -7,10 +7,10 @@ use std::process::Command;
 
 use flexsense::channels::Source;
 use flexsense::estimate::{self, LogPaths};
-use flexsense::experiment;
 use flexsense::logs::{self, Encoder, LogSpec};
 use flexsense::rig::{self, Rig};
 use flexsense::scenario::{self, convert};
+use flexsense::simulated;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -29,7 +29,7 @@ fn paths(dir: &Path) -> LogPaths {
 fn exported_logs_reproduce_the_run_estimates() {
     let s = scenario::load(&root().join("scenarios/logs_demo.toml")).unwrap();
     let plan = convert::plan(&s, None).unwrap();
-    let outcome = experiment::execute(&plan, &mut |_, _| {}).unwrap();
+    let outcome = simulated::execute(&plan, &mut |_, _| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let files = estimate::export_logs(dir.path(), &plan, &outcome).unwrap();
     assert_eq!(files.len(), 4);
@@ -304,7 +304,10 @@ fn estimate_command_exit_statuses() {
 #[test]
 fn a_bad_kalman_tuning_in_a_rig_file_gives_a_located_error() {
     let shipped = std::fs::read_to_string(root().join("scenarios/logs/rig.toml")).unwrap();
-    let text = shipped.replace("model_torque_std_nm = 1e-5", "model_torque_std_nm = -1e-5");
+    let text = shipped.replace(
+        "model_torque_std_nm = 0.00001",
+        "model_torque_std_nm = -0.00001",
+    );
     assert_ne!(text, shipped);
     let e = rig::parse(Path::new("rig.toml"), &text)
         .unwrap_err()

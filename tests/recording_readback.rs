@@ -102,7 +102,10 @@ pub fn check_recording(path: &std::path::Path, data: &RunData) {
 
     // Every channel is an entity with one row per sample, values intact.
     for c in &data.channels {
-        let entity = format!("/{}", recording::series_entity(&c.quantity, &c.source));
+        let entity = format!(
+            "/{}",
+            recording::series_entity(&c.quantity, &data.label(&c.source))
+        );
         assert_eq!(counts.get(&entity), Some(&n), "{entity}: rows on sim_time");
         let series = rec.scalars(&entity).expect("scalars read back");
         assert_eq!(series.len(), data.time.len(), "{entity}");
@@ -245,11 +248,11 @@ fn names_are_sanitized() {
     let id = recording::app_id(&format!("é/{long}"));
     assert!(id.len() <= 180 && id.starts_with("flexsense: _"));
     assert_eq!(
-        recording::series_entity("mass2.angle", &Source::Truth),
+        recording::series_entity("mass2.angle", Source::Truth.label()),
         "signals/mass2/angle/truth"
     );
     assert_eq!(
-        recording::series_entity("external_torque", &Source::Estimate("paper".into())),
+        recording::series_entity("external_torque", "paper"),
         "signals/external_torque/paper"
     );
     assert_eq!(

@@ -1,11 +1,17 @@
 //! Every shipped scenario runs and meets its `[expect]` bounds: one test per
 //! file, so a failure names the scenario. A bound is a regression test: it
 //! fails when an estimator gets worse on that experiment.
+//!
+//! The bounds themselves are checked too, so that they bite: each sits within 2× of
+//! the value it bounds (or at the stated floor [`FLOOR`] where the value is at
+//! numerical precision), and no NRMSE bound sits at or above the NRMSE of the
+//! signal's zero baseline (an estimate of constant zero must fail it).
 
 use std::path::{Path, PathBuf};
 
-use flexsense::experiment;
+use flexsense::metrics::{Bound, Metric};
 use flexsense::scenario::{self, convert};
+use flexsense::simulated;
 
 fn scenario_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")
@@ -16,7 +22,7 @@ fn check(name: &str) {
     let s = scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
     let plan = convert::plan(&s, None).unwrap_or_else(|e| panic!("{e}"));
     let outcome =
-        experiment::execute(&plan, &mut |_, _| {}).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        simulated::execute(&plan, &mut |_, _| {}).unwrap_or_else(|e| panic!("{name}: {e:#}"));
     assert!(
         !outcome.expectations.is_empty(),
         "{name}: a shipped scenario must carry [expect] bounds"
@@ -28,6 +34,45 @@ fn check(name: &str) {
         .map(|e| format!("{} = {:?} > {}", e.bound, e.value, e.limit))
         .collect();
     assert!(failed.is_empty(), "{name}: bounds failed: {failed:#?}");
+    let loose = loose_bounds(&outcome);
+    assert!(
+        loose.is_empty(),
+        "{name}: bounds that do not bite: {loose:#?}"
+    );
+}
+
+/// The floor of a dimensionless bound whose value is at numerical precision.
+const FLOOR: f64 = 1e-4;
+
+/// Every bound of a run that does not bite: above 2× its value (and above [`FLOOR`]), or,
+/// for an NRMSE, at or above the NRMSE of the signal's zero baseline.
+fn loose_bounds(outcome: &simulated::Outcome) -> Vec<String> {
+    let mut out = Vec::new();
+    for e in &outcome.expectations {
+        let v = e.value.unwrap_or(f64::NAN);
+        if e.limit > 2.0 * v && e.limit > FLOOR {
+            out.push(format!(
+                "{}: limit {} > 2 × measured {v:e}",
+                e.bound, e.limit
+            ));
+        }
+        let b = Bound::parse(&e.bound).expect("parsed at validation");
+        if b.metric == Metric::Nrmse {
+            let s = outcome
+                .signals
+                .iter()
+                .find(|s| s.name == b.quantity && s.method == b.method)
+                .expect("the bound's signal");
+            let base = s.baseline_nrmse.unwrap_or(f64::NAN);
+            if e.limit >= base || base.is_nan() {
+                out.push(format!(
+                    "{}: limit {} is not below the zero baseline's NRMSE {base}",
+                    e.bound, e.limit
+                ));
+            }
+        }
+    }
+    out
 }
 
 macro_rules! scenario_tests {
@@ -49,11 +94,13 @@ scenario_tests!(
     paper_ivc_flexible_motion,
     paper_ivd_external_torque,
     paper_ivd_external_torque_4rad,
+    paper_ivd_external_torque_oracle,
     paper_ivd_printed_damping,
     sensors_coarse,
     sensors_ideal,
     sensors_lab,
     sensors_lab_fullband,
+    sensors_lab_oracle,
     ten_mass_chain,
 );
 

@@ -4,7 +4,7 @@
 //! unsharded CSV and summary; merge names missing and duplicated runs; a
 //! perturbation that makes the plant invalid is a row with an error.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use flexsense::sweep::{self, SweepSpec, Vary};
 
@@ -151,4 +151,39 @@ fn the_cli_shards_merges_and_names_missing_runs() {
         err.contains("3 of 6 runs missing") && err.contains("1, 3, 5"),
         "{err}"
     );
+}
+
+/// `--vary` reaches the plant and the model separately: a plant field changes the
+/// simulator and leaves what the estimators are told alone, and a model field the
+/// reverse (on main before the model section, varying the plant's inertias varied the
+/// estimators' too, and the corrected k stayed within 0.03 % on every run).
+#[test]
+fn vary_reaches_the_plant_and_the_model_separately() {
+    use flexsense::scenario::{self, convert};
+    use flexsense::sweep::apply;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/sweep_small.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let plan_of = |doc: &toml::Table| {
+        let s = scenario::parse(&path, toml::to_string(doc).unwrap().into_bytes()).unwrap();
+        convert::plan(&s, None).unwrap()
+    };
+    let base: toml::Table = text.parse().unwrap();
+    let p0 = plan_of(&base);
+    for (field, plant_moves) in [
+        ("plant.chain.inertias_kgm2=+5%..+5%", true),
+        ("model.chain.inertias_kgm2=+5%..+5%", false),
+    ] {
+        let mut doc = base.clone();
+        apply(&mut doc, &Vary::parse(field).unwrap(), 0.5).unwrap();
+        let p = plan_of(&doc);
+        let plant = p.run.chain.inertias[1] / p0.run.chain.inertias[1];
+        let model = p.setup.model.inertias[1] / p0.setup.model.inertias[1];
+        let (moved, kept) = if plant_moves {
+            (plant, model)
+        } else {
+            (model, plant)
+        };
+        assert!((moved - 1.05).abs() < 1e-12, "{field}: {plant} {model}");
+        assert_eq!(kept, 1.0, "{field}");
+    }
 }

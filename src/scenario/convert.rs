@@ -1,12 +1,18 @@
-//! Conversion of a parsed scenario into simulator and estimator settings, in
-//! SI units, with validation that names the scenario field (not the Rust one).
+//! Conversion of a parsed scenario into the simulator's configurations (the truth) and
+//! the estimators' [`Setup`] (the model), in SI units, with validation that names the
+//! scenario field (not the Rust one).
 //!
-//! This is the one place where scenario files meet the two library crates.
+//! This is the one place where scenario files meet the two library crates. The
+//! plant (`[plant]`) configures the simulator; what the estimators are told comes
+//! from `[model]` ([`crate::model_section`]), `[identification]` and `[estimators]`
+//! ([`crate::estimators_section`]), never from the plant unless a field says
+//! `"truth"` (an oracle, recorded in [`crate::setup::Model::oracles`]).
 
 use std::path::Path;
 
 use flexsense_estimators::fullband_identification::Parameterization;
-use flexsense_estimators::kalman::{EncoderNoise, GainMode, KalmanTuning, TorqueModel};
+use flexsense_estimators::sample::{CurrentTiming, SampleTiming, VelocityTiming};
+use flexsense_estimators::stiffness_identification::Mode;
 use flexsense_sim as sim;
 use flexsense_sim::signal::{
     MultisineAmplitude, MultisinePhases, SampledSignal, Shaper, Sine, Sweep,
@@ -15,161 +21,23 @@ use flexsense_sim::signal::{
 use super::Scenario;
 use super::file::*;
 use super::locate::{ScenarioError, Source};
+use crate::model_section::{self, PlantFacts, current_noise_with_adc};
+use crate::setup::{
+    ActuatorSetup, AnchorPlan, BasisTerm, ChainFitSpec, ChainSetup, FullbandSetup, Oracle,
+    OracleScope, Setup,
+};
 
-/// A term of the actuator regressor basis, as named in scenario files.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum BasisTerm {
-    /// `current` (torque-constant error, `-i`).
-    Current,
-    /// `velocity` (viscous friction).
-    Velocity,
-    /// `acceleration` (inertia mismatch).
-    Acceleration,
-    /// `coulomb` (smooth Coulomb friction; velocity scale from the plant or 0.01 rad/s).
-    Coulomb(f64),
-    /// `ripple:<h>` (cos and sin of electrical harmonic h).
-    Ripple(u32),
-    /// `cogging:<h>` (cos and sin of mechanical harmonic h).
-    Cogging(u32),
-    /// `offset` (a constant torque).
-    Offset,
-}
-
-/// The scale anchor of actuator identification.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum AnchorPlan {
-    /// Nominal torque constant.
-    Nominal,
-    /// A known torque constant, N·m/A.
-    TorqueConstant(f64),
-    /// A known rotor inertia, kg·m².
-    Inertia(f64),
-}
-
-/// Phase 1, ready to run.
+/// A phase's simulation: configuration and length.
 #[derive(Debug, Clone)]
-pub enum ActuatorPlan {
-    /// Simulate the unloaded actuator and identify its parameter variation.
-    Experiment {
-        /// Unloaded actuator simulation (chain of zero masses).
-        sim: Box<sim::SimConfig>,
-        /// Number of samples.
-        samples: usize,
-        /// Settling time excluded from the fit, s.
-        settle: f64,
-        /// Regressor basis.
-        basis: Vec<BasisTerm>,
-        /// Scale anchor.
-        anchor: AnchorPlan,
-    },
-    /// Assume the nominal model is exact.
-    Nominal,
-    /// Use the simulator's true actuator (an oracle).
-    Truth,
-}
-
-/// How phase 2 fits k and B to its rigid-band record: the same for a simulated
-/// experiment, a measured record and a rig file's log.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ChainFitSpec {
-    /// Settling time excluded from the fit, s.
-    pub settle: f64,
-    /// Which identified values the observers use.
-    pub use_mode: ModeChoice,
-    /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines (rad/s).
-    pub phasor_lines: Option<Vec<f64>>,
-    /// More fits of the same record reported beside it, same meaning as `phasor_lines`
-    /// (`compare` adds the other kind). The observers use the main fit.
-    pub extra_fits: Vec<Option<Vec<f64>>>,
-}
-
-/// Phase 2, ready to run.
-#[derive(Debug, Clone)]
-pub enum ChainPlan {
-    /// Simulate the rigid-band excitation and identify k and B.
-    Experiment {
-        /// Loaded simulation.
-        sim: Box<sim::SimConfig>,
-        /// Number of samples.
-        samples: usize,
-        /// How k and B are fitted.
-        spec: ChainFitSpec,
-    },
-    /// Known uniform values.
-    Known {
-        /// k, N·m/rad.
-        stiffness: f64,
-        /// B, N·m·s/rad.
-        damping: f64,
-    },
-    /// The simulator's true per-link values (an oracle).
-    Truth,
-}
-
-/// Phase 2b, the full-band fit, ready to run (its multisine is designed at run time,
-/// from the guess and the identified rotor inertia).
-#[derive(Debug, Clone)]
-pub struct FullbandPlan {
-    /// Loaded simulation; its `input` is replaced by the designed multisine.
+pub struct PhaseSim {
+    /// The simulator configuration (the plant and this phase's input).
     pub sim: Box<sim::SimConfig>,
-    /// Multisine period, s.
-    pub period: f64,
-    /// Whole periods fitted.
-    pub periods: usize,
-    /// Settling window, s.
-    pub settle: f64,
-    /// Peak current, A.
-    pub peak_current: f64,
-    /// Relative half-width of the lines around each resonance.
-    pub resonance_span: f64,
-    /// Lines per resonance.
-    pub lines_per_resonance: usize,
-    /// `None`: phase 2's values; `Some((k, B))`: a uniform guess.
-    pub guess: Option<(f64, f64)>,
-    /// Uniform or per-link.
-    pub parameterization: Parameterization,
-    /// The main run's estimators use the full-band k and B (else phase 2's).
-    pub use_for_estimators: bool,
+    /// Number of samples.
+    pub samples: usize,
 }
 
-impl FullbandPlan {
-    /// Record length, samples.
-    pub fn samples(&self) -> usize {
-        ((self.settle + self.periods as f64 * self.period) / self.sim.timing.sample_period).round()
-            as usize
-            + 2
-    }
-}
-
-/// The Kalman method's settings (defaults resolved against the sensors). `Default`: the
-/// estimator crate's default tuning (16-bit encoder, 5 mA), steady-state gain, last mass.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct KalmanPlan {
-    /// Tuning.
-    pub tuning: KalmanTuning,
-    /// Gain.
-    pub gain: GainMode,
-    /// Loaded mass, 1-based (`None`: the last).
-    pub external_mass: Option<usize>,
-    /// `Some(skip)`: detect the torque's frequency after `skip` s and run the harmonic
-    /// model at it (`torque_model = "harmonic_detect"`); `None`: `tuning` as it is.
-    pub detect_frequency_after: Option<f64>,
-}
-
-/// Estimator settings.
-#[derive(Debug, Clone, PartialEq)]
-pub struct EstimatorPlan {
-    /// `g`, rad/s.
-    pub bandwidth: f64,
-    /// Differentiator of the chain observers.
-    pub differentiator: DifferentiatorSpec,
-    /// Methods to run (`paper`, `rigid`, `rigid_motion`, `kalman`).
-    pub methods: Vec<String>,
-    /// Settings of `kalman`.
-    pub kalman: KalmanPlan,
-}
-
-/// The whole experiment, converted and validated.
+/// The whole experiment, converted and validated: what to simulate, and what the
+/// estimators are told.
 #[derive(Debug, Clone)]
 pub struct Plan {
     /// Scenario name.
@@ -178,38 +46,37 @@ pub struct Plan {
     pub description: String,
     /// Seed.
     pub seed: u64,
-    /// Phase 1.
-    pub actuator: ActuatorPlan,
-    /// Phase 2 (`None` for an unloaded actuator, which has no chain).
-    pub chain: Option<ChainPlan>,
-    /// Phase 2b, the full-band fit.
-    pub fullband: Option<FullbandPlan>,
+    /// What the estimators are told (model, settings, how each phase is done).
+    pub setup: Setup,
+    /// Phase 1's simulation (present when `setup.actuator` is measured).
+    pub actuator_sim: Option<PhaseSim>,
+    /// Phase 2's simulation (present when `setup.chain` is measured).
+    pub chain_sim: Option<PhaseSim>,
+    /// Phase 2b's plant (present with `setup.fullband`); its input is the designed multisine.
+    pub fullband_sim: Option<Box<sim::SimConfig>>,
     /// Main run simulation.
     pub run: Box<sim::SimConfig>,
     /// Main run length, samples.
     pub run_samples: usize,
-    /// Metrics ignore samples before this time, s.
-    pub settle: f64,
-    /// Estimators.
-    pub estimators: EstimatorPlan,
     /// `[expect]` bounds, in file order (sorted by key).
     pub expect: Vec<(String, f64)>,
 }
 
-/// The methods the runner knows.
-pub const METHODS: &[&str] = &["paper", "rigid", "rigid_motion", "kalman"];
+impl Plan {
+    /// Metrics ignore samples before this time, s.
+    pub fn settle(&self) -> f64 {
+        self.setup.settle
+    }
+}
 
 struct Ctx<'a> {
     src: Source<'a>,
     dir: &'a Path,
 }
 
-/// The field checks of [`Ctx`] on a borrowed source (for sections rig files share).
-struct FieldCheck<'a, 'b>(&'a Source<'b>);
-
-impl FieldCheck<'_, '_> {
+impl Ctx<'_> {
     fn err(&self, path: &str, message: impl Into<String>) -> ScenarioError {
-        self.0.field_error(path, message)
+        self.src.field_error(path, message)
     }
 
     fn positive(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
@@ -227,20 +94,6 @@ impl FieldCheck<'_, '_> {
             v => Ok(v),
         }
     }
-}
-
-impl Ctx<'_> {
-    fn err(&self, path: &str, message: impl Into<String>) -> ScenarioError {
-        self.src.field_error(path, message)
-    }
-
-    fn positive(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
-        FieldCheck(&self.src).positive(path, v)
-    }
-
-    fn non_negative(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
-        FieldCheck(&self.src).non_negative(path, v)
-    }
 
     fn finite(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
         if !v.is_finite() {
@@ -248,6 +101,67 @@ impl Ctx<'_> {
         }
         Ok(v)
     }
+}
+
+/// The plant's values of every model field, for `"truth"`.
+fn plant_facts(a: &sim::Actuator, c: &sim::Chain, s: &sim::Sensors) -> PlantFacts {
+    let mut basis = vec![
+        BasisTerm::Current,
+        BasisTerm::Velocity,
+        BasisTerm::Acceleration,
+    ];
+    if a.friction.coulomb > 0.0 {
+        basis.push(BasisTerm::Coulomb(a.friction.coulomb_velocity_scale));
+    }
+    basis.extend(a.ripple.iter().map(|h| BasisTerm::Ripple(h.order)));
+    basis.extend(a.cogging.iter().map(|h| BasisTerm::Cogging(h.order)));
+    PlantFacts {
+        rotor_inertia: a.inertia,
+        torque_constant: a.torque_constant,
+        pole_pairs: a.pole_pairs,
+        basis,
+        coulomb_velocity_scale: a.friction.coulomb_velocity_scale,
+        inertias: c.inertias.clone(),
+        stiffness: c.links.iter().map(|l| l.stiffness).collect(),
+        damping: c.links.iter().map(|l| l.damping).collect(),
+        encoder_counts_per_rev: s.encoder_counts_per_rev,
+        current_noise_std: current_noise_with_adc(
+            s.current_noise_std,
+            s.current_adc_bits.map(|b| (b, s.current_adc_range)),
+        ),
+        timing: SampleTiming {
+            current: if a.current_loop_bandwidth.is_some() {
+                CurrentTiming::Sampled
+            } else {
+                CurrentTiming::ZeroOrderHold
+            },
+            velocity: match s.velocity {
+                sim::VelocityMeasurement::BackwardDifference => VelocityTiming::BackwardDifference,
+                sim::VelocityMeasurement::Ideal => VelocityTiming::Instantaneous,
+            },
+        },
+    }
+}
+
+/// The modes the experimenter designs shaped inputs for: the model's chain (its
+/// inertias, prior stiffness and damping) on the nominal rotor. `None` without a
+/// stiffness prior.
+fn model_modes(setup_model: &crate::setup::Model) -> Option<sim::Modes> {
+    let k = setup_model.stiffness_prior.as_ref()?;
+    let n = setup_model.masses();
+    let b = setup_model
+        .damping_prior
+        .clone()
+        .unwrap_or_else(|| vec![0.0; n]);
+    let chain = sim::Chain {
+        inertias: setup_model.inertias.clone(),
+        links: k
+            .iter()
+            .zip(&b)
+            .map(|(&stiffness, &damping)| sim::Link { stiffness, damping })
+            .collect(),
+    };
+    Some(sim::modal_analysis(setup_model.nominal.inertia, &chain))
 }
 
 /// Convert and validate a parsed scenario. `seed_override` replaces `scenario.seed`.
@@ -271,14 +185,8 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     }
     let seed = seed_override.unwrap_or(f.scenario.seed);
 
-    let nominal = sim::NominalActuator {
-        inertia: ctx.positive("plant.nominal.inertia_kgm2", f.plant.nominal.inertia_kgm2)?,
-        torque_constant: ctx.positive(
-            "plant.nominal.torque_constant_nm_per_a",
-            f.plant.nominal.torque_constant_nm_per_a,
-        )?,
-    };
-    let actuator = actuator(&ctx, &f.plant.actuator, &nominal)?;
+    // The plant.
+    let actuator = actuator(&ctx, &f.plant.actuator)?;
     let chain = chain(&ctx, &f.plant.chain)?;
     let (sensors, preset_period) = sensors(&ctx, &f.plant.sensors, seed)?;
     let sample_period = match f.plant.timing.sample_period_s {
@@ -296,7 +204,15 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         sample_period,
         substeps,
     };
-    let modes = sim::modal_analysis(actuator.inertia, &chain);
+
+    // The model: what the estimators (and the experimenter's input design) know.
+    let facts = plant_facts(&actuator, &chain, &sensors);
+    let mut model = model_section::validate(&ctx.src, &f.model, Some(&facts), Some(chain.len()))?;
+    let modes = model_modes(&model);
+    let nominal = sim::NominalActuator {
+        inertia: model.nominal.inertia,
+        torque_constant: model.nominal.torque_constant,
+    };
 
     let base = |chain: sim::Chain, input: sim::Signal, phase_seed: u64| {
         let mut s = sensors;
@@ -335,6 +251,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         }
         Ok(s)
     };
+    let sig = |path: &str, s: &SignalSpec| signal(&ctx, path, s, modes.as_ref(), seed);
 
     // An identification experiment: its length in samples, settling window and input.
     let experiment = |pre: &str,
@@ -352,16 +269,26 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         let input = input.ok_or_else(|| required("input"))?;
         let n = samples(&format!("{pre}.duration_s"), duration)?;
         let settle = settle_check(&format!("{pre}.settle_s"), settle, duration)?;
-        let signal = signal(&ctx, &format!("{pre}.input"), input, &modes, seed)?;
+        let signal = sig(&format!("{pre}.input"), input)?;
         Ok((n, settle, signal))
+    };
+    let mut oracle = |field: &str, scope: OracleScope| {
+        model.oracles.push(Oracle {
+            field: field.to_owned(),
+            scope,
+        })
     };
 
     // Phase 1.
-    let actuator_plan = match &f.identification.actuator {
-        None => ActuatorPlan::Nominal,
+    let mut actuator_sim = None;
+    let actuator_setup = match &f.identification.actuator {
+        None => ActuatorSetup::Nominal,
         Some(p) => match p.known {
-            Some(KnownActuator::None) => ActuatorPlan::Nominal,
-            Some(KnownActuator::Truth) => ActuatorPlan::Truth,
+            Some(KnownActuator::None) => ActuatorSetup::Nominal,
+            Some(KnownActuator::Truth) => {
+                oracle("identification.actuator.known", OracleScope::Actuator);
+                truth_actuator(&actuator, &nominal)
+            }
             None => {
                 let pre = "identification.actuator";
                 let (n, settle, signal) = experiment(
@@ -371,22 +298,20 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                     p.input.as_ref(),
                 )?;
                 let cfg = base(sim::Chain::default(), signal, seed.wrapping_add(1));
-                let basis = basis(&ctx, p.basis.as_deref(), &actuator)?;
-                let anchor = anchor(&ctx, p.anchor.as_ref(), &actuator)?;
+                let anchor = anchor(&ctx, p.anchor.as_ref(), &actuator, &mut oracle)?;
                 check_sim(&ctx, &cfg, pre)?;
-                ActuatorPlan::Experiment {
+                actuator_sim = Some(PhaseSim {
                     sim: Box::new(cfg),
                     samples: n,
-                    settle,
-                    basis,
-                    anchor,
-                }
+                });
+                ActuatorSetup::Measured { settle, anchor }
             }
         },
     };
 
     // Phase 2.
-    let chain_plan = if chain.is_empty() {
+    let mut chain_sim = None;
+    let chain_setup = if chain.is_empty() {
         if f.identification.chain.is_some() {
             return Err(ctx.err(
                 "identification.chain",
@@ -396,81 +321,115 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         None
     } else {
         Some(match &f.identification.chain {
-            None => ChainPlan::Truth,
-            Some(p) => match &p.known {
-                Some(KnownChain::Word(_)) => ChainPlan::Truth,
-                Some(KnownChain::Values {
-                    stiffness_nm_per_rad,
-                    damping_nms_per_rad,
-                }) => ChainPlan::Known {
-                    stiffness: ctx.positive(
-                        "identification.chain.known.stiffness_nm_per_rad",
-                        *stiffness_nm_per_rad,
-                    )?,
-                    damping: ctx.non_negative(
-                        "identification.chain.known.damping_nms_per_rad",
-                        *damping_nms_per_rad,
-                    )?,
-                },
-                None => {
-                    let pre = "identification.chain";
-                    let (n, settle, signal) = experiment(
-                        pre,
-                        p.duration_s,
-                        p.settle_s.unwrap_or(1.0),
-                        p.input.as_ref(),
-                    )?;
-                    let phasor_lines = match p.fit.unwrap_or(ChainFit::TimeDomain) {
-                        ChainFit::TimeDomain => {
-                            if p.lines_rad_per_s.is_some() {
-                                return Err(ctx.err(
-                                    &format!("{pre}.lines_rad_per_s"),
-                                    "only used with fit = \"phasor\"",
-                                ));
-                            }
-                            None
-                        }
-                        ChainFit::Phasor => {
-                            let lines = match &p.lines_rad_per_s {
-                                Some(l) => l
-                                    .iter()
-                                    .enumerate()
-                                    .map(|(i, &w)| {
-                                        ctx.positive(&format!("{pre}.lines_rad_per_s[{i}]"), w)
-                                    })
-                                    .collect::<Result<Vec<_>, _>>()?,
-                                None => sine_lines(&signal),
-                            };
-                            if lines.is_empty() {
-                                return Err(ctx.err(
-                                    &format!("{pre}.fit"),
-                                    "the phasor fit needs excitation lines: the input has no sine to take them from; give lines_rad_per_s",
-                                ));
-                            }
-                            Some(lines)
-                        }
-                    };
-                    let cfg = base(chain.clone(), signal, seed.wrapping_add(2));
-                    check_sim(&ctx, &cfg, pre)?;
-                    ChainPlan::Experiment {
-                        sim: Box::new(cfg),
-                        samples: n,
-                        spec: ChainFitSpec {
-                            settle,
-                            use_mode: p.use_mode.unwrap_or(ModeChoice::Corrected),
-                            phasor_lines,
-                            extra_fits: Vec::new(),
-                        },
-                    }
+            None
+            | Some(ChainPhase {
+                known: Some(KnownChain::Word(KnownChainWord::Prior)),
+                ..
+            }) => ChainSetup::Prior,
+            Some(ChainPhase {
+                known: Some(KnownChain::Word(KnownChainWord::Truth)),
+                ..
+            }) => {
+                oracle("identification.chain.known", OracleScope::Chain);
+                ChainSetup::Known {
+                    stiffness: chain.links.iter().map(|l| l.stiffness).collect(),
+                    damping: chain.links.iter().map(|l| l.damping).collect(),
                 }
-            },
+            }
+            Some(ChainPhase {
+                known:
+                    Some(KnownChain::Values {
+                        stiffness_nm_per_rad,
+                        damping_nms_per_rad,
+                    }),
+                ..
+            }) => {
+                let k = ctx.positive(
+                    "identification.chain.known.stiffness_nm_per_rad",
+                    *stiffness_nm_per_rad,
+                )?;
+                let b = ctx.non_negative(
+                    "identification.chain.known.damping_nms_per_rad",
+                    *damping_nms_per_rad,
+                )?;
+                ChainSetup::Known {
+                    stiffness: model.stiffness_ratios.iter().map(|r| r * k).collect(),
+                    damping: model.stiffness_ratios.iter().map(|r| r * b).collect(),
+                }
+            }
+            Some(p) => {
+                let pre = "identification.chain";
+                let (n, settle, signal) = experiment(
+                    pre,
+                    p.duration_s,
+                    p.settle_s.unwrap_or(1.0),
+                    p.input.as_ref(),
+                )?;
+                let phasor_lines = match p.fit.unwrap_or(ChainFit::TimeDomain) {
+                    ChainFit::TimeDomain => {
+                        if p.lines_rad_per_s.is_some() {
+                            return Err(ctx.err(
+                                &format!("{pre}.lines_rad_per_s"),
+                                "only used with fit = \"phasor\"",
+                            ));
+                        }
+                        None
+                    }
+                    ChainFit::Phasor => {
+                        let lines = match &p.lines_rad_per_s {
+                            Some(l) => l
+                                .iter()
+                                .enumerate()
+                                .map(|(i, &w)| {
+                                    ctx.positive(&format!("{pre}.lines_rad_per_s[{i}]"), w)
+                                })
+                                .collect::<Result<Vec<_>, _>>()?,
+                            None => sine_lines(&signal),
+                        };
+                        if lines.len() < 2 {
+                            return Err(ctx.err(
+                                &format!("{pre}.fit"),
+                                format!(
+                                    "the phasor fit needs two or more excitation lines (k' and B', and the total inertia); {} found in the input: give lines_rad_per_s or more sines",
+                                    lines.len()
+                                ),
+                            ));
+                        }
+                        let nyquist = std::f64::consts::PI / sample_period;
+                        if let Some(w) = lines.iter().find(|w| **w >= nyquist) {
+                            return Err(ctx.err(
+                                &format!("{pre}.lines_rad_per_s"),
+                                format!(
+                                    "the line {w} rad/s is at or above Nyquist ({nyquist:.1} rad/s)"
+                                ),
+                            ));
+                        }
+                        Some(lines)
+                    }
+                };
+                let cfg = base(chain.clone(), signal, seed.wrapping_add(2));
+                check_sim(&ctx, &cfg, pre)?;
+                chain_sim = Some(PhaseSim {
+                    sim: Box::new(cfg),
+                    samples: n,
+                });
+                ChainSetup::Measured(ChainFitSpec {
+                    settle,
+                    use_mode: match p.use_mode.unwrap_or(ModeChoice::Corrected) {
+                        ModeChoice::Paper => Mode::Paper,
+                        ModeChoice::Corrected => Mode::Corrected,
+                    },
+                    phasor_lines,
+                    extra_fits: Vec::new(),
+                })
+            }
         })
     };
 
     // Main run.
     let run_samples = samples("run.duration_s", f.run.duration_s)?;
     let settle = settle_check("run.settle_s", f.run.settle_s, f.run.duration_s)?;
-    let input = signal(&ctx, "run.input", &f.run.input, &modes, seed)?;
+    let input = sig("run.input", &f.run.input)?;
     let mut run = base(chain.clone(), input, seed.wrapping_add(3));
     for (i, e) in f.run.external_torques.iter().enumerate() {
         let pre = format!("run.external_torques[{i}]");
@@ -493,7 +452,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         match (&e.signal, &e.contact) {
             (Some(s), None) => run.external.push(sim::ExternalTorque::Signal {
                 mass: e.mass,
-                signal: signal(&ctx, &format!("{pre}.signal"), s, &modes, seed)?,
+                signal: sig(&format!("{pre}.signal"), s)?,
             }),
             (None, Some(c)) => {
                 run.external
@@ -549,26 +508,26 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     check_sim(&ctx, &run, "run")?;
 
     // Estimators.
-    let e = &f.estimators;
-    let (bandwidth, differentiator, methods) = estimator_settings(
+    let estimators = crate::estimators_section::validate(
         &ctx.src,
-        e.bandwidth_rad_per_s,
-        e.differentiator.as_ref(),
-        e.methods.as_deref(),
+        &f.estimators,
+        &model,
         sample_period,
+        settle,
     )?;
-    let methods = methods.unwrap_or_else(|| vec!["paper".to_owned(), "rigid".to_owned()]);
-    if chain.is_empty() && methods.iter().any(|m| m == "paper") && e.methods.is_some() {
+    let chain_methods = ["paper", "kalman"];
+    if matches!(chain_setup, Some(ChainSetup::Prior))
+        && model.stiffness_prior.is_none()
+        && estimators
+            .methods
+            .iter()
+            .any(|m| chain_methods.contains(&m.as_str()))
+    {
         return Err(ctx.err(
-            "estimators.methods",
-            "method \"paper\" needs a chain with at least one mass",
+            "identification.chain",
+            "the chain observers need k and B, and nothing gives them: add an [identification.chain] experiment or known values, or the model's priors (model.chain.stiffness_nm_per_rad, damping_nms_per_rad)",
         ));
     }
-    let methods = if chain.is_empty() {
-        methods.into_iter().filter(|m| m != "paper").collect()
-    } else {
-        methods
-    };
 
     let expect: Vec<(String, f64)> = f.expect.iter().map(|(k, v)| (k.clone(), *v)).collect();
     for (k, v) in &expect {
@@ -577,26 +536,8 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         crate::metrics::Bound::parse(k).map_err(|m| ctx.err(&path, m))?;
     }
 
-    if chain.is_empty() && methods.iter().any(|m| m == "kalman") && e.methods.is_some() {
-        return Err(ctx.err(
-            "estimators.methods",
-            "method \"kalman\" needs a chain with at least one mass",
-        ));
-    }
-    let methods: Vec<String> = if chain.is_empty() {
-        methods.into_iter().filter(|m| m != "kalman").collect()
-    } else {
-        methods
-    };
-    let kalman = kalman_plan(
-        &ctx.src,
-        e.kalman.as_ref(),
-        KalmanDefaults::of_sensors(&sensors),
-        chain.len(),
-        settle,
-    )?;
-
     // Phase 2b.
+    let mut fullband_sim = None;
     let fullband = match &f.identification.fullband {
         None => None,
         Some(p) => {
@@ -634,14 +575,23 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                     )?,
                 )),
             };
+            if guess.is_none()
+                && matches!(chain_setup, Some(ChainSetup::Prior))
+                && model.stiffness_prior.is_none()
+            {
+                return Err(ctx.err(
+                    &format!("{pre}.guess"),
+                    "the default guess is phase 2's k (or the model's prior), and there is neither: give guess = { stiffness_nm_per_rad, damping_nms_per_rad }",
+                ));
+            }
             let cfg = base(
                 chain.clone(),
                 sim::Signal::Constant(0.0),
                 seed.wrapping_add(4),
             );
             check_sim(&ctx, &cfg, pre)?;
-            Some(FullbandPlan {
-                sim: Box::new(cfg),
+            fullband_sim = Some(Box::new(cfg));
+            Some(FullbandSetup {
                 period,
                 periods,
                 settle,
@@ -668,127 +618,76 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         name: name.clone(),
         description: f.scenario.description.clone(),
         seed,
-        actuator: actuator_plan,
-        chain: chain_plan,
-        fullband,
+        setup: Setup {
+            sample_period,
+            model,
+            estimators,
+            actuator: actuator_setup,
+            chain: chain_setup,
+            fullband,
+            settle,
+        },
+        actuator_sim,
+        chain_sim,
+        fullband_sim,
         run: Box::new(run),
         run_samples,
-        settle,
-        estimators: EstimatorPlan {
-            bandwidth,
-            differentiator,
-            methods,
-            kalman,
-        },
         expect,
     })
 }
 
-/// What `[estimators.kalman]` defaults to when it does not say: the drive's sensors.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct KalmanDefaults {
-    /// Encoder resolution, counts per revolution (`None`: no quantization).
-    pub encoder_counts_per_rev: Option<u64>,
-    /// Current noise, A RMS.
-    pub current_noise_std: f64,
+/// The true actuator as known values: every term the plant has, at its true value,
+/// relative to the model's nominal actuator (the `known = "truth"` oracle of phase 1).
+pub fn truth_actuator(a: &sim::Actuator, nominal: &sim::NominalActuator) -> ActuatorSetup {
+    use flexsense_estimators::actuator_identification::Regressor;
+    let mut regressors = vec![
+        Regressor::TorqueConstantError,
+        Regressor::ViscousFriction,
+        Regressor::InertiaMismatch,
+    ];
+    if a.friction.coulomb > 0.0 {
+        regressors.push(Regressor::CoulombFriction {
+            velocity_scale: a.friction.coulomb_velocity_scale,
+        });
+    }
+    for h in &a.ripple {
+        regressors.push(Regressor::RippleCos { order: h.order });
+        regressors.push(Regressor::RippleSin { order: h.order });
+    }
+    for h in &a.cogging {
+        regressors.push(Regressor::CoggingCos { order: h.order });
+        regressors.push(Regressor::CoggingSin { order: h.order });
+    }
+    let values = regressors
+        .iter()
+        .map(|r| truth_of_regressor(*r, a, nominal))
+        .collect();
+    ActuatorSetup::Known { regressors, values }
 }
 
-impl KalmanDefaults {
-    /// The simulated sensors': their encoder, their noise with the ADC step (`√(σ² + q²/12)`).
-    pub fn of_sensors(sensors: &sim::Sensors) -> Self {
-        let adc_step = sensors
-            .current_adc_bits
-            .map_or(0.0, |b| sensors.current_adc_range / 2f64.powi(b as i32 - 1));
-        Self {
-            encoder_counts_per_rev: sensors.encoder_counts_per_rev,
-            current_noise_std: (sensors.current_noise_std.powi(2) + adc_step * adc_step / 12.0)
-                .sqrt(),
-        }
+/// The true value of a regressor's coefficient, SI units, relative to `nominal`.
+pub fn truth_of_regressor(
+    r: flexsense_estimators::actuator_identification::Regressor,
+    a: &sim::Actuator,
+    nominal: &sim::NominalActuator,
+) -> f64 {
+    use flexsense_estimators::actuator_identification::Regressor;
+    let harmonic = |list: &[sim::Harmonic], order: u32, cos: bool| {
+        list.iter()
+            .find(|h| h.order == order)
+            .map_or(0.0, |h| if cos { h.cos } else { h.sin })
+    };
+    match r {
+        Regressor::InertiaMismatch => a.inertia - nominal.inertia,
+        Regressor::ViscousFriction => a.friction.viscous,
+        Regressor::CoulombFriction { .. } => a.friction.coulomb,
+        Regressor::TorqueConstantError => a.torque_constant - nominal.torque_constant,
+        Regressor::RippleCos { order } => a.torque_constant * harmonic(&a.ripple, order, true),
+        Regressor::RippleSin { order } => a.torque_constant * harmonic(&a.ripple, order, false),
+        Regressor::CoggingCos { order } => harmonic(&a.cogging, order, true),
+        Regressor::CoggingSin { order } => harmonic(&a.cogging, order, false),
+        Regressor::Offset => 0.0,
     }
-}
-
-/// `[estimators.kalman]` of a scenario or rig file (`src`), validated, with its defaults
-/// resolved against `defaults`; `run_settle` (s) is where `"harmonic_detect"` starts looking.
-pub fn kalman_plan(
-    src: &Source<'_>,
-    k: Option<&KalmanSpec>,
-    defaults: KalmanDefaults,
-    masses: usize,
-    run_settle: f64,
-) -> Result<KalmanPlan, ScenarioError> {
-    let ctx = FieldCheck(src);
-    let default = KalmanSpec::default();
-    let k = k.unwrap_or(&default);
-    let pre = "estimators.kalman";
-    let acceleration = ctx.positive(
-        &format!("{pre}.torque_acceleration_nm_per_s2"),
-        k.torque_acceleration_nm_per_s2.unwrap_or(1.0),
-    )?;
-    let torque_model = match k.torque_model {
-        None
-        | Some(TorqueModelSpec::Word(
-            TorqueModelWord::ConstantRate | TorqueModelWord::HarmonicDetect,
-        )) => TorqueModel::Harmonic {
-            frequency: 0.0,
-            torque_acceleration: acceleration,
-        },
-        Some(TorqueModelSpec::Word(TorqueModelWord::RandomWalk)) => TorqueModel::RandomWalk {
-            torque_rate: ctx.positive(
-                &format!("{pre}.torque_rate_nm_per_s"),
-                k.torque_rate_nm_per_s.unwrap_or(0.5),
-            )?,
-        },
-        Some(TorqueModelSpec::Harmonic { harmonic_rad_per_s }) => TorqueModel::Harmonic {
-            frequency: ctx.non_negative(
-                &format!("{pre}.torque_model.harmonic_rad_per_s"),
-                harmonic_rad_per_s,
-            )?,
-            torque_acceleration: acceleration,
-        },
-    };
-    let current_noise_std = match k.current_noise_std_a {
-        Some(v) => ctx.non_negative(&format!("{pre}.current_noise_std_a"), v)?,
-        None => defaults.current_noise_std,
-    };
-    let counts = match k.encoder_counts_per_rev {
-        Some(0) => None,
-        Some(c) => Some(c),
-        None => defaults.encoder_counts_per_rev,
-    };
-    let tuning = KalmanTuning {
-        torque_model,
-        encoder: EncoderNoise {
-            counts_per_rev: counts,
-            ..EncoderNoise::default()
-        },
-        current_noise_std,
-        model_torque_std: ctx.non_negative(
-            &format!("{pre}.model_torque_std_nm"),
-            k.model_torque_std_nm.unwrap_or(1e-5),
-        )?,
-        ..KalmanTuning::default()
-    };
-    if let Some(m) = k.external_mass
-        && (m == 0 || m > masses)
-    {
-        return Err(ctx.err(
-            &format!("{pre}.external_mass"),
-            format!("must be in 1..={masses}, got {m}"),
-        ));
-    }
-    Ok(KalmanPlan {
-        tuning,
-        gain: match k.gain {
-            None | Some(GainChoice::SteadyState) => GainMode::SteadyState,
-            Some(GainChoice::TimeVarying) => GainMode::TimeVarying,
-        },
-        external_mass: k.external_mass,
-        detect_frequency_after: matches!(
-            k.torque_model,
-            Some(TorqueModelSpec::Word(TorqueModelWord::HarmonicDetect))
-        )
-        .then_some(run_settle),
-    })
 }
 
 /// `[run.contact]`, validated (the same checks on both engines).
@@ -843,90 +742,40 @@ fn lever_contact(
     })
 }
 
-/// The estimator settings scenario and rig files share, validated and located:
-/// the `Q` bandwidth (default 100 rad/s, `g·dt ≤ 1`), the differentiator
-/// (default filtered at 300 rad/s) and the methods (`None` when not given).
-pub fn estimator_settings(
-    src: &Source<'_>,
-    bandwidth: Option<f64>,
-    differentiator: Option<&DifferentiatorSpec>,
-    methods: Option<&[String]>,
-    dt: f64,
-) -> Result<(f64, DifferentiatorSpec, Option<Vec<String>>), ScenarioError> {
-    let positive = |path: &str, v: f64| {
-        if !v.is_finite() {
-            return Err(src.field_error(path, format!("must be a finite number, got {v}")));
+/// `identification.actuator.anchor`; `"truth"` (the true k_t) is an oracle.
+fn anchor(
+    ctx: &Ctx<'_>,
+    a: Option<&AnchorSpec>,
+    actuator: &sim::Actuator,
+    oracle: &mut dyn FnMut(&str, OracleScope),
+) -> Result<AnchorPlan, ScenarioError> {
+    let path = "identification.actuator.anchor";
+    Ok(match a {
+        None | Some(AnchorSpec::Word(AnchorWord::Nominal)) => AnchorPlan::Nominal,
+        Some(AnchorSpec::Word(AnchorWord::Truth)) => {
+            oracle(path, OracleScope::Actuator);
+            AnchorPlan::TorqueConstant(actuator.torque_constant)
         }
-        if v <= 0.0 {
-            return Err(src.field_error(path, format!("must be > 0, got {v:e}")));
-        }
-        Ok(v)
-    };
-    let bandwidth = positive("estimators.bandwidth_rad_per_s", bandwidth.unwrap_or(100.0))?;
-    if bandwidth * dt > 1.0 {
-        return Err(src.field_error(
-            "estimators.bandwidth_rad_per_s",
-            format!(
-                "{bandwidth} rad/s is above the control rate's reach (g·dt = {:.3} > 1)",
-                bandwidth * dt
+        Some(AnchorSpec::Value(v)) => match (v.torque_constant_nm_per_a, v.inertia_kgm2) {
+            (Some(k), None) => AnchorPlan::TorqueConstant(
+                ctx.positive(&format!("{path}.torque_constant_nm_per_a"), k)?,
             ),
-        ));
-    }
-    let differentiator = differentiator
-        .cloned()
-        .unwrap_or(DifferentiatorSpec::Filtered {
-            bandwidth_rad_per_s: 300.0,
-        });
-    match &differentiator {
-        DifferentiatorSpec::Filtered {
-            bandwidth_rad_per_s,
-        } => {
-            positive(
-                "estimators.differentiator.bandwidth_rad_per_s",
-                *bandwidth_rad_per_s,
-            )?;
-        }
-        DifferentiatorSpec::SavitzkyGolay { window, order } => {
-            if *window < 3 || window % 2 == 0 {
-                return Err(src.field_error(
-                    "estimators.differentiator.window",
-                    format!("must be an odd number >= 3, got {window}"),
+            (None, Some(j)) => {
+                AnchorPlan::Inertia(ctx.positive(&format!("{path}.inertia_kgm2"), j)?)
+            }
+            _ => {
+                return Err(ctx.err(
+                    path,
+                    "give exactly one of torque_constant_nm_per_a and inertia_kgm2",
                 ));
             }
-            if *order < 2 || order >= window {
-                return Err(src.field_error(
-                    "estimators.differentiator.order",
-                    format!(
-                        "must be in 2..{window} (second derivatives need order >= 2), got {order}"
-                    ),
-                ));
-            }
-        }
-    }
-    if let Some(m) = methods {
-        for (i, name) in m.iter().enumerate() {
-            if !METHODS.contains(&name.as_str()) {
-                let mut err = src.field_error(
-                    &format!("estimators.methods[{i}]"),
-                    format!("unknown method {name:?}; known: {}", METHODS.join(", ")),
-                );
-                err.hint = super::locate::closest(
-                    name,
-                    &METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
-                )
-                .map(|h| format!("did you mean `{h}`?"));
-                return Err(err);
-            }
-        }
-    }
-    Ok((bandwidth, differentiator, methods.map(<[String]>::to_vec)))
+        },
+    })
 }
 
-fn actuator(
-    ctx: &Ctx<'_>,
-    a: &Actuator,
-    nominal: &sim::NominalActuator,
-) -> Result<sim::Actuator, ScenarioError> {
+/// The true actuator of `[plant.actuator]` (defaults: paper Table I, no ripple, no friction).
+fn actuator(ctx: &Ctx<'_>, a: &Actuator) -> Result<sim::Actuator, ScenarioError> {
+    let nominal = sim::NominalActuator::default();
     let pre = "plant.actuator";
     let harmonics = |name: &str, list: &[Harmonic]| -> Result<Vec<sim::Harmonic>, ScenarioError> {
         list.iter()
@@ -1106,101 +955,12 @@ fn sensors(ctx: &Ctx<'_>, s: &Sensors, seed: u64) -> Result<(sim::Sensors, f64),
     Ok((out, period))
 }
 
-fn basis(
-    ctx: &Ctx<'_>,
-    names: Option<&[String]>,
-    a: &sim::Actuator,
-) -> Result<Vec<BasisTerm>, ScenarioError> {
-    let path = "identification.actuator.basis";
-    let Some(names) = names else {
-        let mut out = vec![
-            BasisTerm::Current,
-            BasisTerm::Velocity,
-            BasisTerm::Acceleration,
-        ];
-        if a.friction.coulomb > 0.0 {
-            out.push(BasisTerm::Coulomb(a.friction.coulomb_velocity_scale));
-        }
-        out.extend(a.ripple.iter().map(|h| BasisTerm::Ripple(h.order)));
-        out.extend(a.cogging.iter().map(|h| BasisTerm::Cogging(h.order)));
-        return Ok(out);
-    };
-    const WORDS: &[&str] = &[
-        "current",
-        "velocity",
-        "acceleration",
-        "coulomb",
-        "offset",
-        "ripple:<h>",
-        "cogging:<h>",
-    ];
-    names
-        .iter()
-        .enumerate()
-        .map(|(i, n)| {
-            let here = format!("{path}[{i}]");
-            let order = |s: &str| -> Result<u32, ScenarioError> {
-                match s.parse::<u32>() {
-                    Ok(h) if h >= 1 => Ok(h),
-                    _ => Err(ctx.err(
-                        &here,
-                        format!("harmonic order must be an integer >= 1, got {s:?}"),
-                    )),
-                }
-            };
-            Ok(match n.as_str() {
-                "current" => BasisTerm::Current,
-                "velocity" => BasisTerm::Velocity,
-                "acceleration" => BasisTerm::Acceleration,
-                "coulomb" => BasisTerm::Coulomb(a.friction.coulomb_velocity_scale),
-                "offset" => BasisTerm::Offset,
-                s if s.starts_with("ripple:") => BasisTerm::Ripple(order(&s[7..])?),
-                s if s.starts_with("cogging:") => BasisTerm::Cogging(order(&s[8..])?),
-                other => {
-                    return Err(ctx.err(
-                        &here,
-                        format!("unknown regressor {other:?}; known: {}", WORDS.join(", ")),
-                    ));
-                }
-            })
-        })
-        .collect()
-}
-
-fn anchor(
-    ctx: &Ctx<'_>,
-    a: Option<&AnchorSpec>,
-    actuator: &sim::Actuator,
-) -> Result<AnchorPlan, ScenarioError> {
-    let path = "identification.actuator.anchor";
-    Ok(match a {
-        None | Some(AnchorSpec::Word(AnchorWord::Nominal)) => AnchorPlan::Nominal,
-        Some(AnchorSpec::Word(AnchorWord::Truth)) => {
-            AnchorPlan::TorqueConstant(actuator.torque_constant)
-        }
-        Some(AnchorSpec::Value(v)) => match (v.torque_constant_nm_per_a, v.inertia_kgm2) {
-            (Some(k), None) => AnchorPlan::TorqueConstant(
-                ctx.positive(&format!("{path}.torque_constant_nm_per_a"), k)?,
-            ),
-            (None, Some(j)) => {
-                AnchorPlan::Inertia(ctx.positive(&format!("{path}.inertia_kgm2"), j)?)
-            }
-            _ => {
-                return Err(ctx.err(
-                    path,
-                    "give exactly one of torque_constant_nm_per_a and inertia_kgm2",
-                ));
-            }
-        },
-    })
-}
-
 /// Convert a signal spec. Shaped signals default to every flexible mode of the chain.
 fn signal(
     ctx: &Ctx<'_>,
     path: &str,
     s: &SignalSpec,
-    modes: &sim::Modes,
+    modes: Option<&sim::Modes>,
     seed: u64,
 ) -> Result<sim::Signal, ScenarioError> {
     Ok(match s {
@@ -1335,12 +1095,18 @@ fn signal(
                     })
                     .collect::<Result<_, ScenarioError>>()?,
                 None => modes
+                    .ok_or_else(|| {
+                        ctx.err(
+                            &format!("{path}.modes_rad_per_s"),
+                            "the default is every flexible mode of the model's chain, and the model has no stiffness: give model.chain.stiffness_nm_per_rad (and damping_nms_per_rad), or list the modes",
+                        )
+                    })?
                     .flexible
                     .iter()
                     .map(|m| {
                         (
                             m.natural_frequency,
-                            damping_ratio.unwrap_or(m.damping_ratio),
+                            damping_ratio.unwrap_or(m.damping_ratio.max(0.0)),
                         )
                     })
                     .collect(),

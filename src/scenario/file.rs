@@ -6,7 +6,13 @@
 //! Conversion into simulator and estimator parameters happens once, in
 //! [`super::convert`].
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
+
+pub use crate::estimators_section::{
+    DifferentiatorSpec, EstimatorsSection as Estimators, GainChoice, KalmanSpec, TorqueModelSpec,
+    TorqueModelWord,
+};
+pub use crate::model_section::{ModelSection, PerLink};
 
 /// A whole scenario file.
 #[derive(Debug, Clone, Deserialize)]
@@ -14,8 +20,11 @@ use serde::Deserialize;
 pub struct ScenarioFile {
     /// Name, description, duration of the main run, settling window.
     pub scenario: Meta,
-    /// The simulated plant.
+    /// The simulated plant: the truth.
     pub plant: Plant,
+    /// What the estimators are told: the engineer's model of the drive and the chain
+    /// (datasheet and CAD), apart from the plant ([`crate::model_section`]).
+    pub model: ModelSection,
     /// The two offline identification phases (each may be replaced by known values).
     #[serde(default)]
     pub identification: Identification,
@@ -55,10 +64,7 @@ pub struct Plant {
     /// file switches engine with its `engine` line alone. Default: every field's default.
     #[serde(default)]
     pub rapier: RapierPlant,
-    /// What the estimators are told about the actuator.
-    #[serde(default)]
-    pub nominal: NominalActuator,
-    /// The true actuator (defaults to the nominal one).
+    /// The true actuator.
     #[serde(default)]
     pub actuator: Actuator,
     /// The driven chain.
@@ -107,41 +113,13 @@ pub enum RapierSpringsChoice {
     JointMotors,
 }
 
-/// `[plant.nominal]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NominalActuator {
-    /// `J_mo`, kg·m². Default 2.09e-5 (paper Table I).
-    #[serde(default = "default_nominal_inertia")]
-    pub inertia_kgm2: f64,
-    /// `k_to`, N·m/A. Default 0.0406 (paper Table I).
-    #[serde(default = "default_nominal_kt")]
-    pub torque_constant_nm_per_a: f64,
-}
-
-fn default_nominal_inertia() -> f64 {
-    2.09e-5
-}
-fn default_nominal_kt() -> f64 {
-    0.0406
-}
-
-impl Default for NominalActuator {
-    fn default() -> Self {
-        Self {
-            inertia_kgm2: default_nominal_inertia(),
-            torque_constant_nm_per_a: default_nominal_kt(),
-        }
-    }
-}
-
-/// `[plant.actuator]`: the true actuator. Absent fields equal the nominal model.
+/// `[plant.actuator]`: the true actuator.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Actuator {
-    /// True `J_m`, kg·m². Default: nominal.
+    /// True `J_m`, kg·m². Default 2.09e-5 (paper Table I, 209 g·cm²).
     pub inertia_kgm2: Option<f64>,
-    /// True mean `k_t`, N·m/A. Default: nominal.
+    /// True mean `k_t`, N·m/A. Default 0.0406 (paper Table I).
     pub torque_constant_nm_per_a: Option<f64>,
     /// Pole pairs. Default 4.
     pub pole_pairs: Option<u32>,
@@ -187,16 +165,6 @@ pub struct Chain {
     pub stiffness_nm_per_rad: Option<PerLink>,
     /// Link damping, N·m·s/rad: one number (uniform) or one per link.
     pub damping_nms_per_rad: Option<PerLink>,
-}
-
-/// A value for every link, or one list entry per link.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
-pub enum PerLink {
-    /// The same value on every link.
-    Uniform(f64),
-    /// One value per link, motor side first.
-    PerLink(Vec<f64>),
 }
 
 /// `[plant.sensors]`: a preset, then individual overrides.
@@ -373,9 +341,11 @@ pub enum SignalSpec {
         signal: Box<SignalSpec>,
         /// `"zv"`, `"zvd"` or `"notch"`.
         shaper: ShaperKind,
-        /// Mode frequencies to cancel, rad/s. Default: every flexible mode of the chain.
+        /// Mode frequencies to cancel, rad/s. Default: every flexible mode of the *model*
+        /// (its rotor inertia, inertias and prior stiffness and damping: the experimenter
+        /// designs the input from what they know, not from the plant).
         modes_rad_per_s: Option<Vec<f64>>,
-        /// Damping ratio assumed for the shaper. Default: each mode's computed damping ratio.
+        /// Damping ratio assumed for the shaper. Default: each model mode's damping ratio.
         damping_ratio: Option<f64>,
     },
 }
@@ -495,15 +465,11 @@ pub struct ActuatorPhase {
     pub settle_s: Option<f64>,
     /// Current input of the unloaded actuator.
     pub input: Option<SignalSpec>,
-    /// Regressor basis: any of `"current"`, `"velocity"`, `"acceleration"`, `"coulomb"`,
-    /// `"ripple:<h>"`, `"cogging:<h>"`. Default: current, velocity, acceleration
-    /// plus the plant's ripple and cogging orders.
-    pub basis: Option<Vec<String>>,
     /// Scale anchor: `"nominal"` (default), `"truth"` (the simulator's true mean k_t),
     /// or a table `{ torque_constant_nm_per_a = .. }` / `{ inertia_kgm2 = .. }`.
     pub anchor: Option<AnchorSpec>,
     /// Skip the phase: `"truth"` uses the simulator's true actuator disturbance
-    /// model; `"none"` assumes the nominal model is exact.
+    /// model (an oracle); `"none"` assumes the nominal model is exact.
     pub known: Option<KnownActuator>,
 }
 
@@ -565,12 +531,13 @@ pub struct ChainPhase {
     /// Excitation lines for the phasor fit, rad/s. Default: the sine
     /// frequencies of `input` (sines, sums of sines, multisines, through shaping).
     pub lines_rad_per_s: Option<Vec<f64>>,
-    /// Known values instead of the experiment.
+    /// Known values instead of the experiment: `"prior"` (the model's), `"truth"` (an
+    /// oracle) or `{ stiffness_nm_per_rad, damping_nms_per_rad }`. Absent section: `"prior"`.
     pub known: Option<KnownChain>,
 }
 
 /// How the rigid-band fit integrates.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ChainFit {
     /// Trapezoidal double integration in the time domain (paper eq. 26).
@@ -580,7 +547,7 @@ pub enum ChainFit {
 }
 
 /// Paper or corrected stiffness identification.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ModeChoice {
     /// The printed eq. 27-30.
@@ -593,8 +560,8 @@ pub enum ModeChoice {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(untagged)]
 pub enum KnownChain {
-    /// `"truth"`: the simulator's true values (oracle).
-    Word(TruthWord),
+    /// `"truth"`: the simulator's true values (an oracle); `"prior"`: the model's priors.
+    Word(KnownChainWord),
     /// Explicit uniform values.
     Values {
         /// k, N·m/rad.
@@ -604,12 +571,14 @@ pub enum KnownChain {
     },
 }
 
-/// The word `truth`.
+/// The words of [`KnownChain`].
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
-pub enum TruthWord {
-    /// `"truth"`.
+pub enum KnownChainWord {
+    /// The simulator's values (an oracle).
     Truth,
+    /// `model.chain.stiffness_nm_per_rad` and `damping_nms_per_rad`.
+    Prior,
 }
 
 /// `[run]`: the main experiment.
@@ -721,100 +690,4 @@ pub enum ContactSide {
     Positive,
     /// Contact while the angle is below the stop.
     Negative,
-}
-
-/// `[estimators]`.
-#[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct Estimators {
-    /// DOB / Q bandwidth `g`, rad/s. Default 100 (paper Table I).
-    pub bandwidth_rad_per_s: Option<f64>,
-    /// Differentiator of the chain observers.
-    pub differentiator: Option<DifferentiatorSpec>,
-    /// Methods to run: `"paper"` (chain observers, eq. 31-37), `"rigid"` (the rigid
-    /// baseline), `"rigid_motion"` (the centroid estimate of eq. 26) and `"kalman"` (the
-    /// Kalman external-torque estimator). Default: paper and rigid.
-    pub methods: Option<Vec<String>>,
-    /// Tuning of the `"kalman"` method.
-    pub kalman: Option<KalmanSpec>,
-}
-
-/// `[estimators.kalman]`: tuning of the Kalman estimator, in physical units.
-#[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct KalmanSpec {
-    /// `"constant_rate"` (default: `τ̈_ext = w`), `"random_walk"` (`τ̇_ext = w`),
-    /// `{ harmonic_rad_per_s = ω_0 }` (`τ̈_ext = -ω_0² τ_ext + w`: a sine at a known frequency)
-    /// or `"harmonic_detect"` (the harmonic model at a frequency found in the record).
-    pub torque_model: Option<TorqueModelSpec>,
-    /// RMS rate of the random walk, N·m/s. Default 0.5.
-    pub torque_rate_nm_per_s: Option<f64>,
-    /// RMS torque acceleration of the constant-rate and harmonic models, N·m/s². Default 1.
-    pub torque_acceleration_nm_per_s2: Option<f64>,
-    /// Unmodelled torque on every body, N·m RMS per sample. Default 1e-5.
-    pub model_torque_std_nm: Option<f64>,
-    /// Current noise the filter assumes, A RMS. Default: the sensors' noise and ADC
-    /// quantization (`σ² + q²/12`).
-    pub current_noise_std_a: Option<f64>,
-    /// Encoder resolution the filter assumes (0 = none). Default: the sensors'.
-    pub encoder_counts_per_rev: Option<u64>,
-    /// `"steady_state"` (default) or `"time_varying"` gain.
-    pub gain: Option<GainChoice>,
-    /// The mass the modelled external torque acts on (1..n). Default: the last.
-    pub external_mass: Option<usize>,
-}
-
-/// External-torque model of the Kalman estimator.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(untagged)]
-pub enum TorqueModelSpec {
-    /// `"random_walk"`, `"constant_rate"` or `"harmonic_detect"`.
-    Word(TorqueModelWord),
-    /// A harmonic model at a known frequency.
-    Harmonic {
-        /// `ω_0`, rad/s.
-        harmonic_rad_per_s: f64,
-    },
-}
-
-/// Named torque models.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum TorqueModelWord {
-    /// `τ̇_ext = w`.
-    RandomWalk,
-    /// `τ̈_ext = w`.
-    ConstantRate,
-    /// The harmonic model at a frequency found in the record: a first pass with the
-    /// constant-rate model, then the harmonic model at the strongest line of its
-    /// torque estimate after the settling window (offline; for periodic torques).
-    HarmonicDetect,
-}
-
-/// Kalman gain.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum GainChoice {
-    /// Fixed gain from the Riccati equation.
-    SteadyState,
-    /// Covariance propagated every sample.
-    TimeVarying,
-}
-
-/// Differentiator choice.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum DifferentiatorSpec {
-    /// Causal filtered derivative `s ω/(s+ω)`.
-    Filtered {
-        /// Bandwidth, rad/s.
-        bandwidth_rad_per_s: f64,
-    },
-    /// Zero-phase Savitzky-Golay (offline).
-    SavitzkyGolay {
-        /// Window length, samples (odd).
-        window: usize,
-        /// Polynomial order.
-        order: usize,
-    },
 }

@@ -559,7 +559,11 @@ impl StiffnessIdentification {
     /// value `C/k`, at each line (module docs, "Dynamic correction"; 1 for one mass).
     fn dynamic_ratio(&self, total: f64, k: f64, lines: &[f64]) -> Vec<f64> {
         let shape_total: f64 = self.inertias.iter().sum();
-        let inertias: Vec<f64> = self.inertias.iter().map(|j| j * total / shape_total).collect();
+        let inertias: Vec<f64> = self
+            .inertias
+            .iter()
+            .map(|j| j * total / shape_total)
+            .collect();
         let stiffness: Vec<f64> = self.stiffness_ratios.iter().map(|r| r * k).collect();
         let damping = vec![0.0; inertias.len()];
         let c = compliance_factor(&self.inertias, &self.stiffness_ratios).unwrap_or(1.0);
@@ -999,14 +1003,21 @@ mod tests {
                     ((r.total_inertia - total) / total).abs() < 1e-6,
                     "{form} ×{scale}: {r}"
                 );
-                assert!(((r.stiffness - kp) / kp).abs() < 1e-4, "{form} ×{scale}: {r}");
+                assert!(
+                    ((r.stiffness - kp) / kp).abs() < 1e-4,
+                    "{form} ×{scale}: {r}"
+                );
                 assert!(((r.damping - bp) / bp).abs() < 2e-2, "{form} ×{scale}: {r}");
                 let sum: f64 = r.inertias().iter().sum();
                 assert!((sum / total - 1.0).abs() < 1e-6);
                 assert!(r.stiffness_identified() && r.damping_identified());
             }
             // Held at the given ΣJ, the same record gives a k far off.
-            let fixed = ident.clone().fit_total_inertia(false).identify(&rec).unwrap();
+            let fixed = ident
+                .clone()
+                .fit_total_inertia(false)
+                .identify(&rec)
+                .unwrap();
             assert!(((fixed.stiffness - kp) / kp).abs() > 0.5, "{fixed}");
         }
     }
@@ -1064,7 +1075,8 @@ mod tests {
             let th = kp * a * (-(w * t).sin() / (w * w) + t / w) / total;
             rec.reflected_torque.push(tau);
             rec.motor_angle.push(th + d);
-            rec.motor_velocity.push(kp * a * (1.0 - (w * t).cos()) / (w * total) + a * w * (w * t).cos());
+            rec.motor_velocity
+                .push(kp * a * (1.0 - (w * t).cos()) / (w * total) + a * w * (w * t).cos());
         }
         let ident = StiffnessIdentification::new(TABLE1.to_vec(), dt).mode(Mode::Paper);
         let r = ident.identify(&rec).unwrap();

@@ -1,0 +1,1092 @@
+//! Estimation from measured samples and a [`Setup`] only: phase 1 (the actuator),
+//! phase 2 (stiffness, damping and the total inertia), the full-band fit, the choice
+//! of the chain the observers use (with its fallbacks), and every selected estimator
+//! on the main run.
+//!
+//! This module imports the estimator crate and [`crate::setup`], nothing of the
+//! simulator or of a file format: `run` (simulated, [`crate::simulated`]) and
+//! `estimate` (rig logs, [`crate::estimate`]) both go through it, stage by stage. The
+//! full-band phase needs an experiment between design and fit, so it is two calls
+//! ([`design_fullband`], [`fit_fullband`]) with the experiment, simulated or measured,
+//! in between.
+
+use anyhow::{Context, Result};
+use flexsense_estimators::actuator_identification::{
+    ActuatorIdentification, ActuatorReport, Anchor, Basis,
+};
+use flexsense_estimators::disturbance_observer::ObserverConfig;
+use flexsense_estimators::external_torque::RigidBaseline;
+use flexsense_estimators::filters::{
+    Differentiator, LowPass, LowPassCascade, LowPassDerivative, SavitzkyGolay,
+};
+use flexsense_estimators::flexible_motion_observer::{
+    ChainInput, ChainParameters, observe_offline,
+};
+use flexsense_estimators::fullband_identification::{
+    Excitation, ExcitationDesign, FullbandIdentification, FullbandReport, Parameterization,
+    chain_resonances,
+};
+use flexsense_estimators::kalman::{KalmanConfig, KalmanEstimator};
+use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
+use flexsense_estimators::rigid_motion::RigidMotion;
+use flexsense_estimators::sample::MeasuredSample;
+use flexsense_estimators::stiffness_identification::{
+    Mode, RigidRecord, StiffnessIdentification, StiffnessReport,
+};
+
+use crate::channels::{Channel, Source, TextReport};
+use crate::metrics::ParameterResult;
+use crate::setup::{
+    ActuatorSetup, AnchorPlan, ChainFitSpec, ChainSetup, FullbandSetup, IDENTIFICATION_BANDWIDTH,
+    Model, Setup, build_basis, regressor_key,
+};
+
+/// Progress callback: phase name and fraction done.
+pub type Progress<'a> = &'a mut dyn FnMut(&str, f64);
+
+/// The damping ratio the fallback damping and the full-band guess assume at the first
+/// free-motor mode when nothing better is known (lightly damped steel couplings).
+pub const FALLBACK_DAMPING_RATIO: f64 = 0.01;
+
+/// The observer of the identification phases (bandwidth [`IDENTIFICATION_BANDWIDTH`]).
+pub fn identification_observer(setup: &Setup) -> ObserverConfig {
+    ObserverConfig {
+        nominal: setup.model.nominal,
+        bandwidth: IDENTIFICATION_BANDWIDTH,
+        sample_period: setup.sample_period,
+        timing: setup.model.timing,
+    }
+}
+
+/// Phase 1's outcome: the actuator model of the reflected torque observer.
+#[derive(Debug, Clone)]
+pub struct ActuatorModel {
+    /// The model.
+    pub report: ActuatorReport,
+    /// True when it was fitted to a record (its rows go in the parameter table).
+    pub identified: bool,
+}
+
+/// Phase 1 from its record (`samples`, required when the setup measures it).
+pub fn identify_actuator(
+    setup: &Setup,
+    samples: Option<&[MeasuredSample]>,
+) -> Result<ActuatorModel> {
+    let observer = identification_observer(setup);
+    let model = &setup.model;
+    Ok(match &setup.actuator {
+        ActuatorSetup::Nominal => ActuatorModel {
+            report: ActuatorReport::nominal(observer),
+            identified: false,
+        },
+        ActuatorSetup::Known { regressors, values } => {
+            let mut report = ActuatorReport::nominal(observer);
+            report.coefficients = values.clone();
+            report.standard_errors = vec![0.0; regressors.len()];
+            report.fixed = vec![true; regressors.len()];
+            report.basis = Basis {
+                regressors: regressors.clone(),
+                pole_pairs: model.pole_pairs,
+            };
+            ActuatorModel {
+                report,
+                identified: false,
+            }
+        }
+        ActuatorSetup::Measured { settle, anchor } => {
+            let samples = samples.context(
+                "identification.actuator: the phase is measured and no unloaded record was given",
+            )?;
+            let mut ident =
+                ActuatorIdentification::new(observer, build_basis(&model.basis, model.pole_pairs));
+            ident.anchor = match anchor {
+                AnchorPlan::Nominal => Anchor::NominalTorqueConstant,
+                AnchorPlan::TorqueConstant(k) => Anchor::TorqueConstant(*k),
+                AnchorPlan::Inertia(j) => Anchor::Inertia(*j),
+            };
+            ident.settle_time = *settle;
+            let report = ident
+                .identify(samples)
+                .context("identification.actuator: the actuator fit failed")?;
+            ActuatorModel {
+                report,
+                identified: true,
+            }
+        }
+    })
+}
+
+/// The two stiffness fits of phase 2.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StiffnessFit {
+    /// The printed eq. 30.
+    pub paper: StiffnessReport,
+    /// The corrected form.
+    pub corrected: StiffnessReport,
+    /// Which one the observers use.
+    pub use_mode: Mode,
+    /// The phasor lines, if the phasor fit was used.
+    pub phasor_lines: Option<Vec<f64>>,
+    /// The extra fits: method suffix (`time` or `phasor`), paper and corrected report.
+    pub extra: Vec<(&'static str, StiffnessReport, StiffnessReport)>,
+    /// Why an extra fit failed (they are only reported, so this is not an error).
+    pub extra_failed: Vec<String>,
+}
+
+impl StiffnessFit {
+    /// The fit the observers use.
+    pub fn chosen(&self) -> &StiffnessReport {
+        match self.use_mode {
+            Mode::Paper => &self.paper,
+            Mode::Corrected => &self.corrected,
+        }
+    }
+}
+
+/// The method suffix of a phase-2 fit: `time` (time domain) or `phasor`.
+pub fn fit_suffix(phasor_lines: Option<&Vec<f64>>) -> &'static str {
+    if phasor_lines.is_some() {
+        "phasor"
+    } else {
+        "time"
+    }
+}
+
+/// Phase 2 from its record (`samples`, required when the setup measures it). `None` for
+/// known values or the model's priors (nothing is fitted).
+pub fn identify_chain(
+    setup: &Setup,
+    actuator: &ActuatorReport,
+    samples: Option<&[MeasuredSample]>,
+) -> Result<Option<StiffnessFit>> {
+    let Some(ChainSetup::Measured(spec)) = &setup.chain else {
+        return Ok(None);
+    };
+    let samples = samples.context(
+        "identification.chain: the phase is measured and no rigid-band record was given",
+    )?;
+    let ChainFitSpec {
+        settle,
+        use_mode,
+        phasor_lines,
+        extra_fits,
+    } = spec;
+    let model = &setup.model;
+    let mut obs = ReflectedTorqueObserver::new(identification_observer(setup), actuator)
+        .context("identification.chain: building the reflected torque observer")?;
+    let rigid = RigidRecord::from_measurements(&mut obs, samples);
+    let fit = |mode: Mode, lines: Option<&Vec<f64>>| -> Result<StiffnessReport> {
+        let mut id =
+            StiffnessIdentification::new(model.inertias.clone(), setup.sample_period).mode(mode);
+        id.stiffness_ratios = model.stiffness_ratios.clone();
+        id.settle_time = *settle;
+        match lines {
+            None => id.identify(&rigid),
+            Some(lines) => id.identify_phasor(&rigid, lines),
+        }
+        .with_context(|| {
+            format!(
+                "identification.chain: the {mode:?} stiffness fit ({}) failed",
+                fit_suffix(lines)
+            )
+        })
+    };
+    let paper = fit(Mode::Paper, phasor_lines.as_ref())?;
+    let corrected = fit(Mode::Corrected, phasor_lines.as_ref())?;
+    // The extra fits are only reported: one that fails is a note, not an error.
+    let mut extra = Vec::new();
+    let mut extra_failed = Vec::new();
+    for lines in extra_fits {
+        let both = fit(Mode::Paper, lines.as_ref())
+            .and_then(|p| Ok((p, fit(Mode::Corrected, lines.as_ref())?)));
+        match both {
+            Ok((p, c)) => extra.push((fit_suffix(lines.as_ref()), p, c)),
+            Err(e) => extra_failed.push(format!("{e:#}")),
+        }
+    }
+    Ok(Some(StiffnessFit {
+        paper,
+        corrected,
+        use_mode: *use_mode,
+        phasor_lines: phasor_lines.clone(),
+        extra,
+        extra_failed,
+    }))
+}
+
+/// The damping of a [`FALLBACK_DAMPING_RATIO`] at the first free-motor mode of `chain`
+/// (its stiffness and inertias) on a rotor of `rotor_inertia`: `B_i = 2ζ k_i/ω_1`.
+pub fn fallback_damping(rotor_inertia: f64, chain: &ChainParameters) -> Vec<f64> {
+    let (free, _) = chain_resonances(rotor_inertia, chain);
+    let w1 = free.first().copied().filter(|w| *w > 0.0).unwrap_or(1.0);
+    chain
+        .stiffness
+        .iter()
+        .map(|k| 2.0 * FALLBACK_DAMPING_RATIO * k / w1)
+        .collect()
+}
+
+/// The chain the observers use, and how it was chosen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainChoice {
+    /// Inertias, stiffness and damping (`None`: nothing gives k, so the chain methods are
+    /// left out).
+    pub params: Option<ChainParameters>,
+    /// Where k came from (`"phase 2 (corrected)"`, `"full-band fit"`, `"model prior"`, ...).
+    pub stiffness_from: String,
+    /// Where B came from.
+    pub damping_from: String,
+    /// Where the inertias came from.
+    pub inertias_from: String,
+    /// What could not be identified and what is used instead.
+    pub warnings: Vec<String>,
+}
+
+/// Decide the chain of the main run's observers (module docs): phase 2's fit where it
+/// identified k, B and ΣJ; otherwise the full-band fit's values when that phase ran,
+/// else the model's priors (else, for B, a [`FALLBACK_DAMPING_RATIO`] at the first
+/// mode); the full-band values throughout when the setup says `use_for_estimators`.
+pub fn choose_chain(
+    setup: &Setup,
+    actuator: &ActuatorReport,
+    fit: Option<&StiffnessFit>,
+    fullband: Option<&FullbandReport>,
+) -> ChainChoice {
+    let model = &setup.model;
+    let n = model.masses();
+    let mut warnings = Vec::new();
+    let use_fullband = setup
+        .fullband
+        .as_ref()
+        .is_some_and(|f| f.use_for_estimators);
+    if n == 0 {
+        return ChainChoice {
+            params: None,
+            stiffness_from: "-".into(),
+            damping_from: "-".into(),
+            inertias_from: "-".into(),
+            warnings,
+        };
+    }
+    if let (true, Some(fb)) = (use_fullband, fullband) {
+        return ChainChoice {
+            params: Some(fb.chain()),
+            stiffness_from: "full-band fit".into(),
+            damping_from: "full-band fit".into(),
+            inertias_from: "full-band fit".into(),
+            warnings,
+        };
+    }
+    let prior_k = model.stiffness_prior.clone();
+    let prior_b = model.damping_prior.clone();
+    let (mut inertias, mut inertias_from) = (model.inertias.clone(), "model".to_owned());
+    let (stiffness, stiffness_from, damping, damping_from): (
+        Option<Vec<f64>>,
+        String,
+        Option<Vec<f64>>,
+        String,
+    ) = match (&setup.chain, fit) {
+        (Some(ChainSetup::Known { stiffness, damping }), _) => (
+            Some(stiffness.clone()),
+            "known values".into(),
+            Some(damping.clone()),
+            "known values".into(),
+        ),
+        (Some(ChainSetup::Measured(_)), Some(fit)) => {
+            let r = fit.chosen();
+            let mode = match fit.use_mode {
+                Mode::Paper => "paper",
+                Mode::Corrected => "corrected",
+            };
+            if r.total_inertia_fitted {
+                inertias = r.inertias();
+                inertias_from = format!("phase 2 ({mode}): the model's shape at the fitted ΣJ");
+            }
+            for note in &r.notes {
+                warnings.push(format!("identification.chain: {note}"));
+            }
+            let fallback = |what: &str,
+                            value: f64,
+                            se: f64,
+                            full: Option<Vec<f64>>,
+                            prior: Option<Vec<f64>>,
+                            warnings: &mut Vec<String>|
+             -> (Option<Vec<f64>>, String) {
+                let why = if value.is_finite() && value > 0.0 {
+                    format!("its standard error {se:.2e} is not below its magnitude")
+                } else {
+                    "it is not positive".to_owned()
+                };
+                let (v, from) = match (full, prior) {
+                    (Some(v), _) => (Some(v), "full-band fit"),
+                    (None, Some(v)) => (Some(v), "model prior"),
+                    (None, None) if what == "damping" => (None, "fallback damping ratio"),
+                    (None, None) => (None, "nothing"),
+                };
+                warnings.push(format!(
+                    "identification.chain: the rigid-band {what} {value:.4e} is not identified ({why}); the observers use the {from}{}",
+                    if from == "fallback damping ratio" {
+                        format!(" ({} % at the first mode)", 100.0 * FALLBACK_DAMPING_RATIO)
+                    } else if from == "nothing" {
+                        ": the chain methods are left out".to_owned()
+                    } else {
+                        String::new()
+                    }
+                ));
+                (v, from.to_owned())
+            };
+            let (k, k_from) = if r.stiffness_identified() {
+                (Some(r.link_stiffness.clone()), format!("phase 2 ({mode})"))
+            } else {
+                fallback(
+                    "stiffness",
+                    r.stiffness,
+                    r.stiffness_se,
+                    fullband.map(|f| f.stiffness.clone()),
+                    prior_k,
+                    &mut warnings,
+                )
+            };
+            let (b, b_from) = if r.damping_identified() {
+                (Some(r.link_damping.clone()), format!("phase 2 ({mode})"))
+            } else {
+                fallback(
+                    "damping",
+                    r.damping,
+                    r.damping_se,
+                    fullband.map(|f| f.damping.clone()),
+                    prior_b,
+                    &mut warnings,
+                )
+            };
+            (k, k_from, b, b_from)
+        }
+        _ => (prior_k, "model prior".into(), prior_b, "model prior".into()),
+    };
+    let Some(stiffness) = stiffness else {
+        return ChainChoice {
+            params: None,
+            stiffness_from,
+            damping_from,
+            inertias_from,
+            warnings,
+        };
+    };
+    let (damping, damping_from) = match damping {
+        Some(d) => (d, damping_from),
+        None => {
+            let c = ChainParameters {
+                inertias: inertias.clone(),
+                stiffness: stiffness.clone(),
+                damping: vec![0.0; n],
+            };
+            (
+                fallback_damping(actuator.rotor_inertia(), &c),
+                format!(
+                    "a {} % damping ratio at the first mode",
+                    100.0 * FALLBACK_DAMPING_RATIO
+                ),
+            )
+        }
+    };
+    ChainChoice {
+        params: Some(ChainParameters {
+            inertias,
+            stiffness,
+            damping,
+        }),
+        stiffness_from,
+        damping_from,
+        inertias_from,
+        warnings,
+    }
+}
+
+/// The first guess of the full-band fit: the setup's explicit guess, else phase 2's k
+/// (or the model's prior where phase 2 did not identify it) and B for a
+/// [`FALLBACK_DAMPING_RATIO`] at the first mode (phase 2's B is barely observable, and
+/// a guess 10× off lands the fit in the wrong valley), on phase 2's inertias.
+pub fn fullband_guess(
+    setup: &Setup,
+    fb: &FullbandSetup,
+    actuator: &ActuatorReport,
+    fit: Option<&StiffnessFit>,
+) -> Result<ChainParameters> {
+    let model = &setup.model;
+    let inertias = fit
+        .map(|f| f.chosen())
+        .filter(|r| r.total_inertia_fitted)
+        .map_or_else(|| model.inertias.clone(), |r| r.inertias());
+    let stiffness = match fb.guess {
+        Some((k, _)) => model.stiffness_ratios.iter().map(|r| r * k).collect(),
+        None => match (&setup.chain, fit) {
+            (Some(ChainSetup::Known { stiffness, .. }), _) => stiffness.clone(),
+            (_, Some(f)) if f.chosen().stiffness_identified() => f.chosen().link_stiffness.clone(),
+            _ => model.stiffness_prior.clone().context(
+                "identification.fullband.guess: phase 2 did not identify k and the model has no prior (model.chain.stiffness_nm_per_rad): give guess = { stiffness_nm_per_rad, damping_nms_per_rad }",
+            )?,
+        },
+    };
+    let mut chain = ChainParameters {
+        inertias,
+        stiffness,
+        damping: vec![0.0; model.masses()],
+    };
+    chain.damping = match fb.guess {
+        Some((_, b)) => model.stiffness_ratios.iter().map(|r| r * b).collect(),
+        None => fallback_damping(actuator.rotor_inertia(), &chain),
+    };
+    Ok(chain)
+}
+
+/// Phase 2b, step 1: the multisine through the guess's free-motor modes (at the
+/// clamped-motor modes the motor barely moves and the impedance ratio is encoder noise).
+pub fn design_fullband(
+    setup: &Setup,
+    fb: &FullbandSetup,
+    actuator: &ActuatorReport,
+    guess: &ChainParameters,
+) -> Result<Excitation> {
+    let (free, _clamped) = chain_resonances(actuator.rotor_inertia(), guess);
+    let mut design = ExcitationDesign::new(setup.sample_period, fb.period, free, fb.peak_current);
+    design.resonance_span = fb.resonance_span;
+    design.lines_per_resonance = fb.lines_per_resonance;
+    design
+        .design()
+        .context("identification.fullband: designing the multisine")
+}
+
+/// Phase 2b, step 2: fit the driving-point impedance of the measured response to `exc`.
+pub fn fit_fullband(
+    setup: &Setup,
+    fb: &FullbandSetup,
+    actuator: &ActuatorReport,
+    guess: &ChainParameters,
+    exc: &Excitation,
+    samples: &[MeasuredSample],
+) -> Result<FullbandReport> {
+    let mut obs = ReflectedTorqueObserver::new(identification_observer(setup), actuator)
+        .context("identification.fullband: building the reflected torque observer")?;
+    let rigid = RigidRecord::from_measurements(&mut obs, samples);
+    FullbandIdentification::new(setup.sample_period, guess.clone(), exc, fb.settle)
+        .parameterization(fb.parameterization)
+        .identify(&rigid)
+        .context("identification.fullband: the impedance fit failed")
+}
+
+/// What the estimators produced on the main run.
+#[derive(Debug, Clone)]
+pub struct Estimation {
+    /// Estimate times, s: the run's times without the last sample (one sample latency).
+    pub time: Vec<f64>,
+    /// The measured channels and every estimate, sampled at [`Estimation::time`].
+    pub channels: Vec<Channel>,
+    /// The main run's low-pass `Q`.
+    pub q: LowPass,
+    /// The chain observers' differentiator.
+    pub differentiator: Differentiator,
+    /// The external torque's frequency the Kalman method found and used, rad/s
+    /// (`torque_model = "harmonic_detect"`; 0: none found, the constant-rate pass kept).
+    pub kalman_frequency: Option<f64>,
+    /// Methods left out, and why (e.g. no k for the chain observers).
+    pub warnings: Vec<String>,
+}
+
+fn est(quantity: &str, method: &str, unit: &'static str, values: Vec<f64>) -> Channel {
+    Channel {
+        quantity: quantity.into(),
+        source: Source::Estimate(method.into()),
+        unit,
+        values,
+    }
+}
+
+/// Least-squares `c1, c2` of `y - x ≈ c1 t + c2`.
+fn fit_line(t: &[f64], y: &[f64], x: &[f64]) -> (f64, f64) {
+    let n = t.len() as f64;
+    let (mut st, mut sr, mut stt, mut str_) = (0.0, 0.0, 0.0, 0.0);
+    for k in 0..t.len() {
+        let r = y[k] - x[k];
+        st += t[k];
+        sr += r;
+        stt += t[k] * t[k];
+        str_ += t[k] * r;
+    }
+    let den = n * stt - st * st;
+    if den.abs() < f64::MIN_POSITIVE {
+        return (0.0, sr / n);
+    }
+    let c1 = (n * str_ - st * sr) / den;
+    (c1, (sr - c1 * st) / n)
+}
+
+/// The chain-relative channels of a method from its mass angles and velocities and its
+/// own motor reference at the same lag: `mass<i>.deflection` (reference − θ̂_i),
+/// `mass<i>.deflection_rate`, `link<i>.twist` (θ̂_{i-1} − θ̂_i at θ̂_i's lag).
+fn relative_channels(
+    method: &str,
+    references: &[Vec<f64>],
+    angles: &[Vec<f64>],
+    rates: impl Fn(usize, &[f64]) -> Vec<f64>,
+    twist_references: &[Vec<f64>],
+    out: &mut Vec<Channel>,
+) {
+    for i in 0..angles.len() {
+        let defl: Vec<f64> = references[i]
+            .iter()
+            .zip(&angles[i])
+            .map(|(r, a)| r - a)
+            .collect();
+        let twist: Vec<f64> = twist_references[i]
+            .iter()
+            .zip(&angles[i])
+            .map(|(r, a)| r - a)
+            .collect();
+        out.push(est(
+            &format!("mass{}.deflection_rate", i + 1),
+            method,
+            "rad/s",
+            rates(i, &defl),
+        ));
+        out.push(est(
+            &format!("mass{}.deflection", i + 1),
+            method,
+            "rad",
+            defl,
+        ));
+        out.push(est(&format!("link{}.twist", i + 1), method, "rad", twist));
+    }
+}
+
+/// Every selected estimator on the main run (`time` and `run` sample by sample), with
+/// the actuator model of phase 1 and the chain of [`choose_chain`]. A method that cannot
+/// run (no chain, a constructor refusing the chain) is left out with a warning.
+pub fn run_estimators(
+    setup: &Setup,
+    actuator: &ActuatorReport,
+    chain: Option<&ChainParameters>,
+    time: &[f64],
+    run: &[MeasuredSample],
+    progress: Progress<'_>,
+) -> Result<Estimation> {
+    anyhow::ensure!(
+        run.len() >= 2 && time.len() == run.len(),
+        "estimators: the main run needs at least two samples and one time per sample (got {} samples, {} times)",
+        run.len(),
+        time.len()
+    );
+    let dt = setup.sample_period;
+    let settings = &setup.estimators;
+    let observer = ObserverConfig {
+        bandwidth: settings.bandwidth,
+        ..identification_observer(setup)
+    };
+    let mut warnings = Vec::new();
+    let n = setup.model.masses();
+    progress("estimators", 0.0);
+    let len = run.len() - 1; // estimates refer to t_{k-1}: one sample latency
+    let time = time[..len].to_vec();
+    let mut channels = Vec::new();
+    for (quantity, unit, values) in [
+        (
+            "motor.angle",
+            "rad",
+            run[..len].iter().map(|s| s.angle).collect::<Vec<_>>(),
+        ),
+        (
+            "motor.velocity",
+            "rad/s",
+            run[..len].iter().map(|s| s.velocity).collect(),
+        ),
+        (
+            "motor.current",
+            "A",
+            run[..len].iter().map(|s| s.current).collect(),
+        ),
+    ] {
+        channels.push(Channel {
+            quantity: quantity.into(),
+            source: Source::Measured,
+            unit,
+            values,
+        });
+    }
+
+    let mut reflected = ReflectedTorqueObserver::new(observer, actuator)
+        .context("estimators: reflected torque observer")?;
+    let q = reflected.q();
+    let mut tau_ref = Vec::with_capacity(len + 1);
+    let mut inputs = Vec::with_capacity(len + 1);
+    let mut motor_velocity = Vec::with_capacity(len + 1);
+    let mut rigid_out = Vec::with_capacity(len + 1);
+    let total_inertia: f64 =
+        chain.map_or_else(|| setup.model.total_inertia(), |c| c.inertias.iter().sum());
+    let mut rigid = if n > 0 && settings.has("rigid") {
+        match RigidBaseline::new(total_inertia) {
+            Ok(b) => Some(b),
+            Err(e) => {
+                warnings.push(format!("method \"rigid\" left out: {e}"));
+                None
+            }
+        }
+    } else {
+        None
+    };
+    for s in run {
+        let r = reflected.step(s);
+        tau_ref.push(r.reflected_torque);
+        inputs.push(ChainInput {
+            motor_angle: r.dob.motor_angle,
+            reflected_torque: r.reflected_torque,
+        });
+        motor_velocity.push(r.dob.motor_velocity);
+        if let Some(b) = rigid.as_mut() {
+            rigid_out.push(b.step(&r));
+        }
+    }
+    let shift = |v: &[f64]| v[1..=len].to_vec();
+    channels.push(est("reflected_torque", "observer", "N·m", shift(&tau_ref)));
+    let qm: Vec<f64> = inputs[1..=len].iter().map(|i| i.motor_angle).collect();
+
+    if settings.has("rigid_motion") && n > 0 {
+        // Eq. 26: θ̂_c = ∬τ̂_ref/ΣJ + c1 t + c2, the constants fitted to Q[θ_m]
+        // (θ_m - θ_c is small where this estimate is meant to be used).
+        let tau = shift(&tau_ref);
+        match RigidMotion::integrate(&tau, total_inertia, dt) {
+            Ok(rigid) => {
+                let (c1, c2) = fit_line(&time, &qm, &rigid.angle);
+                let (angle, _) = rigid.with_constants(c1, c2 + c1 * time[0]);
+                let defl: Vec<f64> = qm.iter().zip(&angle).map(|(m, c)| m - c).collect();
+                channels.push(est("centroid.angle", "rigid_motion", "rad", angle));
+                channels.push(est("centroid.deflection", "rigid_motion", "rad", defl));
+            }
+            Err(e) => warnings.push(format!("method \"rigid_motion\" left out: {e}")),
+        }
+    }
+    if rigid.is_some() {
+        channels.push(est("external_torque", "rigid", "N·m", shift(&rigid_out)));
+    }
+    let differentiator = settings.differentiator;
+    let chain_methods = settings.has("paper") || settings.has("kalman");
+    if chain.is_none() && n > 0 && chain_methods {
+        warnings.push(
+            "the chain methods (paper, kalman) are left out: no phase gave k (see the identification warnings)"
+                .to_owned(),
+        );
+    }
+    if let (true, Some(params)) = (settings.has("paper"), chain) {
+        match observe_offline(params, differentiator, &inputs, dt) {
+            Ok(out) => {
+                for i in 0..n {
+                    channels.push(est(
+                        &format!("mass{}.angle", i + 1),
+                        "paper",
+                        "rad",
+                        shift(&out.angles[i]),
+                    ));
+                    channels.push(est(
+                        &format!("mass{}.velocity", i + 1),
+                        "paper",
+                        "rad/s",
+                        shift(&out.velocities[i]),
+                    ));
+                }
+                // Each stage's angle carries the lag of the stages before it (P² each for
+                // the filtered differentiator): the motor reference of mass i carries the same.
+                let motor: Vec<f64> = inputs.iter().map(|i| i.motor_angle).collect();
+                let angles: Vec<Vec<f64>> = out.angles.iter().map(|a| shift(a)).collect();
+                let (references, twist_references): (Vec<Vec<f64>>, Vec<Vec<f64>>) =
+                    match differentiator {
+                        Differentiator::Filtered { bandwidth } => {
+                            let p = LowPass::new(bandwidth, dt)
+                                .context("estimators: the chain's differentiator")?;
+                            let lag2 = LowPassCascade::new(vec![p.clone(), p]);
+                            let mut reference = motor.clone();
+                            let mut refs = Vec::new();
+                            let mut twists = Vec::new();
+                            let mut previous = motor.clone();
+                            for i in 0..n {
+                                if i > 0 {
+                                    reference = lag2.filter(&reference);
+                                    previous = lag2.filter(&out.angles[i - 1]);
+                                }
+                                refs.push(shift(&reference));
+                                twists.push(shift(&previous));
+                            }
+                            (refs, twists)
+                        }
+                        Differentiator::SavitzkyGolay { .. } => {
+                            let mut twists = vec![shift(&motor)];
+                            twists.extend(angles.iter().take(n.saturating_sub(1)).cloned());
+                            (vec![shift(&motor); n], twists)
+                        }
+                    };
+                let rate = |_: usize, x: &[f64]| -> Vec<f64> {
+                    match differentiator {
+                        Differentiator::Filtered { bandwidth } => {
+                            match LowPassDerivative::new(bandwidth, dt) {
+                                Ok(mut d) => x.iter().map(|v| d.step(*v)).collect(),
+                                Err(_) => vec![f64::NAN; x.len()],
+                            }
+                        }
+                        Differentiator::SavitzkyGolay { half_window, order } => {
+                            SavitzkyGolay::new(half_window, order)
+                                .and_then(|sg| sg.apply(x, 1, dt))
+                                .unwrap_or_else(|_| vec![f64::NAN; x.len()])
+                        }
+                    }
+                };
+                relative_channels(
+                    "paper",
+                    &references,
+                    &angles,
+                    rate,
+                    &twist_references,
+                    &mut channels,
+                );
+                channels.push(est(
+                    "external_torque",
+                    "paper",
+                    "N·m",
+                    shift(&out.external_torque),
+                ));
+            }
+            Err(e) => warnings.push(format!(
+                "method \"paper\" left out: the flexible-motion observer chain refused the chain ({e})"
+            )),
+        }
+    }
+    let mut kalman_frequency = None;
+    if let (true, Some(params)) = (settings.has("kalman"), chain) {
+        // The filtered state x̂_{k|k} refers to t_k; its torque is the one held over
+        // [t_{k-1}, t_k) (the last the encoder has seen): shifted like the observers'.
+        let kalman = &settings.kalman;
+        let config = KalmanConfig {
+            sample_period: dt,
+            chain: params.clone(),
+            external_mass: kalman.external_mass,
+            tuning: kalman.tuning,
+            gain: kalman.gain,
+        };
+        let out = match kalman.detect_frequency_after {
+            None => KalmanEstimator::new(config, actuator).map(|mut k| k.filter(run)),
+            Some(skip) => {
+                let skip = ((skip / dt).round() as usize).min(run.len());
+                KalmanEstimator::filter_detecting_frequency(&config, actuator, run, skip).map(
+                    |(out, w)| {
+                        kalman_frequency = Some(w);
+                        out
+                    },
+                )
+            }
+        };
+        match out {
+            Ok(out) => {
+                let angle =
+                    |i: usize| -> Vec<f64> { out[..len].iter().map(|e| e.angles[i]).collect() };
+                let angles: Vec<Vec<f64>> = (0..n).map(angle).collect();
+                for i in 0..n {
+                    channels.push(est(
+                        &format!("mass{}.angle", i + 1),
+                        "kalman",
+                        "rad",
+                        angles[i].clone(),
+                    ));
+                    channels.push(est(
+                        &format!("mass{}.velocity", i + 1),
+                        "kalman",
+                        "rad/s",
+                        out[..len].iter().map(|e| e.velocities[i]).collect(),
+                    ));
+                }
+                let motor: Vec<f64> = out[..len].iter().map(|e| e.motor_angle).collect();
+                let references = vec![motor.clone(); n];
+                let mut twists = vec![motor];
+                twists.extend(angles.iter().take(n.saturating_sub(1)).cloned());
+                let rate = |i: usize, _: &[f64]| -> Vec<f64> {
+                    out[..len]
+                        .iter()
+                        .map(|e| e.motor_velocity - e.velocities[i])
+                        .collect()
+                };
+                relative_channels("kalman", &references, &angles, rate, &twists, &mut channels);
+                channels.push(est(
+                    "external_torque",
+                    "kalman",
+                    "N·m",
+                    out[1..=len].iter().map(|e| e.external_torque).collect(),
+                ));
+            }
+            Err(e) => warnings.push(format!("method \"kalman\" left out: {e}")),
+        }
+    }
+    let _ = motor_velocity;
+    progress("estimators", 1.0);
+    Ok(Estimation {
+        time,
+        channels,
+        q,
+        differentiator,
+        kalman_frequency,
+        warnings,
+    })
+}
+
+/// What the identification phases produced, in one place for the tables and reports.
+#[derive(Debug, Clone)]
+pub struct Identified {
+    /// Phase 1.
+    pub actuator: ActuatorModel,
+    /// Phase 2's fits (when measured).
+    pub stiffness: Option<StiffnessFit>,
+    /// Phase 2b's fit.
+    pub fullband: Option<FullbandReport>,
+    /// The chain the observers used.
+    pub chain: ChainChoice,
+}
+
+fn fenced(s: &str) -> String {
+    format!("```text\n{}\n```\n", s.trim_end())
+}
+
+/// The parameter rows (truth empty: [`crate::simulated`] fills it where there is one),
+/// with the model's values beside them, and the report texts of the identification phases.
+pub fn identification_results(
+    id: &Identified,
+    kalman_frequency: Option<f64>,
+    model: &Model,
+) -> (Vec<ParameterResult>, Vec<TextReport>) {
+    let mut parameters = Vec::new();
+    let mut reports = Vec::new();
+    let actuator = &id.actuator.report;
+    if id.actuator.identified {
+        for (j, r) in actuator.basis.regressors.iter().enumerate() {
+            if actuator.fixed[j] {
+                continue;
+            }
+            parameters.push(
+                ParameterResult::new(
+                    &regressor_key(*r),
+                    "identified",
+                    None,
+                    actuator.coefficients[j],
+                    Some(actuator.standard_errors[j]),
+                )
+                .with_model(Some(0.0)),
+            );
+        }
+        parameters.push(
+            ParameterResult::new(
+                "rotor_inertia",
+                "identified",
+                None,
+                actuator.rotor_inertia(),
+                None,
+            )
+            .with_model(Some(model.nominal.inertia)),
+        );
+        parameters.push(
+            ParameterResult::new(
+                "torque_constant",
+                "identified",
+                None,
+                actuator.torque_constant(),
+                None,
+            )
+            .with_model(Some(model.nominal.torque_constant)),
+        );
+        reports.push(TextReport {
+            title: "Actuator identification".into(),
+            markdown: fenced(&actuator.to_string()),
+        });
+    }
+    if let Some(w) = kalman_frequency {
+        parameters.push(ParameterResult::new(
+            "torque_frequency",
+            "kalman",
+            None,
+            w,
+            None,
+        ));
+    }
+    let prior_k = model
+        .stiffness_prior
+        .as_ref()
+        .and_then(|k| k.first().copied());
+    let prior_b = model
+        .damping_prior
+        .as_ref()
+        .and_then(|b| b.first().copied());
+    let total = model.total_inertia();
+    if let Some(fit) = &id.stiffness {
+        let (paper, corrected) = (&fit.paper, &fit.corrected);
+        // The printed eq. 30 measures the compliance from the motor to the centroid: k/C.
+        parameters.push(ParameterResult::new(
+            "centroid_stiffness",
+            "paper",
+            None,
+            paper.stiffness,
+            Some(paper.stiffness_se),
+        ));
+        let mut rows = |name: &str, method: &str, r: &StiffnessReport| {
+            let k_note = (!r.stiffness_identified()).then(|| "not identified".to_owned());
+            let b_note = (!r.damping_identified()).then(|| "not identified".to_owned());
+            parameters.push(
+                ParameterResult::new("stiffness", method, None, r.stiffness, Some(r.stiffness_se))
+                    .with_model(prior_k)
+                    .with_identified(r.stiffness_identified(), k_note),
+            );
+            parameters.push(
+                ParameterResult::new("damping", method, None, r.damping, Some(r.damping_se))
+                    .with_model(prior_b)
+                    .with_identified(r.damping_identified(), b_note),
+            );
+            if name == "corrected" && r.total_inertia_fitted {
+                parameters.push(
+                    ParameterResult::new(
+                        "total_inertia",
+                        method,
+                        None,
+                        r.total_inertia,
+                        Some(r.total_inertia_se),
+                    )
+                    .with_model(Some(total)),
+                );
+            }
+        };
+        rows("paper", "paper", paper);
+        rows("corrected", "corrected", corrected);
+        for (suffix, paper, corrected) in &fit.extra {
+            rows("paper", &format!("paper_{suffix}"), paper);
+            rows("corrected", &format!("corrected_{suffix}"), corrected);
+        }
+        let failed: String = fit
+            .extra_failed
+            .iter()
+            .map(|e| format!("\n\nAn extra fit was left out: {e}"))
+            .collect();
+        reports.push(TextReport {
+            title: "Stiffness identification".into(),
+            markdown: format!(
+                "Fit: {}.\n\n{}{failed}",
+                match &fit.phasor_lines {
+                    None => "time domain (trapezoidal double integration, eq. 26-30)".to_owned(),
+                    Some(l) => format!("phasors at the excitation lines {l:?} rad/s"),
+                },
+                stiffness_markdown(paper, corrected, fit.use_mode)
+            ),
+        });
+    }
+    if let Some(fb) = &id.fullband {
+        let per_link = fb.parameterization == Parameterization::PerLink;
+        let links = if per_link { fb.stiffness.len() } else { 1 };
+        for i in 0..links {
+            let suffix = if i == 0 {
+                String::new()
+            } else {
+                format!("{}", i + 1)
+            };
+            let pk = model
+                .stiffness_prior
+                .as_ref()
+                .and_then(|k| k.get(i).copied());
+            let pb = model.damping_prior.as_ref().and_then(|b| b.get(i).copied());
+            parameters.push(
+                ParameterResult::new(
+                    &format!("stiffness{suffix}"),
+                    "fullband",
+                    None,
+                    fb.stiffness[i],
+                    Some(fb.stiffness_se[i]),
+                )
+                .with_model(pk),
+            );
+            parameters.push(
+                ParameterResult::new(
+                    &format!("damping{suffix}"),
+                    "fullband",
+                    None,
+                    fb.damping[i],
+                    Some(fb.damping_se[i]),
+                )
+                .with_model(pb),
+            );
+        }
+        if fb.inertia_fitted {
+            parameters.push(
+                ParameterResult::new(
+                    "total_inertia",
+                    "fullband",
+                    None,
+                    fb.inertias.iter().sum(),
+                    Some(fb.inertia_scale_se * fb.inertias.iter().sum::<f64>()),
+                )
+                .with_model(Some(total)),
+            );
+        }
+        reports.push(TextReport {
+            title: "Full-band identification".into(),
+            markdown: fenced(&fb.to_string()),
+        });
+    }
+    if let Some(c) = &id.chain.params {
+        let mut s = format!(
+            "The chain observers use: stiffness from the {}, damping from the {}, inertias from the {}.\n\n\
+             | link | J (kg·m²) | k (N·m/rad) | B (N·m·s/rad) |\n|---|---|---|---|\n",
+            id.chain.stiffness_from, id.chain.damping_from, id.chain.inertias_from
+        );
+        for i in 0..c.len() {
+            s.push_str(&format!(
+                "| {} | {:.6e} | {:.6e} | {:.4e} |\n",
+                i + 1,
+                c.inertias[i],
+                c.stiffness[i],
+                c.damping[i]
+            ));
+        }
+        for w in &id.chain.warnings {
+            s.push_str(&format!("\nWarning: {w}\n"));
+        }
+        reports.push(TextReport {
+            title: "Chain used by the observers".into(),
+            markdown: s,
+        });
+    }
+    (parameters, reports)
+}
+
+fn stiffness_markdown(paper: &StiffnessReport, corrected: &StiffnessReport, used: Mode) -> String {
+    let row = |name: &str, r: &StiffnessReport| {
+        format!(
+            "| {name} | {:.6} ± {:.2e} | {:.4e} ± {:.2e} | {} | {:.6e} ± {:.1e} | {:.4} | {:.3e} |\n",
+            r.stiffness,
+            r.stiffness_se,
+            r.damping,
+            r.damping_se,
+            if r.damping_identified() {
+                "yes"
+            } else {
+                "**no**"
+            },
+            r.total_inertia,
+            r.total_inertia_se,
+            r.compliance_factor,
+            r.fit.condition_number,
+        )
+    };
+    let notes: String = corrected
+        .notes
+        .iter()
+        .map(|n| format!("\nNote: {n}\n"))
+        .collect();
+    format!(
+        "The chain observers use the **{used:?}** values (where identified).\n\n\
+         | mode | k (N·m/rad) | B (N·m·s/rad) | B identified | ΣJ (kg·m²) | C | cond |\n|---|---|---|---|---|---|---|\n{}{}\n\
+         The paper's eq. 30 measures the compliance from the motor to the inertia centroid, so it returns about k/C. \
+         ΣJ is fitted with k and B (the model gives {:.6e} kg·m²). \
+         B is barely observable in the rigid band (Bω/k is tiny): its standard error is a lower bound.\n{notes}",
+        row("paper", paper),
+        row("corrected", corrected),
+        corrected.model_total_inertia,
+    )
+}

@@ -1,0 +1,379 @@
+//! The `[estimators]` section scenario files and rig files share: the observers'
+//! bandwidth, the chain's differentiator, the methods and the Kalman tuning, as serde
+//! types (read and written), and its one validation into [`EstimatorSettings`] with
+//! every default resolved against the [`Model`].
+
+use flexsense_estimators::filters::Differentiator;
+use flexsense_estimators::kalman::{GainMode, KalmanTuning, TorqueModel};
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::locate::{ScenarioError, Source, closest};
+use crate::setup::{EstimatorSettings, KalmanPlan, METHODS, Model};
+
+/// `[estimators]`.
+#[derive(Debug, Clone, Deserialize, Serialize, Default, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorsSection {
+    /// DOB / Q bandwidth `g`, rad/s. Default 100 (paper Table I).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bandwidth_rad_per_s: Option<f64>,
+    /// Differentiator of the chain observers.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub differentiator: Option<DifferentiatorSpec>,
+    /// Methods to run: `"paper"` (chain observers, eq. 31-37), `"rigid"` (the rigid
+    /// baseline), `"rigid_motion"` (the centroid estimate of eq. 26) and `"kalman"` (the
+    /// Kalman external-torque estimator). Default: paper and rigid.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub methods: Option<Vec<String>>,
+    /// Tuning of the `"kalman"` method.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kalman: Option<KalmanSpec>,
+}
+
+/// `[estimators.kalman]`: tuning of the Kalman estimator, in physical units.
+#[derive(Debug, Clone, Deserialize, Default, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct KalmanSpec {
+    /// `"constant_rate"` (default: `τ̈_ext = w`), `"random_walk"` (`τ̇_ext = w`),
+    /// `{ harmonic_rad_per_s = ω_0 }` (`τ̈_ext = -ω_0² τ_ext + w`: a sine at a known frequency)
+    /// or `"harmonic_detect"` (the harmonic model at a frequency found in the record).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque_model: Option<TorqueModelSpec>,
+    /// RMS rate of the random walk, N·m/s. Default 0.5.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque_rate_nm_per_s: Option<f64>,
+    /// RMS torque acceleration of the constant-rate and harmonic models, N·m/s². Default 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque_acceleration_nm_per_s2: Option<f64>,
+    /// Unmodelled torque on every body, N·m RMS per sample. Default 1e-5.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_torque_std_nm: Option<f64>,
+    /// Current noise the filter assumes, A RMS. Default: the sensors' noise and ADC
+    /// quantization (`σ² + q²/12`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_noise_std_a: Option<f64>,
+    /// Encoder resolution the filter assumes (0 = none). Default: the sensors'.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoder_counts_per_rev: Option<u64>,
+    /// `"steady_state"` (default) or `"time_varying"` gain.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gain: Option<GainChoice>,
+    /// The mass the modelled external torque acts on (1..n). Default: the last.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub external_mass: Option<usize>,
+}
+
+/// External-torque model of the Kalman estimator.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum TorqueModelSpec {
+    /// `"random_walk"`, `"constant_rate"` or `"harmonic_detect"`.
+    Word(TorqueModelWord),
+    /// A harmonic model at a known frequency.
+    Harmonic {
+        /// `ω_0`, rad/s.
+        harmonic_rad_per_s: f64,
+    },
+}
+
+/// Named torque models.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TorqueModelWord {
+    /// `τ̇_ext = w`.
+    RandomWalk,
+    /// `τ̈_ext = w`.
+    ConstantRate,
+    /// The harmonic model at a frequency found in the record: a first pass with the
+    /// constant-rate model, then the harmonic model at the strongest line of its
+    /// torque estimate after the settling window (offline; for periodic torques).
+    HarmonicDetect,
+}
+
+/// Kalman gain.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainChoice {
+    /// Fixed gain from the Riccati equation.
+    SteadyState,
+    /// Covariance propagated every sample.
+    TimeVarying,
+}
+
+/// Differentiator choice.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DifferentiatorSpec {
+    /// Causal filtered derivative `s ω/(s+ω)`.
+    Filtered {
+        /// Bandwidth, rad/s.
+        bandwidth_rad_per_s: f64,
+    },
+    /// Zero-phase Savitzky-Golay (offline).
+    SavitzkyGolay {
+        /// Window length, samples (odd).
+        window: usize,
+        /// Polynomial order.
+        order: usize,
+    },
+}
+
+fn positive(src: &Source<'_>, path: &str, v: f64) -> Result<f64, ScenarioError> {
+    if !v.is_finite() {
+        return Err(src.field_error(path, format!("must be a finite number, got {v}")));
+    }
+    if v <= 0.0 {
+        return Err(src.field_error(path, format!("must be > 0, got {v:e}")));
+    }
+    Ok(v)
+}
+
+fn non_negative(src: &Source<'_>, path: &str, v: f64) -> Result<f64, ScenarioError> {
+    if !v.is_finite() {
+        return Err(src.field_error(path, format!("must be a finite number, got {v}")));
+    }
+    if v < 0.0 {
+        return Err(src.field_error(path, format!("must be >= 0, got {v:e}")));
+    }
+    Ok(v)
+}
+
+/// Validate `[estimators]` of the file `src`: the `Q` bandwidth (default 100 rad/s,
+/// `g·dt ≤ 1`), the differentiator (default filtered at 300 rad/s), the methods (default
+/// paper and rigid; those that need a chain are refused for an unloaded actuator when
+/// listed, dropped when defaulted) and the Kalman tuning, its defaults resolved against
+/// the model's sensor figures. `dt`: sample period, s; `run_settle`: where
+/// `"harmonic_detect"` starts looking, s.
+pub fn validate(
+    src: &Source<'_>,
+    e: &EstimatorsSection,
+    model: &Model,
+    dt: f64,
+    run_settle: f64,
+) -> Result<EstimatorSettings, ScenarioError> {
+    let bandwidth = positive(
+        src,
+        "estimators.bandwidth_rad_per_s",
+        e.bandwidth_rad_per_s.unwrap_or(100.0),
+    )?;
+    if bandwidth * dt > 1.0 {
+        return Err(src.field_error(
+            "estimators.bandwidth_rad_per_s",
+            format!(
+                "{bandwidth} rad/s is above the control rate's reach (g·dt = {:.3} > 1)",
+                bandwidth * dt
+            ),
+        ));
+    }
+    let differentiator = match e
+        .differentiator
+        .clone()
+        .unwrap_or(DifferentiatorSpec::Filtered {
+            bandwidth_rad_per_s: 300.0,
+        }) {
+        DifferentiatorSpec::Filtered {
+            bandwidth_rad_per_s,
+        } => Differentiator::Filtered {
+            bandwidth: positive(
+                src,
+                "estimators.differentiator.bandwidth_rad_per_s",
+                bandwidth_rad_per_s,
+            )?,
+        },
+        DifferentiatorSpec::SavitzkyGolay { window, order } => {
+            if window < 3 || window % 2 == 0 {
+                return Err(src.field_error(
+                    "estimators.differentiator.window",
+                    format!("must be an odd number >= 3, got {window}"),
+                ));
+            }
+            if order < 2 || order >= window {
+                return Err(src.field_error(
+                    "estimators.differentiator.order",
+                    format!(
+                        "must be in 2..{window} (second derivatives need order >= 2), got {order}"
+                    ),
+                ));
+            }
+            Differentiator::SavitzkyGolay {
+                half_window: window / 2,
+                order,
+            }
+        }
+    };
+    let masses = model.masses();
+    let methods = match &e.methods {
+        Some(m) => {
+            for (i, name) in m.iter().enumerate() {
+                let here = format!("estimators.methods[{i}]");
+                if !METHODS.contains(&name.as_str()) {
+                    let mut err = src.field_error(
+                        &here,
+                        format!("unknown method {name:?}; known: {}", METHODS.join(", ")),
+                    );
+                    err.hint = closest(
+                        name,
+                        &METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+                    )
+                    .map(|h| format!("did you mean `{h}`?"));
+                    return Err(err);
+                }
+                if masses == 0 && name != "rigid_motion" && name != "rigid" {
+                    return Err(src.field_error(
+                        &here,
+                        format!("method {name:?} needs a chain with at least one mass"),
+                    ));
+                }
+            }
+            m.clone()
+        }
+        None if masses == 0 => Vec::new(),
+        None => vec!["paper".to_owned(), "rigid".to_owned()],
+    };
+    let kalman = kalman_plan(src, e.kalman.as_ref(), model, masses, run_settle)?;
+    Ok(EstimatorSettings {
+        bandwidth,
+        differentiator,
+        methods,
+        kalman,
+    })
+}
+
+/// `[estimators.kalman]`, validated, its defaults resolved against the model.
+fn kalman_plan(
+    src: &Source<'_>,
+    k: Option<&KalmanSpec>,
+    model: &Model,
+    masses: usize,
+    run_settle: f64,
+) -> Result<KalmanPlan, ScenarioError> {
+    let default = KalmanSpec::default();
+    let k = k.unwrap_or(&default);
+    let pre = "estimators.kalman";
+    let acceleration = positive(
+        src,
+        &format!("{pre}.torque_acceleration_nm_per_s2"),
+        k.torque_acceleration_nm_per_s2.unwrap_or(1.0),
+    )?;
+    let torque_model = match k.torque_model {
+        None
+        | Some(TorqueModelSpec::Word(
+            TorqueModelWord::ConstantRate | TorqueModelWord::HarmonicDetect,
+        )) => TorqueModel::Harmonic {
+            frequency: 0.0,
+            torque_acceleration: acceleration,
+        },
+        Some(TorqueModelSpec::Word(TorqueModelWord::RandomWalk)) => TorqueModel::RandomWalk {
+            torque_rate: positive(
+                src,
+                &format!("{pre}.torque_rate_nm_per_s"),
+                k.torque_rate_nm_per_s.unwrap_or(0.5),
+            )?,
+        },
+        Some(TorqueModelSpec::Harmonic { harmonic_rad_per_s }) => TorqueModel::Harmonic {
+            frequency: non_negative(
+                src,
+                &format!("{pre}.torque_model.harmonic_rad_per_s"),
+                harmonic_rad_per_s,
+            )?,
+            torque_acceleration: acceleration,
+        },
+    };
+    let current_noise_std = match k.current_noise_std_a {
+        Some(v) => non_negative(src, &format!("{pre}.current_noise_std_a"), v)?,
+        None => model.current_noise_std,
+    };
+    let counts = match k.encoder_counts_per_rev {
+        Some(0) => None,
+        Some(c) => Some(c),
+        None => model.encoder_counts_per_rev,
+    };
+    let tuning = KalmanTuning {
+        torque_model,
+        encoder: KalmanPlan::encoder(counts),
+        current_noise_std,
+        model_torque_std: non_negative(
+            src,
+            &format!("{pre}.model_torque_std_nm"),
+            k.model_torque_std_nm.unwrap_or(1e-5),
+        )?,
+        ..KalmanTuning::default()
+    };
+    if let Some(m) = k.external_mass
+        && (m == 0 || m > masses)
+    {
+        return Err(src.field_error(
+            &format!("{pre}.external_mass"),
+            format!("must be in 1..={masses}, got {m}"),
+        ));
+    }
+    Ok(KalmanPlan {
+        tuning,
+        gain: match k.gain {
+            None | Some(GainChoice::SteadyState) => GainMode::SteadyState,
+            Some(GainChoice::TimeVarying) => GainMode::TimeVarying,
+        },
+        external_mass: k.external_mass,
+        detect_frequency_after: matches!(
+            k.torque_model,
+            Some(TorqueModelSpec::Word(TorqueModelWord::HarmonicDetect))
+        )
+        .then_some(run_settle),
+    })
+}
+
+/// The section of validated settings, every default resolved (the inverse of
+/// [`validate`]; rig files are written with it).
+pub fn section_of(s: &EstimatorSettings) -> EstimatorsSection {
+    let k = &s.kalman;
+    let (torque_model, rate, acceleration) = match k.tuning.torque_model {
+        TorqueModel::RandomWalk { torque_rate } => (
+            TorqueModelSpec::Word(TorqueModelWord::RandomWalk),
+            Some(torque_rate),
+            None,
+        ),
+        TorqueModel::Harmonic {
+            frequency,
+            torque_acceleration,
+        } => {
+            let model = if k.detect_frequency_after.is_some() {
+                TorqueModelSpec::Word(TorqueModelWord::HarmonicDetect)
+            } else if frequency == 0.0 {
+                TorqueModelSpec::Word(TorqueModelWord::ConstantRate)
+            } else {
+                TorqueModelSpec::Harmonic {
+                    harmonic_rad_per_s: frequency,
+                }
+            };
+            (model, None, Some(torque_acceleration))
+        }
+    };
+    EstimatorsSection {
+        bandwidth_rad_per_s: Some(s.bandwidth),
+        differentiator: Some(match s.differentiator {
+            Differentiator::Filtered { bandwidth } => DifferentiatorSpec::Filtered {
+                bandwidth_rad_per_s: bandwidth,
+            },
+            Differentiator::SavitzkyGolay { half_window, order } => {
+                DifferentiatorSpec::SavitzkyGolay {
+                    window: 2 * half_window + 1,
+                    order,
+                }
+            }
+        }),
+        methods: Some(s.methods.clone()),
+        kalman: Some(KalmanSpec {
+            torque_model: Some(torque_model),
+            torque_rate_nm_per_s: rate,
+            torque_acceleration_nm_per_s2: acceleration,
+            model_torque_std_nm: Some(k.tuning.model_torque_std),
+            current_noise_std_a: Some(k.tuning.current_noise_std),
+            encoder_counts_per_rev: Some(k.tuning.encoder.counts_per_rev.unwrap_or(0)),
+            gain: Some(match k.gain {
+                GainMode::SteadyState => GainChoice::SteadyState,
+                GainMode::TimeVarying => GainChoice::TimeVarying,
+            }),
+            external_mass: k.external_mass,
+        }),
+    }
+}

@@ -1,0 +1,560 @@
+//! The `[model]` section scenario files and rig files share: what the engineer knows
+//! of the drive and the chain from datasheets and CAD, as serde types (read and
+//! written), and its one validation into a [`Model`].
+//!
+//! In a scenario every field may also be the word `"truth"`: the simulator's own
+//! value, an oracle for testing a later stage. The validation takes those from
+//! [`PlantFacts`] and records each as an [`Oracle`]; a rig file describes a real
+//! drive and has no truth, so the word is refused there.
+
+use flexsense_estimators::disturbance_observer::NominalActuator;
+use flexsense_estimators::sample::{CurrentTiming, SampleTiming, VelocityTiming};
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::locate::{ScenarioError, Source};
+use crate::setup::{BasisTerm, Model, Oracle, OracleScope};
+
+/// The word `truth`.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TruthWord {
+    /// `"truth"`.
+    Truth,
+}
+
+/// A model value, or (scenarios only) the word `"truth"`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum Field<T> {
+    /// `"truth"`: the simulator's value (an oracle).
+    Truth(TruthWord),
+    /// The engineer's value.
+    Value(T),
+}
+
+/// A value for every link, or one list entry per link.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum PerLink {
+    /// The same value on every link.
+    Uniform(f64),
+    /// One value per link, motor side first.
+    PerLink(Vec<f64>),
+}
+
+/// `[model]`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSection {
+    /// `[model.actuator]`: the nominal actuator and the regressor basis.
+    pub actuator: ModelActuator,
+    /// `[model.chain]`: inertias, stiffness ratios, priors.
+    pub chain: ModelChain,
+    /// `[model.sensors]`: the sensor figures the filters assume. Default: every field's default.
+    #[serde(default)]
+    pub sensors: ModelSensors,
+}
+
+/// `[model.actuator]`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ModelActuator {
+    /// Nominal rotor inertia `J_mo`, kg·m² (> 0). Required.
+    pub inertia_kgm2: Field<f64>,
+    /// Nominal mean torque constant `k_to`, N·m/A (> 0). Required.
+    pub torque_constant_nm_per_a: Field<f64>,
+    /// Pole pairs (≥ 1; ripple regressors act on the electrical angle). Default 4.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pole_pairs: Option<Field<u32>>,
+    /// Regressor basis of phase 1: any of `current`, `velocity`, `acceleration`, `coulomb`,
+    /// `offset`, `ripple:<h>`, `cogging:<h>`. Default `["current", "velocity", "acceleration"]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub basis: Option<Field<Vec<String>>>,
+    /// Velocity scale of the basis' smooth Coulomb term `tanh(ω/ω_s)`, rad/s (> 0). Default 0.01.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coulomb_velocity_scale_rad_per_s: Option<Field<f64>>,
+}
+
+/// Link stiffness ratios: `"uniform"`, `"truth"`, or one ratio per link.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum Ratios {
+    /// `"uniform"` or `"truth"`.
+    Word(RatioWord),
+    /// `k_i / k_1` per link, the first 1.
+    List(Vec<f64>),
+}
+
+/// The words of [`Ratios`].
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RatioWord {
+    /// Every ratio 1.
+    Uniform,
+    /// The simulator's ratios (an oracle).
+    Truth,
+}
+
+/// `[model.chain]`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ModelChain {
+    /// `J_1..J_n`, kg·m² (> 0; `[]`: the unloaded actuator). Required; as many as the
+    /// plant's masses in a scenario. Phase 2 fits their total, keeping their shape.
+    pub inertias_kgm2: Field<Vec<f64>>,
+    /// `k_i / k_1` per link (a design input): `"uniform"` (default), or a list whose first is 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stiffness_ratios: Option<Ratios>,
+    /// Prior link stiffness, N·m/rad (> 0; one number or one per link): the fallback when
+    /// no phase identifies k, and the modes of shaped inputs. Default: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stiffness_nm_per_rad: Option<Field<PerLink>>,
+    /// Prior link damping, N·m·s/rad (≥ 0): the fallback when no phase identifies B.
+    /// Default: none (the fallback is then a 1 % damping ratio at the first mode).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping_nms_per_rad: Option<Field<PerLink>>,
+}
+
+/// `[model.sensors]`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSensors {
+    /// A sensor preset's datasheet figures as the defaults below: `"ideal"` (no
+    /// quantization, no noise, instantaneous velocity), `"lab"` (65536 counts, 5 mA and a
+    /// 12-bit ±5 A ADC: 5.05 mA, backward difference), `"coarse"` (8000 counts, 20 mA and
+    /// a 10-bit ±5 A ADC: 20.2 mA, backward difference). Default: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub preset: Option<ModelPreset>,
+    /// Encoder resolution, counts per revolution (0: none). Default: the preset's, else 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoder_counts_per_rev: Option<Field<u64>>,
+    /// Current-sensor noise, A RMS (≥ 0), quantization included. Default: the preset's, else 0.005.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_noise_std_a: Option<Field<f64>>,
+    /// `"backward_difference"` (the velocity is `(θ_k - θ_{k-1})/T`) or `"instantaneous"`.
+    /// Default: the preset's, else backward difference.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<Field<VelocityWord>>,
+    /// `"zero_order_hold"` (the current is the command held over the sample) or `"sampled"`
+    /// (a current loop filters it). Default zero-order hold.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current: Option<Field<CurrentWord>>,
+}
+
+/// Sensor presets of the model (datasheet figures).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelPreset {
+    /// No quantization, no noise, instantaneous velocity.
+    Ideal,
+    /// 65536 counts, 5.05 mA, backward difference.
+    Lab,
+    /// 8000 counts, 20.2 mA, backward difference.
+    Coarse,
+}
+
+/// How the logged velocity is timed.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocityWord {
+    /// Backward difference of the position.
+    BackwardDifference,
+    /// The velocity at the sample instant.
+    Instantaneous,
+}
+
+/// How the logged current is timed.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CurrentWord {
+    /// The command held over the sample.
+    ZeroOrderHold,
+    /// Sampled after a current loop.
+    Sampled,
+}
+
+/// The simulator's values of every model field, for `"truth"` (a scenario's plant).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantFacts {
+    /// True rotor inertia, kg·m².
+    pub rotor_inertia: f64,
+    /// True mean torque constant, N·m/A.
+    pub torque_constant: f64,
+    /// Pole pairs.
+    pub pole_pairs: u32,
+    /// A basis with every effect the plant has (Coulomb at its true velocity scale).
+    pub basis: Vec<BasisTerm>,
+    /// The true Coulomb velocity scale, rad/s.
+    pub coulomb_velocity_scale: f64,
+    /// True inertias, kg·m².
+    pub inertias: Vec<f64>,
+    /// True link stiffness, N·m/rad.
+    pub stiffness: Vec<f64>,
+    /// True link damping, N·m·s/rad.
+    pub damping: Vec<f64>,
+    /// The encoder's resolution.
+    pub encoder_counts_per_rev: Option<u64>,
+    /// The current sensor's noise with its ADC step, A RMS.
+    pub current_noise_std: f64,
+    /// The sampling convention of the simulated drive.
+    pub timing: SampleTiming,
+}
+
+/// The current noise of a sensor with noise `std` (A RMS) and an ADC of `bits` over
+/// `±range` A (`√(σ² + q²/12)`, `q = range / 2^(bits-1)`), A RMS.
+pub fn current_noise_with_adc(std: f64, adc: Option<(u32, f64)>) -> f64 {
+    let q = adc.map_or(0.0, |(bits, range)| range / 2f64.powi(bits as i32 - 1));
+    (std * std + q * q / 12.0).sqrt()
+}
+
+struct Check<'a, 'b> {
+    src: &'a Source<'b>,
+    truth: Option<&'a PlantFacts>,
+    oracles: Vec<Oracle>,
+}
+
+impl Check<'_, '_> {
+    fn err(&self, path: &str, message: impl Into<String>) -> ScenarioError {
+        self.src.field_error(path, message)
+    }
+
+    /// The value of a field, or the truth's (recorded as an oracle).
+    fn resolve<T: Clone>(
+        &mut self,
+        path: &str,
+        field: &Field<T>,
+        scope: OracleScope,
+        of_truth: impl FnOnce(&PlantFacts) -> T,
+    ) -> Result<T, ScenarioError> {
+        match field {
+            Field::Value(v) => Ok(v.clone()),
+            Field::Truth(_) => match self.truth {
+                Some(t) => {
+                    self.oracles.push(Oracle {
+                        field: path.to_owned(),
+                        scope,
+                    });
+                    Ok(of_truth(t))
+                }
+                None => Err(self.err(
+                    path,
+                    "\"truth\" is for scenarios (the simulator's value, an oracle); a rig file describes a real drive: give the value",
+                )),
+            },
+        }
+    }
+
+    fn positive(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
+        if !v.is_finite() {
+            return Err(self.err(path, format!("must be a finite number, got {v}")));
+        }
+        if v <= 0.0 {
+            return Err(self.err(path, format!("must be > 0, got {v:e}")));
+        }
+        Ok(v)
+    }
+
+    fn non_negative(&self, path: &str, v: f64) -> Result<f64, ScenarioError> {
+        if !v.is_finite() {
+            return Err(self.err(path, format!("must be a finite number, got {v}")));
+        }
+        if v < 0.0 {
+            return Err(self.err(path, format!("must be >= 0, got {v:e}")));
+        }
+        Ok(v)
+    }
+
+    fn per_link(
+        &self,
+        path: &str,
+        v: &PerLink,
+        n: usize,
+        zero_ok: bool,
+    ) -> Result<Vec<f64>, ScenarioError> {
+        let list = match v {
+            PerLink::Uniform(x) => vec![*x; n],
+            PerLink::PerLink(l) if l.len() == n => l.clone(),
+            PerLink::PerLink(l) => {
+                return Err(self.err(
+                    path,
+                    format!(
+                        "expected one value per link ({n}, as many as model.chain.inertias_kgm2), got {}",
+                        l.len()
+                    ),
+                ));
+            }
+        };
+        for (i, x) in list.iter().enumerate() {
+            let here = match v {
+                PerLink::Uniform(_) => path.to_owned(),
+                PerLink::PerLink(_) => format!("{path}[{i}]"),
+            };
+            if zero_ok {
+                self.non_negative(&here, *x)?;
+            } else {
+                self.positive(&here, *x)?;
+            }
+        }
+        Ok(list)
+    }
+}
+
+/// Validate a `[model]` section (of the file `src`). `truth`: the plant's values, for a
+/// scenario (`None` for a rig file, which refuses `"truth"`); `masses`: the number of
+/// masses the model must have (the plant's), when known.
+pub fn validate(
+    src: &Source<'_>,
+    m: &ModelSection,
+    truth: Option<&PlantFacts>,
+    masses: Option<usize>,
+) -> Result<Model, ScenarioError> {
+    let mut c = Check {
+        src,
+        truth,
+        oracles: Vec::new(),
+    };
+    use OracleScope::*;
+
+    // Actuator.
+    let a = &m.actuator;
+    let p = "model.actuator.inertia_kgm2";
+    let inertia = c.resolve(p, &a.inertia_kgm2, Actuator, |t| t.rotor_inertia)?;
+    let inertia = c.positive(p, inertia)?;
+    let p = "model.actuator.torque_constant_nm_per_a";
+    let kt = c.resolve(p, &a.torque_constant_nm_per_a, Actuator, |t| {
+        t.torque_constant
+    })?;
+    let kt = c.positive(p, kt)?;
+    let p = "model.actuator.pole_pairs";
+    let pole_pairs = match &a.pole_pairs {
+        None => 4,
+        Some(f) => c.resolve(p, f, Actuator, |t| t.pole_pairs)?,
+    };
+    if pole_pairs == 0 {
+        return Err(c.err(p, "must be >= 1, got 0"));
+    }
+    let p = "model.actuator.coulomb_velocity_scale_rad_per_s";
+    let scale = match &a.coulomb_velocity_scale_rad_per_s {
+        None => 0.01,
+        Some(f) => {
+            let v = c.resolve(p, f, Actuator, |t| t.coulomb_velocity_scale)?;
+            c.positive(p, v)?
+        }
+    };
+    let p = "model.actuator.basis";
+    let basis = match &a.basis {
+        None => vec![
+            BasisTerm::Current,
+            BasisTerm::Velocity,
+            BasisTerm::Acceleration,
+        ],
+        Some(Field::Truth(w)) => {
+            c.resolve(p, &Field::<Vec<BasisTerm>>::Truth(*w), Actuator, |t| {
+                t.basis.clone()
+            })?
+        }
+        Some(Field::Value(names)) => {
+            let mut out: Vec<BasisTerm> = Vec::new();
+            for (i, name) in names.iter().enumerate() {
+                let here = format!("{p}[{i}]");
+                let term = BasisTerm::parse(name, scale).ok_or_else(|| {
+                    c.err(
+                        &here,
+                        format!("unknown regressor {name:?}; known: {}", BasisTerm::FORMS),
+                    )
+                })?;
+                if out.iter().any(|t| t.name() == term.name()) {
+                    return Err(c.err(
+                        &here,
+                        format!("{name:?} is listed twice: its columns would be dependent"),
+                    ));
+                }
+                out.push(term);
+            }
+            out
+        }
+    };
+
+    // Chain.
+    let ch = &m.chain;
+    let p = "model.chain.inertias_kgm2";
+    let inertias = c.resolve(p, &ch.inertias_kgm2, Chain, |t| t.inertias.clone())?;
+    for (i, j) in inertias.iter().enumerate() {
+        c.positive(&format!("{p}[{i}]"), *j)?;
+    }
+    let n = inertias.len();
+    if let Some(expected) = masses
+        && n != expected
+    {
+        return Err(c.err(
+            p,
+            format!(
+                "the model has {n} masses and the plant {expected}: give one inertia per plant mass"
+            ),
+        ));
+    }
+    let p = "model.chain.stiffness_ratios";
+    let ratios = match &ch.stiffness_ratios {
+        None | Some(Ratios::Word(RatioWord::Uniform)) => vec![1.0; n],
+        Some(Ratios::Word(RatioWord::Truth)) => {
+            c.resolve(p, &Field::<Vec<f64>>::Truth(TruthWord::Truth), Chain, |t| {
+                let k1 = t.stiffness.first().copied().unwrap_or(1.0);
+                t.stiffness.iter().map(|k| k / k1).collect()
+            })?
+        }
+        Some(Ratios::List(r)) => {
+            if r.len() != n {
+                return Err(c.err(
+                    p,
+                    format!("needs one ratio per link ({n}), got {}", r.len()),
+                ));
+            }
+            for (i, v) in r.iter().enumerate() {
+                c.positive(&format!("{p}[{i}]"), *v)?;
+            }
+            if n > 0 && r[0] != 1.0 {
+                return Err(c.err(
+                    &format!("{p}[0]"),
+                    format!("ratios are k_i / k_1, so the first must be 1, got {}", r[0]),
+                ));
+            }
+            r.clone()
+        }
+    };
+    let mut prior = |path: &str,
+                     f: &Option<Field<PerLink>>,
+                     zero_ok: bool,
+                     of_truth: fn(&PlantFacts) -> Vec<f64>|
+     -> Result<Option<Vec<f64>>, ScenarioError> {
+        match f {
+            None => Ok(None),
+            Some(_) if n == 0 => Err(c.err(path, "the chain has no links (no masses)")),
+            Some(f) => {
+                let v = c.resolve(path, f, Chain, |t| PerLink::PerLink(of_truth(t)))?;
+                c.per_link(path, &v, n, zero_ok).map(Some)
+            }
+        }
+    };
+    let stiffness_prior = prior(
+        "model.chain.stiffness_nm_per_rad",
+        &ch.stiffness_nm_per_rad,
+        false,
+        |t| t.stiffness.clone(),
+    )?;
+    let damping_prior = prior(
+        "model.chain.damping_nms_per_rad",
+        &ch.damping_nms_per_rad,
+        true,
+        |t| t.damping.clone(),
+    )?;
+
+    // Sensors.
+    let s = &m.sensors;
+    let (mut counts, mut noise, mut velocity) = match s.preset {
+        None => (None, 5e-3, VelocityTiming::BackwardDifference),
+        Some(ModelPreset::Ideal) => (None, 0.0, VelocityTiming::Instantaneous),
+        Some(ModelPreset::Lab) => (
+            Some(65_536),
+            current_noise_with_adc(5e-3, Some((12, 5.0))),
+            VelocityTiming::BackwardDifference,
+        ),
+        Some(ModelPreset::Coarse) => (
+            Some(8_000),
+            current_noise_with_adc(20e-3, Some((10, 5.0))),
+            VelocityTiming::BackwardDifference,
+        ),
+    };
+    if let Some(f) = &s.encoder_counts_per_rev {
+        let p = "model.sensors.encoder_counts_per_rev";
+        let v = c.resolve(p, f, Sensors, |t| t.encoder_counts_per_rev.unwrap_or(0))?;
+        counts = match v {
+            0 => None,
+            1 => return Err(c.err(p, "must be 0 (none) or >= 2, got 1")),
+            v => Some(v),
+        };
+    }
+    if let Some(f) = &s.current_noise_std_a {
+        let p = "model.sensors.current_noise_std_a";
+        let v = c.resolve(p, f, Sensors, |t| t.current_noise_std)?;
+        noise = c.non_negative(p, v)?;
+    }
+    if let Some(f) = &s.velocity {
+        let v = c.resolve("model.sensors.velocity", f, Actuator, |t| {
+            match t.timing.velocity {
+                VelocityTiming::BackwardDifference => VelocityWord::BackwardDifference,
+                VelocityTiming::Instantaneous => VelocityWord::Instantaneous,
+            }
+        })?;
+        velocity = match v {
+            VelocityWord::BackwardDifference => VelocityTiming::BackwardDifference,
+            VelocityWord::Instantaneous => VelocityTiming::Instantaneous,
+        };
+    }
+    let current = match &s.current {
+        None => CurrentTiming::ZeroOrderHold,
+        Some(f) => match c.resolve("model.sensors.current", f, Actuator, |t| {
+            match t.timing.current {
+                CurrentTiming::ZeroOrderHold => CurrentWord::ZeroOrderHold,
+                CurrentTiming::Sampled => CurrentWord::Sampled,
+            }
+        })? {
+            CurrentWord::ZeroOrderHold => CurrentTiming::ZeroOrderHold,
+            CurrentWord::Sampled => CurrentTiming::Sampled,
+        },
+    };
+    Ok(Model {
+        nominal: NominalActuator {
+            inertia,
+            torque_constant: kt,
+        },
+        pole_pairs,
+        basis,
+        inertias,
+        stiffness_ratios: ratios,
+        stiffness_prior,
+        damping_prior,
+        timing: SampleTiming { current, velocity },
+        encoder_counts_per_rev: counts,
+        current_noise_std: noise,
+        oracles: c.oracles,
+    })
+}
+
+/// The `[model]` section of a validated model, every field an explicit value (the inverse
+/// of [`validate`] for a model without oracles; rig files are written with it).
+pub fn section_of(model: &Model) -> ModelSection {
+    let coulomb = model.basis.iter().find_map(|b| match b {
+        BasisTerm::Coulomb(s) => Some(*s),
+        _ => None,
+    });
+    let per_link = |v: &Option<Vec<f64>>| v.clone().map(|l| Field::Value(PerLink::PerLink(l)));
+    ModelSection {
+        actuator: ModelActuator {
+            inertia_kgm2: Field::Value(model.nominal.inertia),
+            torque_constant_nm_per_a: Field::Value(model.nominal.torque_constant),
+            pole_pairs: Some(Field::Value(model.pole_pairs)),
+            basis: Some(Field::Value(model.basis.iter().map(|b| b.name()).collect())),
+            coulomb_velocity_scale_rad_per_s: coulomb.map(Field::Value),
+        },
+        chain: ModelChain {
+            inertias_kgm2: Field::Value(model.inertias.clone()),
+            stiffness_ratios: Some(Ratios::List(model.stiffness_ratios.clone()))
+                .filter(|_| !model.inertias.is_empty()),
+            stiffness_nm_per_rad: per_link(&model.stiffness_prior),
+            damping_nms_per_rad: per_link(&model.damping_prior),
+        },
+        sensors: ModelSensors {
+            preset: None,
+            encoder_counts_per_rev: Some(Field::Value(model.encoder_counts_per_rev.unwrap_or(0))),
+            current_noise_std_a: Some(Field::Value(model.current_noise_std)),
+            velocity: Some(Field::Value(match model.timing.velocity {
+                VelocityTiming::BackwardDifference => VelocityWord::BackwardDifference,
+                VelocityTiming::Instantaneous => VelocityWord::Instantaneous,
+            })),
+            current: Some(Field::Value(match model.timing.current {
+                CurrentTiming::ZeroOrderHold => CurrentWord::ZeroOrderHold,
+                CurrentTiming::Sampled => CurrentWord::Sampled,
+            })),
+        },
+    }
+}

@@ -1,0 +1,406 @@
+//! What the estimators are told: the engineer's model of the drive and the chain,
+//! the estimator settings and how each identification phase is done.
+//!
+//! Format-free: a scenario's `[model]` and phase sections
+//! ([`crate::scenario::convert`]) and a rig file ([`crate::rig`]) both become a
+//! [`Setup`], through the one validation of [`crate::model_section`]. Nothing here is
+//! the simulator's truth unless a scenario asked for it field by field (`= "truth"`);
+//! each such field is an [`Oracle`], and every output that depends on one is marked
+//! ([`Model::oracles_for`]).
+
+use flexsense_estimators::actuator_identification::{Basis, Regressor};
+use flexsense_estimators::disturbance_observer::NominalActuator;
+use flexsense_estimators::filters::Differentiator;
+use flexsense_estimators::fullband_identification::Parameterization;
+use flexsense_estimators::kalman::{EncoderNoise, GainMode, KalmanTuning};
+use flexsense_estimators::sample::SampleTiming;
+use flexsense_estimators::stiffness_identification::Mode;
+
+/// `Q` bandwidth of the offline identification phases, rad/s (paper Table I).
+pub const IDENTIFICATION_BANDWIDTH: f64 = 100.0;
+
+/// A term of the actuator regressor basis, as named in scenario and rig files.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BasisTerm {
+    /// `current` (torque-constant error, `-i`).
+    Current,
+    /// `velocity` (viscous friction).
+    Velocity,
+    /// `acceleration` (inertia mismatch).
+    Acceleration,
+    /// `coulomb` (smooth Coulomb friction `tanh(ω/ω_s)` with the model's velocity scale, rad/s).
+    Coulomb(f64),
+    /// `ripple:<h>` (cos and sin of electrical harmonic h).
+    Ripple(u32),
+    /// `cogging:<h>` (cos and sin of mechanical harmonic h).
+    Cogging(u32),
+    /// `offset` (a constant torque).
+    Offset,
+}
+
+impl BasisTerm {
+    /// The name in files (`ripple:6`, ...).
+    pub fn name(self) -> String {
+        match self {
+            BasisTerm::Current => "current".into(),
+            BasisTerm::Velocity => "velocity".into(),
+            BasisTerm::Acceleration => "acceleration".into(),
+            BasisTerm::Coulomb(_) => "coulomb".into(),
+            BasisTerm::Offset => "offset".into(),
+            BasisTerm::Ripple(h) => format!("ripple:{h}"),
+            BasisTerm::Cogging(h) => format!("cogging:{h}"),
+        }
+    }
+
+    /// Parse a name; `coulomb_scale` (rad/s) goes into `coulomb`. `None` for an unknown name.
+    pub fn parse(name: &str, coulomb_scale: f64) -> Option<Self> {
+        let order = |s: &str| s.parse::<u32>().ok().filter(|h| *h >= 1);
+        Some(match name {
+            "current" => BasisTerm::Current,
+            "velocity" => BasisTerm::Velocity,
+            "acceleration" => BasisTerm::Acceleration,
+            "coulomb" => BasisTerm::Coulomb(coulomb_scale),
+            "offset" => BasisTerm::Offset,
+            s if s.starts_with("ripple:") => BasisTerm::Ripple(order(&s[7..])?),
+            s if s.starts_with("cogging:") => BasisTerm::Cogging(order(&s[8..])?),
+            _ => return None,
+        })
+    }
+
+    /// The accepted forms, for messages.
+    pub const FORMS: &'static str =
+        "current, velocity, acceleration, coulomb, offset, ripple:<h>, cogging:<h>";
+}
+
+/// The estimators' regressor basis of a list of terms.
+pub fn build_basis(terms: &[BasisTerm], pole_pairs: u32) -> Basis {
+    let mut b = Basis {
+        regressors: Vec::new(),
+        pole_pairs,
+    };
+    for t in terms {
+        b = match *t {
+            BasisTerm::Current => b.with(Regressor::TorqueConstantError),
+            BasisTerm::Velocity => b.with(Regressor::ViscousFriction),
+            BasisTerm::Acceleration => b.with(Regressor::InertiaMismatch),
+            BasisTerm::Coulomb(w) => b.with_coulomb(w),
+            BasisTerm::Ripple(h) => b.with_ripple(h, pole_pairs),
+            BasisTerm::Cogging(h) => b.with_cogging(h),
+            BasisTerm::Offset => b.with(Regressor::Offset),
+        };
+    }
+    b
+}
+
+/// The name of a regressor's coefficient in reports and rig files
+/// (`inertia_mismatch`, `ripple6_cos`, ...).
+pub fn regressor_key(r: Regressor) -> String {
+    match r {
+        Regressor::InertiaMismatch => "inertia_mismatch".into(),
+        Regressor::ViscousFriction => "viscous_friction".into(),
+        Regressor::CoulombFriction { .. } => "coulomb_friction".into(),
+        Regressor::TorqueConstantError => "torque_constant_error".into(),
+        Regressor::RippleCos { order } => format!("ripple{order}_cos"),
+        Regressor::RippleSin { order } => format!("ripple{order}_sin"),
+        Regressor::CoggingCos { order } => format!("cogging{order}_cos"),
+        Regressor::CoggingSin { order } => format!("cogging{order}_sin"),
+        Regressor::Offset => "offset".into(),
+    }
+}
+
+/// A regressor from its report key (the inverse of [`regressor_key`]); `coulomb_scale` in rad/s.
+pub fn regressor_of_key(term: &str, coulomb_scale: f64) -> Option<Regressor> {
+    let order = |rest: &str, suffix: &str| {
+        rest.strip_suffix(suffix)
+            .and_then(|h| h.parse::<u32>().ok())
+            .filter(|h| *h >= 1)
+    };
+    Some(match term {
+        "inertia_mismatch" => Regressor::InertiaMismatch,
+        "viscous_friction" => Regressor::ViscousFriction,
+        "coulomb_friction" => Regressor::CoulombFriction {
+            velocity_scale: coulomb_scale,
+        },
+        "torque_constant_error" => Regressor::TorqueConstantError,
+        "offset" => Regressor::Offset,
+        t => {
+            /// The cosine and sine regressors of harmonic `h`.
+            type Pair = fn(u32) -> (Regressor, Regressor);
+            let (rest, pair): (&str, Pair) = if let Some(rest) = t.strip_prefix("ripple") {
+                (rest, |order| {
+                    (
+                        Regressor::RippleCos { order },
+                        Regressor::RippleSin { order },
+                    )
+                })
+            } else if let Some(rest) = t.strip_prefix("cogging") {
+                (rest, |order| {
+                    (
+                        Regressor::CoggingCos { order },
+                        Regressor::CoggingSin { order },
+                    )
+                })
+            } else {
+                return None;
+            };
+            match (order(rest, "_cos"), order(rest, "_sin")) {
+                (Some(h), _) => pair(h).0,
+                (_, Some(h)) => pair(h).1,
+                _ => return None,
+            }
+        }
+    })
+}
+
+/// Which outputs an oracle field reaches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum OracleScope {
+    /// The actuator model (phase 1, the reflected torque and everything downstream).
+    Actuator,
+    /// The chain model (phase 2, the chain observers, the rigid baseline, Kalman).
+    Chain,
+    /// The sensor figures the Kalman filter assumes.
+    Sensors,
+}
+
+/// A field the scenario took from the simulator's truth (`= "truth"`), for testing a
+/// later stage: every output it reaches is marked as an oracle.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Oracle {
+    /// The scenario field, e.g. `model.chain.inertias_kgm2`.
+    pub field: String,
+    /// What it reaches.
+    pub scope: OracleScope,
+}
+
+/// The engineer's model of the drive and the chain (datasheet and CAD): what every
+/// estimator starts from. Units SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// The nominal actuator `J_mo`, `k_to`.
+    pub nominal: NominalActuator,
+    /// Motor pole pairs (ripple regressors act on the electrical angle).
+    pub pole_pairs: u32,
+    /// The actuator regressor basis of phase 1 (with its own Coulomb velocity scale).
+    pub basis: Vec<BasisTerm>,
+    /// Inertias `J_1..J_n`, kg·m² (`[]`: the unloaded actuator). Phase 2 fits their total.
+    pub inertias: Vec<f64>,
+    /// `k_i / k_1` per link, motor side first (a design input; all 1 for a uniform chain).
+    pub stiffness_ratios: Vec<f64>,
+    /// Prior link stiffness `k_i` (datasheet), N·m/rad: the fallback when no phase
+    /// identifies it, and the shapers' modes.
+    pub stiffness_prior: Option<Vec<f64>>,
+    /// Prior link damping `B_i`, N·m·s/rad: the fallback when no phase identifies it.
+    pub damping_prior: Option<Vec<f64>>,
+    /// When the drive samples the current and the velocity.
+    pub timing: SampleTiming,
+    /// Encoder resolution the filters assume, counts per revolution (`None`: none).
+    pub encoder_counts_per_rev: Option<u64>,
+    /// Current-sensor noise the filters assume, A RMS.
+    pub current_noise_std: f64,
+    /// Fields taken from the simulator's truth.
+    pub oracles: Vec<Oracle>,
+}
+
+impl Model {
+    /// Number of masses.
+    pub fn masses(&self) -> usize {
+        self.inertias.len()
+    }
+
+    /// Sum of the inertias, kg·m².
+    pub fn total_inertia(&self) -> f64 {
+        self.inertias.iter().sum()
+    }
+
+    /// The velocity scale of the basis' Coulomb term, rad/s (0.01 without one).
+    pub fn basis_coulomb_scale(&self) -> f64 {
+        self.basis
+            .iter()
+            .find_map(|b| match b {
+                BasisTerm::Coulomb(s) => Some(*s),
+                _ => None,
+            })
+            .unwrap_or(0.01)
+    }
+
+    /// The oracle fields whose scope is in `scopes`.
+    pub fn oracles_in(&self, scopes: &[OracleScope]) -> Vec<String> {
+        self.oracles
+            .iter()
+            .filter(|o| scopes.contains(&o.scope))
+            .map(|o| o.field.clone())
+            .collect()
+    }
+
+    /// The oracle fields an output of `method` depends on (`identified` and `observer`:
+    /// the actuator; the chain methods and fits: actuator and chain; `kalman`: all).
+    pub fn oracles_for(&self, method: &str) -> Vec<String> {
+        use OracleScope::*;
+        match method {
+            "identified" | "observer" => self.oracles_in(&[Actuator]),
+            "kalman" => self.oracles_in(&[Actuator, Chain, Sensors]),
+            _ => self.oracles_in(&[Actuator, Chain]),
+        }
+    }
+}
+
+/// The Kalman method's settings (defaults resolved against the model's sensor figures).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct KalmanPlan {
+    /// Tuning.
+    pub tuning: KalmanTuning,
+    /// Gain.
+    pub gain: GainMode,
+    /// Loaded mass, 1-based (`None`: the last).
+    pub external_mass: Option<usize>,
+    /// `Some(skip)`: detect the torque's frequency after `skip` s and run the harmonic
+    /// model at it (`torque_model = "harmonic_detect"`); `None`: `tuning` as it is.
+    pub detect_frequency_after: Option<f64>,
+}
+
+impl KalmanPlan {
+    /// The encoder model of a resolution (`None`: no quantization).
+    pub fn encoder(counts_per_rev: Option<u64>) -> EncoderNoise {
+        EncoderNoise {
+            counts_per_rev,
+            ..EncoderNoise::default()
+        }
+    }
+}
+
+/// The estimators' own settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimatorSettings {
+    /// Bandwidth `g` of the main run's streaming observers, rad/s.
+    pub bandwidth: f64,
+    /// Differentiator of the chain observers.
+    pub differentiator: Differentiator,
+    /// Methods to run (`paper`, `rigid`, `rigid_motion`, `kalman`).
+    pub methods: Vec<String>,
+    /// Settings of `kalman`.
+    pub kalman: KalmanPlan,
+}
+
+impl EstimatorSettings {
+    /// True when `method` is selected.
+    pub fn has(&self, method: &str) -> bool {
+        self.methods.iter().any(|m| m == method)
+    }
+}
+
+/// The methods the runner knows.
+pub const METHODS: &[&str] = &["paper", "rigid", "rigid_motion", "kalman"];
+
+/// The scale anchor of actuator identification.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AnchorPlan {
+    /// Nominal torque constant.
+    Nominal,
+    /// A known torque constant, N·m/A.
+    TorqueConstant(f64),
+    /// A known rotor inertia, kg·m².
+    Inertia(f64),
+}
+
+/// How phase 1 (the unloaded actuator) is done.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ActuatorSetup {
+    /// The nominal model is taken as exact.
+    Nominal,
+    /// Known parameter variation: these regressors at these values (SI units), not fitted.
+    Known {
+        /// The terms.
+        regressors: Vec<Regressor>,
+        /// Their values.
+        values: Vec<f64>,
+    },
+    /// Fitted to an unloaded record with the model's basis (paper eq. 15-21).
+    Measured {
+        /// Settling time excluded from the fit, s.
+        settle: f64,
+        /// Scale anchor.
+        anchor: AnchorPlan,
+    },
+}
+
+/// How phase 2 fits k and B (and the total inertia) to its rigid-band record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainFitSpec {
+    /// Settling time excluded from the fit, s.
+    pub settle: f64,
+    /// Which identified values the observers use.
+    pub use_mode: Mode,
+    /// `None`: time-domain fit; `Some(lines)`: phasor fit at these lines (rad/s).
+    pub phasor_lines: Option<Vec<f64>>,
+    /// More fits of the same record reported beside it, same meaning as `phasor_lines`
+    /// (`compare` adds the other kind). The observers use the main fit.
+    pub extra_fits: Vec<Option<Vec<f64>>>,
+}
+
+/// How phase 2 (stiffness and damping) is done.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ChainSetup {
+    /// Known per-link values, motor side first.
+    Known {
+        /// `k_i`, N·m/rad.
+        stiffness: Vec<f64>,
+        /// `B_i`, N·m·s/rad.
+        damping: Vec<f64>,
+    },
+    /// Fitted to a rigid-band record (paper eq. 24-30).
+    Measured(ChainFitSpec),
+    /// No phase 2: the chain observers use the model's priors.
+    Prior,
+}
+
+/// Phase 2b, the full-band fit (its multisine is designed at run time from the guess and
+/// the identified rotor inertia).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FullbandSetup {
+    /// Multisine period, s.
+    pub period: f64,
+    /// Whole periods fitted.
+    pub periods: usize,
+    /// Settling window, s.
+    pub settle: f64,
+    /// Peak current, A.
+    pub peak_current: f64,
+    /// Relative half-width of the lines around each resonance.
+    pub resonance_span: f64,
+    /// Lines per resonance.
+    pub lines_per_resonance: usize,
+    /// `None`: phase 2's (or the prior's) k; `Some((k, B))`: a uniform guess.
+    pub guess: Option<(f64, f64)>,
+    /// Uniform or per-link.
+    pub parameterization: Parameterization,
+    /// The main run's estimators use the full-band k, B and inertias (else phase 2's,
+    /// with the full-band values only as the fallback for what phase 2 did not identify).
+    pub use_for_estimators: bool,
+}
+
+impl FullbandSetup {
+    /// Record length at sample period `dt`, samples.
+    pub fn samples(&self, dt: f64) -> usize {
+        ((self.settle + self.periods as f64 * self.period) / dt).round() as usize + 2
+    }
+}
+
+/// Everything the estimators are told, for one experiment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Setup {
+    /// Sample period of the drive, s.
+    pub sample_period: f64,
+    /// The model.
+    pub model: Model,
+    /// The estimator settings.
+    pub estimators: EstimatorSettings,
+    /// Phase 1.
+    pub actuator: ActuatorSetup,
+    /// Phase 2 (`None` for an unloaded actuator, which has no chain).
+    pub chain: Option<ChainSetup>,
+    /// Phase 2b.
+    pub fullband: Option<FullbandSetup>,
+    /// The summary's and the metrics' settling window of the main run, s.
+    pub settle: f64,
+}

@@ -1,0 +1,574 @@
+//! A simulated experiment: the simulator runs each phase on the plant (the truth), the
+//! drive's measurements go through [`crate::estimation`] exactly as a rig's logs would,
+//! and only then does the truth come back, for the metrics and the sinks.
+//!
+//! This module owns the truth: the plant's values of the identified parameters, the
+//! true channels (and the chain-relative ones the metrics judge), the lagged truths,
+//! the metrics and the bounds, and the oracle marking of every output that depends
+//! on a model field the scenario took from the truth.
+
+use anyhow::{Context, Result};
+use flexsense_estimators::filters::{Differentiator, LowPassCascade};
+use flexsense_estimators::flexible_motion_observer::{FlexibleMotionObserver, Quantity};
+use flexsense_estimators::sample::MeasuredSample;
+use flexsense_estimators::stiffness_identification::compliance_factor;
+use flexsense_sim as sim;
+
+use crate::channels::{BodyTrack, Channel, ContactTrack, PhaseRecord, RunData, Source, TextReport};
+use crate::estimation::{self, Identified, Progress};
+use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
+use crate::scenario::convert::{Plan, truth_of_regressor};
+use crate::setup::regressor_of_key;
+
+/// Everything a run produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The main run's series and the reports.
+    pub data: RunData,
+    /// Identified parameters with their truth.
+    pub parameters: Vec<ParameterResult>,
+    /// Signal errors.
+    pub signals: Vec<SignalResult>,
+    /// `[expect]` outcomes.
+    pub expectations: Vec<Expectation>,
+    /// The offline phases' measured records.
+    pub phases: Vec<PhaseRecord>,
+    /// The main run's measured record, every sample (phase `run`).
+    pub run_record: PhaseRecord,
+    /// What could not be identified or run, and what was used instead.
+    pub warnings: Vec<String>,
+}
+
+impl Outcome {
+    /// True when every bound holds.
+    pub fn passed(&self) -> bool {
+        self.expectations.iter().all(|e| e.pass)
+    }
+}
+
+/// The physics engine's scene over a run (rapier engine only): body poses and contact points.
+#[derive(Debug, Default)]
+struct Scene {
+    bodies: Vec<BodyTrack>,
+    contacts: ContactTrack,
+}
+
+impl Scene {
+    /// Appends the poses of sample `k` (after [`sim::Simulator::step`] returned it) and the
+    /// contact points of the interval after it.
+    fn push(&mut self, s: &sim::Simulator, samples: usize) {
+        let Some(poses) = s.bodies() else {
+            return;
+        };
+        if self.bodies.is_empty() {
+            self.bodies = poses
+                .iter()
+                .map(|p| BodyTrack {
+                    name: match p.role {
+                        sim::BodyRole::Motor => "motor".to_owned(),
+                        sim::BodyRole::Mass(i) => format!("mass{i}"),
+                        sim::BodyRole::Lever => "lever".to_owned(),
+                        sim::BodyRole::Obstacle => "obstacle".to_owned(),
+                    },
+                    shape: p.shape,
+                    translations: Vec::with_capacity(samples),
+                    rotations: Vec::with_capacity(samples),
+                })
+                .collect();
+        }
+        for (track, p) in self.bodies.iter_mut().zip(poses) {
+            track.translations.push(p.translation);
+            track.rotations.push(p.rotation);
+        }
+        let c = s.contacts();
+        self.contacts
+            .points
+            .push(c.iter().map(|c| c.point).collect());
+        self.contacts
+            .forces
+            .push(c.iter().map(|c| c.force).collect());
+    }
+}
+
+fn simulate(
+    cfg: &sim::SimConfig,
+    samples: usize,
+    what: &str,
+    progress: Progress<'_>,
+    mut scene: Option<&mut Scene>,
+) -> Result<sim::Record> {
+    let mut s = sim::Simulator::new(cfg.clone())
+        .with_context(|| format!("{what}: the simulator refused the configuration"))?;
+    let mut record = sim::Record::with_capacity(cfg.chain.len(), samples, cfg.timing.sample_period);
+    let chunk = (samples / 100).max(1);
+    for k in 0..samples {
+        record.push(s.step());
+        if let Some(scene) = scene.as_deref_mut() {
+            scene.push(&s, samples);
+        }
+        if k % chunk == 0 {
+            progress(what, k as f64 / samples as f64);
+        }
+    }
+    progress(what, 1.0);
+    Ok(record)
+}
+
+/// The drive's measurements of a record.
+pub fn measured(r: &sim::Record) -> Vec<MeasuredSample> {
+    (0..r.len())
+        .map(|k| MeasuredSample {
+            current: r.measured.current[k],
+            angle: r.measured.angle[k],
+            velocity: r.measured.velocity[k],
+        })
+        .collect()
+}
+
+fn phase_record(phase: &'static str, r: &sim::Record) -> PhaseRecord {
+    PhaseRecord {
+        phase,
+        time: r.time.clone(),
+        current: r.measured.current.clone(),
+        angle: r.measured.angle.clone(),
+        velocity: r.measured.velocity.clone(),
+    }
+}
+
+/// Execute a plan: simulate each phase, hand the drive's measurements to the estimation
+/// stages, then add the truth channels, the truths of the parameters and the metrics.
+pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
+    let setup = &plan.setup;
+    let run_cfg = &plan.run;
+    let mut phases = Vec::new();
+
+    // Phase 1: the unloaded actuator.
+    let unloaded = match &plan.actuator_sim {
+        Some(p) => {
+            let record = simulate(&p.sim, p.samples, "actuator identification", progress, None)?;
+            phases.push(phase_record("actuator", &record));
+            Some(measured(&record))
+        }
+        None => None,
+    };
+    let actuator = estimation::identify_actuator(setup, unloaded.as_deref())?;
+
+    // Phase 2: stiffness, damping and the total inertia in the rigid band.
+    let rigid = match &plan.chain_sim {
+        Some(p) => {
+            let record = simulate(
+                &p.sim,
+                p.samples,
+                "stiffness identification",
+                progress,
+                None,
+            )?;
+            phases.push(phase_record("chain", &record));
+            Some(measured(&record))
+        }
+        None => None,
+    };
+    let stiffness = estimation::identify_chain(setup, &actuator.report, rigid.as_deref())?;
+
+    // Phase 2b: the full-band fit, designed from what phases 1 and 2 found.
+    let fullband = match (&setup.fullband, &plan.fullband_sim) {
+        (Some(fb), Some(cfg)) => {
+            let guess =
+                estimation::fullband_guess(setup, fb, &actuator.report, stiffness.as_ref())?;
+            let exc = estimation::design_fullband(setup, fb, &actuator.report, &guess)?;
+            let mut cfg = (**cfg).clone();
+            cfg.input = sim::Signal::SumOfSines(
+                exc.lines
+                    .iter()
+                    .zip(&exc.phases)
+                    .map(|(&frequency, &phase)| sim::signal::Sine {
+                        amplitude: exc.amplitude,
+                        frequency,
+                        phase,
+                    })
+                    .collect(),
+            );
+            let record = simulate(
+                &cfg,
+                fb.samples(setup.sample_period),
+                "full-band identification",
+                progress,
+                None,
+            )?;
+            phases.push(phase_record("fullband", &record));
+            Some(estimation::fit_fullband(
+                setup,
+                fb,
+                &actuator.report,
+                &guess,
+                &exc,
+                &measured(&record),
+            )?)
+        }
+        _ => None,
+    };
+    let chain = estimation::choose_chain(
+        setup,
+        &actuator.report,
+        stiffness.as_ref(),
+        fullband.as_ref(),
+    );
+
+    // Main run.
+    let mut scene = Scene::default();
+    let record = simulate(
+        run_cfg,
+        plan.run_samples,
+        "main run",
+        progress,
+        Some(&mut scene),
+    )?;
+    let est = estimation::run_estimators(
+        setup,
+        &actuator.report,
+        chain.params.as_ref(),
+        &record.time,
+        &measured(&record),
+        progress,
+    )?;
+    let mut warnings = chain.warnings.clone();
+    warnings.extend(est.warnings.iter().cloned());
+    let identified = Identified {
+        actuator,
+        stiffness,
+        fullband,
+        chain,
+    };
+    let (mut parameters, mut reports) =
+        estimation::identification_results(&identified, est.kalman_frequency, &setup.model);
+    let truth = PlantTruth {
+        actuator: &run_cfg.actuator,
+        nominal: &run_cfg.nominal,
+        chain: &run_cfg.chain,
+    };
+    for p in &mut parameters {
+        p.set_truth(truth.of(&p.name, setup.model.basis_coulomb_scale()));
+        p.oracle = setup.model.oracles_for(&p.method);
+    }
+
+    let len = est.time.len();
+    let n = run_cfg.chain.len();
+    let mut data = RunData {
+        scenario: plan.name.clone(),
+        time: est.time.clone(),
+        inertias: run_cfg.chain.inertias.clone(),
+        motor_inertia: run_cfg.actuator.inertia,
+        channels: Vec::new(),
+        reports: Vec::new(),
+        filtered_for: vec!["observer".into(), "paper".into(), "rigid_motion".into()],
+        oracle_methods: Vec::new(),
+        bodies: scene.bodies,
+        contacts: scene.contacts,
+    };
+    for b in &mut data.bodies {
+        b.translations.truncate(len);
+        b.rotations.truncate(len);
+    }
+    data.contacts.points.truncate(len);
+    data.contacts.forces.truncate(len);
+    truth_channels(&record, &run_cfg.chain.inertias, len, &mut data.channels);
+    data.channels.extend(est.channels.iter().cloned());
+    for m in data
+        .methods()
+        .iter()
+        .map(|m| m.to_string())
+        .collect::<Vec<_>>()
+    {
+        let fields = setup.model.oracles_for(&m);
+        if !fields.is_empty() {
+            data.oracle_methods.push((m, fields));
+        }
+    }
+
+    // References: the truth through the low-pass each estimate carries.
+    let q = &est.q;
+    let lagged = |stages: LowPassCascade, v: &[f64]| stages.filter(v);
+    data.channels.push(Channel {
+        quantity: "reflected_torque".into(),
+        source: Source::TruthFiltered,
+        unit: "N·m",
+        values: lagged(
+            LowPassCascade::new(vec![q.clone()]),
+            &record.truth.reflected_torque[..len],
+        ),
+    });
+    if let Some(c) = data.channel("centroid.deflection", &Source::Truth) {
+        let values = lagged(LowPassCascade::new(vec![q.clone()]), &c.values);
+        data.channels.push(Channel {
+            quantity: "centroid.deflection".into(),
+            source: Source::TruthFiltered,
+            unit: "rad",
+            values,
+        });
+    }
+    if let (true, Some(params), Differentiator::Filtered { .. }) = (
+        setup.estimators.has("paper"),
+        identified.chain.params.as_ref(),
+        est.differentiator,
+    ) && let Ok(observer_chain) =
+        FlexibleMotionObserver::new(params.clone(), est.differentiator, setup.sample_period)
+    {
+        let mut refs = Vec::new();
+        for i in 1..=n {
+            for (what, qty, unit) in [
+                ("deflection", Quantity::Angle(i), "rad"),
+                ("twist", Quantity::Angle(i), "rad"),
+                ("deflection_rate", Quantity::Velocity(i), "rad/s"),
+            ] {
+                let name = if what == "twist" {
+                    format!("link{i}.twist")
+                } else {
+                    format!("mass{i}.{what}")
+                };
+                if let Some(t) = data.channel(&name, &Source::Truth) {
+                    refs.push(Channel {
+                        quantity: name,
+                        source: Source::TruthFiltered,
+                        unit,
+                        values: observer_chain.reference_filter(q, qty).filter(&t.values),
+                    });
+                }
+            }
+        }
+        if n > 0 {
+            let ext = external_sum(&record, len);
+            refs.push(Channel {
+                quantity: "external_torque".into(),
+                source: Source::TruthFiltered,
+                unit: "N·m",
+                values: observer_chain
+                    .reference_filter(q, Quantity::ExternalTorque)
+                    .filter(&ext),
+            });
+        }
+        data.channels.extend(refs);
+    }
+
+    let model = &setup.model;
+    let signals = metrics::signal_results(&data, plan.settle(), &|m| model.oracles_for(m));
+    let expectations = metrics::check(&plan.expect, &parameters, &signals);
+    reports.push(TextReport {
+        title: "Run summary".into(),
+        markdown: summary_markdown(plan, &parameters, &signals, &expectations, &warnings),
+    });
+    data.reports = reports;
+    Ok(Outcome {
+        data,
+        parameters,
+        signals,
+        expectations,
+        phases,
+        run_record: phase_record("run", &record),
+        warnings,
+    })
+}
+
+/// The plant's values of the identified parameters.
+struct PlantTruth<'a> {
+    actuator: &'a sim::Actuator,
+    nominal: &'a sim::NominalActuator,
+    chain: &'a sim::Chain,
+}
+
+impl PlantTruth<'_> {
+    /// The true value of the parameter row `name` (`None` where the plant has none).
+    fn of(&self, name: &str, coulomb_scale: f64) -> Option<f64> {
+        let k: Vec<f64> = self.chain.links.iter().map(|l| l.stiffness).collect();
+        let b: Vec<f64> = self.chain.links.iter().map(|l| l.damping).collect();
+        let link = |prefix: &str| -> Option<usize> {
+            let rest = name.strip_prefix(prefix)?;
+            if rest.is_empty() {
+                Some(0)
+            } else {
+                rest.parse::<usize>()
+                    .ok()
+                    .filter(|i| *i >= 1)
+                    .map(|i| i - 1)
+            }
+        };
+        match name {
+            "rotor_inertia" => Some(self.actuator.inertia),
+            "torque_constant" => Some(self.actuator.torque_constant),
+            "total_inertia" => Some(self.chain.inertias.iter().sum()),
+            "torque_frequency" => None,
+            "centroid_stiffness" => {
+                let ratios: Vec<f64> = k.iter().map(|x| x / k[0]).collect();
+                let c = compliance_factor(&self.chain.inertias, &ratios).ok()?;
+                k.first().map(|k| k / c)
+            }
+            _ => {
+                if let Some(i) = link("stiffness") {
+                    return k.get(i).copied();
+                }
+                if let Some(i) = link("damping") {
+                    return b.get(i).copied();
+                }
+                regressor_of_key(name, coulomb_scale)
+                    .map(|r| truth_of_regressor(r, self.actuator, self.nominal))
+            }
+        }
+    }
+}
+
+fn external_sum(r: &sim::Record, len: usize) -> Vec<f64> {
+    (0..len)
+        .map(|k| r.truth.external_torques.iter().map(|e| e[k]).sum())
+        .collect()
+}
+
+/// The truth of a run: motor, masses (absolute and relative to the motor), link twists,
+/// the centroid's deflection, the reflected and the external torque.
+fn truth_channels(r: &sim::Record, inertias: &[f64], len: usize, out: &mut Vec<Channel>) {
+    let ch = |quantity: &str, unit: &'static str, values: Vec<f64>| Channel {
+        quantity: quantity.into(),
+        source: Source::Truth,
+        unit,
+        values,
+    };
+    let t = &r.truth;
+    out.push(ch("motor.angle", "rad", t.motor_angle[..len].to_vec()));
+    out.push(ch(
+        "motor.velocity",
+        "rad/s",
+        t.motor_velocity[..len].to_vec(),
+    ));
+    out.push(ch("motor.current", "A", t.current[..len].to_vec()));
+    let n = r.masses();
+    for i in 0..n {
+        out.push(ch(
+            &format!("mass{}.angle", i + 1),
+            "rad",
+            t.angles[i][..len].to_vec(),
+        ));
+        out.push(ch(
+            &format!("mass{}.velocity", i + 1),
+            "rad/s",
+            t.velocities[i][..len].to_vec(),
+        ));
+        out.push(ch(
+            &format!("mass{}.deflection", i + 1),
+            "rad",
+            (0..len)
+                .map(|k| t.motor_angle[k] - t.angles[i][k])
+                .collect(),
+        ));
+        out.push(ch(
+            &format!("mass{}.deflection_rate", i + 1),
+            "rad/s",
+            (0..len)
+                .map(|k| t.motor_velocity[k] - t.velocities[i][k])
+                .collect(),
+        ));
+        let previous = if i == 0 {
+            &t.motor_angle
+        } else {
+            &t.angles[i - 1]
+        };
+        out.push(ch(
+            &format!("link{}.twist", i + 1),
+            "rad",
+            (0..len).map(|k| previous[k] - t.angles[i][k]).collect(),
+        ));
+    }
+    out.push(ch(
+        "reflected_torque",
+        "N·m",
+        t.reflected_torque[..len].to_vec(),
+    ));
+    if n > 0 {
+        let total: f64 = inertias.iter().sum();
+        let centroid: Vec<f64> = (0..len)
+            .map(|k| (0..n).map(|i| inertias[i] * t.angles[i][k]).sum::<f64>() / total)
+            .collect();
+        out.push(ch(
+            "centroid.deflection",
+            "rad",
+            (0..len).map(|k| t.motor_angle[k] - centroid[k]).collect(),
+        ));
+        out.push(ch("centroid.angle", "rad", centroid));
+        out.push(ch("external_torque", "N·m", external_sum(r, len)));
+    }
+}
+
+fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+    v.map_or_else(|| "n/a".to_owned(), f)
+}
+
+fn summary_markdown(
+    plan: &Plan,
+    params: &[ParameterResult],
+    signals: &[SignalResult],
+    expect: &[Expectation],
+    warnings: &[String],
+) -> String {
+    let mut s = format!("# {}\n\n{}\n\n", plan.name, plan.description);
+    let oracles = &plan.setup.model.oracles;
+    if !oracles.is_empty() {
+        s.push_str(&format!(
+            "**Oracle run**: the estimators were given the simulator's truth for {}. Rows marked * depend on it.\n\n",
+            oracles
+                .iter()
+                .map(|o| format!("`{}`", o.field))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    for w in warnings {
+        s.push_str(&format!("Warning: {w}\n\n"));
+    }
+    let star = |o: &[String]| if o.is_empty() { "" } else { "*" };
+    if !params.is_empty() {
+        s.push_str(
+            "| parameter | method | truth | model | estimate | rel. error | identified |\n|---|---|---|---|---|---|---|\n",
+        );
+        for p in params {
+            s.push_str(&format!(
+                "| {} | {}{} | {} | {} | {:.6e} | {} | {} |\n",
+                p.name,
+                p.method,
+                star(&p.oracle),
+                p.truth.map_or("-".into(), |t| format!("{t:.6e}")),
+                p.model.map_or("-".into(), |t| format!("{t:.6e}")),
+                p.estimate,
+                p.rel_error
+                    .map_or("-".into(), |e| format!("{:.3} %", 100.0 * e)),
+                if p.identified { "yes" } else { "**no**" }
+            ));
+        }
+        s.push('\n');
+    }
+    s.push_str(
+        "| signal | method | RMSE | NRMSE | baseline NRMSE | skill | max error |\n|---|---|---|---|---|---|---|\n",
+    );
+    for r in signals {
+        s.push_str(&format!(
+            "| {} | {}{} | {:.3e} | {} | {} | {} | {:.3e} |\n",
+            r.name,
+            r.method,
+            star(&r.oracle),
+            r.rmse,
+            fmt_opt(r.nrmse, |v| format!("{:.3} %", 100.0 * v)),
+            fmt_opt(r.baseline_nrmse, |v| format!("{:.3} %", 100.0 * v)),
+            fmt_opt(r.skill, |v| format!("{v:.3}")),
+            r.max_error
+        ));
+    }
+    if !expect.is_empty() {
+        s.push_str("\n| bound | value | limit | pass |\n|---|---|---|---|\n");
+        for e in expect {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} |\n",
+                e.bound,
+                e.value.map_or("missing".into(), |v| format!("{v:.4e}")),
+                e.limit,
+                if e.pass { "yes" } else { "**NO**" }
+            ));
+        }
+    }
+    s
+}

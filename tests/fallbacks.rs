@@ -1,0 +1,126 @@
+//! A phase that cannot identify a parameter says so, and the run goes on with a stated
+//! fallback.
+//!
+//! The case from the issue: five masses with non-uniform inertias at the `lab` preset,
+//! phase 2's phasor fit finds k but a B that is negative or within its standard error
+//! (on main before this, the run then ended with `flexible-motion observer chain:
+//! invalid chain ... B = -0.0158`: no report, no recording). Now the B row is marked
+//! not identified, a warning names the fallback, and the observers use, in order: the
+//! full-band B when that phase runs, else the model's prior, else a 1 % damping ratio
+//! at the first mode. Every method still reports.
+
+use flexsense::scenario::{self, convert};
+use flexsense::simulated::{self, Outcome};
+
+fn base() -> String {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/fullband_five_mass.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    // The paper chain too, the method whose constructor refused a negative B.
+    let text = text.replace(
+        "methods = [\"rigid\", \"kalman\"]",
+        "methods = [\"paper\", \"rigid\", \"kalman\"]",
+    );
+    assert!(text.contains("\"paper\", \"rigid\", \"kalman\""));
+    text
+}
+
+fn without(text: &str, section: &str) -> String {
+    let start = text.find(section).unwrap_or_else(|| panic!("no {section}"));
+    let rest = &text[start + section.len()..];
+    let end = rest
+        .find("\n[")
+        .map_or(text.len(), |e| start + section.len() + e + 1);
+    format!("{}{}", &text[..start], &text[end..])
+}
+
+fn run(text: &str) -> Outcome {
+    let s = scenario::parse(
+        std::path::Path::new("fallback.toml"),
+        text.as_bytes().to_vec(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let plan = convert::plan(&s, None).unwrap_or_else(|e| panic!("{e}"));
+    simulated::execute(&plan, &mut |_, _| {}).unwrap_or_else(|e| panic!("the run failed: {e:#}"))
+}
+
+fn chain_report(o: &Outcome) -> &str {
+    &o.data
+        .reports
+        .iter()
+        .find(|r| r.title == "Chain used by the observers")
+        .expect("the chain report")
+        .markdown
+}
+
+fn assert_every_method_reports(o: &Outcome) {
+    for m in ["paper", "rigid", "kalman"] {
+        let s = o
+            .signals
+            .iter()
+            .find(|s| s.name == "external_torque" && s.method == m)
+            .unwrap_or_else(|| panic!("no external torque from {m}"));
+        assert!(s.nrmse.is_some_and(f64::is_finite), "{s:?}");
+    }
+}
+
+#[test]
+fn an_unidentified_damping_falls_back_to_full_band_then_prior_then_a_damping_ratio() {
+    // The full-band fit runs (but is not the estimators' chain): its B is the fallback.
+    let text = base().replace("use_for_estimators = true", "use_for_estimators = false");
+    let o = run(&text);
+    let b = o
+        .parameters
+        .iter()
+        .find(|p| p.name == "damping" && p.method == "corrected")
+        .unwrap();
+    assert!(!b.identified, "{b:?}");
+    assert_eq!(b.note.as_deref(), Some("not identified"));
+    let w = o
+        .warnings
+        .iter()
+        .find(|w| w.contains("rigid-band damping"))
+        .expect("a warning");
+    assert!(
+        w.contains("not identified") && w.contains("full-band fit"),
+        "{w}"
+    );
+    assert!(
+        chain_report(&o).contains("damping from the full-band fit"),
+        "{}",
+        chain_report(&o)
+    );
+    assert_every_method_reports(&o);
+
+    // No full-band phase: the model's prior.
+    let text = without(&base(), "[identification.fullband]");
+    let o = run(&text);
+    assert!(
+        o.warnings.iter().any(|w| w.contains("model prior")),
+        "{:?}",
+        o.warnings
+    );
+    assert!(chain_report(&o).contains("damping from the model prior"));
+    assert_every_method_reports(&o);
+
+    // No prior either: a 1 % damping ratio at the first mode.
+    let text = without(&base(), "[identification.fullband]")
+        .lines()
+        .filter(|l| !l.starts_with("damping_nms_per_rad = [1.800e-3"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let o = run(&text);
+    assert!(
+        o.warnings
+            .iter()
+            .any(|w| w.contains("fallback damping ratio")),
+        "{:?}",
+        o.warnings
+    );
+    assert!(
+        chain_report(&o).contains("a 1 % damping ratio at the first mode"),
+        "{}",
+        chain_report(&o)
+    );
+    assert_every_method_reports(&o);
+}
