@@ -1,6 +1,7 @@
 //! Sweep throughput: runs per second of `flexsense sweep` on the short
 //! scenario of `tests/data/sweep_small.toml` (6 s at 1 kHz, Table I chain,
-//! paper and rigid estimators), 16 runs per iteration on rayon's pool.
+//! paper, rigid and Kalman estimators, phases skipped), 16 runs per iteration on
+//! rayon's pool.
 //!
 //! `cargo bench -p flexsense --bench sweep`; criterion's throughput line reads
 //! "elem/s" = runs per second.

@@ -717,7 +717,7 @@ fn series_view(data: &RunData, quantity: &str) -> ContainerLike {
 /// The default layout for `data`:
 ///
 /// ```text
-/// Horizontal[ Vertical[ mass angles (Grid for n ≤ 4, Tabs above),
+/// Horizontal[ Vertical[ mass deflections (Grid for n ≤ 4, Tabs above),
 ///                       Horizontal[external torque, reflected torque],
 ///                       Tabs[motor current, motor angle, every other quantity] ],
 ///             Vertical[ 3D chain (`world`), reports (Tabs if several) ] ]
@@ -731,17 +731,20 @@ pub fn blueprint(data: &RunData) -> Blueprint {
     let mut left: Vec<ContainerLike> = Vec::new();
     let mut row_shares: Vec<f32> = Vec::new();
 
-    let angles: Vec<ContainerLike> = (1..=data.masses())
-        .map(|i| format!("mass{i}.angle"))
+    // What the chain observers exist to estimate: each mass's deflection from the motor
+    // (the absolute angles, tens of radians where truth and estimates overlap, are in the
+    // tabs below).
+    let deflections: Vec<ContainerLike> = (1..=data.masses())
+        .map(|i| format!("mass{i}.deflection"))
         .filter(|q| has(q))
         .map(|q| series_view(data, &q))
         .collect();
-    if !angles.is_empty() {
-        let count = angles.len();
+    if !deflections.is_empty() {
+        let count = deflections.len();
         left.push(if count <= 4 {
-            Grid::new(angles).with_name("mass angles").into()
+            Grid::new(deflections).with_name("mass deflections").into()
         } else {
-            Tabs::new(angles).with_name("mass angles").into()
+            Tabs::new(deflections).with_name("mass deflections").into()
         });
         row_shares.push(3.0);
     }
@@ -763,7 +766,7 @@ pub fn blueprint(data: &RunData) -> Blueprint {
             || q == "motor.angle"
             || {
                 q.strip_prefix("mass")
-                    .and_then(|r| r.strip_suffix(".angle"))
+                    .and_then(|r| r.strip_suffix(".deflection"))
                     .and_then(|i| i.parse::<usize>().ok())
                     .is_some_and(|i| i >= 1 && i <= data.masses())
             }

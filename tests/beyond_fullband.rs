@@ -1,4 +1,4 @@
-//! End-to-end: full-band stiffness and damping identification (DESIGN §3
+//! End-to-end: full-band stiffness and damping identification (docs/DESIGN.md §3
 //! "Beyond the paper") by a driving-point impedance fit at multisine lines, at
 //! the `lab` sensor preset, with the actuator identified on an unloaded record.
 //!

@@ -1,4 +1,4 @@
-//! End-to-end: the Kalman external-torque estimator (DESIGN §3 "Beyond the
+//! End-to-end: the Kalman external-torque estimator (docs/DESIGN.md §3 "Beyond the
 //! paper") on the Table I chain (`B = 8.433e-4`) at the `lab` sensor preset,
 //! actuator identified on an unloaded record, the motor driven by lines near
 //! and between the modes, a sine external torque on the last mass.

@@ -1,4 +1,4 @@
-//! End-to-end: actuator parameter-variation identification (DESIGN §3 step 2)
+//! End-to-end: actuator parameter-variation identification (docs/DESIGN.md §3 step 2)
 //! on a simulated record of the unloaded actuator (inertia +15 %, 6th and 12th
 //! electrical ripple, viscous + Coulomb friction, noise-free sensors, 10 kHz).
 //!

@@ -1,4 +1,4 @@
-//! End-to-end: flexible-motion observer chain and external torque (DESIGN §3
+//! End-to-end: flexible-motion observer chain and external torque (docs/DESIGN.md §3
 //! steps 6-7) on the Table I chain (`B = 8.433e-4`), actuator identified on the
 //! unloaded actuator, true `k` and `B` given to the chain.
 //!

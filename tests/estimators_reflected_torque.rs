@@ -1,4 +1,4 @@
-//! End-to-end: the reflected torque observer (DESIGN §3 step 3) on the Table I
+//! End-to-end: the reflected torque observer (docs/DESIGN.md §3 step 3) on the Table I
 //! chain under a flexible excitation, with the actuator model identified on the
 //! unloaded actuator (anchor: true mean torque constant).
 //!

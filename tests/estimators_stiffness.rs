@@ -1,5 +1,5 @@
 //! End-to-end: rigid-motion estimate and stiffness/damping identification
-//! (DESIGN §3 steps 4-5) on the Table I chain (`B = 8.433e-4`) under a current
+//! (docs/DESIGN.md §3 steps 4-5) on the Table I chain (`B = 8.433e-4`) under a current
 //! with lines at 1, 1.5 and 2 rad/s, ZVD-shaped at every mode (no energy at the
 //! resonances), with the actuator model identified on the unloaded actuator.
 //!

@@ -218,7 +218,7 @@ impl Compliance {
 ///
 /// Its frequency response is `1/(jω)` times the real factor `(ω dt/2)/tan(ω dt/2)`:
 /// no phase error, which matters when the result is compared with a deflection a
-/// hundred times smaller than the motion (DESIGN §3 step 4).
+/// hundred times smaller than the motion (docs/DESIGN.md §3 step 4).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrapezoidalIntegrator {
     dt: f64,

@@ -1,4 +1,4 @@
-//! Full-band stiffness and damping identification (DESIGN §3 "Beyond the
+//! Full-band stiffness and damping identification (docs/DESIGN.md §3 "Beyond the
 //! paper"), offline: a fit of the chain's **driving-point impedance** at the
 //! lines of a periodic multisine, which needs no rigid assumption, no double
 //! integration and so has no drift.

@@ -1,4 +1,4 @@
-//! Kalman external-torque estimator (DESIGN §3 "Beyond the paper"), streaming.
+//! Kalman external-torque estimator (docs/DESIGN.md §3 "Beyond the paper"), streaming.
 //!
 //! The plant is linear in the chain (known inertias, identified `k_i`, `B_i`),
 //! so the whole drive is one linear state-space model with the external torque

@@ -49,7 +49,7 @@
 //! filter is discretized exactly for piecewise-linear inputs (no half-sample
 //! delay). So **every streaming output at sample `k` refers to `t_{k-1}`**: one
 //! sample of latency, stated rather than hidden. A half-sample mismatch costs
-//! tens of percent in the stiffness fit (DESIGN §3 step 5); this is why.
+//! tens of percent in the stiffness fit (docs/DESIGN.md §3 step 5); this is why.
 //!
 //! # Where this departs from the paper
 //!
@@ -150,7 +150,7 @@
 //!
 //! # Beyond the paper
 //!
-//! For comparison on the same data (DESIGN §3):
+//! For comparison on the same data (docs/DESIGN.md §3):
 //! - [`kalman::KalmanEstimator`]: external torque and every mass's angle and
 //!   velocity from one linear Kalman filter on the whole drive (identified
 //!   actuator, known inertias, identified `k`, `B`), the external torque a

@@ -22,7 +22,7 @@
 //! linear actuator, with `τ̄` the hat-mean of the load torque (equal to its value
 //! at `t_{k-1}` up to `dt²·τ̈/12`). Using `i_{k-1}` with `(v_k - v_{k-1})/dt`
 //! instead shifts the current by half a sample, which costs tens of percent in
-//! the stiffness fit (DESIGN §3 step 5).
+//! the stiffness fit (docs/DESIGN.md §3 step 5).
 
 /// What a real drive measures at one control sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

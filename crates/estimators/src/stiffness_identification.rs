@@ -34,7 +34,7 @@
 //! Whatever the rigid relation does not describe (residual modal vibration
 //! from the input's start, from torque ripple or cogging) biases `B'` first.
 //! Both sides of the fit are therefore passed through the same low-pass
-//! cascade ([`BandLimit`], default `(10/(s+10))⁴`) before the least squares:
+//! cascade ([`BandLimit`], default `(5/(s+5))⁴`) before the least squares:
 //! the relation is LTI, so it survives the filter exactly, and the modes
 //! (51.8 rad/s and up for Table I) are attenuated by ~57 dB. Measured on the
 //! Table I chain at 10 kHz with the true signals: `B` error +74 % without the

@@ -11,7 +11,7 @@
 //! the external torque on each mass, the motor torque and each part of the
 //! actuator disturbance).
 //!
-//! # Primer: the plant (Ohnishi's sign convention, DESIGN §2)
+//! # Primer: the plant (Ohnishi's sign convention, docs/DESIGN.md §2)
 //!
 //! ```text
 //! link torque   τ_i = k_i (θ_{i-1} - θ_i) + B_i (θ̇_{i-1} - θ̇_i)      θ_0 ≡ θ_m, τ_ref = τ_1

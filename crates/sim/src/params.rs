@@ -131,7 +131,7 @@ impl Chain {
     }
 
     /// The paper's Table I chain: `J1 = J2 = 5.1529e-4`, `J3 = 6.1927e-4` kg·m²,
-    /// uniform `k = 1.5465` N·m/rad and the given damping (N·m·s/rad; DESIGN §4
+    /// uniform `k = 1.5465` N·m/rad and the given damping (N·m·s/rad; docs/DESIGN.md §4
     /// discusses the two readings, 0.08433 as printed and 8.433e-4).
     pub fn paper_table1(damping: f64) -> Self {
         Self::uniform(vec![5.1529e-4, 5.1529e-4, 6.1927e-4], 1.5465, damping)

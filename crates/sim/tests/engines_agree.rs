@@ -4,7 +4,7 @@
 //! Pins: both engines hold the inputs the same way and integrate the same
 //! equations (1e-8 rad on a linear case, with and without current loop); a
 //! chirp's response through Table I's chain matches the driving-point
-//! impedance recursion of DESIGN §3 at every frequency the chirp sweeps
+//! impedance recursion of docs/DESIGN.md §3 at every frequency the chirp sweeps
 //! (a wrong stiffness, damping or inertia anywhere shows up as a shifted
 //! resonance or anti-resonance).
 

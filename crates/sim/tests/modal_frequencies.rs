@@ -93,7 +93,7 @@ fn table1_modes_match_numpy() {
 
 #[test]
 fn printed_damping_makes_table1_overdamped() {
-    // DESIGN §4: with B = 0.08433 every mode is real.
+    // docs/DESIGN.md §4: with B = 0.08433 every mode is real.
     let m = modal_analysis(2.09e-5, &Chain::paper_table1(0.08433));
     assert!(m.flexible.is_empty(), "{m:?}");
     assert_eq!(m.overdamped.len(), 6);

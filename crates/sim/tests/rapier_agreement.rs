@@ -1,6 +1,6 @@
 //! The rapier3d-f64 engine and the exact (ZOH) engine describe the same chain.
 //!
-//! Pins: on the paper's lightly damped chain (Table I, `B = 8.433e-4`, DESIGN §4) under a
+//! Pins: on the paper's lightly damped chain (Table I, `B = 8.433e-4`, docs/DESIGN.md §4) under a
 //! multisine current with lines up to the third mode, every mass angle of the rapier run
 //! (applied spring torques, the default 10 rapier steps per 100 µs sample) matches the exact
 //! engine with NRMSE ≤ 1 % over 5 s; the sampled truth of the rapier run satisfies the
