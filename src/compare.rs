@@ -211,8 +211,14 @@ impl CompareReport {
         let methods: Vec<&str> = ordered(self.parameters.iter().map(|p| p.method.as_str()));
         let names: Vec<&str> = ordered(self.parameters.iter().map(|p| p.name.as_str()));
         let _ = write!(s, "{:<22} {:>13}", "parameter", "truth");
+        let oracle = |m: &str| {
+            self.parameters
+                .iter()
+                .any(|p| p.method == m && !p.oracle.is_empty())
+        };
         for m in &methods {
-            let _ = write!(s, " {m:>23}");
+            let head = format!("{m}{}", if oracle(m) { "*" } else { "" });
+            let _ = write!(s, " {head:>23}");
         }
         let _ = writeln!(s);
         for n in names {
@@ -243,6 +249,9 @@ impl CompareReport {
             }
             let _ = writeln!(s);
         }
+        s.push_str(&crate::report::oracle_footnote(
+            self.parameters.iter().map(|p| p.oracle.as_slice()),
+        ));
         s
     }
 
@@ -255,8 +264,14 @@ impl CompareReport {
         let methods: Vec<&str> = ordered(self.signals.iter().map(|r| r.errors.method.as_str()));
         let names: Vec<&str> = ordered(self.signals.iter().map(|r| r.errors.name.as_str()));
         let _ = write!(s, "{:<20} {:<10}", "signal", "metric");
+        let oracle = |m: &str| {
+            self.signals
+                .iter()
+                .any(|r| r.errors.method == m && !r.errors.oracle.is_empty())
+        };
         for m in &methods {
-            let _ = write!(s, " {m:>12}");
+            let head = format!("{m}{}", if oracle(m) { "*" } else { "" });
+            let _ = write!(s, " {head:>12}");
         }
         let _ = writeln!(s);
         type Cell = fn(&CompareSignal) -> String;
@@ -288,6 +303,9 @@ impl CompareReport {
                 let _ = writeln!(s);
             }
         }
+        s.push_str(&crate::report::oracle_footnote(
+            self.signals.iter().map(|r| r.errors.oracle.as_slice()),
+        ));
         s
     }
 }

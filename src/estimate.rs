@@ -140,19 +140,25 @@ pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Res
     let run = read_log(rig, &paths.run, LogKind::Run, &mut warnings)?;
     let actuator = estimation::identify_actuator(setup, unloaded.as_deref())
         .with_context(|| unloaded_context(paths))?;
-    let stiffness = estimation::identify_chain(setup, &actuator.report, rigid.as_deref())
-        .with_context(|| rigid_context(paths))?;
+    let mut notes = Vec::new();
+    let stiffness = match estimation::identify_chain(setup, &actuator.report, rigid.as_deref()) {
+        Ok(s) => s,
+        Err(e) => {
+            notes.push(format!("{}: {e:#}", rigid_context(paths)));
+            None
+        }
+    };
     let chain = estimation::choose_chain(setup, &actuator.report, stiffness.as_ref(), None);
     let est = estimation::run_estimators(
         setup,
         &actuator.report,
-        chain.params.as_ref(),
+        &chain,
         &run.time,
         &run.samples,
         progress,
     )
     .with_context(|| format!("{}: the estimators failed", paths.run.display()))?;
-    let mut notes = chain.warnings.clone();
+    notes.extend(chain.warnings.iter().cloned());
     notes.extend(est.warnings.iter().cloned());
     let motor_inertia = actuator.report.rotor_inertia();
     let identified = Identified {

@@ -31,7 +31,7 @@ use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
 use flexsense_estimators::rigid_motion::RigidMotion;
 use flexsense_estimators::sample::MeasuredSample;
 use flexsense_estimators::stiffness_identification::{
-    Mode, RigidRecord, StiffnessIdentification, StiffnessReport,
+    Mode, RigidRecord, StiffnessIdentification, StiffnessReport, significant,
 };
 
 use crate::channels::{Channel, Source, TextReport};
@@ -232,6 +232,9 @@ pub struct ChainChoice {
     /// Inertias, stiffness and damping (`None`: nothing gives k, so the chain methods are
     /// left out).
     pub params: Option<ChainParameters>,
+    /// The total inertia the rigid methods (`rigid`, `rigid_motion`) use, kg·m²: the
+    /// identified one where a phase identified it, else the model's.
+    pub total_inertia: f64,
     /// Where k came from (`"phase 2 (corrected)"`, `"full-band fit"`, `"model prior"`, ...).
     pub stiffness_from: String,
     /// Where B came from.
@@ -242,10 +245,23 @@ pub struct ChainChoice {
     pub warnings: Vec<String>,
 }
 
-/// Decide the chain of the main run's observers (module docs): phase 2's fit where it
-/// identified k, B and ΣJ; otherwise the full-band fit's values when that phase ran,
-/// else the model's priors (else, for B, a [`FALLBACK_DAMPING_RATIO`] at the first
-/// mode); the full-band values throughout when the setup says `use_for_estimators`.
+/// Phase 2's inertias, when it fitted ΣJ significantly (its shape from the model).
+fn fitted_inertias(fit: Option<&StiffnessFit>) -> Option<Vec<f64>> {
+    let r = fit?.chosen();
+    (r.total_inertia_fitted && significant(r.total_inertia, r.total_inertia_se))
+        .then(|| r.inertias())
+}
+
+/// The link stiffness a fit implies, in link (corrected) units whatever its mode.
+fn link_stiffness(fit: &StiffnessFit) -> Vec<f64> {
+    fit.corrected.link_stiffness.clone()
+}
+
+/// Decide the chain of the main run's observers (module docs). In order: the full-band
+/// values throughout when the setup says `use_for_estimators`; else, per parameter,
+/// phase 2's fit where it identified it (known values where the setup gives them), the
+/// full-band fit's when that phase ran, the model's prior, and for B a
+/// [`FALLBACK_DAMPING_RATIO`] at the first mode. Every substitution is a warning.
 pub fn choose_chain(
     setup: &Setup,
     actuator: &ActuatorReport,
@@ -262,6 +278,7 @@ pub fn choose_chain(
     if n == 0 {
         return ChainChoice {
             params: None,
+            total_inertia: 0.0,
             stiffness_from: "-".into(),
             damping_from: "-".into(),
             inertias_from: "-".into(),
@@ -269,103 +286,134 @@ pub fn choose_chain(
         };
     }
     if let (true, Some(fb)) = (use_fullband, fullband) {
+        let params = fb.chain();
         return ChainChoice {
-            params: Some(fb.chain()),
+            total_inertia: params.inertias.iter().sum(),
+            params: Some(params),
             stiffness_from: "full-band fit".into(),
             damping_from: "full-band fit".into(),
             inertias_from: "full-band fit".into(),
             warnings,
         };
     }
-    let prior_k = model.stiffness_prior.clone();
-    let prior_b = model.damping_prior.clone();
-    let (mut inertias, mut inertias_from) = (model.inertias.clone(), "model".to_owned());
-    let (stiffness, stiffness_from, damping, damping_from): (
-        Option<Vec<f64>>,
-        String,
-        Option<Vec<f64>>,
-        String,
-    ) = match (&setup.chain, fit) {
-        (Some(ChainSetup::Known { stiffness, damping }), _) => (
-            Some(stiffness.clone()),
-            "known values".into(),
-            Some(damping.clone()),
-            "known values".into(),
-        ),
-        (Some(ChainSetup::Measured(_)), Some(fit)) => {
-            let r = fit.chosen();
-            let mode = match fit.use_mode {
-                Mode::Paper => "paper",
-                Mode::Corrected => "corrected",
-            };
-            if r.total_inertia_fitted {
-                inertias = r.inertias();
-                inertias_from = format!("phase 2 ({mode}): the model's shape at the fitted ΣJ");
-            }
-            for note in &r.notes {
-                warnings.push(format!("identification.chain: {note}"));
-            }
-            let fallback = |what: &str,
-                            value: f64,
-                            se: f64,
-                            full: Option<Vec<f64>>,
-                            prior: Option<Vec<f64>>,
-                            warnings: &mut Vec<String>|
-             -> (Option<Vec<f64>>, String) {
-                let why = if value.is_finite() && value > 0.0 {
-                    format!("its standard error {se:.2e} is not below its magnitude")
-                } else {
-                    "it is not positive".to_owned()
-                };
-                let (v, from) = match (full, prior) {
-                    (Some(v), _) => (Some(v), "full-band fit"),
-                    (None, Some(v)) => (Some(v), "model prior"),
-                    (None, None) if what == "damping" => (None, "fallback damping ratio"),
-                    (None, None) => (None, "nothing"),
-                };
-                warnings.push(format!(
-                    "identification.chain: the rigid-band {what} {value:.4e} is not identified ({why}); the observers use the {from}{}",
-                    if from == "fallback damping ratio" {
-                        format!(" ({} % at the first mode)", 100.0 * FALLBACK_DAMPING_RATIO)
-                    } else if from == "nothing" {
-                        ": the chain methods are left out".to_owned()
-                    } else {
-                        String::new()
-                    }
-                ));
-                (v, from.to_owned())
-            };
-            let (k, k_from) = if r.stiffness_identified() {
-                (Some(r.link_stiffness.clone()), format!("phase 2 ({mode})"))
-            } else {
-                fallback(
-                    "stiffness",
-                    r.stiffness,
-                    r.stiffness_se,
-                    fullband.map(|f| f.stiffness.clone()),
-                    prior_k,
-                    &mut warnings,
-                )
-            };
-            let (b, b_from) = if r.damping_identified() {
-                (Some(r.link_damping.clone()), format!("phase 2 ({mode})"))
-            } else {
-                fallback(
-                    "damping",
-                    r.damping,
-                    r.damping_se,
-                    fullband.map(|f| f.damping.clone()),
-                    prior_b,
-                    &mut warnings,
-                )
-            };
-            (k, k_from, b, b_from)
+    if let Some(r) = fit.map(|f| f.chosen()) {
+        for note in &r.notes {
+            warnings.push(format!("identification.chain: {note}"));
         }
-        _ => (prior_k, "model prior".into(), prior_b, "model prior".into()),
+        if r.total_inertia_fitted && !significant(r.total_inertia, r.total_inertia_se) {
+            warnings.push(format!(
+                "identification.chain: the fitted total inertia {:.4e} ± {:.2e} kg·m² is not identified; the observers use the model's inertias",
+                r.total_inertia, r.total_inertia_se
+            ));
+        }
+    }
+    let (inertias, inertias_from) = match (fitted_inertias(fit), fullband) {
+        (Some(j), _) => (j, "phase 2: the model's shape at the fitted ΣJ".to_owned()),
+        (None, Some(fb)) if fb.inertia_fitted => (fb.inertias.clone(), "full-band fit".to_owned()),
+        _ => (model.inertias.clone(), "model".to_owned()),
+    };
+    let total_inertia = inertias.iter().sum();
+    let mode = fit.map_or("corrected", |f| match f.use_mode {
+        Mode::Paper => "paper",
+        Mode::Corrected => "corrected",
+    });
+    // One parameter: its identified value, or the first fallback that exists.
+    let mut pick = |what: &str,
+                    identified: Option<(Vec<f64>, String)>,
+                    why: Option<String>,
+                    full: Option<Vec<f64>>,
+                    prior: Option<Vec<f64>>|
+     -> (Option<Vec<f64>>, String) {
+        if let Some((v, from)) = identified {
+            return (Some(v), from);
+        }
+        let (v, from) = match (full, prior) {
+            (Some(v), _) => (Some(v), "full-band fit"),
+            (None, Some(v)) => (Some(v), "model prior"),
+            (None, None) => (None, "nothing"),
+        };
+        let head = match &why {
+            Some(why) => {
+                format!("identification.chain: the rigid-band {what} is not identified ({why})")
+            }
+            None => format!("identification.chain: no phase identifies the {what}"),
+        };
+        match (from, what) {
+            ("nothing", "damping") => {}
+            ("nothing", _) => {
+                warnings.push(format!("{head}, and neither a full-band fit nor the model gives it: the chain methods are left out"))
+            }
+            // A prior the setup asked for ("prior" or no phase 2) is not a substitution.
+            ("model prior", _) if why.is_none() => {}
+            (from, _) => warnings.push(format!("{head}; the observers use the {from}")),
+        }
+        (v, from.to_owned())
+    };
+    let why = |value: f64, se: f64| {
+        if value.is_finite() && value > 0.0 {
+            format!("{value:.4e}: its standard error {se:.2e} is not below its magnitude")
+        } else {
+            format!("{value:.4e}: it is not positive")
+        }
+    };
+    let full_k = fullband.map(|f| f.stiffness.clone());
+    let full_b = fullband.map(|f| f.damping.clone());
+    let ((stiffness, stiffness_from), (damping, damping_from)) = match (&setup.chain, fit) {
+        (Some(ChainSetup::Known { stiffness, damping }), _) => (
+            (Some(stiffness.clone()), "known values".to_owned()),
+            (Some(damping.clone()), "known values".to_owned()),
+        ),
+        (Some(ChainSetup::Measured(_)), Some(f)) => {
+            let r = f.chosen();
+            let k = pick(
+                "stiffness",
+                r.stiffness_identified()
+                    .then(|| (r.link_stiffness.clone(), format!("phase 2 ({mode})"))),
+                Some(why(r.stiffness, r.stiffness_se)),
+                full_k,
+                model.stiffness_prior.clone(),
+            );
+            let b = pick(
+                "damping",
+                r.damping_identified()
+                    .then(|| (r.link_damping.clone(), format!("phase 2 ({mode})"))),
+                Some(why(r.damping, r.damping_se)),
+                full_b,
+                model.damping_prior.clone(),
+            );
+            (k, b)
+        }
+        (Some(ChainSetup::Measured(_)), None) => (
+            pick(
+                "stiffness",
+                None,
+                Some("the fit failed".into()),
+                full_k,
+                model.stiffness_prior.clone(),
+            ),
+            pick(
+                "damping",
+                None,
+                Some("the fit failed".into()),
+                full_b,
+                model.damping_prior.clone(),
+            ),
+        ),
+        _ => (
+            pick(
+                "stiffness",
+                None,
+                None,
+                full_k,
+                model.stiffness_prior.clone(),
+            ),
+            pick("damping", None, None, full_b, model.damping_prior.clone()),
+        ),
     };
     let Some(stiffness) = stiffness else {
         return ChainChoice {
             params: None,
+            total_inertia,
             stiffness_from,
             damping_from,
             inertias_from,
@@ -380,13 +428,15 @@ pub fn choose_chain(
                 stiffness: stiffness.clone(),
                 damping: vec![0.0; n],
             };
-            (
-                fallback_damping(actuator.rotor_inertia(), &c),
-                format!(
-                    "a {} % damping ratio at the first mode",
-                    100.0 * FALLBACK_DAMPING_RATIO
-                ),
-            )
+            let from = format!(
+                "fallback damping ratio ({} % at the first mode)",
+                100.0 * FALLBACK_DAMPING_RATIO
+            );
+            warnings.push(format!(
+                "identification.chain: no phase identifies the damping and neither a full-band fit nor the model gives it; the observers use a fallback damping ratio, {} % at the first mode",
+                100.0 * FALLBACK_DAMPING_RATIO
+            ));
+            (fallback_damping(actuator.rotor_inertia(), &c), from)
         }
     };
     ChainChoice {
@@ -395,6 +445,7 @@ pub fn choose_chain(
             stiffness,
             damping,
         }),
+        total_inertia,
         stiffness_from,
         damping_from,
         inertias_from,
@@ -403,28 +454,27 @@ pub fn choose_chain(
 }
 
 /// The first guess of the full-band fit: the setup's explicit guess, else phase 2's k
-/// (or the model's prior where phase 2 did not identify it) and B for a
-/// [`FALLBACK_DAMPING_RATIO`] at the first mode (phase 2's B is barely observable, and
-/// a guess 10× off lands the fit in the wrong valley), on phase 2's inertias.
+/// (in link units whatever its mode; or the model's prior where phase 2 did not
+/// identify it) and B for a [`FALLBACK_DAMPING_RATIO`] at the first mode (phase 2's B
+/// is barely observable, and a guess 10× off lands the fit in the wrong valley), on
+/// phase 2's inertias where it identified ΣJ. `None`, with the reason, when nothing
+/// gives k.
 pub fn fullband_guess(
     setup: &Setup,
     fb: &FullbandSetup,
     actuator: &ActuatorReport,
     fit: Option<&StiffnessFit>,
-) -> Result<ChainParameters> {
+) -> Result<ChainParameters, String> {
     let model = &setup.model;
-    let inertias = fit
-        .map(|f| f.chosen())
-        .filter(|r| r.total_inertia_fitted)
-        .map_or_else(|| model.inertias.clone(), |r| r.inertias());
+    let inertias = fitted_inertias(fit).unwrap_or_else(|| model.inertias.clone());
     let stiffness = match fb.guess {
         Some((k, _)) => model.stiffness_ratios.iter().map(|r| r * k).collect(),
         None => match (&setup.chain, fit) {
             (Some(ChainSetup::Known { stiffness, .. }), _) => stiffness.clone(),
-            (_, Some(f)) if f.chosen().stiffness_identified() => f.chosen().link_stiffness.clone(),
-            _ => model.stiffness_prior.clone().context(
-                "identification.fullband.guess: phase 2 did not identify k and the model has no prior (model.chain.stiffness_nm_per_rad): give guess = { stiffness_nm_per_rad, damping_nms_per_rad }",
-            )?,
+            (_, Some(f)) if f.corrected.stiffness_identified() => link_stiffness(f),
+            _ => model.stiffness_prior.clone().ok_or_else(|| {
+                "phase 2 did not identify k and the model has no prior (model.chain.stiffness_nm_per_rad): give identification.fullband.guess = { stiffness_nm_per_rad, damping_nms_per_rad }".to_owned()
+            })?,
         },
     };
     let mut chain = ChainParameters {
@@ -559,12 +609,12 @@ fn relative_channels(
 }
 
 /// Every selected estimator on the main run (`time` and `run` sample by sample), with
-/// the actuator model of phase 1 and the chain of [`choose_chain`]. A method that cannot
+/// the actuator model of phase 1 and the chain (and total inertia) of [`choose_chain`]. A method that cannot
 /// run (no chain, a constructor refusing the chain) is left out with a warning.
 pub fn run_estimators(
     setup: &Setup,
     actuator: &ActuatorReport,
-    chain: Option<&ChainParameters>,
+    choice: &ChainChoice,
     time: &[f64],
     run: &[MeasuredSample],
     progress: Progress<'_>,
@@ -619,8 +669,12 @@ pub fn run_estimators(
     let mut inputs = Vec::with_capacity(len + 1);
     let mut motor_velocity = Vec::with_capacity(len + 1);
     let mut rigid_out = Vec::with_capacity(len + 1);
-    let total_inertia: f64 =
-        chain.map_or_else(|| setup.model.total_inertia(), |c| c.inertias.iter().sum());
+    let chain = choice.params.as_ref();
+    let total_inertia = if choice.total_inertia > 0.0 {
+        choice.total_inertia
+    } else {
+        setup.model.total_inertia()
+    };
     let mut rigid = if n > 0 && settings.has("rigid") {
         match RigidBaseline::new(total_inertia) {
             Ok(b) => Some(b),
@@ -942,6 +996,13 @@ pub fn identification_results(
                     .with_identified(r.damping_identified(), b_note),
             );
             if name == "corrected" && r.total_inertia_fitted {
+                let ok = significant(r.total_inertia, r.total_inertia_se);
+                for (i, j) in r.inertias().iter().enumerate() {
+                    parameters.push(
+                        ParameterResult::new(&format!("inertia{}", i + 1), method, None, *j, None)
+                            .with_model(model.inertias.get(i).copied()),
+                    );
+                }
                 parameters.push(
                     ParameterResult::new(
                         "total_inertia",
@@ -950,7 +1011,8 @@ pub fn identification_results(
                         r.total_inertia,
                         Some(r.total_inertia_se),
                     )
-                    .with_model(Some(total)),
+                    .with_model(Some(total))
+                    .with_identified(ok, (!ok).then(|| "not identified".to_owned())),
                 );
             }
         };
@@ -1013,13 +1075,21 @@ pub fn identification_results(
             );
         }
         if fb.inertia_fitted {
+            // Per mass: the model's shape at the fitted scale, beside the model's values.
+            for (i, j) in fb.inertias.iter().enumerate() {
+                parameters.push(
+                    ParameterResult::new(&format!("inertia{}", i + 1), "fullband", None, *j, None)
+                        .with_model(model.inertias.get(i).copied()),
+                );
+            }
             parameters.push(
                 ParameterResult::new(
                     "total_inertia",
                     "fullband",
                     None,
                     fb.inertias.iter().sum(),
-                    Some(fb.inertia_scale_se * fb.inertias.iter().sum::<f64>()),
+                    // se of ΣJ_fit = scale · ΣJ_initial: se(scale) · ΣJ_initial.
+                    Some(fb.inertia_scale_se * fb.inertias.iter().sum::<f64>() / fb.inertia_scale),
                 )
                 .with_model(Some(total)),
             );

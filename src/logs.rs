@@ -282,7 +282,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             Some(header_line),
             Some("velocity"),
             "missing column: the rig file says the velocity is instantaneous \
-             (sensors.velocity = \"instantaneous\"), and differencing the position would give a \
+             (model.sensors.velocity = \"instantaneous\"), and differencing the position would give a \
              backward difference"
                 .into(),
         ));
@@ -368,7 +368,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                             Some(n),
                             Some("position"),
                             format!(
-                                "encoder counts must be integers, got {cell:?} (the rig file says sensors.encoder = \"counts\")"
+                                "encoder counts must be integers, got {cell:?} (the rig file says log.position = \"counts\")"
                             ),
                         ));
                     }

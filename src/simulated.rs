@@ -168,42 +168,37 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         }
         None => None,
     };
-    let stiffness = estimation::identify_chain(setup, &actuator.report, rigid.as_deref())?;
+    let mut warnings = Vec::new();
+    // A fit that fails is a phase that identified nothing: say so, and go on with the
+    // fallbacks (estimation::choose_chain).
+    let stiffness = match estimation::identify_chain(setup, &actuator.report, rigid.as_deref()) {
+        Ok(s) => s,
+        Err(e) => {
+            warnings.push(format!("{e:#}"));
+            None
+        }
+    };
 
     // Phase 2b: the full-band fit, designed from what phases 1 and 2 found.
     let fullband = match (&setup.fullband, &plan.fullband_sim) {
         (Some(fb), Some(cfg)) => {
-            let guess =
-                estimation::fullband_guess(setup, fb, &actuator.report, stiffness.as_ref())?;
-            let exc = estimation::design_fullband(setup, fb, &actuator.report, &guess)?;
-            let mut cfg = (**cfg).clone();
-            cfg.input = sim::Signal::SumOfSines(
-                exc.lines
-                    .iter()
-                    .zip(&exc.phases)
-                    .map(|(&frequency, &phase)| sim::signal::Sine {
-                        amplitude: exc.amplitude,
-                        frequency,
-                        phase,
-                    })
-                    .collect(),
-            );
-            let record = simulate(
-                &cfg,
-                fb.samples(setup.sample_period),
-                "full-band identification",
-                progress,
-                None,
-            )?;
-            phases.push(phase_record("fullband", &record));
-            Some(estimation::fit_fullband(
+            match fullband_phase(
                 setup,
                 fb,
+                cfg,
                 &actuator.report,
-                &guess,
-                &exc,
-                &measured(&record),
-            )?)
+                stiffness.as_ref(),
+                progress,
+            ) {
+                Ok((record, fit)) => {
+                    phases.push(phase_record("fullband", &record));
+                    Some(fit)
+                }
+                Err(e) => {
+                    warnings.push(format!("{e:#}; the full-band values are not available"));
+                    None
+                }
+            }
         }
         _ => None,
     };
@@ -226,12 +221,12 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     let est = estimation::run_estimators(
         setup,
         &actuator.report,
-        chain.params.as_ref(),
+        &chain,
         &record.time,
         &measured(&record),
         progress,
     )?;
-    let mut warnings = chain.warnings.clone();
+    warnings.extend(chain.warnings.iter().cloned());
     warnings.extend(est.warnings.iter().cloned());
     let identified = Identified {
         actuator,
@@ -368,6 +363,45 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     })
 }
 
+/// Phase 2b: guess, design, simulate and fit (any failure is the phase's, reported as a
+/// warning by the caller).
+fn fullband_phase(
+    setup: &crate::setup::Setup,
+    fb: &crate::setup::FullbandSetup,
+    cfg: &sim::SimConfig,
+    actuator: &flexsense_estimators::actuator_identification::ActuatorReport,
+    stiffness: Option<&estimation::StiffnessFit>,
+    progress: Progress<'_>,
+) -> Result<(
+    sim::Record,
+    flexsense_estimators::fullband_identification::FullbandReport,
+)> {
+    let guess = estimation::fullband_guess(setup, fb, actuator, stiffness)
+        .map_err(|e| anyhow::anyhow!("identification.fullband.guess: {e}"))?;
+    let exc = estimation::design_fullband(setup, fb, actuator, &guess)?;
+    let mut cfg = cfg.clone();
+    cfg.input = sim::Signal::SumOfSines(
+        exc.lines
+            .iter()
+            .zip(&exc.phases)
+            .map(|(&frequency, &phase)| sim::signal::Sine {
+                amplitude: exc.amplitude,
+                frequency,
+                phase,
+            })
+            .collect(),
+    );
+    let record = simulate(
+        &cfg,
+        fb.samples(setup.sample_period),
+        "full-band identification",
+        progress,
+        None,
+    )?;
+    let fit = estimation::fit_fullband(setup, fb, actuator, &guess, &exc, &measured(&record))?;
+    Ok((record, fit))
+}
+
 /// The plant's values of the identified parameters.
 struct PlantTruth<'a> {
     actuator: &'a sim::Actuator,
@@ -407,6 +441,13 @@ impl PlantTruth<'_> {
                 }
                 if let Some(i) = link("damping") {
                     return b.get(i).copied();
+                }
+                if let Some(i) = name
+                    .strip_prefix("inertia")
+                    .and_then(|r| r.parse::<usize>().ok())
+                    .filter(|i| *i >= 1)
+                {
+                    return self.chain.inertias.get(i - 1).copied();
                 }
                 regressor_of_key(name, coulomb_scale)
                     .map(|r| truth_of_regressor(r, self.actuator, self.nominal))

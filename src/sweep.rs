@@ -345,11 +345,18 @@ pub struct Column {
     pub method: String,
     /// Quantity or parameter.
     pub quantity: String,
-    /// Metric order index (`rel_error`, `rmse`, `nrmse`, `max_error`, `skill`).
+    /// Metric order index (`rel_error`, `rmse`, `nrmse`, `max_error`, `baseline_nrmse`, `skill`).
     pub metric: u8,
 }
 
-const METRICS: [&str; 5] = ["rel_error", "rmse", "nrmse", "max_error", "skill"];
+const METRICS: [&str; 6] = [
+    "rel_error",
+    "rmse",
+    "nrmse",
+    "max_error",
+    "baseline_nrmse",
+    "skill",
+];
 
 impl Column {
     fn new(quantity: &str, method: &str, metric: &str) -> Self {
@@ -504,6 +511,7 @@ fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u
                     ("rmse", Some(s.rmse)),
                     ("nrmse", s.nrmse),
                     ("max_error", Some(s.max_error)),
+                    ("baseline_nrmse", s.baseline_nrmse),
                     ("skill", s.skill),
                 ] {
                     // A zero truth has no NRMSE or skill: the cell stays empty ("n/a").

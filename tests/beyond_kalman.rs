@@ -6,16 +6,16 @@
 //! Pins (NRMSE of `τ̂_ext` against the truth after 2 s; the estimate for
 //! sample `k` is compared with the torque held over `[t_{k-1}, t_k)`, the last
 //! one the encoder has seen):
-//! - the harmonic model at the forcing frequency: ≤ 3 % for sines at 1, 3 and
-//!   5 rad/s, ≤ 10 % for a sine at half the first mode (25.9 rad/s);
+//! - the harmonic model at the forcing frequency: ≤ 2.5 % for sines at 1, 3 and
+//!   5 rad/s and at half the first mode (25.9 rad/s);
 //! - the same bounds with the frequency unknown: two passes
 //!   (`KalmanEstimator::filter_detecting_frequency`, the constant-rate model,
 //!   then the harmonic model at the strongest line of its estimate), and the
 //!   frequency found within 5 %;
-//! - the default tuning (constant-rate model, frequency unknown): ≤ 3 % at
-//!   1 rad/s, ≤ 10 % at 3 and 5 rad/s (its error is a gain error growing like
-//!   `ω²`: the encoder and current noise at `lab` keep its bandwidth low);
-//!   at 25.9 rad/s it is printed, not pinned (it does not track there);
+//! - the default tuning (constant-rate model, frequency unknown): ≤ 2.5 % at
+//!   1 rad/s, ≤ 5 % at 3 and ≤ 12 % at 5 rad/s (its error is a gain error growing
+//!   like `ω²`: the encoder and current noise at `lab` keep its bandwidth low); at
+//!   25.9 rad/s it does not track (worse than no estimate), pinned as such;
 //! - the time-varying filter on a short (1 s) record ends where the
 //!   steady-state one does.
 //!
@@ -90,11 +90,15 @@ fn kalman_tracks_slow_and_fast_tip_torques_at_the_lab_preset() {
     };
     let first_mode =
         modal_analysis(1.15 * 2.09e-5, &Chain::paper_table1(DAMPING)).flexible[0].natural_frequency;
+    // (frequency, bound on the default model, bound on the harmonic model): within 2×
+    // of the measured 1.42/1.38, 3.10/1.47, 7.81/1.38 %; at half the first mode the
+    // default model does not track (measured 187 %, worse than no estimate), which is
+    // pinned as such (`None`), the harmonic model 1.46 %.
     let cases = [
-        (1.0, 0.03, 0.03),
-        (3.0, 0.10, 0.03),
-        (5.0, 0.10, 0.03),
-        (0.5 * first_mode, f64::INFINITY, 0.10),
+        (1.0, Some(0.025), 0.025),
+        (3.0, Some(0.05), 0.025),
+        (5.0, Some(0.12), 0.025),
+        (0.5 * first_mode, None, 0.025),
     ];
     for (i, (w, bound_default, bound_harmonic)) in cases.into_iter().enumerate() {
         let seed = 21 + i as u64;
@@ -135,10 +139,13 @@ fn kalman_tracks_slow_and_fast_tip_torques_at_the_lab_preset() {
             (found / w - 1.0).abs() < 0.05,
             "detected {found} rad/s for {w}"
         );
-        assert!(
-            e_default <= bound_default,
-            "default NRMSE {e_default} at {w} rad/s"
-        );
+        match bound_default {
+            Some(b) => assert!(e_default <= b, "default NRMSE {e_default} at {w} rad/s"),
+            None => assert!(
+                e_default > 1.0,
+                "the default model now tracks at {w} rad/s ({e_default}): pin it with a bound"
+            ),
+        }
     }
 }
 

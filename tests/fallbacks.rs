@@ -113,14 +113,44 @@ fn an_unidentified_damping_falls_back_to_full_band_then_prior_then_a_damping_rat
     assert!(
         o.warnings
             .iter()
-            .any(|w| w.contains("fallback damping ratio")),
+            .any(|w| w.contains("fallback damping ratio, 1 % at the first mode")),
         "{:?}",
         o.warnings
     );
     assert!(
-        chain_report(&o).contains("a 1 % damping ratio at the first mode"),
+        chain_report(&o).contains("damping from the fallback damping ratio"),
         "{}",
         chain_report(&o)
+    );
+    assert_every_method_reports(&o);
+}
+
+/// Phase 2 fails outright (a 3 s rigid-band record is shorter than the time-domain fit's
+/// band limit needs: it validates, then the fit refuses it): a warning, and the run goes
+/// on with what the other phases and the model give (here the full-band fit, whose
+/// guess starts from the model's prior).
+#[test]
+fn a_failed_phase_is_a_warning_and_the_run_goes_on() {
+    let text = base().replace("use_for_estimators = true", "use_for_estimators = false");
+    let start = text.find("[identification.chain]").unwrap();
+    let end = start + text[start..].find("\n[").unwrap() + 1;
+    let text = format!(
+        "{}[identification.chain]\nduration_s = 3.0\ninput = {{ kind = \"sum_of_sines\", components = [{{ amplitude = 0.6, frequency_rad_per_s = 2.0 }}, {{ amplitude = 0.6, frequency_rad_per_s = 4.0 }}] }}\n{}",
+        &text[..start],
+        &text[end..]
+    );
+    let o = run(&text);
+    assert!(
+        o.warnings
+            .iter()
+            .any(|w| w.contains("identification.chain") && w.contains("record too short")),
+        "{:?}",
+        o.warnings
+    );
+    assert!(
+        o.warnings.iter().any(|w| w.contains("the fit failed")),
+        "{:?}",
+        o.warnings
     );
     assert_every_method_reports(&o);
 }

@@ -7,15 +7,16 @@
 //! above the nominal, 6th and 12th ripple, Coulomb friction). The model an engineer
 //! would write: CAD inertias 3 % off per mass, the design stiffness ratios 2 % off,
 //! a coupling datasheet 6 % soft, the basis without the 12th ripple and with a guessed
-//! Coulomb scale. The experiments are designed from the model (phase 2's lines at
+//! Coulomb scale, a current-noise figure 20 % below the sensor's; the odd lengths have
+//! no damping prior (the fallback damping ratio then serves). The experiments are designed from the model (phase 2's lines at
 //! 5, 9 and 13 % of the model's first mode, shapers at the model's modes); the external
 //! torque is a sine on the last mass at 4 % of the first mode, unshaped.
 //!
 //! Every run must complete with a full report (every method's signals, every parameter
 //! finite, no NaN metric) and the corrected rigid-band k must be within the bound
-//! below: measured over these eight chains, the worst |error| is about 8 % (the 2.9 %
-//! anchor error of the +3 % torque constant included), so the bound is 15 %; the Kalman
-//! external torque is worst at n = 8 (5.7 %), bound 10 %.
+//! below: measured over these eight chains, the worst |error| is 5.1 % (the 2.9 %
+//! anchor error of the +3 % torque constant included), so the bound is 10 %; the Kalman
+//! external torque is worst at n = 8 (6.8 %), bound 10 %.
 
 use flexsense::scenario::{self, convert};
 use flexsense::simulated;
@@ -23,7 +24,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// The bound on the corrected rigid-band k over the random chains (module docs).
-const STIFFNESS_BOUND: f64 = 0.15;
+const STIFFNESS_BOUND: f64 = 0.10;
 /// The bound on the Kalman external-torque NRMSE over the random chains (module docs).
 const KALMAN_BOUND: f64 = 0.10;
 
@@ -57,6 +58,13 @@ fn scenario_text(n: usize, seed: u64) -> String {
     ratios[0] = 1.0;
     let prior_k: Vec<f64> = ratios.iter().map(|r| 0.94 * k[0] * r).collect();
     let prior_b: Vec<f64> = b.iter().map(|x| 1.2 * x).collect();
+    // Odd lengths get no damping prior: phase 2's B, when not identified, then falls
+    // back to a 1 % damping ratio at the first mode.
+    let damping_line = if n % 2 == 1 {
+        String::new()
+    } else {
+        format!("damping_nms_per_rad = {}\n", list(&prior_b))
+    };
     // The model's first free-motor mode, for the input design.
     let chain = flexsense_sim::Chain {
         inertias: model_j.clone(),
@@ -106,10 +114,10 @@ coulomb_velocity_scale_rad_per_s = 0.05
 inertias_kgm2 = {}
 stiffness_ratios = {}
 stiffness_nm_per_rad = {}
-damping_nms_per_rad = {}
-
+{damping_line}
 [model.sensors]
 preset = "lab"
+current_noise_std_a = 0.004
 
 [identification.actuator]
 duration_s = 12.0
@@ -146,7 +154,6 @@ methods = ["paper", "rigid", "kalman"]
         list(&model_j),
         list(&ratios),
         list(&prior_k),
-        list(&prior_b),
         0.6 * torque_w,
     )
 }

@@ -9,18 +9,30 @@
 //! total inertia with k and B, so an inertia error of the model leaves k alone: the
 //! fitted values do not depend on the given ΣJ, and what is left is the inertias'
 //! shape. Measured (this test prints the table): k within 0.5 % for every inertia case
-//! (0.2 % with the exact model), ΣJ within 0.03 %, Kalman external torque 1.8-2.4 %;
-//! with the 12th ripple left out of the basis k is 0.14 % off and the Kalman estimate
-//! 1.8 %. The rigid-band B is 2-10× off in every case (sometimes significant by its
-//! standard error, so used; the Kalman figure of 2.4 % is those cases). Held at the
-//! model's ΣJ instead, the same fit is 24 % off at 1 % and 118 % at 5 % (crates/
-//! estimators, `stiffness_identification` module docs). Bounds: k 1 % (the issue's
-//! goal), ΣJ 1 %, Kalman 5 %, no failed run.
+//! (0.2 % with the exact model), ΣJ within 0.03 %, Kalman external torque 1.8-2.4 %,
+//! paper chain 15.7-16.1 % (its differentiators' lag); with the 12th ripple left out of
+//! the basis k is 0.14 % off and the Kalman estimate 1.8 %. The rigid-band B is 2-10×
+//! off in every case (sometimes significant by its standard error, so used; the Kalman
+//! figure of 2.4 % is those cases). Held at the model's ΣJ instead, the same fit is
+//! 24 % off at 1 % and 118 % at 5 % (crates/estimators, `stiffness_identification`
+//! module docs). The bounds below are within 2× of the worst case; no run may fail.
 
 use flexsense::scenario::{self, convert};
 use flexsense::simulated::{self, Outcome};
 
 const TRUE_J: [f64; 3] = [5.1529e-4, 5.1529e-4, 6.1927e-4];
+
+/// |k error|: inside the issue's goal of 1 % and within 2× of the measured worst, 0.49 %.
+const K_BOUND: f64 = 0.0095;
+/// |ΣJ error| (measured worst: 0.029 %).
+const TOTAL_BOUND: f64 = 0.00055;
+/// |B error| of the rigid band, which sees B at a thousandth of the signal (measured
+/// worst: 965 %): pinned so that it does not get worse unnoticed.
+const B_BOUND: f64 = 15.0;
+/// Kalman external-torque NRMSE (measured worst: 2.43 %).
+const KALMAN_BOUND: f64 = 0.045;
+/// Paper-chain external-torque NRMSE at g_d = 80 rad/s (measured worst: 16.1 %, its lag).
+const PAPER_BOUND: f64 = 0.3;
 
 fn scenario(model_j: [f64; 3], basis: &str) -> String {
     let list = |v: &[f64]| {
@@ -96,7 +108,8 @@ signal = {{ kind = "sine", amplitude = 0.02, frequency_rad_per_s = 2.0 }}
 
 [estimators]
 bandwidth_rad_per_s = 300.0
-methods = ["rigid", "kalman"]
+differentiator = {{ kind = "filtered", bandwidth_rad_per_s = 80.0 }}
+methods = ["paper", "rigid", "kalman"]
 "#,
         list(&TRUE_J),
         list(&model_j),
@@ -116,8 +129,9 @@ fn run(text: &str) -> Outcome {
     simulated::execute(&plan, &mut |_, _| {}).unwrap_or_else(|e| panic!("the run failed: {e:#}"))
 }
 
-/// (k error, B error, ΣJ error, Kalman external-torque NRMSE) of a run, signed relative errors.
-fn figures(o: &Outcome) -> (f64, f64, f64, f64) {
+/// (k error, B error, ΣJ error, Kalman and paper-chain external-torque NRMSE) of a run,
+/// signed relative errors.
+fn figures(o: &Outcome) -> (f64, f64, f64, f64, f64) {
     let rel = |name: &str| {
         let p = o
             .parameters
@@ -126,17 +140,19 @@ fn figures(o: &Outcome) -> (f64, f64, f64, f64) {
             .unwrap_or_else(|| panic!("no {name}"));
         p.estimate / p.truth.unwrap() - 1.0
     };
-    let kalman = o
-        .signals
-        .iter()
-        .find(|s| s.name == "external_torque" && s.method == "kalman")
-        .and_then(|s| s.nrmse)
-        .expect("Kalman external torque");
+    let torque = |m: &str| {
+        o.signals
+            .iter()
+            .find(|s| s.name == "external_torque" && s.method == m)
+            .and_then(|s| s.nrmse)
+            .unwrap_or_else(|| panic!("{m} external torque"))
+    };
     (
         rel("stiffness"),
         rel("damping"),
         rel("total_inertia"),
-        kalman,
+        torque("kalman"),
+        torque("paper"),
     )
 }
 
@@ -164,22 +180,24 @@ fn k_survives_inertia_errors_up_to_ten_percent_and_an_unmodelled_ripple() {
         r#"["current", "velocity", "acceleration", "coulomb", "ripple:6"]"#,
     ));
     println!(
-        "{:<30} {:>9} {:>10} {:>9} {:>10}",
-        "case", "k", "B", "ΣJ", "Kalman"
+        "{:<30} {:>9} {:>10} {:>9} {:>10} {:>10}",
+        "case", "k", "B", "ΣJ", "Kalman", "paper"
     );
     for (name, j, basis) in &cases {
         let o = run(&scenario(*j, basis));
-        let (k, b, total, kalman) = figures(&o);
+        let (k, b, total, kalman, paper) = figures(&o);
         println!(
-            "{name:<30} {:>+8.3}% {:>+9.1}% {:>+8.3}% {:>9.2}%",
+            "{name:<30} {:>+8.3}% {:>+9.1}% {:>+8.3}% {:>9.2}% {:>9.2}%",
             100.0 * k,
             100.0 * b,
             100.0 * total,
-            100.0 * kalman
+            100.0 * kalman,
+            100.0 * paper
         );
-        assert!(k.abs() < 0.01, "{name}: k {k}");
-        assert!(total.abs() < 0.01, "{name}: ΣJ {total}");
-        assert!(kalman < 0.05, "{name}: Kalman {kalman}");
-        assert!(b.is_finite(), "{name}: B {b}");
+        assert!(k.abs() < K_BOUND, "{name}: k {k}");
+        assert!(total.abs() < TOTAL_BOUND, "{name}: ΣJ {total}");
+        assert!(b.abs() < B_BOUND, "{name}: B {b}");
+        assert!(kalman < KALMAN_BOUND, "{name}: Kalman {kalman}");
+        assert!(paper < PAPER_BOUND, "{name}: paper {paper}");
     }
 }

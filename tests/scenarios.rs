@@ -44,8 +44,9 @@ fn check(name: &str) {
 /// The floor of a dimensionless bound whose value is at numerical precision.
 const FLOOR: f64 = 1e-4;
 
-/// Every bound of a run that does not bite: above 2× its value (and above [`FLOOR`]), or,
-/// for an NRMSE, at or above the NRMSE of the signal's zero baseline.
+/// Every bound of a run that does not bite: above 2× its value (a dimensionless one may
+/// sit at [`FLOOR`]), or, for an NRMSE, at or above the NRMSE of the signal's zero
+/// baseline (1 against the lagged truth).
 fn loose_bounds(outcome: &simulated::Outcome) -> Vec<String> {
     let mut out = Vec::new();
     for e in &outcome.expectations {

@@ -279,6 +279,44 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         })
     };
 
+    // A `known` phase runs no experiment: its experiment fields would be silently unused.
+    if let Some(p) = &f.identification.actuator
+        && p.known.is_some()
+    {
+        for (field, set) in [
+            ("duration_s", p.duration_s.is_some()),
+            ("settle_s", p.settle_s.is_some()),
+            ("input", p.input.is_some()),
+            ("anchor", p.anchor.is_some()),
+        ] {
+            if set {
+                return Err(ctx.err(
+                    &format!("identification.actuator.{field}"),
+                    "only for a measured phase: remove it or the `known` line",
+                ));
+            }
+        }
+    }
+    if let Some(p) = &f.identification.chain
+        && p.known.is_some()
+    {
+        for (field, set) in [
+            ("duration_s", p.duration_s.is_some()),
+            ("settle_s", p.settle_s.is_some()),
+            ("input", p.input.is_some()),
+            ("use_mode", p.use_mode.is_some()),
+            ("fit", p.fit.is_some()),
+            ("lines_rad_per_s", p.lines_rad_per_s.is_some()),
+        ] {
+            if set {
+                return Err(ctx.err(
+                    &format!("identification.chain.{field}"),
+                    "only for a measured phase: remove it or the `known` line",
+                ));
+            }
+        }
+    }
+
     // Phase 1.
     let mut actuator_sim = None;
     let actuator_setup = match &f.identification.actuator {
@@ -507,6 +545,48 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     }
     check_sim(&ctx, &run, "run")?;
 
+    // Inputs shaped at the model's modes depend on the model fields that set them: when
+    // one of those is an oracle, so is every output of the experiment it excites.
+    let mut shaped = vec![&f.run.input];
+    shaped.extend(
+        f.run
+            .external_torques
+            .iter()
+            .filter_map(|e| e.signal.as_ref()),
+    );
+    shaped.extend(
+        f.identification
+            .actuator
+            .as_ref()
+            .and_then(|p| p.input.as_ref()),
+    );
+    shaped.extend(
+        f.identification
+            .chain
+            .as_ref()
+            .and_then(|p| p.input.as_ref()),
+    );
+    if shaped.iter().any(|s| uses_model_modes(s)) {
+        const MODE_FIELDS: [&str; 4] = [
+            "model.actuator.inertia_kgm2",
+            "model.chain.inertias_kgm2",
+            "model.chain.stiffness_nm_per_rad",
+            "model.chain.damping_nms_per_rad",
+        ];
+        let fed: Vec<String> = model
+            .oracles
+            .iter()
+            .filter(|o| MODE_FIELDS.contains(&o.field.as_str()))
+            .map(|o| format!("{} (the shapers' modes)", o.field))
+            .collect();
+        for field in fed {
+            model.oracles.push(Oracle {
+                field,
+                scope: OracleScope::Actuator,
+            });
+        }
+    }
+
     // Estimators.
     let estimators = crate::estimators_section::validate(
         &ctx.src,
@@ -634,6 +714,19 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         run_samples,
         expect,
     })
+}
+
+/// True when a signal (or one inside it) is shaped at the default modes, the model's.
+fn uses_model_modes(s: &SignalSpec) -> bool {
+    match s {
+        SignalSpec::Shaped {
+            signal,
+            modes_rad_per_s,
+            ..
+        } => modes_rad_per_s.is_none() || uses_model_modes(signal),
+        SignalSpec::Sum { terms } => terms.iter().any(uses_model_modes),
+        _ => false,
+    }
 }
 
 /// The true actuator as known values: every term the plant has, at its true value,

@@ -392,9 +392,11 @@ pub struct Identification {
 }
 
 /// `[identification.fullband]`: a multisine designed around the chain's resonances
-/// (from a first guess), and a fit of the driving-point impedance at its lines. Its
-/// k and B are reported beside phase 2's (method `fullband`); the estimators use phase 2's
-/// unless `use_for_estimators = true`.
+/// (from a first guess), and a fit of the driving-point impedance at its lines (k, B and
+/// one scale of the model's inertias). Its values are reported beside phase 2's (method
+/// `fullband`); the estimators use phase 2's where it identified them, the full-band
+/// values where it did not, and the full-band values throughout with
+/// `use_for_estimators = true`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FullbandPhase {

@@ -1,9 +1,10 @@
 //! flexsense-estimators: sensorless torque estimation for a motor driving a
 //! flexible chain of `n` lumped inertias, from what a real drive measures —
 //! the motor **current**, **encoder angle** and **velocity** at the control
-//! rate — plus the nominal actuator parameters, the known inertias `J_1..J_n`
-//! and the sample period. It never sees ground truth and does not depend on
-//! the simulator: the same code runs on logs from a real rig.
+//! rate — plus the nominal actuator parameters, the model's inertias `J_1..J_n`
+//! (their shape; the rigid-band fit identifies their total) and the sample
+//! period. It never sees ground truth and does not depend on the simulator: the
+//! same code runs on logs from a real rig.
 //!
 //! # Primer: types and the paper's equations
 //!

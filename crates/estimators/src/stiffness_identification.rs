@@ -5,7 +5,8 @@
 //! `[Q[θ_m] - ∬τ̂_ref/ΣJ,  Q[θ̇_m] - ∫τ̂_ref/ΣJ,  t,  1]`, which is eq. 27 with the
 //! rigid-motion estimate of eq. 26 substituted, so the integration constants
 //! `c1, c2` are solved jointly with `k', B'` (coefficients `-k'c1` and
-//! `-k'c2 - B'c1` of the last two columns). `θ_m` passes through the same `Q`
+//! `-k'c2 - B'c1` of the last two columns), and by default a fifth column
+//! `∬τ̂_ref/ΣJ` that fits ΣJ too ("Total inertia" below). `θ_m` passes through the same `Q`
 //! as `τ̂_ref`, so both sides carry the same lag.
 //!
 //! # Paper vs corrected
@@ -223,7 +224,9 @@ impl RigidRecord {
 /// Offline stiffness/damping identification (module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct StiffnessIdentification {
-    /// Chain inertias `J_1..J_n`, kg·m² (known).
+    /// Chain inertias `J_1..J_n`, kg·m², as given (a CAD model): their shape `J_i/ΣJ`
+    /// always, their total only when [`Self::fit_total_inertia`] is off (else the start
+    /// of the fit).
     pub inertias: Vec<f64>,
     /// Per-link stiffness ratios `k_j/k` (default all 1: uniform chain). The fit returns the scale `k`.
     pub stiffness_ratios: Vec<f64>,
@@ -505,6 +508,8 @@ impl StiffnessIdentification {
                         }
                     }
                 }
+                // The last pass decides: its note (or none) is the report's.
+                notes.clear();
                 match outcome {
                     Ok(()) => fitted = true,
                     Err(why) => {
@@ -547,9 +552,6 @@ impl StiffnessIdentification {
         r.total_inertia_se = total_se;
         r.total_inertia_fitted = fitted;
         r.model_total_inertia = model_total;
-        if notes.len() > 1 {
-            notes.truncate(1);
-        }
         r.notes = notes;
         Ok(r)
     }
