@@ -47,6 +47,10 @@ pub struct Channel {
     pub values: Vec<f64>,
 }
 
+/// A consumer of series chunk by chunk (a live recording): each call gets consecutive
+/// samples' times and their channels.
+pub type SeriesSink<'a> = dyn FnMut(&[f64], &[Channel]) -> anyhow::Result<()> + 'a;
+
 /// A text report (identification results, run summary), markdown.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TextReport {

@@ -333,17 +333,29 @@ pub fn add_other_fit(plan: &mut scenario::convert::Plan) {
     }
 }
 
-/// Run a scenario with everything on; returns the plan's settle and sample period with the outcome.
+/// Run a scenario with everything on; returns the plan's settle and sample period with the
+/// outcome. With a `recorder` whose sink is a viewer, the main run streams to it.
 pub fn execute(
     path: &Path,
     seed: Option<u64>,
     progress: Progress<'_>,
 ) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
+    execute_recorded(path, seed, progress, None)
+}
+
+/// [`execute`] streaming to `recorder` (when its sink is a viewer).
+pub fn execute_recorded(
+    path: &Path,
+    seed: Option<u64>,
+    progress: Progress<'_>,
+    recorder: Option<&mut crate::recording::Recorder>,
+) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
     let s = scenario_with_everything(path)?;
     let mut plan = scenario::convert::plan(&s, seed)?;
     add_other_fit(&mut plan);
-    let outcome = simulated::execute(&plan, progress)
-        .with_context(|| format!("{}: the run failed", path.display()))?;
+    let outcome =
+        simulated::execute_recorded(&plan, &format!("{}_compare", plan.name), recorder, progress)
+            .with_context(|| format!("{}: the run failed", path.display()))?;
     let report = report(&outcome, plan.settle(), plan.run.timing.sample_period);
     Ok((plan, outcome, report))
 }
@@ -355,29 +367,20 @@ pub fn write_json(path: &Path, report: &CompareReport) -> Result<()> {
         .with_context(|| format!("cannot write the report {}", path.display()))
 }
 
-/// `flexsense compare SCENARIO`: run, print both tables, write the report and the recording.
+/// `flexsense compare SCENARIO`: run, print both tables, write the report and the recording
+/// (`recorder`: every method overlaid; `out/<name>_compare.rrd` for a file without a path).
 pub fn run_cli(
     path: &Path,
-    save: Option<std::path::PathBuf>,
-    no_rerun: bool,
+    mut recorder: Option<crate::recording::Recorder>,
     report_path: Option<&Path>,
     seed: Option<u64>,
 ) -> Result<()> {
-    let bar = indicatif::ProgressBar::with_draw_target(
-        Some(1000),
-        indicatif::ProgressDrawTarget::stderr(),
-    );
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} {msg:<26} [{bar:30}] {percent:>3}% {elapsed}",
-        )
-        .expect("valid template"),
-    );
+    let bar = crate::report::progress_bar();
     let mut progress = |what: &str, frac: f64| {
         bar.set_message(what.to_owned());
         bar.set_position((frac * 1000.0) as u64);
     };
-    let (plan, outcome, report) = execute(path, seed, &mut progress)?;
+    let (plan, outcome, report) = execute_recorded(path, seed, &mut progress, recorder.as_mut())?;
     bar.finish_and_clear();
     println!("scenario {}: {}", plan.name, plan.description);
     println!(
@@ -409,19 +412,10 @@ pub fn run_cli(
         write_json(p, &report)?;
         println!("report written to {}", p.display());
     }
-    if !no_rerun {
-        let p = save.unwrap_or_else(|| {
-            std::path::PathBuf::from("out").join(format!("{}_compare.rrd", plan.name))
-        });
-        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-        }
-        crate::recording::record(&crate::recording::Sink::File(p.clone()), &outcome.data)?;
+    if let Some(r) = recorder {
         println!(
-            "recording written to {} (every method overlaid; open it with: rerun {})",
-            p.display(),
-            p.display()
+            "{} (every method overlaid)",
+            r.finish(&outcome.data, &format!("{}_compare.rrd", plan.name))?
         );
     }
     Ok(())

@@ -13,7 +13,7 @@ use anyhow::{Context, Result, bail};
 use flexsense_estimators::sample::MeasuredSample;
 use serde::Serialize;
 
-use crate::channels::{PhaseRecord, RunData, Source, TextReport};
+use crate::channels::{Channel, PhaseRecord, RunData, Source, TextReport};
 use crate::estimation::{self, Identified, Progress};
 use crate::logs::{self, Encoder, Warning};
 use crate::metrics::ParameterResult;
@@ -98,6 +98,17 @@ fn phase_record(phase: &'static str, log: &logs::Log) -> PhaseRecord {
 /// Run the estimators on measured logs with a rig file's settings: the same stages as a
 /// simulated run ([`crate::estimation`]), without the full-band phase.
 pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Result<Estimated> {
+    estimate_logs_streaming(rig, paths, progress, &mut |_, _| Ok(()))
+}
+
+/// [`estimate_logs`], handing the run log's measured channels to `shown` as soon as the
+/// log is read, before the estimators run (a live recording).
+pub fn estimate_logs_streaming(
+    rig: &Rig,
+    paths: &LogPaths,
+    progress: Progress<'_>,
+    shown: &mut crate::channels::SeriesSink<'_>,
+) -> Result<Estimated> {
     let setup = &rig.setup;
     let mut warnings = Vec::new();
     let mut phases = Vec::new();
@@ -138,6 +149,28 @@ pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Res
         _ => None,
     };
     let run = read_log(rig, &paths.run, LogKind::Run, &mut warnings)?;
+    if run.time.len() > 1 {
+        let len = run.time.len() - 1;
+        let column = |quantity: &str, unit: &'static str, v: Vec<f64>| Channel {
+            quantity: quantity.into(),
+            source: Source::Measured,
+            unit,
+            values: v,
+        };
+        let s = &run.samples[..len];
+        shown(
+            &run.time[..len],
+            &[
+                column("motor.angle", "rad", s.iter().map(|x| x.angle).collect()),
+                column(
+                    "motor.velocity",
+                    "rad/s",
+                    s.iter().map(|x| x.velocity).collect(),
+                ),
+                column("motor.current", "A", s.iter().map(|x| x.current).collect()),
+            ],
+        )?;
+    }
     let actuator = estimation::identify_actuator(setup, unloaded.as_deref())
         .with_context(|| unloaded_context(paths))?;
     let mut notes = Vec::new();
@@ -190,6 +223,13 @@ pub fn estimate_logs(rig: &Rig, paths: &LogPaths, progress: Progress<'_>) -> Res
         title: "Run summary".into(),
         markdown: summary_markdown(rig, paths, &parameters, &signals, &notes),
     });
+    reports.insert(
+        0,
+        TextReport {
+            title: crate::report::SCORECARD.into(),
+            markdown: crate::report::scorecard(&parameters, &[]),
+        },
+    );
     data.reports = reports;
     Ok(Estimated {
         data,
@@ -404,13 +444,29 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
 pub fn run_cli(
     rig_path: &Path,
     paths: &LogPaths,
-    save: Option<PathBuf>,
-    no_rerun: bool,
+    mut recorder: Option<crate::recording::Recorder>,
     report: Option<&Path>,
     csv: Option<&Path>,
 ) -> Result<()> {
     let rig = rig::load(rig_path)?;
-    let e = estimate_logs(&rig, paths, &mut |_, _| {})?;
+    if let Some(r) = recorder.as_mut() {
+        // The run log's length is known once read: it streams in one chunk.
+        r.start(&rig.name, rig.setup.sample_period, 0)?;
+    }
+    let bar = crate::report::progress_bar();
+    let mut progress = |what: &str, frac: f64| {
+        bar.set_message(what.to_owned());
+        bar.set_position((frac * 1000.0) as u64);
+    };
+    // A viewer sink sees the run log before the estimators run on it.
+    let mut shown = |time: &[f64], channels: &[Channel]| -> Result<()> {
+        match recorder.as_mut() {
+            Some(r) => r.stream(time, channels),
+            None => Ok(()),
+        }
+    };
+    let e = estimate_logs_streaming(&rig, paths, &mut progress, &mut shown)?;
+    bar.finish_and_clear();
     for w in &e.warnings {
         eprintln!("warning: {w}");
     }
@@ -444,18 +500,8 @@ pub fn run_cli(
             dir.display()
         );
     }
-    if !no_rerun {
-        let p = save.unwrap_or_else(|| PathBuf::from("out").join(format!("{}.rrd", rig.name)));
-        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-        }
-        crate::recording::record(&crate::recording::Sink::File(p.clone()), &e.data)?;
-        println!(
-            "recording written to {} (open it with: rerun {})",
-            p.display(),
-            p.display()
-        );
+    if let Some(r) = recorder {
+        println!("{}", r.finish(&e.data, &format!("{}.rrd", rig.name))?);
     }
     Ok(())
 }

@@ -870,6 +870,13 @@ pub fn run_estimators(
                     "N·m",
                     out[1..=len].iter().map(|e| e.external_torque).collect(),
                 ));
+                // The σ the filter believes for τ̂_ext (the recording draws ±2σ from it).
+                channels.push(est(
+                    "external_torque.std",
+                    "kalman",
+                    "N·m",
+                    out[1..=len].iter().map(|e| e.external_torque_std).collect(),
+                ));
             }
             Err(e) => warnings.push(format!("method \"kalman\" left out: {e}")),
         }

@@ -7,10 +7,9 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use flexsense::recording::{self, Sink};
+use flexsense::recording::{RecordOptions, Recorder, Sink};
 use flexsense::simulated::{self, Outcome};
 use flexsense::{report, scenario};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 #[derive(Parser)]
 #[command(
@@ -23,24 +22,75 @@ struct Cli {
     command: Command,
 }
 
+/// The recording of `run`, `compare` and `estimate` (one set, shared).
+#[derive(clap::Args, Debug, Clone)]
+struct RecordingArgs {
+    /// Write the Rerun recording here (default: out/<name>.rrd).
+    #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["spawn", "connect", "no_rerun"])]
+    save: Option<PathBuf>,
+    /// Open the Rerun viewer (`rerun` must be on PATH) and stream the run to it while it computes.
+    #[arg(long, conflicts_with_all = ["connect", "no_rerun"])]
+    spawn: bool,
+    /// Stream to a running viewer while the run computes, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long, value_name = "URL", conflicts_with = "no_rerun")]
+    connect: Option<String>,
+    /// Write no recording at all.
+    #[arg(long)]
+    no_rerun: bool,
+    /// Rate of the 3D view's poses, ghosts and arrows, and of the absolute-angle plots, in
+    /// the recording, Hz.
+    #[arg(long, value_name = "HZ", default_value_t = RecordOptions::DISPLAY_RATE, value_parser = rate)]
+    display_rate: f64,
+    /// Rate of the recorded signal plots, Hz (box means of the samples; a rate at or above
+    /// the control rate records every sample; a low one keeps a long run's file small).
+    #[arg(long, value_name = "HZ", default_value_t = RecordOptions::SIGNAL_RATE, value_parser = rate)]
+    signal_rate: f64,
+    /// Most points of one recorded series: a longer run is recorded at a lower rate
+    /// (the CSV and the report keep every sample).
+    #[arg(long, value_name = "N", default_value_t = RecordOptions::MAX_POINTS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    max_points: usize,
+}
+
+fn rate(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("{s:?} is not a number"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be a finite rate > 0 Hz, got {s}"))
+    }
+}
+
+impl RecordingArgs {
+    /// The recorder these arguments ask for (`None`: `--no-rerun`).
+    fn recorder(&self) -> Option<Recorder> {
+        let sink = if self.no_rerun {
+            return None;
+        } else if self.spawn {
+            Sink::Spawn
+        } else if let Some(url) = &self.connect {
+            Sink::Connect(url.clone())
+        } else {
+            Sink::File(self.save.clone().unwrap_or_default())
+        };
+        Some(Recorder::new(
+            sink,
+            RecordOptions {
+                display_rate: self.display_rate,
+                signal_rate: self.signal_rate,
+                max_points: self.max_points,
+            },
+        ))
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a scenario: identification phases, main run, estimators; print the summary, write a recording.
     Run {
         /// Scenario file (TOML).
         scenario: PathBuf,
-        /// Write the Rerun recording here (default: out/<scenario name>.rrd).
-        #[arg(long, value_name = "FILE.rrd")]
-        save: Option<PathBuf>,
-        /// Open the Rerun viewer (`rerun` must be on PATH) and stream to it.
-        #[arg(long, conflicts_with_all = ["connect", "no_rerun"])]
-        spawn: bool,
-        /// Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
-        #[arg(long, value_name = "URL", conflicts_with = "no_rerun")]
-        connect: Option<String>,
-        /// Write no recording at all.
-        #[arg(long)]
-        no_rerun: bool,
+        #[command(flatten)]
+        recording: RecordingArgs,
         /// Write the JSON report here.
         #[arg(long, value_name = "FILE.json")]
         report: Option<PathBuf>,
@@ -69,12 +119,8 @@ enum Command {
         /// The main run's log.
         #[arg(long, value_name = "LOG.csv")]
         run: PathBuf,
-        /// Write the Rerun recording here (default: out/<rig name>.rrd).
-        #[arg(long, value_name = "FILE.rrd", conflicts_with = "no_rerun")]
-        save: Option<PathBuf>,
-        /// Write no recording.
-        #[arg(long)]
-        no_rerun: bool,
+        #[command(flatten)]
+        recording: RecordingArgs,
         /// Write the JSON report here.
         #[arg(long, value_name = "FILE.json")]
         report: Option<PathBuf>,
@@ -95,12 +141,8 @@ enum Command {
     Compare {
         /// Scenario file (TOML).
         scenario: PathBuf,
-        /// Write the Rerun recording here (default: out/<scenario name>_compare.rrd).
-        #[arg(long, value_name = "FILE.rrd", conflicts_with = "no_rerun")]
-        save: Option<PathBuf>,
-        /// Write no recording.
-        #[arg(long)]
-        no_rerun: bool,
+        #[command(flatten)]
+        recording: RecordingArgs,
         /// Write the JSON report (the `run --report` document with each signal's lag).
         #[arg(long, value_name = "FILE.json")]
         report: Option<PathBuf>,
@@ -182,40 +224,34 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
     match command {
         Command::Run {
             scenario,
-            save,
-            spawn,
-            connect,
-            no_rerun,
+            recording,
             report,
             csv,
             seed,
             export_logs,
         } => {
-            let sink = if no_rerun {
-                None
-            } else if spawn {
-                Some(Sink::Spawn)
-            } else if let Some(url) = connect {
-                Some(Sink::Connect(url))
-            } else {
-                Some(Sink::File(save.unwrap_or_default()))
-            };
-            run(&scenario, sink, report.as_deref(), csv.as_deref(), seed)
-                .and_then(|(plan, outcome)| {
-                    let Some(dir) = export_logs else {
-                        return Ok(());
-                    };
-                    let files = flexsense::estimate::export_logs(&dir, &plan, &outcome)?;
-                    println!("logs and rig file written to {}: {}", dir.display(), {
-                        let names: Vec<String> = files
-                            .iter()
-                            .filter_map(|f| Some(f.file_name()?.to_string_lossy().into_owned()))
-                            .collect();
-                        names.join(", ")
-                    });
-                    Ok(())
-                })
-                .map_err(ScenarioFailure)?;
+            run(
+                &scenario,
+                recording.recorder(),
+                report.as_deref(),
+                csv.as_deref(),
+                seed,
+            )
+            .and_then(|(plan, outcome)| {
+                let Some(dir) = export_logs else {
+                    return Ok(());
+                };
+                let files = flexsense::estimate::export_logs(&dir, &plan, &outcome)?;
+                println!("logs and rig file written to {}: {}", dir.display(), {
+                    let names: Vec<String> = files
+                        .iter()
+                        .filter_map(|f| Some(f.file_name()?.to_string_lossy().into_owned()))
+                        .collect();
+                    names.join(", ")
+                });
+                Ok(())
+            })
+            .map_err(ScenarioFailure)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Estimate {
@@ -223,8 +259,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
             unloaded,
             rigid,
             run,
-            save,
-            no_rerun,
+            recording,
             report,
             csv,
         } => {
@@ -236,8 +271,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
             flexsense::estimate::run_cli(
                 &rig,
                 &paths,
-                save,
-                no_rerun,
+                recording.recorder(),
                 report.as_deref(),
                 csv.as_deref(),
             )
@@ -247,7 +281,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
         Command::Check { scenarios, seed } => {
             let mut all_pass = true;
             for path in &scenarios {
-                let (plan, outcome) = execute(path, seed).map_err(ScenarioFailure)?;
+                let (plan, outcome) = execute(path, seed, None).map_err(ScenarioFailure)?;
                 println!("== {} ({})", plan.name, path.display());
                 if outcome.expectations.is_empty() {
                     println!("no [expect] bounds in this scenario");
@@ -266,12 +300,11 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioFailure> {
         }
         Command::Compare {
             scenario,
-            save,
-            no_rerun,
+            recording,
             report,
             seed,
         } => {
-            flexsense::compare::run_cli(&scenario, save, no_rerun, report.as_deref(), seed)
+            flexsense::compare::run_cli(&scenario, recording.recorder(), report.as_deref(), seed)
                 .map_err(ScenarioFailure)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -312,18 +345,18 @@ fn load(path: &Path, seed: Option<u64>) -> Result<scenario::convert::Plan> {
     Ok(scenario::convert::plan(&s, seed)?)
 }
 
-fn execute(path: &Path, seed: Option<u64>) -> Result<(scenario::convert::Plan, Outcome)> {
+fn execute(
+    path: &Path,
+    seed: Option<u64>,
+    recorder: Option<&mut Recorder>,
+) -> Result<(scenario::convert::Plan, Outcome)> {
     let plan = load(path, seed)?;
-    let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} {msg:<26} [{bar:30}] {percent:>3}% {elapsed}")
-            .expect("valid template"),
-    );
+    let bar = flexsense::report::progress_bar();
     let mut progress = |what: &str, frac: f64| {
         bar.set_message(what.to_owned());
         bar.set_position((frac * 1000.0) as u64);
     };
-    let outcome = simulated::execute(&plan, &mut progress)
+    let outcome = simulated::execute_recorded(&plan, &plan.name, recorder, &mut progress)
         .with_context(|| format!("{}: the run failed", path.display()))?;
     bar.finish_and_clear();
     eprint!("{}", report::warning_lines(&outcome.warnings));
@@ -332,12 +365,12 @@ fn execute(path: &Path, seed: Option<u64>) -> Result<(scenario::convert::Plan, O
 
 fn run(
     path: &Path,
-    sink: Option<Sink>,
+    mut recorder: Option<Recorder>,
     report_path: Option<&Path>,
     csv: Option<&Path>,
     seed: Option<u64>,
 ) -> Result<(scenario::convert::Plan, Outcome)> {
-    let (plan, outcome) = execute(path, seed)?;
+    let (plan, outcome) = execute(path, seed, recorder.as_mut())?;
     println!("scenario {}: {}", plan.name, plan.description);
     println!(
         "{} samples at {} s ({} masses), seed {}\n",
@@ -374,29 +407,11 @@ fn run(
             dir.display()
         );
     }
-    match sink {
-        None => {}
-        Some(Sink::File(p)) => {
-            let p = if p.as_os_str().is_empty() {
-                PathBuf::from("out").join(format!("{}.rrd", plan.name))
-            } else {
-                p
-            };
-            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("cannot create {}", dir.display()))?;
-            }
-            recording::record(&Sink::File(p.clone()), &outcome.data)?;
-            println!(
-                "recording written to {} (open it with: rerun {})",
-                p.display(),
-                p.display()
-            );
-        }
-        Some(s) => {
-            recording::record(&s, &outcome.data)?;
-            println!("recording streamed to the viewer");
-        }
+    if let Some(r) = recorder {
+        println!(
+            "{}",
+            r.finish(&outcome.data, &format!("{}.rrd", plan.name))?
+        );
     }
     Ok((plan, outcome))
 }

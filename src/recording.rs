@@ -7,7 +7,11 @@
 //!   sent as one column per series ([`rerun::RecordingStream::send_columns`]),
 //!   plus a static [`rerun::SeriesLines`] (name, colour, width). Truth and all
 //!   estimates of a quantity share the parent, so one time-series view with
-//!   origin `signals/mass2/angle` overlays them. See [`series_entity`].
+//!   origin `signals/mass2/angle` overlays them. See [`series_entity`]. A method's
+//!   `<quantity>.std` channel (the Kalman filter's σ of τ̂_ext) is drawn as
+//!   `<label>_plus_2sigma` and `<label>_minus_2sigma` beside its estimate.
+//! * `errors/<quantity>/<label>`: estimate − truth of every judged quantity
+//!   ([`crate::metrics::is_judged`]) that has a truth. See [`error_entity`].
 //! * `world/`: the 3D chain along +X. `world/motor` and `world/mass<i>` are
 //!   solid disks ([`rerun::Cylinders3D`], radius ∝ J^¼, the size of a steel
 //!   disk of constant thickness) with a box marker on the rim, rotated about
@@ -15,25 +19,31 @@
 //!   at the estimated angles sit under `world/ghosts/<source>/mass<i>` (and
 //!   `world/ghosts/measured/motor` for the measured motor angle). The external
 //!   torque is drawn at `world/external_torque/<source>` as a tangential
-//!   arrow above the last disk, one arrow per sample, length ∝ torque (the
+//!   arrow above the last disk, one arrow per pose, length ∝ torque (the
 //!   arrow points where a positive torque pushes the rim).
 //! * `world/rapier/`: with the rapier engine, its own scene (its axis turned onto +X,
-//!   scaled ×4, beside the chain): `motor`, `mass<i>`, `lever` posed per sample
-//!   (translation and quaternion columns), the fixed `obstacle`, and `contacts`, the
-//!   solved contact points ([`rerun::Points3D`], one batch per sample).
+//!   scaled ×4, beside the chain): `motor`, `mass<i>`, `lever` posed at the display
+//!   rate (translation and quaternion columns), the fixed `obstacle`, and `contacts`,
+//!   the solved contact points ([`rerun::Points3D`], one batch per pose).
 //! * `reports/<title slug>`: each [`TextReport`] as a static markdown
-//!   [`rerun::TextDocument`].
+//!   [`rerun::TextDocument`], the scorecard ([`crate::report::scorecard`]) first.
+//!
+//! Nothing is recorded at the full control rate by default ([`RecordOptions`]): the
+//! 3D view and the absolute angles at 100 Hz, every other series at 500 Hz as block
+//! means, at most 100 000 points a series. A viewer sink streams the main run while
+//! it computes ([`Recorder`]). The default layout is [`blueprint`].
 //!
 //! A file sink writes its footer only when the stream is disconnected or
 //! every clone is dropped; [`record`] does that before it returns.
 
+use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context as _, ensure};
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
-    Blueprint, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial3DView, Tabs,
+    Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial3DView, Tabs,
     TextDocumentView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::{
@@ -47,8 +57,162 @@ use crate::channels::{Channel, RunData, Source, TextReport};
 /// The one timeline of a recording (duration, seconds).
 pub const TIMELINE: &str = "sim_time";
 
-/// How long [`record`] waits for the sink to take all data.
+/// How long [`record`] waits for a file or memory sink to take all data.
 const FLUSH_TIMEOUT: Duration = Duration::from_secs(120);
+/// How long a viewer sink (`--spawn`, `--connect`) may take the data before the command
+/// gives up with a message (a closed port, a viewer that never started).
+const VIEWER_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// How densely a run is recorded. A viewer draws about 60 frames a second and a plot a
+/// few thousand points across, so neither needs every control sample of a 10 kHz run:
+/// the 3D view's poses, ghosts and arrows go in at [`Self::display_rate`] (the pose at
+/// that instant), and every plotted signal at [`Self::signal_rate`] as the mean of each
+/// interval's samples (a box filter: a one-sample spike keeps its area, not its peak).
+/// Absolute angles (`motor.angle`, `mass<i>.angle`, `centroid.angle`: tens of radians
+/// of drift, their vibration is in the deflections) are plotted at the display rate.
+/// No series gets more than [`Self::max_points`] points: a longer run is recorded at a
+/// lower rate (a decimated copy; the CSV and the JSON report keep every sample). A run at
+/// or below a rate is recorded at its own rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordOptions {
+    /// Rate of the 3D view and of the absolute angles, Hz (> 0). Default [`Self::DISPLAY_RATE`].
+    pub display_rate: f64,
+    /// Rate of the plotted signals, Hz (> 0). Default [`Self::SIGNAL_RATE`].
+    pub signal_rate: f64,
+    /// Most points of one series (≥ 1). Default [`Self::MAX_POINTS`].
+    pub max_points: usize,
+}
+
+impl RecordOptions {
+    /// The default rate of the 3D view, Hz.
+    pub const DISPLAY_RATE: f64 = 100.0;
+    /// The default rate of the plotted signals, Hz: five times the chain's highest mode
+    /// in the shipped scenarios (277.7 rad/s = 44 Hz), with room above it.
+    pub const SIGNAL_RATE: f64 = 500.0;
+    /// The default most points of one series: 200 s of a run at the default signal rate.
+    pub const MAX_POINTS: usize = 100_000;
+
+    /// Every sample of the run (tests, short runs).
+    pub const FULL: Self = Self {
+        display_rate: f64::INFINITY,
+        signal_rate: f64::INFINITY,
+        max_points: usize::MAX,
+    };
+
+    /// Samples per recorded point of `quantity` in a run of `samples` samples every
+    /// `dt` s (≥ 1).
+    pub fn samples_per_point(&self, quantity: &str, dt: f64, samples: usize) -> usize {
+        let rate = if is_absolute_angle(quantity) {
+            self.display_rate
+        } else {
+            self.signal_rate
+        };
+        self.per_point(rate, dt, samples)
+    }
+
+    /// Samples per pose of the 3D view (≥ 1).
+    pub fn samples_per_pose(&self, dt: f64, samples: usize) -> usize {
+        self.per_point(self.display_rate, dt, samples)
+    }
+
+    fn per_point(&self, rate: f64, dt: f64, samples: usize) -> usize {
+        let by_rate = if rate.is_finite() && rate > 0.0 && dt > 0.0 && dt.is_finite() {
+            ((1.0 / rate) / dt).round().max(1.0) as usize
+        } else {
+            1
+        };
+        by_rate.max(samples.div_ceil(self.max_points.max(1)))
+    }
+}
+
+impl Default for RecordOptions {
+    fn default() -> Self {
+        Self {
+            display_rate: Self::DISPLAY_RATE,
+            signal_rate: Self::SIGNAL_RATE,
+            max_points: Self::MAX_POINTS,
+        }
+    }
+}
+
+/// An absolute angle (plotted at the display rate, [`RecordOptions`]).
+fn is_absolute_angle(quantity: &str) -> bool {
+    quantity.ends_with(".angle")
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 { a.max(1) } else { gcd(b, a % b) }
+}
+
+/// The sample period of `time` (its first step; 0 for fewer than two samples).
+fn sample_period(time: &[f64]) -> f64 {
+    match time {
+        [a, b, ..] if b > a => b - a,
+        _ => 0.0,
+    }
+}
+
+/// The mean of each block of `m` values (the last block may be shorter).
+pub fn block_means(values: &[f64], m: usize) -> Vec<f64> {
+    values
+        .chunks(m.max(1))
+        .map(|c| c.iter().sum::<f64>() / c.len() as f64)
+        .collect()
+}
+
+/// Every `m`-th element, from the first.
+fn every<T: Clone>(values: &[T], m: usize) -> Vec<T> {
+    values.iter().step_by(m.max(1)).cloned().collect()
+}
+
+/// The time bases of a recording.
+struct Sampling {
+    options: RecordOptions,
+    dt: f64,
+    samples: usize,
+    /// Samples per 3D pose.
+    display: usize,
+    /// The poses' times, s.
+    display_time: Vec<f64>,
+    /// The plotted points' times (block means) by samples per point, s.
+    series_times: std::cell::RefCell<std::collections::BTreeMap<usize, std::rc::Rc<Vec<f64>>>>,
+    time: Vec<f64>,
+}
+
+impl Sampling {
+    fn new(data: &RunData, options: RecordOptions) -> Self {
+        let dt = sample_period(&data.time);
+        let samples = data.time.len();
+        let display = options.samples_per_pose(dt, samples);
+        Self {
+            options,
+            dt,
+            samples,
+            display,
+            display_time: every(&data.time, display),
+            series_times: Default::default(),
+            time: data.time.clone(),
+        }
+    }
+
+    /// Samples per point of `quantity` and the points' times.
+    fn series(&self, quantity: &str) -> (usize, std::rc::Rc<Vec<f64>>) {
+        let m = self
+            .options
+            .samples_per_point(quantity, self.dt, self.samples);
+        let t = self
+            .series_times
+            .borrow_mut()
+            .entry(m)
+            .or_insert_with(|| std::rc::Rc::new(block_means(&self.time, m)))
+            .clone();
+        (m, t)
+    }
+
+    fn display_column(&self) -> TimeColumn {
+        TimeColumn::new_duration_secs(TIMELINE, self.display_time.iter().copied())
+    }
+}
 
 /// Where a recording goes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -82,8 +246,18 @@ pub fn series_entity(quantity: &str, label: &str) -> String {
 
 /// The parent entity of every series of a quantity (`signals/mass2/angle`).
 pub fn quantity_entity(quantity: &str) -> String {
+    format!("signals/{}", quantity_path(quantity))
+}
+
+/// The parent entity of every error series of a quantity (`errors/mass2/deflection`).
+pub fn error_parent(quantity: &str) -> String {
+    format!("errors/{}", quantity_path(quantity))
+}
+
+/// `mass2.deflection` → `mass2/deflection`, each part sanitized.
+fn quantity_path(quantity: &str) -> String {
     let parts: Vec<String> = quantity.split('.').map(sanitize_part).collect();
-    format!("signals/{}", parts.join("/"))
+    parts.join("/")
 }
 
 /// The entity of a report: `reports/<slug of the title>`.
@@ -158,7 +332,7 @@ pub fn source_color(source: &Source) -> [u8; 3] {
 fn source_width(source: &Source) -> f32 {
     match source {
         Source::Truth => 2.5,
-        Source::TruthFiltered => 1.5,
+        Source::TruthFiltered => 1.0,
         Source::Measured => 1.0,
         Source::Estimate(_) => 1.5,
     }
@@ -187,19 +361,38 @@ fn rgba(c: [u8; 3], alpha: f32) -> Color {
 pub fn open(app_id: &str, sink: &Sink, data: &RunData) -> anyhow::Result<RecordingStream> {
     let builder =
         RecordingStreamBuilder::new(application_id(app_id)?).with_blueprint(blueprint(data));
-    let rec = match sink {
-        Sink::File(path) => builder
-            .save(path)
-            .with_context(|| format!("opening the Rerun file sink {}", path.display()))?,
-        Sink::Spawn => builder
-            .spawn()
-            .context("spawning a Rerun viewer (is `rerun` on PATH?)")?,
-        Sink::Connect(url) => builder
-            .connect_grpc_opts(url.clone())
-            .with_context(|| format!("connecting to the Rerun viewer at {url}"))?,
-        Sink::Memory => builder.memory().context("opening a Rerun memory sink")?.0,
-    };
-    Ok(rec)
+    Ok(open_sink(builder, sink)?.0)
+}
+
+/// A stream on `sink`, with the storage of a memory sink.
+fn open_sink(
+    builder: RecordingStreamBuilder,
+    sink: &Sink,
+) -> anyhow::Result<(RecordingStream, Option<rerun::sink::MemorySinkStorage>)> {
+    Ok(match sink {
+        Sink::File(path) => (
+            builder
+                .save(path)
+                .with_context(|| format!("opening the Rerun file sink {}", path.display()))?,
+            None,
+        ),
+        Sink::Spawn => (
+            builder
+                .spawn()
+                .context("spawning a Rerun viewer (is `rerun` on PATH?)")?,
+            None,
+        ),
+        Sink::Connect(url) => (
+            builder
+                .connect_grpc_opts(url.clone())
+                .with_context(|| format!("connecting to the Rerun viewer at {url}"))?,
+            None,
+        ),
+        Sink::Memory => {
+            let (rec, storage) = builder.memory().context("opening a Rerun memory sink")?;
+            (rec, Some(storage))
+        }
+    })
 }
 
 fn application_id(s: &str) -> anyhow::Result<rerun::ApplicationId> {
@@ -226,13 +419,203 @@ fn sanitize_app_id(s: &str) -> String {
         .collect()
 }
 
+/// A command's recording: where it goes and how densely. A viewer sink (`--spawn`,
+/// `--connect`) is opened at [`Recorder::start`], so that the run streams to it while it
+/// computes ([`Recorder::stream`]: the main run's truth and measurements chunk by chunk),
+/// and the rest (estimates, errors, the 3D chain, the reports, the layout) follows at
+/// [`Recorder::finish`]. A file is written at the end in one go.
+pub struct Recorder {
+    sink: Sink,
+    options: RecordOptions,
+    live: Option<RecordingStream>,
+    /// The bytes of a live [`Sink::Memory`] recording (tests of the streaming path).
+    memory: Option<rerun::sink::MemorySinkStorage>,
+    streamed: BTreeSet<String>,
+    styled: BTreeSet<String>,
+    chunk: usize,
+    dt: f64,
+    samples: usize,
+}
+
+impl Recorder {
+    /// A recording to `sink` at the rates of `options`.
+    pub fn new(sink: Sink, options: RecordOptions) -> Self {
+        Self {
+            sink,
+            options,
+            live: None,
+            memory: None,
+            streamed: BTreeSet::new(),
+            styled: BTreeSet::new(),
+            chunk: 0,
+            dt: 1.0,
+            samples: 0,
+        }
+    }
+
+    /// The sink.
+    pub fn sink(&self) -> &Sink {
+        &self.sink
+    }
+
+    /// Open a viewer sink now (the run `name`, `samples` samples every `sample_period` s,
+    /// will stream to it; `samples` 0 when not known yet: the first chunk streamed is then
+    /// the whole run); a file sink waits for [`Self::finish`].
+    pub fn start(&mut self, name: &str, sample_period: f64, samples: usize) -> anyhow::Result<()> {
+        // A file is written at the end; a memory sink streams like a viewer (its bytes:
+        // [`Self::finish_to_bytes`]).
+        if matches!(self.sink, Sink::File(_)) {
+            return Ok(());
+        }
+        let builder = RecordingStreamBuilder::new(application_id(&app_id(name))?);
+        let (rec, memory) = open_sink(builder, &self.sink)?;
+        self.memory = memory;
+        let dt = if sample_period > 0.0 {
+            sample_period
+        } else {
+            1.0
+        };
+        self.dt = dt;
+        self.samples = samples;
+        // About half a second of the run per chunk, a whole number of points of every series.
+        let a = self.options.samples_per_point("signal", dt, samples);
+        let b = self.options.samples_per_point("x.angle", dt, samples);
+        let lcm = a / gcd(a, b) * b;
+        let per_half_second = ((0.5 / dt).round() as usize).max(1);
+        self.chunk = per_half_second.div_ceil(lcm) * lcm;
+        self.live = Some(rec);
+        Ok(())
+    }
+
+    /// Samples per streamed chunk, when the sink streams (`None` for a file).
+    pub fn chunk(&self) -> Option<usize> {
+        self.live.as_ref().map(|_| self.chunk)
+    }
+
+    /// Stream one chunk of series (their times and channels; a no-op for a file sink).
+    pub fn stream(&mut self, time: &[f64], channels: &[Channel]) -> anyhow::Result<()> {
+        let Some(rec) = &self.live else {
+            return Ok(());
+        };
+        if time.is_empty() {
+            return Ok(());
+        }
+        if self.samples == 0 {
+            self.samples = time.len();
+        }
+        for c in channels {
+            let m = self
+                .options
+                .samples_per_point(&c.quantity, self.dt, self.samples);
+            let t = block_means(time, m);
+            let label = c.source.label().to_owned();
+            let entity = series_entity(&c.quantity, &label);
+            if self.styled.insert(entity.clone()) {
+                source_style(rec, &entity, &c.source, label)?;
+            }
+            rec.send_columns(
+                entity.as_str(),
+                [TimeColumn::new_duration_secs(TIMELINE, t.iter().copied())],
+                Scalars::new(block_means(&c.values, m)).columns_of_unit_batches()?,
+            )
+            .with_context(|| format!("streaming {entity}"))?;
+            self.streamed.insert(entity);
+        }
+        Ok(())
+    }
+
+    /// Log the rest of the run and its layout, flush and close; returns what happened, for
+    /// the user (`default_file`: the file name when the sink is a file without a path).
+    pub fn finish(self, data: &RunData, default_file: &str) -> anyhow::Result<String> {
+        match (&self.sink, self.live) {
+            (Sink::File(path), _) => {
+                let p = if path.as_os_str().is_empty() {
+                    PathBuf::from("out").join(default_file)
+                } else {
+                    path.clone()
+                };
+                if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir)
+                        .with_context(|| format!("cannot create {}", dir.display()))?;
+                }
+                record(&Sink::File(p.clone()), data, self.options)?;
+                Ok(format!(
+                    "recording written to {} (open it with: rerun {})",
+                    p.display(),
+                    p.display()
+                ))
+            }
+            (sink, Some(rec)) => {
+                finish_live(&rec, sink, data, self.options, &self.streamed)?;
+                rec.disconnect();
+                Ok("recording streamed to the viewer".to_owned())
+            }
+            (sink, None) => {
+                record(sink, data, self.options)?;
+                Ok("recording streamed to the viewer".to_owned())
+            }
+        }
+    }
+
+    /// [`Self::finish`] for a [`Sink::Memory`] recorder: the `.rrd` bytes of what was
+    /// streamed and what followed (the whole run if nothing was streamed).
+    pub fn finish_to_bytes(self, data: &RunData) -> anyhow::Result<Vec<u8>> {
+        match (self.live, self.memory) {
+            (Some(rec), Some(storage)) => {
+                finish_live(&rec, &self.sink, data, self.options, &self.streamed)?;
+                let bytes = storage
+                    .drain_as_bytes()
+                    .context("encoding the Rerun recording")?;
+                drop(rec);
+                Ok(bytes)
+            }
+            _ => record_to_bytes(data, self.options),
+        }
+    }
+}
+
+/// The end of a streamed recording: the rest of the run, the layout, a flush.
+fn finish_live(
+    rec: &RecordingStream,
+    sink: &Sink,
+    data: &RunData,
+    options: RecordOptions,
+    streamed: &BTreeSet<String>,
+) -> anyhow::Result<()> {
+    log_run_except(rec, data, options, streamed)?;
+    blueprint(data)
+        .send(
+            rec,
+            rerun::blueprint::BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        )
+        .context("sending the layout to the viewer")?;
+    rec.flush_with_timeout(VIEWER_TIMEOUT).map_err(|e| {
+        anyhow::anyhow!(
+            "the Rerun viewer did not take the recording within {} s ({e}): is it running{}?",
+            VIEWER_TIMEOUT.as_secs(),
+            match sink {
+                Sink::Connect(url) => format!(" and listening at {url}"),
+                _ => String::new(),
+            }
+        )
+    })?;
+    Ok(())
+}
+
 /// Opens [`Sink`], logs the run, flushes, and disconnects (which writes the
 /// `.rrd` footer of a file sink) before returning.
-pub fn record(sink: &Sink, data: &RunData) -> anyhow::Result<()> {
+pub fn record(sink: &Sink, data: &RunData, options: RecordOptions) -> anyhow::Result<()> {
     let rec = open(&app_id(&data.scenario), sink, data)?;
-    log_run(&rec, data)?;
-    rec.flush_with_timeout(FLUSH_TIMEOUT)
-        .context("flushing the Rerun recording")?;
+    log_run(&rec, data, options)?;
+    let timeout = match sink {
+        Sink::Spawn | Sink::Connect(_) => VIEWER_TIMEOUT,
+        _ => FLUSH_TIMEOUT,
+    };
+    rec.flush_with_timeout(timeout)
+        .context("flushing the Rerun recording (is the viewer running?)")?;
     rec.disconnect();
     drop(rec);
     Ok(())
@@ -240,12 +623,12 @@ pub fn record(sink: &Sink, data: &RunData) -> anyhow::Result<()> {
 
 /// The whole run as the bytes of an `.rrd` file (recording and default
 /// blueprint), through an in-memory sink.
-pub fn record_to_bytes(data: &RunData) -> anyhow::Result<Vec<u8>> {
+pub fn record_to_bytes(data: &RunData, options: RecordOptions) -> anyhow::Result<Vec<u8>> {
     let (rec, storage) = RecordingStreamBuilder::new(application_id(&app_id(&data.scenario))?)
         .with_blueprint(blueprint(data))
         .memory()
         .context("opening a Rerun memory sink")?;
-    log_run(&rec, data)?;
+    log_run(&rec, data, options)?;
     rec.flush_with_timeout(FLUSH_TIMEOUT)
         .context("flushing the Rerun recording")?;
     let bytes = storage
@@ -255,10 +638,25 @@ pub fn record_to_bytes(data: &RunData) -> anyhow::Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// Logs a whole run to `rec`: every series, the 3D chain, the reports.
+/// Logs a whole run to `rec`: every series, the error of every judged estimate, the 3D
+/// chain, the reports, at the rates of `options`.
 ///
 /// Fails if a channel's length differs from the number of samples.
-pub fn log_run(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
+pub fn log_run(
+    rec: &RecordingStream,
+    data: &RunData,
+    options: RecordOptions,
+) -> anyhow::Result<()> {
+    log_run_except(rec, data, options, &BTreeSet::new())
+}
+
+/// [`log_run`] without the series already streamed to `rec` (their entities in `streamed`).
+fn log_run_except(
+    rec: &RecordingStream,
+    data: &RunData,
+    options: RecordOptions,
+    streamed: &BTreeSet<String>,
+) -> anyhow::Result<()> {
     let n = data.time.len();
     for c in &data.channels {
         ensure!(
@@ -270,41 +668,158 @@ pub fn log_run(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
             n
         );
     }
-    log_signals(rec, data)?;
-    log_world(rec, data)?;
+    let sampling = Sampling::new(data, options);
+    log_signals(rec, data, &sampling, streamed)?;
+    log_errors(rec, data, &sampling)?;
+    log_world(rec, data, &sampling)?;
     log_reports(rec, &data.reports)?;
     Ok(())
 }
 
-fn time_column(data: &RunData) -> TimeColumn {
-    TimeColumn::new_duration_secs(TIMELINE, data.time.iter().copied())
+/// The entity of an estimate's error (`errors/mass2/deflection/paper`).
+pub fn error_entity(quantity: &str, label: &str) -> String {
+    format!("{}/{}", error_parent(quantity), sanitize_part(label))
 }
 
-fn log_signals(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
+/// Whether a quantity is plotted among the signals (`.std` channels become the bands of
+/// their estimate instead).
+fn plotted(quantity: &str) -> bool {
+    !quantity.ends_with(".std")
+}
+
+fn series_style(
+    rec: &RecordingStream,
+    entity: &str,
+    name: String,
+    color: [u8; 3],
+    width: f32,
+) -> anyhow::Result<()> {
+    rec.log_static(
+        entity,
+        &SeriesLines::new()
+            .with_names([name])
+            .with_colors([rgb(color)])
+            .with_widths([width]),
+    )?;
+    Ok(())
+}
+
+/// The style of a source's series, named by its label (the unit is in the plot's title:
+/// short legends cover less of a small plot).
+fn source_style(
+    rec: &RecordingStream,
+    entity: &str,
+    source: &Source,
+    label: String,
+) -> anyhow::Result<()> {
+    series_style(
+        rec,
+        entity,
+        label,
+        source_color(source),
+        source_width(source),
+    )
+}
+
+fn send_series(
+    rec: &RecordingStream,
+    entity: &str,
+    sampling: &Sampling,
+    quantity: &str,
+    values: &[f64],
+) -> anyhow::Result<()> {
+    if values.is_empty() {
+        return Ok(());
+    }
+    let (m, time) = sampling.series(quantity);
+    rec.send_columns(
+        entity,
+        [TimeColumn::new_duration_secs(
+            TIMELINE,
+            time.iter().copied(),
+        )],
+        Scalars::new(block_means(values, m)).columns_of_unit_batches()?,
+    )
+    .with_context(|| format!("sending {entity}"))?;
+    Ok(())
+}
+
+/// `errors/<quantity>/<method>`: estimate − truth of every judged estimate that has a
+/// truth, one plot per quantity with every method (docs/DESIGN.md §5).
+fn log_errors(rec: &RecordingStream, data: &RunData, sampling: &Sampling) -> anyhow::Result<()> {
     for c in &data.channels {
-        let label = data.label(&c.source);
-        let entity = series_entity(&c.quantity, &label);
-        let name = if c.unit.is_empty() {
-            label
-        } else {
-            format!("{label} [{}]", c.unit)
+        let Source::Estimate(_) = &c.source else {
+            continue;
         };
-        rec.log_static(
-            entity.as_str(),
-            &SeriesLines::new()
-                .with_names([name])
-                .with_colors([rgb(source_color(&c.source))])
-                .with_widths([source_width(&c.source)]),
-        )?;
-        if data.time.is_empty() {
+        if !crate::metrics::is_judged(&c.quantity) {
             continue;
         }
-        rec.send_columns(
-            entity.as_str(),
-            [time_column(data)],
-            Scalars::new(c.values.iter().copied()).columns_of_unit_batches()?,
-        )
-        .with_context(|| format!("sending {entity}"))?;
+        let Some(truth) = data.channel(&c.quantity, &Source::Truth) else {
+            continue;
+        };
+        let label = data.label(&c.source);
+        let entity = error_entity(&c.quantity, &label);
+        series_style(
+            rec,
+            &entity,
+            format!("{label} − truth"),
+            source_color(&c.source),
+            1.5,
+        )?;
+        let e: Vec<f64> = c
+            .values
+            .iter()
+            .zip(&truth.values)
+            .map(|(a, b)| a - b)
+            .collect();
+        send_series(rec, &entity, sampling, &c.quantity, &e)?;
+    }
+    Ok(())
+}
+
+fn log_signals(
+    rec: &RecordingStream,
+    data: &RunData,
+    sampling: &Sampling,
+    streamed: &BTreeSet<String>,
+) -> anyhow::Result<()> {
+    for c in &data.channels {
+        if !plotted(&c.quantity) {
+            continue;
+        }
+        let label = data.label(&c.source);
+        let entity = series_entity(&c.quantity, &label);
+        if streamed.contains(&entity) {
+            continue;
+        }
+        source_style(rec, &entity, &c.source, label.clone())?;
+        send_series(rec, &entity, sampling, &c.quantity, &c.values)?;
+        // The ±2σ band the estimator reports for itself (`<quantity>.std`).
+        if let Some(std) = data.channel(&format!("{}.std", c.quantity), &c.source) {
+            let color = source_color(&c.source);
+            let pale = [
+                ((u16::from(color[0]) + 255) / 2) as u8,
+                ((u16::from(color[1]) + 255) / 2) as u8,
+                ((u16::from(color[2]) + 255) / 2) as u8,
+            ];
+            for (sign, suffix) in [(1.0, "plus_2sigma"), (-1.0, "minus_2sigma")] {
+                let band = series_entity(&c.quantity, &format!("{label}_{suffix}"));
+                series_style(
+                    rec,
+                    &band,
+                    format!("{label} {}2σ", if sign > 0.0 { "+" } else { "−" }),
+                    pale,
+                    1.0,
+                )?;
+                let v: Vec<f64> = c
+                    .values
+                    .iter()
+                    .zip(&std.values)
+                    .map(|(x, s)| x + sign * 2.0 * s)
+                    .collect();
+                send_series(rec, &band, sampling, &c.quantity, &v)?;
+            }
+        }
     }
     Ok(())
 }
@@ -401,18 +916,19 @@ fn log_disk(
 
 fn send_rotation(
     rec: &RecordingStream,
-    data: &RunData,
+    sampling: &Sampling,
     entity: &str,
     angles: &[f64],
 ) -> anyhow::Result<()> {
-    if data.time.is_empty() {
+    if sampling.display_time.is_empty() {
         return Ok(());
     }
+    let angles = every(angles, sampling.display);
     rec.send_columns(
         entity,
-        [time_column(data)],
+        [sampling.display_column()],
         Transform3D::update_fields()
-            .with_many_rotation_axis_angle(rotations(angles))
+            .with_many_rotation_axis_angle(rotations(&angles))
             .columns_of_unit_batches()?,
     )
     .with_context(|| format!("sending the rotation of {entity}"))?;
@@ -427,7 +943,7 @@ fn body_name(i: usize) -> String {
     }
 }
 
-fn log_world(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
+fn log_world(rec: &RecordingStream, data: &RunData, sampling: &Sampling) -> anyhow::Result<()> {
     let geo = ChainGeometry::new(data);
     let n = data.masses();
     rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())?;
@@ -457,7 +973,7 @@ fn log_world(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
             Color::from_rgb(255, 200, 0),
         )?;
         if let Some(c) = data.channel(&format!("{name}.angle"), &Source::Truth) {
-            send_rotation(rec, data, &entity, &c.values)?;
+            send_rotation(rec, sampling, &entity, &c.values)?;
         }
     }
 
@@ -489,11 +1005,11 @@ fn log_world(rec: &RecordingStream, data: &RunData) -> anyhow::Result<()> {
             rgba(col, 0.35),
             rgba(col, 0.8),
         )?;
-        send_rotation(rec, data, &entity, &c.values)?;
+        send_rotation(rec, sampling, &entity, &c.values)?;
     }
 
-    log_torque_arrows(rec, data, &geo)?;
-    log_engine_scene(rec, data, &geo)?;
+    log_torque_arrows(rec, data, &geo, sampling)?;
+    log_engine_scene(rec, data, &geo, sampling)?;
     Ok(())
 }
 
@@ -507,6 +1023,7 @@ fn log_engine_scene(
     rec: &RecordingStream,
     data: &RunData,
     geo: &ChainGeometry,
+    sampling: &Sampling,
 ) -> anyhow::Result<()> {
     if data.bodies.is_empty() || data.time.is_empty() {
         return Ok(());
@@ -567,12 +1084,18 @@ fn log_engine_scene(
             )?;
             continue;
         }
+        let m = sampling.display;
         rec.send_columns(
             entity.as_str(),
-            [time_column(data)],
+            [sampling.display_column()],
             Transform3D::update_fields()
-                .with_many_translation(b.translations.iter().map(|t| t.map(|x| x as f32)))
-                .with_many_quaternion(b.rotations.iter().map(quat))
+                .with_many_translation(
+                    b.translations
+                        .iter()
+                        .step_by(m)
+                        .map(|t| t.map(|x| x as f32)),
+                )
+                .with_many_quaternion(b.rotations.iter().step_by(m).map(quat))
                 .columns_of_unit_batches()?,
         )
         .with_context(|| format!("sending the poses of {entity}"))?;
@@ -586,12 +1109,25 @@ fn log_engine_scene(
                 .with_colors([Color::from_rgb(255, 40, 40)])
                 .with_radii([0.004_f32]),
         )?;
+        // Contacts last a few samples: each pose interval shows every point solved in it.
+        let m = sampling.display;
+        let batches: Vec<Vec<[f32; 3]>> = c
+            .points
+            .chunks(m)
+            .map(|block| {
+                block
+                    .iter()
+                    .flatten()
+                    .map(|p| p.map(|x| x as f32))
+                    .collect()
+            })
+            .collect();
         rec.send_columns(
             entity,
-            [time_column(data)],
+            [sampling.display_column()],
             Points3D::update_fields()
-                .with_positions(c.points.iter().flatten().map(|p| p.map(|x| x as f32)))
-                .columns(c.points.iter().map(Vec::len))?,
+                .with_positions(batches.iter().flatten().copied())
+                .columns(batches.iter().map(Vec::len))?,
         )
         .with_context(|| format!("sending {entity}"))?;
     }
@@ -611,6 +1147,7 @@ fn log_torque_arrows(
     rec: &RecordingStream,
     data: &RunData,
     geo: &ChainGeometry,
+    sampling: &Sampling,
 ) -> anyhow::Result<()> {
     let torques: Vec<&Channel> = data
         .channels
@@ -655,10 +1192,14 @@ fn log_torque_arrows(
                 .with_show_labels(false),
         )?;
         // A positive torque about +X turns the top of the disk towards −Y.
-        let vectors = c.values.iter().map(|&t| [0.0, -(t * scale) as f32, 0.0]);
+        let vectors = c
+            .values
+            .iter()
+            .step_by(sampling.display)
+            .map(|&t| [0.0, -(t * scale) as f32, 0.0]);
         rec.send_columns(
             entity.as_str(),
-            [time_column(data)],
+            [sampling.display_column()],
             Arrows3D::update_fields()
                 .with_vectors(vectors)
                 .columns_of_unit_batches()?,
@@ -696,121 +1237,238 @@ fn log_reports(rec: &RecordingStream, reports: &[TextReport]) -> anyhow::Result<
     Ok(())
 }
 
-/// One time-series view of a quantity, titled with its unit.
-fn series_view(data: &RunData, quantity: &str) -> ContainerLike {
+/// The naive baselines among the methods: drawn in their own panel, not over the estimates.
+pub const BASELINE_METHODS: &[&str] = &["rigid", "rigid_motion"];
+
+/// The title of a quantity's plot, with its unit.
+fn titled(data: &RunData, quantity: &str, prefix: &str) -> String {
     let unit = data
         .channels
         .iter()
         .find(|c| c.quantity == quantity)
         .map(|c| c.unit)
         .unwrap_or("");
-    let title = if unit.is_empty() {
-        quantity.to_owned()
+    if unit.is_empty() {
+        format!("{prefix}{quantity}")
     } else {
-        format!("{quantity} [{unit}]")
+        format!("{prefix}{quantity} [{unit}]")
+    }
+}
+
+/// The entity labels of the baseline methods present for `quantity` (`rigid`,
+/// `rigid_oracle`, ...).
+fn baseline_labels(data: &RunData, quantity: &str) -> Vec<String> {
+    data.channels
+        .iter()
+        .filter(|c| c.quantity == quantity)
+        .filter(
+            |c| matches!(&c.source, Source::Estimate(m) if BASELINE_METHODS.contains(&m.as_str())),
+        )
+        .map(|c| data.label(&c.source))
+        .collect()
+}
+
+/// Whether `quantity` has an estimate other than a baseline.
+fn has_estimate(data: &RunData, quantity: &str) -> bool {
+    data.channels.iter().any(|c| {
+        c.quantity == quantity
+            && matches!(&c.source, Source::Estimate(m) if !BASELINE_METHODS.contains(&m.as_str()))
+    })
+}
+
+/// Whether the recording holds `errors/<quantity>/...` (a judged estimate with a truth).
+fn has_errors(data: &RunData, quantity: &str) -> bool {
+    crate::metrics::is_judged(quantity)
+        && data.channel(quantity, &Source::Truth).is_some()
+        && data
+            .channels
+            .iter()
+            .any(|c| c.quantity == quantity && matches!(c.source, Source::Estimate(_)))
+}
+
+/// The plot of `quantity` under `root` (`signals` or `errors`), the baselines left out
+/// unless `baselines`.
+fn plot(data: &RunData, root: &str, quantity: &str, baselines: bool) -> ContainerLike {
+    let origin = if root == "errors" {
+        error_parent(quantity)
+    } else {
+        quantity_entity(quantity)
     };
+    let title = titled(
+        data,
+        quantity,
+        if root == "errors" { "error of " } else { "" },
+    );
+    let mut contents = vec!["+ $origin/**".to_owned()];
+    if !baselines {
+        for l in baseline_labels(data, quantity) {
+            contents.push(format!("- $origin/{}", sanitize_part(&l)));
+        }
+    }
     TimeSeriesView::new(title)
-        .with_origin(quantity_entity(quantity))
+        .with_origin(origin)
+        .with_contents(contents)
         .into()
 }
 
-/// The default layout for `data`:
+/// A quantity's plot beside its error plot (the error left out without a truth).
+fn with_error(data: &RunData, quantity: &str, baselines: bool) -> Vec<ContainerLike> {
+    let mut v = vec![plot(data, "signals", quantity, baselines)];
+    if has_errors(data, quantity) {
+        v.push(plot(data, "errors", quantity, baselines));
+    }
+    v
+}
+
+/// One tab for a per-mass family (`mass<i>.deflection`, `link<i>.twist`): each plot beside
+/// its error, one row per mass for up to four masses; beyond, one tab per mass.
+fn family(data: &RunData, name: &str, quantities: &[String]) -> Option<ContainerLike> {
+    if quantities.is_empty() {
+        return None;
+    }
+    let row = |q: &String| -> ContainerLike {
+        Horizontal::new(with_error(data, q, false))
+            .with_name(q.clone())
+            .into()
+    };
+    if quantities.len() <= 4 {
+        // One row per mass (or link): where along the chain, at a glance.
+        let rows: Vec<ContainerLike> = quantities.iter().map(row).collect();
+        Some(Vertical::new(rows).with_name(name.to_owned()).into())
+    } else {
+        let tabs: Vec<ContainerLike> = quantities.iter().map(row).collect();
+        Some(Tabs::new(tabs).with_name(name.to_owned()).into())
+    }
+}
+
+/// The default layout for `data`. The first screen answers "which method is closest,
+/// where, and by how much":
 ///
 /// ```text
-/// Horizontal[ Vertical[ mass deflections (Grid for n ≤ 4, Tabs above),
-///                       Horizontal[external torque, reflected torque],
-///                       Tabs[motor current, motor angle, every other quantity] ],
-///             Vertical[ 3D chain (`world`), reports (Tabs if several) ] ]
+/// Horizontal[ Vertical[ Horizontal[external torque, its error]      (baselines left out)
+///                       Tabs[ mass deflections + errors, link twists + errors,
+///                             rigid baseline (external torque and error with it),
+///                             reflected torque + error, deflection rates + errors ]
+///                       Tabs[ motor current, motor angle, every other quantity ] ],
+///             Vertical[ scorecard (parameters' relative errors and signals' NRMSE,
+///                       methods as columns), 3D chain, Tabs[other reports] ] ]
 /// ```
 ///
 /// Views of absent quantities are left out.
 pub fn blueprint(data: &RunData) -> Blueprint {
     let quantities = data.quantities();
     let has = |q: &str| quantities.contains(&q);
+    let mut shown: Vec<String> = Vec::new();
 
     let mut left: Vec<ContainerLike> = Vec::new();
     let mut row_shares: Vec<f32> = Vec::new();
 
-    // What the chain observers exist to estimate: each mass's deflection from the motor
-    // (the absolute angles, tens of radians where truth and estimates overlap, are in the
-    // tabs below).
-    let deflections: Vec<ContainerLike> = (1..=data.masses())
-        .map(|i| format!("mass{i}.deflection"))
-        .filter(|q| has(q))
-        .map(|q| series_view(data, &q))
-        .collect();
-    if !deflections.is_empty() {
-        let count = deflections.len();
-        left.push(if count <= 4 {
-            Grid::new(deflections).with_name("mass deflections").into()
-        } else {
-            Tabs::new(deflections).with_name("mass deflections").into()
-        });
+    if has("external_torque") {
+        shown.push("external_torque".into());
+        let baselines_only = !has_estimate(data, "external_torque");
+        left.push(
+            Horizontal::new(with_error(data, "external_torque", baselines_only))
+                .with_name("external torque")
+                .into(),
+        );
+        row_shares.push(2.0);
+    }
+
+    let per_mass = |suffix: &str, prefix: &str| -> Vec<String> {
+        (1..=data.masses())
+            .map(|i| format!("{prefix}{i}.{suffix}"))
+            .filter(|q| has(q))
+            .collect()
+    };
+    let mut tabs: Vec<ContainerLike> = Vec::new();
+    for (name, prefix, suffix) in [
+        ("mass deflections", "mass", "deflection"),
+        ("link twists", "link", "twist"),
+    ] {
+        let qs = per_mass(suffix, prefix);
+        if let Some(t) = family(data, name, &qs) {
+            tabs.push(t);
+        }
+        shown.extend(qs);
+    }
+    if has("external_torque") && !baseline_labels(data, "external_torque").is_empty() {
+        tabs.push(
+            Horizontal::new(with_error(data, "external_torque", true))
+                .with_name("rigid baseline")
+                .into(),
+        );
+    }
+    for q in ["reflected_torque", "centroid.deflection"] {
+        if has(q) {
+            tabs.push(
+                Horizontal::new(with_error(data, q, true))
+                    .with_name(q)
+                    .into(),
+            );
+            shown.push(q.into());
+        }
+    }
+    let rates = per_mass("deflection_rate", "mass");
+    if let Some(t) = family(data, "deflection rates", &rates) {
+        tabs.push(t);
+    }
+    shown.extend(rates);
+    if !tabs.is_empty() {
+        left.push(Tabs::new(tabs).with_name("chain").into());
         row_shares.push(3.0);
     }
 
-    let torques: Vec<ContainerLike> = ["external_torque", "reflected_torque"]
-        .into_iter()
-        .filter(|q| has(q))
-        .map(|q| series_view(data, q))
-        .collect();
-    if !torques.is_empty() {
-        left.push(Horizontal::new(torques).with_name("torques").into());
-        row_shares.push(2.0);
-    }
-
-    let is_main = |q: &str| {
-        q == "external_torque"
-            || q == "reflected_torque"
-            || q == "motor.current"
-            || q == "motor.angle"
-            || {
-                q.strip_prefix("mass")
-                    .and_then(|r| r.strip_suffix(".deflection"))
-                    .and_then(|i| i.parse::<usize>().ok())
-                    .is_some_and(|i| i >= 1 && i <= data.masses())
-            }
-    };
     let mut rest: Vec<ContainerLike> = ["motor.current", "motor.angle"]
         .into_iter()
         .filter(|q| has(q))
-        .map(|q| series_view(data, q))
+        .map(|q| plot(data, "signals", q, true))
         .collect();
+    shown.extend(["motor.current".into(), "motor.angle".into()]);
     rest.extend(
         quantities
             .iter()
-            .filter(|q| !is_main(q))
-            .map(|q| series_view(data, q)),
+            .filter(|q| plotted(q) && !shown.iter().any(|s| s == *q))
+            .map(|q| plot(data, "signals", q, true)),
     );
     if !rest.is_empty() {
         left.push(Tabs::new(rest).with_name("motor and other signals").into());
-        row_shares.push(2.0);
+        row_shares.push(1.5);
     }
 
     let world: ContainerLike = Spatial3DView::new("chain (truth solid, estimates translucent)")
         .with_origin("world")
         .into();
-    let mut right = vec![world];
-    let docs: Vec<ContainerLike> = data
+    let entities = report_entities(&data.reports);
+    let doc = |i: usize| -> ContainerLike {
+        TextDocumentView::new(data.reports[i].title.clone())
+            .with_origin(entities[i].clone())
+            .into()
+    };
+    let scorecard = data
         .reports
         .iter()
-        .zip(report_entities(&data.reports))
-        .map(|(r, entity)| {
-            TextDocumentView::new(r.title.clone())
-                .with_origin(entity)
-                .into()
-        })
+        .position(|r| r.title == crate::report::SCORECARD);
+    let mut right = Vec::new();
+    let mut right_shares = Vec::new();
+    if let Some(i) = scorecard {
+        right.push(doc(i));
+        right_shares.push(3.0);
+    }
+    right.push(world);
+    right_shares.push(2.0);
+    let others: Vec<ContainerLike> = (0..data.reports.len())
+        .filter(|&i| Some(i) != scorecard)
+        .map(doc)
         .collect();
-    let mut right_shares = vec![3.0];
-    match docs.len() {
+    match others.len() {
         0 => {}
         1 => {
-            right.extend(docs);
-            right_shares.push(2.0);
+            right.extend(others);
+            right_shares.push(1.5);
         }
         _ => {
-            right.push(Tabs::new(docs).with_name("reports").into());
-            right_shares.push(2.0);
+            right.push(Tabs::new(others).with_name("reports").into());
+            right_shares.push(1.5);
         }
     }
 
@@ -826,8 +1484,14 @@ pub fn blueprint(data: &RunData) -> Blueprint {
         .into()
     };
     Blueprint::new(root)
-        .with_time_panel(TimePanel::new().with_timeline(TIMELINE))
-        // The plots need the width; the selection panel opens on a click.
+        // The plots need the room: the time panel shows its play bar only, the blueprint
+        // and selection panels open on a click.
+        .with_time_panel(
+            TimePanel::new()
+                .with_timeline(TIMELINE)
+                .with_state(PanelState::Collapsed),
+        )
+        .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
         .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
 }
 

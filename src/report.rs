@@ -40,6 +40,21 @@ fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map_or_else(|| "-".to_owned(), f)
 }
 
+/// The progress bar every command shows on a terminal (stderr), in thousandths.
+pub fn progress_bar() -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(1000),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {msg:<26} [{bar:30}] {percent:>3}% {elapsed}",
+        )
+        .expect("valid template"),
+    );
+    bar
+}
+
 /// The warnings of a run, one line each, for the console (stderr).
 pub fn warning_lines(warnings: &[String]) -> String {
     warnings.iter().map(|w| format!("warning: {w}\n")).collect()
@@ -224,4 +239,282 @@ pub fn write_csv(dir: &Path, outcome: &Outcome) -> Result<()> {
     }
     w.flush()?;
     Ok(())
+}
+
+/// Title of the scorecard report (the first report of every run).
+pub const SCORECARD: &str = "Scorecard";
+
+/// The first report of a recording: which method is closest, by how much, and against
+/// what baseline. Markdown tables with the methods as columns:
+///
+/// - signals: the NRMSE of each method's estimate and of its naive baseline (`zero`:
+///   τ_ext = 0, mass angle = motor angle); without a truth, the RMS of each estimate;
+/// - parameters, one table per set of methods (phase 1's `identified`, phase 2's
+///   `paper` and `corrected`, ...): the relative error of each method's estimate and,
+///   in the `model` column, of the value the engineer wrote down (the baseline an
+///   identification must beat); without a truth (`estimate` on a rig) the estimates.
+///
+/// The closest method of each row is in bold; `*` marks a value that depends on an
+/// oracle, `(n.i.)` one the fit could not identify.
+pub fn scorecard(params: &[ParameterResult], signals: &[SignalResult]) -> String {
+    let mut s = String::new();
+    if !signals.is_empty() {
+        signal_scores(&mut s, signals);
+    }
+    if !params.is_empty() {
+        let has_truth = params.iter().any(|p| p.truth.is_some());
+        s.push_str(if has_truth {
+            "## Parameters: relative error |estimate − truth| / |truth|\n\n"
+        } else {
+            "## Parameters (no truth: the estimates, beside the model's value)\n\n"
+        });
+        // One table per set of methods (phase 1's `identified`, phase 2's `paper` and
+        // `corrected`, ...): no column of blanks.
+        let names = ordered(params.iter().map(|p| p.name.as_str()));
+        let methods_of = |name: &str| -> Vec<&str> {
+            ordered(
+                params
+                    .iter()
+                    .filter(|p| p.name == name)
+                    .map(|p| p.method.as_str()),
+            )
+        };
+        let mut groups: Vec<(Vec<&str>, Vec<&str>)> = Vec::new();
+        for name in names {
+            let m = methods_of(name);
+            match groups.iter_mut().find(|(gm, _)| *gm == m) {
+                Some((_, g)) => g.push(name),
+                None => groups.push((m, vec![name])),
+            }
+        }
+        for (methods, names) in groups {
+            parameter_scores(&mut s, params, &methods, &names, has_truth);
+        }
+    }
+    let footnote = oracle_footnote(
+        params
+            .iter()
+            .map(|p| p.oracle.as_slice())
+            .chain(signals.iter().map(|r| r.oracle.as_slice())),
+    );
+    s.push_str(&footnote);
+    s
+}
+
+fn parameter_scores(
+    s: &mut String,
+    params: &[ParameterResult],
+    methods: &[&str],
+    names: &[&str],
+    has_truth: bool,
+) {
+    push_header(s, "parameter", "model", methods);
+    for &name in names {
+        let rows: Vec<&ParameterResult> = params.iter().filter(|p| p.name == name).collect();
+        let model = rows.iter().find_map(|p| p.model);
+        let truth = rows.iter().find_map(|p| p.truth);
+        let model_cell = match (has_truth, model, truth) {
+            (true, Some(m), Some(t)) if t != 0.0 => pct_cell(((m - t) / t).abs()),
+            (false, Some(m), _) => format!("{m:.4e}"),
+            _ => "-".into(),
+        };
+        let score = |p: &ParameterResult| if has_truth { p.rel_error } else { None };
+        let best = rows
+            .iter()
+            .filter(|p| p.identified)
+            .filter_map(|p| score(p))
+            .fold(f64::INFINITY, f64::min);
+        let cells: Vec<String> = methods
+            .iter()
+            .map(|m| match rows.iter().find(|p| p.method == *m) {
+                None => String::new(),
+                Some(p) => {
+                    let mut c = match score(p) {
+                        Some(e) => pct_cell(e),
+                        None => format!("{:.4e}", p.estimate),
+                    };
+                    if p.identified && score(p) == Some(best) && best.is_finite() {
+                        c = format!("**{c}**");
+                    }
+                    if !p.identified {
+                        c.push_str(" (n.i.)");
+                    }
+                    c.push_str(star(&p.oracle));
+                    c
+                }
+            })
+            .collect();
+        push_row(s, name, &model_cell, &cells);
+    }
+    s.push('\n');
+}
+
+fn signal_scores(s: &mut String, signals: &[SignalResult]) {
+    let methods = ordered(signals.iter().map(|r| r.method.as_str()));
+    let names = ordered(signals.iter().map(|r| r.name.as_str()));
+    let with_truth = signals.iter().any(|r| r.nrmse.is_some());
+    s.push_str(if with_truth {
+        "## Signals: NRMSE (lower is better; `zero`: the naive baseline)\n\n"
+    } else {
+        "## Signals (no truth: RMS of each estimate)\n\n"
+    });
+    push_header(s, "signal", "zero", &methods);
+    for name in names {
+        let rows: Vec<&SignalResult> = signals.iter().filter(|r| r.name == name).collect();
+        let baseline = rows
+            .iter()
+            .find_map(|r| r.baseline_nrmse)
+            .map_or("-".into(), pct_cell);
+        let best = rows
+            .iter()
+            .filter_map(|r| r.nrmse)
+            .fold(f64::INFINITY, f64::min);
+        let cells: Vec<String> = methods
+            .iter()
+            .map(|m| match rows.iter().find(|r| r.method == *m) {
+                None => String::new(),
+                Some(r) => {
+                    let c = match r.nrmse {
+                        Some(e) if e == best => format!("**{}**", pct_cell(e)),
+                        Some(e) => pct_cell(e),
+                        None if with_truth => "n/a".into(),
+                        None => format!("{:.4e}", r.rmse),
+                    };
+                    format!("{c}{}", star(&r.oracle))
+                }
+            })
+            .collect();
+        push_row(s, name, &baseline, &cells);
+    }
+    s.push('\n');
+}
+
+/// The distinct values of `items` in their first-seen order.
+fn ordered<'a>(items: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
+    let mut out: Vec<&str> = Vec::new();
+    for i in items {
+        if !out.contains(&i) {
+            out.push(i);
+        }
+    }
+    out
+}
+
+fn pct_cell(e: f64) -> String {
+    if !e.is_finite() {
+        "NaN".into()
+    } else if e >= 10.0 {
+        format!("{:.0} %", 100.0 * e)
+    } else {
+        format!("{:.2} %", 100.0 * e)
+    }
+}
+
+fn push_header(s: &mut String, first: &str, baseline: &str, methods: &[&str]) {
+    let _ = write!(s, "| {first} | {baseline} |");
+    for m in methods {
+        let _ = write!(s, " {m} |");
+    }
+    s.push_str("\n|---|---|");
+    for _ in methods {
+        s.push_str("---|");
+    }
+    s.push('\n');
+}
+
+fn push_row(s: &mut String, name: &str, baseline: &str, cells: &[String]) {
+    let _ = write!(s, "| {name} | {baseline} |");
+    for c in cells {
+        let _ = write!(s, " {c} |");
+    }
+    s.push('\n');
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn param(name: &str, method: &str, truth: f64, model: f64, est: f64) -> ParameterResult {
+        ParameterResult::new(name, method, Some(truth), est, None).with_model(Some(model))
+    }
+
+    #[test]
+    fn scorecard_pivots_methods_into_columns_and_bolds_the_closest() {
+        let params = vec![
+            param("stiffness", "paper", 2.0, 1.8, 1.0),
+            param("stiffness", "corrected", 2.0, 1.8, 2.1),
+        ];
+        let s = scorecard(&params, &[]);
+        assert!(
+            s.contains("| parameter | model | paper | corrected |"),
+            "{s}"
+        );
+        // model 10 % off, paper 50 %, corrected 5 % (the closest: bold).
+        assert!(
+            s.contains("| stiffness | 10.00 % | 50.00 % | **5.00 %** |"),
+            "{s}"
+        );
+    }
+
+    #[test]
+    fn scorecard_marks_unidentified_and_oracle_values_and_never_bolds_a_fallback() {
+        let mut a = param("damping", "paper", 1.0, 1.2, 1.01);
+        a.identified = false;
+        let mut b = param("damping", "corrected", 1.0, 1.2, 1.5);
+        b.oracle = vec!["model.inertias".into()];
+        let s = scorecard(&[a, b], &[]);
+        assert!(
+            s.contains("| damping | 20.00 % | 1.00 % (n.i.) | **50.00 %*** |"),
+            "{s}"
+        );
+        assert!(s.contains("model.inertias"), "{s}");
+    }
+
+    #[test]
+    fn scorecard_puts_each_set_of_methods_in_its_own_table_after_the_signals() {
+        let params = vec![
+            param("viscous_friction", "identified", 2.0, 0.0, 2.1),
+            param("stiffness", "paper", 2.0, 1.8, 1.0),
+            param("stiffness", "corrected", 2.0, 1.8, 2.1),
+            param("rotor_inertia", "identified", 1.0, 0.9, 1.0),
+        ];
+        let s = scorecard(&params, &[]);
+        assert!(s.contains("| parameter | model | identified |\n|---|---|---|\n| viscous_friction | 100.00 % | **5.00 %** |\n| rotor_inertia | 10.00 % | **0.00 %** |\n"), "{s}");
+        assert!(
+            s.contains(
+                "| parameter | model | paper | corrected |\n|---|---|---|---|\n| stiffness |"
+            ),
+            "{s}"
+        );
+    }
+
+    #[test]
+    fn scorecard_without_truth_lists_the_values() {
+        let params =
+            vec![ParameterResult::new("stiffness", "paper", None, 1.5, None).with_model(Some(1.4))];
+        let s = scorecard(&params, &[]);
+        assert!(s.contains("no truth"), "{s}");
+        assert!(s.contains("| stiffness | 1.4000e0 | 1.5000e0 |"), "{s}");
+    }
+
+    #[test]
+    fn scorecard_signals_have_the_zero_baseline_beside_the_methods() {
+        let sig = |method: &str, nrmse: f64| SignalResult {
+            name: "external_torque".into(),
+            method: method.into(),
+            rmse: nrmse,
+            nrmse: Some(nrmse),
+            max_error: nrmse,
+            nrmse_filtered: None,
+            baseline: "zero",
+            baseline_nrmse: Some(1.0),
+            skill: Some(1.0 - nrmse),
+            oracle: Vec::new(),
+        };
+        let s = scorecard(&[], &[sig("rigid", 0.46), sig("kalman", 0.033)]);
+        assert!(
+            s.contains("| external_torque | 100.00 % | 46.00 % | **3.30 %** |"),
+            "{s}"
+        );
+    }
 }

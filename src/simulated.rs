@@ -90,17 +90,41 @@ impl Scene {
     }
 }
 
+/// A consumer of the main run's truth and measurements while it is simulated (a live
+/// recording): called with consecutive chunks of `chunk` samples (the last may be
+/// shorter), each as its times and its truth and measured channels.
+pub struct Stream<'a> {
+    /// Samples per chunk (≥ 1).
+    pub chunk: usize,
+    /// The consumer.
+    pub sink: &'a mut crate::channels::SeriesSink<'a>,
+}
+
+/// Samples of a run's channels for a run of `samples` simulated samples: estimates refer
+/// to t_{k-1}, so the channels stop one sample short of the record.
+fn recorded(samples: usize) -> usize {
+    samples.saturating_sub(1)
+}
+
+/// The samples of the main run's channels (and of its recording) for `plan`.
+pub fn recorded_samples(plan: &Plan) -> usize {
+    recorded(plan.run_samples)
+}
+
 fn simulate(
     cfg: &sim::SimConfig,
     samples: usize,
     what: &str,
     progress: Progress<'_>,
     mut scene: Option<&mut Scene>,
+    mut stream: Option<&mut Stream<'_>>,
 ) -> Result<sim::Record> {
     let mut s = sim::Simulator::new(cfg.clone())
         .with_context(|| format!("{what}: the simulator refused the configuration"))?;
     let mut record = sim::Record::with_capacity(cfg.chain.len(), samples, cfg.timing.sample_period);
     let chunk = (samples / 100).max(1);
+    let streamed_len = recorded(samples);
+    let mut streamed = 0;
     for k in 0..samples {
         record.push(s.step());
         if let Some(scene) = scene.as_deref_mut() {
@@ -109,9 +133,36 @@ fn simulate(
         if k % chunk == 0 {
             progress(what, k as f64 / samples as f64);
         }
+        if let Some(st) = stream.as_deref_mut() {
+            let have = (k + 1).min(streamed_len);
+            if have - streamed >= st.chunk.max(1) || (have == streamed_len && have > streamed) {
+                let range = streamed..have;
+                let mut channels = Vec::new();
+                truth_channels_in(&record, &cfg.chain.inertias, range.clone(), &mut channels);
+                measured_channels_in(&record, range.clone(), &mut channels);
+                (st.sink)(&record.time[range], &channels)?;
+                streamed = have;
+            }
+        }
     }
     progress(what, 1.0);
     Ok(record)
+}
+
+/// The measured channels of `range` of a record.
+fn measured_channels_in(r: &sim::Record, range: std::ops::Range<usize>, out: &mut Vec<Channel>) {
+    for (quantity, unit, values) in [
+        ("motor.angle", "rad", &r.measured.angle),
+        ("motor.velocity", "rad/s", &r.measured.velocity),
+        ("motor.current", "A", &r.measured.current),
+    ] {
+        out.push(Channel {
+            quantity: quantity.into(),
+            source: Source::Measured,
+            unit,
+            values: values[range.clone()].to_vec(),
+        });
+    }
 }
 
 /// The drive's measurements of a record.
@@ -138,6 +189,40 @@ fn phase_record(phase: &'static str, r: &sim::Record) -> PhaseRecord {
 /// Execute a plan: simulate each phase, hand the drive's measurements to the estimation
 /// stages, then add the truth channels, the truths of the parameters and the metrics.
 pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
+    execute_streaming(plan, progress, None)
+}
+
+/// [`execute`] recorded by `recorder` under `name`: a viewer sink gets the main run's
+/// truth and measurements while it is simulated ([`execute_streaming`]); the caller
+/// finishes the recording.
+pub fn execute_recorded(
+    plan: &Plan,
+    name: &str,
+    recorder: Option<&mut crate::recording::Recorder>,
+    progress: Progress<'_>,
+) -> Result<Outcome> {
+    let Some(r) = recorder else {
+        return execute(plan, progress);
+    };
+    r.start(name, plan.setup.sample_period, recorded_samples(plan))?;
+    let Some(chunk) = r.chunk() else {
+        return execute(plan, progress);
+    };
+    let mut sink = |t: &[f64], c: &[Channel]| r.stream(t, c);
+    let mut stream = Stream {
+        chunk,
+        sink: &mut sink,
+    };
+    execute_streaming(plan, progress, Some(&mut stream))
+}
+
+/// [`execute`], handing the main run's truth and measurements to `stream` chunk by chunk
+/// while it is simulated (a live recording shows the run progress).
+pub fn execute_streaming(
+    plan: &Plan,
+    progress: Progress<'_>,
+    stream: Option<&mut Stream<'_>>,
+) -> Result<Outcome> {
     let setup = &plan.setup;
     let run_cfg = &plan.run;
     let mut phases = Vec::new();
@@ -145,7 +230,14 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     // Phase 1: the unloaded actuator.
     let unloaded = match &plan.actuator_sim {
         Some(p) => {
-            let record = simulate(&p.sim, p.samples, "actuator identification", progress, None)?;
+            let record = simulate(
+                &p.sim,
+                p.samples,
+                "actuator identification",
+                progress,
+                None,
+                None,
+            )?;
             phases.push(phase_record("actuator", &record));
             Some(measured(&record))
         }
@@ -161,6 +253,7 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
                 p.samples,
                 "stiffness identification",
                 progress,
+                None,
                 None,
             )?;
             phases.push(phase_record("chain", &record));
@@ -217,6 +310,7 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         "main run",
         progress,
         Some(&mut scene),
+        stream,
     )?;
     let est = estimation::run_estimators(
         setup,
@@ -266,7 +360,7 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     }
     data.contacts.points.truncate(len);
     data.contacts.forces.truncate(len);
-    truth_channels(&record, &run_cfg.chain.inertias, len, &mut data.channels);
+    truth_channels_in(&record, &run_cfg.chain.inertias, 0..len, &mut data.channels);
     data.channels.extend(est.channels.iter().cloned());
     for m in data
         .methods()
@@ -351,6 +445,14 @@ pub fn execute(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         title: "Run summary".into(),
         markdown: summary_markdown(plan, &parameters, &signals, &expectations, &warnings),
     });
+    // The scorecard first: the report the default layout opens on.
+    reports.insert(
+        0,
+        TextReport {
+            title: crate::report::SCORECARD.into(),
+            markdown: crate::report::scorecard(&parameters, &signals),
+        },
+    );
     data.reports = reports;
     Ok(Outcome {
         data,
@@ -396,6 +498,7 @@ fn fullband_phase(
         fb.samples(setup.sample_period),
         "full-band identification",
         progress,
+        None,
         None,
     )?;
     let fit = estimation::fit_fullband(setup, fb, actuator, &guess, &exc, &measured(&record))?;
@@ -464,7 +567,12 @@ fn external_sum(r: &sim::Record, len: usize) -> Vec<f64> {
 
 /// The truth of a run: motor, masses (absolute and relative to the motor), link twists,
 /// the centroid's deflection, the reflected and the external torque.
-fn truth_channels(r: &sim::Record, inertias: &[f64], len: usize, out: &mut Vec<Channel>) {
+fn truth_channels_in(
+    r: &sim::Record,
+    inertias: &[f64],
+    range: std::ops::Range<usize>,
+    out: &mut Vec<Channel>,
+) {
     let ch = |quantity: &str, unit: &'static str, values: Vec<f64>| Channel {
         quantity: quantity.into(),
         source: Source::Truth,
@@ -472,36 +580,42 @@ fn truth_channels(r: &sim::Record, inertias: &[f64], len: usize, out: &mut Vec<C
         values,
     };
     let t = &r.truth;
-    out.push(ch("motor.angle", "rad", t.motor_angle[..len].to_vec()));
+    out.push(ch(
+        "motor.angle",
+        "rad",
+        t.motor_angle[range.clone()].to_vec(),
+    ));
     out.push(ch(
         "motor.velocity",
         "rad/s",
-        t.motor_velocity[..len].to_vec(),
+        t.motor_velocity[range.clone()].to_vec(),
     ));
-    out.push(ch("motor.current", "A", t.current[..len].to_vec()));
+    out.push(ch("motor.current", "A", t.current[range.clone()].to_vec()));
     let n = r.masses();
     for i in 0..n {
         out.push(ch(
             &format!("mass{}.angle", i + 1),
             "rad",
-            t.angles[i][..len].to_vec(),
+            t.angles[i][range.clone()].to_vec(),
         ));
         out.push(ch(
             &format!("mass{}.velocity", i + 1),
             "rad/s",
-            t.velocities[i][..len].to_vec(),
+            t.velocities[i][range.clone()].to_vec(),
         ));
         out.push(ch(
             &format!("mass{}.deflection", i + 1),
             "rad",
-            (0..len)
+            range
+                .clone()
                 .map(|k| t.motor_angle[k] - t.angles[i][k])
                 .collect(),
         ));
         out.push(ch(
             &format!("mass{}.deflection_rate", i + 1),
             "rad/s",
-            (0..len)
+            range
+                .clone()
                 .map(|k| t.motor_velocity[k] - t.velocities[i][k])
                 .collect(),
         ));
@@ -513,26 +627,41 @@ fn truth_channels(r: &sim::Record, inertias: &[f64], len: usize, out: &mut Vec<C
         out.push(ch(
             &format!("link{}.twist", i + 1),
             "rad",
-            (0..len).map(|k| previous[k] - t.angles[i][k]).collect(),
+            range
+                .clone()
+                .map(|k| previous[k] - t.angles[i][k])
+                .collect(),
         ));
     }
     out.push(ch(
         "reflected_torque",
         "N·m",
-        t.reflected_torque[..len].to_vec(),
+        t.reflected_torque[range.clone()].to_vec(),
     ));
     if n > 0 {
         let total: f64 = inertias.iter().sum();
-        let centroid: Vec<f64> = (0..len)
+        let centroid: Vec<f64> = range
+            .clone()
             .map(|k| (0..n).map(|i| inertias[i] * t.angles[i][k]).sum::<f64>() / total)
             .collect();
         out.push(ch(
             "centroid.deflection",
             "rad",
-            (0..len).map(|k| t.motor_angle[k] - centroid[k]).collect(),
+            range
+                .clone()
+                .zip(&centroid)
+                .map(|(k, c)| t.motor_angle[k] - c)
+                .collect(),
         ));
         out.push(ch("centroid.angle", "rad", centroid));
-        out.push(ch("external_torque", "N·m", external_sum(r, len)));
+        out.push(ch(
+            "external_torque",
+            "N·m",
+            range
+                .clone()
+                .map(|k| r.truth.external_torques.iter().map(|e| e[k]).sum())
+                .collect(),
+        ));
     }
 }
 

@@ -200,20 +200,29 @@ fn run_prints_the_summary_and_writes_report_csv_and_recording() {
             .starts_with("phase,time")
     );
 
-    // The recording: truth and estimate entities with one row per sample.
+    // The recording, at the default rates: the absolute angles at 100 Hz (49999 samples
+    // in blocks of 100: 500 points), every other series at 500 Hz (blocks of 20: 2500).
     let rec = readback::load(&rrd).expect("the recording reads back");
     let counts = rec.row_counts();
-    for entity in [
-        "/signals/mass1/angle/truth",
-        "/signals/mass1/angle/paper",
-        "/signals/external_torque/truth",
-        "/signals/external_torque/paper",
-        "/signals/external_torque/rigid",
-        "/signals/reflected_torque/observer",
+    for (entity, points) in [
+        ("/signals/mass1/angle/truth", 500),
+        ("/signals/mass1/angle/paper", 500),
+        ("/signals/mass1/deflection/paper", 2500),
+        ("/signals/external_torque/truth", 2500),
+        ("/signals/external_torque/paper", 2500),
+        ("/signals/external_torque/rigid", 2500),
+        ("/errors/external_torque/paper", 2500),
+        ("/signals/reflected_torque/observer", 2500),
     ] {
-        assert_eq!(counts.get(entity), Some(&(rows as u64)), "{entity}");
+        assert_eq!(counts.get(entity), Some(&points), "{entity}");
     }
     assert!(rec.has_blueprint);
+    assert!(
+        rec.text("/reports/scorecard")
+            .unwrap()
+            .is_some_and(|t| t.contains("NRMSE")),
+        "the scorecard report"
+    );
 }
 
 /// An oracle run marks every output that depends on the truth it was given: `*` and a

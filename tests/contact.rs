@@ -8,7 +8,7 @@
 use std::path::Path;
 
 use flexsense::channels::{RunData, Source};
-use flexsense::recording::{Sink, readback, record};
+use flexsense::recording::{RecordOptions, Sink, readback, record};
 use flexsense::scenario::{self, convert};
 use flexsense::simulated::{self as experiment, Outcome};
 
@@ -63,7 +63,7 @@ fn rapier_contact_recording_has_the_lever_obstacle_and_contact_points() {
 
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("contact.rrd");
-    record(&Sink::File(file.clone()), data).expect("recording written");
+    record(&Sink::File(file.clone()), data, RecordOptions::FULL).expect("recording written");
     let rec = readback::load(&file).expect("recording read back");
     let entities = rec.entities();
     for e in [

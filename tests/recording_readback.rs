@@ -5,7 +5,7 @@
 use std::f64::consts::PI;
 
 use flexsense::channels::{Channel, RunData, Source, TextReport};
-use flexsense::recording::{self, Sink, readback};
+use flexsense::recording::{self, RecordOptions, Sink, readback};
 
 const MASSES: usize = 3;
 const SAMPLES: usize = 2000;
@@ -88,9 +88,9 @@ fn synthetic_run() -> RunData {
     }
 }
 
-/// Everything the sink promises about `data`, checked on the recording read
-/// back from `path`. Reusable for an end-to-end test: it only reads `data`.
-pub fn check_recording(path: &std::path::Path, data: &RunData) {
+/// Everything the sink promises about `data` recorded with `options`, checked on the
+/// recording read back from `path`. Reusable for an end-to-end test: it only reads `data`.
+pub fn check_recording(path: &std::path::Path, data: &RunData, options: RecordOptions) {
     let rec = readback::load(path).expect("the recording reads back");
     assert!(
         rec.has_blueprint,
@@ -98,29 +98,48 @@ pub fn check_recording(path: &std::path::Path, data: &RunData) {
     );
     assert_eq!(rec.app_id, recording::app_id(&data.scenario));
     let counts = rec.row_counts();
-    let n = data.time.len() as u64;
+    let n = data.time.len();
+    let dt = data.time[1] - data.time[0];
 
-    // Every channel is an entity with one row per sample, values intact.
-    for c in &data.channels {
+    for c in data
+        .channels
+        .iter()
+        .filter(|c| !c.quantity.ends_with(".std"))
+    {
+        // One row per block of `ms` samples, its time and value the block's means.
+        let ms = options.samples_per_point(&c.quantity, dt, n);
+        let rows = n.div_ceil(ms) as u64;
+        let time = recording::block_means(&data.time, ms);
         let entity = format!(
             "/{}",
             recording::series_entity(&c.quantity, &data.label(&c.source))
         );
-        assert_eq!(counts.get(&entity), Some(&n), "{entity}: rows on sim_time");
+        assert_eq!(
+            counts.get(&entity),
+            Some(&rows),
+            "{entity}: rows on sim_time"
+        );
         let series = rec.scalars(&entity).expect("scalars read back");
-        assert_eq!(series.len(), data.time.len(), "{entity}");
-        for k in [0, 1, data.time.len() / 2, data.time.len() - 1] {
+        assert_eq!(series.len() as u64, rows, "{entity}");
+        let means = recording::block_means(&c.values, ms);
+        for k in [0, 1, series.len() / 2, series.len() - 1] {
             let (t, v) = series[k];
             assert!(
-                (t - data.time[k]).abs() < 1e-9,
+                (t - time[k]).abs() < 1e-9,
                 "{entity}[{k}]: time {t} vs {}",
-                data.time[k]
+                time[k]
             );
-            assert_eq!(v, c.values[k], "{entity}[{k}]");
+            assert!(
+                (v - means[k]).abs() <= 1e-12 * means[k].abs().max(1.0),
+                "{entity}[{k}]: {v} vs {}",
+                means[k]
+            );
         }
     }
 
-    // The 3D chain: every true disk turns, every estimate has a ghost.
+    // The 3D chain: every true disk turns, every estimate has a ghost, at the display rate.
+    let md = options.samples_per_pose(dt, n);
+    let n = n.div_ceil(md) as u64;
     for i in 1..=data.masses() {
         assert_eq!(
             counts.get(&format!("/world/mass{i}")),
@@ -183,9 +202,9 @@ fn file_sink_round_trips_the_run() {
     let data = synthetic_run();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.rrd");
-    recording::record(&Sink::File(path.clone()), &data).unwrap();
+    recording::record(&Sink::File(path.clone()), &data, RecordOptions::FULL).unwrap();
     assert!(std::fs::metadata(&path).unwrap().len() > 0);
-    check_recording(&path, &data);
+    check_recording(&path, &data, RecordOptions::FULL);
     // To look at it (`rerun rrd verify`, the viewer): FLEXSENSE_KEEP_RRD=/some/file.rrd.
     if let Some(keep) = std::env::var_os("FLEXSENSE_KEEP_RRD") {
         std::fs::copy(&path, keep).unwrap();
@@ -223,20 +242,20 @@ fn file_sink_round_trips_the_run() {
 fn memory_sink_works_and_bytes_read_back() {
     let data = synthetic_run();
     // The discarding memory sink accepts the whole run.
-    recording::record(&Sink::Memory, &data).unwrap();
+    recording::record(&Sink::Memory, &data, RecordOptions::default()).unwrap();
     // The bytes of a memory recording are a valid .rrd.
-    let bytes = recording::record_to_bytes(&data).unwrap();
+    let bytes = recording::record_to_bytes(&data, RecordOptions::FULL).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("memory.rrd");
     std::fs::write(&path, bytes).unwrap();
-    check_recording(&path, &data);
+    check_recording(&path, &data, RecordOptions::FULL);
 }
 
 #[test]
 fn mismatched_channel_length_is_an_error() {
     let mut data = synthetic_run();
     data.channels[0].values.pop();
-    let err = recording::record(&Sink::Memory, &data)
+    let err = recording::record(&Sink::Memory, &data, RecordOptions::default())
         .unwrap_err()
         .to_string();
     assert!(err.contains("mass1.angle") && err.contains("1999"), "{err}");
@@ -278,8 +297,157 @@ fn blueprint_scales_to_many_masses_and_empty_runs() {
         }
         data.reports.clear();
         let _ = recording::blueprint(&data);
-        recording::record(&Sink::Memory, &data).unwrap();
+        recording::record(&Sink::Memory, &data, RecordOptions::default()).unwrap();
     }
     let _ = recording::blueprint(&RunData::default());
-    recording::record(&Sink::Memory, &RunData::default()).unwrap();
+    recording::record(&Sink::Memory, &RunData::default(), RecordOptions::default()).unwrap();
+}
+
+#[test]
+fn default_rates_decimate_signals_by_block_means_and_poses_by_sampling() {
+    // 1 kHz run: 500 Hz signals (blocks of 2), 100 Hz poses and absolute angles (every
+    // 10th sample; the angles' blocks of 10).
+    let data = synthetic_run();
+    let options = RecordOptions::default();
+    assert_eq!(options.samples_per_point("external_torque", DT, SAMPLES), 2);
+    assert_eq!(
+        options.samples_per_point("mass2.deflection", DT, SAMPLES),
+        2
+    );
+    assert_eq!(options.samples_per_point("mass2.angle", DT, SAMPLES), 10);
+    assert_eq!(options.samples_per_pose(DT, SAMPLES), 10);
+    let bytes = recording::record_to_bytes(&data, options).unwrap();
+    let full = recording::record_to_bytes(&data, RecordOptions::FULL).unwrap();
+    assert!(
+        bytes.len() * 3 < full.len() * 2,
+        "decimated {} bytes vs full {} bytes",
+        bytes.len(),
+        full.len()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("decimated.rrd");
+    std::fs::write(&path, bytes).unwrap();
+    check_recording(&path, &data, options);
+    let rec = readback::load(&path).unwrap();
+    assert_eq!(
+        rec.scalars("/signals/mass2/angle/paper").unwrap().len(),
+        200
+    );
+    assert_eq!(
+        rec.scalars("/signals/external_torque/paper").unwrap().len(),
+        1000
+    );
+
+    // An odd block: 7 samples per point, the last block shorter (2000 = 285·7 + 5).
+    let odd = RecordOptions {
+        display_rate: 1000.0 / 7.0,
+        signal_rate: 1000.0 / 7.0,
+        ..RecordOptions::default()
+    };
+    let path = dir.path().join("odd.rrd");
+    recording::record(&Sink::File(path.clone()), &data, odd).unwrap();
+    check_recording(&path, &data, odd);
+    let rec = readback::load(&path).unwrap();
+    let s = rec.scalars("/signals/motor/angle/truth").unwrap();
+    assert_eq!(s.len(), 286);
+    // The last block holds samples 1995..2000: mean time 1.997 s, mean angle 4·1.997.
+    let (t, v) = s[285];
+    assert!((t - 1.997).abs() < 1e-12, "{t}");
+    assert!((v - 4.0 * 1.997).abs() < 1e-12, "{v}");
+}
+
+#[test]
+fn a_long_run_keeps_at_most_max_points_per_series() {
+    let data = synthetic_run();
+    // 2000 samples, at most 300 points: blocks of ceil(2000/300) = 7 for every series
+    // even at the full rates.
+    let capped = RecordOptions {
+        max_points: 300,
+        ..RecordOptions::FULL
+    };
+    assert_eq!(capped.samples_per_point("external_torque", DT, SAMPLES), 7);
+    assert_eq!(capped.samples_per_pose(DT, SAMPLES), 7);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("capped.rrd");
+    recording::record(&Sink::File(path.clone()), &data, capped).unwrap();
+    check_recording(&path, &data, capped);
+    let rec = readback::load(&path).unwrap();
+    assert_eq!(
+        rec.scalars("/signals/external_torque/truth").unwrap().len(),
+        286
+    );
+}
+
+#[test]
+fn block_means_keep_a_spike_area_and_rates_round() {
+    assert_eq!(
+        recording::block_means(&[0.0, 4.0, 0.0, 0.0, 2.0], 2),
+        vec![2.0, 0.0, 2.0]
+    );
+    let o = RecordOptions::default();
+    // 10 kHz: 500 Hz is 20 samples a point; a rate above the control rate is every sample.
+    assert_eq!(o.samples_per_point("external_torque", 1e-4, 1000), 20);
+    let fast = RecordOptions {
+        signal_rate: 1e9,
+        ..o
+    };
+    assert_eq!(fast.samples_per_point("external_torque", 1e-4, 1000), 1);
+    assert_eq!(RecordOptions::FULL.samples_per_point("x", 1e-4, 1000), 1);
+    // Without a sample period (one sample), every sample.
+    assert_eq!(o.samples_per_point("x", 0.0, 1), 1);
+}
+
+#[test]
+fn errors_are_estimate_minus_truth_and_bands_are_two_sigma() {
+    let mut data = synthetic_run();
+    let std: Vec<f64> = (0..SAMPLES).map(|k| 0.1 + 1e-4 * k as f64).collect();
+    data.channels.push(Channel {
+        quantity: "external_torque.std".into(),
+        source: Source::Estimate("paper".into()),
+        unit: "N·m",
+        values: std.clone(),
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("errors.rrd");
+    recording::record(&Sink::File(path.clone()), &data, RecordOptions::FULL).unwrap();
+    let rec = readback::load(&path).unwrap();
+    let truth = data.channel("external_torque", &Source::Truth).unwrap();
+    let paper = data
+        .channel("external_torque", &Source::Estimate("paper".into()))
+        .unwrap();
+    let e = rec
+        .scalars(&format!(
+            "/{}",
+            recording::error_entity("external_torque", "paper")
+        ))
+        .unwrap();
+    assert_eq!(e.len(), SAMPLES);
+    for k in [0, 777, SAMPLES - 1] {
+        // Sign matters: estimate − truth.
+        assert!((e[k].1 - (paper.values[k] - truth.values[k])).abs() < 1e-12);
+    }
+    let plus = rec
+        .scalars("/signals/external_torque/paper_plus_2sigma")
+        .unwrap();
+    let minus = rec
+        .scalars("/signals/external_torque/paper_minus_2sigma")
+        .unwrap();
+    for k in [0, 1500] {
+        assert!((plus[k].1 - (paper.values[k] + 2.0 * std[k])).abs() < 1e-12);
+        assert!((minus[k].1 - (paper.values[k] - 2.0 * std[k])).abs() < 1e-12);
+    }
+    // The σ channel itself is not a plotted signal, and a method without σ has no band.
+    let entities = rec.entities();
+    assert!(!entities.iter().any(|x| x.contains("std")), "{entities:?}");
+    assert!(
+        !entities.iter().any(|x| x.contains("rigid_plus")),
+        "{entities:?}"
+    );
+    // Mass angles are judged by deflection: no error entity for the raw angle.
+    assert!(
+        !entities
+            .iter()
+            .any(|x| x.starts_with("/errors/mass2/angle")),
+        "{entities:?}"
+    );
 }

@@ -757,7 +757,7 @@ impl KalmanEstimator {
 
 /// Frequency of the strongest line of `x` (rad/s) after its first `skip`
 /// samples, sampled every `dt` s: the peak of a Hann-windowed, zero-padded
-/// (8×, at most to 2^22 points) periodogram of the detrended record, refined by a parabola through the peak
+/// (8×, at most to 2^20 points unless the record is longer) periodogram of the detrended record, refined by a parabola through the peak
 /// and its neighbours (log magnitude), searched above one cycle per record.
 /// `None` for fewer than 64 samples, a non-finite value or a record with no
 /// variation.
@@ -778,11 +778,12 @@ pub fn dominant_frequency(x: &[f64], dt: f64, skip: usize) -> Option<f64> {
         sxx += t * t;
     }
     let slope = sxy / sxx;
-    // 8× zero padding, but no more than 2^22 points (64 MiB) unless the record itself
-    // is longer: a long record resolves its lines without padding.
+    // 8× zero padding, but no more than 2^20 points (16 MiB a buffer) unless the record
+    // itself is longer: a long record resolves its lines without padding, and the
+    // parabola refines the peak within a bin.
     let m = (8 * n)
         .next_power_of_two()
-        .min((1 << 22).max(n.next_power_of_two()));
+        .min((1 << 20).max(n.next_power_of_two()));
     let mut buf: Vec<rustfft::num_complex::Complex<f64>> = (0..m)
         .map(|k| {
             let v = if k < n {
