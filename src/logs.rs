@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 
 use flexsense_estimators::sample::MeasuredSample;
 
-/// The columns a log may have, in the order [`write`] emits them.
+/// The columns a log may have, in the order [`write()`] emits them.
 pub const COLUMNS: &[&str] = &["time", "current", "position", "velocity"];
 
 /// The unit of the `position` column.

@@ -73,3 +73,48 @@ fn the_library_crates_do_not_depend_on_each_other_or_on_formats() {
         }
     }
 }
+
+/// Every `.rs` file under `dir` (recursively), as text.
+fn rust_sources(dir: &Path, out: &mut String) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            rust_sources(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push_str(&std::fs::read_to_string(&p).unwrap_or_default());
+        }
+    }
+}
+
+#[test]
+fn every_declared_dev_dependency_is_used() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut unused = Vec::new();
+    for krate in [".", "crates/sim", "crates/estimators"] {
+        let dir = root.join(krate);
+        let manifest: toml::Table = std::fs::read_to_string(dir.join("Cargo.toml"))
+            .unwrap()
+            .parse()
+            .unwrap();
+        let Some(dev) = manifest.get("dev-dependencies").and_then(|d| d.as_table()) else {
+            continue;
+        };
+        let mut code = String::new();
+        for sub in ["src", "tests", "benches", "examples"] {
+            rust_sources(&dir.join(sub), &mut code);
+        }
+        for name in dev.keys() {
+            let ident = name.replace('-', "_");
+            if !code.contains(&format!("{ident}::")) && !code.contains(&format!("use {ident}")) {
+                unused.push(format!("{krate}: {name}"));
+            }
+        }
+    }
+    assert!(
+        unused.is_empty(),
+        "declared but unused dev-dependencies: {unused:?}"
+    );
+}

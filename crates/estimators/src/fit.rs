@@ -297,4 +297,75 @@ mod tests {
         assert!((r.standard_errors[1] - (s2 / sxx).sqrt()).abs() < 1e-12);
         assert!((r.standard_errors[0] - (s2 * (0.1 + xm * xm / sxx)).sqrt()).abs() < 1e-12);
     }
+
+    mod properties {
+        use super::super::*;
+        use proptest::prelude::*;
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(256))]
+
+            /// Exact data: every coefficient comes back to rounding, whatever the columns'
+            /// scales (1e-6 to 1e6 apart, as inertia and ripple columns are), and the
+            /// residual is at rounding too.
+            #[test]
+            fn exact_data_gives_the_coefficients_back_at_any_column_scale(
+                coefficients in prop::collection::vec(-1e3f64..1e3, 1..5),
+                log_scales in prop::collection::vec(-6.0f64..6.0, 5),
+                frequencies in prop::collection::vec(0.5f64..3.0, 5),
+                rows in 40usize..200,
+            ) {
+                let p = coefficients.len();
+                // Columns: sines of distinct frequencies plus a constant, each scaled.
+                let columns: Vec<Vec<f64>> = (0..p)
+                    .map(|j| {
+                        let scale = 10f64.powf(log_scales[j]);
+                        let w = frequencies[j] + j as f64; // distinct: never collinear
+                        (0..rows)
+                            .map(|i| {
+                                let t = i as f64 * 0.05;
+                                scale * if j == 0 { 1.0 } else { (w * t + j as f64).sin() }
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let rhs: Vec<f64> = (0..rows)
+                    .map(|i| (0..p).map(|j| coefficients[j] * columns[j][i]).sum())
+                    .collect();
+                let names: Vec<String> = (0..p).map(|j| format!("c{j}")).collect();
+                let r = least_squares(&names, &columns, &rhs, DEFAULT_RCOND).unwrap();
+                prop_assert_eq!(r.rank, p);
+                // Rounding bound: a coefficient is known to the rhs's precision over its
+                // column's size (a tiny column beside a huge rhs carries few digits).
+                let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+                let rhs_rms = rms(&rhs);
+                for j in 0..p {
+                    let tol = 1e-9 * (coefficients[j].abs() + rhs_rms / rms(&columns[j]));
+                    prop_assert!(
+                        (r.values[j] - coefficients[j]).abs() <= tol,
+                        "column {}: {} vs {}", j, r.values[j], coefficients[j]
+                    );
+                }
+                prop_assert!(r.relative_residual() < 1e-9);
+            }
+
+            /// A column that is another column times a constant is refused as rank
+            /// deficient, never solved into two arbitrary halves.
+            #[test]
+            fn a_scaled_copy_of_a_column_is_refused(
+                factor in prop_oneof![-1e3f64..-1e-3, 1e-3f64..1e3],
+                rows in 10usize..100,
+            ) {
+                let a: Vec<f64> = (0..rows).map(|i| (i as f64 * 0.3).sin()).collect();
+                let b: Vec<f64> = a.iter().map(|x| factor * x).collect();
+                let rhs = a.clone();
+                let names = vec!["a".to_owned(), "b".to_owned()];
+                let refused = matches!(
+                    least_squares(&names, &[a, b], &rhs, DEFAULT_RCOND),
+                    Err(EstimatorError::RankDeficient { .. })
+                );
+                prop_assert!(refused);
+            }
+        }
+    }
 }
