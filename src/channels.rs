@@ -178,12 +178,71 @@ impl RunData {
     }
 }
 
+/// A phase of an experiment: the two offline identification phases, the full-band fit's
+/// excitation and the main run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Phase {
+    /// Phase 1, the unloaded actuator (`actuator`).
+    Actuator,
+    /// Phase 2, the rigid-band excitation (`chain`).
+    Chain,
+    /// The full-band multisine (`fullband`).
+    Fullband,
+    /// The main run (`run`).
+    Run,
+}
+
+impl Phase {
+    /// Every phase, in the order an experiment runs them.
+    pub const ALL: [Phase; 4] = [Phase::Actuator, Phase::Chain, Phase::Fullband, Phase::Run];
+
+    /// The phase's name in `identification.csv`, messages and scenario sections.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Phase::Actuator => "actuator",
+            Phase::Chain => "chain",
+            Phase::Fullband => "fullband",
+            Phase::Run => "run",
+        }
+    }
+
+    /// The log file of the phase next to a rig file (`None`: a rig file has no full-band
+    /// phase).
+    pub const fn log_file(self) -> Option<&'static str> {
+        match self {
+            Phase::Actuator => Some("unloaded.csv"),
+            Phase::Chain => Some("rigid.csv"),
+            Phase::Fullband => None,
+            Phase::Run => Some("run.csv"),
+        }
+    }
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Phase {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.as_str() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|p| p.as_str()).collect();
+                format!("unknown phase {s:?}; known: {}", names.join(", "))
+            })
+    }
+}
+
 /// A record of one offline phase (or the main run) as the drive measured it, for
 /// `identification.csv` and exported logs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhaseRecord {
-    /// `actuator`, `chain`, `fullband` or `run`.
-    pub phase: &'static str,
+    /// Which phase.
+    pub phase: Phase,
     /// Sample times, s.
     pub time: Vec<f64>,
     /// Measured current, A.

@@ -2,7 +2,7 @@
 //! side on the same run.
 //!
 //! The scenario is run as written, except that `estimators.methods` lists every
-//! method the runner knows ([`METHODS`]; those that need a chain are dropped for
+//! method the runner knows ([`Method::ALL`]; those that need a chain are dropped for
 //! an unloaded actuator) and `[identification.fullband]` is added with its
 //! defaults when the file has none (and phase 2 runs, so there is a chain to
 //! fit), and phase 2 is fitted both in the time domain and by phasors (at the
@@ -28,7 +28,7 @@ use crate::channels::Source;
 use crate::estimation::Progress;
 use crate::metrics::{Expectation, ParameterResult, SignalResult};
 use crate::scenario;
-use crate::setup::{ChainSetup, METHODS};
+use crate::setup::{ChainSetup, Method};
 use crate::simulated::{self, Outcome};
 
 /// Errors of one signal of one method, with its lag.
@@ -66,10 +66,10 @@ pub fn scenario_with_everything(path: &Path) -> Result<scenario::Scenario> {
         .parse()
         .with_context(|| format!("{}: not a TOML table", path.display()))?;
     let masses = base.file.plant.chain.inertias_kgm2.len();
-    let methods: Vec<toml::Value> = METHODS
-        .iter()
-        .filter(|m| masses > 0 || !matches!(**m, "paper" | "kalman"))
-        .map(|m| toml::Value::String((*m).to_owned()))
+    let methods: Vec<toml::Value> = Method::ALL
+        .into_iter()
+        .filter(|m| masses > 0 || !m.needs_chain())
+        .map(|m| toml::Value::String(m.as_str().to_owned()))
         .collect();
     let table = |doc: &mut toml::Table, key: &str| -> Result<toml::Table> {
         match doc.remove(key) {

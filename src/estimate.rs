@@ -13,13 +13,13 @@ use anyhow::{Context, Result, bail};
 use flexsense_estimators::sample::MeasuredSample;
 use serde::Serialize;
 
-use crate::channels::{Channel, PhaseRecord, RunData, Source, TextReport};
+use crate::channels::{Channel, Phase, PhaseRecord, RunData, Source, TextReport};
 use crate::estimation::{self, Identified, Progress};
 use crate::logs::{self, Encoder, Warning};
 use crate::metrics::ParameterResult;
 use crate::rig::{self, LogKind, Rig};
 use crate::scenario::convert::Plan;
-use crate::setup::{ActuatorSetup, ChainSetup};
+use crate::setup::{ActuatorSetup, ChainSetup, Method, OBSERVER};
 use crate::simulated::Outcome;
 
 /// The logs of one experiment on a rig.
@@ -85,7 +85,7 @@ fn read_log(
     Ok(log)
 }
 
-fn phase_record(phase: &'static str, log: &logs::Log) -> PhaseRecord {
+fn phase_record(phase: Phase, log: &logs::Log) -> PhaseRecord {
     PhaseRecord {
         phase,
         time: log.time.clone(),
@@ -124,7 +124,7 @@ pub fn estimate_logs_streaming(
         (false, None) => None,
         (true, Some(p)) => {
             let log = read_log(rig, p, LogKind::Unloaded, &mut warnings)?;
-            phases.push(phase_record("actuator", &log));
+            phases.push(phase_record(Phase::Actuator, &log));
             Some(log.samples)
         }
     };
@@ -143,7 +143,7 @@ pub fn estimate_logs_streaming(
         ),
         (_, true, Some(p)) => {
             let log = read_log(rig, p, LogKind::Rigid, &mut warnings)?;
-            phases.push(phase_record("chain", &log));
+            phases.push(phase_record(Phase::Chain, &log));
             Some(log.samples)
         }
         _ => None,
@@ -213,7 +213,13 @@ pub fn estimate_logs_streaming(
         motor_inertia,
         channels: est.channels,
         reports: Vec::new(),
-        filtered_for: vec!["observer".into(), "paper".into(), "rigid_motion".into()],
+        filtered_for: [
+            OBSERVER,
+            Method::Paper.as_str(),
+            Method::RigidMotion.as_str(),
+        ]
+        .map(str::to_owned)
+        .to_vec(),
         oracle_methods: Vec::new(),
         bodies: Vec::new(),
         contacts: Default::default(),
@@ -358,7 +364,7 @@ pub fn write_csv(dir: &Path, e: &Estimated) -> Result<()> {
         expectations: Vec::new(),
         phases: e.phases.clone(),
         run_record: PhaseRecord {
-            phase: "run",
+            phase: Phase::Run,
             time: Vec::new(),
             current: Vec::new(),
             angle: Vec::new(),
@@ -386,12 +392,12 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
          flexsense estimate --rig rig.toml{}{} --run run.csv",
         plan.name,
         plan.description.lines().next().unwrap_or(""),
-        if outcome.phases.iter().any(|p| p.phase == "actuator") {
+        if outcome.phases.iter().any(|p| p.phase == Phase::Actuator) {
             " --unloaded unloaded.csv"
         } else {
             ""
         },
-        if outcome.phases.iter().any(|p| p.phase == "chain") {
+        if outcome.phases.iter().any(|p| p.phase == Phase::Chain) {
             " --rigid rigid.csv"
         } else {
             ""
@@ -403,7 +409,16 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
     std::fs::write(&rig_path, text)
         .with_context(|| format!("cannot write {}", rig_path.display()))?;
     written.push(rig_path);
-    let mut write = |name: &str, what: &str, r: &PhaseRecord| -> Result<()> {
+    let mut write = |r: &PhaseRecord| -> Result<()> {
+        // A reported-only full-band fit has no rig-file phase (Rig::of_plan).
+        let Some(name) = r.phase.log_file() else {
+            return Ok(());
+        };
+        let what = match r.phase {
+            Phase::Actuator => "phase 1 (unloaded actuator)",
+            Phase::Chain => "phase 2 (rigid-band excitation)",
+            Phase::Fullband | Phase::Run => "main run",
+        };
         let path = dir.join(name);
         let samples: Vec<MeasuredSample> = (0..r.time.len())
             .map(|k| MeasuredSample {
@@ -426,15 +441,9 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
         written.push(path);
         Ok(())
     };
-    for p in &outcome.phases {
-        match p.phase {
-            "actuator" => write("unloaded.csv", "phase 1 (unloaded actuator)", p)?,
-            "chain" => write("rigid.csv", "phase 2 (rigid-band excitation)", p)?,
-            // A reported-only full-band fit has no rig-file phase (Rig::of_plan).
-            _ => {}
-        }
+    for p in outcome.phases.iter().chain([&outcome.run_record]) {
+        write(p)?;
     }
-    write("run.csv", "main run", &outcome.run_record)?;
     Ok(written)
 }
 

@@ -38,8 +38,11 @@ use crate::channels::{Channel, Source, TextReport};
 use crate::metrics::ParameterResult;
 use crate::setup::{
     ActuatorSetup, AnchorPlan, ChainFitSpec, ChainSetup, FullbandSetup, IDENTIFICATION_BANDWIDTH,
-    Model, Setup, build_basis, regressor_key,
+    Method, Model, OBSERVER, Setup, build_basis,
 };
+
+/// The label of the full-band fit's parameter rows.
+pub const FULLBAND: &str = "fullband";
 
 /// Progress callback: phase name and fraction done.
 pub type Progress<'a> = &'a mut dyn FnMut(&str, f64);
@@ -313,10 +316,7 @@ pub fn choose_chain(
         _ => (model.inertias.clone(), "model".to_owned()),
     };
     let total_inertia = inertias.iter().sum();
-    let mode = fit.map_or("corrected", |f| match f.use_mode {
-        Mode::Paper => "paper",
-        Mode::Corrected => "corrected",
-    });
+    let mode = fit.map_or(Mode::Corrected, |f| f.use_mode).as_str();
     // One parameter: its identified value, or the first fallback that exists.
     let mut pick = |what: &str,
                     identified: Option<(Vec<f64>, String)>,
@@ -675,11 +675,11 @@ pub fn run_estimators(
     } else {
         setup.model.total_inertia()
     };
-    let mut rigid = if n > 0 && settings.has("rigid") {
+    let mut rigid = if n > 0 && settings.has(Method::Rigid) {
         match RigidBaseline::new(total_inertia) {
             Ok(b) => Some(b),
             Err(e) => {
-                warnings.push(format!("method \"rigid\" left out: {e}"));
+                warnings.push(format!("method \"{}\" left out: {e}", Method::Rigid));
                 None
             }
         }
@@ -699,10 +699,10 @@ pub fn run_estimators(
         }
     }
     let shift = |v: &[f64]| v[1..=len].to_vec();
-    channels.push(est("reflected_torque", "observer", "N·m", shift(&tau_ref)));
+    channels.push(est("reflected_torque", OBSERVER, "N·m", shift(&tau_ref)));
     let qm: Vec<f64> = inputs[1..=len].iter().map(|i| i.motor_angle).collect();
 
-    if settings.has("rigid_motion") && n > 0 {
+    if settings.has(Method::RigidMotion) && n > 0 {
         // Eq. 26: θ̂_c = ∬τ̂_ref/ΣJ + c1 t + c2, the constants fitted to Q[θ_m]
         // (θ_m - θ_c is small where this estimate is meant to be used).
         let tau = shift(&tau_ref);
@@ -711,36 +711,51 @@ pub fn run_estimators(
                 let (c1, c2) = fit_line(&time, &qm, &rigid.angle);
                 let (angle, _) = rigid.with_constants(c1, c2 + c1 * time[0]);
                 let defl: Vec<f64> = qm.iter().zip(&angle).map(|(m, c)| m - c).collect();
-                channels.push(est("centroid.angle", "rigid_motion", "rad", angle));
-                channels.push(est("centroid.deflection", "rigid_motion", "rad", defl));
+                channels.push(est(
+                    "centroid.angle",
+                    Method::RigidMotion.as_str(),
+                    "rad",
+                    angle,
+                ));
+                channels.push(est(
+                    "centroid.deflection",
+                    Method::RigidMotion.as_str(),
+                    "rad",
+                    defl,
+                ));
             }
-            Err(e) => warnings.push(format!("method \"rigid_motion\" left out: {e}")),
+            Err(e) => warnings.push(format!("method \"{}\" left out: {e}", Method::RigidMotion)),
         }
     }
     if rigid.is_some() {
-        channels.push(est("external_torque", "rigid", "N·m", shift(&rigid_out)));
+        channels.push(est(
+            "external_torque",
+            Method::Rigid.as_str(),
+            "N·m",
+            shift(&rigid_out),
+        ));
     }
     let differentiator = settings.differentiator;
-    let chain_methods = settings.has("paper") || settings.has("kalman");
+    let chain_methods = settings.has(Method::Paper) || settings.has(Method::Kalman);
     if chain.is_none() && n > 0 && chain_methods {
         warnings.push(
             "the chain methods (paper, kalman) are left out: no phase gave k (see the identification warnings)"
                 .to_owned(),
         );
     }
-    if let (true, Some(params)) = (settings.has("paper"), chain) {
+    if let (true, Some(params)) = (settings.has(Method::Paper), chain) {
         match observe_offline(params, differentiator, &inputs, dt) {
             Ok(out) => {
                 for i in 0..n {
                     channels.push(est(
                         &format!("mass{}.angle", i + 1),
-                        "paper",
+                        Method::Paper.as_str(),
                         "rad",
                         shift(&out.angles[i]),
                     ));
                     channels.push(est(
                         &format!("mass{}.velocity", i + 1),
-                        "paper",
+                        Method::Paper.as_str(),
                         "rad/s",
                         shift(&out.velocities[i]),
                     ));
@@ -791,7 +806,7 @@ pub fn run_estimators(
                     }
                 };
                 relative_channels(
-                    "paper",
+                    Method::Paper.as_str(),
                     &references,
                     &angles,
                     rate,
@@ -800,7 +815,7 @@ pub fn run_estimators(
                 );
                 channels.push(est(
                     "external_torque",
-                    "paper",
+                    Method::Paper.as_str(),
                     "N·m",
                     shift(&out.external_torque),
                 ));
@@ -811,7 +826,7 @@ pub fn run_estimators(
         }
     }
     let mut kalman_frequency = None;
-    if let (true, Some(params)) = (settings.has("kalman"), chain) {
+    if let (true, Some(params)) = (settings.has(Method::Kalman), chain) {
         // The filtered state x̂_{k|k} refers to t_k; its torque is the one held over
         // [t_{k-1}, t_k) (the last the encoder has seen): shifted like the observers'.
         let kalman = &settings.kalman;
@@ -842,13 +857,13 @@ pub fn run_estimators(
                 for i in 0..n {
                     channels.push(est(
                         &format!("mass{}.angle", i + 1),
-                        "kalman",
+                        Method::Kalman.as_str(),
                         "rad",
                         angles[i].clone(),
                     ));
                     channels.push(est(
                         &format!("mass{}.velocity", i + 1),
-                        "kalman",
+                        Method::Kalman.as_str(),
                         "rad/s",
                         out[..len].iter().map(|e| e.velocities[i]).collect(),
                     ));
@@ -863,17 +878,24 @@ pub fn run_estimators(
                         .map(|e| e.motor_velocity - e.velocities[i])
                         .collect()
                 };
-                relative_channels("kalman", &references, &angles, rate, &twists, &mut channels);
+                relative_channels(
+                    Method::Kalman.as_str(),
+                    &references,
+                    &angles,
+                    rate,
+                    &twists,
+                    &mut channels,
+                );
                 channels.push(est(
                     "external_torque",
-                    "kalman",
+                    Method::Kalman.as_str(),
                     "N·m",
                     out[1..=len].iter().map(|e| e.external_torque).collect(),
                 ));
                 // The σ the filter believes for τ̂_ext (the recording draws ±2σ from it).
                 channels.push(est(
                     "external_torque.std",
-                    "kalman",
+                    Method::Kalman.as_str(),
                     "N·m",
                     out[1..=len].iter().map(|e| e.external_torque_std).collect(),
                 ));
@@ -927,7 +949,7 @@ pub fn identification_results(
             }
             parameters.push(
                 ParameterResult::new(
-                    &regressor_key(*r),
+                    &r.key(),
                     "identified",
                     None,
                     actuator.coefficients[j],
@@ -964,7 +986,7 @@ pub fn identification_results(
     if let Some(w) = kalman_frequency {
         parameters.push(ParameterResult::new(
             "torque_frequency",
-            "kalman",
+            Method::Kalman.as_str(),
             None,
             w,
             None,
@@ -984,7 +1006,7 @@ pub fn identification_results(
         // The printed eq. 30 measures the compliance from the motor to the centroid: k/C.
         parameters.push(ParameterResult::new(
             "centroid_stiffness",
-            "paper",
+            Method::Paper.as_str(),
             None,
             paper.stiffness,
             Some(paper.stiffness_se),
@@ -1002,7 +1024,7 @@ pub fn identification_results(
                     .with_model(prior_b)
                     .with_identified(r.damping_identified(), b_note),
             );
-            if name == "corrected" && r.total_inertia_fitted {
+            if name == Mode::Corrected.as_str() && r.total_inertia_fitted {
                 let ok = significant(r.total_inertia, r.total_inertia_se);
                 for (i, j) in r.inertias().iter().enumerate() {
                     parameters.push(
@@ -1023,11 +1045,12 @@ pub fn identification_results(
                 );
             }
         };
-        rows("paper", "paper", paper);
-        rows("corrected", "corrected", corrected);
+        let (p, c) = (Mode::Paper.as_str(), Mode::Corrected.as_str());
+        rows(p, p, paper);
+        rows(c, c, corrected);
         for (suffix, paper, corrected) in &fit.extra {
-            rows("paper", &format!("paper_{suffix}"), paper);
-            rows("corrected", &format!("corrected_{suffix}"), corrected);
+            rows(p, &format!("{p}_{suffix}"), paper);
+            rows(c, &format!("{c}_{suffix}"), corrected);
         }
         let failed: String = fit
             .extra_failed
@@ -1063,7 +1086,7 @@ pub fn identification_results(
             parameters.push(
                 ParameterResult::new(
                     &format!("stiffness{suffix}"),
-                    "fullband",
+                    FULLBAND,
                     None,
                     fb.stiffness[i],
                     Some(fb.stiffness_se[i]),
@@ -1073,7 +1096,7 @@ pub fn identification_results(
             parameters.push(
                 ParameterResult::new(
                     &format!("damping{suffix}"),
-                    "fullband",
+                    FULLBAND,
                     None,
                     fb.damping[i],
                     Some(fb.damping_se[i]),
@@ -1085,14 +1108,14 @@ pub fn identification_results(
             // Per mass: the model's shape at the fitted scale, beside the model's values.
             for (i, j) in fb.inertias.iter().enumerate() {
                 parameters.push(
-                    ParameterResult::new(&format!("inertia{}", i + 1), "fullband", None, *j, None)
+                    ParameterResult::new(&format!("inertia{}", i + 1), FULLBAND, None, *j, None)
                         .with_model(model.inertias.get(i).copied()),
                 );
             }
             parameters.push(
                 ParameterResult::new(
                     "total_inertia",
-                    "fullband",
+                    FULLBAND,
                     None,
                     fb.inertias.iter().sum(),
                     // se of ΣJ_fit = scale · ΣJ_initial: se(scale) · ΣJ_initial.
@@ -1162,8 +1185,8 @@ fn stiffness_markdown(paper: &StiffnessReport, corrected: &StiffnessReport, used
          The paper's eq. 30 measures the compliance from the motor to the inertia centroid, so it returns about k/C. \
          ΣJ is fitted with k and B (the model gives {:.6e} kg·m²). \
          B is barely observable in the rigid band (Bω/k is tiny): its standard error is a lower bound.\n{notes}",
-        row("paper", paper),
-        row("corrected", corrected),
+        row(Mode::Paper.as_str(), paper),
+        row(Mode::Corrected.as_str(), corrected),
         corrected.model_total_inertia,
     )
 }

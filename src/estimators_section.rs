@@ -7,17 +7,19 @@ use flexsense_estimators::filters::Differentiator;
 use flexsense_estimators::kalman::{GainMode, KalmanTuning, TorqueModel};
 use serde::{Deserialize, Serialize};
 
+use crate::defaults;
 use crate::scenario::locate::{ScenarioError, Source, closest};
-use crate::setup::{EstimatorSettings, KalmanPlan, METHODS, Model};
+use crate::setup::{EstimatorSettings, KalmanPlan, Method, Model};
 
 /// `[estimators]`.
 #[derive(Debug, Clone, Deserialize, Serialize, Default, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorsSection {
-    /// DOB / Q bandwidth `g`, rad/s. Default 100 (paper Table I).
+    /// DOB / Q bandwidth `g`, rad/s. Default [`defaults::ESTIMATOR_BANDWIDTH_RAD_PER_S`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bandwidth_rad_per_s: Option<f64>,
-    /// Differentiator of the chain observers.
+    /// Differentiator of the chain observers. Default: a filtered derivative of
+    /// [`defaults::DIFFERENTIATOR_BANDWIDTH_RAD_PER_S`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub differentiator: Option<DifferentiatorSpec>,
     /// Methods to run: `"paper"` (chain observers, eq. 31-37), `"rigid"` (the rigid
@@ -39,13 +41,15 @@ pub struct KalmanSpec {
     /// or `"harmonic_detect"` (the harmonic model at a frequency found in the record).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub torque_model: Option<TorqueModelSpec>,
-    /// RMS rate of the random walk, N·m/s. Default 0.5.
+    /// RMS rate of the random walk, N·m/s. Default [`defaults::KALMAN_TORQUE_RATE_NM_PER_S`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub torque_rate_nm_per_s: Option<f64>,
-    /// RMS torque acceleration of the constant-rate and harmonic models, N·m/s². Default 1.
+    /// RMS torque acceleration of the constant-rate and harmonic models, N·m/s². Default
+    /// [`defaults::KALMAN_TORQUE_ACCELERATION_NM_PER_S2`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub torque_acceleration_nm_per_s2: Option<f64>,
-    /// Unmodelled torque on every body, N·m RMS per sample. Default 1e-5.
+    /// Unmodelled torque on every body, N·m RMS per sample. Default
+    /// [`defaults::KALMAN_MODEL_TORQUE_STD_NM`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model_torque_std_nm: Option<f64>,
     /// Current noise the filter assumes, A RMS. Default: the sensors' noise and ADC
@@ -154,7 +158,8 @@ pub fn validate(
     let bandwidth = positive(
         src,
         "estimators.bandwidth_rad_per_s",
-        e.bandwidth_rad_per_s.unwrap_or(100.0),
+        e.bandwidth_rad_per_s
+            .unwrap_or(defaults::ESTIMATOR_BANDWIDTH_RAD_PER_S),
     )?;
     if bandwidth * dt > 1.0 {
         return Err(src.field_error(
@@ -169,7 +174,7 @@ pub fn validate(
         .differentiator
         .clone()
         .unwrap_or(DifferentiatorSpec::Filtered {
-            bandwidth_rad_per_s: 300.0,
+            bandwidth_rad_per_s: defaults::DIFFERENTIATOR_BANDWIDTH_RAD_PER_S,
         }) {
         DifferentiatorSpec::Filtered {
             bandwidth_rad_per_s,
@@ -204,31 +209,31 @@ pub fn validate(
     let masses = model.masses();
     let methods = match &e.methods {
         Some(m) => {
+            let mut methods = Vec::with_capacity(m.len());
             for (i, name) in m.iter().enumerate() {
                 let here = format!("estimators.methods[{i}]");
-                if !METHODS.contains(&name.as_str()) {
-                    let mut err = src.field_error(
-                        &here,
-                        format!("unknown method {name:?}; known: {}", METHODS.join(", ")),
-                    );
-                    err.hint = closest(
-                        name,
-                        &METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
-                    )
-                    .map(|h| format!("did you mean `{h}`?"));
-                    return Err(err);
-                }
-                if masses == 0 && name != "rigid_motion" && name != "rigid" {
+                let method: Method = match name.parse() {
+                    Ok(method) => method,
+                    Err(message) => {
+                        let mut err = src.field_error(&here, message);
+                        let known: Vec<String> =
+                            Method::names().iter().map(|s| s.to_string()).collect();
+                        err.hint = closest(name, &known).map(|h| format!("did you mean `{h}`?"));
+                        return Err(err);
+                    }
+                };
+                if masses == 0 && method.needs_chain() {
                     return Err(src.field_error(
                         &here,
                         format!("method {name:?} needs a chain with at least one mass"),
                     ));
                 }
+                methods.push(method);
             }
-            m.clone()
+            methods
         }
         None if masses == 0 => Vec::new(),
-        None => vec!["paper".to_owned(), "rigid".to_owned()],
+        None => vec![Method::Paper, Method::Rigid],
     };
     let kalman = kalman_plan(src, e.kalman.as_ref(), model, masses, run_settle)?;
     Ok(EstimatorSettings {
@@ -253,7 +258,8 @@ fn kalman_plan(
     let acceleration = positive(
         src,
         &format!("{pre}.torque_acceleration_nm_per_s2"),
-        k.torque_acceleration_nm_per_s2.unwrap_or(1.0),
+        k.torque_acceleration_nm_per_s2
+            .unwrap_or(defaults::KALMAN_TORQUE_ACCELERATION_NM_PER_S2),
     )?;
     let torque_model = match k.torque_model {
         None
@@ -267,7 +273,8 @@ fn kalman_plan(
             torque_rate: positive(
                 src,
                 &format!("{pre}.torque_rate_nm_per_s"),
-                k.torque_rate_nm_per_s.unwrap_or(0.5),
+                k.torque_rate_nm_per_s
+                    .unwrap_or(defaults::KALMAN_TORQUE_RATE_NM_PER_S),
             )?,
         },
         Some(TorqueModelSpec::Harmonic { harmonic_rad_per_s }) => TorqueModel::Harmonic {
@@ -295,7 +302,8 @@ fn kalman_plan(
         model_torque_std: non_negative(
             src,
             &format!("{pre}.model_torque_std_nm"),
-            k.model_torque_std_nm.unwrap_or(1e-5),
+            k.model_torque_std_nm
+                .unwrap_or(defaults::KALMAN_MODEL_TORQUE_STD_NM),
         )?,
         ..KalmanTuning::default()
     };
@@ -361,7 +369,7 @@ pub fn section_of(s: &EstimatorSettings) -> EstimatorsSection {
                 }
             }
         }),
-        methods: Some(s.methods.clone()),
+        methods: Some(s.methods.iter().map(|m| m.as_str().to_owned()).collect()),
         kalman: Some(KalmanSpec {
             torque_model: Some(torque_model),
             torque_rate_nm_per_s: rate,

@@ -9,6 +9,7 @@
 
 pub mod channels;
 pub mod compare;
+pub mod defaults;
 pub mod estimate;
 pub mod estimation;
 pub mod estimators_section;

@@ -53,6 +53,8 @@ use rerun::{
 };
 
 use crate::channels::{Channel, RunData, Source, TextReport};
+use crate::setup::{Method, OBSERVER};
+use flexsense_estimators::stiffness_identification::Mode;
 
 /// The one timeline of a recording (duration, seconds).
 pub const TIMELINE: &str = "sim_time";
@@ -303,13 +305,13 @@ pub fn source_color(source: &Source) -> [u8; 3] {
         Source::Truth => [20, 160, 75],
         Source::TruthFiltered => [130, 205, 150],
         Source::Measured => [140, 140, 140],
-        Source::Estimate(m) => match m.as_str() {
-            "paper" => [255, 145, 30],
-            "corrected" => [40, 190, 255],
-            "observer" => [40, 110, 230],
-            "rigid" => [235, 70, 70],
-            "kalman" => [185, 110, 255],
-            other => {
+        Source::Estimate(m) => match (m.parse::<Method>(), m.as_str()) {
+            (Ok(Method::Paper), _) => [255, 145, 30],
+            (Ok(Method::Rigid), _) => [235, 70, 70],
+            (Ok(Method::Kalman), _) => [185, 110, 255],
+            (_, OBSERVER) => [40, 110, 230],
+            _ if m == Mode::Corrected.as_str() => [40, 190, 255],
+            (_, other) => {
                 const PALETTE: [[u8; 3]; 6] = [
                     [250, 215, 40],
                     [255, 105, 200],
@@ -1238,7 +1240,7 @@ fn log_reports(rec: &RecordingStream, reports: &[TextReport]) -> anyhow::Result<
 }
 
 /// The naive baselines among the methods: drawn in their own panel, not over the estimates.
-pub const BASELINE_METHODS: &[&str] = &["rigid", "rigid_motion"];
+pub const BASELINE_METHODS: &[&str] = &[Method::Rigid.as_str(), Method::RigidMotion.as_str()];
 
 /// The title of a quantity's plot, with its unit.
 fn titled(data: &RunData, quantity: &str, prefix: &str) -> String {

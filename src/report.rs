@@ -229,7 +229,7 @@ pub fn write_csv(dir: &Path, outcome: &Outcome) -> Result<()> {
     for p in &outcome.phases {
         for k in 0..p.time.len() {
             w.write_record([
-                p.phase.to_owned(),
+                p.phase.as_str().to_owned(),
                 format!("{:.9}", p.time[k]),
                 format!("{:e}", p.current[k]),
                 format!("{:e}", p.angle[k]),

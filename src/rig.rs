@@ -11,18 +11,20 @@
 
 use std::path::{Path, PathBuf};
 
+use flexsense_estimators::actuator_identification::Regressor;
 use flexsense_estimators::sample::VelocityTiming;
 use flexsense_estimators::stiffness_identification::Mode;
 use serde::{Deserialize, Serialize};
 
+use crate::defaults;
 use crate::estimators_section::{self, EstimatorsSection};
 use crate::logs::{Encoder, LogSpec};
 use crate::model_section::{self, ModelSection, PerLink};
 use crate::scenario::convert::Plan;
+use crate::scenario::file::{ChainFit, ModeChoice};
 use crate::scenario::locate::{ScenarioError, Source};
 use crate::setup::{
     ActuatorSetup, AnchorPlan, ChainFitSpec, ChainSetup, IDENTIFICATION_BANDWIDTH, Setup,
-    regressor_key, regressor_of_key,
 };
 
 // ---------------------------------------------------------------- file format
@@ -66,7 +68,7 @@ struct LogSection {
 }
 
 fn default_tolerance() -> f64 {
-    0.01
+    defaults::LOG_SAMPLE_TOLERANCE
 }
 
 #[derive(Debug, Deserialize, Serialize, Default)]
@@ -143,20 +145,6 @@ enum KnownChain {
     },
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-enum FitWord {
-    TimeDomain,
-    Phasor,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-enum ModeWord {
-    Paper,
-    Corrected,
-}
-
 #[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct ChainIdentSection {
@@ -165,9 +153,9 @@ struct ChainIdentSection {
     #[serde(skip_serializing_if = "Option::is_none")]
     settle_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    use_mode: Option<ModeWord>,
+    use_mode: Option<ModeChoice>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    fit: Option<FitWord>,
+    fit: Option<ChainFit>,
     #[serde(skip_serializing_if = "Option::is_none")]
     lines_rad_per_s: Option<Vec<f64>>,
 }
@@ -188,7 +176,7 @@ impl Default for RunSection {
 }
 
 fn default_run_settle() -> f64 {
-    1.0
+    defaults::RUN_SETTLE_S
 }
 
 // ---------------------------------------------------------------- validated rig
@@ -306,7 +294,7 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
     // Phase 1.
     let actuator = match &f.identification.actuator {
         None => ActuatorSetup::Measured {
-            settle: 0.5,
+            settle: defaults::ACTUATOR_SETTLE_S,
             anchor: AnchorPlan::Nominal,
         },
         Some(a) => actuator_setup(src, a, model.basis_coulomb_scale())?,
@@ -322,7 +310,7 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
         }
         (_, 0) => None,
         (None, _) => Some(ChainSetup::Measured(ChainFitSpec {
-            settle: 1.0,
+            settle: defaults::CHAIN_SETTLE_S,
             use_mode: Mode::Corrected,
             phasor_lines: None,
             extra_fits: Vec::new(),
@@ -389,12 +377,13 @@ fn actuator_setup(
                     let mut values = Vec::new();
                     for (i, tv) in list.iter().enumerate() {
                         let here = format!("{pre}.values[{i}]");
-                        let r = regressor_of_key(&tv.term, coulomb_scale).ok_or_else(|| {
+                        let r = Regressor::from_key(&tv.term, coulomb_scale).ok_or_else(|| {
                             src.field_error(
                                 &format!("{here}.term"),
                                 format!(
-                                    "unknown term {:?}; known: inertia_mismatch, viscous_friction, coulomb_friction, torque_constant_error, ripple<h>_cos, ripple<h>_sin, cogging<h>_cos, cogging<h>_sin, offset",
-                                    tv.term
+                                    "unknown term {:?}; known: {}",
+                                    tv.term,
+                                    Regressor::KEY_FORMS
                                 ),
                             )
                         })?;
@@ -421,7 +410,11 @@ fn actuator_setup(
                     src.field_error(&format!("{pre}.values"), "only with known = \"values\"")
                 );
             }
-            let settle = non_negative(src, &format!("{pre}.settle_s"), a.settle_s.unwrap_or(0.5))?;
+            let settle = non_negative(
+                src,
+                &format!("{pre}.settle_s"),
+                a.settle_s.unwrap_or(defaults::ACTUATOR_SETTLE_S),
+            )?;
             let anchor = match &a.anchor {
                 None | Some(AnchorSection::Word(AnchorWord::Nominal)) => AnchorPlan::Nominal,
                 Some(AnchorSection::Value(v)) => match (v.torque_constant_nm_per_a, v.inertia_kgm2)
@@ -503,22 +496,26 @@ fn chain_setup(
             damping: per_link("damping_nms_per_rad", damping_nms_per_rad, true)?,
         });
     }
-    let settle = non_negative(src, &format!("{pre}.settle_s"), c.settle_s.unwrap_or(1.0))?;
-    let phasor_lines = match (c.fit.unwrap_or(FitWord::TimeDomain), &c.lines_rad_per_s) {
-        (FitWord::TimeDomain, None) => None,
-        (FitWord::TimeDomain, Some(_)) => {
+    let settle = non_negative(
+        src,
+        &format!("{pre}.settle_s"),
+        c.settle_s.unwrap_or(defaults::CHAIN_SETTLE_S),
+    )?;
+    let phasor_lines = match (c.fit.unwrap_or_default(), &c.lines_rad_per_s) {
+        (ChainFit::TimeDomain, None) => None,
+        (ChainFit::TimeDomain, Some(_)) => {
             return Err(src.field_error(
                 &format!("{pre}.lines_rad_per_s"),
                 "only with fit = \"phasor\"",
             ));
         }
-        (FitWord::Phasor, None) => {
+        (ChainFit::Phasor, None) => {
             return Err(src.field_error(
                 &format!("{pre}.fit"),
                 "fit = \"phasor\" needs lines_rad_per_s (the excitation's sine frequencies)",
             ));
         }
-        (FitWord::Phasor, Some(lines)) => {
+        (ChainFit::Phasor, Some(lines)) => {
             if lines.len() < 2 {
                 return Err(src.field_error(
                     &format!("{pre}.lines_rad_per_s"),
@@ -546,9 +543,9 @@ fn chain_setup(
     };
     Ok(ChainSetup::Measured(ChainFitSpec {
         settle,
-        use_mode: match c.use_mode.unwrap_or(ModeWord::Corrected) {
-            ModeWord::Paper => Mode::Paper,
-            ModeWord::Corrected => Mode::Corrected,
+        use_mode: match c.use_mode.unwrap_or_default() {
+            ModeChoice::Paper => Mode::Paper,
+            ModeChoice::Corrected => Mode::Corrected,
         },
         phasor_lines,
         extra_fits: Vec::new(),
@@ -673,7 +670,7 @@ impl Rig {
                         .iter()
                         .zip(values)
                         .map(|(r, v)| TermValue {
-                            term: regressor_key(*r),
+                            term: r.key(),
                             value: *v,
                         })
                         .collect(),
@@ -720,13 +717,13 @@ impl Rig {
                 known: None,
                 settle_s: Some(spec.settle),
                 use_mode: Some(match spec.use_mode {
-                    Mode::Paper => ModeWord::Paper,
-                    Mode::Corrected => ModeWord::Corrected,
+                    Mode::Paper => ModeChoice::Paper,
+                    Mode::Corrected => ModeChoice::Corrected,
                 }),
                 fit: Some(if spec.phasor_lines.is_some() {
-                    FitWord::Phasor
+                    ChainFit::Phasor
                 } else {
-                    FitWord::TimeDomain
+                    ChainFit::TimeDomain
                 }),
                 lines_rad_per_s: spec.phasor_lines.clone(),
             },

@@ -92,66 +92,6 @@ pub fn build_basis(terms: &[BasisTerm], pole_pairs: u32) -> Basis {
     b
 }
 
-/// The name of a regressor's coefficient in reports and rig files
-/// (`inertia_mismatch`, `ripple6_cos`, ...).
-pub fn regressor_key(r: Regressor) -> String {
-    match r {
-        Regressor::InertiaMismatch => "inertia_mismatch".into(),
-        Regressor::ViscousFriction => "viscous_friction".into(),
-        Regressor::CoulombFriction { .. } => "coulomb_friction".into(),
-        Regressor::TorqueConstantError => "torque_constant_error".into(),
-        Regressor::RippleCos { order } => format!("ripple{order}_cos"),
-        Regressor::RippleSin { order } => format!("ripple{order}_sin"),
-        Regressor::CoggingCos { order } => format!("cogging{order}_cos"),
-        Regressor::CoggingSin { order } => format!("cogging{order}_sin"),
-        Regressor::Offset => "offset".into(),
-    }
-}
-
-/// A regressor from its report key (the inverse of [`regressor_key`]); `coulomb_scale` in rad/s.
-pub fn regressor_of_key(term: &str, coulomb_scale: f64) -> Option<Regressor> {
-    let order = |rest: &str, suffix: &str| {
-        rest.strip_suffix(suffix)
-            .and_then(|h| h.parse::<u32>().ok())
-            .filter(|h| *h >= 1)
-    };
-    Some(match term {
-        "inertia_mismatch" => Regressor::InertiaMismatch,
-        "viscous_friction" => Regressor::ViscousFriction,
-        "coulomb_friction" => Regressor::CoulombFriction {
-            velocity_scale: coulomb_scale,
-        },
-        "torque_constant_error" => Regressor::TorqueConstantError,
-        "offset" => Regressor::Offset,
-        t => {
-            /// The cosine and sine regressors of harmonic `h`.
-            type Pair = fn(u32) -> (Regressor, Regressor);
-            let (rest, pair): (&str, Pair) = if let Some(rest) = t.strip_prefix("ripple") {
-                (rest, |order| {
-                    (
-                        Regressor::RippleCos { order },
-                        Regressor::RippleSin { order },
-                    )
-                })
-            } else if let Some(rest) = t.strip_prefix("cogging") {
-                (rest, |order| {
-                    (
-                        Regressor::CoggingCos { order },
-                        Regressor::CoggingSin { order },
-                    )
-                })
-            } else {
-                return None;
-            };
-            match (order(rest, "_cos"), order(rest, "_sin")) {
-                (Some(h), _) => pair(h).0,
-                (_, Some(h)) => pair(h).1,
-                _ => return None,
-            }
-        }
-    })
-}
-
 /// Which outputs an oracle field reaches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum OracleScope {
@@ -238,8 +178,8 @@ impl Model {
     pub fn oracles_for(&self, method: &str) -> Vec<String> {
         use OracleScope::*;
         match method {
-            "identified" | "observer" => self.oracles_in(&[Actuator]),
-            "kalman" => self.oracles_in(&[Actuator, Chain, Sensors]),
+            "identified" | OBSERVER => self.oracles_in(&[Actuator]),
+            m if m == Method::Kalman.as_str() => self.oracles_in(&[Actuator, Chain, Sensors]),
             _ => self.oracles_in(&[Actuator, Chain]),
         }
     }
@@ -276,21 +216,89 @@ pub struct EstimatorSettings {
     pub bandwidth: f64,
     /// Differentiator of the chain observers.
     pub differentiator: Differentiator,
-    /// Methods to run (`paper`, `rigid`, `rigid_motion`, `kalman`).
-    pub methods: Vec<String>,
+    /// Methods to run.
+    pub methods: Vec<Method>,
     /// Settings of `kalman`.
     pub kalman: KalmanPlan,
 }
 
 impl EstimatorSettings {
     /// True when `method` is selected.
-    pub fn has(&self, method: &str) -> bool {
-        self.methods.iter().any(|m| m == method)
+    pub fn has(&self, method: Method) -> bool {
+        self.methods.contains(&method)
     }
 }
 
-/// The methods the runner knows.
-pub const METHODS: &[&str] = &["paper", "rigid", "rigid_motion", "kalman"];
+/// An estimation method of the main run, as `[estimators] methods` names it. Every
+/// output the method produces carries its [`Method::as_str`] label (console, JSON, CSV,
+/// Rerun entity paths). The reflected-torque observer always runs and is labelled
+/// [`OBSERVER`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Method {
+    /// `paper`: the chain observers of eq. 31-37.
+    Paper,
+    /// `rigid`: the rigid baseline (the chain taken as one body).
+    Rigid,
+    /// `rigid_motion`: the centroid estimate of eq. 26.
+    RigidMotion,
+    /// `kalman`: the Kalman external-torque estimator.
+    Kalman,
+}
+
+/// The label of the reflected-torque observer's outputs (it always runs).
+pub const OBSERVER: &str = "observer";
+
+impl Method {
+    /// Every method, in the order the report lists them.
+    pub const ALL: [Method; 4] = [
+        Method::Paper,
+        Method::Rigid,
+        Method::RigidMotion,
+        Method::Kalman,
+    ];
+
+    /// The name in scenario and rig files and the label of the method's outputs.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Method::Paper => "paper",
+            Method::Rigid => "rigid",
+            Method::RigidMotion => "rigid_motion",
+            Method::Kalman => "kalman",
+        }
+    }
+
+    /// True for the methods that need a chain of at least one mass (the chain observers
+    /// and the Kalman filter, which model the chain's links).
+    pub const fn needs_chain(self) -> bool {
+        matches!(self, Method::Paper | Method::Kalman)
+    }
+
+    /// True for the naive baselines, drawn apart from the estimates in the recording.
+    pub const fn is_baseline(self) -> bool {
+        matches!(self, Method::Rigid | Method::RigidMotion)
+    }
+
+    /// The names of every method, for messages.
+    pub fn names() -> Vec<&'static str> {
+        Self::ALL.iter().map(|m| m.as_str()).collect()
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| format!("unknown method {s:?}; known: {}", Self::names().join(", ")))
+    }
+}
 
 /// The scale anchor of actuator identification.
 #[derive(Debug, Clone, Copy, PartialEq)]

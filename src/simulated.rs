@@ -8,17 +8,20 @@
 //! on a model field the scenario took from the truth.
 
 use anyhow::{Context, Result};
+use flexsense_estimators::actuator_identification::Regressor;
 use flexsense_estimators::filters::{Differentiator, LowPassCascade};
 use flexsense_estimators::flexible_motion_observer::{FlexibleMotionObserver, Quantity};
 use flexsense_estimators::sample::MeasuredSample;
 use flexsense_estimators::stiffness_identification::compliance_factor;
 use flexsense_sim as sim;
 
-use crate::channels::{BodyTrack, Channel, ContactTrack, PhaseRecord, RunData, Source, TextReport};
+use crate::channels::{
+    BodyTrack, Channel, ContactTrack, Phase, PhaseRecord, RunData, Source, TextReport,
+};
 use crate::estimation::{self, Identified, Progress};
 use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
 use crate::scenario::convert::{Plan, truth_of_regressor};
-use crate::setup::regressor_of_key;
+use crate::setup::{Method, OBSERVER};
 
 /// Everything a run produced.
 #[derive(Debug, Clone)]
@@ -176,7 +179,7 @@ pub fn measured(r: &sim::Record) -> Vec<MeasuredSample> {
         .collect()
 }
 
-fn phase_record(phase: &'static str, r: &sim::Record) -> PhaseRecord {
+fn phase_record(phase: Phase, r: &sim::Record) -> PhaseRecord {
     PhaseRecord {
         phase,
         time: r.time.clone(),
@@ -238,7 +241,7 @@ pub fn execute_streaming(
                 None,
                 None,
             )?;
-            phases.push(phase_record("actuator", &record));
+            phases.push(phase_record(Phase::Actuator, &record));
             Some(measured(&record))
         }
         None => None,
@@ -256,7 +259,7 @@ pub fn execute_streaming(
                 None,
                 None,
             )?;
-            phases.push(phase_record("chain", &record));
+            phases.push(phase_record(Phase::Chain, &record));
             Some(measured(&record))
         }
         None => None,
@@ -284,7 +287,7 @@ pub fn execute_streaming(
                 progress,
             ) {
                 Ok((record, fit)) => {
-                    phases.push(phase_record("fullband", &record));
+                    phases.push(phase_record(Phase::Fullband, &record));
                     Some(fit)
                 }
                 Err(e) => {
@@ -349,7 +352,13 @@ pub fn execute_streaming(
         motor_inertia: run_cfg.actuator.inertia,
         channels: Vec::new(),
         reports: Vec::new(),
-        filtered_for: vec!["observer".into(), "paper".into(), "rigid_motion".into()],
+        filtered_for: [
+            OBSERVER,
+            Method::Paper.as_str(),
+            Method::RigidMotion.as_str(),
+        ]
+        .map(str::to_owned)
+        .to_vec(),
         oracle_methods: Vec::new(),
         bodies: scene.bodies,
         contacts: scene.contacts,
@@ -396,7 +405,7 @@ pub fn execute_streaming(
         });
     }
     if let (true, Some(params), Differentiator::Filtered { .. }) = (
-        setup.estimators.has("paper"),
+        setup.estimators.has(Method::Paper),
         identified.chain.params.as_ref(),
         est.differentiator,
     ) && let Ok(observer_chain) =
@@ -460,7 +469,7 @@ pub fn execute_streaming(
         signals,
         expectations,
         phases,
-        run_record: phase_record("run", &record),
+        run_record: phase_record(Phase::Run, &record),
         warnings,
     })
 }
@@ -552,7 +561,7 @@ impl PlantTruth<'_> {
                 {
                     return self.chain.inertias.get(i - 1).copied();
                 }
-                regressor_of_key(name, coulomb_scale)
+                Regressor::from_key(name, coulomb_scale)
                     .map(|r| truth_of_regressor(r, self.actuator, self.nominal))
             }
         }

@@ -21,6 +21,7 @@ use flexsense_sim::signal::{
 use super::Scenario;
 use super::file::*;
 use super::locate::{ScenarioError, Source};
+use crate::defaults;
 use crate::model_section::{self, PlantFacts, current_noise_with_adc};
 use crate::setup::{
     ActuatorSetup, AnchorPlan, BasisTerm, ChainFitSpec, ChainSetup, FullbandSetup, Oracle,
@@ -332,7 +333,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                 let (n, settle, signal) = experiment(
                     pre,
                     p.duration_s,
-                    p.settle_s.unwrap_or(0.5),
+                    p.settle_s.unwrap_or(defaults::ACTUATOR_SETTLE_S),
                     p.input.as_ref(),
                 )?;
                 let cfg = base(sim::Chain::default(), signal, seed.wrapping_add(1));
@@ -400,10 +401,10 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                 let (n, settle, signal) = experiment(
                     pre,
                     p.duration_s,
-                    p.settle_s.unwrap_or(1.0),
+                    p.settle_s.unwrap_or(defaults::CHAIN_SETTLE_S),
                     p.input.as_ref(),
                 )?;
-                let phasor_lines = match p.fit.unwrap_or(ChainFit::TimeDomain) {
+                let phasor_lines = match p.fit.unwrap_or_default() {
                     ChainFit::TimeDomain => {
                         if p.lines_rad_per_s.is_some() {
                             return Err(ctx.err(
@@ -453,7 +454,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                 });
                 ChainSetup::Measured(ChainFitSpec {
                     settle,
-                    use_mode: match p.use_mode.unwrap_or(ModeChoice::Corrected) {
+                    use_mode: match p.use_mode.unwrap_or_default() {
                         ModeChoice::Paper => Mode::Paper,
                         ModeChoice::Corrected => Mode::Corrected,
                     },
@@ -595,13 +596,9 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         sample_period,
         settle,
     )?;
-    let chain_methods = ["paper", "kalman"];
     if matches!(chain_setup, Some(ChainSetup::Prior))
         && model.stiffness_prior.is_none()
-        && estimators
-            .methods
-            .iter()
-            .any(|m| chain_methods.contains(&m.as_str()))
+        && estimators.methods.iter().any(|m| m.needs_chain())
     {
         return Err(ctx.err(
             "identification.chain",
@@ -625,7 +622,10 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
             if chain.is_empty() {
                 return Err(ctx.err(pre, "the chain has zero masses: there is nothing to fit"));
             }
-            let period = ctx.positive(&format!("{pre}.period_s"), p.period_s.unwrap_or(10.0))?;
+            let period = ctx.positive(
+                &format!("{pre}.period_s"),
+                p.period_s.unwrap_or(defaults::FULLBAND_PERIOD_S),
+            )?;
             let per_sample = period / sample_period;
             if (per_sample - per_sample.round()).abs() > 1e-6 * per_sample {
                 return Err(ctx.err(
@@ -633,7 +633,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                     format!("{period} s is not a whole number of {sample_period} s samples"),
                 ));
             }
-            let periods = p.periods.unwrap_or(3);
+            let periods = p.periods.unwrap_or(defaults::FULLBAND_PERIODS);
             if periods == 0 {
                 return Err(ctx.err(&format!("{pre}.periods"), "must be >= 1, got 0"));
             }
@@ -677,13 +677,18 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                 settle,
                 peak_current: ctx.positive(
                     &format!("{pre}.peak_current_a"),
-                    p.peak_current_a.unwrap_or(0.5),
+                    p.peak_current_a
+                        .unwrap_or(defaults::FULLBAND_PEAK_CURRENT_A),
                 )?,
                 resonance_span: ctx.positive(
                     &format!("{pre}.resonance_span"),
-                    p.resonance_span.unwrap_or(0.2),
+                    p.resonance_span
+                        .unwrap_or(defaults::FULLBAND_RESONANCE_SPAN),
                 )?,
-                lines_per_resonance: p.lines_per_resonance.unwrap_or(15).max(1),
+                lines_per_resonance: p
+                    .lines_per_resonance
+                    .unwrap_or(defaults::FULLBAND_LINES_PER_RESONANCE)
+                    .max(1),
                 guess,
                 parameterization: match p.parameterization {
                     None | Some(ParameterizationChoice::Uniform) => Parameterization::Uniform,
@@ -885,7 +890,7 @@ fn actuator(ctx: &Ctx<'_>, a: &Actuator) -> Result<sim::Actuator, ScenarioError>
             })
             .collect()
     };
-    let pole_pairs = a.pole_pairs.unwrap_or(4);
+    let pole_pairs = a.pole_pairs.unwrap_or(defaults::POLE_PAIRS);
     if pole_pairs == 0 {
         return Err(ctx.err(&format!("{pre}.pole_pairs"), "must be >= 1, got 0"));
     }
@@ -911,7 +916,8 @@ fn actuator(ctx: &Ctx<'_>, a: &Actuator) -> Result<sim::Actuator, ScenarioError>
                 .non_negative(&format!("{pre}.coulomb_friction_nm"), a.coulomb_friction_nm)?,
             coulomb_velocity_scale: ctx.positive(
                 &format!("{pre}.coulomb_velocity_scale_rad_per_s"),
-                a.coulomb_velocity_scale_rad_per_s.unwrap_or(0.01),
+                a.coulomb_velocity_scale_rad_per_s
+                    .unwrap_or(defaults::COULOMB_VELOCITY_SCALE_RAD_PER_S),
             )?,
         },
         current_loop_bandwidth: match a.current_loop_bandwidth_rad_per_s {

@@ -121,7 +121,7 @@ pub struct Actuator {
     pub inertia_kgm2: Option<f64>,
     /// True mean `k_t`, N·m/A. Default 0.0406 (paper Table I).
     pub torque_constant_nm_per_a: Option<f64>,
-    /// Pole pairs. Default 4.
+    /// Pole pairs. Default [`crate::defaults::POLE_PAIRS`].
     pub pole_pairs: Option<u32>,
     /// Ripple harmonics on the electrical angle, relative to the mean torque.
     #[serde(default)]
@@ -135,7 +135,8 @@ pub struct Actuator {
     /// Coulomb friction level, N·m. Default 0.
     #[serde(default)]
     pub coulomb_friction_nm: f64,
-    /// Velocity scale of the smooth Coulomb term `tanh(ω/ω_s)`, rad/s. Default 0.01.
+    /// Velocity scale of the smooth Coulomb term `tanh(ω/ω_s)`, rad/s. Default
+    /// [`crate::defaults::COULOMB_VELOCITY_SCALE_RAD_PER_S`].
     pub coulomb_velocity_scale_rad_per_s: Option<f64>,
     /// First-order current-loop bandwidth, rad/s. Default: none (current = command).
     pub current_loop_bandwidth_rad_per_s: Option<f64>,
@@ -400,18 +401,21 @@ pub struct Identification {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FullbandPhase {
-    /// Multisine period `T`, s (line spacing `2π/T`; a whole number of samples). Default 10.
+    /// Multisine period `T`, s (line spacing `2π/T`; a whole number of samples). Default
+    /// [`crate::defaults::FULLBAND_PERIOD_S`].
     pub period_s: Option<f64>,
     /// Whole periods fitted after the settling window (>= 1; two or more weight the lines by
-    /// their spread). Default 3.
+    /// their spread). Default [`crate::defaults::FULLBAND_PERIODS`].
     pub periods: Option<usize>,
     /// Settling window before the first fitted period, s. Default one period.
     pub settle_s: Option<f64>,
-    /// Peak current of the multisine, A. Default 0.5.
+    /// Peak current of the multisine, A. Default [`crate::defaults::FULLBAND_PEAK_CURRENT_A`].
     pub peak_current_a: Option<f64>,
-    /// Relative half-width of the band of lines around each expected resonance. Default 0.2.
+    /// Relative half-width of the band of lines around each expected resonance. Default
+    /// [`crate::defaults::FULLBAND_RESONANCE_SPAN`].
     pub resonance_span: Option<f64>,
-    /// Lines through each expected resonance. Default 15.
+    /// Lines through each expected resonance. Default
+    /// [`crate::defaults::FULLBAND_LINES_PER_RESONANCE`].
     pub lines_per_resonance: Option<usize>,
     /// First guess of k and B (it places the resonance lines): `"chain"` (default: phase
     /// 2's k, and B for a 1 % damping ratio at the first mode, since phase 2's B is barely
@@ -463,7 +467,7 @@ pub enum ParameterizationChoice {
 pub struct ActuatorPhase {
     /// Record length, s.
     pub duration_s: Option<f64>,
-    /// Samples discarded at the start (filter settling), s. Default 0.5.
+    /// Samples discarded at the start (filter settling), s. Default [`crate::defaults::ACTUATOR_SETTLE_S`].
     pub settle_s: Option<f64>,
     /// Current input of the unloaded actuator.
     pub input: Option<SignalSpec>,
@@ -521,7 +525,7 @@ pub enum KnownActuator {
 pub struct ChainPhase {
     /// Record length, s.
     pub duration_s: Option<f64>,
-    /// Samples discarded at the start, s. Default 1.
+    /// Samples discarded at the start, s. Default [`crate::defaults::CHAIN_SETTLE_S`].
     pub settle_s: Option<f64>,
     /// Rigid-band current input (should carry no energy at the resonances).
     pub input: Option<SignalSpec>,
@@ -539,22 +543,24 @@ pub struct ChainPhase {
 }
 
 /// How the rigid-band fit integrates.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Serialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ChainFit {
-    /// Trapezoidal double integration in the time domain (paper eq. 26).
+    /// Trapezoidal double integration in the time domain (paper eq. 26). Default.
+    #[default]
     TimeDomain,
     /// Phasors at the excitation lines.
     Phasor,
 }
 
 /// Paper or corrected stiffness identification.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Serialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ModeChoice {
     /// The printed eq. 27-30.
     Paper,
-    /// With the centroid compliance factor.
+    /// With the centroid compliance factor. Default.
+    #[default]
     Corrected,
 }
 

@@ -74,6 +74,70 @@ pub enum Regressor {
 }
 
 impl Regressor {
+    /// The forms [`Regressor::from_key`] accepts, for messages.
+    pub const KEY_FORMS: &'static str = "inertia_mismatch, viscous_friction, coulomb_friction, torque_constant_error, ripple<h>_cos, ripple<h>_sin, cogging<h>_cos, cogging<h>_sin, offset";
+
+    /// The name of a regressor's coefficient in reports and rig files
+    /// (`inertia_mismatch`, `ripple6_cos`, ...).
+    pub fn key(&self) -> String {
+        match *self {
+            Regressor::InertiaMismatch => "inertia_mismatch".into(),
+            Regressor::ViscousFriction => "viscous_friction".into(),
+            Regressor::CoulombFriction { .. } => "coulomb_friction".into(),
+            Regressor::TorqueConstantError => "torque_constant_error".into(),
+            Regressor::RippleCos { order } => format!("ripple{order}_cos"),
+            Regressor::RippleSin { order } => format!("ripple{order}_sin"),
+            Regressor::CoggingCos { order } => format!("cogging{order}_cos"),
+            Regressor::CoggingSin { order } => format!("cogging{order}_sin"),
+            Regressor::Offset => "offset".into(),
+        }
+    }
+
+    /// A regressor from its key (the inverse of [`Regressor::key`]); `coulomb_scale` in rad/s
+    /// is the velocity scale a `coulomb_friction` term takes (the key does not carry it).
+    pub fn from_key(term: &str, coulomb_scale: f64) -> Option<Regressor> {
+        let order = |rest: &str, suffix: &str| {
+            rest.strip_suffix(suffix)
+                .and_then(|h| h.parse::<u32>().ok())
+                .filter(|h| *h >= 1)
+        };
+        Some(match term {
+            "inertia_mismatch" => Regressor::InertiaMismatch,
+            "viscous_friction" => Regressor::ViscousFriction,
+            "coulomb_friction" => Regressor::CoulombFriction {
+                velocity_scale: coulomb_scale,
+            },
+            "torque_constant_error" => Regressor::TorqueConstantError,
+            "offset" => Regressor::Offset,
+            t => {
+                /// The cosine and sine regressors of harmonic `h`.
+                type Pair = fn(u32) -> (Regressor, Regressor);
+                let (rest, pair): (&str, Pair) = if let Some(rest) = t.strip_prefix("ripple") {
+                    (rest, |order| {
+                        (
+                            Regressor::RippleCos { order },
+                            Regressor::RippleSin { order },
+                        )
+                    })
+                } else if let Some(rest) = t.strip_prefix("cogging") {
+                    (rest, |order| {
+                        (
+                            Regressor::CoggingCos { order },
+                            Regressor::CoggingSin { order },
+                        )
+                    })
+                } else {
+                    return None;
+                };
+                match (order(rest, "_cos"), order(rest, "_sin")) {
+                    (Some(h), _) => pair(h).0,
+                    (_, Some(h)) => pair(h).1,
+                    _ => return None,
+                }
+            }
+        })
+    }
+
     /// Human-readable column name (used in reports and errors).
     pub fn name(&self) -> String {
         match self {
@@ -465,6 +529,36 @@ impl std::fmt::Display for ActuatorReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_regressor_key_reads_back_as_the_same_regressor() {
+        let all = [
+            Regressor::InertiaMismatch,
+            Regressor::ViscousFriction,
+            Regressor::CoulombFriction {
+                velocity_scale: 0.05,
+            },
+            Regressor::TorqueConstantError,
+            Regressor::RippleCos { order: 6 },
+            Regressor::RippleSin { order: 12 },
+            Regressor::CoggingCos { order: 1 },
+            Regressor::CoggingSin { order: 36 },
+            Regressor::Offset,
+        ];
+        for r in all {
+            assert_eq!(Regressor::from_key(&r.key(), 0.05), Some(r), "{}", r.key());
+        }
+        for bad in [
+            "ripple0_cos",
+            "ripple_cos",
+            "ripple6",
+            "cogging-1_sin",
+            "Offset",
+            "",
+        ] {
+            assert_eq!(Regressor::from_key(bad, 0.05), None, "{bad:?}");
+        }
+    }
 
     /// True actuator for synthesis.
     struct Truth {

@@ -126,6 +126,22 @@ pub enum Mode {
     Corrected,
 }
 
+impl Mode {
+    /// `paper` or `corrected`: the mode's name in files and the label of its results.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Mode::Paper => "paper",
+            Mode::Corrected => "corrected",
+        }
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// The compliance factor `C` from the chain inertias `J_1..J_n` (kg·m², > 0)
 /// and per-link stiffness ratios `r_j = k_j/k` (> 0; all 1 for a uniform chain).
 pub fn compliance_factor(
