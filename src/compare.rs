@@ -18,7 +18,6 @@
 //! runner already aligns.
 
 use std::collections::BTreeSet;
-use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
@@ -30,6 +29,7 @@ use crate::metrics::{Expectation, ParameterResult, SignalResult};
 use crate::scenario;
 use crate::setup::{ChainSetup, Method};
 use crate::simulated::{self, Outcome};
+use crate::table::{Align, Table};
 
 /// Errors of one signal of one method, with its lag.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -204,37 +204,31 @@ impl CompareReport {
 
     /// Parameters × methods: `estimate (rel. error)`, with the truth.
     pub fn parameter_table(&self) -> String {
-        let mut s = String::new();
         if self.parameters.is_empty() {
-            return s;
+            return String::new();
         }
         let methods: Vec<&str> = ordered(self.parameters.iter().map(|p| p.method.as_str()));
         let names: Vec<&str> = ordered(self.parameters.iter().map(|p| p.name.as_str()));
-        let _ = write!(s, "{:<22} {:>13}", "parameter", "truth");
         let oracle = |m: &str| {
             self.parameters
                 .iter()
                 .any(|p| p.method == m && !p.oracle.is_empty())
         };
+        let mut t = Table::new([("parameter", Align::Left), ("truth", Align::Right)]);
         for m in &methods {
-            let head = format!("{m}{}", if oracle(m) { "*" } else { "" });
-            let _ = write!(s, " {head:>23}");
+            t.column(
+                &format!("{m}{}", if oracle(m) { "*" } else { "" }),
+                Align::Right,
+            );
         }
-        let _ = writeln!(s);
         for n in names {
             let truth = self
                 .parameters
                 .iter()
                 .find(|p| p.name == n)
                 .and_then(|p| p.truth);
-            let _ = write!(
-                s,
-                "{n:<22} {:>13}",
-                truth.map_or("-".into(), |t| format!("{t:.6e}"))
-            );
-            for m in &methods {
-                let cell = self
-                    .parameters
+            let cells = methods.iter().map(|m| {
+                self.parameters
                     .iter()
                     .find(|p| p.name == n && p.method == *m)
                     .map_or("-".to_owned(), |p| {
@@ -244,65 +238,71 @@ impl CompareReport {
                             p.rel_error
                                 .map_or("-".into(), |e| format!("{:.3}%", 100.0 * e))
                         )
-                    });
-                let _ = write!(s, " {cell:>23}");
-            }
-            let _ = writeln!(s);
+                    })
+            });
+            t.row(
+                [
+                    n.to_owned(),
+                    truth.map_or("-".into(), |t| format!("{t:.6e}")),
+                ]
+                .into_iter()
+                .chain(cells),
+            );
         }
+        let mut s = t.to_text();
         s.push_str(&crate::report::oracle_footnote(
             self.parameters.iter().map(|p| p.oracle.as_slice()),
         ));
         s
     }
 
-    /// Signals × methods: RMSE, NRMSE, max error, lag.
+    /// Signals × methods: the metrics of `run`'s signal table, in its column order
+    /// ([`crate::report::SIGNAL_COLUMNS`]), then the lag.
     pub fn signal_table(&self) -> String {
-        let mut s = String::new();
         if self.signals.is_empty() {
-            return s;
+            return String::new();
         }
         let methods: Vec<&str> = ordered(self.signals.iter().map(|r| r.errors.method.as_str()));
         let names: Vec<&str> = ordered(self.signals.iter().map(|r| r.errors.name.as_str()));
-        let _ = write!(s, "{:<20} {:<10}", "signal", "metric");
         let oracle = |m: &str| {
             self.signals
                 .iter()
                 .any(|r| r.errors.method == m && !r.errors.oracle.is_empty())
         };
+        let mut t = Table::new([("signal", Align::Left), ("metric", Align::Left)]);
         for m in &methods {
-            let head = format!("{m}{}", if oracle(m) { "*" } else { "" });
-            let _ = write!(s, " {head:>12}");
+            t.column(
+                &format!("{m}{}", if oracle(m) { "*" } else { "" }),
+                Align::Right,
+            );
         }
-        let _ = writeln!(s);
-        type Cell = fn(&CompareSignal) -> String;
-        let metrics: [(&str, Cell); 6] = [
-            ("rmse", |r| format!("{:.3e}", r.errors.rmse)),
-            ("nrmse", |r| {
-                r.errors
-                    .nrmse
-                    .map_or("n/a".into(), |v| format!("{:.3}%", 100.0 * v))
-            }),
-            ("skill", |r| {
-                r.errors.skill.map_or("n/a".into(), |v| format!("{v:.3}"))
-            }),
-            ("max_error", |r| format!("{:.3e}", r.errors.max_error)),
-            ("lag", |r| {
-                r.lag_samples.map_or("-".into(), |l| format!("{l:.1} smp"))
-            }),
-            ("lag_ms", |r| {
-                r.lag_s.map_or("-".into(), |l| format!("{:.2} ms", 1e3 * l))
-            }),
-        ];
+        let metrics: Vec<&str> = crate::report::SIGNAL_COLUMNS
+            .into_iter()
+            .chain(["lag", "lag ms"])
+            .collect();
+        let cell = |r: &CompareSignal, i: usize| -> String {
+            match i.checked_sub(crate::report::SIGNAL_COLUMNS.len()) {
+                None => crate::report::signal_cells(&r.errors)[i].clone(),
+                Some(0) => r.lag_samples.map_or("-".into(), |l| format!("{l:.1} smp")),
+                Some(_) => r.lag_s.map_or("-".into(), |l| format!("{:.2} ms", 1e3 * l)),
+            }
+        };
         for n in names {
-            for (i, (metric, cell)) in metrics.iter().enumerate() {
-                let _ = write!(s, "{:<20} {metric:<10}", if i == 0 { n } else { "" });
-                for m in &methods {
-                    let c = self.signal(n, m).map_or("".to_owned(), cell);
-                    let _ = write!(s, " {c:>12}");
-                }
-                let _ = writeln!(s);
+            for (i, metric) in metrics.iter().enumerate() {
+                let cells = methods
+                    .iter()
+                    .map(|m| self.signal(n, m).map_or(String::new(), |r| cell(r, i)));
+                t.row(
+                    [
+                        if i == 0 { n.to_owned() } else { String::new() },
+                        (*metric).to_owned(),
+                    ]
+                    .into_iter()
+                    .chain(cells),
+                );
             }
         }
+        let mut s = t.to_text();
         s.push_str(&crate::report::oracle_footnote(
             self.signals.iter().map(|r| r.errors.oracle.as_slice()),
         ));
@@ -365,60 +365,6 @@ pub fn write_json(path: &Path, report: &CompareReport) -> Result<()> {
     let text = serde_json::to_string_pretty(report)?;
     std::fs::write(path, text + "\n")
         .with_context(|| format!("cannot write the report {}", path.display()))
-}
-
-/// `flexsense compare SCENARIO`: run, print both tables, write the report and the recording
-/// (`recorder`: every method overlaid; `out/<name>_compare.rrd` for a file without a path).
-pub fn run_cli(
-    path: &Path,
-    mut recorder: Option<crate::recording::Recorder>,
-    report_path: Option<&Path>,
-    seed: Option<u64>,
-) -> Result<()> {
-    let bar = crate::report::progress_bar();
-    let mut progress = |what: &str, frac: f64| {
-        bar.set_message(what.to_owned());
-        bar.set_position((frac * 1000.0) as u64);
-    };
-    let (plan, outcome, report) = execute_recorded(path, seed, &mut progress, recorder.as_mut())?;
-    bar.finish_and_clear();
-    println!("scenario {}: {}", plan.name, plan.description);
-    println!(
-        "compare: methods {} on the same measurements; seed {}\n",
-        report.methods.join(", "),
-        plan.seed
-    );
-    let params = report.parameter_table();
-    if !params.is_empty() {
-        println!("identified parameters: estimate (rel. error against the truth)\n{params}");
-    }
-    for r in &outcome.data.reports {
-        for line in r.markdown.lines().filter(|l| l.starts_with("An extra fit")) {
-            eprintln!("note: {line}");
-        }
-    }
-    println!(
-        "estimated signals (after the {} s settling window; NRMSE = RMSE / RMS of the truth; lag = least-squares delay of the estimate behind the truth):\n{}",
-        plan.settle(),
-        report.signal_table()
-    );
-    if !outcome.expectations.is_empty() {
-        println!(
-            "bounds:\n{}",
-            crate::report::expectation_table(&outcome.expectations)
-        );
-    }
-    if let Some(p) = report_path {
-        write_json(p, &report)?;
-        println!("report written to {}", p.display());
-    }
-    if let Some(r) = recorder {
-        println!(
-            "{} (every method overlaid)",
-            r.finish(&outcome.data, &format!("{}_compare.rrd", plan.name))?
-        );
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -21,6 +21,7 @@ use crate::rig::{self, LogKind, Rig};
 use crate::scenario::convert::Plan;
 use crate::setup::{ActuatorSetup, ChainSetup, Method, OBSERVER};
 use crate::simulated::Outcome;
+use crate::table::{Align, Table};
 
 /// The logs of one experiment on a rig.
 #[derive(Debug, Clone, Default)]
@@ -287,19 +288,23 @@ pub fn signal_summaries(data: &RunData, settle: f64) -> Vec<SignalSummary> {
         .collect()
 }
 
-/// The signal table of `estimate`.
+/// The signal table of `estimate` (no truth: each estimate's RMS and largest value).
 pub fn signal_table(signals: &[SignalSummary]) -> String {
-    let mut s = format!(
-        "{:<20} {:<12} {:>12} {:>12}\n",
-        "signal", "method", "RMS", "max |x|"
-    );
+    let mut t = Table::new([
+        ("signal", Align::Left),
+        ("method", Align::Left),
+        ("RMS", Align::Right),
+        ("max |x|", Align::Right),
+    ]);
     for r in signals {
-        s.push_str(&format!(
-            "{:<20} {:<12} {:>12.4e} {:>12.4e}\n",
-            r.name, r.method, r.rms, r.max_abs
-        ));
+        t.row([
+            r.name.clone(),
+            r.method.clone(),
+            format!("{:.4e}", r.rms),
+            format!("{:.4e}", r.max_abs),
+        ]);
     }
-    s
+    t.to_text()
 }
 
 fn summary_markdown(
@@ -445,72 +450,4 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
         write(p)?;
     }
     Ok(written)
-}
-
-/// `flexsense estimate`: read the rig file and the logs, run the estimators, print the
-/// warnings and the summary, write the report, the CSV files and the recording
-/// (`out/<rig name>.rrd` unless `save` or `no_rerun`).
-pub fn run_cli(
-    rig_path: &Path,
-    paths: &LogPaths,
-    mut recorder: Option<crate::recording::Recorder>,
-    report: Option<&Path>,
-    csv: Option<&Path>,
-) -> Result<()> {
-    let rig = rig::load(rig_path)?;
-    if let Some(r) = recorder.as_mut() {
-        // The run log's length is known once read: it streams in one chunk.
-        r.start(&rig.name, rig.setup.sample_period, 0)?;
-    }
-    let bar = crate::report::progress_bar();
-    let mut progress = |what: &str, frac: f64| {
-        bar.set_message(what.to_owned());
-        bar.set_position((frac * 1000.0) as u64);
-    };
-    // A viewer sink sees the run log before the estimators run on it.
-    let mut shown = |time: &[f64], channels: &[Channel]| -> Result<()> {
-        match recorder.as_mut() {
-            Some(r) => r.stream(time, channels),
-            None => Ok(()),
-        }
-    };
-    let e = estimate_logs_streaming(&rig, paths, &mut progress, &mut shown)?;
-    bar.finish_and_clear();
-    for w in &e.warnings {
-        eprintln!("warning: {w}");
-    }
-    for n in &e.notes {
-        eprintln!("warning: {n}");
-    }
-    println!("rig {}: {}", rig.name, rig.description);
-    println!(
-        "{} samples at {} s ({} masses), measured logs (no truth)\n",
-        e.data.time.len(),
-        rig.setup.sample_period,
-        e.data.masses()
-    );
-    let params = crate::report::parameter_table(&e.parameters);
-    if !params.is_empty() {
-        println!("identified parameters (no truth: no errors):\n{params}");
-    }
-    println!(
-        "estimated signals (RMS and largest magnitude after the {} s settling window):\n{}",
-        rig.setup.settle,
-        signal_table(&e.signals)
-    );
-    if let Some(p) = report {
-        write_json(p, &e)?;
-        println!("report written to {}", p.display());
-    }
-    if let Some(dir) = csv {
-        write_csv(dir, &e)?;
-        println!(
-            "CSV written to {}/signals.csv and identification.csv",
-            dir.display()
-        );
-    }
-    if let Some(r) = recorder {
-        println!("{}", r.finish(&e.data, &format!("{}.rrd", rig.name))?);
-    }
-    Ok(())
 }

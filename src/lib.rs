@@ -10,6 +10,7 @@
 pub mod channels;
 pub mod compare;
 pub mod defaults;
+pub mod diagnostics;
 pub mod estimate;
 pub mod estimation;
 pub mod estimators_section;
@@ -23,3 +24,4 @@ pub mod scenario;
 pub mod setup;
 pub mod simulated;
 pub mod sweep;
+pub mod table;

@@ -1,6 +1,5 @@
 //! Human and machine outputs of a run: the summary table, the JSON report and the CSV files.
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
@@ -9,6 +8,7 @@ use serde::Serialize;
 use crate::channels::Source;
 use crate::metrics::{Expectation, ParameterResult, SignalResult};
 use crate::simulated::Outcome;
+use crate::table::{Align, Table};
 
 /// The `--report FILE.json` document (schema in the README).
 #[derive(Debug, Serialize)]
@@ -38,21 +38,6 @@ pub fn write_json(path: &Path, outcome: &Outcome) -> Result<()> {
 
 fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map_or_else(|| "-".to_owned(), f)
-}
-
-/// The progress bar every command shows on a terminal (stderr), in thousandths.
-pub fn progress_bar() -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::with_draw_target(
-        Some(1000),
-        indicatif::ProgressDrawTarget::stderr(),
-    );
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} {msg:<26} [{bar:30}] {percent:>3}% {elapsed}",
-        )
-        .expect("valid template"),
-    );
-    bar
 }
 
 /// The warnings of a run, one line each, for the console (stderr).
@@ -88,29 +73,32 @@ pub fn oracle_footnote<'a>(oracles: impl Iterator<Item = &'a [String]>) -> Strin
 /// The parameter table: truth, the model's value, estimate, relative error, standard
 /// error, whether it was identified.
 pub fn parameter_table(params: &[ParameterResult]) -> String {
-    let mut s = String::new();
     if params.is_empty() {
-        return s;
+        return String::new();
     }
-    let _ = writeln!(
-        s,
-        "{:<22} {:<12} {:>13} {:>13} {:>13} {:>10} {:>10} {:>10}",
-        "parameter", "method", "truth", "model", "estimate", "rel.error", "std.error", "identified"
-    );
+    let mut t = Table::new([
+        ("parameter", Align::Left),
+        ("method", Align::Left),
+        ("truth", Align::Right),
+        ("model", Align::Right),
+        ("estimate", Align::Right),
+        ("rel.error", Align::Right),
+        ("std.error", Align::Right),
+        ("identified", Align::Right),
+    ]);
     for p in params {
-        let _ = writeln!(
-            s,
-            "{:<22} {:<12} {:>13} {:>13} {:>13.6e} {:>10} {:>10} {:>10}",
-            p.name,
+        t.row([
+            p.name.clone(),
             format!("{}{}", p.method, star(&p.oracle)),
             fmt_opt(p.truth, |t| format!("{t:.6e}")),
             fmt_opt(p.model, |t| format!("{t:.6e}")),
-            p.estimate,
+            format!("{:.6e}", p.estimate),
             fmt_opt(p.rel_error, |e| format!("{:.3}%", 100.0 * e)),
             fmt_opt(p.std_error, |e| format!("{e:.2e}")),
-            if p.identified { "yes" } else { "NO" },
-        );
+            (if p.identified { "yes" } else { "NO" }).to_owned(),
+        ]);
     }
+    let mut s = t.to_text();
     s.push_str(&oracle_footnote(params.iter().map(|p| p.oracle.as_slice())));
     s
 }
@@ -119,33 +107,47 @@ fn pct(v: Option<f64>) -> String {
     v.map_or_else(|| "n/a".to_owned(), |v| format!("{:.3}%", 100.0 * v))
 }
 
+/// The columns of every signal-error table, in order (`run`, `check`, `compare`).
+pub const SIGNAL_COLUMNS: [&str; 6] = [
+    "RMSE",
+    "NRMSE",
+    "NRMSE vs Q[.]",
+    "zero NRMSE",
+    "skill",
+    "max error",
+];
+
+/// The cells of [`SIGNAL_COLUMNS`] for one signal result.
+pub fn signal_cells(r: &SignalResult) -> [String; 6] {
+    [
+        format!("{:.3e}", r.rmse),
+        pct(r.nrmse),
+        r.nrmse_filtered
+            .map_or("-".into(), |v| format!("{:.3}%", 100.0 * v)),
+        pct(r.baseline_nrmse),
+        r.skill.map_or("n/a".into(), |v| format!("{v:.3}")),
+        format!("{:.3e}", r.max_error),
+    ]
+}
+
 /// The signal-error table: RMSE, NRMSE, NRMSE against the lagged truth, the zero
 /// baseline's NRMSE and the skill against it, max error.
 pub fn signal_table(signals: &[SignalResult]) -> String {
-    let mut s = String::new();
     if signals.is_empty() {
-        return s;
+        return String::new();
     }
-    let _ = writeln!(
-        s,
-        "{:<22} {:<13} {:>10} {:>9} {:>13} {:>10} {:>7} {:>10}",
-        "signal", "method", "RMSE", "NRMSE", "NRMSE vs Q[.]", "zero NRMSE", "skill", "max error"
-    );
+    let mut t = Table::new([("signal", Align::Left), ("method", Align::Left)]);
+    for c in SIGNAL_COLUMNS {
+        t.column(c, Align::Right);
+    }
     for r in signals {
-        let _ = writeln!(
-            s,
-            "{:<22} {:<13} {:>10.3e} {:>9} {:>13} {:>10} {:>7} {:>10.3e}",
-            r.name,
-            format!("{}{}", r.method, star(&r.oracle)),
-            r.rmse,
-            pct(r.nrmse),
-            r.nrmse_filtered
-                .map_or("-".into(), |v| format!("{:.3}%", 100.0 * v)),
-            pct(r.baseline_nrmse),
-            r.skill.map_or("n/a".into(), |v| format!("{v:.3}")),
-            r.max_error,
+        t.row(
+            [r.name.clone(), format!("{}{}", r.method, star(&r.oracle))]
+                .into_iter()
+                .chain(signal_cells(r)),
         );
     }
+    let mut s = t.to_text();
     s.push_str(&oracle_footnote(
         signals.iter().map(|p| p.oracle.as_slice()),
     ));
@@ -154,13 +156,15 @@ pub fn signal_table(signals: &[SignalResult]) -> String {
 
 /// The bound table of `check`.
 pub fn expectation_table(expect: &[Expectation]) -> String {
-    let mut s = String::new();
-    let _ = writeln!(s, "{:<40} {:>12} {:>10}  result", "bound", "value", "limit");
+    let mut t = Table::new([
+        ("bound", Align::Left),
+        ("value", Align::Right),
+        ("limit", Align::Right),
+        ("result", Align::Left),
+    ]);
     for e in expect {
-        let _ = writeln!(
-            s,
-            "{:<40} {:>12} {:>10}  {}",
-            e.bound,
+        t.row([
+            e.bound.clone(),
             fmt_opt(e.value, |v| format!("{v:.4e}")),
             format!("{}", e.limit),
             if e.pass {
@@ -170,9 +174,10 @@ pub fn expectation_table(expect: &[Expectation]) -> String {
             } else {
                 "FAIL"
             }
-        );
+            .to_owned(),
+        ]);
     }
-    s
+    t.to_text()
 }
 
 /// Write `DIR/signals.csv` (time, truth, measured, every estimate) and `DIR/identification.csv`.
@@ -308,7 +313,7 @@ fn parameter_scores(
     names: &[&str],
     has_truth: bool,
 ) {
-    push_header(s, "parameter", "model", methods);
+    let mut t = scores_table("parameter", "model", methods);
     for &name in names {
         let rows: Vec<&ParameterResult> = params.iter().filter(|p| p.name == name).collect();
         let model = rows.iter().find_map(|p| p.model);
@@ -344,8 +349,9 @@ fn parameter_scores(
                 }
             })
             .collect();
-        push_row(s, name, &model_cell, &cells);
+        t.row([name.to_owned(), model_cell].into_iter().chain(cells));
     }
+    s.push_str(&t.to_markdown());
     s.push('\n');
 }
 
@@ -358,7 +364,7 @@ fn signal_scores(s: &mut String, signals: &[SignalResult]) {
     } else {
         "## Signals (no truth: RMS of each estimate)\n\n"
     });
-    push_header(s, "signal", "zero", &methods);
+    let mut t = scores_table("signal", "zero", &methods);
     for name in names {
         let rows: Vec<&SignalResult> = signals.iter().filter(|r| r.name == name).collect();
         let baseline = rows
@@ -384,8 +390,9 @@ fn signal_scores(s: &mut String, signals: &[SignalResult]) {
                 }
             })
             .collect();
-        push_row(s, name, &baseline, &cells);
+        t.row([name.to_owned(), baseline].into_iter().chain(cells));
     }
+    s.push_str(&t.to_markdown());
     s.push('\n');
 }
 
@@ -410,29 +417,37 @@ fn pct_cell(e: f64) -> String {
     }
 }
 
-fn push_header(s: &mut String, first: &str, baseline: &str, methods: &[&str]) {
-    let _ = write!(s, "| {first} | {baseline} |");
+/// A scorecard table: the row name, the baseline, one column per method.
+fn scores_table(first: &str, baseline: &str, methods: &[&str]) -> Table {
+    let mut t = Table::new([(first, Align::Left), (baseline, Align::Right)]);
     for m in methods {
-        let _ = write!(s, " {m} |");
+        t.column(m, Align::Right);
     }
-    s.push_str("\n|---|---|");
-    for _ in methods {
-        s.push_str("---|");
-    }
-    s.push('\n');
-}
-
-fn push_row(s: &mut String, name: &str, baseline: &str, cells: &[String]) {
-    let _ = write!(s, "| {name} | {baseline} |");
-    for c in cells {
-        let _ = write!(s, " {c} |");
-    }
-    s.push('\n');
+    t
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The scorecard with its tables' padding squeezed out (`| a | b |`, `|---|`), so
+    /// the tests read the cells rather than the column widths.
+    fn scorecard(params: &[ParameterResult], signals: &[SignalResult]) -> String {
+        super::scorecard(params, signals)
+            .lines()
+            .map(|l| {
+                if !l.starts_with('|') {
+                    return format!("{l}\n");
+                }
+                let cells: Vec<&str> = l.trim_matches('|').split('|').map(str::trim).collect();
+                if cells.iter().all(|c| c.chars().all(|ch| ch == '-')) {
+                    format!("|{}\n", "---|".repeat(cells.len()))
+                } else {
+                    format!("| {} |\n", cells.join(" | "))
+                }
+            })
+            .collect()
+    }
 
     fn param(name: &str, method: &str, truth: f64, model: f64, est: f64) -> ParameterResult {
         ParameterResult::new(name, method, Some(truth), est, None).with_model(Some(model))

@@ -22,7 +22,7 @@ use crate::logs::{Encoder, LogSpec};
 use crate::model_section::{self, ModelSection, PerLink};
 use crate::scenario::convert::Plan;
 use crate::scenario::file::{ChainFit, ModeChoice};
-use crate::scenario::locate::{ScenarioError, Source};
+use crate::scenario::locate::{ScenarioError, ScenarioErrors, Source, from_toml_all};
 use crate::setup::{
     ActuatorSetup, AnchorPlan, ChainFitSpec, ChainSetup, IDENTIFICATION_BANDWIDTH, Setup,
 };
@@ -208,11 +208,12 @@ pub struct Rig {
 }
 
 /// Read and validate a rig file.
-pub fn load(path: &Path) -> Result<Rig, ScenarioError> {
+pub fn load(path: &Path) -> Result<Rig, ScenarioErrors> {
     let whole = |message: String| ScenarioError {
         file: path.to_path_buf(),
         line: None,
         column: None,
+        width: None,
         field: None,
         message,
         hint: None,
@@ -224,13 +225,14 @@ pub fn load(path: &Path) -> Result<Rig, ScenarioError> {
 }
 
 /// Parse and validate rig text (the contents of `path`, named in messages).
-pub fn parse(path: &Path, text: &str) -> Result<Rig, ScenarioError> {
+/// Every misspelled key of the file is reported at once, else the first other problem.
+pub fn parse(path: &Path, text: &str) -> Result<Rig, ScenarioErrors> {
     let src = Source::new(path, text);
     if let Some(e) = src.syntax_error() {
-        return Err(e);
+        return Err(e.into());
     }
-    let f: RigFile = toml::from_str(text).map_err(|e| src.from_toml_error(&e))?;
-    convert(&src, f)
+    let f: RigFile = from_toml_all(&src)?;
+    Ok(convert(&src, f)?)
 }
 
 fn positive(src: &Source<'_>, path: &str, v: f64) -> Result<f64, ScenarioError> {

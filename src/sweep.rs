@@ -53,6 +53,7 @@ use rayon::prelude::*;
 
 use crate::scenario;
 use crate::simulated;
+use crate::table::{Align, Table};
 
 /// One segment of a TOML path.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -673,11 +674,16 @@ impl Sweep {
                 let _ = writeln!(s, "varied {f}: {lo:.6e} .. {hi:.6e}");
             }
         }
-        let _ = writeln!(
-            s,
-            "\n{:<11} {:<28} {:<9} {:>5} {:>11} {:>11} {:>11} {:>11}",
-            "method", "quantity", "metric", "runs", "p5", "p50", "p95", "max"
-        );
+        let mut t = Table::new([
+            ("method", Align::Left),
+            ("quantity", Align::Left),
+            ("metric", Align::Left),
+            ("runs", Align::Right),
+            ("p5", Align::Right),
+            ("p50", Align::Right),
+            ("p95", Align::Right),
+            ("max", Align::Right),
+        ]);
         let mut last_method = String::new();
         for c in self.columns() {
             let mut v: Vec<f64> = self
@@ -701,19 +707,19 @@ impl Sweep {
                 c.method.clone()
             };
             last_method.clone_from(&c.method);
-            let _ = writeln!(
-                s,
-                "{:<11} {:<28} {:<9} {:>5} {:>11} {:>11} {:>11} {:>11}",
+            t.row([
                 method,
-                c.quantity,
-                METRICS[c.metric as usize],
-                v.len(),
+                c.quantity.clone(),
+                METRICS[c.metric as usize].to_owned(),
+                v.len().to_string(),
                 fmt(pct(0.05)),
                 fmt(pct(0.5)),
                 fmt(pct(0.95)),
                 fmt(v.last().copied().unwrap_or(f64::NAN)),
-            );
+            ]);
         }
+        s.push('\n');
+        s.push_str(&t.to_text());
         let errors: BTreeMap<&str, usize> =
             self.rows
                 .iter()
@@ -831,81 +837,26 @@ fn ranges(v: &[usize]) -> String {
     }
 }
 
-/// `flexsense sweep SCENARIO ...`: run, write the CSV, print the summary.
-pub fn run_cli(
-    scenario: &Path,
-    vary: &[String],
-    samples: u64,
-    seed: u64,
-    seeds: Option<u64>,
-    shard: Option<String>,
-    out: Option<PathBuf>,
-) -> Result<()> {
-    let spec = SweepSpec {
-        scenario: scenario.to_path_buf(),
-        vary: vary.iter().map(|v| Vary::parse(v)).collect::<Result<_>>()?,
-        samples,
-        seed,
-        seeds,
-        shard: shard.as_deref().map(parse_shard).transpose()?,
-    };
-    let runs = match spec.shard {
-        None => samples,
-        Some((k, n)) => (0..samples).filter(|i| i % n == k - 1).count() as u64,
-    };
-    let bar = indicatif::ProgressBar::with_draw_target(
-        Some(runs),
-        indicatif::ProgressDrawTarget::stderr(),
-    );
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} sweep [{bar:30}] {pos}/{len} runs {per_sec} {elapsed} (eta {eta})",
-        )
-        .expect("valid template"),
-    );
-    let start = std::time::Instant::now();
-    let sweep = run(&spec, &|| bar.inc(1))?;
-    bar.finish_and_clear();
-    let secs = start.elapsed().as_secs_f64();
-    let out = out.unwrap_or_else(|| {
-        let stem = scenario
-            .file_stem()
-            .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
-        let shard = spec
-            .shard
-            .map_or(String::new(), |(k, n)| format!("_{k}_of_{n}"));
-        PathBuf::from("out").join(format!("{stem}_sweep{shard}.csv"))
-    });
-    write_file(&out, &sweep.to_csv()?)?;
-    print!("{}", sweep.summary());
-    println!(
-        "\n{} runs in {secs:.1} s ({:.2} runs/s on {} threads); rows written to {}",
-        sweep.rows.len(),
-        sweep.rows.len() as f64 / secs,
-        rayon::current_num_threads(),
-        out.display()
-    );
-    Ok(())
+/// The default CSV of a sweep of `scenario`: `out/<stem>_sweep.csv`, with `_K_of_N` for
+/// shard K of N.
+pub fn default_out(scenario: &Path, shard: Option<(u64, u64)>) -> PathBuf {
+    let stem = scenario
+        .file_stem()
+        .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+    let shard = shard.map_or(String::new(), |(k, n)| format!("_{k}_of_{n}"));
+    PathBuf::from("out").join(format!("{stem}_sweep{shard}.csv"))
 }
 
-/// `flexsense sweep merge FILES... [--out FILE]`.
-pub fn merge_cli(files: &[PathBuf], out: Option<&Path>) -> Result<()> {
-    let sweep = merge(files)?;
-    if let Some(out) = out {
-        write_file(out, &sweep.to_csv()?)?;
+/// The number of runs of `spec` (those of its shard).
+pub fn runs_of(spec: &SweepSpec) -> u64 {
+    match spec.shard {
+        None => spec.samples,
+        Some((k, n)) => (0..spec.samples).filter(|i| i % n == k - 1).count() as u64,
     }
-    print!("{}", sweep.summary());
-    if let Some(out) = out {
-        println!(
-            "\nmerged {} files; rows written to {}",
-            files.len(),
-            out.display()
-        );
-    }
-    Ok(())
 }
 
-fn write_file(path: &Path, text: &str) -> Result<()> {
+/// Write `text` to `path`, creating its directory.
+pub fn write_file(path: &Path, text: &str) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }

@@ -71,7 +71,9 @@ fn compare_on_ivd_puts_every_method_side_by_side_with_kalman_first() {
         .expect("full-band stiffness row");
     assert!(fullband.rel_error.unwrap() < 0.05, "{fullband:?}");
     let table = report.signal_table();
-    assert!(table.contains("lag_ms") && table.contains("kalman"));
+    assert!(
+        table.contains("lag ms") && table.contains("NRMSE vs Q[.]") && table.contains("kalman")
+    );
     // The lags the filters predict: the chain observers' differentiators delay each
     // stage, so mass 3 lags mass 1; the Kalman filter has no differentiator.
     let lag = |q: &str, m: &str| report.signal(q, m).unwrap().lag_s.unwrap();

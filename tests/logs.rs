@@ -294,10 +294,14 @@ fn estimate_command_exit_statuses() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&bad.stderr);
     assert_eq!(bad.status.code(), Some(2), "{stderr}");
+    // Drawn with the offending line and a caret under the cell (src/diagnostics.rs).
     assert!(
-        stderr.contains("nan_velocity.csv:22: column `velocity`"),
+        stderr.contains("error: column `velocity`: NaN is not a finite number"),
         "{stderr}"
     );
+    assert!(stderr.contains("nan_velocity.csv:22:14"), "{stderr}");
+    assert!(stderr.contains("0.02,0.01,20,NaN"), "{stderr}");
+    assert!(stderr.contains("^^^"), "{stderr}");
 }
 
 /// A rig file's Kalman tuning is validated and located like a scenario's.

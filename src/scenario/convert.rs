@@ -20,7 +20,7 @@ use flexsense_sim::signal::{
 
 use super::Scenario;
 use super::file::*;
-use super::locate::{ScenarioError, Source};
+use super::locate::{ScenarioError, ScenarioErrors, Source};
 use crate::defaults;
 use crate::model_section::{self, PlantFacts, current_noise_with_adc};
 use crate::setup::{
@@ -166,13 +166,49 @@ fn model_modes(setup_model: &crate::setup::Model) -> Option<sim::Modes> {
 }
 
 /// Convert and validate a parsed scenario. `seed_override` replaces `scenario.seed`.
-pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, ScenarioError> {
+pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, ScenarioErrors> {
+    ScenarioErrors::check(independent_errors(scenario, seed_override))?;
+    Ok(plan_one(scenario, seed_override)?)
+}
+
+/// The errors of the sections that are checked whatever the others hold (the name, the
+/// plant's actuator, chain, sensors and sample period, every `[expect]` bound): all of
+/// them, so that one `validate` shows every such problem of a file. The sections that
+/// depend on these (the model resolves `"truth"` against the plant, the phases and the
+/// estimators against the model) are checked after them, to their first error.
+fn independent_errors(scenario: &Scenario, seed_override: Option<u64>) -> Vec<ScenarioError> {
     let ctx = Ctx {
         src: Source::new(&scenario.path, &scenario.text),
         dir: scenario.path.parent().unwrap_or(Path::new(".")),
     };
     let f = &scenario.file;
-    let name = &f.scenario.name;
+    let seed = seed_override.unwrap_or(f.scenario.seed);
+    let mut errors = Vec::new();
+    let mut keep = |r: Result<(), ScenarioError>| {
+        if let Err(e) = r {
+            errors.push(e);
+        }
+    };
+    keep(check_name(&ctx, &f.scenario.name));
+    keep(actuator(&ctx, &f.plant.actuator).map(drop));
+    keep(chain(&ctx, &f.plant.chain).map(drop));
+    keep(sensors(&ctx, &f.plant.sensors, seed).map(drop));
+    if let Some(v) = f.plant.timing.sample_period_s {
+        keep(ctx.positive("plant.timing.sample_period_s", v).map(drop));
+    }
+    for (k, v) in &f.expect {
+        let path = format!("expect.\"{k}\"");
+        keep(ctx.non_negative(&path, *v).map(drop));
+        keep(
+            crate::metrics::Bound::parse(k)
+                .map(drop)
+                .map_err(|m| ctx.err(&path, m)),
+        );
+    }
+    errors
+}
+
+fn check_name(ctx: &Ctx<'_>, name: &str) -> Result<(), ScenarioError> {
     if name.is_empty()
         || !name
             .chars()
@@ -184,6 +220,17 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
             format!("must be 1-100 letters, digits, `_` or `-`, got {name:?}"),
         ));
     }
+    Ok(())
+}
+
+fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, ScenarioError> {
+    let ctx = Ctx {
+        src: Source::new(&scenario.path, &scenario.text),
+        dir: scenario.path.parent().unwrap_or(Path::new(".")),
+    };
+    let f = &scenario.file;
+    let name = &f.scenario.name;
+    check_name(&ctx, name)?;
     let seed = seed_override.unwrap_or(f.scenario.seed);
 
     // The plant.

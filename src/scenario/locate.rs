@@ -17,6 +17,9 @@ pub struct ScenarioError {
     pub line: Option<usize>,
     /// 1-based column, when known.
     pub column: Option<usize>,
+    /// Characters from `column` the problem spans on its line (the caret's width), when
+    /// known.
+    pub width: Option<usize>,
     /// Field path such as `plant.chain.inertias_kgm2[2]`, when known.
     pub field: Option<String>,
     /// What is wrong.
@@ -47,6 +50,89 @@ impl fmt::Display for ScenarioError {
 }
 
 impl std::error::Error for ScenarioError {}
+
+/// Every independent error found in one file (at least one), in the file's order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioErrors(pub Vec<ScenarioError>);
+
+impl fmt::Display for ScenarioErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, e) in self.0.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{e}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for ScenarioErrors {}
+
+impl From<ScenarioError> for ScenarioErrors {
+    fn from(e: ScenarioError) -> Self {
+        ScenarioErrors(vec![e])
+    }
+}
+
+/// Deserialize `T` from `text`, reporting every unknown (misspelled) key of the file at
+/// once, not only the first: each one's line is blanked and the text read again, up to
+/// 50 keys; any other error ends the search and is reported after them.
+pub fn from_toml_all<T: serde::de::DeserializeOwned>(
+    src: &Source<'_>,
+) -> Result<T, ScenarioErrors> {
+    let mut text = src.text.to_owned();
+    let mut errors = Vec::new();
+    for _ in 0..50 {
+        match toml::from_str::<T>(&text) {
+            Ok(v) if errors.is_empty() => return Ok(v),
+            Ok(_) => break,
+            Err(e) => {
+                let located = src.from_toml_error(&e);
+                let unknown = e.message().starts_with("unknown field");
+                errors.push(located);
+                let Some(span) = e.span().filter(|_| unknown) else {
+                    break;
+                };
+                // Blank the key's line (keeping every byte offset), then look again.
+                let start = text[..span.start].rfind('\n').map_or(0, |i| i + 1);
+                let end = text[span.start..]
+                    .find('\n')
+                    .map_or(text.len(), |i| span.start + i);
+                let blank: String = text[start..end]
+                    .chars()
+                    .map(|c| " ".repeat(c.len_utf8()))
+                    .collect();
+                text.replace_range(start..end, &blank);
+                if DeTable::parse(&text).is_err() {
+                    // The key's value spans lines: the rest cannot be read apart from it.
+                    break;
+                }
+            }
+        }
+    }
+    // The loop leaves with at least one error; the fallback only keeps this total.
+    Err(ScenarioErrors::check(errors).err().unwrap_or_else(|| {
+        ScenarioErrors(vec![src.error_at(
+            None,
+            None,
+            "the file could not be read",
+            None,
+        )])
+    }))
+}
+
+impl ScenarioErrors {
+    /// `Ok(())` without errors, else all of them, sorted by line.
+    pub fn check(mut errors: Vec<ScenarioError>) -> Result<(), ScenarioErrors> {
+        if errors.is_empty() {
+            return Ok(());
+        }
+        errors.sort_by_key(|e| (e.line.unwrap_or(usize::MAX), e.column.unwrap_or(0)));
+        errors.dedup();
+        Err(ScenarioErrors(errors))
+    }
+}
 
 /// The source text of a scenario with its parsed, spanned table, for locating paths.
 pub struct Source<'a> {
@@ -81,17 +167,24 @@ impl<'a> Source<'a> {
         message: impl Into<String>,
         hint: Option<String>,
     ) -> ScenarioError {
-        let (line, column) = match span {
+        let (line, column, width) = match span {
             Some(s) => {
                 let (l, c) = line_col(self.text, s.start);
-                (Some(l), Some(c))
+                let start = s.start.min(self.text.len());
+                let line_end = self.text[start..]
+                    .find('\n')
+                    .map_or(self.text.len(), |i| start + i);
+                let end = s.end.clamp(start, line_end);
+                let width = self.text.get(start..end).map(|t| t.chars().count());
+                (Some(l), Some(c), width)
             }
-            None => (None, None),
+            None => (None, None, None),
         };
         ScenarioError {
             file: self.file.to_path_buf(),
             line,
             column,
+            width,
             field,
             message: message.into(),
             hint,
@@ -226,19 +319,27 @@ enum Step<'p> {
 
 fn parse_path(path: &str) -> Vec<Step<'_>> {
     let mut steps = Vec::new();
-    for part in path.split('.') {
-        let (key, mut rest) = match part.find('[') {
-            Some(p) => (&part[..p], &part[p..]),
-            None => (part, ""),
-        };
-        if !key.is_empty() {
-            steps.push(Step::Key(key));
+    let mut rest = path;
+    while !rest.is_empty() {
+        rest = rest.strip_prefix('.').unwrap_or(rest);
+        // A quoted key (`expect."external_torque.paper.nrmse"`) may hold dots.
+        if let Some(q) = rest.strip_prefix('"') {
+            let end = q.find('"').unwrap_or(q.len());
+            steps.push(Step::Key(&q[..end]));
+            rest = q.get(end + 1..).unwrap_or("");
+        } else {
+            let end = rest.find(['.', '[']).unwrap_or(rest.len());
+            if end > 0 {
+                steps.push(Step::Key(&rest[..end]));
+            }
+            rest = &rest[end..];
         }
-        while let Some(close) = rest.find(']') {
-            if let Ok(i) = rest[1..close].parse() {
+        while let Some(inner) = rest.strip_prefix('[') {
+            let close = inner.find(']').unwrap_or(inner.len());
+            if let Ok(i) = inner[..close].parse() {
                 steps.push(Step::Index(i));
             }
-            rest = &rest[close + 1..];
+            rest = inner.get(close + 1..).unwrap_or("");
         }
     }
     steps

@@ -7,7 +7,7 @@ pub mod locate;
 use std::path::{Path, PathBuf};
 
 pub use file::ScenarioFile;
-pub use locate::ScenarioError;
+pub use locate::{ScenarioError, ScenarioErrors};
 
 /// A parsed scenario with its source, ready to be converted.
 #[derive(Debug, Clone)]
@@ -21,11 +21,12 @@ pub struct Scenario {
 }
 
 /// Read and parse a scenario file. Errors name the file, line, column and field.
-pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+pub fn load(path: &Path) -> Result<Scenario, ScenarioErrors> {
     let whole = |message: String| ScenarioError {
         file: path.to_path_buf(),
         line: None,
         column: None,
+        width: None,
         field: None,
         message,
         hint: None,
@@ -34,8 +35,22 @@ pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
     parse(path, bytes)
 }
 
-/// Parse scenario bytes (the text of `path`).
-pub fn parse(path: &Path, bytes: Vec<u8>) -> Result<Scenario, ScenarioError> {
+/// Parse scenario bytes (the text of `path`): every misspelled key at once, else the
+/// first other problem.
+pub fn parse(path: &Path, bytes: Vec<u8>) -> Result<Scenario, ScenarioErrors> {
+    let text = text_of(path, bytes)?;
+    let source = locate::Source::new(path, &text);
+    let file: ScenarioFile = locate::from_toml_all(&source)?;
+    drop(source);
+    Ok(Scenario {
+        path: path.to_path_buf(),
+        text,
+        file,
+    })
+}
+
+/// The text of a scenario file, checked: UTF-8, no NUL byte, TOML syntax, not empty.
+fn text_of(path: &Path, bytes: Vec<u8>) -> Result<String, ScenarioError> {
     let text = match String::from_utf8(bytes) {
         Ok(t) => t,
         Err(e) => {
@@ -46,6 +61,7 @@ pub fn parse(path: &Path, bytes: Vec<u8>) -> Result<Scenario, ScenarioError> {
                 file: path.to_path_buf(),
                 line: Some(line),
                 column: Some(column),
+                width: None,
                 field: None,
                 message: format!(
                     "not UTF-8 text (byte {valid} is invalid): is this a binary file?"
@@ -61,6 +77,7 @@ pub fn parse(path: &Path, bytes: Vec<u8>) -> Result<Scenario, ScenarioError> {
             file: path.to_path_buf(),
             line: Some(line),
             column: Some(column),
+            width: Some(1),
             field: None,
             message: "contains a NUL byte: is this a binary file?".into(),
             hint: None,
@@ -81,11 +98,6 @@ pub fn parse(path: &Path, bytes: Vec<u8>) -> Result<Scenario, ScenarioError> {
             Some("see scenarios/ for examples".into()),
         ));
     }
-    let file: ScenarioFile = toml::from_str(&text).map_err(|e| source.from_toml_error(&e))?;
     drop(source);
-    Ok(Scenario {
-        path: path.to_path_buf(),
-        text,
-        file,
-    })
+    Ok(text)
 }

@@ -1,0 +1,355 @@
+//! The body of each command: call the library, print what it returns. Every line goes
+//! through [`Out`], so an output error ends the command with an error, never a panic.
+
+use std::io::Write;
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::CommandFactory;
+use flexsense::channels::Channel;
+use flexsense::recording::Recorder;
+use flexsense::scenario::convert::Plan;
+use flexsense::simulated::{self, Outcome};
+use flexsense::{compare, estimate, report, rig, scenario, sweep};
+
+use super::output::{Out, Progress};
+use super::{
+    CheckArgs, CompareArgs, CompletionsArgs, EstimateArgs, ManArgs, RunArgs, SweepArgs,
+    SweepCommand, ValidateArgs,
+};
+
+fn load(path: &Path, seed: Option<u64>) -> Result<Plan> {
+    let s = scenario::load(path)?;
+    Ok(scenario::convert::plan(&s, seed)?)
+}
+
+/// Load and run a scenario (streaming to `recorder` when it is a viewer), warnings on stderr.
+fn execute(
+    path: &Path,
+    seed: Option<u64>,
+    recorder: Option<&mut Recorder>,
+) -> Result<(Plan, Outcome)> {
+    let plan = load(path, seed)?;
+    let bar = Progress::phases();
+    let outcome =
+        simulated::execute_recorded(&plan, &plan.name, recorder, &mut |w, f| bar.phase(w, f))
+            .with_context(|| format!("{}: the run failed", path.display()))?;
+    drop(bar);
+    eprint!("{}", report::warning_lines(&outcome.warnings));
+    Ok((plan, outcome))
+}
+
+/// The bounds of a run, when it has any.
+fn bounds(out: &mut Out, outcome: &Outcome) -> Result<()> {
+    if !outcome.expectations.is_empty() {
+        writeln!(
+            out,
+            "bounds:\n{}",
+            report::expectation_table(&outcome.expectations)
+        )?;
+    }
+    Ok(())
+}
+
+pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
+    let mut recorder = a.recording.recorder();
+    let (plan, outcome) = execute(&a.scenario, a.seed, recorder.as_mut())?;
+    writeln!(out, "scenario {}: {}", plan.name, plan.description)?;
+    writeln!(
+        out,
+        "{} samples at {} s ({} masses), seed {}\n",
+        outcome.data.time.len(),
+        plan.run.timing.sample_period,
+        outcome.data.masses(),
+        plan.seed
+    )?;
+    let params = report::parameter_table(&outcome.parameters);
+    if !params.is_empty() {
+        writeln!(
+            out,
+            "identified parameters (rel.error against the simulator's truth; model: the estimators' prior or nominal):\n{params}"
+        )?;
+    }
+    writeln!(
+        out,
+        "estimated signals (errors after the {} s settling window; NRMSE = RMSE / RMS of the truth, detrended for motion; zero NRMSE: the estimate 0, i.e. τ_ext = 0 or mass angle = motor angle; skill = 1 - NRMSE/zero NRMSE):\n{}",
+        plan.settle(),
+        report::signal_table(&outcome.signals)
+    )?;
+    bounds(out, &outcome)?;
+    if let Some(p) = &a.report {
+        report::write_json(p, &outcome)?;
+        writeln!(out, "report written to {}", p.display())?;
+    }
+    if let Some(dir) = &a.csv {
+        report::write_csv(dir, &outcome)?;
+        writeln!(
+            out,
+            "CSV written to {}/signals.csv and identification.csv",
+            dir.display()
+        )?;
+    }
+    if let Some(r) = recorder {
+        writeln!(
+            out,
+            "{}",
+            r.finish(&outcome.data, &format!("{}.rrd", plan.name))?
+        )?;
+    }
+    if let Some(dir) = &a.export_logs {
+        let files = estimate::export_logs(dir, &plan, &outcome)?;
+        let names: Vec<String> = files
+            .iter()
+            .filter_map(|f| Some(f.file_name()?.to_string_lossy().into_owned()))
+            .collect();
+        writeln!(
+            out,
+            "logs and rig file written to {}: {}",
+            dir.display(),
+            names.join(", ")
+        )?;
+    }
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
+    let rig = rig::load(&a.rig)?;
+    let paths = estimate::LogPaths {
+        unloaded: a.unloaded,
+        rigid: a.rigid,
+        run: a.run,
+    };
+    let mut recorder = a.recording.recorder();
+    if let Some(r) = recorder.as_mut() {
+        // The run log's length is known once read: it streams in one chunk.
+        r.start(&rig.name, rig.setup.sample_period, 0)?;
+    }
+    let bar = Progress::phases();
+    // A viewer sink sees the run log before the estimators run on it.
+    let mut shown = |time: &[f64], channels: &[Channel]| -> Result<()> {
+        match recorder.as_mut() {
+            Some(r) => r.stream(time, channels),
+            None => Ok(()),
+        }
+    };
+    let e =
+        estimate::estimate_logs_streaming(&rig, &paths, &mut |w, f| bar.phase(w, f), &mut shown)?;
+    drop(bar);
+    for w in &e.warnings {
+        eprintln!("warning: {w}");
+    }
+    for n in &e.notes {
+        eprintln!("warning: {n}");
+    }
+    writeln!(out, "rig {}: {}", rig.name, rig.description)?;
+    writeln!(
+        out,
+        "{} samples at {} s ({} masses), measured logs (no truth)\n",
+        e.data.time.len(),
+        rig.setup.sample_period,
+        e.data.masses()
+    )?;
+    let params = report::parameter_table(&e.parameters);
+    if !params.is_empty() {
+        writeln!(
+            out,
+            "identified parameters (no truth: no errors):\n{params}"
+        )?;
+    }
+    writeln!(
+        out,
+        "estimated signals (RMS and largest magnitude after the {} s settling window):\n{}",
+        rig.setup.settle,
+        estimate::signal_table(&e.signals)
+    )?;
+    if let Some(p) = &a.report {
+        estimate::write_json(p, &e)?;
+        writeln!(out, "report written to {}", p.display())?;
+    }
+    if let Some(dir) = &a.csv {
+        estimate::write_csv(dir, &e)?;
+        writeln!(
+            out,
+            "CSV written to {}/signals.csv and identification.csv",
+            dir.display()
+        )?;
+    }
+    if let Some(r) = recorder {
+        writeln!(out, "{}", r.finish(&e.data, &format!("{}.rrd", rig.name))?)?;
+    }
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn check(a: CheckArgs, out: &mut Out) -> Result<ExitCode> {
+    let mut all_pass = true;
+    for path in &a.scenarios {
+        let (plan, outcome) = execute(path, a.seed, None)?;
+        writeln!(out, "== {} ({})", plan.name, path.display())?;
+        if outcome.expectations.is_empty() {
+            writeln!(out, "no [expect] bounds in this scenario")?;
+        } else {
+            write!(out, "{}", report::expectation_table(&outcome.expectations))?;
+        }
+        let pass = outcome.passed();
+        writeln!(
+            out,
+            "{}: {}\n",
+            plan.name,
+            if pass { "PASS" } else { "FAIL" }
+        )?;
+        out.flush()?;
+        all_pass &= pass;
+    }
+    Ok(if all_pass {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
+    let mut recorder = a.recording.recorder();
+    let bar = Progress::phases();
+    let (plan, outcome, cmp) = compare::execute_recorded(
+        &a.scenario,
+        a.seed,
+        &mut |w, f| bar.phase(w, f),
+        recorder.as_mut(),
+    )?;
+    drop(bar);
+    writeln!(out, "scenario {}: {}", plan.name, plan.description)?;
+    writeln!(
+        out,
+        "compare: methods {} on the same measurements; seed {}\n",
+        cmp.methods.join(", "),
+        plan.seed
+    )?;
+    let params = cmp.parameter_table();
+    if !params.is_empty() {
+        writeln!(
+            out,
+            "identified parameters: estimate (rel. error against the truth)\n{params}"
+        )?;
+    }
+    for r in &outcome.data.reports {
+        for line in r.markdown.lines().filter(|l| l.starts_with("An extra fit")) {
+            eprintln!("note: {line}");
+        }
+    }
+    writeln!(
+        out,
+        "estimated signals (after the {} s settling window; NRMSE = RMSE / RMS of the truth; lag = least-squares delay of the estimate behind the truth):\n{}",
+        plan.settle(),
+        cmp.signal_table()
+    )?;
+    bounds(out, &outcome)?;
+    if let Some(p) = &a.report {
+        compare::write_json(p, &cmp)?;
+        writeln!(out, "report written to {}", p.display())?;
+    }
+    if let Some(r) = recorder {
+        writeln!(
+            out,
+            "{} (every method overlaid)",
+            r.finish(&outcome.data, &format!("{}_compare.rrd", plan.name))?
+        )?;
+    }
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn sweep(a: SweepArgs, out: &mut Out) -> Result<ExitCode> {
+    if let Some(SweepCommand::Merge { files, out: csv }) = a.merge {
+        let merged = sweep::merge(&files)?;
+        if let Some(csv) = &csv {
+            sweep::write_file(csv, &merged.to_csv()?)?;
+        }
+        write!(out, "{}", merged.summary())?;
+        if let Some(csv) = &csv {
+            writeln!(
+                out,
+                "\nmerged {} files; rows written to {}",
+                files.len(),
+                csv.display()
+            )?;
+        }
+        out.flush()?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let scenario = a.scenario.context("sweep needs a scenario file")?;
+    let spec = sweep::SweepSpec {
+        scenario: scenario.clone(),
+        vary: a
+            .vary
+            .iter()
+            .map(|v| sweep::Vary::parse(v))
+            .collect::<Result<_>>()?,
+        samples: a.samples,
+        seed: a.seed,
+        seeds: a.seeds,
+        shard: a.shard.as_deref().map(sweep::parse_shard).transpose()?,
+    };
+    let bar = Progress::runs(sweep::runs_of(&spec));
+    let start = std::time::Instant::now();
+    let result = sweep::run(&spec, &|| bar.tick())?;
+    drop(bar);
+    let secs = start.elapsed().as_secs_f64();
+    let csv = a
+        .out
+        .unwrap_or_else(|| sweep::default_out(&scenario, spec.shard));
+    sweep::write_file(&csv, &result.to_csv()?)?;
+    write!(out, "{}", result.summary())?;
+    writeln!(
+        out,
+        "\n{} runs in {secs:.1} s ({:.2} runs/s on {} threads); rows written to {}",
+        result.rows.len(),
+        result.rows.len() as f64 / secs,
+        rayon::current_num_threads(),
+        csv.display()
+    )?;
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn validate(a: ValidateArgs, out: &mut Out) -> Result<ExitCode> {
+    for path in &a.scenarios {
+        let plan = load(path, None)?;
+        writeln!(out, "{}: ok ({})", path.display(), plan.name)?;
+    }
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn completions(a: CompletionsArgs, out: &mut Out) -> Result<ExitCode> {
+    let mut cmd = super::Cli::command();
+    // Into memory first: `generate` panics on a write error, `Out` reports it.
+    let mut script = Vec::new();
+    clap_complete::generate(a.shell, &mut cmd, "flexsense", &mut script);
+    out.write_all(&script)?;
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn man(a: ManArgs, out: &mut Out) -> Result<ExitCode> {
+    let cmd = super::Cli::command();
+    match a.out {
+        None => {
+            let mut page = Vec::new();
+            clap_mangen::Man::new(cmd).render(&mut page)?;
+            out.write_all(&page)?;
+            out.flush()?;
+        }
+        Some(dir) => {
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            clap_mangen::generate_to(cmd, &dir)
+                .with_context(|| format!("cannot write the man pages into {}", dir.display()))?;
+            writeln!(out, "man pages written to {}", dir.display())?;
+            out.flush()?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

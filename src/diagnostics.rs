@@ -1,0 +1,287 @@
+//! Errors as a person reads them: a scenario, rig or log error is drawn with its file,
+//! line and column, the offending source line and a caret under the span, and its hint
+//! (rendered by [`annotate_snippets`], the renderer of rustc's own diagnostics); colour
+//! only when asked for (a terminal). Every error of a file that [`ScenarioErrors`]
+//! carries is drawn, one after the other. Other errors print as the chain of their
+//! causes.
+//!
+//! The source line is read back from the file when the error is drawn, at most
+//! [`MAX_SHOWN`] characters of it around the span, so an error never echoes more of a
+//! file than the offending line.
+
+use std::io::{BufRead, BufReader, Read};
+use std::ops::Range;
+use std::path::Path;
+
+use annotate_snippets::{Level, Renderer, Snippet};
+
+use crate::logs::LogError;
+use crate::scenario::locate::{ScenarioError, ScenarioErrors};
+
+/// Most characters of a source line shown.
+pub const MAX_SHOWN: usize = 160;
+
+/// Every located error of `e`'s chain, drawn; or `error: <the chain>` when none is.
+pub fn render(e: &anyhow::Error, color: bool) -> String {
+    let renderer = if color {
+        Renderer::styled()
+    } else {
+        Renderer::plain()
+    };
+    // The contexts above the located error (e.g. "x.toml: the run failed").
+    let mut context = Vec::new();
+    for cause in e.chain() {
+        if let Some(all) = cause.downcast_ref::<ScenarioErrors>() {
+            return render_all(&all.0, &context, &renderer);
+        }
+        if let Some(one) = cause.downcast_ref::<ScenarioError>() {
+            return render_all(std::slice::from_ref(one), &context, &renderer);
+        }
+        if let Some(log) = cause.downcast_ref::<LogError>() {
+            let title = match &log.column {
+                Some(c) => format!("column `{c}`: {}", log.reason),
+                None => log.reason.clone(),
+            };
+            let place = log
+                .line
+                .and_then(|l| log_excerpt(&log.file, l, log.column.as_deref()));
+            return draw(
+                &renderer, &title, &log.file, log.line, place, None, &context,
+            );
+        }
+        context.push(cause.to_string());
+    }
+    let plain = format!("{e:#}");
+    let message = Level::Error.title(&plain);
+    renderer.render(message).to_string()
+}
+
+fn render_all(errors: &[ScenarioError], context: &[String], renderer: &Renderer) -> String {
+    let mut out: Vec<String> = errors
+        .iter()
+        .map(|e| {
+            let title = match &e.field {
+                Some(f) => format!("{f}: {}", e.message),
+                None => e.message.clone(),
+            };
+            let place = e.line.and_then(|l| {
+                scenario_excerpt(&e.file, l, e.column.unwrap_or(1), e.width.unwrap_or(1))
+            });
+            draw(
+                renderer,
+                &title,
+                &e.file,
+                e.line,
+                place,
+                e.hint.as_deref(),
+                context,
+            )
+        })
+        .collect();
+    if errors.len() > 1 {
+        out.push(format!(
+            "{} problems in {}",
+            errors.len(),
+            errors[0].file.display()
+        ));
+    }
+    out.join("\n\n")
+}
+
+/// One line of a file around a span: the text shown and the span's byte range in it.
+struct Excerpt {
+    text: String,
+    span: Range<usize>,
+}
+
+fn draw(
+    renderer: &Renderer,
+    title: &str,
+    file: &Path,
+    line: Option<usize>,
+    place: Option<Excerpt>,
+    hint: Option<&str>,
+    context: &[String],
+) -> String {
+    let origin = file.display().to_string();
+    let notes: Vec<String> = context.iter().map(|c| format!("while: {c}")).collect();
+    let mut message = Level::Error.title(title);
+    let located;
+    match (&place, line) {
+        (Some(p), Some(l)) => {
+            message = message.snippet(
+                Snippet::source(&p.text)
+                    .line_start(l)
+                    .origin(&origin)
+                    .annotation(Level::Error.span(p.span.clone())),
+            );
+        }
+        _ => {
+            located = match line {
+                Some(l) => format!("in {origin}, line {l}"),
+                None => format!("in {origin}"),
+            };
+            message = message.footer(Level::Note.title(&located));
+        }
+    }
+    if let Some(h) = hint {
+        message = message.footer(Level::Help.title(h));
+    }
+    for n in &notes {
+        message = message.footer(Level::Note.title(n));
+    }
+    renderer.render(message).to_string()
+}
+
+/// Line `line` (1-based) of `file`, read with a bound on what is read.
+fn read_line(file: &Path, line: usize) -> Option<String> {
+    const MAX_READ: u64 = 64 << 20;
+    let f = std::fs::File::open(file).ok()?;
+    let reader = BufReader::new(f.take(MAX_READ));
+    let text = reader.split(b'\n').nth(line.checked_sub(1)?)?.ok()?;
+    let text = String::from_utf8_lossy(&text)
+        .trim_end_matches('\r')
+        .to_owned();
+    Some(text)
+}
+
+/// The window of at most [`MAX_SHOWN`] characters of `text` around characters
+/// `start..start + width` (0-based), as an excerpt with a byte span.
+fn window(text: &str, start: usize, width: usize) -> Excerpt {
+    let chars: Vec<char> = text.chars().collect();
+    let start = start.min(chars.len());
+    let width = width.clamp(1, MAX_SHOWN);
+    let from = start.saturating_sub(MAX_SHOWN / 3);
+    let to = (from + MAX_SHOWN).min(chars.len());
+    let shown: String = chars[from..to].iter().collect();
+    let byte = |c: usize| -> usize {
+        chars[from..from + c.min(to - from)]
+            .iter()
+            .map(|ch| ch.len_utf8())
+            .sum()
+    };
+    let a = byte(start - from);
+    let b = byte(start - from + width).max(a);
+    let (text, span) = if b == a {
+        // A span past the end of the line: a caret after its last character.
+        (format!("{shown} "), a..a + 1)
+    } else {
+        (shown, a..b)
+    };
+    Excerpt { text, span }
+}
+
+fn scenario_excerpt(file: &Path, line: usize, column: usize, width: usize) -> Option<Excerpt> {
+    let text = read_line(file, line)?;
+    Some(window(&text, column.saturating_sub(1), width))
+}
+
+/// The cell of `column` on `line` of a log (the whole line when the column is unknown).
+fn log_excerpt(file: &Path, line: usize, column: Option<&str>) -> Option<Excerpt> {
+    let text = read_line(file, line)?;
+    let whole = window(&text, 0, text.chars().count());
+    let Some(column) = column else {
+        return Some(whole);
+    };
+    // The header: the first line that is neither blank nor a comment.
+    let header = (1..=line).find_map(|l| {
+        let h = read_line(file, l)?;
+        let t = h.trim();
+        (!t.is_empty() && !t.starts_with('#')).then_some(h)
+    })?;
+    let Some(index) = header.split(',').position(|c| c.trim() == column) else {
+        return Some(whole);
+    };
+    let mut start = 0;
+    for (i, cell) in text.split(',').enumerate() {
+        let n = cell.chars().count();
+        if i == index {
+            return Some(window(&text, start, n));
+        }
+        start += n + 1;
+    }
+    Some(whole)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn error(file: &Path, line: usize, column: usize, width: usize) -> ScenarioError {
+        ScenarioError {
+            file: file.to_path_buf(),
+            line: Some(line),
+            column: Some(column),
+            width: Some(width),
+            field: Some("plant.chain.inertias_kgm2[1]".into()),
+            message: "must be a finite number > 0, got -5e-4".into(),
+            hint: Some("did you mean `5e-4`?".into()),
+        }
+    }
+
+    #[test]
+    fn a_scenario_error_shows_its_line_and_a_caret_under_the_span() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("s.toml");
+        std::fs::write(&f, "[plant.chain]\ninertias_kgm2 = [5e-4, -5e-4]\n").unwrap();
+        let e = anyhow::Error::new(error(&f, 2, 24, 5));
+        let s = render(&e, false);
+        assert!(
+            s.contains("error: plant.chain.inertias_kgm2[1]: must be"),
+            "{s}"
+        );
+        assert!(s.contains("inertias_kgm2 = [5e-4, -5e-4]"), "{s}");
+        assert!(s.contains(&format!("{}:2:24", f.display())), "{s}");
+        // The caret line: five carets under `-5e-4`.
+        let source = s.lines().find(|l| l.contains("inertias_kgm2 =")).unwrap();
+        let carets = s.lines().find(|l| l.contains("^^^^^")).unwrap();
+        let at = |l: &str, pat: &str| l.find(pat).unwrap();
+        assert_eq!(at(carets, "^"), at(source, "-5e-4"), "{s}");
+        assert!(!carets.contains("^^^^^^"), "{s}");
+        assert!(s.contains("help: did you mean"), "{s}");
+        assert!(!s.contains('\u{1b}'), "plain: no escape codes\n{s}");
+        assert!(render(&e, true).contains('\u{1b}'), "styled: colour");
+    }
+
+    #[test]
+    fn every_error_of_a_file_is_drawn_and_counted() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("s.toml");
+        std::fs::write(&f, "a = 1\nb = 2\n").unwrap();
+        let all = ScenarioErrors(vec![error(&f, 1, 5, 1), error(&f, 2, 5, 1)]);
+        let s = render(&anyhow::Error::new(all), false);
+        assert!(s.contains("a = 1") && s.contains("b = 2"), "{s}");
+        assert!(s.contains("2 problems in"), "{s}");
+    }
+
+    #[test]
+    fn a_log_error_underlines_the_cell_of_its_column() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("run.csv");
+        std::fs::write(&f, "# c\ntime,current,position\n0,0.1,0\n0.001,abc,0\n").unwrap();
+        let e = anyhow::Error::new(LogError {
+            file: f.clone(),
+            line: Some(4),
+            column: Some("current".into()),
+            reason: "not a number".into(),
+        });
+        let s = render(&e, false);
+        let source = s.lines().find(|l| l.contains("0.001,abc,0")).unwrap();
+        let carets = s.lines().find(|l| l.contains("^^^")).unwrap();
+        assert_eq!(carets.find('^'), source.find("abc"), "{s}");
+    }
+
+    #[test]
+    fn a_long_line_is_cut_to_a_window_around_the_span() {
+        let text = format!("{}BAD{}", "x".repeat(1000), "y".repeat(1000));
+        let w = window(&text, 1000, 3);
+        assert!(w.text.chars().count() <= MAX_SHOWN);
+        assert_eq!(&w.text[w.span.clone()], "BAD");
+    }
+
+    #[test]
+    fn an_error_without_a_place_prints_its_chain() {
+        let e = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(render(&e, false).trim(), "error: outer: inner");
+    }
+}
