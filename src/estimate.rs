@@ -19,7 +19,7 @@ use crate::logs::{self, Encoder, Warning};
 use crate::metrics::ParameterResult;
 use crate::rig::{self, LogKind, Rig};
 use crate::scenario::convert::Plan;
-use crate::setup::{ActuatorSetup, ChainSetup, Method, OBSERVER};
+use crate::setup::{ActuatorSetup, ChainSetup, FILTERED_LABELS};
 use crate::simulated::Outcome;
 use crate::table::{Align, Table};
 
@@ -214,13 +214,7 @@ pub fn estimate_logs_streaming(
         motor_inertia,
         channels: est.channels,
         reports: Vec::new(),
-        filtered_for: [
-            OBSERVER,
-            Method::Paper.as_str(),
-            Method::RigidMotion.as_str(),
-        ]
-        .map(str::to_owned)
-        .to_vec(),
+        filtered_for: FILTERED_LABELS.map(str::to_owned).to_vec(),
         oracle_methods: Vec::new(),
         bodies: Vec::new(),
         contacts: Default::default(),
@@ -290,6 +284,11 @@ pub fn signal_summaries(data: &RunData, settle: f64) -> Vec<SignalSummary> {
 
 /// The signal table of `estimate` (no truth: each estimate's RMS and largest value).
 pub fn signal_table(signals: &[SignalSummary]) -> String {
+    signal_rows(signals).to_text()
+}
+
+/// The rows of [`signal_table`], for the console or markdown.
+pub fn signal_rows(signals: &[SignalSummary]) -> Table {
     let mut t = Table::new([
         ("signal", Align::Left),
         ("method", Align::Left),
@@ -304,7 +303,7 @@ pub fn signal_table(signals: &[SignalSummary]) -> String {
             format!("{:.4e}", r.max_abs),
         ]);
     }
-    t.to_text()
+    t
 }
 
 fn summary_markdown(
@@ -324,26 +323,12 @@ fn summary_markdown(
     for n in notes {
         s.push_str(&format!("Warning: {n}\n\n"));
     }
+    // The console's tables, as markdown: the same columns in the same order.
     if !params.is_empty() {
-        s.push_str("| parameter | method | estimate | std. error |\n|---|---|---|---|\n");
-        for p in params {
-            s.push_str(&format!(
-                "| {} | {} | {:.6e} | {} |\n",
-                p.name,
-                p.method,
-                p.estimate,
-                p.std_error.map_or("-".into(), |e| format!("{e:.3e}"))
-            ));
-        }
+        s.push_str(&crate::report::parameter_rows(params).to_markdown());
         s.push('\n');
     }
-    s.push_str("| signal | method | RMS | max abs |\n|---|---|---|---|\n");
-    for r in signals {
-        s.push_str(&format!(
-            "| {} | {} | {:.4e} | {:.4e} |\n",
-            r.name, r.method, r.rms, r.max_abs
-        ));
-    }
+    s.push_str(&signal_rows(signals).to_markdown());
     s
 }
 

@@ -498,17 +498,21 @@ pub fn write(
     samples: &[MeasuredSample],
     encoder: Encoder,
 ) -> std::io::Result<()> {
-    let mut s = String::with_capacity(samples.len() * 64);
+    let mut head = String::new();
     for line in comment.lines() {
-        let _ = writeln!(s, "# {line}");
+        let _ = writeln!(head, "# {line}");
     }
-    s.push_str("time,current,position,velocity\n");
     let step = match encoder {
         Encoder::Counts(c) => TAU / c as f64,
         Encoder::Rad => 1.0,
     };
+    // The comment lines, then the table through the csv crate.
+    let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    std::io::Write::write_all(&mut file, head.as_bytes())?;
+    let mut w = csv::Writer::from_writer(file);
+    w.write_record(COLUMNS)?;
     for (t, m) in time.iter().zip(samples) {
-        match encoder {
+        let position = match encoder {
             Encoder::Counts(_) => {
                 let counts = (m.angle / step).round();
                 if counts * step != m.angle {
@@ -520,14 +524,19 @@ pub fn write(
                         ),
                     ));
                 }
-                let _ = writeln!(s, "{t},{},{},{}", m.current, counts as i64, m.velocity);
+                (counts as i64).to_string()
             }
-            Encoder::Rad => {
-                let _ = writeln!(s, "{t},{},{},{}", m.current, m.angle, m.velocity);
-            }
-        }
+            Encoder::Rad => m.angle.to_string(),
+        };
+        w.write_record([
+            t.to_string(),
+            m.current.to_string(),
+            position,
+            m.velocity.to_string(),
+        ])?;
     }
-    std::fs::write(path, s)
+    w.flush()?;
+    Ok(())
 }
 
 #[cfg(test)]

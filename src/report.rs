@@ -76,6 +76,13 @@ pub fn parameter_table(params: &[ParameterResult]) -> String {
     if params.is_empty() {
         return String::new();
     }
+    let mut s = parameter_rows(params).to_text();
+    s.push_str(&oracle_footnote(params.iter().map(|p| p.oracle.as_slice())));
+    s
+}
+
+/// The rows of [`parameter_table`], for the console or markdown.
+pub fn parameter_rows(params: &[ParameterResult]) -> Table {
     let mut t = Table::new([
         ("parameter", Align::Left),
         ("method", Align::Left),
@@ -98,9 +105,7 @@ pub fn parameter_table(params: &[ParameterResult]) -> String {
             (if p.identified { "yes" } else { "NO" }).to_owned(),
         ]);
     }
-    let mut s = t.to_text();
-    s.push_str(&oracle_footnote(params.iter().map(|p| p.oracle.as_slice())));
-    s
+    t
 }
 
 fn pct(v: Option<f64>) -> String {
@@ -136,6 +141,15 @@ pub fn signal_table(signals: &[SignalResult]) -> String {
     if signals.is_empty() {
         return String::new();
     }
+    let mut s = signal_rows(signals).to_text();
+    s.push_str(&oracle_footnote(
+        signals.iter().map(|p| p.oracle.as_slice()),
+    ));
+    s
+}
+
+/// The rows of [`signal_table`], for the console or markdown.
+pub fn signal_rows(signals: &[SignalResult]) -> Table {
     let mut t = Table::new([("signal", Align::Left), ("method", Align::Left)]);
     for c in SIGNAL_COLUMNS {
         t.column(c, Align::Right);
@@ -147,15 +161,16 @@ pub fn signal_table(signals: &[SignalResult]) -> String {
                 .chain(signal_cells(r)),
         );
     }
-    let mut s = t.to_text();
-    s.push_str(&oracle_footnote(
-        signals.iter().map(|p| p.oracle.as_slice()),
-    ));
-    s
+    t
 }
 
 /// The bound table of `check`.
 pub fn expectation_table(expect: &[Expectation]) -> String {
+    expectation_rows(expect).to_text()
+}
+
+/// The rows of [`expectation_table`], for the console or markdown.
+pub fn expectation_rows(expect: &[Expectation]) -> Table {
     let mut t = Table::new([
         ("bound", Align::Left),
         ("value", Align::Right),
@@ -177,7 +192,7 @@ pub fn expectation_table(expect: &[Expectation]) -> String {
             .to_owned(),
         ]);
     }
-    t.to_text()
+    t
 }
 
 /// Write `DIR/signals.csv` (time, truth, measured, every estimate) and `DIR/identification.csv`.

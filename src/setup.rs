@@ -248,6 +248,14 @@ pub enum Method {
 /// The label of the reflected-torque observer's outputs (it always runs).
 pub const OBSERVER: &str = "observer";
 
+/// The labels of the estimates judged also against the truth passed through the
+/// observers' own low-pass (`NRMSE vs Q[.]`): those whose structure includes `Q`.
+pub const FILTERED_LABELS: [&str; 3] = [
+    OBSERVER,
+    Method::Paper.as_str(),
+    Method::RigidMotion.as_str(),
+];
+
 impl Method {
     /// Every method, in the order the report lists them.
     pub const ALL: [Method; 4] = [

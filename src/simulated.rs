@@ -21,7 +21,7 @@ use crate::channels::{
 use crate::estimation::{self, Identified, Progress};
 use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
 use crate::scenario::convert::{Plan, truth_of_regressor};
-use crate::setup::{Method, OBSERVER};
+use crate::setup::{FILTERED_LABELS, Method};
 
 /// Everything a run produced.
 #[derive(Debug, Clone)]
@@ -352,13 +352,7 @@ pub fn execute_streaming(
         motor_inertia: run_cfg.actuator.inertia,
         channels: Vec::new(),
         reports: Vec::new(),
-        filtered_for: [
-            OBSERVER,
-            Method::Paper.as_str(),
-            Method::RigidMotion.as_str(),
-        ]
-        .map(str::to_owned)
-        .to_vec(),
+        filtered_for: FILTERED_LABELS.map(str::to_owned).to_vec(),
         oracle_methods: Vec::new(),
         bodies: scene.bodies,
         contacts: scene.contacts,
@@ -674,10 +668,6 @@ fn truth_channels_in(
     }
 }
 
-fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
-    v.map_or_else(|| "n/a".to_owned(), f)
-}
-
 fn summary_markdown(
     plan: &Plan,
     params: &[ParameterResult],
@@ -700,54 +690,15 @@ fn summary_markdown(
     for w in warnings {
         s.push_str(&format!("Warning: {w}\n\n"));
     }
-    let star = |o: &[String]| if o.is_empty() { "" } else { "*" };
+    // The console's tables, as markdown: the same columns in the same order.
     if !params.is_empty() {
-        s.push_str(
-            "| parameter | method | truth | model | estimate | rel. error | identified |\n|---|---|---|---|---|---|---|\n",
-        );
-        for p in params {
-            s.push_str(&format!(
-                "| {} | {}{} | {} | {} | {:.6e} | {} | {} |\n",
-                p.name,
-                p.method,
-                star(&p.oracle),
-                p.truth.map_or("-".into(), |t| format!("{t:.6e}")),
-                p.model.map_or("-".into(), |t| format!("{t:.6e}")),
-                p.estimate,
-                p.rel_error
-                    .map_or("-".into(), |e| format!("{:.3} %", 100.0 * e)),
-                if p.identified { "yes" } else { "**no**" }
-            ));
-        }
+        s.push_str(&crate::report::parameter_rows(params).to_markdown());
         s.push('\n');
     }
-    s.push_str(
-        "| signal | method | RMSE | NRMSE | baseline NRMSE | skill | max error |\n|---|---|---|---|---|---|---|\n",
-    );
-    for r in signals {
-        s.push_str(&format!(
-            "| {} | {}{} | {:.3e} | {} | {} | {} | {:.3e} |\n",
-            r.name,
-            r.method,
-            star(&r.oracle),
-            r.rmse,
-            fmt_opt(r.nrmse, |v| format!("{:.3} %", 100.0 * v)),
-            fmt_opt(r.baseline_nrmse, |v| format!("{:.3} %", 100.0 * v)),
-            fmt_opt(r.skill, |v| format!("{v:.3}")),
-            r.max_error
-        ));
-    }
+    s.push_str(&crate::report::signal_rows(signals).to_markdown());
     if !expect.is_empty() {
-        s.push_str("\n| bound | value | limit | pass |\n|---|---|---|---|\n");
-        for e in expect {
-            s.push_str(&format!(
-                "| {} | {} | {} | {} |\n",
-                e.bound,
-                e.value.map_or("missing".into(), |v| format!("{v:.4e}")),
-                e.limit,
-                if e.pass { "yes" } else { "**NO**" }
-            ));
-        }
+        s.push('\n');
+        s.push_str(&crate::report::expectation_rows(expect).to_markdown());
     }
     s
 }

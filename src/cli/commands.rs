@@ -52,6 +52,29 @@ fn bounds(out: &mut Out, outcome: &Outcome) -> Result<()> {
     Ok(())
 }
 
+/// Write the JSON report and the CSV files that were asked for, and say where.
+fn files(
+    out: &mut Out,
+    report: Option<&Path>,
+    csv: Option<&Path>,
+    write_report: impl FnOnce(&Path) -> Result<()>,
+    write_csv: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
+    if let Some(p) = report {
+        write_report(p)?;
+        writeln!(out, "report written to {}", p.display())?;
+    }
+    if let Some(dir) = csv {
+        write_csv(dir)?;
+        writeln!(
+            out,
+            "CSV written to {}/signals.csv and identification.csv",
+            dir.display()
+        )?;
+    }
+    Ok(())
+}
+
 pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
     let mut recorder = a.recording.recorder();
     let (plan, outcome) = execute(&a.scenario, a.seed, recorder.as_mut())?;
@@ -78,18 +101,13 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
         report::signal_table(&outcome.signals)
     )?;
     bounds(out, &outcome)?;
-    if let Some(p) = &a.report {
-        report::write_json(p, &outcome)?;
-        writeln!(out, "report written to {}", p.display())?;
-    }
-    if let Some(dir) = &a.csv {
-        report::write_csv(dir, &outcome)?;
-        writeln!(
-            out,
-            "CSV written to {}/signals.csv and identification.csv",
-            dir.display()
-        )?;
-    }
+    files(
+        out,
+        a.report.as_deref(),
+        a.csv.as_deref(),
+        |p| report::write_json(p, &outcome),
+        |d| report::write_csv(d, &outcome),
+    )?;
     if let Some(r) = recorder {
         writeln!(
             out,
@@ -164,18 +182,13 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
         rig.setup.settle,
         estimate::signal_table(&e.signals)
     )?;
-    if let Some(p) = &a.report {
-        estimate::write_json(p, &e)?;
-        writeln!(out, "report written to {}", p.display())?;
-    }
-    if let Some(dir) = &a.csv {
-        estimate::write_csv(dir, &e)?;
-        writeln!(
-            out,
-            "CSV written to {}/signals.csv and identification.csv",
-            dir.display()
-        )?;
-    }
+    files(
+        out,
+        a.report.as_deref(),
+        a.csv.as_deref(),
+        |p| estimate::write_json(p, &e),
+        |d| estimate::write_csv(d, &e),
+    )?;
     if let Some(r) = recorder {
         writeln!(out, "{}", r.finish(&e.data, &format!("{}.rrd", rig.name))?)?;
     }
