@@ -363,8 +363,7 @@ pub fn execute_recorded(
 /// Write the JSON report.
 pub fn write_json(path: &Path, report: &CompareReport) -> Result<()> {
     let text = serde_json::to_string_pretty(report)?;
-    std::fs::write(path, text + "\n")
-        .with_context(|| format!("cannot write the report {}", path.display()))
+    crate::files::write(path, (text + "\n").as_bytes())
 }
 
 #[cfg(test)]

@@ -341,8 +341,7 @@ pub fn write_json(path: &Path, e: &Estimated) -> Result<()> {
         expectations: [],
     };
     let text = serde_json::to_string_pretty(&doc)?;
-    std::fs::write(path, text + "\n")
-        .with_context(|| format!("cannot write the report {}", path.display()))
+    crate::files::write(path, (text + "\n").as_bytes())
 }
 
 /// Write `signals.csv` and `identification.csv` as `run --csv` does (no truth columns).
@@ -396,7 +395,7 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
     let mut text: String = header.lines().map(|l| format!("# {l}\n")).collect();
     text.push('\n');
     text.push_str(&rig.to_toml()?);
-    std::fs::write(&rig_path, text)
+    crate::files::write(&rig_path, text.as_bytes())
         .with_context(|| format!("cannot write {}", rig_path.display()))?;
     written.push(rig_path);
     let mut write = |r: &PhaseRecord| -> Result<()> {

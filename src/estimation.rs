@@ -187,11 +187,18 @@ pub fn identify_chain(
             None => id.identify(&rigid),
             Some(lines) => id.identify_phasor(&rigid, lines),
         }
-        .with_context(|| {
-            format!(
-                "identification.chain: the {mode:?} stiffness fit ({}) failed",
+        .map_err(|e| {
+            // A short record is the phase's length: say which field sets it.
+            let fix = match e {
+                flexsense_estimators::EstimatorError::RecordTooShort { .. } => {
+                    " (lengthen identification.chain.duration_s, or the rigid-band log)"
+                }
+                _ => "",
+            };
+            anyhow::Error::new(e).context(format!(
+                "identification.chain: the {mode:?} stiffness fit ({}) failed{fix}",
                 fit_suffix(lines)
-            )
+            ))
         })
     };
     let paper = fit(Mode::Paper, phasor_lines.as_ref())?;
@@ -900,10 +907,23 @@ pub fn run_estimators(
                     out[1..=len].iter().map(|e| e.external_torque_std).collect(),
                 ));
             }
-            Err(e) => warnings.push(format!("method \"kalman\" left out: {e}")),
+            Err(e) => warnings.push(format!("method \"{}\" left out: {e}", Method::Kalman)),
         }
     }
     let _ = motor_velocity;
+    // An estimate that is no longer finite is refused, never summarized as a number.
+    for c in &channels {
+        if let Some(k) = c.values.iter().position(|v| !v.is_finite()) {
+            anyhow::bail!(
+                "estimators: the {} estimate of {} is not finite from sample {k} (t = {:.6} s) on: \
+                 the run's measurements are out of the drive's range (a current or angle far beyond \
+                 the model's), or the model is far from the drive",
+                c.source.label(),
+                c.quantity,
+                time.get(k).copied().unwrap_or(f64::NAN)
+            );
+        }
+    }
     progress("estimators", 1.0);
     Ok(Estimation {
         time,

@@ -186,17 +186,21 @@ pub fn validate(
             )?,
         },
         DifferentiatorSpec::SavitzkyGolay { window, order } => {
-            if window < 3 || window % 2 == 0 {
+            if window < 3 || window % 2 == 0 || window > crate::limits::MAX_SG_WINDOW {
                 return Err(src.field_error(
                     "estimators.differentiator.window",
-                    format!("must be an odd number >= 3, got {window}"),
+                    format!(
+                        "must be an odd number in 3..={}, got {window}",
+                        crate::limits::MAX_SG_WINDOW
+                    ),
                 ));
             }
-            if order < 2 || order >= window {
+            if order < 2 || order >= window.min(12) {
                 return Err(src.field_error(
                     "estimators.differentiator.order",
                     format!(
-                        "must be in 2..{window} (second derivatives need order >= 2), got {order}"
+                        "must be in 2..{} (second derivatives need order >= 2; higher orders are ill-conditioned), got {order}",
+                        window.min(12)
                     ),
                 ));
             }

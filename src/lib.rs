@@ -14,6 +14,8 @@ pub mod diagnostics;
 pub mod estimate;
 pub mod estimation;
 pub mod estimators_section;
+pub mod files;
+pub mod limits;
 pub mod logs;
 pub mod metrics;
 pub mod model_section;

@@ -64,6 +64,8 @@ pub struct LogSpec {
     /// True when the estimators expect an instantaneous velocity: a log without a
     /// velocity column (which would be differenced) is then refused.
     pub velocity_required: bool,
+    /// Most rows accepted (the memory limit over the bytes a sample costs).
+    pub max_rows: usize,
 }
 
 /// A log problem, located.
@@ -147,6 +149,12 @@ pub struct Log {
 
 /// Read and check the log at `path`.
 pub fn read(path: &Path, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError> {
+    crate::limits::check_input_file(path).map_err(|reason| LogError {
+        file: path.to_path_buf(),
+        line: None,
+        column: None,
+        reason,
+    })?;
     let bytes = std::fs::read(path).map_err(|e| LogError {
         file: path.to_path_buf(),
         line: None,
@@ -435,6 +443,17 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             None => 0.0,
             Some(prev) => (angle - prev.angle) / spec.sample_period,
         });
+        if time.len() >= spec.max_rows {
+            return Err(err(
+                Some(n),
+                None,
+                format!(
+                    "more than {} rows: the memory limit of {} holds no more for this rig (split the log, or raise the limit with --memory-limit)",
+                    spec.max_rows,
+                    crate::limits::gib(crate::limits::memory_limit())
+                ),
+            ));
+        }
         time.push(t);
         positions.push(position);
         samples.push(MeasuredSample {
@@ -497,7 +516,7 @@ pub fn write(
     time: &[f64],
     samples: &[MeasuredSample],
     encoder: Encoder,
-) -> std::io::Result<()> {
+) -> anyhow::Result<()> {
     let mut head = String::new();
     for line in comment.lines() {
         let _ = writeln!(head, "# {line}");
@@ -507,7 +526,7 @@ pub fn write(
         Encoder::Rad => 1.0,
     };
     // The comment lines, then the table through the csv crate.
-    let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut file = crate::files::Atomic::create(path)?;
     std::io::Write::write_all(&mut file, head.as_bytes())?;
     let mut w = csv::Writer::from_writer(file);
     w.write_record(COLUMNS)?;
@@ -516,13 +535,10 @@ pub fn write(
             Encoder::Counts(_) => {
                 let counts = (m.angle / step).round();
                 if counts * step != m.angle {
-                    return Err(std::io::Error::new(
-                        std::io::ErrorKind::InvalidData,
-                        format!(
-                            "angle {} rad at t = {t} s is not a whole number of encoder counts",
-                            m.angle
-                        ),
-                    ));
+                    anyhow::bail!(
+                        "angle {} rad at t = {t} s is not a whole number of encoder counts",
+                        m.angle
+                    );
                 }
                 (counts as i64).to_string()
             }
@@ -535,8 +551,9 @@ pub fn write(
             m.velocity.to_string(),
         ])?;
     }
-    w.flush()?;
-    Ok(())
+    w.into_inner()
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.error()))?
+        .commit()
 }
 
 #[cfg(test)]
@@ -545,6 +562,7 @@ mod tests {
 
     fn spec() -> LogSpec {
         LogSpec {
+            max_rows: usize::MAX,
             sample_period: 0.001,
             tolerance: 0.01,
             encoder: Encoder::Counts(4096),

@@ -21,5 +21,8 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    if let Some(bytes) = args.memory_limit {
+        flexsense::limits::set_memory_limit(bytes);
+    }
     cli::exit(args.command.run())
 }

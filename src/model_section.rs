@@ -379,6 +379,16 @@ pub fn validate(
     let ch = &m.chain;
     let p = "model.chain.inertias_kgm2";
     let inertias = c.resolve(p, &ch.inertias_kgm2, Chain, |t| t.inertias.clone())?;
+    if inertias.len() > flexsense_sim::MAX_MASSES {
+        return Err(c.src.field_error(
+            p,
+            format!(
+                "{} masses: at most {}",
+                inertias.len(),
+                flexsense_sim::MAX_MASSES
+            ),
+        ));
+    }
     for (i, j) in inertias.iter().enumerate() {
         c.positive(&format!("{p}[{i}]"), *j)?;
     }

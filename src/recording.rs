@@ -64,6 +64,8 @@ const FLUSH_TIMEOUT: Duration = Duration::from_secs(120);
 /// How long a viewer sink (`--spawn`, `--connect`) may take the data before the command
 /// gives up with a message (a closed port, a viewer that never started).
 const VIEWER_TIMEOUT: Duration = Duration::from_secs(20);
+/// How long `--connect` waits for the viewer's port to answer.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// How densely a run is recorded. A viewer draws about 60 frames a second and a plot a
 /// few thousand points across, so neither needs every control sample of a 10 kHz run:
@@ -385,9 +387,12 @@ fn open_sink(
             None,
         ),
         Sink::Connect(url) => (
-            builder
-                .connect_grpc_opts(url.clone())
-                .with_context(|| format!("connecting to the Rerun viewer at {url}"))?,
+            {
+                reachable(url)?;
+                builder
+            }
+            .connect_grpc_opts(url.clone())
+            .with_context(|| format!("connecting to the Rerun viewer at {url}"))?,
             None,
         ),
         Sink::Memory => {
@@ -395,6 +400,37 @@ fn open_sink(
             (rec, Some(storage))
         }
     })
+}
+
+/// Refuse a viewer URL nobody listens on, within [`CONNECT_TIMEOUT`]: the SDK would
+/// otherwise retry in the background while the run blocks on its full buffers.
+fn reachable(url: &str) -> anyhow::Result<()> {
+    use std::net::ToSocketAddrs;
+    let rest = url.split_once("://").map_or(url, |(_, r)| r);
+    let authority = rest.split('/').next().unwrap_or(rest);
+    let with_port = if authority
+        .rsplit_once(':')
+        .is_some_and(|(_, p)| p.parse::<u16>().is_ok())
+    {
+        authority.to_owned()
+    } else {
+        format!("{authority}:9876")
+    };
+    let addrs: Vec<std::net::SocketAddr> = with_port
+        .to_socket_addrs()
+        .with_context(|| format!("the viewer URL {url}: cannot resolve {with_port}"))?
+        .collect();
+    let mut last = None;
+    for a in &addrs {
+        match std::net::TcpStream::connect_timeout(a, CONNECT_TIMEOUT) {
+            Ok(_) => return Ok(()),
+            Err(e) => last = Some(e),
+        }
+    }
+    anyhow::bail!(
+        "no Rerun viewer answers at {url} ({}): start one with `rerun` (it listens on port 9876), or use --save",
+        last.map_or("no address".to_owned(), |e| e.to_string())
+    )
 }
 
 fn application_id(s: &str) -> anyhow::Result<rerun::ApplicationId> {
@@ -540,7 +576,14 @@ impl Recorder {
                     std::fs::create_dir_all(dir)
                         .with_context(|| format!("cannot create {}", dir.display()))?;
                 }
-                record(&Sink::File(p.clone()), data, self.options)?;
+                // Whole or not at all: into a temporary file, renamed into place.
+                let tmp = crate::files::temporary(&p);
+                if let Err(e) = record(&Sink::File(tmp.clone()), data, self.options) {
+                    let _ = std::fs::remove_file(&tmp);
+                    return Err(e.context(format!("cannot write the recording {}", p.display())));
+                }
+                std::fs::rename(&tmp, &p)
+                    .with_context(|| format!("cannot write the recording {}", p.display()))?;
                 Ok(format!(
                     "recording written to {} (open it with: rerun {})",
                     p.display(),

@@ -32,8 +32,7 @@ pub fn write_json(path: &Path, outcome: &Outcome) -> Result<()> {
         expectations: &outcome.expectations,
     };
     let text = serde_json::to_string_pretty(&doc)?;
-    std::fs::write(path, text + "\n")
-        .with_context(|| format!("cannot write the report {}", path.display()))
+    crate::files::write(path, (text + "\n").as_bytes())
 }
 
 fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
@@ -200,8 +199,7 @@ pub fn write_csv(dir: &Path, outcome: &Outcome) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let data = &outcome.data;
     let path = dir.join("signals.csv");
-    let mut w = csv::Writer::from_path(&path)
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    let mut w = csv::Writer::from_writer(crate::files::Atomic::create(&path)?);
     // Column order: time, truth.*, measured.*, estimate.<method>.* (the filtered truth is a reference, named truth_filtered.*).
     let mut cols: Vec<(String, &[f64])> = Vec::new();
     let rank = |s: &Source| match s {
@@ -234,11 +232,12 @@ pub fn write_csv(dir: &Path, outcome: &Outcome) -> Result<()> {
         }
         w.write_record(&row)?;
     }
-    w.flush()?;
+    w.into_inner()
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.error()))?
+        .commit()?;
 
     let path = dir.join("identification.csv");
-    let mut w = csv::Writer::from_path(&path)
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    let mut w = csv::Writer::from_writer(crate::files::Atomic::create(&path)?);
     w.write_record([
         "phase",
         "time",
@@ -257,7 +256,9 @@ pub fn write_csv(dir: &Path, outcome: &Outcome) -> Result<()> {
             ])?;
         }
     }
-    w.flush()?;
+    w.into_inner()
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.error()))?
+        .commit()?;
     Ok(())
 }
 

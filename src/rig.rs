@@ -218,6 +218,7 @@ pub fn load(path: &Path) -> Result<Rig, ScenarioErrors> {
         message,
         hint: None,
     };
+    crate::limits::check_input_file(path).map_err(whole)?;
     let bytes = std::fs::read(path).map_err(|e| whole(format!("cannot read the rig file: {e}")))?;
     let text = String::from_utf8(bytes)
         .map_err(|_| whole("not UTF-8 text: is this a binary file?".into()))?;
@@ -590,6 +591,10 @@ impl Rig {
             }
         };
         LogSpec {
+            max_rows: (crate::limits::memory_limit()
+                / crate::limits::bytes_per_sample(s.model.masses()))
+            .try_into()
+            .unwrap_or(usize::MAX),
             sample_period: s.sample_period,
             tolerance: self.tolerance,
             encoder: self.encoder,

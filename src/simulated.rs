@@ -130,6 +130,7 @@ fn simulate(
     let mut streamed = 0;
     for k in 0..samples {
         record.push(s.step());
+        diverged(&record, k, what)?;
         if let Some(scene) = scene.as_deref_mut() {
             scene.push(&s, samples);
         }
@@ -150,6 +151,29 @@ fn simulate(
     }
     progress(what, 1.0);
     Ok(record)
+}
+
+/// Stop at the first sample whose state or measurement is not finite: the phase, the
+/// sample and its time, and what usually causes it.
+fn diverged(r: &sim::Record, k: usize, what: &str) -> Result<()> {
+    let t = &r.truth;
+    let finite = r.measured.current[k].is_finite()
+        && r.measured.angle[k].is_finite()
+        && r.measured.velocity[k].is_finite()
+        && t.motor_angle[k].is_finite()
+        && t.motor_velocity[k].is_finite()
+        && t.current_command[k].is_finite()
+        && t.angles.iter().all(|a| a[k].is_finite())
+        && t.velocities.iter().all(|v| v[k].is_finite());
+    if finite {
+        return Ok(());
+    }
+    anyhow::bail!(
+        "{what}: the simulation diverged at sample {k} (t = {:.6} s): the state is no longer finite. \
+         Likely causes: an input amplitude far beyond the drive's range, or a plant too stiff or \
+         too fast for the sample period (check the input, the stiffness and the current loop)",
+        r.time[k]
+    )
 }
 
 /// The measured channels of `range` of a record.

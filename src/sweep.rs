@@ -443,6 +443,40 @@ pub fn run(spec: &SweepSpec, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
         for v in &spec.vary {
             apply(&mut probe, v, 0.5)?;
         }
+        // The scenario at the middle of every range must read: a misspelled field (which
+        // an absolute range would add as a new key) is refused here, with its "did you
+        // mean", instead of failing every run.
+        let text = toml::to_string(&probe).context("writing the varied scenario")?;
+        let fields: Vec<&str> = spec.vary.iter().map(|v| v.field.as_str()).collect();
+        let varied = scenario::parse(&spec.scenario, text.into_bytes())
+            .map_err(anyhow::Error::from)
+            .and_then(|s| Ok(scenario::convert::plan(&s, None).map(drop)?));
+        if let Err(e) = varied {
+            // Lines of the rewritten text are not the user's: name fields, not lines.
+            let why = match e.downcast_ref::<scenario::ScenarioErrors>() {
+                Some(all) => all
+                    .0
+                    .iter()
+                    .map(|x| {
+                        let field = x
+                            .field
+                            .as_deref()
+                            .map_or(String::new(), |f| format!("{f}: "));
+                        let hint = x
+                            .hint
+                            .as_deref()
+                            .map_or(String::new(), |h| format!(" ({h})"));
+                        format!("{field}{}{hint}", x.message)
+                    })
+                    .collect::<Vec<_>>()
+                    .join("; "),
+                None => format!("{e:#}"),
+            };
+            bail!(
+                "--vary {}: the scenario with the varied values is refused: {why}",
+                fields.join(", ")
+            );
+        }
     }
     let indices: Vec<u64> = (0..spec.samples)
         .filter(|i| spec.shard.is_none_or(|(k, n)| i % n == k - 1))
@@ -575,6 +609,7 @@ impl Sweep {
 
     /// Read a CSV written by [`Sweep::to_csv`].
     pub fn from_csv(path: &Path) -> Result<Self> {
+        crate::limits::check_input_file(path).map_err(anyhow::Error::msg)?;
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
         let ctx = || format!("{}", path.display());
@@ -610,6 +645,19 @@ impl Sweep {
         let mut rows = Vec::new();
         for rec in rd.records() {
             let rec = rec.with_context(ctx)?;
+            let line = rec.position().map_or(0, |p| p.line() + 1);
+            // Every varied value and metric is a number (or empty: not applicable).
+            for (i, v) in rec.iter().enumerate() {
+                let numeric = (2..pass_at).contains(&i) || i >= pass_at + 2;
+                if numeric && !v.is_empty() && v.parse::<f64>().is_err() {
+                    bail!(
+                        "{}:{line}: column `{}`: {:?} is not a number",
+                        ctx(),
+                        head.get(i).map_or("?", String::as_str),
+                        v.chars().take(40).collect::<String>()
+                    );
+                }
+            }
             let cell = |i: usize| rec.get(i).unwrap_or("").to_owned();
             let parse_u = |i: usize, what: &str| -> Result<u64> {
                 rec.get(i)
@@ -857,10 +905,7 @@ pub fn runs_of(spec: &SweepSpec) -> u64 {
 
 /// Write `text` to `path`, creating its directory.
 pub fn write_file(path: &Path, text: &str) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    crate::files::write(path, text.as_bytes())
 }
 
 #[cfg(test)]

@@ -157,6 +157,7 @@ const MALFORMED: &[(&str, &[&str])] = &[
 
 fn malformed_spec() -> LogSpec {
     LogSpec {
+        max_rows: usize::MAX,
         sample_period: 1e-3,
         tolerance: 0.01,
         encoder: Encoder::Counts(65536),

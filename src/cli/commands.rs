@@ -75,7 +75,22 @@ fn files(
     Ok(())
 }
 
+/// The files a `--csv DIR` writes.
+fn csv_files(dir: Option<&Path>) -> Vec<std::path::PathBuf> {
+    dir.map_or_else(Vec::new, |d| {
+        vec![d.join("signals.csv"), d.join("identification.csv")]
+    })
+}
+
 pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
+    let mut outputs: Vec<std::path::PathBuf> = csv_files(a.csv.as_deref());
+    outputs.extend(a.report.clone());
+    outputs.extend(a.recording.save.clone());
+    if let Some(d) = &a.export_logs {
+        outputs.extend(estimate::EXPORTED.iter().map(|f| d.join(f)));
+    }
+    let outputs: Vec<&Path> = outputs.iter().map(|p| p.as_path()).collect();
+    flexsense::files::refuse_inputs_as_outputs(&[&a.scenario], &outputs)?;
     let mut recorder = a.recording.recorder();
     let (plan, outcome) = execute(&a.scenario, a.seed, recorder.as_mut())?;
     writeln!(out, "scenario {}: {}", plan.name, plan.description)?;
@@ -133,6 +148,14 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
 }
 
 pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
+    let mut outputs: Vec<std::path::PathBuf> = csv_files(a.csv.as_deref());
+    outputs.extend(a.report.clone());
+    outputs.extend(a.recording.save.clone());
+    let outputs: Vec<&Path> = outputs.iter().map(|p| p.as_path()).collect();
+    let mut inputs: Vec<&Path> = vec![&a.rig, &a.run];
+    inputs.extend(a.unloaded.as_deref());
+    inputs.extend(a.rigid.as_deref());
+    flexsense::files::refuse_inputs_as_outputs(&inputs, &outputs)?;
     let rig = rig::load(&a.rig)?;
     let paths = estimate::LogPaths {
         unloaded: a.unloaded,
@@ -224,6 +247,13 @@ pub fn check(a: CheckArgs, out: &mut Out) -> Result<ExitCode> {
 }
 
 pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
+    let outputs: Vec<&Path> = a
+        .report
+        .iter()
+        .chain(a.recording.save.iter())
+        .map(|p| p.as_path())
+        .collect();
+    flexsense::files::refuse_inputs_as_outputs(&[&a.scenario], &outputs)?;
     let mut recorder = a.recording.recorder();
     let bar = Progress::phases();
     let (plan, outcome, cmp) = compare::execute_recorded(
@@ -276,6 +306,11 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
 
 pub fn sweep(a: SweepArgs, out: &mut Out) -> Result<ExitCode> {
     if let Some(SweepCommand::Merge { files, out: csv }) = a.merge {
+        let inputs: Vec<&Path> = files.iter().map(|p| p.as_path()).collect();
+        flexsense::files::refuse_inputs_as_outputs(
+            &inputs,
+            &csv.iter().map(|p| p.as_path()).collect::<Vec<_>>(),
+        )?;
         let merged = sweep::merge(&files)?;
         if let Some(csv) = &csv {
             sweep::write_file(csv, &merged.to_csv()?)?;
@@ -305,14 +340,16 @@ pub fn sweep(a: SweepArgs, out: &mut Out) -> Result<ExitCode> {
         seeds: a.seeds,
         shard: a.shard.as_deref().map(sweep::parse_shard).transpose()?,
     };
+    let csv = a
+        .out
+        .clone()
+        .unwrap_or_else(|| sweep::default_out(&scenario, spec.shard));
+    flexsense::files::refuse_inputs_as_outputs(&[&scenario], &[&csv])?;
     let bar = Progress::runs(sweep::runs_of(&spec));
     let start = std::time::Instant::now();
     let result = sweep::run(&spec, &|| bar.tick())?;
     drop(bar);
     let secs = start.elapsed().as_secs_f64();
-    let csv = a
-        .out
-        .unwrap_or_else(|| sweep::default_out(&scenario, spec.shard));
     sweep::write_file(&csv, &result.to_csv()?)?;
     write!(out, "{}", result.summary())?;
     writeln!(

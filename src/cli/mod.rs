@@ -20,6 +20,19 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+    /// Memory a run may plan to use, GiB: `validate` and every command refuse an experiment
+    /// whose records would not fit, naming the phase to shorten [default: 8].
+    #[arg(long, global = true, value_name = "GiB", value_parser = gib)]
+    pub memory_limit: Option<u64>,
+}
+
+fn gib(s: &str) -> Result<u64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("{s:?} is not a number"))?;
+    if v.is_finite() && v > 0.0 && v <= 1e6 {
+        Ok((v * (1u64 << 30) as f64) as u64)
+    } else {
+        Err(format!("must be a number of GiB in (0, 1e6], got {s}"))
+    }
 }
 
 /// The recording of `run`, `compare` and `estimate` (one set, shared).
@@ -168,8 +181,8 @@ pub struct SweepArgs {
     /// FIELD=LO..HI or FIELD=-30%..+30% (a scenario TOML path, e.g. plant.chain.stiffness_nm_per_rad).
     #[arg(long, value_name = "FIELD=RANGE")]
     vary: Vec<String>,
-    /// Number of runs.
-    #[arg(long, default_value_t = 100)]
+    /// Number of runs (at most 1 000 000).
+    #[arg(long, default_value_t = 100, value_parser = clap::builder::RangedU64ValueParser::<u64>::new().range(1..=flexsense::limits::MAX_SWEEP_RUNS))]
     samples: u64,
     /// Sweep seed (perturbations and noise seeds derive from it and the run index).
     #[arg(long, default_value_t = 0)]

@@ -746,6 +746,57 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         }
     };
 
+    // Memory: every phase's record is held at once, with the run's channels.
+    let fullband_samples = fullband.as_ref().map_or(0, |fb| {
+        ((fb.settle + fb.periods as f64 * fb.period) / sample_period).ceil() as u64
+    });
+    let phases: [(&str, u64); 4] = [
+        (
+            "identification.actuator.duration_s",
+            actuator_sim.as_ref().map_or(0, |p| p.samples as u64),
+        ),
+        (
+            "identification.chain.duration_s",
+            chain_sim.as_ref().map_or(0, |p| p.samples as u64),
+        ),
+        ("identification.fullband.period_s", fullband_samples),
+        ("run.duration_s", run_samples as u64),
+    ];
+    let per_sample = crate::limits::bytes_per_sample(chain.len());
+    let needed: u64 = phases
+        .iter()
+        .map(|(_, n)| n.saturating_mul(per_sample))
+        .fold(0, u64::saturating_add);
+    let limit = crate::limits::memory_limit();
+    if needed > limit {
+        let (field, n) = phases
+            .iter()
+            .max_by_key(|(_, n)| *n)
+            .copied()
+            .unwrap_or(phases[3]);
+        return Err(ctx.err(
+            field,
+            format!(
+                "the experiment needs about {} ({n} samples in its longest phase, about {per_sample} bytes per sample with {} masses), above the memory limit of {}: shorten it, or raise the limit with --memory-limit",
+                crate::limits::gib(needed),
+                chain.len(),
+                crate::limits::gib(limit)
+            ),
+        ));
+    }
+    if let flexsense_estimators::filters::Differentiator::SavitzkyGolay { half_window, .. } =
+        estimators.differentiator
+        && 2 * half_window + 1 > run_samples
+    {
+        return Err(ctx.err(
+            "estimators.differentiator.window",
+            format!(
+                "{} samples is longer than the run ({run_samples} samples)",
+                2 * half_window + 1
+            ),
+        ));
+    }
+
     Ok(Plan {
         name: name.clone(),
         description: f.scenario.description.clone(),
@@ -977,6 +1028,12 @@ fn actuator(ctx: &Ctx<'_>, a: &Actuator) -> Result<sim::Actuator, ScenarioError>
 fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
     let pre = "plant.chain";
     let n = c.inertias_kgm2.len();
+    if n > sim::MAX_MASSES {
+        return Err(ctx.err(
+            &format!("{pre}.inertias_kgm2"),
+            format!("{n} masses: at most {}", sim::MAX_MASSES),
+        ));
+    }
     let inertias = c
         .inertias_kgm2
         .iter()
@@ -1211,8 +1268,29 @@ fn signal(
             value_column,
         } => {
             let full = ctx.dir.join(file);
-            let samples = SampledSignal::from_csv(&full, time_column, value_column)
-                .map_err(|e| ctx.err(&format!("{path}.path"), e.to_string()))?;
+            let here = format!("{path}.path");
+            // A scenario reads files of its own directory tree only (no `..`, no absolute
+            // path elsewhere), and only regular files of bounded size.
+            let root = ctx
+                .dir
+                .canonicalize()
+                .unwrap_or_else(|_| ctx.dir.to_path_buf());
+            let resolved = full
+                .canonicalize()
+                .map_err(|e| ctx.err(&here, format!("cannot read {}: {e}", full.display())))?;
+            if !resolved.starts_with(&root) {
+                return Err(ctx.err(
+                    &here,
+                    format!(
+                        "{} is outside the scenario's directory {}: copy the file next to the scenario",
+                        full.display(),
+                        root.display()
+                    ),
+                ));
+            }
+            crate::limits::check_input_file(&resolved).map_err(|m| ctx.err(&here, m))?;
+            let samples = SampledSignal::from_csv(&resolved, time_column, value_column)
+                .map_err(|e| ctx.err(&here, e.to_string()))?;
             sim::Signal::Samples(samples)
         }
         SignalSpec::Sum { terms } => sim::Signal::Sum(

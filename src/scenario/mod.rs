@@ -31,6 +31,7 @@ pub fn load(path: &Path) -> Result<Scenario, ScenarioErrors> {
         message,
         hint: None,
     };
+    crate::limits::check_input_file(path).map_err(whole)?;
     let bytes = std::fs::read(path).map_err(|e| whole(format!("cannot read the file: {e}")))?;
     parse(path, bytes)
 }

@@ -330,6 +330,14 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
     }
 
     let n = c.chain.len();
+    if n > MAX_MASSES {
+        return Err(SimError::Invalid {
+            field: "chain.inertias".into(),
+            reason: format!(
+                "{n} masses: at most {MAX_MASSES} (the simulator's matrices grow as n², its eigenvalue problems as n³)"
+            ),
+        });
+    }
     if c.chain.links.len() != n {
         return Err(SimError::LengthMismatch {
             field: "chain.links".into(),
@@ -406,6 +414,31 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
         }
     }
 
+    rate_bound(c)?;
+    if let Substeps::Fixed(s) = c.timing.substeps
+        && u64::from(s) > crate::engine::MAX_AUTO_SUBSTEPS
+    {
+        return Err(SimError::Invalid {
+            field: "timing.substeps".into(),
+            reason: format!(
+                "{s} substeps per sample: at most {} (a plant that needs more is too stiff for the sample period)",
+                crate::engine::MAX_AUTO_SUBSTEPS
+            ),
+        });
+    }
+    if let EngineChoice::Rapier(r) = &c.engine
+        && u64::from(r.substeps) > crate::engine::MAX_AUTO_SUBSTEPS
+    {
+        return Err(SimError::Invalid {
+            field: "engine.rapier.substeps".into(),
+            reason: format!(
+                "{} substeps per sample: at most {}",
+                r.substeps,
+                crate::engine::MAX_AUTO_SUBSTEPS
+            ),
+        });
+    }
+
     if c.engine == EngineChoice::Exact && !c.is_linear() {
         return Err(SimError::Invalid {
             field: "engine".into(),
@@ -413,6 +446,83 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
                 "the exact (ZOH) engine needs a linear plant: no ripple, cogging, Coulomb friction \
                      or contact stop; use EngineChoice::Substepped or Auto"
                     .into(),
+        });
+    }
+    Ok(())
+}
+
+/// Most masses a chain may have.
+pub const MAX_MASSES: usize = 100;
+
+/// Fastest rate a plant may have, rad/s: `√(k/J)`, `B/J`, the current loop. Beyond it
+/// no sample period this workbench simulates resolves the plant (and the eigenvalue and
+/// matrix-exponential routines lose their meaning before they lose their precision).
+pub const MAX_RATE: f64 = 1e8;
+
+/// Refuse a plant whose fastest rate, bounded from above without an eigenvalue problem
+/// (each body's `√(Σk/J)` and `ΣB/J`, the current loop, Coulomb and cogging slopes), is
+/// not finite or above [`MAX_RATE`]: the field that sets it is named.
+fn rate_bound(c: &SimConfig) -> Result<(), SimError> {
+    let a = &c.actuator;
+    let n = c.chain.len();
+    let link = |i: usize| c.chain.links.get(i);
+    let mut worst = (0.0_f64, String::new());
+    let mut see = |rate: f64, field: String| {
+        if rate.is_nan() || rate > worst.0 {
+            worst = (rate, field);
+        }
+    };
+    // Body 0 is the motor; body i the chain's mass i (1-based), links i-1 and i around it.
+    for body in 0..=n {
+        let (j, jname) = if body == 0 {
+            (a.inertia, "actuator.inertia".to_owned())
+        } else {
+            (
+                c.chain.inertias[body - 1],
+                format!("chain.inertias[{}]", body - 1),
+            )
+        };
+        let mut k = 0.0;
+        let mut b = 0.0;
+        for l in [body.checked_sub(1), Some(body)].into_iter().flatten() {
+            if let Some(l) = link(l) {
+                k += l.stiffness;
+                b += l.damping;
+            }
+        }
+        if body == 0 {
+            b += a.friction.viscous;
+            if a.friction.coulomb > 0.0 {
+                b += a.friction.coulomb / a.friction.coulomb_velocity_scale;
+            }
+            k += a
+                .cogging
+                .iter()
+                .map(|h| (h.cos.abs() + h.sin.abs()) * f64::from(h.order))
+                .sum::<f64>();
+        }
+        see(
+            (k / j).sqrt(),
+            format!("{jname} = {j:e} kg·m² with a stiffness of {k:e} N·m/rad around it"),
+        );
+        see(
+            b / j,
+            format!("{jname} = {j:e} kg·m² with a damping of {b:e} N·m·s/rad around it"),
+        );
+    }
+    if let Some(wc) = a.current_loop_bandwidth {
+        see(
+            wc,
+            format!("actuator.current_loop_bandwidth = {wc:e} rad/s"),
+        );
+    }
+    let (rate, field) = worst;
+    if !rate.is_finite() || rate > MAX_RATE {
+        return Err(SimError::Invalid {
+            field: field.split(' ').next().unwrap_or("chain").to_owned(),
+            reason: format!(
+                "the plant's fastest rate is {rate:.3e} rad/s, set by {field}: at most {MAX_RATE:e} rad/s (is a value off by orders of magnitude?)"
+            ),
         });
     }
     Ok(())

@@ -106,8 +106,8 @@ pub mod signal;
 pub mod simulator;
 
 pub use config::{
-    ContactStop, EngineChoice, ExternalTorque, InitialState, RapierContact, RapierSettings,
-    RapierSprings, SimConfig, StopSide,
+    ContactStop, EngineChoice, ExternalTorque, InitialState, MAX_MASSES, MAX_RATE, RapierContact,
+    RapierSettings, RapierSprings, SimConfig, StopSide,
 };
 pub use engine::{BodyPose, BodyRole, BodyShape, ContactPoint, Engine, EngineKind};
 pub use error::SimError;

@@ -127,7 +127,7 @@ fn fixed_substeps_too_coarse_for_the_fastest_mode() {
 #[test]
 fn automatic_substeps_above_the_cap() {
     let mut c = base();
-    c.chain.links[0].stiffness = 1e12;
+    c.chain.links[0].stiffness = 1e11; // 7e7 rad/s: under MAX_RATE, over the substep cap
     c.actuator.friction.coulomb = 1e-3; // nonlinear: the substepped engine
     let e = refuse(c);
     assert!(matches!(e, SimError::TooManySubsteps { .. }), "{e}");
@@ -261,4 +261,49 @@ fn other_refusals() {
     let e = refuse(c);
     assert!(matches!(e, SimError::Sensor(_)));
     assert_message(&e, "sensors", &["encoder_counts_per_rev"]);
+}
+
+#[test]
+fn a_plant_faster_than_max_rate_is_refused_before_any_eigenvalue_problem() {
+    for (what, set) in [
+        (
+            "stiffness",
+            Box::new(|c: &mut SimConfig| c.chain.links[0].stiffness = 1e306)
+                as Box<dyn Fn(&mut SimConfig)>,
+        ),
+        (
+            "inertia",
+            Box::new(|c: &mut SimConfig| c.chain.inertias[0] = 1e-308),
+        ),
+        (
+            "damping",
+            Box::new(|c: &mut SimConfig| c.chain.links[1].damping = 1e306),
+        ),
+        (
+            "current loop",
+            Box::new(|c: &mut SimConfig| c.actuator.current_loop_bandwidth = Some(1e300)),
+        ),
+    ] {
+        let mut c = base();
+        set(&mut c);
+        let e = refuse(c);
+        assert!(e.to_string().contains("fastest rate"), "{what}: {e}");
+    }
+    // At the limit's scale but under it: accepted by this check (the substep cap may
+    // still refuse it for a nonlinear plant).
+    let mut c = base();
+    c.chain.links[0].stiffness = 1e4;
+    assert!(Simulator::new(c).is_ok());
+}
+
+#[test]
+fn too_many_masses_and_substeps_are_refused() {
+    let mut c = base();
+    c.chain = flexsense_sim::Chain::uniform(vec![5e-4; flexsense_sim::MAX_MASSES + 1], 1.5, 1e-3);
+    let e = refuse(c);
+    assert_eq!(e.field(), "chain.inertias", "{e}");
+    let mut c = base();
+    c.timing.substeps = Substeps::Fixed(4_000_000_000);
+    let e = refuse(c);
+    assert_eq!(e.field(), "timing.substeps", "{e}");
 }

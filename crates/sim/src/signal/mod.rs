@@ -313,7 +313,7 @@ pub enum SignalError {
         what: &'static str,
     },
     /// A requested column is not in the header.
-    #[error("{}:{line}: no column `{column}` in the header (columns: {available})", path.display())]
+    #[error("{}:{line}: no column `{column}` in the header ({available})", path.display())]
     CsvMissingColumn {
         /// The file.
         path: PathBuf,

@@ -101,7 +101,21 @@ impl SampledSignal {
                     path: path.to_owned(),
                     line: header_line,
                     column: column.to_owned(),
-                    available: names.join(", "),
+                    // Column names are listed only when they look like names: an error never
+                    // echoes a line of some other kind of file.
+                    available: if names.len() <= 32
+                        && names.iter().all(|n| {
+                            n.len() <= 40
+                                && n.chars()
+                                    .all(|c| c.is_ascii_alphanumeric() || "_-. []/".contains(c))
+                        }) {
+                        format!("columns: {}", names.join(", "))
+                    } else {
+                        format!(
+                            "{} cells that are not column names: is this a CSV file?",
+                            names.len()
+                        )
+                    },
                 })
         };
         let columns = [
