@@ -444,13 +444,15 @@ pub fn run(spec: &SweepSpec, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
             apply(&mut probe, v, 0.5)?;
         }
         // The scenario at the middle of every range must read: a misspelled field (which
-        // an absolute range would add as a new key) is refused here, with its "did you
-        // mean", instead of failing every run.
+        // an absolute range would add as a new key) is refused here, with the valid
+        // fields, instead of failing every run.
         let text = toml::to_string(&probe).context("writing the varied scenario")?;
         let fields: Vec<&str> = spec.vary.iter().map(|v| v.field.as_str()).collect();
+        // Only the file's shape is checked here: a value out of range is a run's error
+        // row, as the sweep means to find them.
         let varied = scenario::parse(&spec.scenario, text.into_bytes())
-            .map_err(anyhow::Error::from)
-            .and_then(|s| Ok(scenario::convert::plan(&s, None).map(drop)?));
+            .map(drop)
+            .map_err(anyhow::Error::from);
         if let Err(e) = varied {
             // Lines of the rewritten text are not the user's: name fields, not lines.
             let why = match e.downcast_ref::<scenario::ScenarioErrors>() {
@@ -694,7 +696,13 @@ impl Sweep {
             .split(' ')
             .find_map(|w| w.strip_prefix("samples="))
             .and_then(|s| s.parse().ok())
-            .ok_or_else(|| anyhow!("the sweep header has no samples=N"))
+            .filter(|&n| (1..=crate::limits::MAX_SWEEP_RUNS).contains(&n))
+            .ok_or_else(|| {
+                anyhow!(
+                    "the sweep header has no samples=N with N in 1..={}",
+                    crate::limits::MAX_SWEEP_RUNS
+                )
+            })
     }
 
     /// The percentile summary (p5, p50, p95, max per metric column, grouped by method).
@@ -804,7 +812,12 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// Join shard CSVs into the unsharded sweep: same header, every index exactly once.
+/// Errors name the files.
 pub fn merge(files: &[PathBuf]) -> Result<Sweep> {
+    merge_files(files).with_context(|| format!("sweep merge of {}", names(files)))
+}
+
+fn merge_files(files: &[PathBuf]) -> Result<Sweep> {
     if files.is_empty() {
         bail!("sweep merge: no files");
     }
@@ -883,6 +896,15 @@ fn ranges(v: &[usize]) -> String {
     } else {
         out.join(", ")
     }
+}
+
+/// The files of a merge, for messages.
+fn names(files: &[PathBuf]) -> String {
+    files
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The default CSV of a sweep of `scenario`: `out/<stem>_sweep.csv`, with `_K_of_N` for

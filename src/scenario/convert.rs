@@ -190,8 +190,21 @@ fn independent_errors(scenario: &Scenario, seed_override: Option<u64>) -> Vec<Sc
         }
     };
     keep(check_name(&ctx, &f.scenario.name));
-    keep(actuator(&ctx, &f.plant.actuator).map(drop));
-    keep(chain(&ctx, &f.plant.chain).map(drop));
+    let a = actuator(&ctx, &f.plant.actuator);
+    let c = chain(&ctx, &f.plant.chain);
+    // The plant's fastest rate, before anything solves an eigenvalue problem on it.
+    if let (Ok(a), Ok(c)) = (&a, &c)
+        && let Err(e) = sim::rate_bound(a, c)
+    {
+        let full = e.to_string();
+        let message = full
+            .strip_prefix(&format!("{}: ", e.field()))
+            .unwrap_or(&full)
+            .to_owned();
+        keep(Err(ctx.err(&scenario_field(e.field(), "plant"), message)));
+    }
+    keep(a.map(drop));
+    keep(c.map(drop));
     keep(sensors(&ctx, &f.plant.sensors, seed).map(drop));
     if let Some(v) = f.plant.timing.sample_period_s {
         keep(ctx.positive("plant.timing.sample_period_s", v).map(drop));

@@ -414,7 +414,7 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
         }
     }
 
-    rate_bound(c)?;
+    rate_bound(&c.actuator, &c.chain)?;
     if let Substeps::Fixed(s) = c.timing.substeps
         && u64::from(s) > crate::engine::MAX_AUTO_SUBSTEPS
     {
@@ -462,10 +462,9 @@ pub const MAX_RATE: f64 = 1e8;
 /// Refuse a plant whose fastest rate, bounded from above without an eigenvalue problem
 /// (each body's `√(Σk/J)` and `ΣB/J`, the current loop, Coulomb and cogging slopes), is
 /// not finite or above [`MAX_RATE`]: the field that sets it is named.
-fn rate_bound(c: &SimConfig) -> Result<(), SimError> {
-    let a = &c.actuator;
-    let n = c.chain.len();
-    let link = |i: usize| c.chain.links.get(i);
+pub fn rate_bound(a: &Actuator, chain: &Chain) -> Result<(), SimError> {
+    let n = chain.len();
+    let link = |i: usize| chain.links.get(i);
     let mut worst = (0.0_f64, String::new());
     let mut see = |rate: f64, field: String| {
         if rate.is_nan() || rate > worst.0 {
@@ -478,7 +477,7 @@ fn rate_bound(c: &SimConfig) -> Result<(), SimError> {
             (a.inertia, "actuator.inertia".to_owned())
         } else {
             (
-                c.chain.inertias[body - 1],
+                chain.inertias[body - 1],
                 format!("chain.inertias[{}]", body - 1),
             )
         };

@@ -107,7 +107,7 @@ pub mod simulator;
 
 pub use config::{
     ContactStop, EngineChoice, ExternalTorque, InitialState, MAX_MASSES, MAX_RATE, RapierContact,
-    RapierSettings, RapierSprings, SimConfig, StopSide,
+    RapierSettings, RapierSprings, SimConfig, StopSide, rate_bound,
 };
 pub use engine::{BodyPose, BodyRole, BodyShape, ContactPoint, Engine, EngineKind};
 pub use error::SimError;

@@ -91,7 +91,15 @@ pub fn modal_analysis(motor_inertia: f64, chain: &Chain) -> Modes {
 
     // Undamped: eigenvalues of K^1/2 G K^1/2 (symmetric, similar to G K).
     let s = DMatrix::from_fn(n, n, |r, c| k[r].sqrt() * g(r, c) * k[c].sqrt());
-    let mut undamped: Vec<f64> = SymmetricEigen::new(s)
+    // Bounded iterations: a matrix of denormal or overflowing entries (inputs outside the
+    // validated range) gives up instead of iterating forever.
+    let Some(sym) = SymmetricEigen::try_new(s, f64::EPSILON, MAX_EIGEN_ITERATIONS) else {
+        return Modes {
+            rigid_modes: 1,
+            ..Modes::default()
+        };
+    };
+    let mut undamped: Vec<f64> = sym
         .eigenvalues
         .iter()
         .map(|&w2| w2.max(0.0).sqrt())
@@ -112,7 +120,7 @@ pub fn modal_analysis(motor_inertia: f64, chain: &Chain) -> Modes {
             a[(n + r, n + c)] = -g(r, c) * b[c];
         }
     }
-    let eig = a.complex_eigenvalues();
+    let eig = bounded_eigenvalues(a);
     let mut modes = Modes {
         rigid_modes: 1,
         ..Modes::default()
@@ -141,13 +149,29 @@ pub fn modal_analysis(motor_inertia: f64, chain: &Chain) -> Modes {
     modes
 }
 
-/// Magnitude of the fastest eigenvalue of a dense state matrix (rad/s).
+/// Most QR iterations of an eigenvalue problem (nalgebra's default is unbounded).
+const MAX_EIGEN_ITERATIONS: usize = 100_000;
+
+/// The complex eigenvalues of `a`, or none when the Schur iteration does not converge
+/// within [`MAX_EIGEN_ITERATIONS`] (non-finite or wildly scaled entries).
+fn bounded_eigenvalues(a: DMatrix<f64>) -> Vec<nalgebra::Complex<f64>> {
+    if a.iter().any(|x| !x.is_finite()) {
+        return Vec::new();
+    }
+    nalgebra::Schur::try_new(a, f64::EPSILON, MAX_EIGEN_ITERATIONS)
+        .map(|s| s.complex_eigenvalues().iter().copied().collect())
+        .unwrap_or_default()
+}
+
+/// Magnitude of the fastest eigenvalue of a dense state matrix (rad/s); infinite when
+/// the eigenvalue problem does not converge (the caller then refuses the plant).
 pub(crate) fn spectral_radius(a: DMatrix<f64>) -> f64 {
     if a.nrows() == 0 {
         return 0.0;
     }
-    a.complex_eigenvalues()
-        .iter()
-        .map(|l| l.norm())
-        .fold(0.0, f64::max)
+    let eig = bounded_eigenvalues(a);
+    if eig.is_empty() {
+        return f64::INFINITY;
+    }
+    eig.iter().map(|l| l.norm()).fold(0.0, f64::max)
 }
