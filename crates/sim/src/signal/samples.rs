@@ -103,16 +103,16 @@ impl SampledSignal {
                     column: column.to_owned(),
                     // Column names are listed only when they look like names: an error never
                     // echoes a line of some other kind of file.
-                    available: if names.len() <= 32
+                    available: if (2..=32).contains(&names.len())
                         && names.iter().all(|n| {
-                            n.len() <= 40
+                            n.len() <= 32
                                 && n.chars()
                                     .all(|c| c.is_ascii_alphanumeric() || "_-. []/".contains(c))
                         }) {
                         format!("columns: {}", names.join(", "))
                     } else {
                         format!(
-                            "{} cells that are not column names: is this a CSV file?",
+                            "a header of {} cell(s) that do not read as column names: is this a CSV file with a time and a value column?",
                             names.len()
                         )
                     },
