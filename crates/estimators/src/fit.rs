@@ -14,6 +14,9 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::error::EstimatorError;
 
+/// Most iterations of the SVD of a fit.
+const MAX_SVD_ITERATIONS: usize = 100_000;
+
 /// Default rank tolerance: singular values of the equilibrated matrix below
 /// `RCOND · σ_max` count as zero.
 pub const DEFAULT_RCOND: f64 = 1e-9;
@@ -151,7 +154,15 @@ pub fn least_squares(
     let mut qtb = b.clone();
     qr.q_tr_mul(&mut qtb);
     let qtb = qtb.rows(0, p).into_owned();
-    let svd = r.svd(true, true);
+    // Bounded iterations (nalgebra's `svd` iterates until convergence): entries out of
+    // floating-point range refuse instead of iterating forever.
+    let svd = nalgebra::SVD::try_new(r, true, true, f64::EPSILON, MAX_SVD_ITERATIONS).ok_or(
+        EstimatorError::InvalidParameter {
+            name: "least-squares regressor matrix",
+            value: f64::NAN,
+            requirement: "within floating-point range (its SVD did not converge)",
+        },
+    )?;
     let (u, v_t) = (
         svd.u.as_ref().expect("u requested"),
         svd.v_t.as_ref().expect("v_t requested"),

@@ -121,8 +121,10 @@ pub fn chain_resonances(rotor_inertia: f64, chain: &ChainParameters) -> (Vec<f64
             }
         }
         let s = DMatrix::from_fn(m, m, |i, j| k[(i, j)] / (masses[i] * masses[j]).sqrt());
-        let mut w: Vec<f64> = s
-            .symmetric_eigen()
+        let Some(eig) = nalgebra::SymmetricEigen::try_new(s, f64::EPSILON, 100_000) else {
+            return Vec::new();
+        };
+        let mut w: Vec<f64> = eig
             .eigenvalues
             .iter()
             .filter(|&&l| l > 1e-9 * k.norm() / masses.iter().cloned().fold(f64::MAX, f64::min))
@@ -725,7 +727,13 @@ impl FullbandIdentification {
         }
         // Standard errors and conditioning at the optimum.
         let jm = jacobian(self, &theta);
-        let svd = jm.clone().svd(false, false);
+        let svd = nalgebra::SVD::try_new(jm.clone(), false, false, f64::EPSILON, 100_000).ok_or(
+            EstimatorError::InvalidParameter {
+                name: "full-band Jacobian",
+                value: f64::NAN,
+                requirement: "within floating-point range (its SVD did not converge)",
+            },
+        )?;
         let sv = &svd.singular_values;
         let smax = sv.iter().cloned().fold(0.0, f64::max);
         let smin = sv.iter().cloned().fold(f64::INFINITY, f64::min);
