@@ -814,7 +814,8 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 /// Join shard CSVs into the unsharded sweep: same header, every index exactly once.
 /// Errors name the files.
 pub fn merge(files: &[PathBuf]) -> Result<Sweep> {
-    merge_files(files).with_context(|| format!("sweep merge of {}", names(files)))
+    // One message, not a context: `to_string` shows the files and the reason together.
+    merge_files(files).map_err(|e| anyhow!("sweep merge of {}: {e:#}", names(files)))
 }
 
 fn merge_files(files: &[PathBuf]) -> Result<Sweep> {
