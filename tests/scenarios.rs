@@ -45,8 +45,8 @@ fn check(name: &str) {
 const FLOOR: f64 = 1e-4;
 
 /// Every bound of a run that does not bite: above 2× its value (a dimensionless one may
-/// sit at [`FLOOR`]), or, for an NRMSE, at or above the NRMSE of the signal's zero
-/// baseline (1 against the lagged truth).
+/// sit at [`FLOOR`]), or, for an NRMSE, at or above 1 or the NRMSE of the signal's zero
+/// baseline (1 against the lagged truth), whichever is lower.
 fn loose_bounds(outcome: &simulated::Outcome) -> Vec<String> {
     let mut out = Vec::new();
     for e in &outcome.expectations {
@@ -65,7 +65,9 @@ fn loose_bounds(outcome: &simulated::Outcome) -> Vec<String> {
                 .find(|s| s.name == b.quantity && s.method == b.method)
                 .expect("the bound's signal");
             let base = s.baseline_nrmse.unwrap_or(f64::NAN);
-            if e.limit >= base || base.is_nan() {
+            // At or above 1 an estimate no better than the truth's own size passes; above
+            // the zero baseline's NRMSE, the estimate 0 itself passes.
+            if e.limit >= base.min(1.0) || base.is_nan() {
                 out.push(format!(
                     "{}: limit {} is not below the zero baseline's NRMSE {base}",
                     e.bound, e.limit
