@@ -2,7 +2,7 @@
 //! through [`Out`], so an output error ends the command with an error, never a panic.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
@@ -15,7 +15,7 @@ use flexsense::{compare, estimate, report, rig, scenario, sweep};
 
 use super::output::{Out, Progress};
 use super::{
-    CheckArgs, CompareArgs, CompletionsArgs, EstimateArgs, ManArgs, RunArgs, SweepArgs,
+    CheckArgs, CompareArgs, CompletionsArgs, EstimateArgs, FileArgs, ManArgs, RunArgs, SweepArgs,
     SweepCommand, ValidateArgs,
 };
 
@@ -52,39 +52,41 @@ fn bounds(out: &mut Out, outcome: &Outcome) -> Result<()> {
     Ok(())
 }
 
-/// Write the JSON report and the CSV files that were asked for, and say where.
-fn files(
-    out: &mut Out,
-    report: Option<&Path>,
-    csv: Option<&Path>,
-    write_report: impl FnOnce(&Path) -> Result<()>,
-    write_csv: impl FnOnce(&Path) -> Result<()>,
-) -> Result<()> {
-    if let Some(p) = report {
-        write_report(p)?;
-        writeln!(out, "report written to {}", p.display())?;
+impl FileArgs {
+    /// The files these arguments write.
+    fn paths(&self) -> Vec<PathBuf> {
+        let mut p: Vec<PathBuf> = self.report.iter().cloned().collect();
+        if let Some(d) = &self.csv {
+            p.extend([d.join("signals.csv"), d.join("identification.csv")]);
+        }
+        p
     }
-    if let Some(dir) = csv {
-        write_csv(dir)?;
-        writeln!(
-            out,
-            "CSV written to {}/signals.csv and identification.csv",
-            dir.display()
-        )?;
-    }
-    Ok(())
-}
 
-/// The files a `--csv DIR` writes.
-fn csv_files(dir: Option<&Path>) -> Vec<std::path::PathBuf> {
-    dir.map_or_else(Vec::new, |d| {
-        vec![d.join("signals.csv"), d.join("identification.csv")]
-    })
+    /// Write the JSON report and the CSV files that were asked for, and say where.
+    fn write(
+        &self,
+        out: &mut Out,
+        write_report: impl FnOnce(&Path) -> Result<()>,
+        write_csv: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<()> {
+        if let Some(p) = &self.report {
+            write_report(p)?;
+            writeln!(out, "report written to {}", p.display())?;
+        }
+        if let Some(dir) = &self.csv {
+            write_csv(dir)?;
+            writeln!(
+                out,
+                "CSV written to {}/signals.csv and identification.csv",
+                dir.display()
+            )?;
+        }
+        Ok(())
+    }
 }
 
 pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
-    let mut outputs: Vec<std::path::PathBuf> = csv_files(a.csv.as_deref());
-    outputs.extend(a.report.clone());
+    let mut outputs = a.files.paths();
     outputs.extend(a.recording.save.clone());
     if let Some(d) = &a.export_logs {
         outputs.extend(estimate::EXPORTED.iter().map(|f| d.join(f)));
@@ -116,10 +118,8 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
         report::signal_table(&outcome.signals)
     )?;
     bounds(out, &outcome)?;
-    files(
+    a.files.write(
         out,
-        a.report.as_deref(),
-        a.csv.as_deref(),
         |p| report::write_json(p, &outcome),
         |d| report::write_csv(d, &outcome),
     )?;
@@ -148,8 +148,7 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
 }
 
 pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
-    let mut outputs: Vec<std::path::PathBuf> = csv_files(a.csv.as_deref());
-    outputs.extend(a.report.clone());
+    let mut outputs = a.files.paths();
     outputs.extend(a.recording.save.clone());
     let outputs: Vec<&Path> = outputs.iter().map(|p| p.as_path()).collect();
     let mut inputs: Vec<&Path> = vec![&a.rig, &a.run];
@@ -205,10 +204,8 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
         rig.setup.settle,
         estimate::signal_table(&e.signals)
     )?;
-    files(
+    a.files.write(
         out,
-        a.report.as_deref(),
-        a.csv.as_deref(),
         |p| estimate::write_json(p, &e),
         |d| estimate::write_csv(d, &e),
     )?;

@@ -96,6 +96,17 @@ impl RecordingArgs {
     }
 }
 
+/// The report and CSV files of `run` and `estimate` (one set, shared).
+#[derive(Args, Debug, Clone)]
+pub struct FileArgs {
+    /// Write the JSON report here.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    /// Write signals.csv and identification.csv into this directory.
+    #[arg(long, value_name = "DIR")]
+    csv: Option<PathBuf>,
+}
+
 /// `run`.
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -103,12 +114,8 @@ pub struct RunArgs {
     scenario: PathBuf,
     #[command(flatten)]
     recording: RecordingArgs,
-    /// Write the JSON report here.
-    #[arg(long, value_name = "FILE.json")]
-    report: Option<PathBuf>,
-    /// Write signals.csv and identification.csv into this directory.
-    #[arg(long, value_name = "DIR")]
-    csv: Option<PathBuf>,
+    #[command(flatten)]
+    files: FileArgs,
     /// Override the scenario's seed.
     #[arg(long)]
     seed: Option<u64>,
@@ -134,12 +141,8 @@ pub struct EstimateArgs {
     run: PathBuf,
     #[command(flatten)]
     recording: RecordingArgs,
-    /// Write the JSON report here.
-    #[arg(long, value_name = "FILE.json")]
-    report: Option<PathBuf>,
-    /// Write signals.csv and identification.csv into this directory.
-    #[arg(long, value_name = "DIR")]
-    csv: Option<PathBuf>,
+    #[command(flatten)]
+    files: FileArgs,
 }
 
 /// `check`.
