@@ -1282,8 +1282,11 @@ fn log_reports(rec: &RecordingStream, reports: &[TextReport]) -> anyhow::Result<
     Ok(())
 }
 
-/// The naive baselines among the methods: drawn in their own panel, not over the estimates.
-pub const BASELINE_METHODS: &[&str] = &[Method::Rigid.as_str(), Method::RigidMotion.as_str()];
+/// True for the label of a naive baseline ([`Method::is_baseline`]): drawn in its own
+/// panel, not over the estimates.
+fn is_baseline(label: &str) -> bool {
+    label.parse::<Method>().is_ok_and(Method::is_baseline)
+}
 
 /// The title of a quantity's plot, with its unit.
 fn titled(data: &RunData, quantity: &str, prefix: &str) -> String {
@@ -1306,9 +1309,7 @@ fn baseline_labels(data: &RunData, quantity: &str) -> Vec<String> {
     data.channels
         .iter()
         .filter(|c| c.quantity == quantity)
-        .filter(
-            |c| matches!(&c.source, Source::Estimate(m) if BASELINE_METHODS.contains(&m.as_str())),
-        )
+        .filter(|c| matches!(&c.source, Source::Estimate(m) if is_baseline(m)))
         .map(|c| data.label(&c.source))
         .collect()
 }
@@ -1316,8 +1317,7 @@ fn baseline_labels(data: &RunData, quantity: &str) -> Vec<String> {
 /// Whether `quantity` has an estimate other than a baseline.
 fn has_estimate(data: &RunData, quantity: &str) -> bool {
     data.channels.iter().any(|c| {
-        c.quantity == quantity
-            && matches!(&c.source, Source::Estimate(m) if !BASELINE_METHODS.contains(&m.as_str()))
+        c.quantity == quantity && matches!(&c.source, Source::Estimate(m) if !is_baseline(m))
     })
 }
 
