@@ -1,5 +1,6 @@
 //! ns per control sample (`Simulator::step`: signals, engine, truth, sensors)
-//! for n = 3, 30, 300 masses, linear and nonlinear actuator.
+//! for n = 3, 30, 100 masses (the simulator's maximum), linear and nonlinear actuator, and the paper scenarios'
+//! nonlinear plant on the exponential and the RK4 engine.
 #![allow(missing_docs)] // criterion_group!/criterion_main! generate undocumented public items
 
 use std::hint::black_box;
@@ -31,21 +32,61 @@ fn config(n: usize, nonlinear: bool, engine: EngineChoice) -> SimConfig {
     c
 }
 
+/// The `paper_*` scenarios' plant (`scenarios/paper_ivd_external_torque.toml`).
+fn paper(engine: EngineChoice) -> SimConfig {
+    let mut c = SimConfig::new(
+        Chain::paper_table1(8.433e-4),
+        Signal::Sine(Sine::new(0.3, 2.0)),
+    );
+    c.engine = engine;
+    let a = &mut c.actuator;
+    a.inertia = 2.4035e-5;
+    a.torque_constant = 0.0418;
+    a.ripple = vec![
+        Harmonic {
+            order: 6,
+            cos: 0.02,
+            sin: -0.012,
+        },
+        Harmonic {
+            order: 12,
+            cos: 0.006,
+            sin: 0.004,
+        },
+    ];
+    a.friction.viscous = 2e-5;
+    a.friction.coulomb = 1e-4;
+    a.friction.coulomb_velocity_scale = 0.1;
+    c
+}
+
 fn bench(cr: &mut Criterion) {
-    for n in [3usize, 30, 300] {
+    for n in [3usize, 30, 100] {
         for (name, nonlinear, engine) in [
             ("linear_auto", false, EngineChoice::Auto),
             ("linear_exact", false, EngineChoice::Exact),
             ("linear_substepped", false, EngineChoice::Substepped),
             ("nonlinear", true, EngineChoice::Auto),
+            ("nonlinear_exponential", true, EngineChoice::Exponential),
         ] {
-            if n == 300 && engine == EngineChoice::Exact {
-                continue; // dense 602 x 602 mat-vec: not a configuration anyone should run
+            if name == "nonlinear_exponential" && n > 12 {
+                continue; // dense in the state, like the exact engine
+            }
+            if n == 100 && engine == EngineChoice::Exact {
+                continue; // dense 202 x 202 mat-vec: not a configuration anyone should run
             }
             let mut sim = Simulator::new(config(n, nonlinear, engine)).unwrap();
             let id = format!("step/n={n}/{name} ({:?})", sim.engine_kind());
             cr.bench_function(&id, |b| b.iter(|| black_box(sim.step().truth.motor_angle)));
         }
+    }
+    // The paper scenarios' true actuator (ripple 6 and 12, viscous and Coulomb friction,
+    // +15 % inertia) on Table I's chain at 10 kHz: the exponential engine against RK4
+    // (Auto, its automatic substeps).
+    for engine in [EngineChoice::Exponential, EngineChoice::Auto] {
+        let mut sim = Simulator::new(paper(engine)).unwrap();
+        let id = format!("step/n=3/paper_nonlinear ({:?})", sim.engine_kind());
+        cr.bench_function(&id, |b| b.iter(|| black_box(sim.step().truth.motor_angle)));
     }
     // Overhead without the sine: constant input.
     let mut c = config(3, false, EngineChoice::Exact);

@@ -186,11 +186,18 @@ impl Default for RapierSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum EngineChoice {
     /// [`EngineChoice::Exact`] when the plant is linear (actuator linear, no contact stop)
-    /// and `n ≤` [`crate::engine::EXACT_MAX_MASSES`]; [`EngineChoice::Substepped`] otherwise (default).
+    /// and `n ≤` [`crate::engine::EXACT_MAX_MASSES`]; [`EngineChoice::Substepped`] otherwise
+    /// (default). Never [`EngineChoice::Exponential`]: it is more accurate on fast-spinning
+    /// phases but not faster (crate README, "Engines").
     #[default]
     Auto,
     /// Exact zero-order-hold discretisation (matrix exponential). Refused for a nonlinear plant.
     Exact,
+    /// The exact linear part with the nonlinear terms (ripple, cogging, Coulomb friction,
+    /// contact stops) as an input over each substep: second-order exponential Runge-Kutta,
+    /// substeps ([`Timing::substeps`]) chosen from the nonlinear terms alone. Dense in the
+    /// state: `(2n + 2)²` multiply-adds per substep. Chosen explicitly only.
+    Exponential,
     /// Classical fourth-order Runge-Kutta with substeps ([`Timing::substeps`]), O(n) per substep.
     Substepped,
     /// The chain as rapier3d-f64 rigid disks (crate feature `rapier`, on by default; without it
@@ -444,7 +451,7 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
             field: "engine".into(),
             reason:
                 "the exact (ZOH) engine needs a linear plant: no ripple, cogging, Coulomb friction \
-                     or contact stop; use EngineChoice::Substepped or Auto"
+                     or contact stop; use EngineChoice::Exponential, Substepped or Auto"
                     .into(),
         });
     }

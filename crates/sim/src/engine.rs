@@ -12,12 +12,19 @@
 //!   cost `(2N)² + 2N·m` multiply-adds per sample (`m` = 1 + masses driven by
 //!   a signal torque), so it is used for `n ≤` [`EXACT_MAX_MASSES`].
 //! - [`SubsteppedEngine`]: classical RK4 with `s` substeps per sample, O(n)
-//!   per substep (the tridiagonal chain is never assembled). With
+//!   per substep (the tridiagonal chain is never assembled). `Auto` uses it for every
+//!   nonlinear plant and for chains longer than [`EXACT_MAX_MASSES`]. With
 //!   [`Substeps::Auto`], `s = ⌈|λ|max dt / AUTO_LAMBDA_H⌉`, from the fastest
 //!   eigenvalue `λ` of the plant linearised with every nonlinear term at its
 //!   stiffest (Coulomb slope at zero speed, cogging slope, contact stops
 //!   engaged, current-loop pole): RK4's local relative error is then below
 //!   `(0.05)⁵/120 ≈ 3e-9` per substep.
+//!
+//! - `ExponentialEngine` (module `exponential_engine`): the nonlinear plant (ripple,
+//!   cogging, Coulomb friction, contact stops) with the exact linear part and the
+//!   nonlinear torques as an input over each substep (second-order exponential
+//!   Runge-Kutta). Chosen explicitly ([`crate::EngineChoice::Exponential`]); `Auto`
+//!   does not pick it (crate README, "Engines").
 //!
 //! - `RapierEngine` (module `rapier_engine`, crate feature `rapier`): the chain as
 //!   rapier3d-f64 rigid disks, with an optional lever-and-obstacle contact. It keeps
@@ -48,6 +55,12 @@ pub const MAX_AUTO_SUBSTEPS: u64 = 10_000;
 pub enum EngineKind {
     /// Exact ZOH discretisation of the linear plant.
     Exact,
+    /// The exact linear part with the nonlinear terms as an input (ETD2RK), this many
+    /// substeps per control sample (module `exponential_engine`).
+    Exponential {
+        /// Substeps per control sample.
+        substeps: u32,
+    },
     /// RK4 with this many substeps per control sample.
     Substepped {
         /// Substeps per control sample.
@@ -156,14 +169,14 @@ pub trait Engine: std::fmt::Debug + Send {
 }
 
 /// The dimension of the integrated state: `2N`, plus 1 with a current loop.
-fn integrated_len(plant: &Plant) -> usize {
+pub(crate) fn integrated_len(plant: &Plant) -> usize {
     2 * plant.dofs() + usize::from(plant.current_loop.is_some())
 }
 
 /// The state matrix `A` (d × d) and input matrix `B` (d × m) of a linear plant,
 /// read off its own derivative function (so both engines share one model).
 /// Input 0 is the current command; input `c ≥ 1` is a signal torque on dof `input_dofs[c-1]`.
-fn linear_matrices(plant: &Plant, input_dofs: &[usize]) -> (DMatrix<f64>, DMatrix<f64>) {
+pub(crate) fn linear_matrices(plant: &Plant, input_dofs: &[usize]) -> (DMatrix<f64>, DMatrix<f64>) {
     let d = integrated_len(plant);
     let len = plant.state_len();
     let nd = plant.dofs();
@@ -204,6 +217,7 @@ pub(crate) fn fastest_rate(plant: &Plant) -> f64 {
     let (k_cog, b_coul) = lin.nonlinear_slopes();
     lin.ripple.clear();
     lin.cogging.clear();
+    lin.harmonics = crate::plant::Harmonics::default();
     lin.coulomb = 0.0;
     lin.viscous += b_coul;
     let contacts = std::mem::take(&mut lin.contacts);
@@ -217,17 +231,23 @@ pub(crate) fn fastest_rate(plant: &Plant) -> f64 {
     spectral_radius(a)
 }
 
-/// Substeps per control sample for the RK4 engine, or the error that refuses them.
-pub(crate) fn choose_substeps(rate: f64, dt: f64, substeps: Substeps) -> Result<u32, SimError> {
+/// Substeps per control sample for an engine whose step is limited by `rate` (1/s),
+/// aiming at `rate h = target` under [`Substeps::Auto`], or the error that refuses them.
+pub(crate) fn choose_substeps(
+    rate: f64,
+    dt: f64,
+    substeps: Substeps,
+    target: f64,
+) -> Result<u32, SimError> {
     let field = || "timing.substeps".to_owned();
     match substeps {
         Substeps::Auto => {
-            let needed = ((rate * dt / AUTO_LAMBDA_H).ceil() as u64).max(1);
+            let needed = ((rate * dt / target).ceil() as u64).max(1);
             if needed > MAX_AUTO_SUBSTEPS {
                 return Err(SimError::TooManySubsteps {
                     field: field(),
                     frequency: rate,
-                    step_needed: AUTO_LAMBDA_H / rate,
+                    step_needed: target / rate,
                     substeps_needed: needed,
                     cap: MAX_AUTO_SUBSTEPS,
                 });

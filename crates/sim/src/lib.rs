@@ -34,13 +34,19 @@
 //!   stop): the state is advanced by the exact ZOH discretisation
 //!   `x_{k+1} = Φ x_k + Γ w_k` (matrix exponential computed once). Exact up
 //!   to rounding at any sample period.
+//! - **Exponential** ([`EngineChoice::Exponential`], chosen explicitly): the linear chain
+//!   propagated exactly and the nonlinear torques (ripple, cogging, Coulomb friction,
+//!   stops) treated as an input over each substep (fourth-order exponential Runge-Kutta,
+//!   [`exponential_engine`]). Substeps adapt per sample to the ripple's phase advance and
+//!   to the Coulomb term near zero speed. Within 1e-8 rad of fine RK4 on the shipped
+//!   scenarios' non-chaotic phases, but not faster than RK4, so `Auto` does not pick it.
 //! - **Substepped**: RK4 with substeps chosen from the fastest eigenvalue of
 //!   the plant linearised at its stiffest, O(n) per substep (the tridiagonal
-//!   chain is never assembled). Used for the nonlinear actuator, contact
-//!   stops, and chains longer than [`engine::EXACT_MAX_MASSES`] masses.
+//!   chain is never assembled). Used for every nonlinear plant (actuator or contact
+//!   stop) and for chains longer than [`engine::EXACT_MAX_MASSES`] masses.
 //!
-//! [`EngineChoice::Auto`] picks between them; both hold the inputs the same
-//! way and agree to 1e-10 rad on Table I's chain.
+//! [`EngineChoice::Auto`] picks between them; they hold the inputs the same
+//! way, and exact and RK4 agree to 1e-10 rad on Table I's chain.
 //!
 //! - **Rapier** ([`EngineChoice::Rapier`], crate feature `rapier`, on by default): the
 //!   chain as rapier3d-f64 rigid disks, spring torques applied per rapier step (or rapier
@@ -94,6 +100,7 @@
 pub mod config;
 pub mod engine;
 pub mod error;
+pub mod exponential_engine;
 pub mod modal;
 pub mod params;
 mod plant;

@@ -69,6 +69,9 @@ pub(crate) struct Plant {
     pub coulomb_scale: f64,
     pub current_loop: Option<f64>,
     pub contacts: Vec<Contact>,
+    /// Ripple and cogging as harmonics of one base angle, for the exponential engine's
+    /// nonlinear torque (see [`Harmonics`]).
+    pub harmonics: Harmonics,
     pub nominal_inertia: f64,
     pub nominal_torque_constant: f64,
 }
@@ -104,6 +107,7 @@ impl Plant {
             coulomb_scale: a.friction.coulomb_velocity_scale,
             current_loop: a.current_loop_bandwidth,
             contacts,
+            harmonics: Harmonics::new(a.pole_pairs, &a.ripple, &a.cogging),
             nominal_inertia: c.nominal.inertia,
             nominal_torque_constant: c.nominal.torque_constant,
         }
@@ -154,6 +158,17 @@ impl Plant {
                 h.cos * c + h.sin * s
             })
             .sum()
+    }
+
+    /// The motor torque's nonlinear part `k_t i · ripple + cogging`, N·m, by [`Harmonics`]
+    /// (one `sin_cos` for every harmonic; the exponential engine's nonlinear torque).
+    #[inline]
+    pub(crate) fn motor_torque_nonlinear(&self, i: f64, theta_m: f64) -> f64 {
+        if self.harmonics.is_empty() {
+            return 0.0;
+        }
+        let (ripple, cogging) = self.harmonics.eval(theta_m);
+        self.torque_constant * i * ripple + cogging
     }
 
     /// Friction `B_m ω + τ_c tanh(ω / ω_s)`, N·m.
@@ -292,5 +307,102 @@ impl Plant {
             0.0
         };
         (k_cog, b_coul)
+    }
+}
+
+/// Torque ripple and cogging as harmonics of one base angle `g θ_m`, `g` the greatest
+/// common divisor of every mechanical order (`p·h` for ripple order `h`, `h` for cogging):
+/// one `sin_cos` per evaluation and the rest by complex multiplication
+/// (`e^{i k g θ} = (e^{i g θ})^k`), instead of one `sin_cos` per harmonic. With a highest
+/// multiple above [`Harmonics::MAX_MULTIPLE`] (orders with a small common divisor) each
+/// harmonic gets its own `sin_cos`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Harmonics {
+    /// Base order `g` (mechanical), 0 without harmonics.
+    base: f64,
+    /// `(multiple k, ripple cos, ripple sin, cogging cos, cogging sin)`, ascending `k`,
+    /// one entry per multiple that carries a coefficient.
+    terms: Vec<(u64, f64, f64, f64, f64)>,
+    /// Each harmonic by its own `sin_cos` (too many multiples for the recurrence).
+    direct: bool,
+}
+
+fn gcd(a: u64, b: u64) -> u64 {
+    if b == 0 { a } else { gcd(b, a % b) }
+}
+
+impl Harmonics {
+    /// Largest multiple `k` evaluated by the recurrence.
+    pub(crate) const MAX_MULTIPLE: u64 = 64;
+
+    pub(crate) fn new(pole_pairs: u32, ripple: &[Harmonic], cogging: &[Harmonic]) -> Self {
+        let orders = ripple
+            .iter()
+            .map(|h| (u64::from(pole_pairs) * u64::from(h.order), h, true))
+            .chain(cogging.iter().map(|h| (u64::from(h.order), h, false)));
+        let base = orders.clone().fold(0, |g, (o, _, _)| gcd(g, o));
+        if base == 0 {
+            return Self::default();
+        }
+        let mut terms: Vec<(u64, f64, f64, f64, f64)> = Vec::new();
+        for (order, h, is_ripple) in orders {
+            let k = order / base;
+            let i = match terms.iter().position(|t| t.0 == k) {
+                Some(i) => i,
+                None => {
+                    terms.push((k, 0.0, 0.0, 0.0, 0.0));
+                    terms.len() - 1
+                }
+            };
+            if is_ripple {
+                terms[i].1 += h.cos;
+                terms[i].2 += h.sin;
+            } else {
+                terms[i].3 += h.cos;
+                terms[i].4 += h.sin;
+            }
+        }
+        terms.sort_by_key(|t| t.0);
+        let direct = terms.last().is_some_and(|t| t.0 > Self::MAX_MULTIPLE);
+        Self {
+            base: base as f64,
+            terms,
+            direct,
+        }
+    }
+
+    /// True without ripple and cogging.
+    #[inline]
+    pub(crate) fn is_empty(&self) -> bool {
+        self.terms.is_empty()
+    }
+
+    /// `(ripple factor, cogging torque)` at motor angle `theta_m`.
+    #[inline]
+    pub(crate) fn eval(&self, theta_m: f64) -> (f64, f64) {
+        let (mut ripple, mut cogging) = (0.0, 0.0);
+        if self.terms.is_empty() {
+            return (ripple, cogging);
+        }
+        let angle = self.base * theta_m;
+        if self.direct {
+            for &(k, rc, rs, cc, cs) in &self.terms {
+                let (s, c) = (k as f64 * angle).sin_cos();
+                ripple += rc * c + rs * s;
+                cogging += cc * c + cs * s;
+            }
+            return (ripple, cogging);
+        }
+        let (s1, c1) = angle.sin_cos();
+        let (mut s, mut c, mut at) = (s1, c1, 1u64);
+        for &(k, rc, rs, cc, cs) in &self.terms {
+            while at < k {
+                (c, s) = (c * c1 - s * s1, s * c1 + c * s1);
+                at += 1;
+            }
+            ripple += rc * c + rs * s;
+            cogging += cc * c + cs * s;
+        }
+        (ripple, cogging)
     }
 }

@@ -4,10 +4,11 @@
 use crate::config::{EngineChoice, ExternalTorque, SimConfig, validate_parameters};
 use crate::config::{RapierSettings, validate_rapier};
 use crate::engine::{
-    BodyPose, ContactPoint, EXACT_MAX_MASSES, Engine, EngineKind, ExactEngine, SubsteppedEngine,
-    choose_substeps, fastest_rate,
+    AUTO_LAMBDA_H, BodyPose, ContactPoint, EXACT_MAX_MASSES, Engine, EngineKind, ExactEngine,
+    SubsteppedEngine, choose_substeps, fastest_rate,
 };
 use crate::error::SimError;
+use crate::exponential_engine::{EXPONENTIAL_LAMBDA_H, ExponentialEngine, nonlinear_rate};
 use crate::modal::{Modes, modal_analysis};
 use crate::plant::Plant;
 use crate::record::Record;
@@ -73,22 +74,43 @@ impl Simulator {
         let plant = Plant::new(&config);
         let n = plant.n;
         let modes = modal_analysis(config.actuator.inertia, &config.chain);
-        let exact = match config.engine {
-            EngineChoice::Exact => true,
-            EngineChoice::Substepped | EngineChoice::Rapier(_) => false,
-            EngineChoice::Auto => config.is_linear() && n <= EXACT_MAX_MASSES,
+        let choice = match config.engine {
+            EngineChoice::Auto if n <= EXACT_MAX_MASSES && config.is_linear() => {
+                EngineChoice::Exact
+            }
+            EngineChoice::Auto => EngineChoice::Substepped,
+            other => other,
         };
         let rate = fastest_rate(&plant);
-        let engine: Box<dyn Engine> = if let EngineChoice::Rapier(settings) = config.engine {
-            rapier_engine(&plant, dt, rate, settings)?
-        } else if exact {
+        let signal_dofs = || {
             let mut dofs: Vec<usize> = externals.iter().map(|(m, _)| *m).collect();
             dofs.sort_unstable();
             dofs.dedup();
-            Box::new(ExactEngine::new(&plant, dt, dofs))
-        } else {
-            let s = choose_substeps(rate, dt, config.timing.substeps)?;
-            Box::new(SubsteppedEngine::new(plant.clone(), dt, s))
+            dofs
+        };
+        let engine: Box<dyn Engine> = match choice {
+            EngineChoice::Rapier(settings) => rapier_engine(&plant, dt, rate, settings)?,
+            EngineChoice::Exact => Box::new(ExactEngine::new(&plant, dt, signal_dofs())),
+            EngineChoice::Exponential => {
+                let s = choose_substeps(
+                    nonlinear_rate(&plant),
+                    dt,
+                    config.timing.substeps,
+                    EXPONENTIAL_LAMBDA_H,
+                )?;
+                let adaptive = config.timing.substeps == crate::params::Substeps::Auto;
+                Box::new(ExponentialEngine::new(
+                    plant.clone(),
+                    dt,
+                    s,
+                    adaptive,
+                    signal_dofs(),
+                ))
+            }
+            EngineChoice::Substepped | EngineChoice::Auto => {
+                let s = choose_substeps(rate, dt, config.timing.substeps, AUTO_LAMBDA_H)?;
+                Box::new(SubsteppedEngine::new(plant.clone(), dt, s))
+            }
         };
 
         let nd = plant.dofs();

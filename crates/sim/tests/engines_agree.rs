@@ -12,7 +12,9 @@ mod common;
 
 use common::{dft, table1, with_engine};
 use flexsense_sim::signal::{MultisineAmplitude, MultisinePhases, Sine, Sweep};
-use flexsense_sim::{EngineChoice, EngineKind, ExternalTorque, Signal, SimConfig, Simulator};
+use flexsense_sim::{
+    EngineChoice, EngineKind, ExternalTorque, Harmonic, Signal, SimConfig, Simulator, Substeps,
+};
 use rustfft::num_complex::Complex;
 
 fn compare(c: SimConfig, steps: usize) -> f64 {
@@ -20,9 +22,13 @@ fn compare(c: SimConfig, steps: usize) -> f64 {
     let mut rk = Simulator::new(with_engine(c, EngineChoice::Substepped)).unwrap();
     assert_eq!(exact.engine_kind(), EngineKind::Exact);
     assert!(matches!(rk.engine_kind(), EngineKind::Substepped { .. }));
-    let (a, b) = (exact.run(steps), rk.run(steps));
+    max_angle_difference(&exact.run(steps), &rk.run(steps))
+}
+
+/// Largest difference (rad) of the motor's or any mass's angle between two records.
+fn max_angle_difference(a: &flexsense_sim::Record, b: &flexsense_sim::Record) -> f64 {
     let mut worst = 0.0f64;
-    for k in 0..steps {
+    for k in 0..a.len().min(b.len()) {
         worst = worst.max((a.truth.motor_angle[k] - b.truth.motor_angle[k]).abs());
         for i in 0..a.masses() {
             worst = worst.max((a.truth.angles[i][k] - b.truth.angles[i][k]).abs());
@@ -109,4 +115,176 @@ fn chirp_response_matches_impedance_frequency_response() {
     }
     assert!(checked > 1000, "only {checked} lines checked");
     assert!(worst < 2e-3, "worst relative FRF error {worst:e}");
+}
+
+/// The paper's true actuator (the shipped `paper_*` scenarios): +15 % inertia, ripple of
+/// orders 6 and 12, viscous and Coulomb friction; Table I's chain, 10 kHz.
+fn paper_nonlinear(input: Signal) -> SimConfig {
+    let mut c = table1(8.433e-4, 1e-4, input);
+    c.actuator.inertia = 2.4035e-5;
+    c.actuator.torque_constant = 0.0418;
+    c.actuator.ripple = vec![
+        Harmonic {
+            order: 6,
+            cos: 0.02,
+            sin: -0.012,
+        },
+        Harmonic {
+            order: 12,
+            cos: 0.006,
+            sin: 0.004,
+        },
+    ];
+    c.actuator.friction.viscous = 2e-5;
+    c.actuator.friction.coulomb = 1e-4;
+    c.actuator.friction.coulomb_velocity_scale = 0.1;
+    c
+}
+
+/// Max angle difference (rad) over `steps` samples between the exponential engine
+/// (automatic substeps) and RK4 at `rk_substeps` substeps per sample.
+fn exponential_vs_rk4(c: SimConfig, steps: usize, rk_substeps: u32) -> (f64, EngineKind) {
+    let mut e = Simulator::new(with_engine(c.clone(), EngineChoice::Exponential)).unwrap();
+    let mut rk = with_engine(c, EngineChoice::Substepped);
+    rk.timing.substeps = Substeps::Fixed(rk_substeps);
+    let mut rk = Simulator::new(rk).unwrap();
+    let kind = e.engine_kind();
+    (max_angle_difference(&e.run(steps), &rk.run(steps)), kind)
+}
+
+/// The identification phase's sum of sines (0.7-83 rad/s) and a main-run-like command.
+fn paper_inputs() -> [(&'static str, Signal); 2] {
+    let lines = |v: &[(f64, f64)]| {
+        Signal::Sum(
+            v.iter()
+                .map(|&(a, w)| Signal::Sine(Sine::new(a, w)))
+                .collect(),
+        )
+    };
+    [
+        (
+            "actuator identification",
+            lines(&[(0.03, 0.7), (0.08, 13.0), (0.05, 37.0), (0.04, 83.0)]),
+        ),
+        ("main run", lines(&[(0.3, 2.0), (0.05, 4.0), (0.02, 30.0)])),
+    ]
+}
+
+#[test]
+fn exponential_engine_agrees_with_fine_rk4_on_the_paper_plant() {
+    for (name, input) in paper_inputs() {
+        let mut c = paper_nonlinear(input);
+        c.external.push(ExternalTorque::Signal {
+            mass: 3,
+            signal: Signal::Sine(Sine::new(0.02, 2.0)),
+        });
+        let (worst, kind) = exponential_vs_rk4(c, 50_000, 16);
+        println!("{name}: {kind:?}, max |Δθ| = {worst:e} rad");
+        assert_eq!(kind, EngineKind::Exponential { substeps: 1 });
+        assert!(worst < 1e-8, "{name}: max angle difference {worst:e} rad");
+    }
+}
+
+/// A harsher actuator than the paper's (the `step` benchmark's): cogging of order 24,
+/// Coulomb friction 20x the paper's, a current loop; a Schroeder multisine up to 600 rad/s.
+fn harsh(current_loop: bool) -> SimConfig {
+    let mut c = multisine_case();
+    c.actuator.ripple = vec![Harmonic {
+        order: 6,
+        cos: 0.02,
+        sin: 0.01,
+    }];
+    c.actuator.cogging = vec![Harmonic {
+        order: 24,
+        cos: 1e-3,
+        sin: 0.0,
+    }];
+    c.actuator.friction.coulomb = 2e-3;
+    c.actuator.friction.coulomb_velocity_scale = 0.1;
+    if current_loop {
+        c.actuator.current_loop_bandwidth = Some(2000.0);
+    }
+    c
+}
+
+#[test]
+fn exponential_engine_agrees_with_fine_rk4_on_a_harsh_actuator() {
+    for current_loop in [false, true] {
+        let (worst, kind) = exponential_vs_rk4(harsh(current_loop), 20_000, 16);
+        println!("current loop {current_loop}: {kind:?}, max |Δθ| = {worst:e} rad");
+        // L = τ_c/ω_s/J_m ≈ 957 1/s: L dt = 0.096, one base substep (more near zero speed).
+        assert_eq!(kind, EngineKind::Exponential { substeps: 1 });
+        assert!(worst < 1e-8, "current loop {current_loop}: {worst:e} rad");
+    }
+}
+
+#[test]
+fn exponential_engine_is_fourth_order() {
+    // At 1 kHz the error is far above rounding: halving the substep divides it by ~16.
+    let mut c = paper_nonlinear(Signal::Sine(Sine::new(0.3, 20.0)));
+    c.timing.sample_period = 1e-3;
+    let steps = 5_000;
+    let reference = {
+        let mut r = with_engine(c.clone(), EngineChoice::Substepped);
+        r.timing.substeps = Substeps::Fixed(64);
+        Simulator::new(r).unwrap().run(steps)
+    };
+    let error = |s: u32| {
+        let mut e = with_engine(c.clone(), EngineChoice::Exponential);
+        e.timing.substeps = Substeps::Fixed(s);
+        let r = Simulator::new(e).unwrap().run(steps);
+        (0..steps).fold(0.0f64, |w, k| {
+            w.max((r.truth.motor_angle[k] - reference.truth.motor_angle[k]).abs())
+        })
+    };
+    let (e1, e2, e4) = (error(1), error(2), error(4));
+    println!("max |Δθ_m|: {e1:e} (1 substep), {e2:e} (2), {e4:e} (4)");
+    for (coarse, fine) in [(e1, e2), (e2, e4)] {
+        let ratio = coarse / fine;
+        assert!(
+            (10.0..24.0).contains(&ratio),
+            "error ratio {ratio} for a halved step (4th order: 16)"
+        );
+    }
+}
+
+#[test]
+fn through_a_contact_stop_the_exponential_engine_is_no_worse_than_rk4() {
+    // The tip driven into a stop (50 N·m/rad, 0.05 N·m·s/rad): the force has a kink at
+    // contact, where no fixed-step method keeps its order (RK4 at 16 and 64 substeps differ
+    // by 1.8e-5 rad). `Auto` keeps RK4 for stops; chosen explicitly, the exponential engine
+    // stays within 2x of RK4's own error at its automatic substeps (measured: 1.0x).
+    let mut c = paper_nonlinear(Signal::Constant(0.2));
+    c.external
+        .push(ExternalTorque::ContactStop(flexsense_sim::ContactStop {
+            mass: None,
+            angle: 0.2,
+            side: flexsense_sim::StopSide::Positive,
+            stiffness: 50.0,
+            damping: 0.05,
+        }));
+    let steps = 20_000;
+    let run = |engine, substeps| {
+        let mut c = with_engine(c.clone(), engine);
+        c.timing.substeps = substeps;
+        let mut sim = Simulator::new(c).unwrap();
+        (sim.run(steps), sim.engine_kind())
+    };
+    let (reference, _) = run(EngineChoice::Substepped, Substeps::Fixed(64));
+    let error = |r: &flexsense_sim::Record| {
+        (0..steps).fold(0.0f64, |w, k| {
+            (0..3).fold(w, |w, i| {
+                w.max((r.truth.angles[i][k] - reference.truth.angles[i][k]).abs())
+            })
+        })
+    };
+    let (rk, rk_kind) = run(EngineChoice::Auto, Substeps::Auto);
+    let (exp, exp_kind) = run(EngineChoice::Exponential, Substeps::Auto);
+    assert!(
+        matches!(rk_kind, EngineKind::Substepped { .. }),
+        "{rk_kind:?}"
+    );
+    let (e_rk, e_exp) = (error(&rk), error(&exp));
+    println!("contact stop: {rk_kind:?} {e_rk:e} rad, {exp_kind:?} {e_exp:e} rad");
+    assert!(e_exp < 2.0 * e_rk, "{e_exp:e} vs {e_rk:e}");
 }

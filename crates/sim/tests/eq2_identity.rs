@@ -134,8 +134,18 @@ fn check_derivatives(r: &Record, tol: f64) {
 }
 
 #[test]
+fn eq2_and_disturbance_identities_hold_nonlinear_exponential() {
+    let mut c = loaded(true);
+    c.engine = EngineChoice::Exponential;
+    let mut sim = Simulator::new(c.clone()).unwrap();
+    assert!(matches!(sim.engine_kind(), EngineKind::Exponential { .. }));
+    let r = sim.run(30_000);
+    check_identities(&c, &r);
+}
+
+#[test]
 fn eq2_and_disturbance_identities_hold_nonlinear_substepped() {
-    let c = loaded(true);
+    let c = loaded(true); // nonlinear: Auto picks RK4
     let mut sim = Simulator::new(c.clone()).unwrap();
     assert!(matches!(sim.engine_kind(), EngineKind::Substepped { .. }));
     let r = sim.run(30_000);

@@ -128,7 +128,23 @@ fn fixed_substeps_too_coarse_for_the_fastest_mode() {
 fn automatic_substeps_above_the_cap() {
     let mut c = base();
     c.chain.links[0].stiffness = 1e11; // 7e7 rad/s: under MAX_RATE, over the substep cap
-    c.actuator.friction.coulomb = 1e-3; // nonlinear: the substepped engine
+    c.actuator.friction.coulomb = 1e-3; // nonlinear
+    c.engine = EngineChoice::Substepped;
+    let e = refuse(c.clone());
+    assert!(matches!(e, SimError::TooManySubsteps { .. }), "{e}");
+    assert_message(&e, "timing.substeps", &["rad/s", "cap of 10000"]);
+    // The exponential engine integrates the stiff link exactly: only its nonlinear
+    // terms bound its step.
+    c.engine = EngineChoice::Exponential;
+    assert!(Simulator::new(c.clone()).is_ok());
+    // A stop stiff enough to need more than the cap is refused by it too.
+    c.external.push(ExternalTorque::ContactStop(ContactStop {
+        mass: None,
+        angle: 0.1,
+        side: flexsense_sim::StopSide::Positive,
+        stiffness: 1e12,
+        damping: 0.0,
+    }));
     let e = refuse(c);
     assert!(matches!(e, SimError::TooManySubsteps { .. }), "{e}");
     assert_message(&e, "timing.substeps", &["rad/s", "cap of 10000"]);
