@@ -2,6 +2,8 @@
 //! samples, same code path); malformed logs (`tests/malformed_logs/`) each give the located
 //! error listed here, never a panic; the `estimate` command's exit statuses.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -283,14 +285,9 @@ fn estimate_command_exit_statuses() {
     );
 
     let bad = Command::new(bin)
-        .args(["estimate", "--no-rerun", "--rig"])
-        .arg(logs.join("rig.toml"))
-        .arg("--unloaded")
-        .arg(logs.join("unloaded.csv"))
-        .arg("--rigid")
-        .arg(logs.join("rigid.csv"))
-        .arg("--run")
-        .arg(root().join("tests/malformed_logs/nan_velocity.csv"))
+        .args(common::estimate_shipped_logs(
+            &root().join("tests/malformed_logs/nan_velocity.csv"),
+        ))
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&bad.stderr);

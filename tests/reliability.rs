@@ -4,6 +4,8 @@
 //! field, a non-numeric merge cell, a viewer that does not answer, a log whose values
 //! make the estimators diverge, and no partial file after a failure.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -178,14 +180,7 @@ fn a_log_that_makes_the_estimators_diverge_is_refused_and_no_partial_file_is_lef
     std::fs::write(&run, huge).unwrap();
     let report = dir.path().join("out/report.json");
     let o = bin()
-        .args(["estimate", "--no-rerun", "--rig"])
-        .arg(logs.join("rig.toml"))
-        .arg("--unloaded")
-        .arg(logs.join("unloaded.csv"))
-        .arg("--rigid")
-        .arg(logs.join("rigid.csv"))
-        .arg("--run")
-        .arg(&run)
+        .args(common::estimate_shipped_logs(&run))
         .arg("--report")
         .arg(&report)
         .output()

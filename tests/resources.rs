@@ -2,6 +2,8 @@
 //! once hung, aborted or ate the machine: each must be refused within seconds with a
 //! message that names its field or file, never a panic, an abort or a hang.
 
+mod common;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -113,14 +115,8 @@ fn a_log_past_the_memory_limit_is_refused_at_its_row() {
     let o = c
         .arg(ADDRESS_SPACE)
         .arg(env!("CARGO_BIN_EXE_flexsense"))
-        .args(["--memory-limit", "0.005", "estimate", "--no-rerun", "--rig"])
-        .arg(logs.join("rig.toml"))
-        .arg("--unloaded")
-        .arg(logs.join("unloaded.csv"))
-        .arg("--rigid")
-        .arg(logs.join("rigid.csv"))
-        .arg("--run")
-        .arg(dir.path().join("run.csv"))
+        .args(["--memory-limit", "0.005"])
+        .args(common::estimate_shipped_logs(&dir.path().join("run.csv")))
         .env("NO_COLOR", "1")
         .output()
         .unwrap();

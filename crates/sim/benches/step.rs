@@ -3,6 +3,9 @@
 //! nonlinear plant on the exponential and the RK4 engine.
 #![allow(missing_docs)] // criterion_group!/criterion_main! generate undocumented public items
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -32,31 +35,10 @@ fn config(n: usize, nonlinear: bool, engine: EngineChoice) -> SimConfig {
     c
 }
 
-/// The `paper_*` scenarios' plant (`scenarios/paper_ivd_external_torque.toml`).
+/// The `paper_*` scenarios' plant (`scenarios/paper_ivd_external_torque.toml`), 10 kHz.
 fn paper(engine: EngineChoice) -> SimConfig {
-    let mut c = SimConfig::new(
-        Chain::paper_table1(8.433e-4),
-        Signal::Sine(Sine::new(0.3, 2.0)),
-    );
+    let mut c = common::paper_nonlinear(Signal::Sine(Sine::new(0.3, 2.0)));
     c.engine = engine;
-    let a = &mut c.actuator;
-    a.inertia = 2.4035e-5;
-    a.torque_constant = 0.0418;
-    a.ripple = vec![
-        Harmonic {
-            order: 6,
-            cos: 0.02,
-            sin: -0.012,
-        },
-        Harmonic {
-            order: 12,
-            cos: 0.006,
-            sin: 0.004,
-        },
-    ];
-    a.friction.viscous = 2e-5;
-    a.friction.coulomb = 1e-4;
-    a.friction.coulomb_velocity_scale = 0.1;
     c
 }
 

@@ -10,7 +10,7 @@
 
 mod common;
 
-use common::{dft, table1, with_engine};
+use common::{dft, paper_nonlinear, table1, with_engine};
 use flexsense_sim::signal::{MultisineAmplitude, MultisinePhases, Sine, Sweep};
 use flexsense_sim::{
     EngineChoice, EngineKind, ExternalTorque, Harmonic, Signal, SimConfig, Simulator, Substeps,
@@ -115,30 +115,6 @@ fn chirp_response_matches_impedance_frequency_response() {
     }
     assert!(checked > 1000, "only {checked} lines checked");
     assert!(worst < 2e-3, "worst relative FRF error {worst:e}");
-}
-
-/// The paper's true actuator (the shipped `paper_*` scenarios): +15 % inertia, ripple of
-/// orders 6 and 12, viscous and Coulomb friction; Table I's chain, 10 kHz.
-fn paper_nonlinear(input: Signal) -> SimConfig {
-    let mut c = table1(8.433e-4, 1e-4, input);
-    c.actuator.inertia = 2.4035e-5;
-    c.actuator.torque_constant = 0.0418;
-    c.actuator.ripple = vec![
-        Harmonic {
-            order: 6,
-            cos: 0.02,
-            sin: -0.012,
-        },
-        Harmonic {
-            order: 12,
-            cos: 0.006,
-            sin: 0.004,
-        },
-    ];
-    c.actuator.friction.viscous = 2e-5;
-    c.actuator.friction.coulomb = 1e-4;
-    c.actuator.friction.coulomb_velocity_scale = 0.1;
-    c
 }
 
 /// Max angle difference (rad) over `steps` samples between the exponential engine

@@ -14,6 +14,30 @@ pub fn table1(damping: f64, dt: f64, input: Signal) -> SimConfig {
     c
 }
 
+/// The paper's true actuator (the shipped `paper_*` scenarios): +15 % inertia, ripple of
+/// orders 6 and 12, viscous and Coulomb friction; Table I's chain, 10 kHz.
+pub fn paper_nonlinear(input: Signal) -> SimConfig {
+    let mut c = table1(8.433e-4, 1e-4, input);
+    c.actuator.inertia = 2.4035e-5;
+    c.actuator.torque_constant = 0.0418;
+    c.actuator.ripple = vec![
+        flexsense_sim::Harmonic {
+            order: 6,
+            cos: 0.02,
+            sin: -0.012,
+        },
+        flexsense_sim::Harmonic {
+            order: 12,
+            cos: 0.006,
+            sin: 0.004,
+        },
+    ];
+    c.actuator.friction.viscous = 2e-5;
+    c.actuator.friction.coulomb = 1e-4;
+    c.actuator.friction.coulomb_velocity_scale = 0.1;
+    c
+}
+
 /// Same configuration, forced engine.
 pub fn with_engine(mut c: SimConfig, e: EngineChoice) -> SimConfig {
     c.engine = e;
