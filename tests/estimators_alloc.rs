@@ -2,11 +2,11 @@
 //! torque) allocates nothing per sample: a counting global allocator sees zero
 //! allocations over 10 000 steps after construction, for n = 3 and n = 10.
 // A counting `GlobalAlloc` must implement an unsafe trait; it only forwards to
-// the system allocator and bumps an atomic counter.
+// the system allocator and bumps a per-thread counter.
 #![allow(unsafe_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use flexsense_estimators::actuator_identification::{ActuatorReport, Basis, Regressor};
 use flexsense_estimators::disturbance_observer::ObserverConfig;
@@ -17,18 +17,31 @@ use flexsense_estimators::sample::MeasuredSample;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    /// Allocations made by this thread: the test harness's other threads (timers,
+    /// output capture) may allocate while the pipeline steps, and must not count.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    // `try_with`: a thread being torn down has no thread-locals left; not ours to count.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -69,12 +82,12 @@ fn pipeline_step_allocates_nothing() {
                 }
             })
             .collect();
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        let before = allocations();
         let mut acc = 0.0;
         for s in &samples {
             acc += p.step(s).external_torque;
         }
-        let after = ALLOCATIONS.load(Ordering::Relaxed);
+        let after = allocations();
         assert!(acc.is_finite());
         println!("n = {n}: {} allocations in 10 000 steps", after - before);
         assert_eq!(after - before, 0, "n = {n}");
