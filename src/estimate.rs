@@ -202,7 +202,7 @@ pub fn estimate_logs_streaming(
         chain,
     };
     let (parameters, mut reports) =
-        estimation::identification_results(&identified, est.kalman_frequency, &setup.model);
+        estimation::identification_results(&identified, &est.tuned, &setup.model);
     let mut data = RunData {
         scenario: rig.name.clone(),
         time: est.time.clone(),

@@ -27,6 +27,8 @@ use flexsense_estimators::fullband_identification::{
     chain_resonances,
 };
 use flexsense_estimators::kalman::{KalmanConfig, KalmanEstimator};
+use flexsense_estimators::kalman_tuning::{TorqueFamily, TuningSearch, tune_by_likelihood};
+use flexsense_estimators::momentum_observer::{MomentumObserver, MomentumOrder};
 use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
 use flexsense_estimators::rigid_motion::RigidMotion;
 use flexsense_estimators::sample::MeasuredSample;
@@ -542,9 +544,11 @@ pub struct Estimation {
     pub q: LowPass,
     /// The chain observers' differentiator.
     pub differentiator: Differentiator,
-    /// The external torque's frequency the Kalman method found and used, rad/s
-    /// (`torque_model = "harmonic_detect"`; 0: none found, the constant-rate pass kept).
-    pub kalman_frequency: Option<f64>,
+    /// The settings the methods chose for themselves on this run, as parameter rows
+    /// (method and name): the Kalman method's detected `torque_frequency`, rad/s
+    /// (`torque_model = "harmonic_detect"`; 0: none found, the constant-rate pass
+    /// kept), the momentum observers' `gain`, rad/s (with how it was chosen).
+    pub tuned: Vec<ParameterResult>,
     /// Methods left out, and why (e.g. no k for the chain observers).
     pub warnings: Vec<String>,
 }
@@ -693,7 +697,30 @@ pub fn run_estimators(
     } else {
         None
     };
+    let mut tuned = Vec::new();
+    let mut momentum = Vec::new();
+    for (method, order) in [
+        (Method::Momentum, MomentumOrder::First),
+        (Method::Momentum2, MomentumOrder::Second),
+    ] {
+        if n == 0 || !settings.has(method) {
+            continue;
+        }
+        match momentum_observer(setup, actuator, choice, total_inertia, order) {
+            Ok((observer, note)) => {
+                tuned.push(
+                    ParameterResult::new("gain", method.as_str(), None, observer.gain(), None)
+                        .with_identified(true, Some(note)),
+                );
+                momentum.push((method, observer, Vec::with_capacity(len + 1)));
+            }
+            Err(e) => warnings.push(format!("method \"{method}\" left out: {e:#}")),
+        }
+    }
     for s in run {
+        for (_, observer, out) in momentum.iter_mut() {
+            out.push(observer.step(s));
+        }
         let r = reflected.step(s);
         tau_ref.push(r.reflected_torque);
         inputs.push(ChainInput {
@@ -741,6 +768,9 @@ pub fn run_estimators(
             "N·m",
             shift(&rigid_out),
         ));
+    }
+    for (method, _, out) in &momentum {
+        channels.push(est("external_torque", method.as_str(), "N·m", shift(out)));
     }
     let differentiator = settings.differentiator;
     let chain_methods = settings.has(Method::Paper) || settings.has(Method::Kalman);
@@ -832,7 +862,6 @@ pub fn run_estimators(
             )),
         }
     }
-    let mut kalman_frequency = None;
     if let (true, Some(params)) = (settings.has(Method::Kalman), chain) {
         // The filtered state x̂_{k|k} refers to t_k; its torque is the one held over
         // [t_{k-1}, t_k) (the last the encoder has seen): shifted like the observers'.
@@ -844,13 +873,70 @@ pub fn run_estimators(
             tuning: kalman.tuning,
             gain: kalman.gain,
         };
-        let out = match kalman.detect_frequency_after {
-            None => KalmanEstimator::new(config, actuator).map(|mut k| k.filter(run)),
+        let config = match kalman.tune_after {
+            None => Ok(config),
             Some(skip) => {
+                let skip = ((skip / dt).round() as usize).min(run.len());
+                tune_by_likelihood(&config, actuator, run, &TuningSearch::new(skip)).map(|t| {
+                    let c = t.chosen;
+                    let name = match c.family {
+                        TorqueFamily::RandomWalk => "torque_rate",
+                        TorqueFamily::ConstantRate | TorqueFamily::Harmonic => {
+                            "torque_acceleration"
+                        }
+                    };
+                    let how = format!(
+                        "{} model by the innovation likelihood over {} samples ({} evaluations; NIS {:.3})",
+                        c.family.as_str(),
+                        t.samples,
+                        t.evaluated.len(),
+                        c.nis
+                    );
+                    if t.at_range_edge {
+                        // The range, not the data, chose it: keep the configured tuning.
+                        warnings.push(format!(
+                            "kalman: the innovation likelihood is largest at the edge of the searched range ({} {name} = {:.3e} {}): the measurements do not pin the torque model (innovations dominated by what the model leaves out?); the configured tuning is used instead",
+                            c.family.as_str(),
+                            c.intensity,
+                            c.family.unit()
+                        ));
+                        tuned.push(
+                            ParameterResult::new(name, Method::Kalman.as_str(), None, c.intensity, None)
+                                .with_identified(false, Some(format!("{how}; at the range edge, not used"))),
+                        );
+                        return config;
+                    }
+                    tuned.push(
+                        ParameterResult::new(name, Method::Kalman.as_str(), None, c.intensity, None)
+                            .with_identified(true, Some(how)),
+                    );
+                    if c.family == TorqueFamily::Harmonic {
+                        tuned.push(ParameterResult::new(
+                            "torque_frequency",
+                            Method::Kalman.as_str(),
+                            None,
+                            c.frequency,
+                            None,
+                        ));
+                    }
+                    t.config
+                })
+            }
+        };
+        let out = match (config, kalman.detect_frequency_after) {
+            (Err(e), _) => Err(e),
+            (Ok(config), None) => KalmanEstimator::new(config, actuator).map(|mut k| k.filter(run)),
+            (Ok(config), Some(skip)) => {
                 let skip = ((skip / dt).round() as usize).min(run.len());
                 KalmanEstimator::filter_detecting_frequency(&config, actuator, run, skip).map(
                     |(out, w)| {
-                        kalman_frequency = Some(w);
+                        tuned.push(ParameterResult::new(
+                            "torque_frequency",
+                            Method::Kalman.as_str(),
+                            None,
+                            w,
+                            None,
+                        ));
                         out
                     },
                 )
@@ -930,9 +1016,58 @@ pub fn run_estimators(
         channels,
         q,
         differentiator,
-        kalman_frequency,
+        tuned,
         warnings,
     })
+}
+
+/// A momentum observer of `order` on the main run's observer settings, with the
+/// scenario's gain or the rule's gain from the first free-motor mode of the chain the
+/// estimators use; and how the gain was chosen.
+fn momentum_observer(
+    setup: &Setup,
+    actuator: &ActuatorReport,
+    choice: &ChainChoice,
+    total_inertia: f64,
+    order: MomentumOrder,
+) -> Result<(MomentumObserver, String)> {
+    let dt = setup.sample_period;
+    let (gain, note) = match setup.estimators.momentum_gain {
+        Some(g) => (g, "estimators.momentum_gain_rad_per_s".to_owned()),
+        None => {
+            let params = choice.params.as_ref().context(
+                "no chain stiffness to place its gain below the first mode (set estimators.momentum_gain_rad_per_s)",
+            )?;
+            let (free, _) = chain_resonances(actuator.rotor_inertia(), params);
+            let w1 = free
+                .first()
+                .copied()
+                .filter(|w| w.is_finite() && *w > 0.0)
+                .context(
+                    "the chain has no finite first mode (set estimators.momentum_gain_rad_per_s)",
+                )?;
+            let g = MomentumObserver::suggested_gain(w1, order, dt)?;
+            let rule = match order {
+                MomentumOrder::First => "ω_1/3",
+                MomentumOrder::Second => "ω_1",
+            };
+            (
+                g,
+                format!(
+                    "{rule}, at most a fifth of Nyquist; ω_1 = {w1:.4} rad/s, the first free-motor mode (k from {})",
+                    choice.stiffness_from
+                ),
+            )
+        }
+    };
+    let observer = ObserverConfig {
+        bandwidth: gain,
+        ..identification_observer(setup)
+    };
+    Ok((
+        MomentumObserver::new(observer, actuator, total_inertia, gain, order)?,
+        note,
+    ))
 }
 
 /// What the identification phases produced, in one place for the tables and reports.
@@ -956,7 +1091,7 @@ fn fenced(s: &str) -> String {
 /// with the model's values beside them, and the report texts of the identification phases.
 pub fn identification_results(
     id: &Identified,
-    kalman_frequency: Option<f64>,
+    tuned: &[ParameterResult],
     model: &Model,
 ) -> (Vec<ParameterResult>, Vec<TextReport>) {
     let mut parameters = Vec::new();
@@ -1002,15 +1137,6 @@ pub fn identification_results(
             title: "Actuator identification".into(),
             markdown: fenced(&actuator.to_string()),
         });
-    }
-    if let Some(w) = kalman_frequency {
-        parameters.push(ParameterResult::new(
-            "torque_frequency",
-            Method::Kalman.as_str(),
-            None,
-            w,
-            None,
-        ));
     }
     let prior_k = model
         .stiffness_prior
@@ -1172,6 +1298,7 @@ pub fn identification_results(
             markdown: s,
         });
     }
+    parameters.extend(tuned.iter().cloned());
     (parameters, reports)
 }
 

@@ -23,10 +23,17 @@ pub struct EstimatorsSection {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub differentiator: Option<DifferentiatorSpec>,
     /// Methods to run: `"paper"` (chain observers, eq. 31-37), `"rigid"` (the rigid
-    /// baseline), `"rigid_motion"` (the centroid estimate of eq. 26) and `"kalman"` (the
-    /// Kalman external-torque estimator). Default: paper and rigid.
+    /// baseline), `"rigid_motion"` (the centroid estimate of eq. 26), `"kalman"` (the
+    /// Kalman external-torque estimator), `"momentum"` and `"momentum2"` (the
+    /// generalized momentum observer on the rigid chain, first and second order).
+    /// Default: paper and rigid.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub methods: Option<Vec<String>>,
+    /// Gain of `"momentum"` and `"momentum2"`, rad/s. Default: `ω_1/3` (first order)
+    /// or `ω_1` (second order), `ω_1` the first free-motor mode of the chain the
+    /// estimators use, at most a fifth of the Nyquist rate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub momentum_gain_rad_per_s: Option<f64>,
     /// Tuning of the `"kalman"` method.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kalman: Option<KalmanSpec>,
@@ -37,6 +44,8 @@ pub struct EstimatorsSection {
 #[serde(deny_unknown_fields)]
 pub struct KalmanSpec {
     /// `"constant_rate"` (default: `τ̈_ext = w`), `"random_walk"` (`τ̇_ext = w`),
+    /// `"likelihood"` (one of the two and its intensity chosen by the innovation
+    /// likelihood of the run's own measurements),
     /// `{ harmonic_rad_per_s = ω_0 }` (`τ̈_ext = -ω_0² τ_ext + w`: a sine at a known frequency)
     /// or `"harmonic_detect"` (the harmonic model at a frequency found in the record).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -71,7 +80,7 @@ pub struct KalmanSpec {
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum TorqueModelSpec {
-    /// `"random_walk"`, `"constant_rate"` or `"harmonic_detect"`.
+    /// `"random_walk"`, `"constant_rate"`, `"harmonic_detect"` or `"likelihood"`.
     Word(TorqueModelWord),
     /// A harmonic model at a known frequency.
     Harmonic {
@@ -92,6 +101,11 @@ pub enum TorqueModelWord {
     /// constant-rate model, then the harmonic model at the strongest line of its
     /// torque estimate after the settling window (offline; for periodic torques).
     HarmonicDetect,
+    /// The model and its intensity chosen by the innovation likelihood of the main
+    /// run's own measurements after the settling window (offline; random walk or
+    /// constant rate, `torque_rate`/`torque_acceleration` searched over wide ranges;
+    /// the choice is reported as `kalman` parameter rows).
+    Likelihood,
 }
 
 /// Kalman gain.
@@ -240,11 +254,29 @@ pub fn validate(
         None => vec![Method::Paper, Method::Rigid],
     };
     let kalman = kalman_plan(src, e.kalman.as_ref(), model, masses, run_settle)?;
+    let momentum_gain = match e.momentum_gain_rad_per_s {
+        None => None,
+        Some(g) => {
+            let here = "estimators.momentum_gain_rad_per_s";
+            let g = positive(src, here, g)?;
+            if g * dt > 1.0 {
+                return Err(src.field_error(
+                    here,
+                    format!(
+                        "{g} rad/s is above the control rate's reach (K·dt = {:.3} > 1)",
+                        g * dt
+                    ),
+                ));
+            }
+            Some(g)
+        }
+    };
     Ok(EstimatorSettings {
         bandwidth,
         differentiator,
         methods,
         kalman,
+        momentum_gain,
     })
 }
 
@@ -268,7 +300,9 @@ fn kalman_plan(
     let torque_model = match k.torque_model {
         None
         | Some(TorqueModelSpec::Word(
-            TorqueModelWord::ConstantRate | TorqueModelWord::HarmonicDetect,
+            TorqueModelWord::ConstantRate
+            | TorqueModelWord::HarmonicDetect
+            | TorqueModelWord::Likelihood,
         )) => TorqueModel::Harmonic {
             frequency: 0.0,
             torque_acceleration: acceleration,
@@ -331,6 +365,11 @@ fn kalman_plan(
             Some(TorqueModelSpec::Word(TorqueModelWord::HarmonicDetect))
         )
         .then_some(run_settle),
+        tune_after: matches!(
+            k.torque_model,
+            Some(TorqueModelSpec::Word(TorqueModelWord::Likelihood))
+        )
+        .then_some(run_settle),
     })
 }
 
@@ -348,7 +387,9 @@ pub fn section_of(s: &EstimatorSettings) -> EstimatorsSection {
             frequency,
             torque_acceleration,
         } => {
-            let model = if k.detect_frequency_after.is_some() {
+            let model = if k.tune_after.is_some() {
+                TorqueModelSpec::Word(TorqueModelWord::Likelihood)
+            } else if k.detect_frequency_after.is_some() {
                 TorqueModelSpec::Word(TorqueModelWord::HarmonicDetect)
             } else if frequency == 0.0 {
                 TorqueModelSpec::Word(TorqueModelWord::ConstantRate)
@@ -374,6 +415,7 @@ pub fn section_of(s: &EstimatorSettings) -> EstimatorsSection {
             }
         }),
         methods: Some(s.methods.iter().map(|m| m.as_str().to_owned()).collect()),
+        momentum_gain_rad_per_s: s.momentum_gain,
         kalman: Some(KalmanSpec {
             torque_model: Some(torque_model),
             torque_rate_nm_per_s: rate,

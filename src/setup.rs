@@ -197,6 +197,9 @@ pub struct KalmanPlan {
     /// `Some(skip)`: detect the torque's frequency after `skip` s and run the harmonic
     /// model at it (`torque_model = "harmonic_detect"`); `None`: `tuning` as it is.
     pub detect_frequency_after: Option<f64>,
+    /// `Some(skip)`: choose the torque model and its intensity by the innovation
+    /// likelihood after `skip` s (`torque_model = "likelihood"`); `None`: as given.
+    pub tune_after: Option<f64>,
 }
 
 impl KalmanPlan {
@@ -220,6 +223,9 @@ pub struct EstimatorSettings {
     pub methods: Vec<Method>,
     /// Settings of `kalman`.
     pub kalman: KalmanPlan,
+    /// The gain of `momentum` and `momentum2`, rad/s (`None`: the rule of
+    /// [`flexsense_estimators::momentum_observer::MomentumObserver::suggested_gain`]).
+    pub momentum_gain: Option<f64>,
 }
 
 impl EstimatorSettings {
@@ -243,6 +249,10 @@ pub enum Method {
     RigidMotion,
     /// `kalman`: the Kalman external-torque estimator.
     Kalman,
+    /// `momentum`: the first-order generalized momentum observer on the rigid chain.
+    Momentum,
+    /// `momentum2`: its critically damped second-order variant.
+    Momentum2,
 }
 
 /// The label of the reflected-torque observer's outputs (it always runs).
@@ -258,11 +268,13 @@ pub const FILTERED_LABELS: [&str; 3] = [
 
 impl Method {
     /// Every method, in the order the report lists them.
-    pub const ALL: [Method; 4] = [
+    pub const ALL: [Method; 6] = [
         Method::Paper,
         Method::Rigid,
         Method::RigidMotion,
         Method::Kalman,
+        Method::Momentum,
+        Method::Momentum2,
     ];
 
     /// The name in scenario and rig files and the label of the method's outputs.
@@ -272,6 +284,8 @@ impl Method {
             Method::Rigid => "rigid",
             Method::RigidMotion => "rigid_motion",
             Method::Kalman => "kalman",
+            Method::Momentum => "momentum",
+            Method::Momentum2 => "momentum2",
         }
     }
 
@@ -283,7 +297,10 @@ impl Method {
 
     /// True for the naive baselines, drawn apart from the estimates in the recording.
     pub const fn is_baseline(self) -> bool {
-        matches!(self, Method::Rigid | Method::RigidMotion)
+        matches!(
+            self,
+            Method::Rigid | Method::RigidMotion | Method::Momentum | Method::Momentum2
+        )
     }
 
     /// The names of every method, for messages.

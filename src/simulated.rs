@@ -356,7 +356,7 @@ pub fn execute_streaming(
         chain,
     };
     let (mut parameters, mut reports) =
-        estimation::identification_results(&identified, est.kalman_frequency, &setup.model);
+        estimation::identification_results(&identified, &est.tuned, &setup.model);
     let truth = PlantTruth {
         actuator: &run_cfg.actuator,
         nominal: &run_cfg.nominal,

@@ -37,12 +37,7 @@ const DAMPING: f64 = 8.433e-4;
 const SETTLE: usize = 2000;
 
 fn chain() -> ChainParameters {
-    let c = Chain::paper_table1(DAMPING);
-    ChainParameters {
-        inertias: c.inertias.clone(),
-        stiffness: c.links.iter().map(|l| l.stiffness).collect(),
-        damping: c.links.iter().map(|l| l.damping).collect(),
-    }
+    table1_chain_parameters(DAMPING)
 }
 
 /// Simulate a sine torque `amplitude·sin(ω t)` on mass 3 and run the filter.

@@ -13,6 +13,7 @@ use flexsense_estimators::actuator_identification::{
     ActuatorIdentification, ActuatorReport, Anchor,
 };
 use flexsense_estimators::disturbance_observer::ObserverConfig;
+use flexsense_estimators::flexible_motion_observer::ChainParameters;
 use flexsense_sim::{Chain, Sensors, Signal, SimConfig, Substeps, Timing, VelocityMeasurement};
 
 /// `lab` control period, s.
@@ -60,4 +61,15 @@ pub fn identify_actuator() -> ActuatorReport {
         .anchor(Anchor::NominalTorqueConstant)
         .identify(&measured(&rec))
         .expect("identification of the unloaded actuator")
+}
+
+/// The paper's Table I chain at damping `damping` (N·m·s/rad), as the estimators'
+/// chain parameters (the truth: these tests do not identify the chain).
+pub fn table1_chain_parameters(damping: f64) -> ChainParameters {
+    let c = Chain::paper_table1(damping);
+    ChainParameters {
+        inertias: c.inertias.clone(),
+        stiffness: c.links.iter().map(|l| l.stiffness).collect(),
+        damping: c.links.iter().map(|l| l.damping).collect(),
+    }
 }

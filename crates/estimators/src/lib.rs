@@ -20,6 +20,8 @@
 //! | 6 | [`flexible_motion_observer::FlexibleMotionObserver`], [`flexible_motion_observer::observe_offline`] | eq. 31-36 | streaming / offline |
 //! | 7 | [`external_torque::chain_external_torque`], [`external_torque::RigidBaseline`] | eq. 37, baseline | streaming |
 //! | all | [`pipeline::Pipeline`] (steps 1, 3, 6, 7) | Fig. 3 | streaming |
+//! | baseline | [`momentum_observer::MomentumObserver`] (generalized momentum observer on the rigid chain, 1st/2nd order) | — | streaming |
+//! | beyond | [`kalman::KalmanEstimator`], tuned by [`kalman_tuning::tune_by_likelihood`] | — | streaming / offline |
 //! | fits | [`fit::least_squares`] → [`fit::LeastSquaresReport`] | eq. 21, 30 | offline |
 //!
 //! Every streaming estimator has `step(&mut self, sample) -> estimate`,
@@ -178,6 +180,8 @@ pub mod fit;
 pub mod flexible_motion_observer;
 pub mod fullband_identification;
 pub mod kalman;
+pub mod kalman_tuning;
+pub mod momentum_observer;
 pub mod pipeline;
 pub mod reflected_torque_observer;
 pub mod rigid_motion;

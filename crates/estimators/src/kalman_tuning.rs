@@ -1,0 +1,406 @@
+//! Tuning the Kalman estimator from the run's own measurements: the external
+//! torque's process-noise intensity and its model chosen by the innovation
+//! likelihood, offline. No truth is used, so it runs on rig logs as on
+//! simulated runs.
+//!
+//! For a steady-state filter the innovations `e_k = y_k - ŷ_{k|k-1}` of a
+//! model that describes the data are white with the variance `S = C P Cᵀ + R`
+//! the Riccati equation predicts, and the log-likelihood of the record is
+//!
+//! ```text
+//! ℓ = -½ Σ_k (ln 2πS + e_k²/S)      (k after the settling samples)
+//! ```
+//!
+//! Too little process noise makes the filter lag the torque, so the
+//! innovations grow beyond `S`; too much makes `S` large for innovations that
+//! stay small: `ℓ` peaks between the two. [`tune_by_likelihood`] evaluates `ℓ`
+//! on a log grid of the intensity (half a decade apart) for every
+//! [`TorqueFamily`] asked for, refines the best grid point by golden-section
+//! search on the log intensity, and keeps the family and intensity with the
+//! largest `ℓ` (each family has one free parameter, so the likelihoods compare
+//! directly). It reports every evaluation, whether the maximum sits at the edge
+//! of the searched range (then the range, not the data, chose it), and the mean
+//! normalized innovation squared `NIS = mean(e²/S)`, which is 1 for a filter
+//! whose covariance matches its errors.
+//!
+//! The other settings (current noise, the model-torque floor, the encoder)
+//! stay as configured: they come from the sensors' datasheet.
+
+use crate::actuator_identification::ActuatorReport;
+use crate::error::EstimatorError;
+use crate::kalman::{
+    GainMode, KalmanConfig, KalmanError, KalmanEstimator, TorqueModel, dominant_frequency,
+};
+use crate::sample::MeasuredSample;
+
+/// An external-torque model whose one intensity is tuned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TorqueFamily {
+    /// [`TorqueModel::RandomWalk`]; the intensity is `torque_rate`, N·m/s.
+    RandomWalk,
+    /// [`TorqueModel::Harmonic`] at `ω_0 = 0` (integrated random walk); the
+    /// intensity is `torque_acceleration`, N·m/s².
+    ConstantRate,
+    /// [`TorqueModel::Harmonic`] at the [`dominant_frequency`] of the best
+    /// constant-rate filter's torque estimate (searched only with
+    /// `ConstantRate`, after it); the intensity is `torque_acceleration`, N·m/s².
+    Harmonic,
+}
+
+impl TorqueFamily {
+    /// The name scenario files use.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            TorqueFamily::RandomWalk => "random_walk",
+            TorqueFamily::ConstantRate => "constant_rate",
+            TorqueFamily::Harmonic => "harmonic",
+        }
+    }
+
+    /// The model at `intensity` (and `frequency`, rad/s, for `Harmonic`; ignored otherwise).
+    pub fn model(self, intensity: f64, frequency: f64) -> TorqueModel {
+        match self {
+            TorqueFamily::RandomWalk => TorqueModel::RandomWalk {
+                torque_rate: intensity,
+            },
+            TorqueFamily::ConstantRate => TorqueModel::Harmonic {
+                frequency: 0.0,
+                torque_acceleration: intensity,
+            },
+            TorqueFamily::Harmonic => TorqueModel::Harmonic {
+                frequency,
+                torque_acceleration: intensity,
+            },
+        }
+    }
+
+    /// The intensity's unit.
+    pub const fn unit(self) -> &'static str {
+        match self {
+            TorqueFamily::RandomWalk => "N·m/s",
+            TorqueFamily::ConstantRate | TorqueFamily::Harmonic => "N·m/s²",
+        }
+    }
+}
+
+/// What to search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TuningSearch {
+    /// The families to compare (at least one).
+    pub families: Vec<TorqueFamily>,
+    /// Search range of `torque_rate`, N·m/s (`lo < hi`, both > 0).
+    pub rate_range: (f64, f64),
+    /// Search range of `torque_acceleration`, N·m/s² (`lo < hi`, both > 0).
+    pub acceleration_range: (f64, f64),
+    /// Samples at the start of the record left out of `ℓ` (the filter's start-up).
+    pub skip: usize,
+    /// Golden-section steps after the grid (each narrows the bracket by 0.618).
+    pub refinements: usize,
+}
+
+impl TuningSearch {
+    /// All three families over wide ranges: `torque_rate` 1e-4..1e3 N·m/s,
+    /// `torque_acceleration` 1e-3..1e5 N·m/s² (a 0.01 N·m sine at 2 rad/s needs
+    /// 0.02 N·m/s and 0.04 N·m/s²; a 0.05 N·m pulse of 50 ms about 1 N·m/s and 20 N·m/s²),
+    /// 8 golden-section steps.
+    pub fn new(skip: usize) -> Self {
+        Self {
+            families: vec![
+                TorqueFamily::RandomWalk,
+                TorqueFamily::ConstantRate,
+                TorqueFamily::Harmonic,
+            ],
+            rate_range: (1e-4, 1e3),
+            acceleration_range: (1e-3, 1e5),
+            skip,
+            refinements: 8,
+        }
+    }
+}
+
+/// One evaluated candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// The family.
+    pub family: TorqueFamily,
+    /// Its intensity (unit: [`TorqueFamily::unit`]).
+    pub intensity: f64,
+    /// The harmonic model's frequency, rad/s (0 for the other families).
+    pub frequency: f64,
+    /// Mean log-likelihood per sample, `ℓ / samples` (`-∞` when the filter could not be built).
+    pub log_likelihood: f64,
+    /// Mean normalized innovation squared `e²/S` (1 for a consistent filter).
+    pub nis: f64,
+}
+
+/// The outcome of [`tune_by_likelihood`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TuningReport {
+    /// The configuration with the chosen model (everything else as given).
+    pub config: KalmanConfig,
+    /// The chosen candidate.
+    pub chosen: Candidate,
+    /// True when the chosen intensity is the end of its search range.
+    pub at_range_edge: bool,
+    /// Every evaluation, in order.
+    pub evaluated: Vec<Candidate>,
+    /// Samples `ℓ` was summed over.
+    pub samples: usize,
+}
+
+impl std::fmt::Display for TuningReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let c = &self.chosen;
+        writeln!(
+            f,
+            "Kalman tuning by innovation likelihood ({} samples, {} evaluations):",
+            self.samples,
+            self.evaluated.len()
+        )?;
+        writeln!(
+            f,
+            "  chosen: {}{} at {:.4e} {} (mean log-likelihood {:.6}, NIS {:.3}){}",
+            c.family.as_str(),
+            at_frequency(c),
+            c.intensity,
+            c.family.unit(),
+            c.log_likelihood,
+            c.nis,
+            if self.at_range_edge {
+                " — at the edge of the searched range"
+            } else {
+                ""
+            }
+        )?;
+        for family in [
+            TorqueFamily::RandomWalk,
+            TorqueFamily::ConstantRate,
+            TorqueFamily::Harmonic,
+        ] {
+            if let Some(best) = self
+                .evaluated
+                .iter()
+                .filter(|e| e.family == family)
+                .max_by(|a, b| a.log_likelihood.total_cmp(&b.log_likelihood))
+            {
+                writeln!(
+                    f,
+                    "  best {}{}: {:.4e} {} (mean log-likelihood {:.6}, NIS {:.3})",
+                    family.as_str(),
+                    at_frequency(best),
+                    best.intensity,
+                    family.unit(),
+                    best.log_likelihood,
+                    best.nis
+                )?;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn at_frequency(c: &Candidate) -> String {
+    if c.family == TorqueFamily::Harmonic {
+        format!(" at {:.4} rad/s", c.frequency)
+    } else {
+        String::new()
+    }
+}
+
+/// Mean log-likelihood and NIS of a record under `config` (steady-state gain).
+/// `None` when the filter cannot be built (its Riccati equation does not converge).
+fn evaluate(
+    config: &KalmanConfig,
+    report: &ActuatorReport,
+    record: &[MeasuredSample],
+    skip: usize,
+) -> Result<Option<(f64, f64)>, KalmanError> {
+    let mut kf = match KalmanEstimator::new(config.clone(), report) {
+        Ok(k) => k,
+        Err(KalmanError::RiccatiNotConverged { .. }) => return Ok(None),
+        Err(e) => return Err(e),
+    };
+    let s = kf.steady_state_covariance()[(0, 0)] + kf.model().measurement_variance;
+    let (mut sum_e2, mut count) = (0.0, 0usize);
+    for (k, sample) in record.iter().enumerate() {
+        let e = kf.step(sample).innovation;
+        if k >= skip {
+            sum_e2 += e * e;
+            count += 1;
+        }
+    }
+    let nis = sum_e2 / s / count as f64;
+    let ll = -0.5 * ((std::f64::consts::TAU * s).ln() + nis);
+    Ok(ll.is_finite().then_some((ll, nis)))
+}
+
+/// The log10 intensity maximizing `f` over `range`: a half-decade grid, then
+/// golden-section steps around the best grid point. Returns it and whether it is
+/// an end of the range.
+fn maximize(
+    f: &mut dyn FnMut(f64) -> Result<f64, KalmanError>,
+    (lo, hi): (f64, f64),
+    refinements: usize,
+) -> Result<(f64, bool), KalmanError> {
+    let (a, b) = (lo.log10(), hi.log10());
+    let points = ((b - a) / 0.5).ceil().max(1.0) as usize + 1;
+    let grid: Vec<f64> = (0..points)
+        .map(|j| a + (b - a) * j as f64 / (points - 1) as f64)
+        .collect();
+    let mut values = Vec::with_capacity(points);
+    for &g in &grid {
+        values.push(f(g)?);
+    }
+    let j = (0..points)
+        .max_by(|&x, &y| values[x].total_cmp(&values[y]))
+        .expect("at least two grid points");
+    let (mut x_best, mut f_best) = (grid[j], values[j]);
+    let edge = (j == 0 || j == points - 1) && f_best.is_finite();
+    if edge || !f_best.is_finite() {
+        return Ok((x_best, edge));
+    }
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut l, mut r) = (grid[j - 1], grid[j + 1]);
+    let mut c = r - phi * (r - l);
+    let mut d = l + phi * (r - l);
+    let mut fc = f(c)?;
+    let mut fd = f(d)?;
+    for _ in 0..refinements {
+        if fc >= fd {
+            r = d;
+            d = c;
+            fd = fc;
+            c = r - phi * (r - l);
+            fc = f(c)?;
+        } else {
+            l = c;
+            c = d;
+            fc = fd;
+            d = l + phi * (r - l);
+            fd = f(d)?;
+        }
+    }
+    for (x, v) in [(c, fc), (d, fd)] {
+        if v > f_best {
+            (x_best, f_best) = (x, v);
+        }
+    }
+    Ok((x_best, false))
+}
+
+fn check_range(name: &'static str, (lo, hi): (f64, f64)) -> Result<(), EstimatorError> {
+    if lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo {
+        Ok(())
+    } else {
+        Err(EstimatorError::InvalidParameter {
+            name,
+            value: if lo.is_finite() && lo > 0.0 { hi } else { lo },
+            requirement: "a range 0 < lo < hi, finite",
+        })
+    }
+}
+
+/// Choose the external-torque model and intensity of `config` by the
+/// innovation likelihood of `record` (module docs). The search always uses the
+/// steady-state gain; the returned configuration keeps `config.gain`.
+pub fn tune_by_likelihood(
+    config: &KalmanConfig,
+    report: &ActuatorReport,
+    record: &[MeasuredSample],
+    search: &TuningSearch,
+) -> Result<TuningReport, KalmanError> {
+    if search.families.is_empty() {
+        return Err(EstimatorError::Unsupported(
+            "the Kalman tuning search needs at least one torque model",
+        )
+        .into());
+    }
+    check_range("torque rate search range", search.rate_range)?;
+    check_range(
+        "torque acceleration search range",
+        search.acceleration_range,
+    )?;
+    let samples = record.len().saturating_sub(search.skip);
+    if samples < 16 {
+        return Err(EstimatorError::RecordTooShort {
+            needed: search.skip + 16,
+            got: record.len(),
+        }
+        .into());
+    }
+    let mut steady = config.clone();
+    steady.gain = GainMode::SteadyState;
+    let mut evaluated: Vec<Candidate> = Vec::new();
+    let mut best: Option<(Candidate, bool)> = None;
+    let mut best_constant_rate: Option<Candidate> = None;
+    for &family in &search.families {
+        let frequency = match family {
+            TorqueFamily::Harmonic => {
+                // The line of the best constant-rate filter's estimate.
+                let Some(c) = best_constant_rate else {
+                    continue;
+                };
+                steady.tuning.torque_model = TorqueFamily::ConstantRate.model(c.intensity, 0.0);
+                let tau: Vec<f64> = KalmanEstimator::new(steady.clone(), report)?
+                    .filter(record)
+                    .iter()
+                    .map(|e| e.external_torque)
+                    .collect();
+                match dominant_frequency(&tau, config.sample_period, search.skip) {
+                    Some(w) if w > 0.0 => w,
+                    _ => continue,
+                }
+            }
+            _ => 0.0,
+        };
+        let range = match family {
+            TorqueFamily::RandomWalk => search.rate_range,
+            TorqueFamily::ConstantRate | TorqueFamily::Harmonic => search.acceleration_range,
+        };
+        let mut eval = |log_i: f64| -> Result<f64, KalmanError> {
+            let intensity = 10f64.powf(log_i);
+            steady.tuning.torque_model = family.model(intensity, frequency);
+            let (ll, nis) = evaluate(&steady, report, record, search.skip)?
+                .unwrap_or((f64::NEG_INFINITY, f64::NAN));
+            evaluated.push(Candidate {
+                family,
+                intensity,
+                frequency,
+                log_likelihood: ll,
+                nis,
+            });
+            Ok(ll)
+        };
+        let (x_best, edge) = maximize(&mut eval, range, search.refinements)?;
+        let candidate = *evaluated
+            .iter()
+            .rev()
+            .find(|e| e.family == family && e.intensity == 10f64.powf(x_best))
+            .expect("the best point was evaluated");
+        if family == TorqueFamily::ConstantRate {
+            best_constant_rate = Some(candidate);
+        }
+        if best
+            .as_ref()
+            .is_none_or(|(b, _)| candidate.log_likelihood > b.log_likelihood)
+        {
+            best = Some((candidate, edge));
+        }
+    }
+    let (chosen, at_range_edge) = best.expect("at least one family");
+    if !chosen.log_likelihood.is_finite() {
+        return Err(KalmanError::RiccatiNotConverged {
+            iterations: 0,
+            residual: f64::NAN,
+        });
+    }
+    let mut config = config.clone();
+    config.tuning.torque_model = chosen.family.model(chosen.intensity, chosen.frequency);
+    Ok(TuningReport {
+        config,
+        chosen,
+        at_range_edge,
+        evaluated,
+        samples,
+    })
+}
