@@ -26,7 +26,9 @@ use flexsense_estimators::fullband_identification::{
     Excitation, ExcitationDesign, FullbandIdentification, FullbandReport, Parameterization,
     chain_resonances,
 };
-use flexsense_estimators::kalman::{KalmanConfig, KalmanEstimator};
+use flexsense_estimators::kalman::{
+    GainMode, KalmanConfig, KalmanError, KalmanEstimate, KalmanEstimator, TorqueModel,
+};
 use flexsense_estimators::kalman_tuning::{TorqueFamily, TuningSearch, tune_by_likelihood};
 use flexsense_estimators::momentum_observer::{MomentumObserver, MomentumOrder};
 use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
@@ -773,10 +775,12 @@ pub fn run_estimators(
         channels.push(est("external_torque", method.as_str(), "N·m", shift(out)));
     }
     let differentiator = settings.differentiator;
-    let chain_methods = settings.has(Method::Paper) || settings.has(Method::Kalman);
+    let chain_methods = settings.has(Method::Paper)
+        || settings.has(Method::Kalman)
+        || settings.has(Method::KalmanRts);
     if chain.is_none() && n > 0 && chain_methods {
         warnings.push(
-            "the chain methods (paper, kalman) are left out: no phase gave k (see the identification warnings)"
+            "the chain methods (paper, kalman, kalman_rts) are left out: no phase gave k (see the identification warnings)"
                 .to_owned(),
         );
     }
@@ -862,138 +866,30 @@ pub fn run_estimators(
             )),
         }
     }
-    if let (true, Some(params)) = (settings.has(Method::Kalman), chain) {
-        // The filtered state x̂_{k|k} refers to t_k; its torque is the one held over
-        // [t_{k-1}, t_k) (the last the encoder has seen): shifted like the observers'.
-        let kalman = &settings.kalman;
-        let config = KalmanConfig {
-            sample_period: dt,
-            chain: params.clone(),
-            external_mass: kalman.external_mass,
-            tuning: kalman.tuning,
-            gain: kalman.gain,
-        };
-        let config = match kalman.tune_after {
-            None => Ok(config),
-            Some(skip) => {
-                let skip = ((skip / dt).round() as usize).min(run.len());
-                tune_by_likelihood(&config, actuator, run, &TuningSearch::new(skip)).map(|t| {
-                    let c = t.chosen;
-                    let name = match c.family {
-                        TorqueFamily::RandomWalk => "torque_rate",
-                        TorqueFamily::ConstantRate | TorqueFamily::Harmonic => {
-                            "torque_acceleration"
-                        }
-                    };
-                    let how = format!(
-                        "{} model by the innovation likelihood over {} samples ({} evaluations; NIS {:.3})",
-                        c.family.as_str(),
-                        t.samples,
-                        t.evaluated.len(),
-                        c.nis
-                    );
-                    if t.at_range_edge {
-                        // The range, not the data, chose it: keep the configured tuning.
-                        warnings.push(format!(
-                            "kalman: the innovation likelihood is largest at the edge of the searched range ({} {name} = {:.3e} {}): the measurements do not pin the torque model (innovations dominated by what the model leaves out?); the configured tuning is used instead",
-                            c.family.as_str(),
-                            c.intensity,
-                            c.family.unit()
-                        ));
-                        tuned.push(
-                            ParameterResult::new(name, Method::Kalman.as_str(), None, c.intensity, None)
-                                .with_identified(false, Some(format!("{how}; at the range edge, not used"))),
-                        );
-                        return config;
-                    }
-                    tuned.push(
-                        ParameterResult::new(name, Method::Kalman.as_str(), None, c.intensity, None)
-                            .with_identified(true, Some(how)),
-                    );
-                    if c.family == TorqueFamily::Harmonic {
-                        tuned.push(ParameterResult::new(
-                            "torque_frequency",
-                            Method::Kalman.as_str(),
-                            None,
-                            c.frequency,
-                            None,
-                        ));
-                    }
-                    t.config
-                })
-            }
-        };
-        let out = match (config, kalman.detect_frequency_after) {
-            (Err(e), _) => Err(e),
-            (Ok(config), None) => KalmanEstimator::new(config, actuator).map(|mut k| k.filter(run)),
-            (Ok(config), Some(skip)) => {
-                let skip = ((skip / dt).round() as usize).min(run.len());
-                KalmanEstimator::filter_detecting_frequency(&config, actuator, run, skip).map(
-                    |(out, w)| {
-                        tuned.push(ParameterResult::new(
-                            "torque_frequency",
-                            Method::Kalman.as_str(),
-                            None,
-                            w,
-                            None,
-                        ));
-                        out
-                    },
-                )
-            }
-        };
-        match out {
-            Ok(out) => {
-                let angle =
-                    |i: usize| -> Vec<f64> { out[..len].iter().map(|e| e.angles[i]).collect() };
-                let angles: Vec<Vec<f64>> = (0..n).map(angle).collect();
-                for i in 0..n {
-                    channels.push(est(
-                        &format!("mass{}.angle", i + 1),
-                        Method::Kalman.as_str(),
-                        "rad",
-                        angles[i].clone(),
-                    ));
-                    channels.push(est(
-                        &format!("mass{}.velocity", i + 1),
-                        Method::Kalman.as_str(),
-                        "rad/s",
-                        out[..len].iter().map(|e| e.velocities[i]).collect(),
-                    ));
+    let kalman_methods = [Method::Kalman, Method::KalmanRts]
+        .into_iter()
+        .filter(|m| settings.has(*m))
+        .collect::<Vec<_>>();
+    if let (false, Some(params)) = (kalman_methods.is_empty(), chain) {
+        match kalman_estimates(
+            setup,
+            actuator,
+            params,
+            run,
+            &kalman_methods,
+            &mut tuned,
+            &mut warnings,
+        ) {
+            Ok(outputs) => {
+                for (method, out, torque_offset) in outputs {
+                    kalman_channels(method, &out, torque_offset, n, len, &mut channels);
                 }
-                let motor: Vec<f64> = out[..len].iter().map(|e| e.motor_angle).collect();
-                let references = vec![motor.clone(); n];
-                let mut twists = vec![motor];
-                twists.extend(angles.iter().take(n.saturating_sub(1)).cloned());
-                let rate = |i: usize, _: &[f64]| -> Vec<f64> {
-                    out[..len]
-                        .iter()
-                        .map(|e| e.motor_velocity - e.velocities[i])
-                        .collect()
-                };
-                relative_channels(
-                    Method::Kalman.as_str(),
-                    &references,
-                    &angles,
-                    rate,
-                    &twists,
-                    &mut channels,
-                );
-                channels.push(est(
-                    "external_torque",
-                    Method::Kalman.as_str(),
-                    "N·m",
-                    out[1..=len].iter().map(|e| e.external_torque).collect(),
-                ));
-                // The σ the filter believes for τ̂_ext (the recording draws ±2σ from it).
-                channels.push(est(
-                    "external_torque.std",
-                    Method::Kalman.as_str(),
-                    "N·m",
-                    out[1..=len].iter().map(|e| e.external_torque_std).collect(),
-                ));
             }
-            Err(e) => warnings.push(format!("method \"{}\" left out: {e}", Method::Kalman)),
+            Err(e) => {
+                for m in &kalman_methods {
+                    warnings.push(format!("method \"{m}\" left out: {e}"));
+                }
+            }
         }
     }
     let _ = motor_velocity;
@@ -1019,6 +915,171 @@ pub fn run_estimators(
         tuned,
         warnings,
     })
+}
+
+/// The Kalman methods' estimates on the main run: the configuration tuned once (by
+/// likelihood, or by frequency detection, as the settings say) and shared by the filter
+/// (`kalman`) and the smoother (`kalman_rts`); with each method, the sample offset of
+/// its external torque (1 for the filter, whose torque at `t_k` is the one held over
+/// `[t_{k-1}, t_k)`; 0 for the smoother's, the one held over `[t_k, t_{k+1})`).
+#[allow(clippy::type_complexity)]
+fn kalman_estimates(
+    setup: &Setup,
+    actuator: &ActuatorReport,
+    params: &ChainParameters,
+    run: &[MeasuredSample],
+    methods: &[Method],
+    tuned: &mut Vec<ParameterResult>,
+    warnings: &mut Vec<String>,
+) -> std::result::Result<Vec<(Method, Vec<KalmanEstimate>, usize)>, KalmanError> {
+    let dt = setup.sample_period;
+    let kalman = &setup.estimators.kalman;
+    let label = Method::Kalman.as_str();
+    let mut config = KalmanConfig {
+        sample_period: dt,
+        chain: params.clone(),
+        external_mass: kalman.external_mass,
+        tuning: kalman.tuning,
+        gain: kalman.gain,
+    };
+    if let Some(skip) = kalman.tune_after {
+        let skip = ((skip / dt).round() as usize).min(run.len());
+        let t = tune_by_likelihood(&config, actuator, run, &TuningSearch::new(skip))?;
+        let c = t.chosen;
+        let name = match c.family {
+            TorqueFamily::RandomWalk => "torque_rate",
+            TorqueFamily::ConstantRate | TorqueFamily::Harmonic => "torque_acceleration",
+        };
+        let how = format!(
+            "{} model by the innovation likelihood over {} samples ({} evaluations; NIS {:.3})",
+            c.family.as_str(),
+            t.samples,
+            t.evaluated.len(),
+            c.nis
+        );
+        if t.at_range_edge {
+            // The range, not the data, chose it: keep the configured tuning.
+            warnings.push(format!(
+                "kalman: the innovation likelihood is largest at the edge of the searched range ({} {name} = {:.3e} {}): the measurements do not pin the torque model (innovations dominated by what the model leaves out?); the configured tuning is used instead",
+                c.family.as_str(),
+                c.intensity,
+                c.family.unit()
+            ));
+            tuned.push(
+                ParameterResult::new(name, label, None, c.intensity, None)
+                    .with_identified(false, Some(format!("{how}; at the range edge, not used"))),
+            );
+        } else {
+            tuned.push(
+                ParameterResult::new(name, label, None, c.intensity, None)
+                    .with_identified(true, Some(how)),
+            );
+            if c.family == TorqueFamily::Harmonic {
+                tuned.push(ParameterResult::new(
+                    "torque_frequency",
+                    label,
+                    None,
+                    c.frequency,
+                    None,
+                ));
+            }
+            config = t.config;
+        }
+    }
+    let filtered = match kalman.detect_frequency_after {
+        None => KalmanEstimator::new(config.clone(), actuator)?.filter(run),
+        Some(skip) => {
+            let skip = ((skip / dt).round() as usize).min(run.len());
+            let (out, w) =
+                KalmanEstimator::filter_detecting_frequency(&config, actuator, run, skip)?;
+            tuned.push(ParameterResult::new(
+                "torque_frequency",
+                label,
+                None,
+                w,
+                None,
+            ));
+            if let (true, TorqueModel::Harmonic { frequency, .. }) =
+                (w > 0.0, &mut config.tuning.torque_model)
+            {
+                *frequency = w;
+            }
+            out
+        }
+    };
+    let mut out = Vec::new();
+    if methods.contains(&Method::KalmanRts) {
+        let mut c = config;
+        c.gain = GainMode::SteadyState;
+        let smoothed = KalmanEstimator::new(c, actuator)?.smooth(run)?;
+        out.push((Method::KalmanRts, smoothed, 0));
+    }
+    if methods.contains(&Method::Kalman) {
+        out.insert(0, (Method::Kalman, filtered, 1));
+    }
+    Ok(out)
+}
+
+/// The channels of one Kalman method: every mass's angle, velocity and the relative
+/// channels, the external torque, and the σ the method believes for the torque and
+/// each deflection (`<quantity>.std`: the recording draws ±2σ, the report its coverage).
+fn kalman_channels(
+    method: Method,
+    out: &[KalmanEstimate],
+    torque_offset: usize,
+    n: usize,
+    len: usize,
+    channels: &mut Vec<Channel>,
+) {
+    let label = method.as_str();
+    let angle = |i: usize| -> Vec<f64> { out[..len].iter().map(|e| e.angles[i]).collect() };
+    let angles: Vec<Vec<f64>> = (0..n).map(angle).collect();
+    for i in 0..n {
+        channels.push(est(
+            &format!("mass{}.angle", i + 1),
+            label,
+            "rad",
+            angles[i].clone(),
+        ));
+        channels.push(est(
+            &format!("mass{}.velocity", i + 1),
+            label,
+            "rad/s",
+            out[..len].iter().map(|e| e.velocities[i]).collect(),
+        ));
+    }
+    let motor: Vec<f64> = out[..len].iter().map(|e| e.motor_angle).collect();
+    let references = vec![motor.clone(); n];
+    let mut twists = vec![motor];
+    twists.extend(angles.iter().take(n.saturating_sub(1)).cloned());
+    let rate = |i: usize, _: &[f64]| -> Vec<f64> {
+        out[..len]
+            .iter()
+            .map(|e| e.motor_velocity - e.velocities[i])
+            .collect()
+    };
+    relative_channels(label, &references, &angles, rate, &twists, channels);
+    for i in 0..n {
+        channels.push(est(
+            &format!("mass{}.deflection.std", i + 1),
+            label,
+            "rad",
+            out[..len].iter().map(|e| e.deflection_std[i]).collect(),
+        ));
+    }
+    let torque = &out[torque_offset..len + torque_offset];
+    channels.push(est(
+        "external_torque",
+        label,
+        "N·m",
+        torque.iter().map(|e| e.external_torque).collect(),
+    ));
+    channels.push(est(
+        "external_torque.std",
+        label,
+        "N·m",
+        torque.iter().map(|e| e.external_torque_std).collect(),
+    ));
 }
 
 /// A momentum observer of `order` on the main run's observer settings, with the

@@ -24,7 +24,8 @@ pub struct EstimatorsSection {
     pub differentiator: Option<DifferentiatorSpec>,
     /// Methods to run: `"paper"` (chain observers, eq. 31-37), `"rigid"` (the rigid
     /// baseline), `"rigid_motion"` (the centroid estimate of eq. 26), `"kalman"` (the
-    /// Kalman external-torque estimator), `"momentum"` and `"momentum2"` (the
+    /// Kalman external-torque estimator), `"kalman_rts"` (its fixed-interval smoother,
+    /// offline, the same tuning), `"momentum"` and `"momentum2"` (the
     /// generalized momentum observer on the rigid chain, first and second order).
     /// Default: paper and rigid.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -34,7 +35,7 @@ pub struct EstimatorsSection {
     /// estimators use, at most a fifth of the Nyquist rate.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub momentum_gain_rad_per_s: Option<f64>,
-    /// Tuning of the `"kalman"` method.
+    /// Tuning of the `"kalman"` and `"kalman_rts"` methods.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kalman: Option<KalmanSpec>,
 }
@@ -74,6 +75,11 @@ pub struct KalmanSpec {
     /// The mass the modelled external torque acts on (1..n). Default: the last.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub external_mass: Option<usize>,
+    /// Relative uncertainty of the torque scale, the anchor (e.g. 0.05 for a
+    /// datasheet torque constant good to ±5 %), added to the reported σ of the
+    /// external torque as `scale·|τ̂|`. Default 0 (the σ then covers noise only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque_scale_uncertainty: Option<f64>,
 }
 
 /// External-torque model of the Kalman estimator.
@@ -343,6 +349,11 @@ fn kalman_plan(
             k.model_torque_std_nm
                 .unwrap_or(defaults::KALMAN_MODEL_TORQUE_STD_NM),
         )?,
+        torque_scale_uncertainty: non_negative(
+            src,
+            &format!("{pre}.torque_scale_uncertainty"),
+            k.torque_scale_uncertainty.unwrap_or(0.0),
+        )?,
         ..KalmanTuning::default()
     };
     if let Some(m) = k.external_mass
@@ -428,6 +439,8 @@ pub fn section_of(s: &EstimatorSettings) -> EstimatorsSection {
                 GainMode::TimeVarying => GainChoice::TimeVarying,
             }),
             external_mass: k.external_mass,
+            // Written only when declared, so rig files without it stay as they were.
+            torque_scale_uncertainty: Some(k.tuning.torque_scale_uncertainty).filter(|v| *v != 0.0),
         }),
     }
 }

@@ -124,6 +124,14 @@ pub struct SignalResult {
     pub baseline_nrmse: Option<f64>,
     /// `1 - nrmse / baseline_nrmse`: 1 perfect, 0 no better than the baseline.
     pub skill: Option<f64>,
+    /// Share of the samples after the settling window whose error lies within ±2σ of
+    /// the σ the method reports for itself (a `<quantity>.std` channel; 0.95 for a
+    /// Gaussian error whose σ is right, less when the method claims too much).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coverage_2sigma: Option<f64>,
+    /// The mean of that σ after the settling window, the quantity's unit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_std: Option<f64>,
     /// The oracle fields (taken from the simulator's truth) this estimate depends on.
     pub oracle: Vec<String>,
 }
@@ -249,6 +257,10 @@ pub fn signal_results(
             (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
             _ => None,
         };
+        let (coverage_2sigma, mean_std) = data
+            .channel(&format!("{}.std", c.quantity), &c.source)
+            .and_then(|std| coverage(&c.values, &truth.values, &std.values, start))
+            .unzip();
         out.push(SignalResult {
             name: c.quantity.clone(),
             method: method.clone(),
@@ -259,10 +271,32 @@ pub fn signal_results(
             baseline: "zero",
             baseline_nrmse: e.baseline_nrmse,
             skill,
+            coverage_2sigma,
+            mean_std,
             oracle: oracle_of(method),
         });
     }
     out
+}
+
+/// The share of samples from `start` with `|estimate - truth| ≤ 2σ`, and the mean σ;
+/// `None` without samples or with a non-finite value (never a pass by default).
+pub fn coverage(estimate: &[f64], truth: &[f64], std: &[f64], start: usize) -> Option<(f64, f64)> {
+    let n = estimate.len().min(truth.len()).min(std.len());
+    if start >= n {
+        return None;
+    }
+    let (mut inside, mut sum) = (0usize, 0.0);
+    for k in start..n {
+        let (e, s) = (estimate[k] - truth[k], std[k]);
+        if !(e.is_finite() && s.is_finite()) {
+            return None;
+        }
+        inside += usize::from(e.abs() <= 2.0 * s);
+        sum += s;
+    }
+    let count = (n - start) as f64;
+    Some((inside as f64 / count, sum / count))
 }
 
 /// Which number a bound limits.
@@ -430,6 +464,24 @@ mod tests {
     }
 
     #[test]
+    fn coverage_counts_the_errors_inside_two_sigma() {
+        let truth = [0.0; 6];
+        let est = [0.0, 0.5, 1.0, 2.0, 2.5, -3.0];
+        let std = [1.0; 6];
+        // From sample 1: 0.5, 1.0, 2.0 inside; 2.5 and -3.0 outside.
+        let (c, m) = coverage(&est, &truth, &std, 1).unwrap();
+        assert!(
+            (c - 0.6).abs() < 1e-12 && (m - 1.0).abs() < 1e-12,
+            "{c} {m}"
+        );
+        // A σ twice too small halves what is inside.
+        let (c, _) = coverage(&est, &truth, &[0.5; 6], 1).unwrap();
+        assert!((c - 0.4).abs() < 1e-12, "{c}");
+        assert!(coverage(&est, &truth, &[f64::NAN; 6], 0).is_none());
+        assert!(coverage(&est, &truth, &std, 6).is_none());
+    }
+
+    #[test]
     fn zero_truth_is_not_applicable_and_nan_never_passes() {
         let r = errors(&[1.0, 2.0], &[0.0, 0.0], 0, false);
         assert_eq!(r.nrmse, None);
@@ -446,6 +498,8 @@ mod tests {
             baseline: "zero",
             baseline_nrmse: Some(1.0),
             skill: None,
+            coverage_2sigma: None,
+            mean_std: None,
             oracle: Vec::new(),
         };
         for metric in ["rmse", "nrmse", "max_error"] {

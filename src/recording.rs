@@ -300,7 +300,7 @@ fn sanitize_part(s: &str) -> String {
 /// viewer's light and dark themes alike: truth green (the widest line),
 /// filtered truth light green, measured grey, known methods fixed colours
 /// (`paper` orange, `corrected` sky blue, `observer` blue, `rigid` red,
-/// `kalman` violet), other methods a palette colour chosen by a hash of the
+/// `kalman` violet, `kalman_rts` dark violet), other methods a palette colour chosen by a hash of the
 /// name (stable across runs).
 pub fn source_color(source: &Source) -> [u8; 3] {
     match source {
@@ -311,6 +311,7 @@ pub fn source_color(source: &Source) -> [u8; 3] {
             (Ok(Method::Paper), _) => [255, 145, 30],
             (Ok(Method::Rigid), _) => [235, 70, 70],
             (Ok(Method::Kalman), _) => [185, 110, 255],
+            (Ok(Method::KalmanRts), _) => [120, 60, 200],
             (_, OBSERVER) => [40, 110, 230],
             _ if m == Mode::Corrected.as_str() => [40, 190, 255],
             (_, other) => {

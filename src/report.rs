@@ -147,6 +147,35 @@ pub fn signal_table(signals: &[SignalResult]) -> String {
     s
 }
 
+/// The self-reported uncertainty of the estimates that carry one: the mean σ and the
+/// share of samples whose error lies within ±2σ (empty when none does).
+pub fn uncertainty_table(signals: &[SignalResult]) -> String {
+    let rows: Vec<&SignalResult> = signals
+        .iter()
+        .filter(|s| s.coverage_2sigma.is_some())
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    let mut t = Table::new([("signal", Align::Left), ("method", Align::Left)]);
+    t.column("mean σ", Align::Right);
+    t.column("RMSE", Align::Right);
+    t.column("within ±2σ", Align::Right);
+    for r in rows {
+        t.row([
+            r.name.clone(),
+            r.method.clone(),
+            fmt_opt(r.mean_std, |v| format!("{v:.3e}")),
+            format!("{:.3e}", r.rmse),
+            pct(r.coverage_2sigma),
+        ]);
+    }
+    format!(
+        "estimate uncertainty (the σ each method reports for itself; within ±2σ: share of samples after the settling window, 95 % for a Gaussian error and a right σ):\n{}",
+        t.to_text()
+    )
+}
+
 /// The rows of [`signal_table`], for the console or markdown.
 pub fn signal_rows(signals: &[SignalResult]) -> Table {
     let mut t = Table::new([("signal", Align::Left), ("method", Align::Left)]);
@@ -540,6 +569,8 @@ mod tests {
             baseline: "zero",
             baseline_nrmse: Some(1.0),
             skill: Some(1.0 - nrmse),
+            coverage_2sigma: None,
+            mean_std: None,
             oracle: Vec::new(),
         };
         let s = scorecard(&[], &[sig("rigid", 0.46), sig("kalman", 0.033)]);

@@ -174,12 +174,15 @@ impl Model {
     }
 
     /// The oracle fields an output of `method` depends on (`identified` and `observer`:
-    /// the actuator; the chain methods and fits: actuator and chain; `kalman`: all).
+    /// the actuator; the chain methods and fits: actuator and chain; `kalman` and
+    /// `kalman_rts`: all).
     pub fn oracles_for(&self, method: &str) -> Vec<String> {
         use OracleScope::*;
         match method {
             "identified" | OBSERVER => self.oracles_in(&[Actuator]),
-            m if m == Method::Kalman.as_str() => self.oracles_in(&[Actuator, Chain, Sensors]),
+            m if m == Method::Kalman.as_str() || m == Method::KalmanRts.as_str() => {
+                self.oracles_in(&[Actuator, Chain, Sensors])
+            }
             _ => self.oracles_in(&[Actuator, Chain]),
         }
     }
@@ -249,6 +252,8 @@ pub enum Method {
     RigidMotion,
     /// `kalman`: the Kalman external-torque estimator.
     Kalman,
+    /// `kalman_rts`: its fixed-interval (Rauch-Tung-Striebel) smoother, offline.
+    KalmanRts,
     /// `momentum`: the first-order generalized momentum observer on the rigid chain.
     Momentum,
     /// `momentum2`: its critically damped second-order variant.
@@ -268,11 +273,12 @@ pub const FILTERED_LABELS: [&str; 3] = [
 
 impl Method {
     /// Every method, in the order the report lists them.
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 7] = [
         Method::Paper,
         Method::Rigid,
         Method::RigidMotion,
         Method::Kalman,
+        Method::KalmanRts,
         Method::Momentum,
         Method::Momentum2,
     ];
@@ -284,6 +290,7 @@ impl Method {
             Method::Rigid => "rigid",
             Method::RigidMotion => "rigid_motion",
             Method::Kalman => "kalman",
+            Method::KalmanRts => "kalman_rts",
             Method::Momentum => "momentum",
             Method::Momentum2 => "momentum2",
         }
@@ -292,7 +299,7 @@ impl Method {
     /// True for the methods that need a chain of at least one mass (the chain observers
     /// and the Kalman filter, which model the chain's links).
     pub const fn needs_chain(self) -> bool {
-        matches!(self, Method::Paper | Method::Kalman)
+        matches!(self, Method::Paper | Method::Kalman | Method::KalmanRts)
     }
 
     /// True for the naive baselines, drawn apart from the estimates in the recording.

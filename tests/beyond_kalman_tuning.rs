@@ -8,15 +8,17 @@
 //! truth (`beyond_fullband` pins its identification).
 //!
 //! Pinned (NRMSE of `τ̂_ext` after 2 s; each bound within 2× of the measured
-//! value printed by the test): the tuned filter's error per shape, that it is
-//! never worse than the default tuning by more than 10 %, that it beats both
-//! momentum observers, the model family it picks, and that its likelihood
-//! maximum is inside the searched range with a normalized innovation squared
-//! near 1 and the truth inside its ±2σ on most samples.
+//! value printed by the test): the tuned filter's and its smoother's error per
+//! shape, that the filter is never worse than the default tuning by more than
+//! 10 % and the smoother always better than the filter, that the filter beats
+//! both momentum observers, the model family it picks, and that its
+//! likelihood maximum is inside the searched range with a normalized
+//! innovation squared near 1 and the truth inside its ±2σ on most samples.
 //!
-//! Measured (this test's output): tuned / default / momentum / momentum2
-//! NRMSE: sine 0.15 / 1.8 / 108 / 142 % (the harmonic model at the detected 2.000 rad/s), step 5.9 / 9.4 / 84 / 112 %,
-//! band-limited noise 48 / 79 / 151 / 192 %, pulses 97 / 186 / 337 / 459 %.
+//! Measured (this test's output): tuned / smoothed (RTS, same tuning) / default /
+//! momentum / momentum2 NRMSE: sine 0.15 / 0.12 / 1.8 / 108 / 142 % (the harmonic
+//! model at the detected 2.000 rad/s), step 5.9 / 1.4 / 9.4 / 84 / 112 %,
+//! band-limited noise 48 / 2.3 / 79 / 151 / 192 %, pulses 97 / 24 / 186 / 337 / 459 %.
 //! The motor input here has lines near and between the chain's modes, which
 //! the rigid-chain momentum observers read as external torque.
 
@@ -45,6 +47,8 @@ struct Case {
     torque: Signal,
     /// Bound on the tuned filter's NRMSE.
     bound: f64,
+    /// Bound on the smoother's NRMSE (same tuning).
+    smoothed_bound: f64,
 }
 
 fn cases() -> Vec<Case> {
@@ -57,7 +61,8 @@ fn cases() -> Vec<Case> {
         Case {
             name: "sine 0.02 N·m, 2 rad/s",
             torque: Signal::Sine(Sine::new(0.02, 2.0)),
-            bound: 0.003, // measured 0.15 % (default tuning 1.84 %)
+            bound: 0.003,           // measured 0.15 % (default tuning 1.84 %)
+            smoothed_bound: 0.0024, // measured 0.12 %
         },
         Case {
             name: "step 0.02 N·m at 5 s",
@@ -66,7 +71,8 @@ fn cases() -> Vec<Case> {
                 before: 0.0,
                 after: 0.02,
             },
-            bound: 0.1, // measured 5.89 % (default 9.44 %)
+            bound: 0.1,            // measured 5.89 % (default 9.44 %)
+            smoothed_bound: 0.025, // measured 1.44 %
         },
         Case {
             name: "band-limited noise σ 0.01 N·m, 0.5-25 rad/s",
@@ -76,7 +82,8 @@ fn cases() -> Vec<Case> {
                 high: 25.0,
                 seed: 5,
             },
-            bound: 0.8, // measured 47.6 % (default 79.5 %)
+            bound: 0.8,           // measured 47.6 % (default 79.5 %)
+            smoothed_bound: 0.04, // measured 2.34 %
         },
         Case {
             name: "three pulses 50-200 ms, 0.03-0.05 N·m",
@@ -88,6 +95,7 @@ fn cases() -> Vec<Case> {
             // Measured 96.7 % (default 186 %): barely better than no estimate, so the
             // bound is the zero estimate's 100 %.
             bound: 1.0,
+            smoothed_bound: 0.4, // measured 23.9 %
         },
     ]
 }
@@ -110,7 +118,7 @@ fn momentum(
 }
 
 #[test]
-fn likelihood_tuning_beats_the_default_and_the_momentum_observers_on_every_shape() {
+fn likelihood_tuning_and_smoothing_beat_the_default_and_the_momentum_observers_on_every_shape() {
     let report = identify_actuator();
     let config = KalmanConfig::new(chain(), DT);
     for (i, case) in cases().into_iter().enumerate() {
@@ -139,6 +147,17 @@ fn likelihood_tuning_beats_the_default_and_the_momentum_observers_on_every_shape
         let mut kf = KalmanEstimator::new(tuned.config.clone(), &report).unwrap();
         let est = kf.filter(&m);
         let e_tuned = torque(est.iter().map(|e| e.external_torque).collect());
+        // The smoother on the tuned model: its torque at k is the one held over [t_k, t_{k+1}).
+        let smoothed = kf.smooth(&m).unwrap();
+        let e_rts = nrmse(
+            &smoothed
+                .iter()
+                .map(|e| e.external_torque)
+                .collect::<Vec<_>>(),
+            &truth,
+            0,
+            SETTLE,
+        );
         let e_m1 = torque(momentum(&report, &m, MomentumOrder::First));
         let e_m2 = torque(momentum(&report, &m, MomentumOrder::Second));
         // Coverage of the filter's own ±2σ.
@@ -150,7 +169,7 @@ fn likelihood_tuning_beats_the_default_and_the_momentum_observers_on_every_shape
             .count();
         let coverage = inside as f64 / (truth.len() - 1 - SETTLE) as f64;
         println!(
-            "{}: tuned {:.2} % ({} {:.3e} {}, NIS {:.3}, ±2σ coverage {:.1} %), default {:.2} %, momentum {:.2} %, momentum2 {:.2} %",
+            "{}: tuned {:.2} % ({} {:.3e} {}, NIS {:.3}, ±2σ coverage {:.1} %), smoothed {:.2} %, default {:.2} %, momentum {:.2} %, momentum2 {:.2} %",
             case.name,
             100.0 * e_tuned,
             tuned.chosen.family.as_str(),
@@ -158,6 +177,7 @@ fn likelihood_tuning_beats_the_default_and_the_momentum_observers_on_every_shape
             tuned.chosen.family.unit(),
             tuned.chosen.nis,
             100.0 * coverage,
+            100.0 * e_rts,
             100.0 * e_default,
             100.0 * e_m1,
             100.0 * e_m2
@@ -179,6 +199,16 @@ fn likelihood_tuning_beats_the_default_and_the_momentum_observers_on_every_shape
         );
         assert!(coverage > 0.75, "{}: ±2σ coverage {coverage}", case.name);
         assert!(e_tuned <= case.bound, "{}: tuned {e_tuned}", case.name);
+        assert!(
+            e_rts <= case.smoothed_bound,
+            "{}: smoothed {e_rts}",
+            case.name
+        );
+        assert!(
+            e_rts < e_tuned,
+            "{}: smoothed {e_rts} vs filtered {e_tuned}",
+            case.name
+        );
         assert!(
             e_tuned <= 1.1 * e_default,
             "{}: tuned {e_tuned} vs default {e_default}",

@@ -117,6 +117,10 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
         plan.settle(),
         report::signal_table(&outcome.signals)
     )?;
+    let uncertainty = report::uncertainty_table(&outcome.signals);
+    if !uncertainty.is_empty() {
+        writeln!(out, "{uncertainty}")?;
+    }
     bounds(out, &outcome)?;
     a.files.write(
         out,

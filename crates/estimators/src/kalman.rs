@@ -200,6 +200,12 @@ pub struct KalmanTuning {
     pub initial_angle_std: f64,
     /// Initial uncertainty of every velocity, rad/s (> 0; time-varying only). Default 1e-2.
     pub initial_velocity_std: f64,
+    /// Relative uncertainty of the torque scale (≥ 0; default 0): the anchor of the
+    /// actuator fit (a datasheet torque constant's tolerance, or a known inertia's).
+    /// Every torque the filter estimates is in the anchor's scale, which no
+    /// measurement reveals, so it is added to the reported σ of `τ̂_ext` as
+    /// `scale·|τ̂_ext|` (in quadrature); it changes no estimate.
+    pub torque_scale_uncertainty: f64,
 }
 
 impl Default for KalmanTuning {
@@ -212,6 +218,7 @@ impl Default for KalmanTuning {
             initial_torque_std: 0.1,
             initial_angle_std: 1e-2,
             initial_velocity_std: 1e-2,
+            torque_scale_uncertainty: 0.0,
         }
     }
 }
@@ -297,6 +304,9 @@ pub struct KalmanEstimate {
     pub external_torque: f64,
     /// Standard deviation of `τ̂_ext` the filter believes, N·m.
     pub external_torque_std: f64,
+    /// Standard deviation of each mass's deflection from the motor `θ̂_m - θ̂_i`
+    /// the filter believes, rad (index `i-1` for mass `i`).
+    pub deflection_std: Vec<f64>,
     /// Innovation `y - ŷ` of this sample, rad.
     pub innovation: f64,
     /// Motor torque `u = k_to i - τ̂_par,nl` applied over the coming sample, N·m.
@@ -321,6 +331,7 @@ pub struct KalmanEstimator {
     row: DVector<f64>,
     transition_t: DMatrix<f64>,
     p0: DMatrix<f64>,
+    steady_deflection_std: Vec<f64>,
     started: bool,
     estimate: KalmanEstimate,
 }
@@ -528,6 +539,21 @@ fn solve_dare(phi: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Result<DMatrix<f6
     })
 }
 
+/// `sqrt(var + (scale·τ)²)`: a torque's σ with the anchor's relative uncertainty.
+#[inline]
+fn with_scale(var: f64, torque: f64, scale: f64) -> f64 {
+    (var.max(0.0) + (scale * torque).powi(2)).sqrt()
+}
+
+/// The a-posteriori covariance `P⁺ = P⁻ - P⁻CᵀCP⁻/(CP⁻Cᵀ + R)` of an a-priori one (`C = e_0ᵀ`).
+fn posterior(prior: &DMatrix<f64>, r: f64) -> DMatrix<f64> {
+    let s = prior[(0, 0)] + r;
+    let c = prior.column(0).into_owned();
+    let mut p = prior - &c * c.transpose() / s;
+    symmetrize(&mut p);
+    p
+}
+
 /// `P ← (P + Pᵀ)/2` in place.
 fn symmetrize(p: &mut DMatrix<f64>) {
     let n = p.nrows();
@@ -555,6 +581,11 @@ impl KalmanEstimator {
         check("initial torque std", t.initial_torque_std, true)?;
         check("initial angle std", t.initial_angle_std, true)?;
         check("initial velocity std", t.initial_velocity_std, true)?;
+        check(
+            "torque scale uncertainty",
+            t.torque_scale_uncertainty,
+            false,
+        )?;
         let r = t.encoder.variance();
         check("measurement variance", r, true)?;
         let rotor_inertia = report.rotor_inertia();
@@ -602,7 +633,20 @@ impl KalmanEstimator {
             };
         }
         let transition_t = model.transition.transpose();
+        let steady_deflection_std = match config.gain {
+            GainMode::SteadyState => {
+                let post = posterior(&steady_covariance, r);
+                (0..n)
+                    .map(|i| {
+                        let v = post[(0, 0)] + post[(1 + i, 1 + i)] - 2.0 * post[(0, 1 + i)];
+                        v.max(0.0).sqrt()
+                    })
+                    .collect()
+            }
+            GainMode::TimeVarying => vec![0.0; n],
+        };
         Ok(Self {
+            steady_deflection_std,
             offset: t.encoder.offset(),
             gain: steady_gain.clone(),
             steady_gain,
@@ -618,6 +662,7 @@ impl KalmanEstimator {
             estimate: KalmanEstimate {
                 angles: vec![0.0; n],
                 velocities: vec![0.0; n],
+                deflection_std: vec![0.0; n],
                 ..KalmanEstimate::default()
             },
             report: report.clone(),
@@ -680,6 +725,7 @@ impl KalmanEstimator {
     pub fn step(&mut self, sample: &MeasuredSample) -> &KalmanEstimate {
         let n = self.model.masses;
         let t0 = self.model.torque_index;
+        let t_scale = self.config.tuning.torque_scale_uncertainty;
         let y = sample.angle + self.offset;
         if !self.started {
             self.started = true;
@@ -723,7 +769,21 @@ impl KalmanEstimator {
                 p[(t0, t0)] - p[(t0, 0)].powi(2) / (p[(0, 0)] + self.model.measurement_variance)
             }
         };
-        e.external_torque_std = p_tt.max(0.0).sqrt();
+        e.external_torque_std = with_scale(p_tt, e.external_torque, t_scale);
+        // var(θ_m - θ_i) = P_00 + P_ii - 2 P_0i of the a-posteriori covariance.
+        match self.config.gain {
+            GainMode::TimeVarying => {
+                for i in 0..n {
+                    let p = &self.p;
+                    let v = p[(0, 0)] + p[(1 + i, 1 + i)] - 2.0 * p[(0, 1 + i)];
+                    e.deflection_std[i] = v.max(0.0).sqrt();
+                }
+            }
+            GainMode::SteadyState => {
+                e.deflection_std
+                    .copy_from_slice(&self.steady_deflection_std);
+            }
+        }
         e.innovation = innovation;
         let u = self.motor_torque(sample, self.x[n + 1]);
         self.estimate.motor_torque = u;
@@ -752,6 +812,103 @@ impl KalmanEstimator {
     pub fn filter(&mut self, record: &[MeasuredSample]) -> Vec<KalmanEstimate> {
         self.reset();
         record.iter().map(|s| self.step(s).clone()).collect()
+    }
+
+    /// Fixed-interval (Rauch-Tung-Striebel) smoothing of a whole record, offline:
+    /// the filter forward, then backward
+    /// `x̂_{k|N} = x̂_{k|k} + G (x̂_{k+1|N} - Φ x̂_{k|k} - Γ u_k)` with the
+    /// steady-state smoother gain `G = P⁺ Φᵀ (P⁻)⁻¹`, so every estimate uses the
+    /// measurements after it as well as before: no lag. One estimate per sample,
+    /// referring to `t_k` like [`KalmanEstimator::filter`]'s; its standard
+    /// deviations are those of the smoothed covariance
+    /// `P_{k|N} = P⁺ + G (P_{k+1|N} - P⁻) Gᵀ` (equal to the filter's at the last
+    /// sample, smaller inside the record). Its external torque is the state
+    /// that drives the transition from `t_k`, the torque held over `[t_k, t_{k+1})`
+    /// (the filter's at `t_k` is informed only up to the encoder at `t_k`, the torque
+    /// of `[t_{k-1}, t_k)`). Keeps the filtered states, `N` floats per sample.
+    ///
+    /// Needs [`GainMode::SteadyState`] (an `Unsupported` error otherwise: the
+    /// time-varying covariances would be `N²` floats per sample).
+    pub fn smooth(
+        &mut self,
+        record: &[MeasuredSample],
+    ) -> Result<Vec<KalmanEstimate>, KalmanError> {
+        if self.config.gain != GainMode::SteadyState {
+            return Err(EstimatorError::Unsupported(
+                "the Kalman smoother uses the steady-state gains: build it with GainMode::SteadyState",
+            )
+            .into());
+        }
+        let big_n = self.model.states();
+        let n = self.model.masses;
+        let t0 = self.model.torque_index;
+        let t_scale = self.config.tuning.torque_scale_uncertainty;
+        let r = self.model.measurement_variance;
+        let prior = self.steady_covariance.clone();
+        let post = posterior(&prior, r);
+        // G = P⁺ Φᵀ (P⁻)⁻¹, i.e. Gᵀ = (P⁻)⁻¹ Φ P⁺ (both covariances symmetric).
+        let rhs = &self.model.transition * &post;
+        let gt = match prior.clone().cholesky() {
+            Some(ch) => ch.solve(&rhs),
+            None => prior
+                .clone()
+                .lu()
+                .solve(&rhs)
+                .ok_or(EstimatorError::Unsupported(
+                    "the Kalman smoother: the steady-state prior covariance is singular",
+                ))?,
+        };
+        let g = gt.transpose();
+        // Forward: the filtered states x̂_{k|k} and the inputs u_k.
+        self.reset();
+        let mut filtered = Vec::with_capacity(record.len() * big_n);
+        let mut out = Vec::with_capacity(record.len());
+        for s in record {
+            out.push(self.step(s).clone());
+            // After `step`, `x_next` holds x̂_{k|k} (swapped with the prediction).
+            filtered.extend_from_slice(self.x_next.as_slice());
+        }
+        let Some(last) = record.len().checked_sub(1) else {
+            return Ok(out);
+        };
+        // Backward: states, and the smoothed covariance's torque and deflection variances.
+        let mut xs = DVector::from_column_slice(&filtered[last * big_n..]);
+        let mut pred = DVector::<f64>::zeros(big_n);
+        let mut diff = DVector::<f64>::zeros(big_n);
+        let mut ps = post.clone();
+        let mut converged = false;
+        let gtt = g.transpose();
+        let set = |e: &mut KalmanEstimate, x: &DVector<f64>, p: &DMatrix<f64>| {
+            e.motor_angle = x[0];
+            e.motor_velocity = x[n + 1];
+            for i in 0..n {
+                e.angles[i] = x[1 + i];
+                e.velocities[i] = x[n + 2 + i];
+                let v = p[(0, 0)] + p[(1 + i, 1 + i)] - 2.0 * p[(0, 1 + i)];
+                e.deflection_std[i] = v.max(0.0).sqrt();
+            }
+            e.external_torque = x[t0];
+            e.external_torque_std = with_scale(p[(t0, t0)], x[t0], t_scale);
+        };
+        set(&mut out[last], &xs, &ps);
+        for k in (0..last).rev() {
+            let xf = DVector::from_column_slice(&filtered[k * big_n..(k + 1) * big_n]);
+            pred.gemv(1.0, &self.model.transition, &xf, 0.0);
+            pred.axpy(out[k].motor_torque, &self.model.input, 1.0);
+            diff.copy_from(&xs);
+            diff -= &pred;
+            xs.copy_from(&xf);
+            xs.gemv(1.0, &g, &diff, 1.0);
+            if !converged {
+                let next = &post + &g * (&ps - &prior) * &gtt;
+                let change = (&next - &ps).norm() / next.norm().max(f64::MIN_POSITIVE);
+                ps = next;
+                symmetrize(&mut ps);
+                converged = change < 1e-12;
+            }
+            set(&mut out[k], &xs, &ps);
+        }
+        Ok(out)
     }
 }
 
@@ -1004,6 +1161,73 @@ mod tests {
             // Rounding only: the angles are ~1 rad, the gains up to ~1e4.
             assert!(worst < 1e-6 * tau, "{model:?}: {worst}");
         }
+    }
+
+    #[test]
+    fn the_smoother_removes_the_filters_lag_and_narrows_its_sigma() {
+        // A torque step through the model itself (noise-free dynamics, a quantized
+        // encoder): the filter's torque lags the step, the smoother's does not.
+        let dt = 1e-3;
+        let chain = ChainParameters {
+            inertias: vec![5e-4, 5e-4, 6e-4],
+            stiffness: vec![1.5, 2.0, 1.2],
+            damping: vec![8e-4, 1e-3, 6e-4],
+        };
+        let mut cfg = KalmanConfig::new(chain, dt);
+        cfg.tuning.torque_model = TorqueModel::RandomWalk { torque_rate: 0.2 };
+        cfg.tuning.encoder.floor_quantization = false;
+        let report = nominal_report(dt);
+        let mut f = KalmanEstimator::new(cfg.clone(), &report).unwrap();
+        let m = f.model().clone();
+        let q = cfg.tuning.encoder.step();
+        let kt = report.nominal.torque_constant;
+        let mut x = DVector::<f64>::zeros(m.states());
+        let (mut record, mut truth) = (Vec::new(), Vec::new());
+        for k in 0..6000 {
+            let t = k as f64 * dt;
+            x[m.torque_index] = if t >= 3.0 { 0.01 } else { 0.0 };
+            truth.push(x[m.torque_index]);
+            let current = 0.2 * (3.0 * t).sin();
+            record.push(MeasuredSample {
+                current,
+                angle: (x[0] / q).round() * q,
+                velocity: 0.0,
+            });
+            x = &m.transition * &x + &m.input * (kt * current);
+        }
+        let filtered = f.filter(&record);
+        let smoothed = f.smooth(&record).unwrap();
+        // The filter's torque at k is the one held over [t_{k-1}, t_k); the smoother's
+        // the one held over [t_k, t_{k+1}).
+        let rms = |e: &dyn Fn(usize) -> f64| {
+            ((1000..5999).map(|k| e(k).powi(2)).sum::<f64>() / 4999.0).sqrt()
+        };
+        let e_f = rms(&|k| filtered[k + 1].external_torque - truth[k]);
+        let e_s = rms(&|k| smoothed[k].external_torque - truth[k]);
+        // Half the smoothed step is reached before it, half after: centred, no lag.
+        let before = smoothed[2990].external_torque;
+        let after = smoothed[3010].external_torque;
+        eprintln!(
+            "torque RMS error: filter {e_f:.3e}, smoother {e_s:.3e}; smoothed 10 ms before/after the step {before:.4}/{after:.4}"
+        );
+        assert!(e_s < 0.6 * e_f, "smoother {e_s} vs filter {e_f}");
+        assert!(after > 0.005 && before < 0.005, "{before} {after}");
+        let (sf, ss) = (
+            filtered[3000].external_torque_std,
+            smoothed[3000].external_torque_std,
+        );
+        assert!(ss < sf && ss > 0.0, "σ: smoother {ss}, filter {sf}");
+        assert!(
+            (smoothed[5999].external_torque_std - filtered[5999].external_torque_std).abs()
+                < 1e-12 * sf.max(1e-30) + 1e-15
+        );
+        for i in 0..3 {
+            assert!(smoothed[3000].deflection_std[i] < filtered[3000].deflection_std[i]);
+        }
+        // The time-varying filter is refused.
+        cfg.gain = GainMode::TimeVarying;
+        let mut tv = KalmanEstimator::new(cfg, &report).unwrap();
+        assert!(tv.smooth(&record).is_err());
     }
 
     #[test]

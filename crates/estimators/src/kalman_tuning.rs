@@ -96,13 +96,22 @@ pub struct TuningSearch {
     pub skip: usize,
     /// Golden-section steps after the grid (each narrows the bracket by 0.618).
     pub refinements: usize,
+    /// Most samples `ℓ` is summed over (≥ 16). A longer record is scored on
+    /// [`TUNING_BLOCKS`] blocks spread evenly over it, each filtered from `skip`
+    /// samples before it (the filter's start-up, not scored), so one tuning costs
+    /// about `(max_samples + blocks·skip)` filter steps per evaluation whatever
+    /// the record's length.
+    pub max_samples: usize,
 }
+
+/// The number of blocks a long record is scored on ([`TuningSearch::max_samples`]).
+pub const TUNING_BLOCKS: usize = 6;
 
 impl TuningSearch {
     /// All three families over wide ranges: `torque_rate` 1e-4..1e3 N·m/s,
     /// `torque_acceleration` 1e-3..1e5 N·m/s² (a 0.01 N·m sine at 2 rad/s needs
     /// 0.02 N·m/s and 0.04 N·m/s²; a 0.05 N·m pulse of 50 ms about 1 N·m/s and 20 N·m/s²),
-    /// 8 golden-section steps.
+    /// 8 golden-section steps, at most 60 000 scored samples (one minute at 1 kHz).
     pub fn new(skip: usize) -> Self {
         Self {
             families: vec![
@@ -114,6 +123,7 @@ impl TuningSearch {
             acceleration_range: (1e-3, 1e5),
             skip,
             refinements: 8,
+            max_samples: 60_000,
         }
     }
 }
@@ -207,13 +217,28 @@ fn at_frequency(c: &Candidate) -> String {
     }
 }
 
-/// Mean log-likelihood and NIS of a record under `config` (steady-state gain).
+/// The `(first filtered, first scored, end)` sample ranges `ℓ` is summed over.
+fn blocks(len: usize, skip: usize, max_samples: usize) -> Vec<(usize, usize, usize)> {
+    let avail = len - skip;
+    if avail <= max_samples {
+        return vec![(0, skip, len)];
+    }
+    let scored = max_samples / TUNING_BLOCKS;
+    (0..TUNING_BLOCKS)
+        .map(|b| {
+            let start = skip + b * (avail - scored) / (TUNING_BLOCKS - 1);
+            (start - skip, start, start + scored)
+        })
+        .collect()
+}
+
+/// Mean log-likelihood and NIS over `blocks` under `config` (steady-state gain).
 /// `None` when the filter cannot be built (its Riccati equation does not converge).
 fn evaluate(
     config: &KalmanConfig,
     report: &ActuatorReport,
     record: &[MeasuredSample],
-    skip: usize,
+    blocks: &[(usize, usize, usize)],
 ) -> Result<Option<(f64, f64)>, KalmanError> {
     let mut kf = match KalmanEstimator::new(config.clone(), report) {
         Ok(k) => k,
@@ -222,11 +247,14 @@ fn evaluate(
     };
     let s = kf.steady_state_covariance()[(0, 0)] + kf.model().measurement_variance;
     let (mut sum_e2, mut count) = (0.0, 0usize);
-    for (k, sample) in record.iter().enumerate() {
-        let e = kf.step(sample).innovation;
-        if k >= skip {
-            sum_e2 += e * e;
-            count += 1;
+    for &(first, scored, end) in blocks {
+        kf.reset();
+        for (k, sample) in record[first..end].iter().enumerate() {
+            let e = kf.step(sample).innovation;
+            if first + k >= scored {
+                sum_e2 += e * e;
+                count += 1;
+            }
         }
     }
     let nis = sum_e2 / s / count as f64;
@@ -321,6 +349,14 @@ pub fn tune_by_likelihood(
         search.acceleration_range,
     )?;
     let samples = record.len().saturating_sub(search.skip);
+    if search.max_samples < 16 {
+        return Err(EstimatorError::InvalidParameter {
+            name: "tuning max_samples",
+            value: search.max_samples as f64,
+            requirement: "at least 16",
+        }
+        .into());
+    }
     if samples < 16 {
         return Err(EstimatorError::RecordTooShort {
             needed: search.skip + 16,
@@ -328,6 +364,8 @@ pub fn tune_by_likelihood(
         }
         .into());
     }
+    let blocks = blocks(record.len(), search.skip, search.max_samples);
+    let samples: usize = blocks.iter().map(|(_, scored, end)| end - scored).sum();
     let mut steady = config.clone();
     steady.gain = GainMode::SteadyState;
     let mut evaluated: Vec<Candidate> = Vec::new();
@@ -360,7 +398,7 @@ pub fn tune_by_likelihood(
         let mut eval = |log_i: f64| -> Result<f64, KalmanError> {
             let intensity = 10f64.powf(log_i);
             steady.tuning.torque_model = family.model(intensity, frequency);
-            let (ll, nis) = evaluate(&steady, report, record, search.skip)?
+            let (ll, nis) = evaluate(&steady, report, record, &blocks)?
                 .unwrap_or((f64::NEG_INFINITY, f64::NAN));
             evaluated.push(Candidate {
                 family,
@@ -403,4 +441,54 @@ pub fn tune_by_likelihood(
         evaluated,
         samples,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::disturbance_observer::ObserverConfig;
+    use crate::flexible_motion_observer::ChainParameters;
+
+    #[test]
+    fn a_long_record_is_scored_on_spread_blocks_with_their_start_up() {
+        assert_eq!(blocks(1000, 100, 5000), vec![(0, 100, 1000)]);
+        let b = blocks(700_000, 2000, 60_000);
+        assert_eq!(b.len(), TUNING_BLOCKS);
+        assert_eq!(b[0], (0, 2000, 12_000));
+        assert_eq!(
+            b[TUNING_BLOCKS - 1].2,
+            700_000,
+            "the last block ends the record"
+        );
+        for (first, scored, end) in &b {
+            assert_eq!(scored - first, 2000);
+            assert_eq!(end - scored, 10_000);
+        }
+        let scored: usize = b.iter().map(|(_, s, e)| e - s).sum();
+        assert_eq!(scored, 60_000);
+    }
+
+    #[test]
+    fn bad_searches_are_refused_by_name() {
+        let dt = 1e-3;
+        let chain = ChainParameters::uniform(vec![5e-4, 5e-4], 1.5, 8e-4);
+        let config = KalmanConfig::new(chain, dt);
+        let report = ActuatorReport::nominal(ObserverConfig::paper(dt));
+        let record = vec![MeasuredSample::default(); 100];
+        let mut search = TuningSearch::new(10);
+        search.families.clear();
+        let e = tune_by_likelihood(&config, &report, &record, &search).unwrap_err();
+        assert!(e.to_string().contains("at least one torque model"), "{e}");
+        let mut search = TuningSearch::new(10);
+        search.rate_range = (1.0, 0.5);
+        let e = tune_by_likelihood(&config, &report, &record, &search).unwrap_err();
+        assert!(e.to_string().contains("torque rate search range"), "{e}");
+        let search = TuningSearch::new(90);
+        let e = tune_by_likelihood(&config, &report, &record, &search).unwrap_err();
+        assert!(e.to_string().contains("record too short"), "{e}");
+        let mut search = TuningSearch::new(10);
+        search.max_samples = 3;
+        let e = tune_by_likelihood(&config, &report, &record, &search).unwrap_err();
+        assert!(e.to_string().contains("max_samples"), "{e}");
+    }
 }
