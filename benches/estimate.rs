@@ -1,7 +1,7 @@
 //! `flexsense estimate` on a 10-minute 1 kHz run log (600 000 samples): reading the three
 //! logs and running every estimator (`paper`, `rigid`, `rigid_motion`, `kalman` with its
 //! frequency detected, two passes; and again with the Kalman filter tuned by its
-//! innovation likelihood) after both identification phases. The logs are exported from `scenarios/logs_demo.toml` with the run
+//! innovation likelihood plus its smoother) after both identification phases. The logs are exported from `scenarios/logs_demo.toml` with the run
 //! lengthened to 600 s, into a temporary directory, in the setup.
 
 // `criterion_group!` generates an undocumented public function.
@@ -51,14 +51,22 @@ fn bench(c: &mut Criterion) {
         b.iter(|| estimate::estimate_logs(&rig, &paths, &mut |_, _| {}).expect("estimate"))
     });
     // The Kalman filter tuned by its innovation likelihood (`torque_model =
-    // "likelihood"`: a grid and golden-section search over three torque models,
-    // about 80 steady-state filter passes) instead of the two-pass detection.
+    // "likelihood"`: a grid and golden-section search over three torque models and
+    // the model-torque floor, about 90 steady-state filter passes over at most
+    // 30 000 scored samples each) instead of the two-pass detection, and its
+    // smoother (`kalman_rts`) besides.
     let mut tuned = rig.clone();
     tuned.setup.estimators.kalman.detect_frequency_after = None;
     tuned.setup.estimators.kalman.tune_after = Some(rig.setup.settle);
-    g.bench_function("estimate_10min_1khz_all_methods_kalman_likelihood", |b| {
-        b.iter(|| estimate::estimate_logs(&tuned, &paths, &mut |_, _| {}).expect("estimate"))
-    });
+    tuned
+        .setup
+        .estimators
+        .methods
+        .push(flexsense::setup::Method::KalmanRts);
+    g.bench_function(
+        "estimate_10min_1khz_all_methods_kalman_likelihood_and_rts",
+        |b| b.iter(|| estimate::estimate_logs(&tuned, &paths, &mut |_, _| {}).expect("estimate")),
+    );
     g.finish();
 }
 

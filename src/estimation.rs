@@ -951,10 +951,11 @@ fn kalman_estimates(
             TorqueFamily::ConstantRate | TorqueFamily::Harmonic => "torque_acceleration",
         };
         let how = format!(
-            "{} model by the innovation likelihood over {} samples ({} evaluations; NIS {:.3})",
+            "{} model by the innovation likelihood over {} samples ({} evaluations; mean log-likelihood {:.6}, NIS {:.3})",
             c.family.as_str(),
             t.samples,
             t.evaluated.len(),
+            c.log_likelihood,
             c.nis
         );
         if t.at_range_edge {
@@ -983,6 +984,10 @@ fn kalman_estimates(
                     None,
                 ));
             }
+            tuned.push(
+                ParameterResult::new("model_torque_std", label, None, c.model_torque_std, None)
+                    .with_model(Some(config.tuning.model_torque_std)),
+            );
             config = t.config;
         }
     }

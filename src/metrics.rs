@@ -132,6 +132,10 @@ pub struct SignalResult {
     /// The mean of that σ after the settling window, the quantity's unit.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mean_std: Option<f64>,
+    /// For an impulsive external torque (contacts, pulses: [`impacts`]), the relative
+    /// error of each impact's impulse `∫τ dt` over its window, in time order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub impulse_errors: Vec<f64>,
     /// The oracle fields (taken from the simulator's truth) this estimate depends on.
     pub oracle: Vec<String>,
 }
@@ -257,6 +261,12 @@ pub fn signal_results(
             (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
             _ => None,
         };
+        let impulse_errors = if c.quantity == "external_torque" {
+            let windows = impacts(&truth.values, &data.time, start);
+            impulse_errors(&c.values, &truth.values, &windows)
+        } else {
+            Vec::new()
+        };
         let (coverage_2sigma, mean_std) = data
             .channel(&format!("{}.std", c.quantity), &c.source)
             .and_then(|std| coverage(&c.values, &truth.values, &std.values, start))
@@ -273,10 +283,80 @@ pub fn signal_results(
             skill,
             coverage_2sigma,
             mean_std,
+            impulse_errors,
             oracle: oracle_of(method),
         });
     }
     out
+}
+
+/// The fraction of the largest `|τ|` above which a torque sample belongs to an impact.
+pub const IMPACT_THRESHOLD: f64 = 0.05;
+/// The time an impact's window reaches before and after it, s: long enough to hold
+/// an estimate that smears the impact (a smoother's, a low-pass's).
+pub const IMPACT_MARGIN_S: f64 = 0.1;
+
+/// The impacts of a torque record after sample `start`: the runs of samples above
+/// [`IMPACT_THRESHOLD`] of the largest `|τ|`, each widened by [`IMPACT_MARGIN_S`] on both
+/// sides, overlapping windows merged; `(first, end)` sample ranges. Empty when the
+/// torque is not impulsive (no torque, or windows covering more than half the record:
+/// a sine, noise, a step's lasting torque).
+pub fn impacts(truth: &[f64], time: &[f64], start: usize) -> Vec<(usize, usize)> {
+    let n = truth.len().min(time.len());
+    if n < start + 3 {
+        return Vec::new();
+    }
+    let peak = truth[start..n].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(peak.is_finite() && peak > 0.0) {
+        return Vec::new();
+    }
+    let dt = (time[n - 1] - time[start]) / (n - 1 - start) as f64;
+    let pad = (IMPACT_MARGIN_S / dt).round() as usize;
+    let mut windows: Vec<(usize, usize)> = Vec::new();
+    let mut k = start;
+    while k < n {
+        if truth[k].abs() > IMPACT_THRESHOLD * peak {
+            let mut end = k;
+            while end < n && truth[end].abs() > IMPACT_THRESHOLD * peak {
+                end += 1;
+            }
+            let w = (k.saturating_sub(pad).max(start), (end + pad).min(n));
+            match windows.last_mut() {
+                Some(last) if w.0 <= last.1 => last.1 = w.1,
+                _ => windows.push(w),
+            }
+            k = end;
+        } else {
+            k += 1;
+        }
+    }
+    let covered: usize = windows.iter().map(|(a, b)| b - a).sum();
+    if 2 * covered > n - start {
+        return Vec::new();
+    }
+    windows
+}
+
+/// The relative error of the impulse `∫τ dt` of `estimate` against `truth` over each
+/// window (uniform samples: the ratio of the sums); NaN for an impact whose truth
+/// impulse is 0.
+pub fn impulse_errors(estimate: &[f64], truth: &[f64], windows: &[(usize, usize)]) -> Vec<f64> {
+    windows
+        .iter()
+        .map(|&(a, b)| {
+            let b = b.min(estimate.len()).min(truth.len());
+            let (mut ie, mut it) = (0.0, 0.0);
+            for k in a..b {
+                ie += estimate[k];
+                it += truth[k];
+            }
+            if it != 0.0 {
+                ((ie - it) / it).abs()
+            } else {
+                f64::NAN
+            }
+        })
+        .collect()
 }
 
 /// The share of samples from `start` with `|estimate - truth| ≤ 2σ`, and the mean σ;
@@ -312,6 +392,9 @@ pub enum Metric {
     NrmseFiltered,
     /// Signal max error.
     MaxError,
+    /// The largest relative impulse error over the impacts of an impulsive external
+    /// torque ([`impacts`]).
+    ImpulseError,
 }
 
 /// An `[expect]` bound: `"<quantity>.<method>.<metric>" = limit`, e.g.
@@ -341,9 +424,10 @@ impl Bound {
             "nrmse" => Metric::Nrmse,
             "nrmse_filtered" => Metric::NrmseFiltered,
             "max_error" => Metric::MaxError,
+            "impulse_error" => Metric::ImpulseError,
             other => {
                 return Err(format!(
-                    "unknown metric {other:?} in {key:?}; known: rel_error, rmse, nrmse, nrmse_filtered, max_error"
+                    "unknown metric {other:?} in {key:?}; known: rel_error, rmse, nrmse, nrmse_filtered, max_error, impulse_error"
                 ));
             }
         };
@@ -400,6 +484,16 @@ pub fn bound_value(b: &Bound, params: &[ParameterResult], signals: &[SignalResul
                 Metric::Nrmse => s.nrmse,
                 Metric::NrmseFiltered => s.nrmse_filtered,
                 Metric::MaxError => Some(s.max_error),
+                // The worst impact; NaN (a failed bound) if any impact's is NaN.
+                Metric::ImpulseError => (!s.impulse_errors.is_empty()).then(|| {
+                    s.impulse_errors.iter().fold(0.0f64, |m, e| {
+                        if e.is_nan() || m.is_nan() {
+                            f64::NAN
+                        } else {
+                            m.max(*e)
+                        }
+                    })
+                }),
                 Metric::RelError => None,
             }),
     }
@@ -464,6 +558,39 @@ mod tests {
     }
 
     #[test]
+    fn impacts_are_found_widened_merged_and_judged_by_their_impulse() {
+        let dt = 1e-3;
+        let time: Vec<f64> = (0..4000).map(|k| k as f64 * dt).collect();
+        let mut truth = vec![0.0; 4000];
+        // Two pulses 150 ms apart (their 100 ms margins overlap: one window), one apart.
+        for k in 1000..1010 {
+            truth[k] = 2.0;
+        }
+        for k in 1160..1170 {
+            truth[k] = -1.0;
+        }
+        for k in 3000..3050 {
+            truth[k] = 0.5;
+        }
+        let w = impacts(&truth, &time, 100);
+        assert_eq!(w, vec![(900, 1270), (2900, 3150)]);
+        // An estimate smeared over 60 ms keeps the impulse; one 10 % low is 10 % off.
+        let mut est = vec![0.0; 4000];
+        for k in 2980..3100 {
+            est[k] = 0.5 * 50.0 / 120.0;
+        }
+        let e = impulse_errors(&est, &truth, &w);
+        assert!((e[1]).abs() < 1e-12, "{e:?}");
+        let scaled: Vec<f64> = truth.iter().map(|t| 0.9 * t).collect();
+        let e = impulse_errors(&scaled, &truth, &w);
+        assert!(e.iter().all(|x| (x - 0.1).abs() < 1e-12), "{e:?}");
+        // A sine is not impulsive.
+        let sine: Vec<f64> = time.iter().map(|t| (2.0 * t).sin()).collect();
+        assert!(impacts(&sine, &time, 0).is_empty());
+        assert!(impacts(&[0.0; 10], &time[..10], 0).is_empty());
+    }
+
+    #[test]
     fn coverage_counts_the_errors_inside_two_sigma() {
         let truth = [0.0; 6];
         let est = [0.0, 0.5, 1.0, 2.0, 2.5, -3.0];
@@ -500,6 +627,7 @@ mod tests {
             skill: None,
             coverage_2sigma: None,
             mean_std: None,
+            impulse_errors: Vec::new(),
             oracle: Vec::new(),
         };
         for metric in ["rmse", "nrmse", "max_error"] {

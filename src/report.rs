@@ -176,6 +176,42 @@ pub fn uncertainty_table(signals: &[SignalResult]) -> String {
     )
 }
 
+/// The impulse error of each impact, for the external-torque estimates of an
+/// impulsive torque (empty otherwise).
+pub fn impact_table(signals: &[SignalResult]) -> String {
+    let rows: Vec<&SignalResult> = signals
+        .iter()
+        .filter(|s| !s.impulse_errors.is_empty())
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    let mut t = Table::new([("signal", Align::Left), ("method", Align::Left)]);
+    t.column("impacts", Align::Right);
+    t.column("worst", Align::Right);
+    t.column("impulse error per impact", Align::Left);
+    for r in rows {
+        let worst = r.impulse_errors.iter().fold(0.0f64, |m, e| m.max(*e));
+        t.row([
+            r.name.clone(),
+            r.method.clone(),
+            r.impulse_errors.len().to_string(),
+            format!("{:.2}%", 100.0 * worst),
+            r.impulse_errors
+                .iter()
+                .map(|e| format!("{:.1}%", 100.0 * e))
+                .collect::<Vec<_>>()
+                .join(" "),
+        ]);
+    }
+    format!(
+        "impacts (the truth's runs above {:.0} % of its peak, widened by {} ms each side): relative error of each impulse ∫τ dt:\n{}",
+        100.0 * crate::metrics::IMPACT_THRESHOLD,
+        1000.0 * crate::metrics::IMPACT_MARGIN_S,
+        t.to_text()
+    )
+}
+
 /// The rows of [`signal_table`], for the console or markdown.
 pub fn signal_rows(signals: &[SignalResult]) -> Table {
     let mut t = Table::new([("signal", Align::Left), ("method", Align::Left)]);
@@ -571,6 +607,7 @@ mod tests {
             skill: Some(1.0 - nrmse),
             coverage_2sigma: None,
             mean_std: None,
+            impulse_errors: Vec::new(),
             oracle: Vec::new(),
         };
         let s = scorecard(&[], &[sig("rigid", 0.46), sig("kalman", 0.033)]);

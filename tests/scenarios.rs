@@ -46,7 +46,8 @@ const FLOOR: f64 = 1e-4;
 
 /// Every bound of a run that does not bite: above 2× its value (a dimensionless one may
 /// sit at [`FLOOR`]), or, for an NRMSE, at or above 1 or the NRMSE of the signal's zero
-/// baseline (1 against the lagged truth), whichever is lower.
+/// baseline (1 against the lagged truth), whichever is lower, or, for an impulse
+/// error, at or above 1 (the zero estimate's).
 fn loose_bounds(outcome: &simulated::Outcome) -> Vec<String> {
     let mut out = Vec::new();
     for e in &outcome.expectations {
@@ -58,6 +59,13 @@ fn loose_bounds(outcome: &simulated::Outcome) -> Vec<String> {
             ));
         }
         let b = Bound::parse(&e.bound).expect("parsed at validation");
+        // The estimate 0 has an impulse error of 1 on every impact.
+        if b.metric == Metric::ImpulseError && e.limit >= 1.0 {
+            out.push(format!(
+                "{}: limit {} is not below the zero estimate's impulse error 1",
+                e.bound, e.limit
+            ));
+        }
         if b.metric == Metric::Nrmse {
             let s = outcome
                 .signals
@@ -90,6 +98,7 @@ scenario_tests!(
     contact_lever_rapier,
     fullband_five_mass,
     kalman_half_first_mode,
+    lab_torque_contact,
     lab_torque_noise,
     lab_torque_pulses,
     lab_torque_sine,

@@ -117,9 +117,13 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
         plan.settle(),
         report::signal_table(&outcome.signals)
     )?;
-    let uncertainty = report::uncertainty_table(&outcome.signals);
-    if !uncertainty.is_empty() {
-        writeln!(out, "{uncertainty}")?;
+    for table in [
+        report::uncertainty_table(&outcome.signals),
+        report::impact_table(&outcome.signals),
+    ] {
+        if !table.is_empty() {
+            writeln!(out, "{table}")?;
+        }
     }
     bounds(out, &outcome)?;
     a.files.write(

@@ -64,6 +64,16 @@
 //! [`KalmanTuning`]'s initial uncertainty (`O(N³)` per sample): for short
 //! records, where the start-up transient matters.
 //!
+//! # Tuning from the data, smoothing, uncertainty
+//!
+//! [`crate::kalman_tuning::tune_by_likelihood`] chooses the torque model, its
+//! intensity and `model_torque_std` by the innovation likelihood of a record
+//! (no truth). [`KalmanEstimator::smooth`] is the fixed-interval (RTS)
+//! smoother of a whole record, offline, with no lag. Every estimate carries
+//! the σ the filter (or smoother) believes for the external torque and for
+//! each deflection; [`KalmanTuning::torque_scale_uncertainty`] adds the
+//! anchor's tolerance to the torque's, which no measurement can reveal.
+//!
 //! # Timing
 //!
 //! The estimate returned for sample `k` refers to `t_k` (no latency): it is

@@ -14,7 +14,7 @@
 //! Too little process noise makes the filter lag the torque, so the
 //! innovations grow beyond `S`; too much makes `S` large for innovations that
 //! stay small: `ℓ` peaks between the two. [`tune_by_likelihood`] evaluates `ℓ`
-//! on a log grid of the intensity (half a decade apart) for every
+//! on a log grid of the intensity (a decade apart by default) for every
 //! [`TorqueFamily`] asked for, refines the best grid point by golden-section
 //! search on the log intensity, and keeps the family and intensity with the
 //! largest `ℓ` (each family has one free parameter, so the likelihoods compare
@@ -23,8 +23,13 @@
 //! normalized innovation squared `NIS = mean(e²/S)`, which is 1 for a filter
 //! whose covariance matches its errors.
 //!
-//! The other settings (current noise, the model-torque floor, the encoder)
-//! stay as configured: they come from the sensors' datasheet.
+//! Then the model-torque floor (`model_torque_std`, an unmodelled torque on
+//! every body: what the model's parameter errors leave) is searched the same
+//! way at the chosen model, and the model's intensity refined again within a
+//! decade at that floor; the best evaluation of the chosen family is kept. A
+//! floor the likelihood wants is what makes the reported σ match the errors
+//! of a model that is not exact. The current noise and the encoder stay as
+//! configured: they come from the sensors' datasheet.
 
 use crate::actuator_identification::ActuatorReport;
 use crate::error::EstimatorError;
@@ -96,22 +101,30 @@ pub struct TuningSearch {
     pub skip: usize,
     /// Golden-section steps after the grid (each narrows the bracket by 0.618).
     pub refinements: usize,
+    /// Spacing of the log grid, decades (> 0); the golden-section search then
+    /// works between the best grid point's neighbours.
+    pub grid_decades: f64,
     /// Most samples `ℓ` is summed over (≥ 16). A longer record is scored on
     /// [`TUNING_BLOCKS`] blocks spread evenly over it, each filtered from `skip`
     /// samples before it (the filter's start-up, not scored), so one tuning costs
     /// about `(max_samples + blocks·skip)` filter steps per evaluation whatever
     /// the record's length.
     pub max_samples: usize,
+    /// Search range of the model-torque floor `model_torque_std`, N·m (`None`: keep the
+    /// configured one). Searched after the family and its intensity, which are then
+    /// refined again within a decade.
+    pub model_torque_range: Option<(f64, f64)>,
 }
 
 /// The number of blocks a long record is scored on ([`TuningSearch::max_samples`]).
-pub const TUNING_BLOCKS: usize = 6;
+pub const TUNING_BLOCKS: usize = 4;
 
 impl TuningSearch {
     /// All three families over wide ranges: `torque_rate` 1e-4..1e3 N·m/s,
     /// `torque_acceleration` 1e-3..1e5 N·m/s² (a 0.01 N·m sine at 2 rad/s needs
     /// 0.02 N·m/s and 0.04 N·m/s²; a 0.05 N·m pulse of 50 ms about 1 N·m/s and 20 N·m/s²),
-    /// 8 golden-section steps, at most 60 000 scored samples (one minute at 1 kHz).
+    /// a grid a decade apart, 8 golden-section steps, at most 30 000 scored samples
+    /// (half a minute at 1 kHz), then `model_torque_std` over 1e-7..1e-2 N·m.
     pub fn new(skip: usize) -> Self {
         Self {
             families: vec![
@@ -123,7 +136,9 @@ impl TuningSearch {
             acceleration_range: (1e-3, 1e5),
             skip,
             refinements: 8,
-            max_samples: 60_000,
+            max_samples: 30_000,
+            grid_decades: 1.0,
+            model_torque_range: Some((1e-7, 1e-2)),
         }
     }
 }
@@ -137,6 +152,8 @@ pub struct Candidate {
     pub intensity: f64,
     /// The harmonic model's frequency, rad/s (0 for the other families).
     pub frequency: f64,
+    /// The model-torque floor ([`crate::kalman::KalmanTuning::model_torque_std`]), N·m.
+    pub model_torque_std: f64,
     /// Mean log-likelihood per sample, `ℓ / samples` (`-∞` when the filter could not be built).
     pub log_likelihood: f64,
     /// Mean normalized innovation squared `e²/S` (1 for a consistent filter).
@@ -169,11 +186,12 @@ impl std::fmt::Display for TuningReport {
         )?;
         writeln!(
             f,
-            "  chosen: {}{} at {:.4e} {} (mean log-likelihood {:.6}, NIS {:.3}){}",
+            "  chosen: {}{} at {:.4e} {}, model torque {:.3e} N·m (mean log-likelihood {:.6}, NIS {:.3}){}",
             c.family.as_str(),
             at_frequency(c),
             c.intensity,
             c.family.unit(),
+            c.model_torque_std,
             c.log_likelihood,
             c.nis,
             if self.at_range_edge {
@@ -262,16 +280,41 @@ fn evaluate(
     Ok(ll.is_finite().then_some((ll, nis)))
 }
 
-/// The log10 intensity maximizing `f` over `range`: a half-decade grid, then
+/// Score `steady` with the torque model `(family, intensity, frequency)` and record
+/// the candidate; its mean log-likelihood (`-∞` when the filter cannot be built).
+fn score(
+    steady: &mut KalmanConfig,
+    (family, intensity, frequency): (TorqueFamily, f64, f64),
+    report: &ActuatorReport,
+    record: &[MeasuredSample],
+    blocks: &[(usize, usize, usize)],
+    evaluated: &mut Vec<Candidate>,
+) -> Result<f64, KalmanError> {
+    steady.tuning.torque_model = family.model(intensity, frequency);
+    let (ll, nis) =
+        evaluate(steady, report, record, blocks)?.unwrap_or((f64::NEG_INFINITY, f64::NAN));
+    evaluated.push(Candidate {
+        family,
+        intensity,
+        frequency,
+        model_torque_std: steady.tuning.model_torque_std,
+        log_likelihood: ll,
+        nis,
+    });
+    Ok(ll)
+}
+
+/// The log10 intensity maximizing `f` over `range`: a grid `spacing` decades apart, then
 /// golden-section steps around the best grid point. Returns it and whether it is
 /// an end of the range.
 fn maximize(
     f: &mut dyn FnMut(f64) -> Result<f64, KalmanError>,
     (lo, hi): (f64, f64),
     refinements: usize,
+    spacing: f64,
 ) -> Result<(f64, bool), KalmanError> {
     let (a, b) = (lo.log10(), hi.log10());
-    let points = ((b - a) / 0.5).ceil().max(1.0) as usize + 1;
+    let points = ((b - a) / spacing).ceil().max(1.0) as usize + 1;
     let grid: Vec<f64> = (0..points)
         .map(|j| a + (b - a) * j as f64 / (points - 1) as f64)
         .collect();
@@ -343,6 +386,14 @@ pub fn tune_by_likelihood(
         )
         .into());
     }
+    if !(search.grid_decades.is_finite() && search.grid_decades > 0.0) {
+        return Err(EstimatorError::InvalidParameter {
+            name: "tuning grid spacing (decades)",
+            value: search.grid_decades,
+            requirement: "finite and > 0",
+        }
+        .into());
+    }
     check_range("torque rate search range", search.rate_range)?;
     check_range(
         "torque acceleration search range",
@@ -395,21 +446,11 @@ pub fn tune_by_likelihood(
             TorqueFamily::RandomWalk => search.rate_range,
             TorqueFamily::ConstantRate | TorqueFamily::Harmonic => search.acceleration_range,
         };
-        let mut eval = |log_i: f64| -> Result<f64, KalmanError> {
-            let intensity = 10f64.powf(log_i);
-            steady.tuning.torque_model = family.model(intensity, frequency);
-            let (ll, nis) = evaluate(&steady, report, record, &blocks)?
-                .unwrap_or((f64::NEG_INFINITY, f64::NAN));
-            evaluated.push(Candidate {
-                family,
-                intensity,
-                frequency,
-                log_likelihood: ll,
-                nis,
-            });
-            Ok(ll)
+        let mut eval = |log_i: f64| {
+            let c = (family, 10f64.powf(log_i), frequency);
+            score(&mut steady, c, report, record, &blocks, &mut evaluated)
         };
-        let (x_best, edge) = maximize(&mut eval, range, search.refinements)?;
+        let (x_best, edge) = maximize(&mut eval, range, search.refinements, search.grid_decades)?;
         let candidate = *evaluated
             .iter()
             .rev()
@@ -425,15 +466,52 @@ pub fn tune_by_likelihood(
             best = Some((candidate, edge));
         }
     }
-    let (chosen, at_range_edge) = best.expect("at least one family");
+    let (mut chosen, at_range_edge) = best.expect("at least one family");
     if !chosen.log_likelihood.is_finite() {
         return Err(KalmanError::RiccatiNotConverged {
             iterations: 0,
             residual: f64::NAN,
         });
     }
+    if let (Some(range), false) = (search.model_torque_range, at_range_edge) {
+        check_range("model torque std search range", range)?;
+        let (family, frequency) = (chosen.family, chosen.frequency);
+        // The model-torque floor at the chosen model...
+        let c = (family, chosen.intensity, frequency);
+        let mut eval_floor = |log_s: f64| {
+            steady.tuning.model_torque_std = 10f64.powf(log_s);
+            score(&mut steady, c, report, record, &blocks, &mut evaluated)
+        };
+        let (log_s, _) = maximize(
+            &mut eval_floor,
+            range,
+            search.refinements,
+            search.grid_decades,
+        )?;
+        // ...then the intensity again, within a decade, at that floor.
+        steady.tuning.model_torque_std = 10f64.powf(log_s);
+        let mut eval_intensity = |log_i: f64| {
+            let c = (family, 10f64.powf(log_i), frequency);
+            score(&mut steady, c, report, record, &blocks, &mut evaluated)
+        };
+        let l = chosen.intensity.log10();
+        maximize(
+            &mut eval_intensity,
+            (10f64.powf(l - 1.0), 10f64.powf(l + 1.0)),
+            search.refinements,
+            0.5,
+        )?;
+        if let Some(b) = evaluated
+            .iter()
+            .filter(|e| e.family == family)
+            .max_by(|a, b| a.log_likelihood.total_cmp(&b.log_likelihood))
+        {
+            chosen = *b;
+        }
+    }
     let mut config = config.clone();
     config.tuning.torque_model = chosen.family.model(chosen.intensity, chosen.frequency);
+    config.tuning.model_torque_std = chosen.model_torque_std;
     Ok(TuningReport {
         config,
         chosen,
@@ -453,8 +531,9 @@ mod tests {
     fn a_long_record_is_scored_on_spread_blocks_with_their_start_up() {
         assert_eq!(blocks(1000, 100, 5000), vec![(0, 100, 1000)]);
         let b = blocks(700_000, 2000, 60_000);
+        let each = 60_000 / TUNING_BLOCKS;
         assert_eq!(b.len(), TUNING_BLOCKS);
-        assert_eq!(b[0], (0, 2000, 12_000));
+        assert_eq!(b[0], (0, 2000, 2000 + each));
         assert_eq!(
             b[TUNING_BLOCKS - 1].2,
             700_000,
@@ -462,7 +541,7 @@ mod tests {
         );
         for (first, scored, end) in &b {
             assert_eq!(scored - first, 2000);
-            assert_eq!(end - scored, 10_000);
+            assert_eq!(end - scored, each);
         }
         let scored: usize = b.iter().map(|(_, s, e)| e - s).sum();
         assert_eq!(scored, 60_000);

@@ -160,7 +160,12 @@
 //!   random walk, a constant-rate or a harmonic state (at a given frequency,
 //!   or at one detected in the record); steady-state gain from the Riccati
 //!   equation (streaming) or time-varying (short records); no
-//!   differentiators, no latency.
+//!   differentiators, no latency; tuned from the record by its innovation
+//!   likelihood ([`kalman_tuning`]); a fixed-interval smoother for whole
+//!   records ([`kalman::KalmanEstimator::smooth`]).
+//! - [`momentum_observer::MomentumObserver`]: the generalized momentum
+//!   observer on the rigid chain, first and second order, the robotics
+//!   baseline, gain from the model's first mode.
 //! - [`fullband_identification::FullbandIdentification`]: `k`, `B` (uniform
 //!   or per link) from the driving-point impedance `τ_ref/θ_m` at the lines of
 //!   a periodic multisine ([`fullband_identification::ExcitationDesign`]),
