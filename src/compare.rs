@@ -58,6 +58,47 @@ pub struct CompareReport {
     pub expectations: Vec<Expectation>,
 }
 
+/// The external-torque error of several comparisons, one row per scenario and one
+/// column per method (in the order the methods first appear): the NRMSE, with the
+/// worst impulse error where the torque is impulsive; `-` where a method did not
+/// estimate it.
+pub fn scenario_table(reports: &[(String, CompareReport)]) -> String {
+    let mut methods: Vec<&str> = Vec::new();
+    for (_, r) in reports {
+        for s in &r.signals {
+            if s.errors.name == "external_torque" && !methods.contains(&s.errors.method.as_str()) {
+                methods.push(&s.errors.method);
+            }
+        }
+    }
+    let mut t = Table::new([("scenario", Align::Left)]);
+    for m in &methods {
+        t.column(m, Align::Right);
+    }
+    for (name, r) in reports {
+        let cells = methods.iter().map(|m| {
+            r.signals
+                .iter()
+                .find(|s| s.errors.name == "external_torque" && s.errors.method == *m)
+                .map_or_else(
+                    || "-".to_owned(),
+                    |s| {
+                        let e = &s.errors;
+                        let nrmse = e
+                            .nrmse
+                            .map_or_else(|| "n/a".to_owned(), |v| format!("{:.1}%", 100.0 * v));
+                        match e.impulse_errors.iter().copied().reduce(f64::max) {
+                            Some(w) => format!("{nrmse} (impulse {:.1}%)", 100.0 * w),
+                            None => nrmse,
+                        }
+                    },
+                )
+        });
+        t.row(std::iter::once(name.clone()).chain(cells));
+    }
+    t.to_text()
+}
+
 /// The scenario with every method on (module docs).
 pub fn scenario_with_everything(path: &Path) -> Result<scenario::Scenario> {
     let base = scenario::load(path)?;

@@ -304,3 +304,55 @@ fn an_oracle_run_is_marked_in_the_console_json_csv_and_recording() {
     let (out, _) = text(&o);
     assert!(!out.contains("oracle") && !out.contains("kalman*"), "{out}");
 }
+
+#[test]
+fn compare_of_several_scenarios_ends_with_a_table_by_scenario_and_method() {
+    let files = [scenario("lab_torque_sine"), scenario("lab_torque_pulses")];
+    let o = bin()
+        .arg("compare")
+        .arg("--no-rerun")
+        .args(&files)
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let table = out
+        .split("external torque by scenario")
+        .nth(1)
+        .expect("the closing table");
+    let rows: Vec<&str> = table
+        .lines()
+        .filter(|l| l.starts_with(" lab_torque_"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{table}");
+    assert!(rows[0].starts_with(" lab_torque_sine") && rows[1].starts_with(" lab_torque_pulses"));
+    for m in [
+        "rigid",
+        "momentum",
+        "momentum2",
+        "paper",
+        "kalman",
+        "kalman_rts",
+    ] {
+        assert!(table.lines().nth(1).unwrap().contains(m), "{m}: {table}");
+    }
+    // The pulses are impulsive, the sine is not.
+    assert!(
+        rows[1].contains("(impulse ") && !rows[0].contains("(impulse "),
+        "{table}"
+    );
+    // One --report file for two scenarios is refused, naming the way out.
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .arg("compare")
+        .arg("--no-rerun")
+        .arg("--report")
+        .arg(dir.path().join("r.json"))
+        .args(&files)
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert!(!o.status.success());
+    assert!(err.contains("one at a time"), "{err}");
+    assert!(!dir.path().join("r.json").exists());
+}

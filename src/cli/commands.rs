@@ -252,21 +252,47 @@ pub fn check(a: CheckArgs, out: &mut Out) -> Result<ExitCode> {
 }
 
 pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
+    anyhow::ensure!(
+        a.scenarios.len() == 1 || (a.report.is_none() && a.recording.save.is_none()),
+        "compare: --report and --save name one file, and {} scenarios were given: compare them one at a time, or drop --report/--save (each recording then goes to out/<name>_compare.rrd)",
+        a.scenarios.len()
+    );
     let outputs: Vec<&Path> = a
         .report
         .iter()
         .chain(a.recording.save.iter())
         .map(|p| p.as_path())
         .collect();
-    flexsense::files::refuse_inputs_as_outputs(&[&a.scenario], &outputs)?;
+    let inputs: Vec<&Path> = a.scenarios.iter().map(|p| p.as_path()).collect();
+    flexsense::files::refuse_inputs_as_outputs(&inputs, &outputs)?;
+    let mut summary = Vec::new();
+    for (i, path) in a.scenarios.iter().enumerate() {
+        if i > 0 {
+            writeln!(out)?;
+        }
+        summary.push(compare_one(&a, path, out)?);
+    }
+    if summary.len() > 1 {
+        writeln!(
+            out,
+            "\nexternal torque by scenario: NRMSE after each settling window (worst impulse error where the torque is impulsive):\n{}",
+            compare::scenario_table(&summary)
+        )?;
+    }
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One scenario of `compare`: its tables, report and recording; its name and report.
+fn compare_one(
+    a: &CompareArgs,
+    path: &Path,
+    out: &mut Out,
+) -> Result<(String, compare::CompareReport)> {
     let mut recorder = a.recording.recorder();
     let bar = Progress::phases();
-    let (plan, outcome, cmp) = compare::execute_recorded(
-        &a.scenario,
-        a.seed,
-        &mut |w, f| bar.phase(w, f),
-        recorder.as_mut(),
-    )?;
+    let (plan, outcome, cmp) =
+        compare::execute_recorded(path, a.seed, &mut |w, f| bar.phase(w, f), recorder.as_mut())?;
     drop(bar);
     writeln!(out, "scenario {}: {}", plan.name, plan.description)?;
     writeln!(
@@ -305,8 +331,7 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
             r.finish(&outcome.data, &format!("{}_compare.rrd", plan.name))?
         )?;
     }
-    out.flush()?;
-    Ok(ExitCode::SUCCESS)
+    Ok((plan.name.clone(), cmp))
 }
 
 pub fn sweep(a: SweepArgs, out: &mut Out) -> Result<ExitCode> {

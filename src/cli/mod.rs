@@ -159,8 +159,10 @@ pub struct CheckArgs {
 /// `compare`.
 #[derive(Args, Debug)]
 pub struct CompareArgs {
-    /// Scenario file (TOML).
-    scenario: PathBuf,
+    /// Scenario files (TOML). With several, each is compared in turn, then a table of
+    /// the external-torque error by scenario and method closes the output.
+    #[arg(required = true)]
+    scenarios: Vec<PathBuf>,
     #[command(flatten)]
     recording: RecordingArgs,
     /// Write the JSON report (the `run --report` document with each signal's lag).
@@ -249,7 +251,7 @@ pub enum Command {
     Estimate(EstimateArgs),
     /// Run scenarios without Rerun and check their [expect] bounds (exit 1 if any fails).
     Check(CheckArgs),
-    /// Every estimator and identification method side by side on one run of a scenario.
+    /// Every estimator and identification method side by side on one run of each scenario.
     Compare(CompareArgs),
     /// Monte Carlo over parameter perturbations and noise seeds, parallel; one CSV row per run.
     Sweep(SweepArgs),
