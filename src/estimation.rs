@@ -785,6 +785,16 @@ pub fn run_estimators(
         );
     }
     if let (true, Some(params)) = (settings.has(Method::Paper), chain) {
+        if let Differentiator::SavitzkyGolay { half_window, .. } = differentiator {
+            // The window the chain's zero-phase differentiator used, samples.
+            tuned.push(ParameterResult::new(
+                "differentiator_window",
+                Method::Paper.as_str(),
+                None,
+                (2 * half_window + 1) as f64,
+                None,
+            ));
+        }
         match observe_offline(params, differentiator, &inputs, dt) {
             Ok(out) => {
                 for i in 0..n {

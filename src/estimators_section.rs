@@ -3,7 +3,9 @@
 //! types (read and written), and its one validation into [`EstimatorSettings`] with
 //! every default resolved against the [`Model`].
 
-use flexsense_estimators::filters::Differentiator;
+use flexsense_estimators::filters::{Differentiator, SavitzkyGolay};
+use flexsense_estimators::flexible_motion_observer::ChainParameters;
+use flexsense_estimators::fullband_identification::chain_resonances;
 use flexsense_estimators::kalman::{GainMode, KalmanTuning, TorqueModel};
 use serde::{Deserialize, Serialize};
 
@@ -135,11 +137,60 @@ pub enum DifferentiatorSpec {
     },
     /// Zero-phase Savitzky-Golay (offline).
     SavitzkyGolay {
-        /// Window length, samples (odd).
-        window: usize,
+        /// Window length, samples (odd). Default: the window whose passband ends at
+        /// the first free-motor mode of the model's chain (its prior stiffness), at most
+        /// [`AUTO_SG_MAX_WINDOW`] samples: above the mode the chain observers only
+        /// amplify noise.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        window: Option<usize>,
         /// Polynomial order.
         order: usize,
     },
+}
+
+/// The longest window [`DifferentiatorSpec::SavitzkyGolay`] chooses by itself, samples
+/// (its weight table grows as the window squared).
+pub const AUTO_SG_MAX_WINDOW: usize = 1001;
+
+/// The Savitzky-Golay window whose passband ends at the first free-motor mode of the
+/// model's chain (nominal rotor, the model's inertias and prior stiffness).
+fn auto_sg_window(
+    src: &Source<'_>,
+    model: &Model,
+    order: usize,
+    dt: f64,
+) -> Result<usize, ScenarioError> {
+    let here = "estimators.differentiator.window";
+    let n = model.masses();
+    let stiffness = model.stiffness_prior.clone().ok_or_else(|| {
+        src.field_error(
+            here,
+            "no window and no model stiffness (model.chain.stiffness_nm_per_rad) to place it at the first mode: give the window".to_owned(),
+        )
+    })?;
+    let chain = ChainParameters {
+        inertias: model.inertias.clone(),
+        stiffness,
+        damping: model.damping_prior.clone().unwrap_or_else(|| vec![0.0; n]),
+    };
+    let (free, _) = chain_resonances(model.nominal.inertia, &chain);
+    let w1 = free
+        .first()
+        .copied()
+        .filter(|w| w.is_finite() && *w > 0.0)
+        .ok_or_else(|| {
+            src.field_error(
+                here,
+                "the model's chain has no finite first mode: give the window".to_owned(),
+            )
+        })?;
+    let m = SavitzkyGolay::half_window_for_cutoff(w1, order.max(2), dt).map_err(|e| {
+        src.field_error(
+            here,
+            format!("cannot place the window at the first mode {w1:.4} rad/s: {e}"),
+        )
+    })?;
+    Ok((2 * m + 1).min(AUTO_SG_MAX_WINDOW))
 }
 
 fn positive(src: &Source<'_>, path: &str, v: f64) -> Result<f64, ScenarioError> {
@@ -206,6 +257,10 @@ pub fn validate(
             )?,
         },
         DifferentiatorSpec::SavitzkyGolay { window, order } => {
+            let window = match window {
+                Some(w) => w,
+                None => auto_sg_window(src, model, order, dt)?,
+            };
             if window < 3 || window % 2 == 0 || window > crate::limits::MAX_SG_WINDOW {
                 return Err(src.field_error(
                     "estimators.differentiator.window",
@@ -420,7 +475,7 @@ pub fn section_of(s: &EstimatorSettings) -> EstimatorsSection {
             },
             Differentiator::SavitzkyGolay { half_window, order } => {
                 DifferentiatorSpec::SavitzkyGolay {
-                    window: 2 * half_window + 1,
+                    window: Some(2 * half_window + 1),
                     order,
                 }
             }

@@ -382,6 +382,30 @@ impl SavitzkyGolay {
         })
     }
 
+    /// The half window `M` whose smoothing passband ends near `cutoff` (rad/s, > 0,
+    /// below Nyquist) for polynomial `order` (≥ 2) at sample period `dt` (s, > 0), by
+    /// Schafer's approximation of the −3 dB point, `f_c/f_Nyquist ≈ (order + 1)/(3.2 M − 4.6)`
+    /// (R. W. Schafer, "What is a Savitzky-Golay filter?", IEEE Signal Processing
+    /// Magazine 28(4), 2011); at least `order/2 + 1` so the window exceeds the order.
+    pub fn half_window_for_cutoff(
+        cutoff: f64,
+        order: usize,
+        dt: f64,
+    ) -> Result<usize, EstimatorError> {
+        positive("sample period", dt)?;
+        positive("Savitzky-Golay cutoff", cutoff)?;
+        let nyquist = std::f64::consts::PI / dt;
+        if cutoff >= nyquist || order < 2 {
+            return Err(EstimatorError::InvalidParameter {
+                name: "Savitzky-Golay cutoff",
+                value: cutoff,
+                requirement: "below the Nyquist rate, with order >= 2",
+            });
+        }
+        let m = (((order + 1) as f64 * nyquist / cutoff + 4.6) / 3.2).ceil();
+        Ok((m as usize).max(order / 2 + 1))
+    }
+
     /// Half window `M`, samples.
     pub fn half_window(&self) -> usize {
         self.half_window
@@ -443,6 +467,32 @@ impl SavitzkyGolay {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_savitzky_golay_window_for_a_cutoff_passes_about_half_power_there() {
+        let dt = 1e-3;
+        for (cutoff, order) in [(52.0, 2), (52.0, 4), (200.0, 2), (20.0, 4)] {
+            let m = SavitzkyGolay::half_window_for_cutoff(cutoff, order, dt).unwrap();
+            let sg = SavitzkyGolay::new(m, order).unwrap();
+            let gain = |w: f64| {
+                let x: Vec<f64> = (0..20 * m + 4000)
+                    .map(|k| (w * k as f64 * dt).sin())
+                    .collect();
+                let y = sg.apply(&x, 0, dt).unwrap();
+                let inner = m..x.len() - m;
+                let rms = |v: &[f64]| (inner.clone().map(|k| v[k] * v[k]).sum::<f64>()).sqrt();
+                rms(&y) / rms(&x)
+            };
+            let (at, below, above) = (gain(cutoff), gain(0.3 * cutoff), gain(3.0 * cutoff));
+            assert!(
+                (0.55..0.85).contains(&at),
+                "cutoff {cutoff} order {order}: M {m}, gain {at}"
+            );
+            assert!(below > 0.95 && above < 0.3, "{below} {above}");
+        }
+        assert!(SavitzkyGolay::half_window_for_cutoff(4000.0, 2, dt).is_err());
+        assert!(SavitzkyGolay::half_window_for_cutoff(f64::NAN, 2, dt).is_err());
+    }
 
     #[test]
     fn low_pass_step_response_is_exact_for_piecewise_linear_input() {

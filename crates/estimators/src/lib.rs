@@ -80,8 +80,11 @@
 //!   stationary periodic torque).
 //! - The paper's observer chain on an accurate, light `B` amplifies current
 //!   noise that a too-high `B` happened to filter (measured at the `lab`
-//!   preset: 165 % against 19 % external-torque NRMSE); nothing here tunes
-//!   that trade-off for you beyond `g_d`.
+//!   preset: 165 % against 19 % external-torque NRMSE) with the causal
+//!   differentiator; offline, a Savitzky-Golay window placed at the first
+//!   mode ([`filters::SavitzkyGolay::half_window_for_cutoff`]) brings it to
+//!   3.6 % (the runner's `lab_torque_sine` scenario). There is no causal
+//!   design that does as well: a lower `g_d` trades the noise for lag.
 //! - External torques on intermediate masses are not separable: only their sum
 //!   acts on the chain as the estimator models it (on the last mass).
 //! - No nonlinear parameters are fitted (the Coulomb velocity scale is given).
