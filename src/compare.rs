@@ -61,7 +61,7 @@ pub struct CompareReport {
 /// The external-torque error of several comparisons, one row per scenario and one
 /// column per method (in the order the methods first appear): the NRMSE, with the
 /// worst impulse error where the torque is impulsive; `-` where a method did not
-/// estimate it.
+/// estimate it; `*` where the estimate depends on an oracle.
 pub fn scenario_table(reports: &[(String, CompareReport)]) -> String {
     let mut methods: Vec<&str> = Vec::new();
     for (_, r) in reports {
@@ -87,16 +87,25 @@ pub fn scenario_table(reports: &[(String, CompareReport)]) -> String {
                         let nrmse = e
                             .nrmse
                             .map_or_else(|| "n/a".to_owned(), |v| format!("{:.1}%", 100.0 * v));
+                        let star = if e.oracle.is_empty() { "" } else { "*" };
                         match e.impulse_errors.iter().copied().reduce(f64::max) {
-                            Some(w) => format!("{nrmse} (impulse {:.1}%)", 100.0 * w),
-                            None => nrmse,
+                            Some(w) => format!("{nrmse}{star} (impulse {:.1}%)", 100.0 * w),
+                            None => format!("{nrmse}{star}"),
                         }
                     },
                 )
         });
         t.row(std::iter::once(name.clone()).chain(cells));
     }
-    t.to_text()
+    let oracle = reports
+        .iter()
+        .flat_map(|(_, r)| &r.signals)
+        .any(|s| s.errors.name == "external_torque" && !s.errors.oracle.is_empty());
+    let mut text = t.to_text();
+    if oracle {
+        text.push_str("* depends on a model field taken from the simulator's truth (an oracle)\n");
+    }
+    text
 }
 
 /// The scenario with every method on (module docs).

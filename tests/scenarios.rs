@@ -102,6 +102,7 @@ scenario_tests!(
     lab_torque_noise,
     lab_torque_pulses,
     lab_torque_sine,
+    lab_torque_sines_exact_kt,
     lab_torque_step,
     logs_demo,
     one_mass_sanity,
