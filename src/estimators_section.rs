@@ -47,8 +47,9 @@ pub struct EstimatorsSection {
 #[serde(deny_unknown_fields)]
 pub struct KalmanSpec {
     /// `"constant_rate"` (default: `τ̈_ext = w`), `"random_walk"` (`τ̇_ext = w`),
-    /// `"likelihood"` (one of the two and its intensity chosen by the innovation
-    /// likelihood of the run's own measurements),
+    /// `"likelihood"` (random walk, constant rate or a harmonic at the detected line,
+    /// its intensity and the model-torque floor chosen by the innovation likelihood
+    /// of the run's own measurements),
     /// `{ harmonic_rad_per_s = ω_0 }` (`τ̈_ext = -ω_0² τ_ext + w`: a sine at a known frequency)
     /// or `"harmonic_detect"` (the harmonic model at a frequency found in the record).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -110,8 +111,9 @@ pub enum TorqueModelWord {
     /// torque estimate after the settling window (offline; for periodic torques).
     HarmonicDetect,
     /// The model and its intensity chosen by the innovation likelihood of the main
-    /// run's own measurements after the settling window (offline; random walk or
-    /// constant rate, `torque_rate`/`torque_acceleration` searched over wide ranges;
+    /// run's own measurements after the settling window (offline; random walk,
+    /// constant rate or a harmonic at the detected line, `torque_rate`/
+    /// `torque_acceleration` searched over wide ranges, then `model_torque_std`;
     /// the choice is reported as `kalman` parameter rows).
     Likelihood,
 }
