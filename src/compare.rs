@@ -88,7 +88,7 @@ pub fn scenario_table(reports: &[(String, CompareReport)]) -> String {
                             .nrmse
                             .map_or_else(|| "n/a".to_owned(), |v| format!("{:.1}%", 100.0 * v));
                         let star = if e.oracle.is_empty() { "" } else { "*" };
-                        match e.impulse_errors.iter().copied().reduce(f64::max) {
+                        match e.worst_impulse_error() {
                             Some(w) => format!("{nrmse}{star} (impulse {:.1}%)", 100.0 * w),
                             None => format!("{nrmse}{star}"),
                         }

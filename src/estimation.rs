@@ -24,7 +24,7 @@ use flexsense_estimators::flexible_motion_observer::{
 };
 use flexsense_estimators::fullband_identification::{
     Excitation, ExcitationDesign, FullbandIdentification, FullbandReport, Parameterization,
-    chain_resonances,
+    chain_resonances, first_free_mode,
 };
 use flexsense_estimators::kalman::{
     GainMode, KalmanConfig, KalmanError, KalmanEstimate, KalmanEstimator, TorqueModel,
@@ -231,8 +231,7 @@ pub fn identify_chain(
 /// The damping of a [`FALLBACK_DAMPING_RATIO`] at the first free-motor mode of `chain`
 /// (its stiffness and inertias) on a rotor of `rotor_inertia`: `B_i = 2ζ k_i/ω_1`.
 pub fn fallback_damping(rotor_inertia: f64, chain: &ChainParameters) -> Vec<f64> {
-    let (free, _) = chain_resonances(rotor_inertia, chain);
-    let w1 = free.first().copied().filter(|w| *w > 0.0).unwrap_or(1.0);
+    let w1 = first_free_mode(rotor_inertia, chain).unwrap_or(1.0);
     chain
         .stiffness
         .iter()
@@ -952,9 +951,10 @@ fn kalman_estimates(
         tuning: kalman.tuning,
         gain: kalman.gain,
     };
+    // A settling time in s as a sample count of the run.
+    let samples = |seconds: f64| ((seconds / dt).round() as usize).min(run.len());
     if let Some(skip) = kalman.tune_after {
-        let skip = ((skip / dt).round() as usize).min(run.len());
-        let t = tune_by_likelihood(&config, actuator, run, &TuningSearch::new(skip))?;
+        let t = tune_by_likelihood(&config, actuator, run, &TuningSearch::new(samples(skip)))?;
         let c = t.chosen;
         let name = match c.family {
             TorqueFamily::RandomWalk => "torque_rate",
@@ -1001,12 +1001,15 @@ fn kalman_estimates(
             config = t.config;
         }
     }
+    // The filter's pass: the `kalman` method's output, and the first stage of the
+    // frequency detection; not run for the smoother alone without detection (its own
+    // forward pass is the filter).
     let filtered = match kalman.detect_frequency_after {
-        None => KalmanEstimator::new(config.clone(), actuator)?.filter(run),
+        None if !methods.contains(&Method::Kalman) => None,
+        None => Some(KalmanEstimator::new(config.clone(), actuator)?.filter(run)),
         Some(skip) => {
-            let skip = ((skip / dt).round() as usize).min(run.len());
             let (out, w) =
-                KalmanEstimator::filter_detecting_frequency(&config, actuator, run, skip)?;
+                KalmanEstimator::filter_detecting_frequency(&config, actuator, run, samples(skip))?;
             tuned.push(ParameterResult::new(
                 "torque_frequency",
                 label,
@@ -1019,18 +1022,18 @@ fn kalman_estimates(
             {
                 *frequency = w;
             }
-            out
+            Some(out)
         }
     };
     let mut out = Vec::new();
+    if let (true, Some(filtered)) = (methods.contains(&Method::Kalman), filtered) {
+        out.push((Method::Kalman, filtered, 1));
+    }
     if methods.contains(&Method::KalmanRts) {
         let mut c = config;
         c.gain = GainMode::SteadyState;
         let smoothed = KalmanEstimator::new(c, actuator)?.smooth(run)?;
         out.push((Method::KalmanRts, smoothed, 0));
-    }
-    if methods.contains(&Method::Kalman) {
-        out.insert(0, (Method::Kalman, filtered, 1));
     }
     Ok(out)
 }
@@ -1114,14 +1117,9 @@ fn momentum_observer(
             let params = choice.params.as_ref().context(
                 "no chain stiffness to place its gain below the first mode (set estimators.momentum_gain_rad_per_s)",
             )?;
-            let (free, _) = chain_resonances(actuator.rotor_inertia(), params);
-            let w1 = free
-                .first()
-                .copied()
-                .filter(|w| w.is_finite() && *w > 0.0)
-                .context(
-                    "the chain has no finite first mode (set estimators.momentum_gain_rad_per_s)",
-                )?;
+            let w1 = first_free_mode(actuator.rotor_inertia(), params).context(
+                "the chain has no finite first mode (set estimators.momentum_gain_rad_per_s)",
+            )?;
             let g = MomentumObserver::suggested_gain(w1, order, dt)?;
             let rule = match order {
                 MomentumOrder::First => "ω_1/3",
@@ -1136,12 +1134,15 @@ fn momentum_observer(
             )
         }
     };
-    let observer = ObserverConfig {
-        bandwidth: gain,
-        ..identification_observer(setup)
-    };
+    // The observer's bandwidth is the gain (MomentumObserver::new sets it).
     Ok((
-        MomentumObserver::new(observer, actuator, total_inertia, gain, order)?,
+        MomentumObserver::new(
+            identification_observer(setup),
+            actuator,
+            total_inertia,
+            gain,
+            order,
+        )?,
         note,
     ))
 }

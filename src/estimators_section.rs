@@ -4,8 +4,7 @@
 //! every default resolved against the [`Model`].
 
 use flexsense_estimators::filters::{Differentiator, SavitzkyGolay};
-use flexsense_estimators::flexible_motion_observer::ChainParameters;
-use flexsense_estimators::fullband_identification::chain_resonances;
+use flexsense_estimators::fullband_identification::first_free_mode;
 use flexsense_estimators::kalman::{GainMode, KalmanTuning, TorqueModel};
 use serde::{Deserialize, Serialize};
 
@@ -163,29 +162,18 @@ fn auto_sg_window(
     dt: f64,
 ) -> Result<usize, ScenarioError> {
     let here = "estimators.differentiator.window";
-    let n = model.masses();
-    let stiffness = model.stiffness_prior.clone().ok_or_else(|| {
+    let chain = model.prior_chain().ok_or_else(|| {
         src.field_error(
             here,
             "no window and no model stiffness (model.chain.stiffness_nm_per_rad) to place it at the first mode: give the window".to_owned(),
         )
     })?;
-    let chain = ChainParameters {
-        inertias: model.inertias.clone(),
-        stiffness,
-        damping: model.damping_prior.clone().unwrap_or_else(|| vec![0.0; n]),
-    };
-    let (free, _) = chain_resonances(model.nominal.inertia, &chain);
-    let w1 = free
-        .first()
-        .copied()
-        .filter(|w| w.is_finite() && *w > 0.0)
-        .ok_or_else(|| {
-            src.field_error(
-                here,
-                "the model's chain has no finite first mode: give the window".to_owned(),
-            )
-        })?;
+    let w1 = first_free_mode(model.nominal.inertia, &chain).ok_or_else(|| {
+        src.field_error(
+            here,
+            "the model's chain has no finite first mode: give the window".to_owned(),
+        )
+    })?;
     let m = SavitzkyGolay::half_window_for_cutoff(w1, order.max(2), dt).map_err(|e| {
         src.field_error(
             here,

@@ -102,6 +102,22 @@ impl ParameterResult {
     }
 }
 
+impl SignalResult {
+    /// The worst impact's impulse error (`None` without impacts; NaN if any is NaN,
+    /// so a bound on it fails).
+    pub fn worst_impulse_error(&self) -> Option<f64> {
+        (!self.impulse_errors.is_empty()).then(|| {
+            self.impulse_errors.iter().fold(0.0f64, |m, e| {
+                if e.is_nan() || m.is_nan() {
+                    f64::NAN
+                } else {
+                    m.max(*e)
+                }
+            })
+        })
+    }
+}
+
 /// Errors of one estimated signal.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SignalResult {
@@ -484,16 +500,7 @@ pub fn bound_value(b: &Bound, params: &[ParameterResult], signals: &[SignalResul
                 Metric::Nrmse => s.nrmse,
                 Metric::NrmseFiltered => s.nrmse_filtered,
                 Metric::MaxError => Some(s.max_error),
-                // The worst impact; NaN (a failed bound) if any impact's is NaN.
-                Metric::ImpulseError => (!s.impulse_errors.is_empty()).then(|| {
-                    s.impulse_errors.iter().fold(0.0f64, |m, e| {
-                        if e.is_nan() || m.is_nan() {
-                            f64::NAN
-                        } else {
-                            m.max(*e)
-                        }
-                    })
-                }),
+                Metric::ImpulseError => s.worst_impulse_error(),
                 Metric::RelError => None,
             }),
     }

@@ -191,12 +191,12 @@ pub fn impact_table(signals: &[SignalResult]) -> String {
     t.column("worst", Align::Right);
     t.column("impulse error per impact", Align::Left);
     for r in rows {
-        let worst = r.impulse_errors.iter().fold(0.0f64, |m, e| m.max(*e));
         t.row([
             r.name.clone(),
             r.method.clone(),
             r.impulse_errors.len().to_string(),
-            format!("{:.2}%", 100.0 * worst),
+            r.worst_impulse_error()
+                .map_or_else(|| "n/a".to_owned(), |w| format!("{:.2}%", 100.0 * w)),
             r.impulse_errors
                 .iter()
                 .map(|e| format!("{:.1}%", 100.0 * e))

@@ -11,6 +11,7 @@
 use flexsense_estimators::actuator_identification::{Basis, Regressor};
 use flexsense_estimators::disturbance_observer::NominalActuator;
 use flexsense_estimators::filters::Differentiator;
+use flexsense_estimators::flexible_motion_observer::ChainParameters;
 use flexsense_estimators::fullband_identification::Parameterization;
 use flexsense_estimators::kalman::{EncoderNoise, GainMode, KalmanTuning};
 use flexsense_estimators::sample::SampleTiming;
@@ -151,6 +152,20 @@ impl Model {
     /// Sum of the inertias, kg·m².
     pub fn total_inertia(&self) -> f64 {
         self.inertias.iter().sum()
+    }
+
+    /// The chain the engineer wrote down: the inertias with the prior stiffness and
+    /// damping (damping 0 without a prior); `None` without a stiffness prior.
+    pub fn prior_chain(&self) -> Option<ChainParameters> {
+        let stiffness = self.stiffness_prior.clone()?;
+        Some(ChainParameters {
+            inertias: self.inertias.clone(),
+            stiffness,
+            damping: self
+                .damping_prior
+                .clone()
+                .unwrap_or_else(|| vec![0.0; self.masses()]),
+        })
     }
 
     /// The velocity scale of the basis' Coulomb term, rad/s (0.01 without one).

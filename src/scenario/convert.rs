@@ -148,19 +148,15 @@ fn plant_facts(a: &sim::Actuator, c: &sim::Chain, s: &sim::Sensors) -> PlantFact
 /// inertias, prior stiffness and damping) on the nominal rotor. `None` without a
 /// stiffness prior.
 fn model_modes(setup_model: &crate::setup::Model) -> Option<sim::Modes> {
-    let k = setup_model.stiffness_prior.as_ref()?;
-    let n = setup_model.masses();
-    let b = setup_model
-        .damping_prior
-        .clone()
-        .unwrap_or_else(|| vec![0.0; n]);
+    let prior = setup_model.prior_chain()?;
     let chain = sim::Chain {
-        inertias: setup_model.inertias.clone(),
-        links: k
+        links: prior
+            .stiffness
             .iter()
-            .zip(&b)
+            .zip(&prior.damping)
             .map(|(&stiffness, &damping)| sim::Link { stiffness, damping })
             .collect(),
+        inertias: prior.inertias,
     };
     Some(sim::modal_analysis(setup_model.nominal.inertia, &chain))
 }

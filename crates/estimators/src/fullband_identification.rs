@@ -92,6 +92,13 @@ pub fn driving_point_impedance(
     unreachable!("loop returns at i = 0")
 }
 
+/// The first free-motor mode of `chain` on a rotor of `rotor_inertia` (rad/s; the
+/// first of [`chain_resonances`]), `None` when there is no finite positive one.
+pub fn first_free_mode(rotor_inertia: f64, chain: &ChainParameters) -> Option<f64> {
+    let (free, _) = chain_resonances(rotor_inertia, chain);
+    free.first().copied().filter(|w| w.is_finite() && *w > 0.0)
+}
+
 /// Undamped natural frequencies (rad/s, ascending) of the chain driven by a
 /// free motor of inertia `rotor_inertia` (kg·m²; the zeros of `J_m s² + Z'_1`,
 /// rigid mode excluded), and with the motor clamped (the poles of `Z'_1`).
