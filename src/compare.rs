@@ -108,8 +108,15 @@ pub fn scenario_table(reports: &[(String, CompareReport)]) -> String {
     text
 }
 
-/// The scenario with every method on (module docs).
-pub fn scenario_with_everything(path: &Path) -> Result<scenario::Scenario> {
+/// The sensor presets `compare --sensors` accepts.
+pub const SENSOR_PRESETS: [&str; 3] = ["ideal", "lab", "coarse"];
+
+/// The scenario with every method on (module docs). With `sensors`, the plant's
+/// `[plant.sensors]` and the model's `[model.sensors]` are replaced by that preset
+/// alone (the model then assumes the preset's figures) and the `[expect]` bounds,
+/// calibrated on the file's own sensors, are dropped; the sample period stays the
+/// file's.
+pub fn scenario_with_everything(path: &Path, sensors: Option<&str>) -> Result<scenario::Scenario> {
     let base = scenario::load(path)?;
     let mut doc: toml::Table = base
         .text
@@ -128,6 +135,27 @@ pub fn scenario_with_everything(path: &Path) -> Result<scenario::Scenario> {
             Some(_) => anyhow::bail!("{}: [{key}] is not a table", path.display()),
         }
     };
+    if let Some(preset) = sensors {
+        anyhow::ensure!(
+            SENSOR_PRESETS.contains(&preset),
+            "--sensors {preset}: not a sensor preset (one of {})",
+            SENSOR_PRESETS.join(", ")
+        );
+        let only_preset = || {
+            let mut t = toml::Table::new();
+            t.insert("preset".into(), toml::Value::String(preset.to_owned()));
+            toml::Value::Table(t)
+        };
+        let mut plant = table(&mut doc, "plant")?;
+        plant.insert("sensors".into(), only_preset());
+        doc.insert("plant".into(), toml::Value::Table(plant));
+        if doc.contains_key("model") {
+            let mut model = table(&mut doc, "model")?;
+            model.insert("sensors".into(), only_preset());
+            doc.insert("model".into(), toml::Value::Table(model));
+        }
+        doc.remove("expect");
+    }
     let mut est = table(&mut doc, "estimators")?;
     est.insert("methods".into(), toml::Value::Array(methods));
     doc.insert("estimators".into(), toml::Value::Table(est));
@@ -390,17 +418,19 @@ pub fn execute(
     seed: Option<u64>,
     progress: Progress<'_>,
 ) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
-    execute_recorded(path, seed, progress, None)
+    execute_recorded(path, seed, None, progress, None)
 }
 
-/// [`execute`] streaming to `recorder` (when its sink is a viewer).
+/// [`execute`] with the sensors replaced by a preset ([`scenario_with_everything`]),
+/// streaming to `recorder` (when its sink is a viewer).
 pub fn execute_recorded(
     path: &Path,
     seed: Option<u64>,
+    sensors: Option<&str>,
     progress: Progress<'_>,
     recorder: Option<&mut crate::recording::Recorder>,
 ) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
-    let s = scenario_with_everything(path)?;
+    let s = scenario_with_everything(path, sensors)?;
     let mut plan = scenario::convert::plan(&s, seed)?;
     add_other_fit(&mut plan);
     let outcome =

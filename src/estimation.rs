@@ -953,7 +953,16 @@ fn kalman_estimates(
     };
     // A settling time in s as a sample count of the run.
     let samples = |seconds: f64| ((seconds / dt).round() as usize).min(run.len());
-    if let Some(skip) = kalman.tune_after {
+    // The likelihood weighs the innovations against the sensors' noise: with none
+    // declared they are the model's own errors, which a fast torque model buys.
+    let noiseless =
+        config.tuning.encoder.counts_per_rev.is_none() && config.tuning.current_noise_std == 0.0;
+    if kalman.tune_after.is_some() && noiseless {
+        warnings.push(
+            "kalman: torque_model = \"likelihood\" needs the sensors' noise, and the model declares none (no encoder quantization, no current noise: ideal sensors), so the innovations are the model's own errors, which the likelihood would buy with a fast torque model (measured on the ideal preset, band-limited noise: 345 % NRMSE tuned, 42 % with the default tuning); the configured tuning is used instead".to_owned(),
+        );
+    }
+    if let (Some(skip), false) = (kalman.tune_after, noiseless) {
         let t = tune_by_likelihood(&config, actuator, run, &TuningSearch::new(samples(skip)))?;
         let c = t.chosen;
         let name = match c.family {

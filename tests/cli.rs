@@ -356,3 +356,68 @@ fn compare_of_several_scenarios_ends_with_a_table_by_scenario_and_method() {
     assert!(err.contains("one at a time"), "{err}");
     assert!(!dir.path().join("r.json").exists());
 }
+
+/// The cell of `method` (a column of the closing table) in the row starting with `label`,
+/// as a fraction (the NRMSE before any impulse figure).
+fn table_cell(out: &str, label: &str, method: &str) -> f64 {
+    let table = out
+        .split("external torque by scenario")
+        .nth(1)
+        .expect("the closing table");
+    let header: Vec<&str> = table.lines().nth(1).unwrap().split_whitespace().collect();
+    let col = header.iter().position(|h| *h == method).expect(method);
+    let row = table
+        .lines()
+        .find(|l| l.trim_start().starts_with(label))
+        .unwrap_or_else(|| panic!("no row {label}: {table}"));
+    // The label holds spaces ("name @ preset"); cells are the NRMSEs that end in '%'
+    // and are not inside an impulse parenthesis.
+    let cells: Vec<f64> = row[label.len() + 1..]
+        .split_whitespace()
+        .filter(|c| !c.starts_with('(') && !c.ends_with(')'))
+        .map(|c| c.trim_end_matches(['%', '*']).parse::<f64>().unwrap() / 100.0)
+        .collect();
+    assert_eq!(cells.len(), header.len() - 1, "{row}");
+    cells[col - 1]
+}
+
+#[test]
+fn compare_runs_each_scenario_on_each_sensor_preset_and_refuses_likelihood_tuning_without_noise() {
+    let o = bin()
+        .arg("compare")
+        .arg("--no-rerun")
+        .arg("--sensors")
+        .arg("ideal,coarse")
+        .arg(scenario("lab_torque_noise"))
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains("sensors: the coarse preset in the plant and in the model"),
+        "{out}"
+    );
+    // The file's bounds (calibrated on lab sensors) are set aside.
+    assert!(!out.contains("bounds:"), "{out}");
+    // The presets reach the plant: the rigid baseline, which differentiates the encoder
+    // twice, is 20 % on ideal sensors and 800 % on coarse ones (measured).
+    let ideal = table_cell(&out, "lab_torque_noise @ ideal", "rigid");
+    let coarse = table_cell(&out, "lab_torque_noise @ coarse", "rigid");
+    assert!(ideal < 0.4 && coarse > 4.0, "{ideal} {coarse}");
+    // On ideal sensors the likelihood has no noise to weigh the innovations against:
+    // refused once, by name, and the configured tuning runs (measured 42 % and 3.6 %;
+    // tuned, 345 % and 215 %).
+    assert_eq!(err.matches("needs the sensors' noise").count(), 1, "{err}");
+    let filter = table_cell(&out, "lab_torque_noise @ ideal", "kalman");
+    let smoother = table_cell(&out, "lab_torque_noise @ ideal", "kalman_rts");
+    assert!(filter < 0.84 && smoother < 0.072, "{filter} {smoother}");
+    // An unknown preset is refused by clap, naming the choices.
+    let o = bin()
+        .args(["compare", "--no-rerun", "--sensors", "lab,perfect"])
+        .arg(scenario("lab_torque_noise"))
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert!(!o.status.success());
+    assert!(err.contains("perfect") && err.contains("coarse"), "{err}");
+}

@@ -252,10 +252,17 @@ pub fn check(a: CheckArgs, out: &mut Out) -> Result<ExitCode> {
 }
 
 pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
+    let presets: Vec<Option<&str>> = if a.sensors.is_empty() {
+        vec![None]
+    } else {
+        a.sensors.iter().map(|p| Some(p.as_str())).collect()
+    };
+    let runs = a.scenarios.len() * presets.len();
     anyhow::ensure!(
-        a.scenarios.len() == 1 || (a.report.is_none() && a.recording.save.is_none()),
-        "compare: --report and --save name one file, and {} scenarios were given: compare them one at a time, or drop --report/--save (each recording then goes to out/<name>_compare.rrd)",
-        a.scenarios.len()
+        runs == 1 || (a.report.is_none() && a.recording.save.is_none()),
+        "compare: --report and --save name one file, and {runs} runs were asked for ({} scenarios, {} sensor presets): compare them one at a time, or drop --report/--save (each recording then goes to out/<name>_compare.rrd)",
+        a.scenarios.len(),
+        presets.len()
     );
     let outputs: Vec<&Path> = a
         .report
@@ -266,11 +273,13 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
     let inputs: Vec<&Path> = a.scenarios.iter().map(|p| p.as_path()).collect();
     flexsense::files::refuse_inputs_as_outputs(&inputs, &outputs)?;
     let mut summary = Vec::new();
-    for (i, path) in a.scenarios.iter().enumerate() {
-        if i > 0 {
-            writeln!(out)?;
+    for path in &a.scenarios {
+        for &preset in &presets {
+            if !summary.is_empty() {
+                writeln!(out)?;
+            }
+            summary.push(compare_one(&a, path, preset, out)?);
         }
-        summary.push(compare_one(&a, path, out)?);
     }
     if summary.len() > 1 {
         writeln!(
@@ -287,14 +296,31 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
 fn compare_one(
     a: &CompareArgs,
     path: &Path,
+    sensors: Option<&str>,
     out: &mut Out,
 ) -> Result<(String, compare::CompareReport)> {
     let mut recorder = a.recording.recorder();
     let bar = Progress::phases();
-    let (plan, outcome, cmp) =
-        compare::execute_recorded(path, a.seed, &mut |w, f| bar.phase(w, f), recorder.as_mut())?;
+    let (plan, outcome, cmp) = compare::execute_recorded(
+        path,
+        a.seed,
+        sensors,
+        &mut |w, f| bar.phase(w, f),
+        recorder.as_mut(),
+    )?;
     drop(bar);
-    writeln!(out, "scenario {}: {}", plan.name, plan.description)?;
+    eprint!("{}", report::warning_lines(&outcome.warnings));
+    let (label, file) = match sensors {
+        Some(p) => (format!("{} @ {p}", plan.name), format!("{}_{p}", plan.name)),
+        None => (plan.name.clone(), plan.name.clone()),
+    };
+    writeln!(out, "scenario {label}: {}", plan.description)?;
+    if let Some(p) = sensors {
+        writeln!(
+            out,
+            "sensors: the {p} preset in the plant and in the model (the file's sensors and bounds set aside)"
+        )?;
+    }
     writeln!(
         out,
         "compare: methods {} on the same measurements; seed {}\n",
@@ -328,10 +354,10 @@ fn compare_one(
         writeln!(
             out,
             "{} (every method overlaid)",
-            r.finish(&outcome.data, &format!("{}_compare.rrd", plan.name))?
+            r.finish(&outcome.data, &format!("{file}_compare.rrd"))?
         )?;
     }
-    Ok((plan.name.clone(), cmp))
+    Ok((label, cmp))
 }
 
 pub fn sweep(a: SweepArgs, out: &mut Out) -> Result<ExitCode> {
