@@ -959,7 +959,7 @@ fn kalman_estimates(
         config.tuning.encoder.counts_per_rev.is_none() && config.tuning.current_noise_std == 0.0;
     if kalman.tune_after.is_some() && noiseless {
         warnings.push(
-            "kalman: torque_model = \"likelihood\" needs the sensors' noise, and the model declares none (no encoder quantization, no current noise: ideal sensors), so the innovations are the model's own errors, which the likelihood would buy with a fast torque model (measured on the ideal preset, band-limited noise: 345 % NRMSE tuned, 42 % with the default tuning); the configured tuning is used instead".to_owned(),
+            "kalman: torque_model = \"likelihood\" needs the sensors' noise, and the model declares none (no encoder quantization, no current noise: ideal sensors), so the innovations are the model's own errors, which the likelihood would buy with a fast torque model (measured on the ideal preset, band-limited noise: 233 % NRMSE tuned, with a bank of lines at the chain's top mode, 212-230 rad/s; 42 % with the default tuning); the configured tuning is used instead".to_owned(),
         );
     }
     if let (Some(skip), false) = (kalman.tune_after, noiseless) {
@@ -967,7 +967,9 @@ fn kalman_estimates(
         let c = t.chosen;
         let name = match c.family {
             TorqueFamily::RandomWalk => "torque_rate",
-            TorqueFamily::ConstantRate | TorqueFamily::Harmonic => "torque_acceleration",
+            TorqueFamily::ConstantRate | TorqueFamily::Harmonic | TorqueFamily::Harmonics => {
+                "torque_acceleration"
+            }
         };
         let how = format!(
             "{} model by the innovation likelihood over {} samples ({} evaluations; mean log-likelihood {:.6}, NIS {:.3})",
@@ -994,14 +996,35 @@ fn kalman_estimates(
                 ParameterResult::new(name, label, None, c.intensity, None)
                     .with_identified(true, Some(how)),
             );
-            if c.family == TorqueFamily::Harmonic {
-                tuned.push(ParameterResult::new(
-                    "torque_frequency",
-                    label,
-                    None,
-                    c.frequency,
-                    None,
-                ));
+            match c.model {
+                TorqueModel::Harmonic { frequency, .. } if frequency > 0.0 => {
+                    tuned.push(ParameterResult::new(
+                        "torque_frequency",
+                        label,
+                        None,
+                        frequency,
+                        None,
+                    ));
+                }
+                TorqueModel::Harmonics {
+                    frequencies, lines, ..
+                } => {
+                    // The bank's lines, its constant-rate line at 0 left out.
+                    for (j, &w) in frequencies[..lines]
+                        .iter()
+                        .filter(|w| **w > 0.0)
+                        .enumerate()
+                    {
+                        tuned.push(ParameterResult::new(
+                            &format!("torque_frequency_{}", j + 1),
+                            label,
+                            None,
+                            w,
+                            None,
+                        ));
+                    }
+                }
+                _ => {}
             }
             tuned.push(
                 ParameterResult::new("model_torque_std", label, None, c.model_torque_std, None)

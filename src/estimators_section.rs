@@ -5,7 +5,7 @@
 
 use flexsense_estimators::filters::{Differentiator, SavitzkyGolay};
 use flexsense_estimators::fullband_identification::first_free_mode;
-use flexsense_estimators::kalman::{GainMode, KalmanTuning, TorqueModel};
+use flexsense_estimators::kalman::{GainMode, KalmanTuning, MAX_HARMONIC_LINES, TorqueModel};
 use serde::{Deserialize, Serialize};
 
 use crate::defaults;
@@ -85,7 +85,7 @@ pub struct KalmanSpec {
 }
 
 /// External-torque model of the Kalman estimator.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Serialize)]
+#[derive(Debug, Clone, Deserialize, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum TorqueModelSpec {
     /// `"random_walk"`, `"constant_rate"`, `"harmonic_detect"` or `"likelihood"`.
@@ -94,6 +94,12 @@ pub enum TorqueModelSpec {
     Harmonic {
         /// `ω_0`, rad/s.
         harmonic_rad_per_s: f64,
+    },
+    /// A bank of harmonics at known frequencies (`τ_ext` their sum; a 0 among them
+    /// adds a constant-rate term), every line at `torque_acceleration_nm_per_s2`.
+    Harmonics {
+        /// `ω_j`, rad/s (≥ 0), 1 to 4 of them.
+        harmonics_rad_per_s: Vec<f64>,
     },
 }
 
@@ -111,7 +117,8 @@ pub enum TorqueModelWord {
     HarmonicDetect,
     /// The model and its intensity chosen by the innovation likelihood of the main
     /// run's own measurements after the settling window (offline; random walk,
-    /// constant rate or a harmonic at the detected line, `torque_rate`/
+    /// constant rate, a harmonic at the detected line or a bank at the detected
+    /// lines, `torque_rate`/
     /// `torque_acceleration` searched over wide ranges, then `model_torque_std`;
     /// the choice is reported as `kalman` parameter rows).
     Likelihood,
@@ -374,6 +381,29 @@ fn kalman_plan(
             )?,
             torque_acceleration: acceleration,
         },
+        Some(TorqueModelSpec::Harmonics {
+            ref harmonics_rad_per_s,
+        }) => {
+            let path = format!("{pre}.torque_model.harmonics_rad_per_s");
+            if !(1..=MAX_HARMONIC_LINES).contains(&harmonics_rad_per_s.len()) {
+                return Err(src.field_error(
+                    &path,
+                    format!(
+                        "a bank takes 1 to {MAX_HARMONIC_LINES} lines, got {}",
+                        harmonics_rad_per_s.len()
+                    ),
+                ));
+            }
+            let mut frequencies = [0.0; MAX_HARMONIC_LINES];
+            for (j, &w) in harmonics_rad_per_s.iter().enumerate() {
+                frequencies[j] = non_negative(src, &format!("{path}[{j}]"), w)?;
+            }
+            TorqueModel::Harmonics {
+                frequencies,
+                lines: harmonics_rad_per_s.len(),
+                torque_acceleration: acceleration,
+            }
+        }
     };
     let current_noise_std = match k.current_noise_std_a {
         Some(v) => non_negative(src, &format!("{pre}.current_noise_std_a"), v)?,
@@ -456,6 +486,21 @@ pub fn section_of(s: &EstimatorSettings) -> EstimatorsSection {
             };
             (model, None, Some(torque_acceleration))
         }
+        TorqueModel::Harmonics {
+            frequencies,
+            lines,
+            torque_acceleration,
+        } => (
+            if k.tune_after.is_some() {
+                TorqueModelSpec::Word(TorqueModelWord::Likelihood)
+            } else {
+                TorqueModelSpec::Harmonics {
+                    harmonics_rad_per_s: frequencies[..lines].to_vec(),
+                }
+            },
+            None,
+            Some(torque_acceleration),
+        ),
     };
     EstimatorsSection {
         bandwidth_rad_per_s: Some(s.bandwidth),

@@ -2,9 +2,9 @@
 //! (`kalman_tuning::tune_by_likelihood`, no truth) against the default tuning
 //! and the robotics baseline (the generalized momentum observer on the rigid
 //! chain, first and second order, at its stated gain rule), on the Table I
-//! chain at the `lab` sensor preset, for four shapes of tip torque: a 2 rad/s
-//! sine, a step, band-limited noise up to half the first mode, and three
-//! pulses. The actuator is identified on an unloaded record; the chain is the
+//! chain at the `lab` sensor preset, for five shapes of tip torque: a 2 rad/s
+//! sine, a step, band-limited noise up to half the first mode, three
+//! pulses, and three sines at 1, 3 and 5 rad/s. The actuator is identified on an unloaded record; the chain is the
 //! truth (`beyond_fullband` pins its identification).
 //!
 //! Pinned (NRMSE of `τ̂_ext` after 2 s; each bound within 2× of the measured
@@ -18,7 +18,10 @@
 //! Measured (this test's output): tuned / smoothed (RTS, same tuning) / default /
 //! momentum / momentum2 NRMSE: sine 0.15 / 0.12 / 1.8 / 108 / 142 % (the harmonic
 //! model at the detected 2.000 rad/s), step 5.9 / 1.4 / 9.4 / 84 / 112 %,
-//! band-limited noise 48 / 2.3 / 79 / 151 / 192 %, pulses 97 / 24 / 186 / 337 / 459 %.
+//! band-limited noise 39 / 1.3 / 79 / 151 / 192 % (a bank at three lines near
+//! 20-25 rad/s and a constant-rate term), pulses 97 / 24 / 186 / 337 / 459 %,
+//! three sines 0.67 / 0.22 / 4.9 / 125 / 164 % (the bank at the detected 1.00,
+//! 3.00 and 5.00 rad/s).
 //! The motor input here has lines near and between the chain's modes, which
 //! the rigid-chain momentum observers read as external torque.
 
@@ -82,8 +85,8 @@ fn cases() -> Vec<Case> {
                 high: 25.0,
                 seed: 5,
             },
-            bound: 0.8,           // measured 47.6 % (default 79.5 %)
-            smoothed_bound: 0.04, // measured 2.34 %
+            bound: 0.75,           // measured 39.3 % (default 79.5 %)
+            smoothed_bound: 0.025, // measured 1.29 %
         },
         Case {
             name: "three pulses 50-200 ms, 0.03-0.05 N·m",
@@ -96,6 +99,16 @@ fn cases() -> Vec<Case> {
             // bound is the zero estimate's 100 %.
             bound: 1.0,
             smoothed_bound: 0.4, // measured 23.9 %
+        },
+        Case {
+            name: "three sines 0.01 N·m at 1, 3 and 5 rad/s",
+            torque: Signal::Sum(vec![
+                Signal::Sine(Sine::new(0.01, 1.0)),
+                Signal::Sine(Sine::new(0.01, 3.0)),
+                Signal::Sine(Sine::new(0.01, 5.0)),
+            ]),
+            bound: 0.012,          // measured 0.67 % (default 4.95 %)
+            smoothed_bound: 0.004, // measured 0.22 %
         },
     ]
 }
@@ -220,12 +233,14 @@ fn likelihood_tuning_and_smoothing_beat_the_default_and_the_momentum_observers_o
             case.name
         );
         // A sine is the harmonic model's shape (at its frequency), a step and pulses a
-        // random walk's, smooth noise the constant-rate model's.
+        // random walk's, three sines a bank's; smooth noise is best predicted by a bank
+        // at its strongest lines (near its 25 rad/s edge) with the constant-rate term.
         let expected = [
             TorqueFamily::Harmonic,
             TorqueFamily::RandomWalk,
-            TorqueFamily::ConstantRate,
+            TorqueFamily::Harmonics,
             TorqueFamily::RandomWalk,
+            TorqueFamily::Harmonics,
         ][i];
         assert_eq!(tuned.chosen.family, expected, "{}", case.name);
         if expected == TorqueFamily::Harmonic {

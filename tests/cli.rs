@@ -406,7 +406,7 @@ fn compare_runs_each_scenario_on_each_sensor_preset_and_refuses_likelihood_tunin
     assert!(ideal < 0.4 && coarse > 4.0, "{ideal} {coarse}");
     // On ideal sensors the likelihood has no noise to weigh the innovations against:
     // refused once, by name, and the configured tuning runs (measured 42 % and 3.6 %;
-    // tuned, 345 % and 215 %).
+    // tuned, 233 % and 176 %).
     assert_eq!(err.matches("needs the sensors' noise").count(), 1, "{err}");
     let filter = table_cell(&out, "lab_torque_noise @ ideal", "kalman");
     let smoother = table_cell(&out, "lab_torque_noise @ ideal", "kalman_rts");

@@ -210,6 +210,13 @@ fn estimators(n: usize) -> impl Strategy<Value = String> {
                 .prop_map(|m| format!("torque_model = {m:?}\n")),
             float(0.5, 100.0)
                 .prop_map(|w| format!("torque_model = {{ harmonic_rad_per_s = {w} }}\n")),
+            prop::collection::vec(float(0.0, 100.0), 1..=4).prop_map(|w| format!(
+                "torque_model = {{ harmonics_rad_per_s = [{}] }}\n",
+                w.iter()
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
         ],
         maybe(float(0.01, 10.0).prop_map(|v| format!("torque_rate_nm_per_s = {v}"))),
         maybe(float(0.01, 100.0).prop_map(|v| format!("torque_acceleration_nm_per_s2 = {v}"))),

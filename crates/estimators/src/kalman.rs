@@ -31,6 +31,8 @@
 //!   `ω_0 = 0` it is the constant-rate (integrated random walk) model, whose
 //!   error for a sine grows like `(ω/ω_b)²`: the better default for smooth
 //!   torques of unknown frequency.
+//! - [`TorqueModel::Harmonics`]: a bank of such lines (two states each), `τ_ext`
+//!   their sum: several sines at once, a line at 0 adding a constant-rate term.
 //! - [`KalmanEstimator::filter_detecting_frequency`]: for a whole record with a
 //!   periodic torque of unknown frequency, a constant-rate pass, then the
 //!   harmonic model at the [`dominant_frequency`] of its estimate.
@@ -122,15 +124,69 @@ pub enum TorqueModel {
         /// Expected torque acceleration, N·m/s² RMS.
         torque_acceleration: f64,
     },
+    /// A bank of undamped harmonics: `τ_ext = Σ_j τ_j`, `τ̈_j = -ω_j² τ_j + w_j`
+    /// (two states per line), every `w_j` with the RMS `torque_acceleration`. A line
+    /// at `ω_j = 0` is a constant-rate term (a slow drift beside the lines).
+    Harmonics {
+        /// `ω_j`, rad/s (≥ 0); the first `lines` are used.
+        frequencies: [f64; MAX_HARMONIC_LINES],
+        /// Number of lines (1 to [`MAX_HARMONIC_LINES`]).
+        lines: usize,
+        /// Expected torque acceleration of each line, N·m/s² RMS.
+        torque_acceleration: f64,
+    },
 }
 
+/// Most lines of a [`TorqueModel::Harmonics`] bank.
+pub const MAX_HARMONIC_LINES: usize = 4;
+
 impl TorqueModel {
-    /// Number of torque states (1 or 2).
+    /// Number of torque states (1, 2, or 2 per line of a bank).
     pub fn states(&self) -> usize {
         match self {
             Self::RandomWalk { .. } => 1,
             Self::Harmonic { .. } => 2,
+            Self::Harmonics { lines, .. } => 2 * lines,
         }
+    }
+
+    /// Number of torque components summed into `τ_ext` (1, or a bank's lines).
+    pub fn lines(&self) -> usize {
+        match self {
+            Self::RandomWalk { .. } | Self::Harmonic { .. } => 1,
+            Self::Harmonics { lines, .. } => *lines,
+        }
+    }
+
+    /// The intensity: `torque_rate` (N·m/s) or `torque_acceleration` (N·m/s²).
+    pub fn intensity(&self) -> f64 {
+        match *self {
+            Self::RandomWalk { torque_rate } => torque_rate,
+            Self::Harmonic {
+                torque_acceleration,
+                ..
+            }
+            | Self::Harmonics {
+                torque_acceleration,
+                ..
+            } => torque_acceleration,
+        }
+    }
+
+    /// The same model with its intensity set to `intensity`.
+    pub fn with_intensity(mut self, intensity: f64) -> Self {
+        match &mut self {
+            Self::RandomWalk { torque_rate } => *torque_rate = intensity,
+            Self::Harmonic {
+                torque_acceleration,
+                ..
+            }
+            | Self::Harmonics {
+                torque_acceleration,
+                ..
+            } => *torque_acceleration = intensity,
+        }
+        self
     }
 }
 
@@ -284,8 +340,11 @@ pub struct DiscreteModel {
     pub process_noise: DMatrix<f64>,
     /// Measurement variance `R`, rad².
     pub measurement_variance: f64,
-    /// Index of the external-torque state.
+    /// Index of the (first) external-torque state.
     pub torque_index: usize,
+    /// Number of torque components: `τ_ext = Σ_j x[torque_index + 2j]`, `j < torque_lines`
+    /// (1 but for a [`TorqueModel::Harmonics`] bank).
+    pub torque_lines: usize,
     /// Rotor inertia used, kg·m².
     pub rotor_inertia: f64,
     /// Viscous motor friction used, N·m·s/rad.
@@ -296,6 +355,24 @@ impl DiscreteModel {
     /// Number of states `N`.
     pub fn states(&self) -> usize {
         self.input.len()
+    }
+
+    /// The state indices summed into `τ_ext`.
+    pub fn torque_states(&self) -> impl Iterator<Item = usize> + use<> {
+        let t0 = self.torque_index;
+        (0..self.torque_lines).map(move |j| t0 + 2 * j)
+    }
+
+    /// `τ_ext` of the state `x`, N·m.
+    pub fn torque(&self, x: &DVector<f64>) -> f64 {
+        self.torque_states().map(|i| x[i]).sum()
+    }
+
+    /// The variance of `τ_ext` under the covariance `p`, N·m².
+    pub fn torque_variance(&self, p: &DMatrix<f64>) -> f64 {
+        self.torque_states()
+            .map(|i| self.torque_states().map(|j| p[(i, j)]).sum::<f64>())
+            .sum()
     }
 }
 
@@ -342,6 +419,7 @@ pub struct KalmanEstimator {
     transition_t: DMatrix<f64>,
     p0: DMatrix<f64>,
     steady_deflection_std: Vec<f64>,
+    steady_torque_variance: f64,
     started: bool,
     estimate: KalmanEstimate,
 }
@@ -441,7 +519,10 @@ fn continuous_model(
         }
     }
     a[(v0, v0)] -= motor_viscous / rotor_inertia;
-    a[(v0 + ext, t0)] = 1.0 / inertia[ext];
+    let lines = config.tuning.torque_model.lines();
+    for j in 0..lines {
+        a[(v0 + ext, t0 + 2 * j)] = 1.0 / inertia[ext];
+    }
     let mut qc = DVector::<f64>::zeros(big_n);
     let t = &config.tuning;
     let floor2 = t.model_torque_std * t.model_torque_std;
@@ -464,6 +545,27 @@ fn continuous_model(
             a[(t0, t0 + 1)] = 1.0;
             a[(t0 + 1, t0)] = -frequency * frequency;
             qc[t0 + 1] = torque_acceleration * torque_acceleration * dt;
+        }
+        TorqueModel::Harmonics {
+            frequencies,
+            lines,
+            torque_acceleration,
+        } => {
+            if !(1..=MAX_HARMONIC_LINES).contains(&lines) {
+                return Err(invalid(
+                    "harmonic bank lines",
+                    lines as f64,
+                    "between 1 and MAX_HARMONIC_LINES (4)",
+                ));
+            }
+            check("torque acceleration", torque_acceleration, true)?;
+            for (j, &w) in frequencies[..lines].iter().enumerate() {
+                check("harmonic bank frequency", w, false)?;
+                let i = t0 + 2 * j;
+                a[(i, i + 1)] = 1.0;
+                a[(i + 1, i)] = -w * w;
+                qc[i + 1] = torque_acceleration * torque_acceleration * dt;
+            }
         }
     }
     let mut b = DVector::<f64>::zeros(big_n);
@@ -616,6 +718,7 @@ impl KalmanEstimator {
             process_noise: qd,
             measurement_variance: r,
             torque_index: t0,
+            torque_lines: config.tuning.torque_model.lines(),
             rotor_inertia,
             motor_viscous,
         };
@@ -635,7 +738,7 @@ impl KalmanEstimator {
                 t.initial_angle_std.powi(2)
             } else if i < t0 {
                 t.initial_velocity_std.powi(2)
-            } else if i == t0 {
+            } else if (i - t0) % 2 == 0 {
                 t.initial_torque_std.powi(2)
             } else {
                 // Torque rate of the harmonic model: the initial torque over 0.1 s.
@@ -643,20 +746,22 @@ impl KalmanEstimator {
             };
         }
         let transition_t = model.transition.transpose();
-        let steady_deflection_std = match config.gain {
+        let (steady_deflection_std, steady_torque_variance) = match config.gain {
             GainMode::SteadyState => {
                 let post = posterior(&steady_covariance, r);
-                (0..n)
+                let deflection = (0..n)
                     .map(|i| {
                         let v = post[(0, 0)] + post[(1 + i, 1 + i)] - 2.0 * post[(0, 1 + i)];
                         v.max(0.0).sqrt()
                     })
-                    .collect()
+                    .collect();
+                (deflection, model.torque_variance(&post))
             }
-            GainMode::TimeVarying => vec![0.0; n],
+            GainMode::TimeVarying => (vec![0.0; n], 0.0),
         };
         Ok(Self {
             steady_deflection_std,
+            steady_torque_variance,
             offset: t.encoder.offset(),
             gain: steady_gain.clone(),
             steady_gain,
@@ -734,7 +839,6 @@ impl KalmanEstimator {
     /// Take sample `k`; return the filtered state at `t_k`. No allocation.
     pub fn step(&mut self, sample: &MeasuredSample) -> &KalmanEstimate {
         let n = self.model.masses;
-        let t0 = self.model.torque_index;
         let t_scale = self.config.tuning.torque_scale_uncertainty;
         let y = sample.angle + self.offset;
         if !self.started {
@@ -771,13 +875,10 @@ impl KalmanEstimator {
             e.angles[i] = self.x[1 + i];
             e.velocities[i] = self.x[n + 2 + i];
         }
-        e.external_torque = self.x[t0];
+        e.external_torque = self.model.torque(&self.x);
         let p_tt = match self.config.gain {
-            GainMode::TimeVarying => self.p[(t0, t0)],
-            GainMode::SteadyState => {
-                let p = &self.steady_covariance;
-                p[(t0, t0)] - p[(t0, 0)].powi(2) / (p[(0, 0)] + self.model.measurement_variance)
-            }
+            GainMode::TimeVarying => self.model.torque_variance(&self.p),
+            GainMode::SteadyState => self.steady_torque_variance,
         };
         e.external_torque_std = with_scale(p_tt, e.external_torque, t_scale);
         // var(θ_m - θ_i) = P_00 + P_ii - 2 P_0i of the a-posteriori covariance.
@@ -851,7 +952,6 @@ impl KalmanEstimator {
         }
         let big_n = self.model.states();
         let n = self.model.masses;
-        let t0 = self.model.torque_index;
         let t_scale = self.config.tuning.torque_scale_uncertainty;
         let r = self.model.measurement_variance;
         let prior = self.steady_covariance.clone();
@@ -888,6 +988,7 @@ impl KalmanEstimator {
         let mut ps = post.clone();
         let mut converged = false;
         let gtt = g.transpose();
+        let model = &self.model;
         let set = |e: &mut KalmanEstimate, x: &DVector<f64>, p: &DMatrix<f64>| {
             e.motor_angle = x[0];
             e.motor_velocity = x[n + 1];
@@ -897,8 +998,9 @@ impl KalmanEstimator {
                 let v = p[(0, 0)] + p[(1 + i, 1 + i)] - 2.0 * p[(0, 1 + i)];
                 e.deflection_std[i] = v.max(0.0).sqrt();
             }
-            e.external_torque = x[t0];
-            e.external_torque_std = with_scale(p[(t0, t0)], x[t0], t_scale);
+            e.external_torque = model.torque(x);
+            e.external_torque_std =
+                with_scale(model.torque_variance(p), e.external_torque, t_scale);
         };
         set(&mut out[last], &xs, &ps);
         for k in (0..last).rev() {
@@ -929,70 +1031,141 @@ impl KalmanEstimator {
 /// `None` for fewer than 64 samples, a non-finite value or a record with no
 /// variation.
 pub fn dominant_frequency(x: &[f64], dt: f64, skip: usize) -> Option<f64> {
-    let x = x.get(skip..)?;
-    let n = x.len();
-    if n < 64 || !(dt.is_finite() && dt > 0.0) || x.iter().any(|v| !v.is_finite()) {
-        return None;
-    }
-    // Least-squares line through the record, removed.
-    let nf = n as f64;
-    let tm = 0.5 * (nf - 1.0);
-    let xm = x.iter().sum::<f64>() / nf;
-    let (mut sxy, mut sxx) = (0.0, 0.0);
-    for (k, v) in x.iter().enumerate() {
-        let t = k as f64 - tm;
-        sxy += t * (v - xm);
-        sxx += t * t;
-    }
-    let slope = sxy / sxx;
-    // 8× zero padding, but no more than 2^20 points (16 MiB a buffer) unless the record
-    // itself is longer: a long record resolves its lines without padding, and the
-    // parabola refines the peak within a bin.
-    let m = (8 * n)
-        .next_power_of_two()
-        .min((1 << 20).max(n.next_power_of_two()));
-    let mut buf: Vec<rustfft::num_complex::Complex<f64>> = (0..m)
-        .map(|k| {
-            let v = if k < n {
-                let w = 0.5 - 0.5 * (std::f64::consts::TAU * k as f64 / (nf - 1.0)).cos();
-                w * (x[k] - xm - slope * (k as f64 - tm))
-            } else {
-                0.0
-            };
-            rustfft::num_complex::Complex::new(v, 0.0)
-        })
-        .collect();
-    rustfft::FftPlanner::new()
-        .plan_fft_forward(m)
-        .process(&mut buf);
-    let mag: Vec<f64> = buf[..m / 2].iter().map(|c| c.norm()).collect();
-    // One cycle per record, in bins of the padded transform.
-    let lo = (m / n).max(1);
-    let (peak, &top) = mag[lo..m / 2 - 1]
+    let sp = Spectrum::of(x, dt, skip)?;
+    let (peak, &top) = sp.mag[sp.lo..sp.mag.len() - 1]
         .iter()
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(b.1))?;
-    // No line: what the trend leaves is rounding (below 1e-9 of the record's size).
-    let spread = x
-        .iter()
-        .enumerate()
-        .map(|(k, v)| (v - xm - slope * (k as f64 - tm)).abs())
-        .fold(0.0, f64::max);
-    let size = x.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-    if top.is_nan() || top <= 0.0 || spread <= 1e-9 * size {
+    if top.is_nan() || top <= 0.0 {
         return None;
     }
-    let i = peak + lo;
-    let (a, b, c) = (mag[i - 1].ln(), mag[i].ln(), mag[i + 1].ln());
-    let den = a - 2.0 * b + c;
-    let delta = 0.5 * (a - c) / den;
-    let delta = if den < 0.0 && delta.is_finite() {
-        delta.clamp(-0.5, 0.5)
-    } else {
-        0.0
+    sp.refined(peak + sp.lo)
+}
+
+/// The strongest lines of `x` (rad/s, strongest first, at most `max_lines`) after its
+/// first `skip` samples: the local maxima of [`dominant_frequency`]'s periodogram
+/// whose magnitude is at least `min_relative` of the strongest's, each at least
+/// two bins of the unpadded transform (the Hann window's main lobe) from a
+/// stronger one, refined as there. Empty where `dominant_frequency` is `None`.
+pub fn spectral_lines(
+    x: &[f64],
+    dt: f64,
+    skip: usize,
+    max_lines: usize,
+    min_relative: f64,
+) -> Vec<f64> {
+    let Some(sp) = Spectrum::of(x, dt, skip) else {
+        return Vec::new();
     };
-    let w = std::f64::consts::TAU * (i as f64 + delta) / (m as f64 * dt);
-    w.is_finite().then_some(w)
+    let mag = &sp.mag;
+    let mut peaks: Vec<usize> = (sp.lo.max(1)..mag.len() - 1)
+        .filter(|&i| mag[i] > mag[i - 1] && mag[i] >= mag[i + 1])
+        .collect();
+    peaks.sort_by(|&a, &b| mag[b].total_cmp(&mag[a]));
+    let Some(&top) = peaks.first().map(|&i| &mag[i]) else {
+        return Vec::new();
+    };
+    if top.is_nan() || top <= 0.0 {
+        return Vec::new();
+    }
+    let lobe = 2 * sp.padding;
+    let mut kept: Vec<usize> = Vec::new();
+    for i in peaks {
+        if kept.len() == max_lines || mag[i] < min_relative * top {
+            break;
+        }
+        if kept.iter().all(|&k| k.abs_diff(i) >= lobe) {
+            kept.push(i);
+        }
+    }
+    kept.into_iter().filter_map(|i| sp.refined(i)).collect()
+}
+
+/// The magnitude of a Hann-windowed, zero-padded transform of a detrended record.
+struct Spectrum {
+    /// `|X|` up to Nyquist (the first half of the padded transform).
+    mag: Vec<f64>,
+    /// The bin of one cycle per record.
+    lo: usize,
+    /// Padded length over the record's.
+    padding: usize,
+    /// Bin width, rad/s.
+    bin: f64,
+}
+
+impl Spectrum {
+    fn of(x: &[f64], dt: f64, skip: usize) -> Option<Self> {
+        let x = x.get(skip..)?;
+        let n = x.len();
+        if n < 64 || !(dt.is_finite() && dt > 0.0) || x.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        // Least-squares line through the record, removed.
+        let nf = n as f64;
+        let tm = 0.5 * (nf - 1.0);
+        let xm = x.iter().sum::<f64>() / nf;
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for (k, v) in x.iter().enumerate() {
+            let t = k as f64 - tm;
+            sxy += t * (v - xm);
+            sxx += t * t;
+        }
+        let slope = sxy / sxx;
+        // No line: what the trend leaves is rounding (below 1e-9 of the record's size).
+        let spread = x
+            .iter()
+            .enumerate()
+            .map(|(k, v)| (v - xm - slope * (k as f64 - tm)).abs())
+            .fold(0.0, f64::max);
+        let size = x.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        if spread <= 1e-9 * size {
+            return None;
+        }
+        // 8× zero padding, but no more than 2^20 points (16 MiB a buffer) unless the record
+        // itself is longer: a long record resolves its lines without padding, and the
+        // parabola refines the peak within a bin.
+        let m = (8 * n)
+            .next_power_of_two()
+            .min((1 << 20).max(n.next_power_of_two()));
+        let mut buf: Vec<rustfft::num_complex::Complex<f64>> = (0..m)
+            .map(|k| {
+                let v = if k < n {
+                    let w = 0.5 - 0.5 * (std::f64::consts::TAU * k as f64 / (nf - 1.0)).cos();
+                    w * (x[k] - xm - slope * (k as f64 - tm))
+                } else {
+                    0.0
+                };
+                rustfft::num_complex::Complex::new(v, 0.0)
+            })
+            .collect();
+        rustfft::FftPlanner::new()
+            .plan_fft_forward(m)
+            .process(&mut buf);
+        let mag: Vec<f64> = buf[..m / 2].iter().map(|c| c.norm()).collect();
+        Some(Self {
+            mag,
+            // One cycle per record, in bins of the padded transform.
+            lo: (m / n).max(1),
+            padding: (m / n).max(1),
+            bin: std::f64::consts::TAU / (m as f64 * dt),
+        })
+    }
+
+    /// The frequency of bin `i` (1 ≤ i < len - 1), refined by a parabola through the
+    /// log magnitudes of `i` and its neighbours.
+    fn refined(&self, i: usize) -> Option<f64> {
+        let mag = &self.mag;
+        let (a, b, c) = (mag[i - 1].ln(), mag[i].ln(), mag[i + 1].ln());
+        let den = a - 2.0 * b + c;
+        let delta = 0.5 * (a - c) / den;
+        let delta = if den < 0.0 && delta.is_finite() {
+            delta.clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        let w = self.bin * (i as f64 + delta);
+        w.is_finite().then_some(w)
+    }
 }
 
 impl KalmanEstimator {
@@ -1016,6 +1189,10 @@ impl KalmanEstimator {
     ) -> Result<(Vec<KalmanEstimate>, f64), KalmanError> {
         let torque_acceleration = match config.tuning.torque_model {
             TorqueModel::Harmonic {
+                torque_acceleration,
+                ..
+            } => torque_acceleration,
+            TorqueModel::Harmonics {
                 torque_acceleration,
                 ..
             } => torque_acceleration,
@@ -1079,6 +1256,142 @@ mod tests {
         assert_eq!(dominant_frequency(&[0.1; 500], dt, 0), None);
         assert_eq!(dominant_frequency(&[f64::NAN; 500], dt, 0), None);
         assert_eq!(dominant_frequency(&[0.0; 50], dt, 0), None);
+    }
+
+    #[test]
+    fn spectral_lines_are_the_strongest_separated_peaks() {
+        let dt = 1e-3;
+        // Three lines of decreasing size, a fourth below a quarter of the strongest.
+        let x: Vec<f64> = (0..20000)
+            .map(|k| {
+                let t = k as f64 * dt;
+                0.03 * (3.0 * t).sin()
+                    + 0.02 * (1.0 * t + 0.3).sin()
+                    + 0.012 * (5.0 * t).cos()
+                    + 0.005 * (9.0 * t).sin()
+                    + 0.1 * t
+            })
+            .collect();
+        let lines = spectral_lines(&x, dt, 0, 4, 0.25);
+        assert_eq!(lines.len(), 3, "{lines:?}");
+        for (found, w) in lines.iter().zip([3.0, 1.0, 5.0]) {
+            assert!((found / w - 1.0).abs() < 5e-3, "{lines:?}");
+        }
+        assert_eq!(spectral_lines(&x, dt, 0, 2, 0.25).len(), 2);
+        assert_eq!(spectral_lines(&x, dt, 0, 4, 0.1).len(), 4);
+        assert!(spectral_lines(&[0.1; 500], dt, 0, 3, 0.25).is_empty());
+        assert_eq!(
+            spectral_lines(&x, dt, 0, 1, 0.0).first().copied(),
+            dominant_frequency(&x, dt, 0)
+        );
+    }
+
+    #[test]
+    fn a_bank_of_one_line_is_the_harmonic_model_and_a_bank_tracks_its_lines() {
+        let dt = 1e-3;
+        let chain = three_masses();
+        let report = nominal_report(dt);
+        let kt = report.nominal.torque_constant;
+        // Two sines on the last mass through the model's own dynamics (the torque
+        // enters as the input it is: held over the sample), a 16-bit encoder.
+        let truth = |t: f64| 0.01 * (1.0 * t).sin() + 0.008 * (4.0 * t + 0.5).sin();
+        let mut cfg = KalmanConfig::new(chain, dt);
+        cfg.tuning.torque_model = TorqueModel::Harmonic {
+            frequency: 0.0,
+            torque_acceleration: 1.0,
+        };
+        let plant = KalmanEstimator::new(cfg.clone(), &report).unwrap();
+        let m = plant.model().clone();
+        let q = std::f64::consts::TAU / 65536.0;
+        let mut x = DVector::<f64>::zeros(m.states());
+        let mut record = Vec::new();
+        let mut taus = Vec::new();
+        for k in 0..20_000 {
+            let t = k as f64 * dt;
+            let current = 0.2 * (3.0 * t).sin() + 0.05 * (40.0 * t).cos();
+            record.push(MeasuredSample {
+                current,
+                angle: (x[0] / q).floor() * q,
+                velocity: 0.0,
+            });
+            taus.push(truth(t));
+            // The constant-rate model's torque state, held at the truth over the sample.
+            x[m.torque_index] = truth(t);
+            x[m.torque_index + 1] = 0.0;
+            x = &m.transition * &x + &m.input * (kt * current);
+        }
+        let run = |model: TorqueModel| {
+            let mut c = cfg.clone();
+            c.tuning.torque_model = model;
+            KalmanEstimator::new(c, &report).unwrap().filter(&record)
+        };
+        let err = |e: &[KalmanEstimate]| {
+            let (mut se, mut st) = (0.0, 0.0);
+            for k in 10_000..record.len() - 1 {
+                se += (e[k + 1].external_torque - taus[k]).powi(2);
+                st += taus[k].powi(2);
+            }
+            (se / st).sqrt()
+        };
+        // One line: the harmonic model, estimate for estimate.
+        let single = run(TorqueModel::Harmonic {
+            frequency: 1.0,
+            torque_acceleration: 0.05,
+        });
+        let bank1 = run(TorqueModel::Harmonics {
+            frequencies: [1.0, 0.0, 0.0, 0.0],
+            lines: 1,
+            torque_acceleration: 0.05,
+        });
+        for (a, b) in single.iter().zip(&bank1) {
+            assert!((a.external_torque - b.external_torque).abs() < 1e-12);
+            assert!((a.external_torque_std - b.external_torque_std).abs() < 1e-12);
+        }
+        // Both lines: far better than either single line (which must read the other
+        // sine as a fast change of its own).
+        let bank = run(TorqueModel::Harmonics {
+            frequencies: [1.0, 4.0, 0.0, 0.0],
+            lines: 2,
+            torque_acceleration: 0.05,
+        });
+        let at4 = run(TorqueModel::Harmonic {
+            frequency: 4.0,
+            torque_acceleration: 0.05,
+        });
+        let (e_bank, e1, e4) = (err(&bank), err(&single), err(&at4));
+        eprintln!("bank {e_bank:.4e}, line at 1 {e1:.4e}, line at 4 {e4:.4e}");
+        assert!(e_bank < 0.2 * e1.min(e4), "{e_bank} {e1} {e4}");
+        // Its σ is the sum's: two lines' states, with their covariance.
+        let mut c = cfg.clone();
+        c.tuning.torque_model = TorqueModel::Harmonics {
+            frequencies: [1.0, 4.0, 0.0, 0.0],
+            lines: 2,
+            torque_acceleration: 0.05,
+        };
+        let f = KalmanEstimator::new(c, &report).unwrap();
+        let p = posterior(f.steady_state_covariance(), f.model().measurement_variance);
+        let t0 = f.model().torque_index;
+        let var = p[(t0, t0)] + p[(t0 + 2, t0 + 2)] + 2.0 * p[(t0, t0 + 2)];
+        assert!((bank[100].external_torque_std - var.sqrt()).abs() < 1e-12 * var.sqrt().max(1e-30));
+        // A bank with no line, or more than MAX_HARMONIC_LINES, is refused.
+        for lines in [0, MAX_HARMONIC_LINES + 1] {
+            let mut c = cfg.clone();
+            c.tuning.torque_model = TorqueModel::Harmonics {
+                frequencies: [1.0; MAX_HARMONIC_LINES],
+                lines,
+                torque_acceleration: 0.05,
+            };
+            assert!(KalmanEstimator::new(c, &report).is_err(), "{lines} lines");
+        }
+    }
+
+    /// A three-mass chain near Table I's, its links unequal.
+    fn three_masses() -> ChainParameters {
+        ChainParameters {
+            inertias: vec![5e-4, 5e-4, 6e-4],
+            stiffness: vec![1.5, 2.0, 1.2],
+            damping: vec![8e-4, 1e-3, 6e-4],
+        }
     }
 
     fn nominal_report(dt: f64) -> ActuatorReport {
@@ -1178,11 +1491,7 @@ mod tests {
         // A torque step through the model itself (noise-free dynamics, a quantized
         // encoder): the filter's torque lags the step, the smoother's does not.
         let dt = 1e-3;
-        let chain = ChainParameters {
-            inertias: vec![5e-4, 5e-4, 6e-4],
-            stiffness: vec![1.5, 2.0, 1.2],
-            damping: vec![8e-4, 1e-3, 6e-4],
-        };
+        let chain = three_masses();
         let mut cfg = KalmanConfig::new(chain, dt);
         cfg.tuning.torque_model = TorqueModel::RandomWalk { torque_rate: 0.2 };
         cfg.tuning.encoder.floor_quantization = false;

@@ -21,7 +21,9 @@
 //! directly). It reports every evaluation, whether the maximum sits at the edge
 //! of the searched range (then the range, not the data, chose it), and the mean
 //! normalized innovation squared `NIS = mean(e²/S)`, which is 1 for a filter
-//! whose covariance matches its errors.
+//! whose covariance matches its errors. The grid's points (and the first two
+//! golden-section points) are evaluated in parallel (rayon); the result does not
+//! depend on the number of threads.
 //!
 //! Then the model-torque floor (`model_torque_std`, an unmodelled torque on
 //! every body: what the model's parameter errors leave) is searched the same
@@ -34,9 +36,11 @@
 use crate::actuator_identification::ActuatorReport;
 use crate::error::EstimatorError;
 use crate::kalman::{
-    GainMode, KalmanConfig, KalmanError, KalmanEstimator, TorqueModel, dominant_frequency,
+    GainMode, KalmanConfig, KalmanError, KalmanEstimator, MAX_HARMONIC_LINES, TorqueModel,
+    dominant_frequency, spectral_lines,
 };
 use crate::sample::MeasuredSample;
+use rayon::prelude::*;
 
 /// An external-torque model whose one intensity is tuned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,7 +54,20 @@ pub enum TorqueFamily {
     /// constant-rate filter's torque estimate (searched only with
     /// `ConstantRate`, after it); the intensity is `torque_acceleration`, N·m/s².
     Harmonic,
+    /// [`TorqueModel::Harmonics`]: a constant-rate term (a line at 0) plus the
+    /// strongest [`BANK_LINES`] lines ([`spectral_lines`], at least
+    /// [`BANK_MIN_RELATIVE`] of the strongest's magnitude) of the best constant-rate
+    /// filter's torque estimate; searched only with `ConstantRate`, after it, and
+    /// only where two lines or more are found (one is the `Harmonic` family). The
+    /// intensity is every line's `torque_acceleration`, N·m/s².
+    Harmonics,
 }
+
+/// Most nonzero lines of the [`TorqueFamily::Harmonics`] bank (beside its line at 0).
+pub const BANK_LINES: usize = MAX_HARMONIC_LINES - 1;
+
+/// The weakest line the bank takes, relative to the strongest's magnitude.
+pub const BANK_MIN_RELATIVE: f64 = 0.25;
 
 impl TorqueFamily {
     /// The name scenario files use.
@@ -59,12 +76,20 @@ impl TorqueFamily {
             TorqueFamily::RandomWalk => "random_walk",
             TorqueFamily::ConstantRate => "constant_rate",
             TorqueFamily::Harmonic => "harmonic",
+            TorqueFamily::Harmonics => "harmonics",
         }
     }
 
-    /// The model at `intensity` (and `frequency`, rad/s, for `Harmonic`; ignored otherwise).
+    /// The model at `intensity` (and `frequency`, rad/s, for `Harmonic`; ignored
+    /// otherwise; `Harmonics` gives a bank of one line at `frequency`: build a bank
+    /// with [`TorqueModel::Harmonics`]).
     pub fn model(self, intensity: f64, frequency: f64) -> TorqueModel {
         match self {
+            TorqueFamily::Harmonics => TorqueModel::Harmonics {
+                frequencies: [frequency, 0.0, 0.0, 0.0],
+                lines: 1,
+                torque_acceleration: intensity,
+            },
             TorqueFamily::RandomWalk => TorqueModel::RandomWalk {
                 torque_rate: intensity,
             },
@@ -83,7 +108,9 @@ impl TorqueFamily {
     pub const fn unit(self) -> &'static str {
         match self {
             TorqueFamily::RandomWalk => "N·m/s",
-            TorqueFamily::ConstantRate | TorqueFamily::Harmonic => "N·m/s²",
+            TorqueFamily::ConstantRate | TorqueFamily::Harmonic | TorqueFamily::Harmonics => {
+                "N·m/s²"
+            }
         }
     }
 }
@@ -120,7 +147,7 @@ pub struct TuningSearch {
 pub const TUNING_BLOCKS: usize = 4;
 
 impl TuningSearch {
-    /// All three families over wide ranges: `torque_rate` 1e-4..1e3 N·m/s,
+    /// All four families over wide ranges: `torque_rate` 1e-4..1e3 N·m/s,
     /// `torque_acceleration` 1e-3..1e5 N·m/s² (a 0.01 N·m sine at 2 rad/s needs
     /// 0.02 N·m/s and 0.04 N·m/s²; a 0.05 N·m pulse of 50 ms about 1 N·m/s and 20 N·m/s²),
     /// a grid a decade apart, 8 golden-section steps, at most 30 000 scored samples
@@ -131,6 +158,7 @@ impl TuningSearch {
                 TorqueFamily::RandomWalk,
                 TorqueFamily::ConstantRate,
                 TorqueFamily::Harmonic,
+                TorqueFamily::Harmonics,
             ],
             rate_range: (1e-4, 1e3),
             acceleration_range: (1e-3, 1e5),
@@ -152,6 +180,8 @@ pub struct Candidate {
     pub intensity: f64,
     /// The harmonic model's frequency, rad/s (0 for the other families).
     pub frequency: f64,
+    /// The model evaluated (its lines, for a bank).
+    pub model: TorqueModel,
     /// The model-torque floor ([`crate::kalman::KalmanTuning::model_torque_std`]), N·m.
     pub model_torque_std: f64,
     /// Mean log-likelihood per sample, `ℓ / samples` (`-∞` when the filter could not be built).
@@ -204,6 +234,7 @@ impl std::fmt::Display for TuningReport {
             TorqueFamily::RandomWalk,
             TorqueFamily::ConstantRate,
             TorqueFamily::Harmonic,
+            TorqueFamily::Harmonics,
         ] {
             if let Some(best) = self
                 .evaluated
@@ -228,10 +259,20 @@ impl std::fmt::Display for TuningReport {
 }
 
 fn at_frequency(c: &Candidate) -> String {
-    if c.family == TorqueFamily::Harmonic {
-        format!(" at {:.4} rad/s", c.frequency)
-    } else {
-        String::new()
+    match c.model {
+        TorqueModel::Harmonic { frequency, .. } if c.family == TorqueFamily::Harmonic => {
+            format!(" at {frequency:.4} rad/s")
+        }
+        TorqueModel::Harmonics {
+            frequencies, lines, ..
+        } => {
+            let w: Vec<String> = frequencies[..lines]
+                .iter()
+                .map(|w| format!("{w:.4}"))
+                .collect();
+            format!(" at {} rad/s", w.join(", "))
+        }
+        _ => String::new(),
     }
 }
 
@@ -280,48 +321,64 @@ fn evaluate(
     Ok(ll.is_finite().then_some((ll, nis)))
 }
 
-/// Score `steady` with the torque model `(family, intensity, frequency)` and record
-/// the candidate; its mean log-likelihood (`-∞` when the filter cannot be built).
+/// The candidate `steady` with the torque model `model` (of `family`) makes; its
+/// mean log-likelihood is `-∞` when the filter cannot be built.
 fn score(
-    steady: &mut KalmanConfig,
-    (family, intensity, frequency): (TorqueFamily, f64, f64),
+    steady: &KalmanConfig,
+    family: TorqueFamily,
+    model: TorqueModel,
     report: &ActuatorReport,
     record: &[MeasuredSample],
     blocks: &[(usize, usize, usize)],
-    evaluated: &mut Vec<Candidate>,
-) -> Result<f64, KalmanError> {
-    steady.tuning.torque_model = family.model(intensity, frequency);
+) -> Result<Candidate, KalmanError> {
+    let mut config = steady.clone();
+    config.tuning.torque_model = model;
     let (ll, nis) =
-        evaluate(steady, report, record, blocks)?.unwrap_or((f64::NEG_INFINITY, f64::NAN));
-    evaluated.push(Candidate {
+        evaluate(&config, report, record, blocks)?.unwrap_or((f64::NEG_INFINITY, f64::NAN));
+    Ok(Candidate {
         family,
-        intensity,
-        frequency,
+        intensity: model.intensity(),
+        frequency: match model {
+            TorqueModel::Harmonic { frequency, .. } => frequency,
+            _ => 0.0,
+        },
+        model,
         model_torque_std: steady.tuning.model_torque_std,
         log_likelihood: ll,
         nis,
-    });
-    Ok(ll)
+    })
 }
 
-/// The log10 intensity maximizing `f` over `range`: a grid `spacing` decades apart, then
-/// golden-section steps around the best grid point. Returns it and whether it is
-/// an end of the range.
+/// One evaluation of a search: the candidate at a log10 value.
+type Evaluation<'a> = dyn Fn(f64) -> Result<Candidate, KalmanError> + Sync + 'a;
+
+/// The log10 value maximizing the log-likelihood of `eval` over `range`: a grid
+/// `spacing` decades apart (its points evaluated in parallel), then golden-section
+/// steps around the best grid point. Every evaluation is appended to `evaluated`, in
+/// the order a sequential search would make them (the result does not depend on
+/// the number of threads). Returns the best value and whether it is an end of the
+/// range.
 fn maximize(
-    f: &mut dyn FnMut(f64) -> Result<f64, KalmanError>,
+    eval: &Evaluation<'_>,
     (lo, hi): (f64, f64),
     refinements: usize,
     spacing: f64,
+    evaluated: &mut Vec<Candidate>,
 ) -> Result<(f64, bool), KalmanError> {
     let (a, b) = (lo.log10(), hi.log10());
     let points = ((b - a) / spacing).ceil().max(1.0) as usize + 1;
     let grid: Vec<f64> = (0..points)
         .map(|j| a + (b - a) * j as f64 / (points - 1) as f64)
         .collect();
+    let grid_candidates: Vec<Result<Candidate, KalmanError>> =
+        grid.par_iter().map(|&g| eval(g)).collect();
     let mut values = Vec::with_capacity(points);
-    for &g in &grid {
-        values.push(f(g)?);
+    for c in grid_candidates {
+        let c = c?;
+        values.push(c.log_likelihood);
+        evaluated.push(c);
     }
+
     let j = (0..points)
         .max_by(|&x, &y| values[x].total_cmp(&values[y]))
         .expect("at least two grid points");
@@ -334,8 +391,15 @@ fn maximize(
     let (mut l, mut r) = (grid[j - 1], grid[j + 1]);
     let mut c = r - phi * (r - l);
     let mut d = l + phi * (r - l);
-    let mut fc = f(c)?;
-    let mut fd = f(d)?;
+    let (first, second) = rayon::join(|| eval(c), || eval(d));
+    let (first, second) = (first?, second?);
+    evaluated.extend([first, second]);
+    let (mut fc, mut fd) = (first.log_likelihood, second.log_likelihood);
+    let mut f = |x: f64| -> Result<f64, KalmanError> {
+        let c = eval(x)?;
+        evaluated.push(c);
+        Ok(c.log_likelihood)
+    };
     for _ in 0..refinements {
         if fc >= fd {
             r = d;
@@ -422,35 +486,69 @@ pub fn tune_by_likelihood(
     let mut evaluated: Vec<Candidate> = Vec::new();
     let mut best: Option<(Candidate, bool)> = None;
     let mut best_constant_rate: Option<Candidate> = None;
+    // The best constant-rate filter's torque estimate, where the lines are looked for.
+    let mut constant_rate_torque: Option<Vec<f64>> = None;
     for &family in &search.families {
-        let frequency = match family {
-            TorqueFamily::Harmonic => {
-                // The line of the best constant-rate filter's estimate.
+        let base = match family {
+            TorqueFamily::Harmonic | TorqueFamily::Harmonics => {
                 let Some(c) = best_constant_rate else {
                     continue;
                 };
-                steady.tuning.torque_model = TorqueFamily::ConstantRate.model(c.intensity, 0.0);
-                let tau: Vec<f64> = KalmanEstimator::new(steady.clone(), report)?
-                    .filter(record)
-                    .iter()
-                    .map(|e| e.external_torque)
-                    .collect();
-                match dominant_frequency(&tau, config.sample_period, search.skip) {
-                    Some(w) if w > 0.0 => w,
-                    _ => continue,
+                if constant_rate_torque.is_none() {
+                    steady.tuning.torque_model = c.model;
+                    constant_rate_torque = Some(
+                        KalmanEstimator::new(steady.clone(), report)?
+                            .filter(record)
+                            .iter()
+                            .map(|e| e.external_torque)
+                            .collect(),
+                    );
+                }
+                let tau = constant_rate_torque.as_deref().unwrap_or(&[]);
+                if family == TorqueFamily::Harmonic {
+                    match dominant_frequency(tau, config.sample_period, search.skip) {
+                        Some(w) if w > 0.0 => family.model(1.0, w),
+                        _ => continue,
+                    }
+                } else {
+                    let lines = spectral_lines(
+                        tau,
+                        config.sample_period,
+                        search.skip,
+                        BANK_LINES,
+                        BANK_MIN_RELATIVE,
+                    );
+                    if lines.len() < 2 {
+                        continue;
+                    }
+                    let mut frequencies = [0.0; MAX_HARMONIC_LINES];
+                    frequencies[1..=lines.len()].copy_from_slice(&lines);
+                    TorqueModel::Harmonics {
+                        frequencies,
+                        lines: lines.len() + 1,
+                        torque_acceleration: 1.0,
+                    }
                 }
             }
-            _ => 0.0,
+            _ => family.model(1.0, 0.0),
         };
         let range = match family {
             TorqueFamily::RandomWalk => search.rate_range,
-            TorqueFamily::ConstantRate | TorqueFamily::Harmonic => search.acceleration_range,
+            TorqueFamily::ConstantRate | TorqueFamily::Harmonic | TorqueFamily::Harmonics => {
+                search.acceleration_range
+            }
         };
-        let mut eval = |log_i: f64| {
-            let c = (family, 10f64.powf(log_i), frequency);
-            score(&mut steady, c, report, record, &blocks, &mut evaluated)
+        let eval = |log_i: f64| {
+            let m = base.with_intensity(10f64.powf(log_i));
+            score(&steady, family, m, report, record, &blocks)
         };
-        let (x_best, edge) = maximize(&mut eval, range, search.refinements, search.grid_decades)?;
+        let (x_best, edge) = maximize(
+            &eval,
+            range,
+            search.refinements,
+            search.grid_decades,
+            &mut evaluated,
+        )?;
         let candidate = *evaluated
             .iter()
             .rev()
@@ -475,31 +573,33 @@ pub fn tune_by_likelihood(
     }
     if let (Some(range), false) = (search.model_torque_range, at_range_edge) {
         check_range("model torque std search range", range)?;
-        let (family, frequency) = (chosen.family, chosen.frequency);
+        let (family, model) = (chosen.family, chosen.model);
         // The model-torque floor at the chosen model...
-        let c = (family, chosen.intensity, frequency);
-        let mut eval_floor = |log_s: f64| {
-            steady.tuning.model_torque_std = 10f64.powf(log_s);
-            score(&mut steady, c, report, record, &blocks, &mut evaluated)
+        let eval_floor = |log_s: f64| {
+            let mut c = steady.clone();
+            c.tuning.model_torque_std = 10f64.powf(log_s);
+            score(&c, family, model, report, record, &blocks)
         };
         let (log_s, _) = maximize(
-            &mut eval_floor,
+            &eval_floor,
             range,
             search.refinements,
             search.grid_decades,
+            &mut evaluated,
         )?;
         // ...then the intensity again, within a decade, at that floor.
         steady.tuning.model_torque_std = 10f64.powf(log_s);
-        let mut eval_intensity = |log_i: f64| {
-            let c = (family, 10f64.powf(log_i), frequency);
-            score(&mut steady, c, report, record, &blocks, &mut evaluated)
+        let eval_intensity = |log_i: f64| {
+            let m = model.with_intensity(10f64.powf(log_i));
+            score(&steady, family, m, report, record, &blocks)
         };
         let l = chosen.intensity.log10();
         maximize(
-            &mut eval_intensity,
+            &eval_intensity,
             (10f64.powf(l - 1.0), 10f64.powf(l + 1.0)),
             search.refinements,
             0.5,
+            &mut evaluated,
         )?;
         if let Some(b) = evaluated
             .iter()
@@ -510,7 +610,7 @@ pub fn tune_by_likelihood(
         }
     }
     let mut config = config.clone();
-    config.tuning.torque_model = chosen.family.model(chosen.intensity, chosen.frequency);
+    config.tuning.torque_model = chosen.model;
     config.tuning.model_torque_std = chosen.model_torque_std;
     Ok(TuningReport {
         config,
