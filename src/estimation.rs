@@ -953,6 +953,26 @@ fn kalman_estimates(
     };
     // A settling time in s as a sample count of the run.
     let samples = |seconds: f64| ((seconds / dt).round() as usize).min(run.len());
+    // The datasheet torque constant scales every torque estimate by an error no
+    // measurement reveals: without its tolerance the torque σ covers the noise only.
+    let datasheet_anchor = matches!(
+        setup.actuator,
+        ActuatorSetup::Nominal
+            | ActuatorSetup::Measured {
+                anchor: AnchorPlan::Nominal,
+                ..
+            }
+    );
+    let exact_constant = setup
+        .model
+        .oracles
+        .iter()
+        .any(|o| o.field == "model.actuator.torque_constant_nm_per_a");
+    if datasheet_anchor && !exact_constant && config.tuning.torque_scale_uncertainty == 0.0 {
+        warnings.push(
+            "kalman: the external torque's σ covers the noise and the model only: the datasheet torque constant's tolerance, which scales every torque estimate, is not in it (measured on the coarse preset: the truth inside ±2σ on 6-12 % of the samples); declare it as [estimators.kalman] torque_scale_uncertainty (e.g. 0.05 for ±5 %)".to_owned(),
+        );
+    }
     // The likelihood weighs the innovations against the sensors' noise: with none
     // declared they are the model's own errors, which a fast torque model buys.
     let noiseless =

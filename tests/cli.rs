@@ -421,3 +421,33 @@ fn compare_runs_each_scenario_on_each_sensor_preset_and_refuses_likelihood_tunin
     assert!(!o.status.success());
     assert!(err.contains("perfect") && err.contains("coarse"), "{err}");
 }
+
+#[test]
+fn a_kalman_torque_sigma_without_the_anchors_tolerance_is_a_warning() {
+    let shipped = std::fs::read_to_string(scenario("sensors_lab_fullband")).unwrap();
+    let line = "kalman = { torque_scale_uncertainty = 0.05 }";
+    assert!(shipped.contains(line));
+    let dir = tempfile::tempdir().unwrap();
+    let without = dir.path().join("no_tolerance.toml");
+    std::fs::write(&without, shipped.replace(line, "")).unwrap();
+    let run = |path: &Path| {
+        let o = bin()
+            .args(["run", "--no-rerun"])
+            .arg(path)
+            .output()
+            .unwrap();
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{err}");
+        (out, err)
+    };
+    let (_, err) = run(&without);
+    assert!(
+        err.contains("torque_scale_uncertainty") && err.contains("datasheet torque constant"),
+        "{err}"
+    );
+    let (_, err) = run(&scenario("sensors_lab_fullband"));
+    assert!(!err.contains("torque_scale_uncertainty"), "{err}");
+    // With the torque constant taken from the truth (an oracle) the anchor is exact: no warning.
+    let (_, err) = run(&scenario("sensors_lab_oracle"));
+    assert!(!err.contains("torque_scale_uncertainty"), "{err}");
+}
