@@ -37,6 +37,7 @@ fn bench(c: &mut Criterion) {
         unloaded: Some(dir.path().join("unloaded.csv")),
         rigid: Some(dir.path().join("rigid.csv")),
         run: dir.path().join("run.csv"),
+        resample: flexsense::logs::Resample::Refuse,
     };
     // The rig file carries the scenario's Kalman tuning (two passes: "harmonic_detect").
     let rig_path = dir.path().join("rig.toml");

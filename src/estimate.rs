@@ -32,6 +32,8 @@ pub struct LogPaths {
     pub rigid: Option<PathBuf>,
     /// The main run.
     pub run: PathBuf,
+    /// What to do with a log whose time stamps are off the rig's period.
+    pub resample: logs::Resample,
 }
 
 /// One estimated signal on measured data: no truth, so its size instead of its error.
@@ -79,9 +81,12 @@ fn read_log(
     rig: &Rig,
     path: &Path,
     kind: LogKind,
+    resample: logs::Resample,
     warnings: &mut Vec<Warning>,
 ) -> Result<logs::Log> {
-    let (log, w) = logs::read(path, &rig.log_spec(kind))?;
+    let mut spec = rig.log_spec(kind);
+    spec.resample = resample;
+    let (log, w) = logs::read(path, &spec)?;
     warnings.extend(w);
     Ok(log)
 }
@@ -124,7 +129,7 @@ pub fn estimate_logs_streaming(
         ),
         (false, None) => None,
         (true, Some(p)) => {
-            let log = read_log(rig, p, LogKind::Unloaded, &mut warnings)?;
+            let log = read_log(rig, p, LogKind::Unloaded, paths.resample, &mut warnings)?;
             phases.push(phase_record(Phase::Actuator, &log));
             Some(log.samples)
         }
@@ -143,13 +148,13 @@ pub fn estimate_logs_streaming(
             p.display()
         ),
         (_, true, Some(p)) => {
-            let log = read_log(rig, p, LogKind::Rigid, &mut warnings)?;
+            let log = read_log(rig, p, LogKind::Rigid, paths.resample, &mut warnings)?;
             phases.push(phase_record(Phase::Chain, &log));
             Some(log.samples)
         }
         _ => None,
     };
-    let run = read_log(rig, &paths.run, LogKind::Run, &mut warnings)?;
+    let run = read_log(rig, &paths.run, LogKind::Run, paths.resample, &mut warnings)?;
     if run.time.len() > 1 {
         let len = run.time.len() - 1;
         let column = |quantity: &str, unit: &'static str, v: Vec<f64>| Channel {
@@ -422,7 +427,7 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
             plan.seed,
             match rig.encoder {
                 Encoder::Counts(c) => format!("counts ({c} per revolution)"),
-                Encoder::Rad => "rad".to_owned(),
+                other => other.word().to_owned(),
             }
         );
         logs::write(&path, &comment, &r.time, &samples, rig.encoder)

@@ -9,16 +9,18 @@
 //! 0.001,0.0125,16,0.0958737992428526
 //! ```
 //!
-//! `time` in s, `current` in A, `position` in encoder counts or rad (the rig file says
-//! which), `velocity` in rad/s (optional: without it the velocity is the backward
+//! `time` in s, `current` in A, `position` in encoder counts, rad, deg or rev (the rig
+//! file says which), `velocity` in rad/s (optional: without it the velocity is the backward
 //! difference of the position, exactly as the simulator's sensor computes it, 0 at the
 //! first sample). Cells are separated by commas, surrounding spaces are ignored.
 //!
 //! Every problem is an error located at file, line (the file's own 1-based line numbers:
 //! the header is line 1 unless comment lines precede it), column name and reason. What is
-//! tolerated (trailing empty lines, columns the estimators do not use) is returned as a
-//! [`Warning`], never dropped silently. The reader does not resample, unwrap, filter or
-//! fill gaps: a log that needs any of it is refused with the reason.
+//! tolerated (trailing empty lines, columns the estimators do not use, a position whose
+//! scale disagrees with the velocity column's) is returned as a [`Warning`], never
+//! dropped silently. The reader does not unwrap, filter or fill gaps, and resamples only
+//! when [`LogSpec::resample`] asks (linear interpolation onto the period, said in a
+//! warning): a log that needs any of the rest is refused with the reason.
 
 use std::f64::consts::{PI, TAU};
 use std::fmt;
@@ -38,16 +40,48 @@ pub enum Encoder {
     Counts(u64),
     /// Radians.
     Rad,
+    /// Degrees.
+    Deg,
+    /// Revolutions (turns).
+    Rev,
 }
 
 impl Encoder {
     /// Half a revolution in the column's unit.
     fn half_revolution(self) -> f64 {
+        PI / self.to_rad()
+    }
+
+    /// One unit of the column in rad.
+    pub fn to_rad(self) -> f64 {
         match self {
-            Encoder::Counts(c) => c as f64 / 2.0,
-            Encoder::Rad => PI,
+            Encoder::Counts(c) => TAU / c as f64,
+            Encoder::Rad => 1.0,
+            Encoder::Deg => PI / 180.0,
+            Encoder::Rev => TAU,
         }
     }
+
+    /// The unit's name, as the rig file's `log.position` spells it.
+    pub fn word(self) -> &'static str {
+        match self {
+            Encoder::Counts(_) => "counts",
+            Encoder::Rad => "rad",
+            Encoder::Deg => "deg",
+            Encoder::Rev => "rev",
+        }
+    }
+}
+
+/// What `estimate --resample` does with a log whose time stamps are off the rig's period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Resample {
+    /// Refuse it, saying why (the default).
+    #[default]
+    Refuse,
+    /// Interpolate every column linearly onto `t_0 + k·T` (the rig's period `T`), and
+    /// say so in a warning; gaps are still refused (no sample is made up across one).
+    Linear,
 }
 
 /// What a log must satisfy, from the rig file.
@@ -66,6 +100,8 @@ pub struct LogSpec {
     pub velocity_required: bool,
     /// Most rows accepted (the memory limit over the bytes a sample costs).
     pub max_rows: usize,
+    /// What to do with time stamps off the sample period.
+    pub resample: Resample,
 }
 
 /// A log problem, located.
@@ -303,10 +339,10 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     let mut last_data_line = header_line;
     let mut trailing_empty: Option<usize> = None;
     let half_rev = spec.encoder.half_revolution();
-    let t_step = match spec.encoder {
-        Encoder::Counts(c) => TAU / c as f64,
-        Encoder::Rad => 1.0,
-    };
+    let t_step = spec.encoder.to_rad();
+    // The first sample off the period (line, reason): an error unless resampled, and
+    // then said as a time-base mismatch if the whole log runs on another period.
+    let mut off_period: Option<(usize, String)> = None;
     let mut cells: Vec<&str> = Vec::with_capacity(names.len());
     for (n, l) in lines {
         if l.trim().is_empty() {
@@ -382,7 +418,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                     }
                 }
             }
-            Encoder::Rad => number(pi)?,
+            Encoder::Rad | Encoder::Deg | Encoder::Rev => number(pi)?,
         };
         let velocity = match vi {
             Some(v) => Some(number(v)?),
@@ -403,46 +439,60 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             }
             if ((dt - period) / period).abs() > spec.tolerance {
                 let missing = (dt / period).round();
-                let reason = if missing >= 2.0
-                    && ((dt - missing * period) / period).abs() <= spec.tolerance
-                {
-                    format!(
-                        "gap: {} missing samples between {prev_t} s and {t} s (sample period {period} s)",
-                        missing - 1.0
+                if missing >= 2.0 && ((dt - missing * period) / period).abs() <= spec.tolerance {
+                    return Err(err(
+                        Some(n),
+                        Some("time"),
+                        format!(
+                            "gap: {} missing samples between {prev_t} s and {t} s (sample period {period} s)",
+                            missing - 1.0
+                        ),
+                    ));
+                }
+                if spec.resample == Resample::Linear && dt > 1.5 * period {
+                    // Nothing is made up across a hole in the record.
+                    return Err(err(
+                        Some(n),
+                        Some("time"),
+                        format!(
+                            "gap: {dt:e} s between {prev_t} s and {t} s, more than 1.5 sample periods ({period} s): resampling does not fill gaps; split the log"
+                        ),
+                    ));
+                }
+                off_period.get_or_insert_with(|| {
+                    (
+                        n,
+                        format!(
+                            "irregular sampling: {dt:e} s since the previous sample, the sample period is {period} s (tolerance ±{} %; `estimate --resample linear` interpolates onto the period)",
+                            100.0 * spec.tolerance
+                        ),
                     )
-                } else {
-                    format!(
-                        "irregular sampling: {dt:e} s since the previous sample, the sample period is {period} s (tolerance ±{} %)",
-                        100.0 * spec.tolerance
-                    )
-                };
-                return Err(err(Some(n), Some("time"), reason));
+                });
             }
             let prev_p = *positions.last().expect("one per sample");
             if (position - prev_p).abs() > half_rev {
+                let jump = position - prev_p;
+                let hint = if spec.encoder == Encoder::Rad && jump.abs() <= 180.0 {
+                    " (or degrees logged as rad: log.position = \"deg\")"
+                } else {
+                    ""
+                };
                 return Err(err(
                     Some(n),
                     Some("position"),
                     format!(
-                        "the encoder jumps by {} {} in one sample, more than half a revolution: \
-                         a wrap-around or a glitch (unwrap the position before logging it)",
-                        position - prev_p,
-                        match spec.encoder {
-                            Encoder::Counts(_) => "counts",
-                            Encoder::Rad => "rad",
-                        }
+                        "the encoder jumps by {jump} {} in one sample, more than half a revolution: \
+                         a wrap-around or a glitch (unwrap the position before logging it){hint}",
+                        spec.encoder.word()
                     ),
                 ));
             }
         }
         let angle = match spec.encoder {
-            Encoder::Counts(_) => position * t_step,
             Encoder::Rad => position,
+            _ => position * t_step,
         };
-        let velocity = velocity.unwrap_or_else(|| match samples.last() {
-            None => 0.0,
-            Some(prev) => (angle - prev.angle) / spec.sample_period,
-        });
+        let velocity = velocity.unwrap_or(0.0); // differenced below when not logged
         if time.len() >= spec.max_rows {
             return Err(err(
                 Some(n),
@@ -474,6 +524,77 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             });
         }
     }
+    if let Some((line, reason)) = off_period {
+        let period = spec.sample_period;
+        let median = median_step(&time);
+        if spec.resample == Resample::Linear {
+            let rows = time.len();
+            let (t, s) = resample_linear(&time, &samples, period);
+            warnings.push(Warning {
+                file: path.to_path_buf(),
+                line: None,
+                column: Some("time".into()),
+                message: format!(
+                    "resampled (--resample linear): {rows} rows, median step {median:e} s (first off the {period} s period on line {line}), interpolated onto {} samples at {period} s",
+                    t.len()
+                ),
+            });
+            time = t;
+            samples = s;
+        } else if ((median - period) / period).abs() > spec.tolerance {
+            return Err(err(
+                None,
+                Some("time"),
+                format!(
+                    "the log's time base is not the rig's: its median sample step is {median:e} s, the rig file's sample period {period} s ({:+.2} %): a clock of its own, or another rig's log? `estimate --resample linear` interpolates it onto the rig's period",
+                    100.0 * (median / period - 1.0)
+                ),
+            ));
+        } else {
+            return Err(err(Some(line), Some("time"), reason));
+        }
+    } else if spec.resample == Resample::Linear {
+        warnings.push(Warning {
+            file: path.to_path_buf(),
+            line: None,
+            column: Some("time".into()),
+            message: format!(
+                "--resample linear: every step is within the tolerance of the {} s period; not resampled",
+                spec.sample_period
+            ),
+        });
+    }
+    if vi.is_none() {
+        // The backward difference of the position, as the simulator's sensor computes it.
+        for k in (1..samples.len()).rev() {
+            samples[k].velocity = (samples[k].angle - samples[k - 1].angle) / spec.sample_period;
+        }
+        if let Some(first) = samples.first_mut() {
+            first.velocity = 0.0;
+        }
+    } else if let Some(w) = unit_check(&samples, spec) {
+        warnings.push(Warning {
+            file: path.to_path_buf(),
+            line: None,
+            column: Some("position".into()),
+            message: w,
+        });
+    }
+    if matches!(spec.encoder, Encoder::Rad | Encoder::Deg)
+        && positions.len() > 10
+        && positions.iter().all(|p| p.fract() == 0.0)
+        && positions.iter().any(|p| p.abs() > 1000.0)
+    {
+        warnings.push(Warning {
+            file: path.to_path_buf(),
+            line: None,
+            column: Some("position".into()),
+            message: format!(
+                "every position is a whole number and some exceed 1000 {}: encoder counts? (log.position = \"counts\" with model.sensors.encoder_counts_per_rev)",
+                spec.encoder.word()
+            ),
+        });
+    }
     let duration = match (time.first(), time.last()) {
         (Some(a), Some(b)) => b - a + spec.sample_period,
         _ => 0.0,
@@ -499,6 +620,90 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     ))
 }
 
+/// The median of the steps between consecutive times, s.
+fn median_step(time: &[f64]) -> f64 {
+    let mut d: Vec<f64> = time.windows(2).map(|w| w[1] - w[0]).collect();
+    if d.is_empty() {
+        return f64::NAN;
+    }
+    let mid = d.len() / 2;
+    *d.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
+/// Every column interpolated linearly onto `t_0 + k·period` up to the last time.
+fn resample_linear(
+    time: &[f64],
+    samples: &[MeasuredSample],
+    period: f64,
+) -> (Vec<f64>, Vec<MeasuredSample>) {
+    let (t0, t_end) = (time[0], time[time.len() - 1]);
+    // A tiny allowance so that a last stamp on the grid up to rounding is kept.
+    let count = ((t_end - t0) / period * (1.0 + 1e-12)).floor() as usize + 1;
+    let mut t_out = Vec::with_capacity(count);
+    let mut s_out = Vec::with_capacity(count);
+    let mut j = 0;
+    for k in 0..count {
+        let t = t0 + k as f64 * period;
+        while j + 2 < time.len() && time[j + 1] < t {
+            j += 1;
+        }
+        let (ta, tb) = (time[j], time[j + 1]);
+        let u = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
+        let (a, b) = (&samples[j], &samples[j + 1]);
+        let lerp = |x: f64, y: f64| x + u * (y - x);
+        t_out.push(t);
+        s_out.push(MeasuredSample {
+            current: lerp(a.current, b.current),
+            angle: lerp(a.angle, b.angle),
+            velocity: lerp(a.velocity, b.velocity),
+        });
+    }
+    (t_out, s_out)
+}
+
+/// A warning when the logged velocity is not on the position's scale: the
+/// least-squares ratio of the integrated velocity `T Σ v` to the position's change
+/// `θ_k - θ_0` (integrated, so that encoder steps and velocity noise average out
+/// instead of biasing it), which is 1 for any correctly scaled pair, names the unit
+/// the position would then be in. Nothing is said of a log whose position moves by
+/// less than 100 encoder steps (or 0.01 rad).
+fn unit_check(samples: &[MeasuredSample], spec: &LogSpec) -> Option<String> {
+    if samples.len() < 10 {
+        return None;
+    }
+    let theta0 = samples[0].angle;
+    let (mut integral, mut xy, mut yy, mut moved) = (0.0, 0.0, 0.0, 0.0_f64);
+    for s in &samples[1..] {
+        integral += s.velocity * spec.sample_period;
+        let y = s.angle - theta0;
+        xy += integral * y;
+        yy += y * y;
+        moved = moved.max(y.abs());
+    }
+    let resolution = match spec.encoder {
+        Encoder::Counts(_) => 100.0 * spec.encoder.to_rad(),
+        _ => 0.01,
+    };
+    if !(moved > resolution && xy.is_finite()) {
+        return None;
+    }
+    let ratio = xy / yy;
+    if (0.8..1.25).contains(&ratio) {
+        return None;
+    }
+    // The position's unit if the velocity is in rad/s: one unit = ratio × the declared one.
+    let actual = ratio * spec.encoder.to_rad();
+    let named = [("rad", 1.0), ("deg", PI / 180.0), ("rev", TAU)]
+        .into_iter()
+        .find(|(_, v)| (actual / v - 1.0).abs() < 0.05)
+        .map(|(w, _)| format!(": the position looks like {w} (log.position = \"{w}\")"))
+        .unwrap_or_else(|| ": check the units of both columns".to_owned());
+    Some(format!(
+        "the velocity column is {ratio:.4} times the differenced position (log.position = \"{}\"){named}",
+        spec.encoder.word()
+    ))
+}
+
 /// Number of lines of `text` from line `first` on (a final newline ends the last line, it
 /// does not start an empty one).
 fn empty_lines_from(text: &str, first: usize) -> usize {
@@ -521,10 +726,7 @@ pub fn write(
     for line in comment.lines() {
         let _ = writeln!(head, "# {line}");
     }
-    let step = match encoder {
-        Encoder::Counts(c) => TAU / c as f64,
-        Encoder::Rad => 1.0,
-    };
+    let step = encoder.to_rad();
     // The comment lines, then the table through the csv crate.
     let mut file = crate::files::Atomic::create(path)?;
     std::io::Write::write_all(&mut file, head.as_bytes())?;
@@ -543,6 +745,7 @@ pub fn write(
                 (counts as i64).to_string()
             }
             Encoder::Rad => m.angle.to_string(),
+            Encoder::Deg | Encoder::Rev => (m.angle / step).to_string(),
         };
         w.write_record([
             t.to_string(),
@@ -568,6 +771,7 @@ mod tests {
             encoder: Encoder::Counts(4096),
             min_duration: 0.0,
             velocity_required: false,
+            resample: Resample::Refuse,
         }
     }
 
@@ -575,11 +779,17 @@ mod tests {
     fn a_written_log_reads_back_bit_for_bit() {
         let step = TAU / 4096.0;
         let time: Vec<f64> = (0..50).map(|k| k as f64 * 0.001).collect();
+        let angle = |k: usize| (k as f64 * 7.3).floor() * step;
         let samples: Vec<MeasuredSample> = (0..50)
             .map(|k| MeasuredSample {
                 current: (k as f64 * 0.37).sin() / 3.0,
-                angle: (k as f64 * 7.3).floor() * step,
-                velocity: 1.0 / (k as f64 + 3.0),
+                angle: angle(k),
+                // A velocity on the position's scale (another would be a warning).
+                velocity: if k == 0 {
+                    0.0
+                } else {
+                    (angle(k) - angle(k - 1)) / 0.001 + 1.0 / (k as f64 + 3.0)
+                },
             })
             .collect();
         let dir = tempfile::tempdir().unwrap();
@@ -589,6 +799,79 @@ mod tests {
         assert!(warnings.is_empty(), "{warnings:?}");
         assert_eq!(log.time, time);
         assert_eq!(log.samples, samples);
+    }
+
+    #[test]
+    fn a_position_whose_unit_disagrees_with_the_velocity_is_named() {
+        // A slow sine with its velocity in rad/s, the position in another unit.
+        let rows = |unit_scale: f64| -> String {
+            let mut t = String::from("time,current,position,velocity\n");
+            for k in 0..200 {
+                let x = k as f64 * 0.001;
+                let angle = 0.3 * (20.0 * x).sin(); // rad
+                let velocity = 6.0 * (20.0 * x).cos();
+                t.push_str(&format!("{x:?},0,{:?},{velocity:?}\n", angle * unit_scale));
+            }
+            t
+        };
+        let spec = |encoder| LogSpec { encoder, ..spec() };
+        let deg = rows(180.0 / PI);
+        let (_, w) = parse(Path::new("x.csv"), &deg, &spec(Encoder::Rad)).unwrap();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].message.contains("looks like deg"), "{}", w[0]);
+        let (log, w) = parse(Path::new("x.csv"), &deg, &spec(Encoder::Deg)).unwrap();
+        assert!(w.is_empty(), "{w:?}");
+        assert!((log.samples[100].angle - 0.3 * 2.0f64.sin()).abs() < 1e-12);
+        let (_, w) = parse(Path::new("x.csv"), &rows(1.0 / TAU), &spec(Encoder::Rad)).unwrap();
+        assert!(w[0].message.contains("looks like rev"), "{w:?}");
+        // Whole numbers above 1000 declared as rad, no velocity: counts?
+        let mut counts = String::from("time,current,position\n");
+        for k in 0..50 {
+            counts.push_str(&format!("{:?},0,{}\n", k as f64 * 0.001, 2000 + k));
+        }
+        let (_, w) = parse(Path::new("x.csv"), &counts, &spec(Encoder::Rad)).unwrap();
+        assert!(
+            w.iter().any(|w| w.message.contains("encoder counts?")),
+            "{w:?}"
+        );
+    }
+
+    #[test]
+    fn resampling_interpolates_onto_the_period_and_keeps_a_line_exact() {
+        // A ramp in every column on a clock 2 % fast, resampled: exact on the ramp.
+        let mut text = String::from("time,current,position,velocity\n");
+        for k in 0..100 {
+            let t = k as f64 * 0.00098;
+            text.push_str(&format!(
+                "{t:?},{:?},{:?},{:?}\n",
+                2.0 * t,
+                3.0 * t,
+                4.0 * t
+            ));
+        }
+        let strict = LogSpec {
+            encoder: Encoder::Rad,
+            ..spec()
+        };
+        let e = parse(Path::new("x.csv"), &text, &strict).unwrap_err();
+        assert!(
+            e.reason.contains("time base") && e.reason.contains("-2.00 %"),
+            "{e}"
+        );
+        let linear = LogSpec {
+            resample: Resample::Linear,
+            ..strict
+        };
+        let (log, w) = parse(Path::new("x.csv"), &text, &linear).unwrap();
+        assert!(
+            w[0].message.contains("100 rows") && w[0].message.contains("onto 98 samples"),
+            "{w:?}"
+        );
+        for (k, (t, s)) in log.time.iter().zip(&log.samples).enumerate() {
+            assert_eq!(*t, k as f64 * 0.001);
+            assert!((s.current - 2.0 * t).abs() < 1e-12 && (s.angle - 3.0 * t).abs() < 1e-12);
+            assert!((s.velocity - 4.0 * t).abs() < 1e-12);
+        }
     }
 
     #[test]

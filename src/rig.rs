@@ -56,6 +56,8 @@ struct RigSection {
 enum PositionWord {
     Counts,
     Rad,
+    Deg,
+    Rev,
 }
 
 #[derive(Debug, Deserialize, Serialize)]
@@ -292,6 +294,8 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
             ));
         }
         (PositionWord::Rad, _) => Encoder::Rad,
+        (PositionWord::Deg, _) => Encoder::Deg,
+        (PositionWord::Rev, _) => Encoder::Rev,
     };
 
     // Phase 1.
@@ -600,6 +604,7 @@ impl Rig {
             encoder: self.encoder,
             min_duration,
             velocity_required: s.model.timing.velocity == VelocityTiming::Instantaneous,
+            resample: crate::logs::Resample::Refuse,
         }
     }
 
@@ -747,6 +752,8 @@ impl Rig {
                 position: match self.encoder {
                     Encoder::Counts(_) => PositionWord::Counts,
                     Encoder::Rad => PositionWord::Rad,
+                    Encoder::Deg => PositionWord::Deg,
+                    Encoder::Rev => PositionWord::Rev,
                 },
             },
             identification: IdentificationSection {

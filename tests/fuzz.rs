@@ -241,16 +241,26 @@ proptest! {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("run.csv");
         std::fs::write(&path, apply(&head, &ms)).unwrap();
-        let spec = LogSpec {
-            sample_period: 1e-3,
-            tolerance: 1e-6,
-            encoder: Encoder::Counts(65536),
-            min_duration: 0.05,
-            velocity_required: false,
-            max_rows: 1000,
-        };
-        if let Err(e) = logs::read(&path, &spec) {
-            located(&path, &e.to_string())?;
+        for resample in [logs::Resample::Refuse, logs::Resample::Linear] {
+            let spec = LogSpec {
+                sample_period: 1e-3,
+                tolerance: 1e-6,
+                encoder: Encoder::Counts(65536),
+                min_duration: 0.05,
+                velocity_required: false,
+                max_rows: 1000,
+                resample,
+            };
+            match logs::read(&path, &spec) {
+                Err(e) => located(&path, &e.to_string())?,
+                // A resampled log is on the period, every value finite.
+                Ok((log, _)) => prop_assert!(
+                    log.time.windows(2).all(|w| ((w[1] - w[0]) / 1e-3 - 1.0).abs() < 1e-6)
+                        && log.samples.iter().all(|s| s.current.is_finite()
+                            && s.angle.is_finite()
+                            && s.velocity.is_finite())
+                ),
+            }
         }
     }
 

@@ -23,6 +23,7 @@ fn paths(dir: &Path) -> LogPaths {
         unloaded: Some(dir.join("unloaded.csv")),
         rigid: Some(dir.join("rigid.csv")),
         run: dir.join("run.csv"),
+        resample: flexsense::logs::Resample::Refuse,
     }
 }
 
@@ -165,6 +166,7 @@ fn malformed_spec() -> LogSpec {
         encoder: Encoder::Counts(65536),
         min_duration: 0.1,
         velocity_required: false,
+        resample: flexsense::logs::Resample::Refuse,
     }
 }
 
@@ -329,4 +331,164 @@ fn a_bad_kalman_tuning_in_a_rig_file_gives_a_located_error() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("rig.toml:") && e.contains("torque_model"), "{e}");
+}
+
+/// The shipped log set copied to `dir` with every position rewritten by `convert` (from
+/// counts, 65536 per revolution), every time stamp by `time`, and the rig file's
+/// `log.position` set to `position`.
+fn converted_set(
+    dir: &Path,
+    position: &str,
+    convert: &dyn Fn(f64) -> f64,
+    time: &dyn Fn(f64) -> f64,
+) {
+    let shipped = root().join("scenarios/logs");
+    for f in ["unloaded.csv", "rigid.csv", "run.csv"] {
+        let text = std::fs::read_to_string(shipped.join(f)).unwrap();
+        let mut out = String::new();
+        for line in text.lines() {
+            let cells: Vec<&str> = line.split(',').collect();
+            match cells[0].parse::<f64>() {
+                Ok(t) if !line.starts_with('#') => {
+                    let p: f64 = cells[2].parse().unwrap();
+                    let position = if position == "counts" {
+                        cells[2].to_owned()
+                    } else {
+                        format!("{:?}", convert(p))
+                    };
+                    out.push_str(&format!(
+                        "{:?},{},{position},{}\n",
+                        time(t),
+                        cells[1],
+                        cells[3]
+                    ));
+                }
+                _ => {
+                    out.push_str(line);
+                    out.push('\n');
+                }
+            }
+        }
+        std::fs::write(dir.join(f), out).unwrap();
+    }
+    let rig = std::fs::read_to_string(shipped.join("rig.toml")).unwrap();
+    assert!(rig.contains("position = \"counts\""));
+    std::fs::write(
+        dir.join("rig.toml"),
+        rig.replace(
+            "position = \"counts\"",
+            &format!("position = \"{position}\""),
+        ),
+    )
+    .unwrap();
+}
+
+fn kalman_torque(dir: &Path, resample: logs::Resample) -> anyhow::Result<(Vec<f64>, Vec<String>)> {
+    let rig = rig::load(&dir.join("rig.toml"))?;
+    let mut p = paths(dir);
+    p.resample = resample;
+    let est = estimate::estimate_logs(&rig, &p, &mut |_, _| {})?;
+    let torque = est
+        .data
+        .channel("external_torque", &Source::Estimate("kalman".into()))
+        .expect("kalman torque")
+        .values
+        .clone();
+    Ok((torque, est.warnings.iter().map(|w| w.to_string()).collect()))
+}
+
+#[test]
+fn angles_in_degrees_or_revolutions_give_the_same_estimates_and_a_wrong_unit_is_named() {
+    let step = std::f64::consts::TAU / 65536.0;
+    let counts = tempfile::tempdir().unwrap();
+    converted_set(counts.path(), "counts", &|p| p, &|t| t);
+    let (reference, w) = kalman_torque(counts.path(), logs::Resample::Refuse).unwrap();
+    assert!(w.is_empty(), "{w:?}");
+    for (unit, scale) in [
+        ("deg", 180.0 / std::f64::consts::PI),
+        ("rev", 1.0 / std::f64::consts::TAU),
+        ("rad", 1.0),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        converted_set(dir.path(), unit, &|p| p * step * scale, &|t| t);
+        let (torque, w) = kalman_torque(dir.path(), logs::Resample::Refuse).unwrap();
+        assert!(w.is_empty(), "{unit}: {w:?}");
+        let worst = torque
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let size = reference.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        assert!(worst <= 1e-6 * size, "{unit}: {worst} of {size}");
+    }
+    // Degrees declared as rad: the unloaded actuator turns more than π "rad" in a sample,
+    // and the error names degrees (a slower log gets the velocity-scale warning: the
+    // unit tests in src/logs.rs).
+    let dir = tempfile::tempdir().unwrap();
+    converted_set(
+        dir.path(),
+        "rad",
+        &|p| p * step * 180.0 / std::f64::consts::PI,
+        &|t| t,
+    );
+    let e = format!(
+        "{:#}",
+        kalman_torque(dir.path(), logs::Resample::Refuse).unwrap_err()
+    );
+    assert!(
+        e.contains("more than half a revolution") && e.contains("log.position = \"deg\""),
+        "{e}"
+    );
+}
+
+/// The shipped set with positions in rad, on the rig's period.
+fn same_period(step: &f64) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let step = *step;
+    converted_set(dir.path(), "rad", &|p| p * step, &|t| t);
+    dir
+}
+
+#[test]
+fn a_log_on_its_own_clock_is_named_and_resampled_only_when_asked() {
+    let step = std::f64::consts::TAU / 65536.0;
+    // Time stamps of a clock 1.3 % slow: every step 1.013 ms.
+    let dir = tempfile::tempdir().unwrap();
+    converted_set(dir.path(), "rad", &|p| p * step, &|t| t * 1.013);
+    let e = kalman_torque(dir.path(), logs::Resample::Refuse).unwrap_err();
+    let e = format!("{e:#}");
+    assert!(
+        e.contains("time base is not the rig's")
+            && e.contains("+1.30 %")
+            && e.contains("--resample linear"),
+        "{e}"
+    );
+    let (torque, w) = kalman_torque(dir.path(), logs::Resample::Linear).unwrap();
+    // Said, per log, with the rows read and the samples made: 8000 rows over 8.1 s.
+    let run = w
+        .iter()
+        .find(|w| w.contains("run.csv") && w.contains("resampled (--resample linear): 8000 rows"))
+        .unwrap_or_else(|| panic!("{w:?}"));
+    assert!(run.contains("onto 8103 samples at 0.001 s"), "{run}");
+    // The estimate's channel has as many values per sample as the unresampled one's.
+    let (reference, _) = kalman_torque(same_period(&step).path(), logs::Resample::Refuse).unwrap();
+    assert_eq!(torque.len(), 8103 - (8000 - reference.len()));
+    assert!(torque.iter().all(|v| v.is_finite()));
+    // A log on the rig's period is left alone, and that is said too.
+    let same = same_period(&step);
+    let (_, w) = kalman_torque(same.path(), logs::Resample::Linear).unwrap();
+    assert!(
+        w.iter().filter(|w| w.contains("not resampled")).count() == 3,
+        "{w:?}"
+    );
+    // A hole in the record is refused even when resampling: 5 ms missing after 1 s.
+    let gap = tempfile::tempdir().unwrap();
+    converted_set(gap.path(), "rad", &|p| p * step, &|t| {
+        if t > 1.0 { t + 0.0047 } else { t }
+    });
+    let e = format!(
+        "{:#}",
+        kalman_torque(gap.path(), logs::Resample::Linear).unwrap_err()
+    );
+    assert!(e.contains("resampling does not fill gaps"), "{e}");
 }

@@ -120,6 +120,7 @@ fn estimate_streams_the_run_log_before_estimating() {
         unloaded: Some(root.join("unloaded.csv")),
         rigid: Some(root.join("rigid.csv")),
         run: root.join("run.csv"),
+        resample: flexsense::logs::Resample::Refuse,
     };
     let options = RecordOptions::default();
     let mut recorder = Recorder::new(Sink::Memory, options);

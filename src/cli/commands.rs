@@ -15,8 +15,8 @@ use flexsense::{compare, estimate, report, rig, scenario, sweep};
 
 use super::output::{Out, Progress};
 use super::{
-    CheckArgs, CompareArgs, CompletionsArgs, EstimateArgs, FileArgs, ManArgs, RunArgs, SweepArgs,
-    SweepCommand, ValidateArgs,
+    CheckArgs, CompareArgs, CompletionsArgs, EstimateArgs, FileArgs, ManArgs, ResampleWord,
+    RunArgs, SweepArgs, SweepCommand, ValidateArgs,
 };
 
 fn load(path: &Path, seed: Option<u64>) -> Result<Plan> {
@@ -168,6 +168,10 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
         unloaded: a.unloaded,
         rigid: a.rigid,
         run: a.run,
+        resample: match a.resample {
+            None => flexsense::logs::Resample::Refuse,
+            Some(ResampleWord::Linear) => flexsense::logs::Resample::Linear,
+        },
     };
     let mut recorder = a.recording.recorder();
     if let Some(r) = recorder.as_mut() {

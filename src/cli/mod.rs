@@ -139,10 +139,21 @@ pub struct EstimateArgs {
     /// The main run's log.
     #[arg(long, value_name = "LOG.csv")]
     run: PathBuf,
+    /// Interpolate logs whose time stamps are off the rig's sample period onto it
+    /// (a warning says so; gaps are still refused). Default: refuse them.
+    #[arg(long, value_enum, value_name = "METHOD")]
+    resample: Option<ResampleWord>,
     #[command(flatten)]
     recording: RecordingArgs,
     #[command(flatten)]
     files: FileArgs,
+}
+
+/// `estimate --resample`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ResampleWord {
+    /// Linear interpolation of every column.
+    Linear,
 }
 
 /// `check`.
