@@ -16,7 +16,7 @@ use serde::Serialize;
 use crate::channels::{Channel, Phase, PhaseRecord, RunData, Source, TextReport};
 use crate::estimation::{self, Identified, Progress};
 use crate::logs::{self, Encoder, Warning};
-use crate::metrics::ParameterResult;
+use crate::metrics::{ParameterResult, SignalResult};
 use crate::rig::{self, LogKind, Rig};
 use crate::scenario::convert::Plan;
 use crate::setup::{ActuatorSetup, ChainSetup, FILTERED_LABELS};
@@ -58,6 +58,9 @@ pub struct Estimated {
     pub parameters: Vec<ParameterResult>,
     /// RMS of every estimate.
     pub signals: Vec<SignalSummary>,
+    /// With `truth.*` columns in the run log: every judged estimate's errors against
+    /// them, as `run` reports them (empty without).
+    pub errors: Vec<SignalResult>,
     /// The identification logs' samples, for `identification.csv`.
     pub phases: Vec<PhaseRecord>,
     /// What the log reader tolerated.
@@ -74,6 +77,9 @@ struct JsonReport<'a> {
     scenario: &'a str,
     parameters: &'a [ParameterResult],
     signals: &'a [SignalSummary],
+    /// `run`'s `signals` entries, against the log's truth columns (absent without them).
+    #[serde(skip_serializing_if = "<[SignalResult]>::is_empty")]
+    errors: &'a [SignalResult],
     expectations: [(); 0],
 }
 
@@ -224,6 +230,8 @@ pub fn estimate_logs_streaming(
         bodies: Vec::new(),
         contacts: Default::default(),
     };
+    add_truth(&mut data, &run.truth, &paths.run, &mut notes);
+    let errors = crate::metrics::signal_results(&data, setup.settle, &|_| Vec::new());
     let signals = signal_summaries(&data, setup.settle);
     reports.push(TextReport {
         title: "Run summary".into(),
@@ -241,10 +249,92 @@ pub fn estimate_logs_streaming(
         data,
         parameters,
         signals,
+        errors,
         phases,
         warnings,
         notes,
     })
+}
+
+/// The run log's `truth.<quantity>` columns as truth channels of `data`, cut to its
+/// estimates' length; a column no estimate matches is a note. A mass angle's truth
+/// without its deflection's gives the deflection's, `θ_m - θ_i`, with `θ_m` from
+/// `truth.motor.angle` or, without it, the encoder (its quantization is then in the
+/// truth: said in a note).
+fn add_truth(
+    data: &mut RunData,
+    truth: &[(String, Vec<f64>)],
+    log: &Path,
+    notes: &mut Vec<String>,
+) {
+    let n = data.time.len();
+    let given = |q: &str| truth.iter().find(|(t, _)| t == q).map(|(_, v)| v);
+    let mut columns: Vec<(String, Vec<f64>, bool)> = truth
+        .iter()
+        .map(|(q, v)| (q.clone(), v.clone(), false))
+        .collect();
+    for (q, v) in truth {
+        let Some(mass) = q.strip_suffix(".angle").filter(|m| m.starts_with("mass")) else {
+            continue;
+        };
+        let deflection = format!("{mass}.deflection");
+        if given(&deflection).is_some() {
+            continue;
+        }
+        let motor = match given("motor.angle") {
+            Some(m) => m.clone(),
+            None => {
+                notes.push(format!(
+                    "{}: column `truth.{q}`: {deflection}'s truth is the encoder's angle minus it (no truth.motor.angle column): the encoder's quantization is in that truth",
+                    log.display()
+                ));
+                match data.channel("motor.angle", &Source::Measured) {
+                    Some(c) => c.values.clone(),
+                    None => continue,
+                }
+            }
+        };
+        let d: Vec<f64> = motor.iter().zip(v).map(|(m, a)| m - a).collect();
+        columns.push((deflection, d, true));
+    }
+    for (q, mut v, _) in columns {
+        let unit = data
+            .channels
+            .iter()
+            .find(|c| c.quantity == q && c.source != Source::Truth)
+            .map(|c| c.unit);
+        match unit {
+            Some(unit) => {
+                v.truncate(n);
+                data.channels.push(Channel {
+                    quantity: q,
+                    source: Source::Truth,
+                    unit,
+                    values: v,
+                });
+            }
+            None if q == "motor.angle" => {}
+            None => notes.push(format!(
+                "{}: column `truth.{q}`: no estimate of {q} in this run (the rig's methods give {}); not used",
+                log.display(),
+                estimated_quantities(data).join(", ")
+            )),
+        }
+    }
+}
+
+/// The quantities the run's estimates cover, each once.
+fn estimated_quantities(data: &RunData) -> Vec<String> {
+    let mut q: Vec<String> = Vec::new();
+    for c in &data.channels {
+        if matches!(c.source, Source::Estimate(_))
+            && crate::metrics::is_judged(&c.quantity)
+            && !q.contains(&c.quantity)
+        {
+            q.push(c.quantity.clone());
+        }
+    }
+    q
 }
 
 fn unloaded_context(paths: &LogPaths) -> String {
@@ -343,6 +433,7 @@ pub fn write_json(path: &Path, e: &Estimated) -> Result<()> {
         scenario: &e.data.scenario,
         parameters: &e.parameters,
         signals: &e.signals,
+        errors: &e.errors,
         expectations: [],
     };
     let text = serde_json::to_string_pretty(&doc)?;
@@ -430,7 +521,46 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
                 other => other.word().to_owned(),
             }
         );
-        logs::write(&path, &comment, &r.time, &samples, rig.encoder)
+        // The main run carries the simulator's truth of the external torque, every mass's
+        // deflection and every link's twist, so that `estimate` on it reports run's errors
+        // of those. Estimates (and so these channels) stop one sample short of the log:
+        // the last row repeats the one before.
+        let truth: Vec<(String, Vec<f64>)> = if r.phase == Phase::Run {
+            outcome
+                .data
+                .channels
+                .iter()
+                .filter(|c| {
+                    c.source == Source::Truth
+                        && (c.quantity == "external_torque"
+                            || (c.quantity.starts_with("mass")
+                                && c.quantity.ends_with(".deflection"))
+                            || c.quantity.ends_with(".twist"))
+                })
+                .map(|c| {
+                    let mut v = c.values.clone();
+                    v.truncate(samples.len());
+                    while v.len() < samples.len() {
+                        v.push(v.last().copied().unwrap_or(0.0));
+                    }
+                    (c.quantity.clone(), v)
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let comment = if truth.is_empty() {
+            comment
+        } else {
+            format!(
+                "{comment}\ntruth.* columns: the simulator's truth (SI units; the last row repeats the one before)"
+            )
+        };
+        let columns: Vec<(&str, &[f64])> = truth
+            .iter()
+            .map(|(q, v)| (q.as_str(), v.as_slice()))
+            .collect();
+        logs::write(&path, &comment, &r.time, &samples, rig.encoder, &columns)
             .with_context(|| format!("cannot write {}", path.display()))?;
         written.push(path);
         Ok(())

@@ -181,7 +181,13 @@ pub struct Log {
     pub samples: Vec<MeasuredSample>,
     /// True when the velocity was differenced from the position (no `velocity` column).
     pub velocity_differenced: bool,
+    /// The `truth.<quantity>` columns, in header order: the quantity (`external_torque`,
+    /// `mass3.deflection`, ...) and its values, one per sample (SI units).
+    pub truth: Vec<(String, Vec<f64>)>,
 }
+
+/// The prefix of a truth column's name.
+pub const TRUTH_PREFIX: &str = "truth.";
 
 /// Read and check the log at `path`.
 pub fn read(path: &Path, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError> {
@@ -265,7 +271,24 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     };
     let names: Vec<&str> = header.split(',').map(str::trim).collect();
     let mut index = [None::<usize>; 4];
+    // `truth.<quantity>` columns: the rig's own truth sensors, for `estimate`'s errors.
+    let mut truth_columns: Vec<(usize, String)> = Vec::new();
     for (c, name) in names.iter().enumerate() {
+        if let Some(q) = name.strip_prefix(TRUTH_PREFIX) {
+            if q.is_empty() || truth_columns.iter().any(|(_, t)| t == q) {
+                return Err(err(
+                    Some(header_line),
+                    Some(name),
+                    if q.is_empty() {
+                        "a truth column names its quantity: truth.external_torque, truth.mass3.deflection, ...".into()
+                    } else {
+                        "the column appears twice in the header".into()
+                    },
+                ));
+            }
+            truth_columns.push((c, q.to_owned()));
+            continue;
+        }
         match COLUMNS.iter().position(|k| k == name) {
             Some(k) if index[k].is_some() => {
                 return Err(err(
@@ -343,6 +366,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     // The first sample off the period (line, reason): an error unless resampled, and
     // then said as a time-base mismatch if the whole log runs on another period.
     let mut off_period: Option<(usize, String)> = None;
+    let mut truth: Vec<Vec<f64>> = vec![Vec::new(); truth_columns.len()];
     let mut cells: Vec<&str> = Vec::with_capacity(names.len());
     for (n, l) in lines {
         if l.trim().is_empty() {
@@ -424,6 +448,9 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             Some(v) => Some(number(v)?),
             None => None,
         };
+        for ((c, _), column) in truth_columns.iter().zip(truth.iter_mut()) {
+            column.push(number(*c)?);
+        }
         if let Some(&prev_t) = time.last() {
             let dt: f64 = t - prev_t;
             let period = spec.sample_period;
@@ -529,7 +556,8 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         let median = median_step(&time);
         if spec.resample == Resample::Linear {
             let rows = time.len();
-            let (t, s) = resample_linear(&time, &samples, period);
+            let (t, s, tr) = resample_linear(&time, &samples, &truth, period);
+            truth = tr;
             warnings.push(Warning {
                 file: path.to_path_buf(),
                 line: None,
@@ -615,6 +643,11 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             time,
             samples,
             velocity_differenced: vi.is_none(),
+            truth: truth_columns
+                .into_iter()
+                .map(|(_, q)| q)
+                .zip(truth)
+                .collect(),
         },
         warnings,
     ))
@@ -634,13 +667,15 @@ fn median_step(time: &[f64]) -> f64 {
 fn resample_linear(
     time: &[f64],
     samples: &[MeasuredSample],
+    truth: &[Vec<f64>],
     period: f64,
-) -> (Vec<f64>, Vec<MeasuredSample>) {
+) -> (Vec<f64>, Vec<MeasuredSample>, Vec<Vec<f64>>) {
     let (t0, t_end) = (time[0], time[time.len() - 1]);
     // A tiny allowance so that a last stamp on the grid up to rounding is kept.
     let count = ((t_end - t0) / period * (1.0 + 1e-12)).floor() as usize + 1;
     let mut t_out = Vec::with_capacity(count);
     let mut s_out = Vec::with_capacity(count);
+    let mut truth_out: Vec<Vec<f64>> = vec![Vec::with_capacity(count); truth.len()];
     let mut j = 0;
     for k in 0..count {
         let t = t0 + k as f64 * period;
@@ -657,8 +692,11 @@ fn resample_linear(
             angle: lerp(a.angle, b.angle),
             velocity: lerp(a.velocity, b.velocity),
         });
+        for (out, column) in truth_out.iter_mut().zip(truth) {
+            out.push(lerp(column[j], column[j + 1]));
+        }
     }
-    (t_out, s_out)
+    (t_out, s_out, truth_out)
 }
 
 /// A warning when the logged velocity is not on the position's scale: the
@@ -721,7 +759,16 @@ pub fn write(
     time: &[f64],
     samples: &[MeasuredSample],
     encoder: Encoder,
+    truth: &[(&str, &[f64])],
 ) -> anyhow::Result<()> {
+    for (q, v) in truth {
+        anyhow::ensure!(
+            v.len() == samples.len(),
+            "truth column {q}: {} values for {} samples",
+            v.len(),
+            samples.len()
+        );
+    }
     let mut head = String::new();
     for line in comment.lines() {
         let _ = writeln!(head, "# {line}");
@@ -731,8 +778,13 @@ pub fn write(
     let mut file = crate::files::Atomic::create(path)?;
     std::io::Write::write_all(&mut file, head.as_bytes())?;
     let mut w = csv::Writer::from_writer(file);
-    w.write_record(COLUMNS)?;
-    for (t, m) in time.iter().zip(samples) {
+    let header: Vec<String> = COLUMNS
+        .iter()
+        .map(|c| (*c).to_owned())
+        .chain(truth.iter().map(|(q, _)| format!("{TRUTH_PREFIX}{q}")))
+        .collect();
+    w.write_record(&header)?;
+    for (k, (t, m)) in time.iter().zip(samples).enumerate() {
         let position = match encoder {
             Encoder::Counts(_) => {
                 let counts = (m.angle / step).round();
@@ -747,12 +799,16 @@ pub fn write(
             Encoder::Rad => m.angle.to_string(),
             Encoder::Deg | Encoder::Rev => (m.angle / step).to_string(),
         };
-        w.write_record([
+        let row = [
             t.to_string(),
             m.current.to_string(),
             position,
             m.velocity.to_string(),
-        ])?;
+        ];
+        w.write_record(
+            row.into_iter()
+                .chain(truth.iter().map(|(_, v)| v[k].to_string())),
+        )?;
     }
     w.into_inner()
         .map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.error()))?
@@ -794,7 +850,7 @@ mod tests {
             .collect();
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("log.csv");
-        write(&p, "test", &time, &samples, Encoder::Counts(4096)).unwrap();
+        write(&p, "test", &time, &samples, Encoder::Counts(4096), &[]).unwrap();
         let (log, warnings) = read(&p, &spec()).unwrap();
         assert!(warnings.is_empty(), "{warnings:?}");
         assert_eq!(log.time, time);

@@ -75,6 +75,36 @@ fn exported_logs_reproduce_the_run_estimates() {
     }
     println!("round trip: largest difference {worst:e}");
     assert!(worst <= 1e-9, "round trip differs by {worst:e}");
+    // The run log carries its truth (external torque, deflections, twists): estimate
+    // reports run's errors of those, number for number.
+    let judged = |q: &str| {
+        q == "external_torque"
+            || q.ends_with(".deflection") && q.starts_with("mass")
+            || q.ends_with(".twist")
+    };
+    let mut matched = 0;
+    for r in outcome.signals.iter().filter(|r| judged(&r.name)) {
+        let e = est
+            .errors
+            .iter()
+            .find(|e| e.name == r.name && e.method == r.method)
+            .unwrap_or_else(|| panic!("estimate lacks the error of {} {}", r.name, r.method));
+        assert_eq!(
+            (e.rmse, e.nrmse, e.max_error),
+            (r.rmse, r.nrmse, r.max_error),
+            "{}",
+            r.name
+        );
+        assert_eq!(
+            (e.skill, e.coverage_2sigma),
+            (r.skill, r.coverage_2sigma),
+            "{}",
+            r.name
+        );
+        matched += 1;
+    }
+    assert!(matched >= 10, "only {matched} errors matched");
+    assert!(est.errors.iter().all(|e| judged(&e.name)));
 
     for name in estimate::EXPORTED {
         let shipped = std::fs::read(root().join("scenarios/logs").join(name)).unwrap();
@@ -281,9 +311,19 @@ fn estimate_command_exit_statuses() {
             .any(|e| e == "/signals/external_torque/paper"),
         "{entities:?}"
     );
+    // The shipped run log carries its truth columns: drawn against the estimates, and
+    // the report has run's errors of them.
+    for e in [
+        "/signals/external_torque/truth",
+        "/world/external_torque/truth",
+        "/signals/mass3/deflection/truth",
+    ] {
+        assert!(entities.iter().any(|x| x == e), "{e}: {entities:?}");
+    }
+    assert!(json["errors"][0]["nrmse"].is_number(), "{json}");
     assert!(
-        !entities.iter().any(|e| e.ends_with("/truth")),
-        "{entities:?}"
+        stdout.contains("errors against the log's truth columns"),
+        "{stdout}"
     );
 
     let bad = Command::new(bin)
@@ -360,7 +400,7 @@ fn converted_set(
                         "{:?},{},{position},{}\n",
                         time(t),
                         cells[1],
-                        cells[3]
+                        cells[3..].join(",")
                     ));
                 }
                 _ => {
@@ -491,4 +531,91 @@ fn a_log_on_its_own_clock_is_named_and_resampled_only_when_asked() {
         kalman_torque(gap.path(), logs::Resample::Linear).unwrap_err()
     );
     assert!(e.contains("resampling does not fill gaps"), "{e}");
+}
+
+#[test]
+fn a_mass_angle_truth_gives_its_deflection_and_an_unknown_truth_is_a_note() {
+    // The shipped set with truth.mass3.deflection replaced by truth.mass3.angle
+    // (θ_3 = θ_m - deflection, θ_m the true motor angle, which the log does not carry),
+    // and a truth column of a quantity no method estimates.
+    let shipped = root().join("scenarios/logs");
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["unloaded.csv", "rigid.csv", "rig.toml"] {
+        std::fs::copy(shipped.join(f), dir.path().join(f)).unwrap();
+    }
+    let step = std::f64::consts::TAU / 65536.0;
+    let text = std::fs::read_to_string(shipped.join("run.csv")).unwrap();
+    let mut out = String::new();
+    let mut col = None;
+    for line in text.lines() {
+        if line.starts_with('#') {
+            out.push_str(line);
+            out.push('\n');
+            continue;
+        }
+        let cells: Vec<&str> = line.split(',').collect();
+        let Some(c) = col else {
+            col = Some(
+                cells
+                    .iter()
+                    .position(|h| *h == "truth.mass3.deflection")
+                    .unwrap(),
+            );
+            let header: Vec<&str> = cells
+                .iter()
+                .map(|h| {
+                    if *h == "truth.mass3.deflection" {
+                        "truth.mass3.angle"
+                    } else {
+                        h
+                    }
+                })
+                .collect();
+            out.push_str(&format!("{},truth.gearbox.angle\n", header.join(",")));
+            continue;
+        };
+        // The encoder's angle stands in for the true motor angle (within a count).
+        let motor = cells[2].parse::<f64>().unwrap() * step;
+        let d: f64 = cells[c].parse().unwrap();
+        let mut row: Vec<String> = cells.iter().map(|s| (*s).to_owned()).collect();
+        row[c] = format!("{:?}", motor - d);
+        out.push_str(&format!("{},0\n", row.join(",")));
+    }
+    std::fs::write(dir.path().join("run.csv"), out).unwrap();
+    let rig = rig::load(&dir.path().join("rig.toml")).unwrap();
+    let est = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();
+    let reference = estimate::estimate_logs(
+        &rig::load(&shipped.join("rig.toml")).unwrap(),
+        &paths(&shipped),
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let nrmse = |e: &estimate::Estimated, name: &str| {
+        e.errors
+            .iter()
+            .find(|r| r.name == name && r.method == "kalman")
+            .and_then(|r| r.nrmse)
+            .unwrap_or_else(|| panic!("{name}"))
+    };
+    // The derived truth is the encoder's angle minus θ_3: the same deflection but for the
+    // encoder's quantization (the same in the estimate: it starts from the encoder too).
+    let (derived, exact) = (
+        nrmse(&est, "mass3.deflection"),
+        nrmse(&reference, "mass3.deflection"),
+    );
+    assert!((derived / exact - 1.0).abs() < 0.1, "{derived} vs {exact}");
+    assert!(
+        est.notes
+            .iter()
+            .any(|n| n.contains("truth.mass3.angle") && n.contains("quantization")),
+        "{:?}",
+        est.notes
+    );
+    assert!(
+        est.notes
+            .iter()
+            .any(|n| n.contains("truth.gearbox.angle") && n.contains("not used")),
+        "{:?}",
+        est.notes
+    );
 }

@@ -41,6 +41,22 @@ fn execute(
 }
 
 /// The bounds of a run, when it has any.
+/// The uncertainty and impact tables of `signals`, those that have rows.
+fn uncertainty_and_impacts(
+    out: &mut Out,
+    signals: &[flexsense::metrics::SignalResult],
+) -> Result<()> {
+    for table in [
+        report::uncertainty_table(signals),
+        report::impact_table(signals),
+    ] {
+        if !table.is_empty() {
+            writeln!(out, "{table}")?;
+        }
+    }
+    Ok(())
+}
+
 fn bounds(out: &mut Out, outcome: &Outcome) -> Result<()> {
     if !outcome.expectations.is_empty() {
         writeln!(
@@ -117,14 +133,7 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
         plan.settle(),
         report::signal_table(&outcome.signals)
     )?;
-    for table in [
-        report::uncertainty_table(&outcome.signals),
-        report::impact_table(&outcome.signals),
-    ] {
-        if !table.is_empty() {
-            writeln!(out, "{table}")?;
-        }
-    }
+    uncertainty_and_impacts(out, &outcome.signals)?;
     bounds(out, &outcome)?;
     a.files.write(
         out,
@@ -198,10 +207,15 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
     writeln!(out, "rig {}: {}", rig.name, rig.description)?;
     writeln!(
         out,
-        "{} samples at {} s ({} masses), measured logs (no truth)\n",
+        "{} samples at {} s ({} masses), measured logs ({})\n",
         e.data.time.len(),
         rig.setup.sample_period,
-        e.data.masses()
+        e.data.masses(),
+        if e.errors.is_empty() {
+            "no truth"
+        } else {
+            "with truth columns: errors below"
+        }
     )?;
     let params = report::parameter_table(&e.parameters);
     if !params.is_empty() {
@@ -216,6 +230,15 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
         rig.setup.settle,
         estimate::signal_table(&e.signals)
     )?;
+    if !e.errors.is_empty() {
+        writeln!(
+            out,
+            "errors against the log's truth columns (after the {} s settling window; NRMSE = RMSE / RMS of the truth, detrended for motion; zero NRMSE: the estimate 0; skill = 1 - NRMSE/zero NRMSE):\n{}",
+            rig.setup.settle,
+            report::signal_table(&e.errors)
+        )?;
+        uncertainty_and_impacts(out, &e.errors)?;
+    }
     a.files.write(
         out,
         |p| estimate::write_json(p, &e),
