@@ -38,6 +38,8 @@ fn bench(c: &mut Criterion) {
         rigid: Some(dir.path().join("rigid.csv")),
         run: dir.path().join("run.csv"),
         resample: flexsense::logs::Resample::Refuse,
+        band: None,
+        detrend: false,
     };
     // The rig file carries the scenario's Kalman tuning (two passes: "harmonic_detect").
     let rig_path = dir.path().join("rig.toml");

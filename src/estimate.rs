@@ -34,6 +34,11 @@ pub struct LogPaths {
     pub run: PathBuf,
     /// What to do with a log whose time stamps are off the rig's period.
     pub resample: logs::Resample,
+    /// Judge the estimates against the log's truth columns only in this band, rad/s
+    /// (`lo < hi`; both signals band-passed first: [`condition`]).
+    pub band: Option<(f64, f64)>,
+    /// Remove each signal's least-squares line before judging it.
+    pub detrend: bool,
 }
 
 /// One estimated signal on measured data: no truth, so its size instead of its error.
@@ -231,7 +236,12 @@ pub fn estimate_logs_streaming(
         contacts: Default::default(),
     };
     add_truth(&mut data, &run.truth, &paths.run, &mut notes);
-    let errors = crate::metrics::signal_results(&data, setup.settle, &|_| Vec::new());
+    let errors = if paths.band.is_some() || paths.detrend {
+        let judged = conditioned(&data, paths.band, paths.detrend)?;
+        crate::metrics::signal_results(&judged, setup.settle, &|_| Vec::new())
+    } else {
+        crate::metrics::signal_results(&data, setup.settle, &|_| Vec::new())
+    };
     let signals = signal_summaries(&data, setup.settle);
     reports.push(TextReport {
         title: "Run summary".into(),
@@ -321,6 +331,72 @@ fn add_truth(
             )),
         }
     }
+}
+
+/// A copy of `data` for judging: every quantity that has a truth, its truth and its
+/// estimates each [`condition`]ed; the `.std` channels left out (a σ of the unfiltered
+/// estimate says nothing of the filtered one, so there is no coverage).
+fn conditioned(data: &RunData, band: Option<(f64, f64)>, detrend: bool) -> Result<RunData> {
+    let dt = match data.time.as_slice() {
+        [a, b, ..] => b - a,
+        _ => return Ok(data.clone()),
+    };
+    if let Some((_, hi)) = band {
+        let nyquist = std::f64::consts::PI / dt;
+        anyhow::ensure!(
+            hi <= nyquist,
+            "--band: {hi} rad/s is above the logs' Nyquist frequency ({nyquist:.1} rad/s)"
+        );
+    }
+    let mut out = data.clone();
+    out.channels.retain(|c| !c.quantity.ends_with(".std"));
+    let truths: Vec<String> = data
+        .channels
+        .iter()
+        .filter(|c| c.source == Source::Truth)
+        .map(|c| c.quantity.clone())
+        .collect();
+    for c in &mut out.channels {
+        if truths.contains(&c.quantity) {
+            c.values = condition(&c.values, dt, band, detrend);
+        }
+    }
+    Ok(out)
+}
+
+/// `v` (sampled every `dt` s) without its least-squares line when `detrend`, then, with a
+/// `band` `(lo, hi)` rad/s, with every DFT bin outside it zeroed (zero phase; over the
+/// whole record, so the record's two ends meet: detrending first keeps that step small).
+pub fn condition(v: &[f64], dt: f64, band: Option<(f64, f64)>, detrend: bool) -> Vec<f64> {
+    let mut x: Vec<f64> = if detrend {
+        let line = crate::metrics::trend(v);
+        v.iter().zip(&line).map(|(a, b)| a - b).collect()
+    } else {
+        v.to_vec()
+    };
+    let Some((lo, hi)) = band else {
+        return x;
+    };
+    let n = x.len();
+    if n < 2 {
+        return x;
+    }
+    use rustfft::num_complex::Complex;
+    let mut buf: Vec<Complex<f64>> = x.iter().map(|&r| Complex::new(r, 0.0)).collect();
+    let mut planner = rustfft::FftPlanner::new();
+    planner.plan_fft_forward(n).process(&mut buf);
+    let bin = std::f64::consts::TAU / (n as f64 * dt);
+    for (k, b) in buf.iter_mut().enumerate() {
+        let w = bin * k.min(n - k) as f64;
+        if w < lo || w > hi {
+            *b = Complex::new(0.0, 0.0);
+        }
+    }
+    planner.plan_fft_inverse(n).process(&mut buf);
+    for (r, b) in x.iter_mut().zip(&buf) {
+        *r = b.re / n as f64;
+    }
+    x
 }
 
 /// The quantities the run's estimates cover, each once.

@@ -24,6 +24,8 @@ fn paths(dir: &Path) -> LogPaths {
         rigid: Some(dir.join("rigid.csv")),
         run: dir.join("run.csv"),
         resample: flexsense::logs::Resample::Refuse,
+        band: None,
+        detrend: false,
     }
 }
 
@@ -618,4 +620,56 @@ fn a_mass_angle_truth_gives_its_deflection_and_an_unknown_truth_is_a_note() {
         "{:?}",
         est.notes
     );
+}
+
+#[test]
+fn errors_in_a_band_and_detrended_are_on_request() {
+    // The DFT mask: of two sines, the one in the band stays (whole periods: exact).
+    let dt = 1e-3;
+    let n = 6283; // 2 rad/s: 2 periods in 6.283 s, 40 rad/s: 40
+    let t = |k: usize| k as f64 * dt;
+    let two: Vec<f64> = (0..n).map(|k| (2.0 * t(k)).sin()).collect();
+    let both: Vec<f64> = (0..n)
+        .map(|k| two[k] + 0.5 * (40.0 * t(k)).cos() + 0.3)
+        .collect();
+    let kept = estimate::condition(&both, dt, Some((1.0, 10.0)), false);
+    let worst = kept
+        .iter()
+        .zip(&two)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 2e-3, "{worst}");
+    let ramp: Vec<f64> = (0..100).map(|k| 3.0 + 0.5 * k as f64).collect();
+    assert!(
+        estimate::condition(&ramp, dt, None, true)
+            .iter()
+            .all(|v| v.abs() < 1e-9)
+    );
+
+    // On the shipped set: the band changes the errors, and its bounds are checked.
+    let shipped = root().join("scenarios/logs");
+    let rig = rig::load(&shipped.join("rig.toml")).unwrap();
+    let nrmse = |p: &LogPaths| {
+        let e = estimate::estimate_logs(&rig, p, &mut |_, _| {}).unwrap();
+        let r = e
+            .errors
+            .iter()
+            .find(|r| r.name == "external_torque" && r.method == "kalman")
+            .unwrap()
+            .clone();
+        assert!(
+            e.errors.iter().all(|r| r.coverage_2sigma.is_none()) || p.band.is_none() && !p.detrend
+        );
+        r.nrmse.unwrap()
+    };
+    let plain = nrmse(&paths(&shipped));
+    let mut banded = paths(&shipped);
+    banded.band = Some((0.5, 25.0));
+    banded.detrend = true;
+    let in_band = nrmse(&banded);
+    assert!(in_band != plain && in_band.is_finite(), "{in_band} {plain}");
+    let mut above = paths(&shipped);
+    above.band = Some((1.0, 5000.0));
+    let e = estimate::estimate_logs(&rig, &above, &mut |_, _| {}).unwrap_err();
+    assert!(format!("{e:#}").contains("Nyquist"), "{e:#}");
 }

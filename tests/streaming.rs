@@ -121,6 +121,8 @@ fn estimate_streams_the_run_log_before_estimating() {
         rigid: Some(root.join("rigid.csv")),
         run: root.join("run.csv"),
         resample: flexsense::logs::Resample::Refuse,
+        band: None,
+        detrend: false,
     };
     let options = RecordOptions::default();
     let mut recorder = Recorder::new(Sink::Memory, options);

@@ -181,6 +181,8 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
             None => flexsense::logs::Resample::Refuse,
             Some(ResampleWord::Linear) => flexsense::logs::Resample::Linear,
         },
+        band: a.band,
+        detrend: a.detrend,
     };
     let mut recorder = a.recording.recorder();
     if let Some(r) = recorder.as_mut() {
@@ -233,8 +235,16 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
     if !e.errors.is_empty() {
         writeln!(
             out,
-            "errors against the log's truth columns (after the {} s settling window; NRMSE = RMSE / RMS of the truth, detrended for motion; zero NRMSE: the estimate 0; skill = 1 - NRMSE/zero NRMSE):\n{}",
+            "errors against the log's truth columns (after the {} s settling window{}{}; NRMSE = RMSE / RMS of the truth, detrended for motion; zero NRMSE: the estimate 0; skill = 1 - NRMSE/zero NRMSE):\n{}",
             rig.setup.settle,
+            paths.band.map_or_else(String::new, |(lo, hi)| format!(
+                "; truth and estimates in the band {lo}..{hi} rad/s"
+            )),
+            if paths.detrend {
+                "; each detrended"
+            } else {
+                ""
+            },
             report::signal_table(&e.errors)
         )?;
         uncertainty_and_impacts(out, &e.errors)?;

@@ -143,10 +143,36 @@ pub struct EstimateArgs {
     /// (a warning says so; gaps are still refused). Default: refuse them.
     #[arg(long, value_enum, value_name = "METHOD")]
     resample: Option<ResampleWord>,
+    /// Judge the estimates against the run log's truth columns in this band only,
+    /// rad/s (both band-passed by a zero-phase DFT mask first), e.g. 0.5..25.
+    #[arg(long, value_name = "LO..HI", value_parser = parse_band)]
+    band: Option<(f64, f64)>,
+    /// Remove every judged signal's least-squares line before its errors are computed.
+    #[arg(long)]
+    detrend: bool,
     #[command(flatten)]
     recording: RecordingArgs,
     #[command(flatten)]
     files: FileArgs,
+}
+
+/// `--band LO..HI`: finite, `0 <= LO < HI`, rad/s.
+fn parse_band(s: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = s
+        .split_once("..")
+        .ok_or_else(|| format!("{s:?}: expected LO..HI in rad/s, e.g. 0.5..25"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("{v:?} is not a finite number (in {s:?})"))
+    };
+    let (lo, hi) = (num(lo)?, num(hi)?);
+    if !(0.0 <= lo && lo < hi) {
+        return Err(format!("{s:?}: need 0 <= LO < HI"));
+    }
+    Ok((lo, hi))
 }
 
 /// `estimate --resample`.
