@@ -102,6 +102,33 @@ pub struct LogSpec {
     pub max_rows: usize,
     /// What to do with time stamps off the sample period.
     pub resample: Resample,
+    /// What the drive logs as its input.
+    pub input: Input,
+}
+
+/// The actuator input a log carries.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Input {
+    /// The `current` column, A (the default).
+    #[default]
+    Current,
+    /// A `torque` column, N·m: the drive's own torque figure, read as the current
+    /// `τ / k_to` of the model's nominal torque constant (so `k_to·i = τ` exactly, and
+    /// the drive's torque is the anchor of every torque estimate).
+    Torque {
+        /// The model's nominal torque constant, N·m/A (> 0).
+        torque_constant: f64,
+    },
+}
+
+impl Input {
+    /// The column's name.
+    pub fn column(self) -> &'static str {
+        match self {
+            Input::Current => "current",
+            Input::Torque { .. } => "torque",
+        }
+    }
 }
 
 /// A log problem, located.
@@ -227,13 +254,14 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         column: column.map(str::to_owned),
         reason,
     };
+    let columns: [&str; 4] = [COLUMNS[0], spec.input.column(), COLUMNS[2], COLUMNS[3]];
     if text.trim().is_empty() {
         return Err(err(
             None,
             None,
             format!(
                 "the log is empty: it needs a header row ({}) and samples",
-                COLUMNS.join(",")
+                columns.join(",")
             ),
         ));
     }
@@ -254,7 +282,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                     None,
                     format!(
                         "the log is empty: it needs a header row ({}) and samples",
-                        COLUMNS.join(",")
+                        columns.join(",")
                     ),
                 ));
             }
@@ -289,7 +317,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             truth_columns.push((c, q.to_owned()));
             continue;
         }
-        match COLUMNS.iter().position(|k| k == name) {
+        match columns.iter().position(|k| k == name) {
             Some(k) if index[k].is_some() => {
                 return Err(err(
                     Some(header_line),
@@ -308,11 +336,11 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             None => {
                 let mut message = format!(
                     "column not used by the estimators (known: {}), ignored",
-                    COLUMNS.join(", ")
+                    columns.join(", ")
                 );
                 if let Some(best) = crate::scenario::locate::closest(
                     name,
-                    &COLUMNS.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+                    &columns.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
                 ) {
                     let _ = write!(message, "; did you mean `{best}`?");
                 }
@@ -328,15 +356,23 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     for k in 0..3 {
         if index[k].is_none() {
             let known: Vec<String> = names.iter().map(|s| s.to_string()).collect();
-            let hint = crate::scenario::locate::closest(COLUMNS[k], &known)
-                .filter(|h| !COLUMNS.contains(&h.as_str()))
-                .map(|h| format!(" (is `{h}` meant to be `{}`?)", COLUMNS[k]))
+            let hint = crate::scenario::locate::closest(columns[k], &known)
+                .filter(|h| !columns.contains(&h.as_str()))
+                .map(|h| format!(" (is `{h}` meant to be `{}`?)", columns[k]))
                 .unwrap_or_default();
             return Err(err(
                 Some(header_line),
-                Some(COLUMNS[k]),
+                Some(columns[k]),
                 format!(
-                    "missing column; the header must name time, current, position and optionally velocity, got {header:?}{hint}"
+                    "missing column; the header must name time, {}, position and optionally velocity, got {header:?}{hint}{}",
+                    columns[1],
+                    match (k, spec.input) {
+                        (1, Input::Current) if names.contains(&"torque") =>
+                            " (a drive that logs torque: log.input = \"torque\" in the rig file)",
+                        (1, Input::Torque { .. }) if names.contains(&"current") =>
+                            " (the rig file says log.input = \"torque\"; this log has current)",
+                        _ => "",
+                    }
                 ),
             ));
         }
@@ -424,7 +460,10 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             Ok(v)
         };
         let t = number(ti)?;
-        let current = number(ci)?;
+        let current = match spec.input {
+            Input::Current => number(ci)?,
+            Input::Torque { torque_constant } => number(ci)? / torque_constant,
+        };
         let position = match spec.encoder {
             Encoder::Counts(_) => {
                 let cell = cells[pi];
@@ -828,6 +867,7 @@ mod tests {
             min_duration: 0.0,
             velocity_required: false,
             resample: Resample::Refuse,
+            input: Input::Current,
         }
     }
 

@@ -67,6 +67,22 @@ struct LogSection {
     #[serde(default = "default_tolerance")]
     sample_tolerance: f64,
     position: PositionWord,
+    #[serde(default, skip_serializing_if = "InputWord::is_current")]
+    input: InputWord,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+enum InputWord {
+    #[default]
+    Current,
+    Torque,
+}
+
+impl InputWord {
+    fn is_current(&self) -> bool {
+        *self == InputWord::Current
+    }
 }
 
 fn default_tolerance() -> f64 {
@@ -207,6 +223,8 @@ pub struct Rig {
     pub encoder: Encoder,
     /// Accepted relative sampling jitter `|Δt - T| / T`.
     pub tolerance: f64,
+    /// What the logs carry as the actuator input.
+    pub input: crate::logs::Input,
 }
 
 /// Read and validate a rig file.
@@ -331,6 +349,13 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
         ));
     }
 
+    let input = match l.input {
+        InputWord::Current => crate::logs::Input::Current,
+        InputWord::Torque => crate::logs::Input::Torque {
+            torque_constant: model.nominal.torque_constant,
+        },
+    };
+
     // Run and estimators.
     let settle = non_negative(src, "run.settle_s", f.run.settle_s)?;
     let estimators = estimators_section::validate(src, &f.estimators, &model, dt, settle)?;
@@ -348,6 +373,7 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
         },
         encoder,
         tolerance,
+        input,
     })
 }
 
@@ -605,6 +631,7 @@ impl Rig {
             min_duration,
             velocity_required: s.model.timing.velocity == VelocityTiming::Instantaneous,
             resample: crate::logs::Resample::Refuse,
+            input: self.input,
         }
     }
 
@@ -663,6 +690,7 @@ impl Rig {
             setup,
             encoder,
             tolerance: 1e-6,
+            input: crate::logs::Input::Current,
         })
     }
 
@@ -754,6 +782,10 @@ impl Rig {
                     Encoder::Rad => PositionWord::Rad,
                     Encoder::Deg => PositionWord::Deg,
                     Encoder::Rev => PositionWord::Rev,
+                },
+                input: match self.input {
+                    crate::logs::Input::Current => InputWord::Current,
+                    crate::logs::Input::Torque { .. } => InputWord::Torque,
                 },
             },
             identification: IdentificationSection {

@@ -250,6 +250,7 @@ proptest! {
                 velocity_required: false,
                 max_rows: 1000,
                 resample,
+                input: logs::Input::Current,
             };
             match logs::read(&path, &spec) {
                 Err(e) => located(&path, &e.to_string())?,

@@ -199,6 +199,7 @@ fn malformed_spec() -> LogSpec {
         min_duration: 0.1,
         velocity_required: false,
         resample: flexsense::logs::Resample::Refuse,
+        input: flexsense::logs::Input::Current,
     }
 }
 
@@ -483,6 +484,13 @@ fn angles_in_degrees_or_revolutions_give_the_same_estimates_and_a_wrong_unit_is_
     );
 }
 
+/// `estimate` on the shipped log set as it is.
+fn shipped_estimate() -> estimate::Estimated {
+    let shipped = root().join("scenarios/logs");
+    let rig = rig::load(&shipped.join("rig.toml")).unwrap();
+    estimate::estimate_logs(&rig, &paths(&shipped), &mut |_, _| {}).unwrap()
+}
+
 /// The shipped set with positions in rad, on the rig's period.
 fn same_period(step: &f64) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
@@ -586,12 +594,7 @@ fn a_mass_angle_truth_gives_its_deflection_and_an_unknown_truth_is_a_note() {
     std::fs::write(dir.path().join("run.csv"), out).unwrap();
     let rig = rig::load(&dir.path().join("rig.toml")).unwrap();
     let est = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();
-    let reference = estimate::estimate_logs(
-        &rig::load(&shipped.join("rig.toml")).unwrap(),
-        &paths(&shipped),
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let reference = shipped_estimate();
     let nrmse = |e: &estimate::Estimated, name: &str| {
         e.errors
             .iter()
@@ -672,4 +675,71 @@ fn errors_in_a_band_and_detrended_are_on_request() {
     above.band = Some((1.0, 5000.0));
     let e = estimate::estimate_logs(&rig, &above, &mut |_, _| {}).unwrap_err();
     assert!(format!("{e:#}").contains("Nyquist"), "{e:#}");
+}
+
+#[test]
+fn a_drive_that_logs_torque_gives_the_same_estimates() {
+    let shipped = root().join("scenarios/logs");
+    let rig_text = std::fs::read_to_string(shipped.join("rig.toml")).unwrap();
+    let kt: f64 = rig_text
+        .lines()
+        .find_map(|l| l.strip_prefix("torque_constant_nm_per_a = "))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["unloaded.csv", "rigid.csv", "run.csv"] {
+        let text = std::fs::read_to_string(shipped.join(f)).unwrap();
+        let mut out = String::new();
+        for line in text.lines() {
+            let mut cells: Vec<String> = line.split(',').map(str::to_owned).collect();
+            if line.starts_with('#') {
+            } else if cells[1] == "current" {
+                cells[1] = "torque".into();
+            } else {
+                cells[1] = format!("{:?}", kt * cells[1].parse::<f64>().unwrap());
+            }
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        std::fs::write(dir.path().join(f), out).unwrap();
+    }
+    let rig_path = dir.path().join("rig.toml");
+    std::fs::write(&rig_path, &rig_text).unwrap();
+    // The rig file still says current: the error names the way out.
+    let e = format!(
+        "{:#}",
+        estimate::estimate_logs(
+            &rig::load(&rig_path).unwrap(),
+            &paths(dir.path()),
+            &mut |_, _| {}
+        )
+        .unwrap_err()
+    );
+    assert!(
+        e.contains("missing column") && e.contains("log.input = \"torque\""),
+        "{e}"
+    );
+    std::fs::write(
+        &rig_path,
+        rig_text.replace("[log]\n", "[log]\ninput = \"torque\"\n"),
+    )
+    .unwrap();
+    let rig = rig::load(&rig_path).unwrap();
+    let est = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();
+    let reference = shipped_estimate();
+    for (a, b) in est.errors.iter().zip(&reference.errors) {
+        assert_eq!((&a.name, &a.method), (&b.name, &b.method));
+        let (x, y) = (a.nrmse.unwrap(), b.nrmse.unwrap());
+        assert!(
+            (x - y).abs() <= 1e-9 * y.abs().max(1e-12),
+            "{} {}: {x} vs {y}",
+            a.name,
+            a.method
+        );
+    }
+    assert!(est.errors.len() >= 10);
+    // And the rig file round-trips its input.
+    assert!(rig.to_toml().unwrap().contains("input = \"torque\""));
 }

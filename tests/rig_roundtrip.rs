@@ -266,18 +266,19 @@ fn rig_file() -> impl Strategy<Value = String> {
                 Just(model),
                 maybe(float(1e-6, 0.1).prop_map(|v| format!("sample_tolerance = {v}"))),
                 if counts {
-                    prop::sample::select(vec!["rad", "counts"]).boxed()
+                    prop::sample::select(vec!["rad", "deg", "rev", "counts"]).boxed()
                 } else {
-                    Just("rad").boxed()
+                    prop::sample::select(vec!["rad", "deg", "rev"]).boxed()
                 },
+                prop::sample::select(vec!["", "input = \"current\"\n", "input = \"torque\"\n"]),
                 actuator_phase(),
                 chain_phase(n, prior, dt),
                 maybe(float(0.0, 3.0).prop_map(|v| format!("settle_s = {v}"))),
                 estimators(n),
             )
-                .prop_map(move |(model, tolerance, position, actuator, chain, settle, estimators)| {
+                .prop_map(move |(model, tolerance, position, input, actuator, chain, settle, estimators)| {
                     format!(
-                        "[rig]\nname = \"generated\"\ndescription = \"a \\\"quoted\\\" rig, with\\ttabs\"\n\n{model}\n[log]\nsample_period_s = {dt:?}\n{tolerance}position = {position:?}\n\n{actuator}\n{chain}\n[run]\n{settle}\n{estimators}"
+                        "[rig]\nname = \"generated\"\ndescription = \"a \\\"quoted\\\" rig, with\\ttabs\"\n\n{model}\n[log]\nsample_period_s = {dt:?}\n{tolerance}{input}position = {position:?}\n\n{actuator}\n{chain}\n[run]\n{settle}\n{estimators}"
                     )
                 })
         })
