@@ -115,7 +115,8 @@ pub const SENSOR_PRESETS: [&str; 3] = ["ideal", "lab", "coarse"];
 /// `[plant.sensors]` and the model's `[model.sensors]` are replaced by that preset
 /// alone (the model then assumes the preset's figures) and the `[expect]` bounds,
 /// calibrated on the file's own sensors, are dropped; the sample period stays the
-/// file's.
+/// file's `[plant.timing]` one (a file that leaves it to the preset gets the new
+/// preset's: 1e-4 s ideal, 1e-3 s lab and coarse).
 pub fn scenario_with_everything(path: &Path, sensors: Option<&str>) -> Result<scenario::Scenario> {
     let base = scenario::load(path)?;
     let mut doc: toml::Table = base

@@ -210,7 +210,8 @@ pub struct CompareArgs {
     seed: Option<u64>,
     /// Run every scenario once per sensor preset (ideal, lab, coarse; comma-separated):
     /// the plant's and the model's sensors become that preset alone, the sample period
-    /// stays the file's, and the file's bounds are not checked.
+    /// stays the file's (or, left to the preset, becomes the new preset's), and the
+    /// file's bounds are not checked.
     #[arg(long, value_delimiter = ',', value_name = "PRESET,...", value_parser = flexsense::compare::SENSOR_PRESETS)]
     sensors: Vec<String>,
 }
