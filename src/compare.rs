@@ -190,7 +190,7 @@ pub fn lag(estimate: &[f64], truth: &[f64], start: usize) -> Option<f64> {
         return None;
     }
     // Detrend both with the truth's line (a drift common to both is not a lag).
-    let line = trend(t);
+    let line = crate::metrics::trend(t);
     let x: Vec<f64> = t.iter().zip(&line).map(|(a, b)| a - b).collect();
     let y: Vec<f64> = e.iter().zip(&line).map(|(a, b)| a - b).collect();
     let (mut sxx, mut sxd, mut sdd, mut sxy, mut sdy) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -211,21 +211,6 @@ pub fn lag(estimate: &[f64], truth: &[f64], start: usize) -> Option<f64> {
     let g = (sdd * sxy - sxd * sdy) / det;
     let c = (sxx * sdy - sxd * sxy) / det;
     (g > 0.0).then(|| -c / g)
-}
-
-/// The least-squares line through `v`, sampled at its indices.
-fn trend(v: &[f64]) -> Vec<f64> {
-    let n = v.len() as f64;
-    let tm = (n - 1.0) / 2.0;
-    let vm = v.iter().sum::<f64>() / n;
-    let (mut stv, mut stt) = (0.0, 0.0);
-    for (k, x) in v.iter().enumerate() {
-        let d = k as f64 - tm;
-        stv += d * (x - vm);
-        stt += d * d;
-    }
-    let slope = if stt > 0.0 { stv / stt } else { 0.0 };
-    (0..v.len()).map(|k| vm + slope * (k as f64 - tm)).collect()
 }
 
 /// The lags of every estimated signal.

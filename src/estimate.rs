@@ -279,10 +279,7 @@ fn add_truth(
 ) {
     let n = data.time.len();
     let given = |q: &str| truth.iter().find(|(t, _)| t == q).map(|(_, v)| v);
-    let mut columns: Vec<(String, Vec<f64>, bool)> = truth
-        .iter()
-        .map(|(q, v)| (q.clone(), v.clone(), false))
-        .collect();
+    let mut columns: Vec<(String, Vec<f64>)> = truth.to_vec();
     for (q, v) in truth {
         let Some(mass) = q.strip_suffix(".angle").filter(|m| m.starts_with("mass")) else {
             continue;
@@ -305,9 +302,9 @@ fn add_truth(
             }
         };
         let d: Vec<f64> = motor.iter().zip(v).map(|(m, a)| m - a).collect();
-        columns.push((deflection, d, true));
+        columns.push((deflection, d));
     }
-    for (q, mut v, _) in columns {
+    for (q, mut v) in columns {
         let unit = data
             .channels
             .iter()

@@ -29,7 +29,7 @@ use flexsense_estimators::fullband_identification::{
 use flexsense_estimators::kalman::{
     GainMode, KalmanConfig, KalmanError, KalmanEstimate, KalmanEstimator, TorqueModel,
 };
-use flexsense_estimators::kalman_tuning::{TorqueFamily, TuningSearch, tune_by_likelihood};
+use flexsense_estimators::kalman_tuning::{TuningSearch, tune_by_likelihood};
 use flexsense_estimators::momentum_observer::{MomentumObserver, MomentumOrder};
 use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
 use flexsense_estimators::rigid_motion::RigidMotion;
@@ -967,7 +967,7 @@ fn kalman_estimates(
         .model
         .oracles
         .iter()
-        .any(|o| o.field == "model.actuator.torque_constant_nm_per_a");
+        .any(|o| o.field == crate::model_section::TORQUE_CONSTANT_FIELD);
     if datasheet_anchor && !exact_constant && config.tuning.torque_scale_uncertainty == 0.0 {
         warnings.push(
             "kalman: the external torque's σ covers the noise and the model only: the datasheet torque constant's tolerance, which scales every torque estimate, is not in it (measured on the coarse preset: the truth inside ±2σ on 6-12 % of the samples); declare it as [estimators.kalman] torque_scale_uncertainty (e.g. 0.05 for ±5 %)".to_owned(),
@@ -985,12 +985,7 @@ fn kalman_estimates(
     if let (Some(skip), false) = (kalman.tune_after, noiseless) {
         let t = tune_by_likelihood(&config, actuator, run, &TuningSearch::new(samples(skip)))?;
         let c = t.chosen;
-        let name = match c.family {
-            TorqueFamily::RandomWalk => "torque_rate",
-            TorqueFamily::ConstantRate | TorqueFamily::Harmonic | TorqueFamily::Harmonics => {
-                "torque_acceleration"
-            }
-        };
+        let name = c.family.intensity_name();
         let how = format!(
             "{} model by the innovation likelihood over {} samples ({} evaluations; mean log-likelihood {:.6}, NIS {:.3})",
             c.family.as_str(),
@@ -1004,16 +999,16 @@ fn kalman_estimates(
             warnings.push(format!(
                 "kalman: the innovation likelihood is largest at the edge of the searched range ({} {name} = {:.3e} {}): the measurements do not pin the torque model (innovations dominated by what the model leaves out?); the configured tuning is used instead",
                 c.family.as_str(),
-                c.intensity,
+                c.intensity(),
                 c.family.unit()
             ));
             tuned.push(
-                ParameterResult::new(name, label, None, c.intensity, None)
+                ParameterResult::new(name, label, None, c.intensity(), None)
                     .with_identified(false, Some(format!("{how}; at the range edge, not used"))),
             );
         } else {
             tuned.push(
-                ParameterResult::new(name, label, None, c.intensity, None)
+                ParameterResult::new(name, label, None, c.intensity(), None)
                     .with_identified(true, Some(how)),
             );
             match c.model {

@@ -554,10 +554,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 ));
             }
         }
-        let angle = match spec.encoder {
-            Encoder::Rad => position,
-            _ => position * t_step,
-        };
+        let angle = position * t_step;
         let velocity = velocity.unwrap_or(0.0); // differenced below when not logged
         if time.len() >= spec.max_rows {
             return Err(err(
@@ -835,8 +832,7 @@ pub fn write(
                 }
                 (counts as i64).to_string()
             }
-            Encoder::Rad => m.angle.to_string(),
-            Encoder::Deg | Encoder::Rev => (m.angle / step).to_string(),
+            Encoder::Rad | Encoder::Deg | Encoder::Rev => (m.angle / step).to_string(),
         };
         let row = [
             t.to_string(),

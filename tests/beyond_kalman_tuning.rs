@@ -186,7 +186,7 @@ fn likelihood_tuning_and_smoothing_beat_the_default_and_the_momentum_observers_o
             case.name,
             100.0 * e_tuned,
             tuned.chosen.family.as_str(),
-            tuned.chosen.intensity,
+            tuned.chosen.intensity(),
             tuned.chosen.family.unit(),
             tuned.chosen.nis,
             100.0 * coverage,
@@ -245,9 +245,9 @@ fn likelihood_tuning_and_smoothing_beat_the_default_and_the_momentum_observers_o
         assert_eq!(tuned.chosen.family, expected, "{}", case.name);
         if expected == TorqueFamily::Harmonic {
             assert!(
-                (tuned.chosen.frequency / 2.0 - 1.0).abs() < 0.01,
+                (tuned.chosen.frequency() / 2.0 - 1.0).abs() < 0.01,
                 "{}",
-                tuned.chosen.frequency
+                tuned.chosen.frequency()
             );
         }
     }

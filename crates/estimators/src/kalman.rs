@@ -1032,14 +1032,14 @@ impl KalmanEstimator {
 /// variation.
 pub fn dominant_frequency(x: &[f64], dt: f64, skip: usize) -> Option<f64> {
     let sp = Spectrum::of(x, dt, skip)?;
-    let (peak, &top) = sp.mag[sp.lo..sp.mag.len() - 1]
+    let (peak, &top) = sp.mag[sp.padding..sp.mag.len() - 1]
         .iter()
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(b.1))?;
     if top.is_nan() || top <= 0.0 {
         return None;
     }
-    sp.refined(peak + sp.lo)
+    sp.refined(peak + sp.padding)
 }
 
 /// The strongest lines of `x` (rad/s, strongest first, at most `max_lines`) after its
@@ -1058,7 +1058,7 @@ pub fn spectral_lines(
         return Vec::new();
     };
     let mag = &sp.mag;
-    let mut peaks: Vec<usize> = (sp.lo.max(1)..mag.len() - 1)
+    let mut peaks: Vec<usize> = (sp.padding..mag.len() - 1)
         .filter(|&i| mag[i] > mag[i - 1] && mag[i] >= mag[i + 1])
         .collect();
     peaks.sort_by(|&a, &b| mag[b].total_cmp(&mag[a]));
@@ -1085,9 +1085,8 @@ pub fn spectral_lines(
 struct Spectrum {
     /// `|X|` up to Nyquist (the first half of the padded transform).
     mag: Vec<f64>,
-    /// The bin of one cycle per record.
-    lo: usize,
-    /// Padded length over the record's.
+    /// Padded length over the record's (at least 1): also the bin of one cycle per
+    /// record, where the search for lines starts.
     padding: usize,
     /// Bin width, rad/s.
     bin: f64,
@@ -1144,8 +1143,6 @@ impl Spectrum {
         let mag: Vec<f64> = buf[..m / 2].iter().map(|c| c.norm()).collect();
         Some(Self {
             mag,
-            // One cycle per record, in bins of the padded transform.
-            lo: (m / n).max(1),
             padding: (m / n).max(1),
             bin: std::f64::consts::TAU / (m as f64 * dt),
         })

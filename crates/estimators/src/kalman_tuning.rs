@@ -104,6 +104,16 @@ impl TorqueFamily {
         }
     }
 
+    /// The intensity's name: `torque_rate` (random walk) or `torque_acceleration`.
+    pub const fn intensity_name(self) -> &'static str {
+        match self {
+            TorqueFamily::RandomWalk => "torque_rate",
+            TorqueFamily::ConstantRate | TorqueFamily::Harmonic | TorqueFamily::Harmonics => {
+                "torque_acceleration"
+            }
+        }
+    }
+
     /// The intensity's unit.
     pub const fn unit(self) -> &'static str {
         match self {
@@ -176,11 +186,7 @@ impl TuningSearch {
 pub struct Candidate {
     /// The family.
     pub family: TorqueFamily,
-    /// Its intensity (unit: [`TorqueFamily::unit`]).
-    pub intensity: f64,
-    /// The harmonic model's frequency, rad/s (0 for the other families).
-    pub frequency: f64,
-    /// The model evaluated (its lines, for a bank).
+    /// The model evaluated (its intensity, and its lines for the harmonic families).
     pub model: TorqueModel,
     /// The model-torque floor ([`crate::kalman::KalmanTuning::model_torque_std`]), N·m.
     pub model_torque_std: f64,
@@ -188,6 +194,21 @@ pub struct Candidate {
     pub log_likelihood: f64,
     /// Mean normalized innovation squared `e²/S` (1 for a consistent filter).
     pub nis: f64,
+}
+
+impl Candidate {
+    /// The model's intensity (unit: [`TorqueFamily::unit`]).
+    pub fn intensity(&self) -> f64 {
+        self.model.intensity()
+    }
+
+    /// The harmonic model's frequency, rad/s (0 for the other models).
+    pub fn frequency(&self) -> f64 {
+        match self.model {
+            TorqueModel::Harmonic { frequency, .. } => frequency,
+            _ => 0.0,
+        }
+    }
 }
 
 /// The outcome of [`tune_by_likelihood`].
@@ -219,7 +240,7 @@ impl std::fmt::Display for TuningReport {
             "  chosen: {}{} at {:.4e} {}, model torque {:.3e} N·m (mean log-likelihood {:.6}, NIS {:.3}){}",
             c.family.as_str(),
             at_frequency(c),
-            c.intensity,
+            c.intensity(),
             c.family.unit(),
             c.model_torque_std,
             c.log_likelihood,
@@ -247,7 +268,7 @@ impl std::fmt::Display for TuningReport {
                     "  best {}{}: {:.4e} {} (mean log-likelihood {:.6}, NIS {:.3})",
                     family.as_str(),
                     at_frequency(best),
-                    best.intensity,
+                    best.intensity(),
                     family.unit(),
                     best.log_likelihood,
                     best.nis
@@ -337,11 +358,6 @@ fn score(
         evaluate(&config, report, record, blocks)?.unwrap_or((f64::NEG_INFINITY, f64::NAN));
     Ok(Candidate {
         family,
-        intensity: model.intensity(),
-        frequency: match model {
-            TorqueModel::Harmonic { frequency, .. } => frequency,
-            _ => 0.0,
-        },
         model,
         model_torque_std: steady.tuning.model_torque_std,
         log_likelihood: ll,
@@ -552,7 +568,7 @@ pub fn tune_by_likelihood(
         let candidate = *evaluated
             .iter()
             .rev()
-            .find(|e| e.family == family && e.intensity == 10f64.powf(x_best))
+            .find(|e| e.family == family && e.intensity() == 10f64.powf(x_best))
             .expect("the best point was evaluated");
         if family == TorqueFamily::ConstantRate {
             best_constant_rate = Some(candidate);
@@ -593,7 +609,7 @@ pub fn tune_by_likelihood(
             let m = model.with_intensity(10f64.powf(log_i));
             score(&steady, family, m, report, record, &blocks)
         };
-        let l = chosen.intensity.log10();
+        let l = chosen.intensity().log10();
         maximize(
             &eval_intensity,
             (10f64.powf(l - 1.0), 10f64.powf(l + 1.0)),
