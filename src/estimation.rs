@@ -967,7 +967,7 @@ fn kalman_estimates(
         .model
         .oracles
         .iter()
-        .any(|o| o.field == crate::model_section::TORQUE_CONSTANT_FIELD);
+        .any(|o| o.field == crate::setup::TORQUE_CONSTANT_FIELD);
     if datasheet_anchor && !exact_constant && config.tuning.torque_scale_uncertainty == 0.0 {
         warnings.push(
             "kalman: the external torque's σ covers the noise and the model only: the datasheet torque constant's tolerance, which scales every torque estimate, is not in it (measured on the coarse preset: the truth inside ±2σ on 6-12 % of the samples); declare it as [estimators.kalman] torque_scale_uncertainty (e.g. 0.05 for ±5 %)".to_owned(),

@@ -141,9 +141,6 @@ pub struct ModelSensors {
     pub current: Option<Field<CurrentWord>>,
 }
 
-/// The model's torque-constant field, as oracles and errors name it.
-pub const TORQUE_CONSTANT_FIELD: &str = "model.actuator.torque_constant_nm_per_a";
-
 /// Sensor presets of the model (datasheet figures).
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -323,7 +320,7 @@ pub fn validate(
     let p = "model.actuator.inertia_kgm2";
     let inertia = c.resolve(p, &a.inertia_kgm2, Actuator, |t| t.rotor_inertia)?;
     let inertia = c.positive(p, inertia)?;
-    let p = TORQUE_CONSTANT_FIELD;
+    let p = crate::setup::TORQUE_CONSTANT_FIELD;
     let kt = c.resolve(p, &a.torque_constant_nm_per_a, Actuator, |t| {
         t.torque_constant
     })?;

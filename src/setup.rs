@@ -104,6 +104,9 @@ pub enum OracleScope {
     Sensors,
 }
 
+/// The model's torque-constant field, as oracles ([`Oracle::field`]) and errors name it.
+pub const TORQUE_CONSTANT_FIELD: &str = "model.actuator.torque_constant_nm_per_a";
+
 /// A field the scenario took from the simulator's truth (`= "truth"`), for testing a
 /// later stage: every output it reaches is marked as an oracle.
 #[derive(Debug, Clone, PartialEq, Eq)]
