@@ -950,6 +950,7 @@ fn kalman_estimates(
         external_mass: kalman.external_mass,
         tuning: kalman.tuning,
         gain: kalman.gain,
+        ..KalmanConfig::new(params.clone(), dt)
     };
     // A settling time in s as a sample count of the run.
     let samples = |seconds: f64| ((seconds / dt).round() as usize).min(run.len());

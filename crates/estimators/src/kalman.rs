@@ -7,9 +7,21 @@
 //! ```text
 //! x = [θ_m, θ_1..θ_n, θ̇_m, θ̇_1..θ̇_n, τ_ext (, τ̇_ext)]
 //! J_m θ̈_m = u - B_m θ̇_m - τ_1,           u = k_to i - τ̂_par,nl
-//! J_i θ̈_i = τ_i - τ_{i+1} (+ τ_ext on the loaded mass)
-//! y = θ_m + v,                            v: encoder quantization (+ a floor)
+//! J_i θ̈_i = τ_i - τ_{i+1} (- k_g,i θ_i - c_g,i θ̇_i) (+ τ_ext on the loaded mass)
+//! y = C x + v,                            v: encoder quantization (+ a floor), transducer noise
 //! ```
+//!
+//! # Sensors ([`KalmanConfig::encoder_dof`], [`KalmanConfig::extra_sensors`])
+//!
+//! Row 0 of `C` is the main encoder, on the motor by default or on any mass (the
+//! ripple and cogging are then evaluated at the filter's own motor angle). Every
+//! extra sensor adds a row, with its own variance on the diagonal of `R`: an encoder
+//! on any body (`θ_i`, rad), or a link torque transducer (`τ_l = k_l Δθ + B_l Δθ̇`,
+//! N·m, through the identified `k_l`, `B_l`). [`KalmanEstimator::step_with`],
+//! [`KalmanEstimator::filter_with`] and [`KalmanEstimator::smooth_with`] take their
+//! readings; the gains, the Riccati equation and the smoother are the vector
+//! measurement's. The ground terms ([`KalmanConfig::ground_stiffness`],
+//! [`KalmanConfig::ground_damping`]) are known: the filter does not fit them.
 //!
 //! `J_m = J_mo + ΔJ` and `B_m` come from the [`ActuatorReport`] (the rotor
 //! inertia and viscous friction are linear, so they are part of the model); the
@@ -61,7 +73,8 @@
 //! Van Loan's method. [`GainMode::SteadyState`] solves the discrete algebraic
 //! Riccati equation once (structured doubling, quadratic convergence; a
 //! [`KalmanError::RiccatiNotConverged`] if it does not converge) and the
-//! filter is then a fixed gain: `O(N²)` per sample for `N = 2n + 3` states.
+//! filter is then a fixed gain: `O(N(N + m))` per sample for `N = 2n + 3` states and
+//! `m` measurement rows.
 //! [`GainMode::TimeVarying`] propagates the covariance from
 //! [`KalmanTuning`]'s initial uncertainty (`O(N³)` per sample): for short
 //! records, where the start-up transient matters.
@@ -312,10 +325,22 @@ pub struct KalmanConfig {
     pub tuning: KalmanTuning,
     /// Steady-state or time-varying gain.
     pub gain: GainMode,
+    /// The body the main encoder ([`MeasuredSample::angle`]) sits on: 0 (default) the
+    /// motor, `i` mass `i`. Its noise is [`KalmanTuning::encoder`].
+    pub encoder_dof: usize,
+    /// Further sensors fused with the main encoder, one measurement row each, their
+    /// readings given to [`KalmanEstimator::step_with`] in this order. Default: none.
+    pub extra_sensors: Vec<FusedSensor>,
+    /// Stiffness of each mass to the fixed frame, N·m/rad (≥ 0): a torque
+    /// `-k_g,i θ_i` on mass `i`. Empty (default): none; else one per mass.
+    pub ground_stiffness: Vec<f64>,
+    /// Viscous damping of each mass to the fixed frame, N·m·s/rad (≥ 0): `-c_g,i θ̇_i`.
+    /// Empty (default): none; else one per mass.
+    pub ground_damping: Vec<f64>,
 }
 
 impl KalmanConfig {
-    /// Default tuning, steady-state gain, torque on the last mass.
+    /// Default tuning, steady-state gain, torque on the last mass, the motor encoder alone.
     pub fn new(chain: ChainParameters, sample_period: f64) -> Self {
         Self {
             sample_period,
@@ -323,11 +348,54 @@ impl KalmanConfig {
             external_mass: None,
             tuning: KalmanTuning::default(),
             gain: GainMode::SteadyState,
+            encoder_dof: 0,
+            extra_sensors: Vec::new(),
+            ground_stiffness: Vec::new(),
+            ground_damping: Vec::new(),
         }
     }
 }
 
-/// The discrete model the filter runs: `x_{k+1} = Φ x_k + Γ u_k + w_k`, `y_k = x_k[0] + v_k`.
+/// A sensor the Kalman filter fuses besides the main encoder (one measurement row).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FusedSensor {
+    /// An encoder on body `dof` (0 = the motor, `i` = mass `i`) reading its angle, rad.
+    Encoder {
+        /// The body, 0..=n.
+        dof: usize,
+        /// Its quantization and noise floor (a floor-quantized reading gets `q/2` added back).
+        noise: EncoderNoise,
+    },
+    /// A torque transducer on link `link` (1-based; link `l` joins body `l-1` and `l`)
+    /// reading `τ_l = k_l (θ_{l-1} - θ_l) + B_l (θ̇_{l-1} - θ̇_l)`, N·m.
+    LinkTorque {
+        /// The link, 1..=n.
+        link: usize,
+        /// White reading noise, N·m RMS (> 0; its quantization included).
+        noise_std: f64,
+    },
+}
+
+impl FusedSensor {
+    /// Its measurement variance (rad² or N·m²).
+    pub fn variance(&self) -> f64 {
+        match self {
+            Self::Encoder { noise, .. } => noise.variance(),
+            Self::LinkTorque { noise_std, .. } => noise_std * noise_std,
+        }
+    }
+
+    /// The mean correction added to its reading (rad or N·m).
+    pub fn offset(&self) -> f64 {
+        match self {
+            Self::Encoder { noise, .. } => noise.offset(),
+            Self::LinkTorque { .. } => 0.0,
+        }
+    }
+}
+
+/// The discrete model the filter runs: `x_{k+1} = Φ x_k + Γ u_k + w_k`, `y_k = C x_k + v_k`
+/// (row 0 the main encoder, one row per extra sensor).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiscreteModel {
     /// Number of masses `n`.
@@ -338,8 +406,12 @@ pub struct DiscreteModel {
     pub input: DVector<f64>,
     /// Process-noise covariance `Q_d` (N×N).
     pub process_noise: DMatrix<f64>,
-    /// Measurement variance `R`, rad².
+    /// Measurement variance of the main encoder, rad² (`R[0]`).
     pub measurement_variance: f64,
+    /// Measurement matrix `C` (m×N): row 0 the main encoder, then the extra sensors.
+    pub measurement: DMatrix<f64>,
+    /// Diagonal of the measurement covariance `R` (m): rad² for encoders, N·m² for transducers.
+    pub measurement_noise: DVector<f64>,
     /// Index of the (first) external-torque state.
     pub torque_index: usize,
     /// Number of torque components: `τ_ext = Σ_j x[torque_index + 2j]`, `j < torque_lines`
@@ -408,14 +480,17 @@ pub struct KalmanEstimator {
     report: ActuatorReport,
     torque_constant: f64,
     offset: f64,
-    steady_gain: DVector<f64>,
+    /// Mean corrections added to the readings (`q/2` of floor-quantized encoders).
+    offsets: DVector<f64>,
+    steady_gain: DMatrix<f64>,
     steady_covariance: DMatrix<f64>,
-    gain: DVector<f64>,
+    gain: DMatrix<f64>,
     x: DVector<f64>,
     x_next: DVector<f64>,
     p: DMatrix<f64>,
     p_tmp: DMatrix<f64>,
-    row: DVector<f64>,
+    /// The innovations `y - C x̂` of the last sample.
+    nu: DVector<f64>,
     transition_t: DMatrix<f64>,
     p0: DMatrix<f64>,
     steady_deflection_std: Vec<f64>,
@@ -519,6 +594,24 @@ fn continuous_model(
         }
     }
     a[(v0, v0)] -= motor_viscous / rotor_inertia;
+    for (terms, name, offset) in [
+        (&config.ground_stiffness, "ground stiffness", 0),
+        (&config.ground_damping, "ground damping", v0),
+    ] {
+        if terms.is_empty() {
+            continue;
+        }
+        if terms.len() != n {
+            return Err(EstimatorError::InvalidChain(format!(
+                "{name}: {n} masses need {n} values (or none), got {}",
+                terms.len()
+            )));
+        }
+        for (i, &g) in terms.iter().enumerate() {
+            check(name, g, false)?;
+            a[(v0 + 1 + i, offset + 1 + i)] -= g / inertia[1 + i];
+        }
+    }
     let lines = config.tuning.torque_model.lines();
     for j in 0..lines {
         a[(v0 + ext, t0 + 2 * j)] = 1.0 / inertia[ext];
@@ -573,6 +666,63 @@ fn continuous_model(
     Ok((a, b, qc, t0))
 }
 
+/// The measurement matrix `C` and the diagonal of `R`: row 0 the main encoder, then
+/// every extra sensor.
+fn measurement_model(
+    config: &KalmanConfig,
+) -> Result<(DMatrix<f64>, DVector<f64>), EstimatorError> {
+    let c = &config.chain;
+    let n = c.len();
+    let big_n = 2 * (n + 1) + config.tuning.torque_model.states();
+    let v0 = n + 1;
+    let rows = 1 + config.extra_sensors.len();
+    let mut cm = DMatrix::<f64>::zeros(rows, big_n);
+    let mut r = DVector::<f64>::zeros(rows);
+    if config.encoder_dof > n {
+        return Err(invalid(
+            "main encoder body",
+            config.encoder_dof as f64,
+            "0 (the motor) up to the number of masses",
+        ));
+    }
+    cm[(0, config.encoder_dof)] = 1.0;
+    r[0] = config.tuning.encoder.variance();
+    for (j, sensor) in config.extra_sensors.iter().enumerate() {
+        let row = 1 + j;
+        match *sensor {
+            FusedSensor::Encoder { dof, noise } => {
+                if dof > n {
+                    return Err(invalid(
+                        "extra encoder body",
+                        dof as f64,
+                        "0 (the motor) up to the number of masses",
+                    ));
+                }
+                check("extra encoder floor std", noise.floor_std, false)?;
+                cm[(row, dof)] = 1.0;
+            }
+            FusedSensor::LinkTorque { link, noise_std } => {
+                if link == 0 || link > n {
+                    return Err(invalid(
+                        "torque transducer link",
+                        link as f64,
+                        "between 1 and the number of masses",
+                    ));
+                }
+                check("torque transducer noise std", noise_std, true)?;
+                let (k, b) = (c.stiffness[link - 1], c.damping[link - 1]);
+                cm[(row, link - 1)] = k;
+                cm[(row, link)] = -k;
+                cm[(row, v0 + link - 1)] = b;
+                cm[(row, v0 + link)] = -b;
+            }
+        }
+        r[row] = sensor.variance();
+        check("extra sensor variance", r[row], true)?;
+    }
+    Ok((cm, r))
+}
+
 /// Exact ZOH discretization (`Φ`, `Γ`) and Van Loan process noise.
 fn discretize(
     a: &DMatrix<f64>,
@@ -603,14 +753,22 @@ fn discretize(
 }
 
 /// Solve the filter DARE `P = ΦPΦᵀ - ΦPCᵀ(CPCᵀ+R)⁻¹CPΦᵀ + Q` (a-priori
-/// covariance, `C = e_0ᵀ`) by the structured doubling algorithm.
-fn solve_dare(phi: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Result<DMatrix<f64>, KalmanError> {
+/// covariance, `R` diagonal) by the structured doubling algorithm.
+fn solve_dare(
+    phi: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    r: &DVector<f64>,
+) -> Result<DMatrix<f64>, KalmanError> {
     let n = phi.nrows();
     let id = DMatrix::<f64>::identity(n, n);
-    // Control-form DARE with A = Φᵀ, B = Cᵀ.
+    // Control-form DARE with A = Φᵀ, B = Cᵀ: G = Cᵀ R⁻¹ C.
     let mut ak = phi.transpose();
-    let mut gk = DMatrix::<f64>::zeros(n, n);
-    gk[(0, 0)] = 1.0 / r;
+    let mut r_inv_c = c.clone();
+    for (i, mut row) in r_inv_c.row_iter_mut().enumerate() {
+        row /= r[i];
+    }
+    let mut gk = c.transpose() * r_inv_c;
     let mut hk = q.clone();
     let max_iter = 80;
     let mut residual = f64::INFINITY;
@@ -635,11 +793,11 @@ fn solve_dare(phi: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Result<DMatrix<f6
         }
         if change < 1e-13 {
             // Check the Riccati residual itself.
-            let p = &hk;
-            let s = p[(0, 0)] + r;
-            let pc = p.column(0).into_owned();
-            let rhs = phi * (p - &pc * pc.transpose() / s) * phi.transpose() + q;
-            residual = (&rhs - p).norm() / p.norm();
+            let Some(post) = posterior(&hk, c, r) else {
+                break;
+            };
+            let rhs = phi * post * phi.transpose() + q;
+            residual = (&rhs - &hk).norm() / hk.norm();
             if residual < 1e-8 {
                 return Ok(hk);
             }
@@ -651,19 +809,37 @@ fn solve_dare(phi: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Result<DMatrix<f6
     })
 }
 
+/// The innovation covariance `S = CPCᵀ + R` of an a-priori covariance `p`.
+fn innovation_covariance(p: &DMatrix<f64>, c: &DMatrix<f64>, r: &DVector<f64>) -> DMatrix<f64> {
+    let mut s = c * p * c.transpose();
+    for i in 0..r.len() {
+        s[(i, i)] += r[i];
+    }
+    s
+}
+
+/// The gain `K = PCᵀS⁻¹` of an a-priori covariance (N×m); `None` when `S` is singular.
+fn kalman_gain(p: &DMatrix<f64>, c: &DMatrix<f64>, r: &DVector<f64>) -> Option<DMatrix<f64>> {
+    let s = innovation_covariance(p, c, r);
+    let pct = p * c.transpose();
+    // K Sᵀ = P Cᵀ, S symmetric: K = (S⁻¹ (PCᵀ)ᵀ)ᵀ.
+    let kt = s.cholesky()?.solve(&pct.transpose());
+    Some(kt.transpose())
+}
+
 /// `sqrt(var + (scale·τ)²)`: a torque's σ with the anchor's relative uncertainty.
 #[inline]
 fn with_scale(var: f64, torque: f64, scale: f64) -> f64 {
     (var.max(0.0) + (scale * torque).powi(2)).sqrt()
 }
 
-/// The a-posteriori covariance `P⁺ = P⁻ - P⁻CᵀCP⁻/(CP⁻Cᵀ + R)` of an a-priori one (`C = e_0ᵀ`).
-fn posterior(prior: &DMatrix<f64>, r: f64) -> DMatrix<f64> {
-    let s = prior[(0, 0)] + r;
-    let c = prior.column(0).into_owned();
-    let mut p = prior - &c * c.transpose() / s;
+/// The a-posteriori covariance `P⁺ = P⁻ - K C P⁻` of an a-priori one; `None` when
+/// the innovation covariance is singular.
+fn posterior(prior: &DMatrix<f64>, c: &DMatrix<f64>, r: &DVector<f64>) -> Option<DMatrix<f64>> {
+    let k = kalman_gain(prior, c, r)?;
+    let mut p = prior - k * (c * prior);
     symmetrize(&mut p);
-    p
+    Some(p)
 }
 
 /// `P ← (P + Pᵀ)/2` in place.
@@ -698,7 +874,8 @@ impl KalmanEstimator {
             t.torque_scale_uncertainty,
             false,
         )?;
-        let r = t.encoder.variance();
+        let (c_mat, r_diag) = measurement_model(&config)?;
+        let r = r_diag[0];
         check("measurement variance", r, true)?;
         let rotor_inertia = report.rotor_inertia();
         check("identified rotor inertia", rotor_inertia, true)?;
@@ -717,22 +894,34 @@ impl KalmanEstimator {
             input: gamma,
             process_noise: qd,
             measurement_variance: r,
+            measurement: c_mat,
+            measurement_noise: r_diag,
             torque_index: t0,
             torque_lines: config.tuning.torque_model.lines(),
             rotor_inertia,
             motor_viscous,
         };
+        let rows = model.measurement.nrows();
+        let singular = || {
+            KalmanError::from(EstimatorError::Unsupported(
+                "the Kalman filter: the innovation covariance is singular",
+            ))
+        };
         let (steady_covariance, steady_gain) = match config.gain {
             GainMode::SteadyState => {
-                let p = solve_dare(&model.transition, &model.process_noise, r)?;
-                let k = p.column(0) / (p[(0, 0)] + r);
+                let (c, rd) = (&model.measurement, &model.measurement_noise);
+                let p = solve_dare(&model.transition, &model.process_noise, c, rd)?;
+                let k = kalman_gain(&p, c, rd).ok_or_else(singular)?;
                 (p, k)
             }
-            GainMode::TimeVarying => (DMatrix::zeros(n_states, n_states), DVector::zeros(n_states)),
+            GainMode::TimeVarying => (
+                DMatrix::zeros(n_states, n_states),
+                DMatrix::zeros(n_states, rows),
+            ),
         };
         let mut p0 = DMatrix::<f64>::zeros(n_states, n_states);
         for i in 0..n_states {
-            p0[(i, i)] = if i == 0 {
+            p0[(i, i)] = if i == config.encoder_dof {
                 r
             } else if i <= n {
                 t.initial_angle_std.powi(2)
@@ -748,7 +937,12 @@ impl KalmanEstimator {
         let transition_t = model.transition.transpose();
         let (steady_deflection_std, steady_torque_variance) = match config.gain {
             GainMode::SteadyState => {
-                let post = posterior(&steady_covariance, r);
+                let post = posterior(
+                    &steady_covariance,
+                    &model.measurement,
+                    &model.measurement_noise,
+                )
+                .ok_or_else(singular)?;
                 let deflection = (0..n)
                     .map(|i| {
                         let v = post[(0, 0)] + post[(1 + i, 1 + i)] - 2.0 * post[(0, 1 + i)];
@@ -763,6 +957,12 @@ impl KalmanEstimator {
             steady_deflection_std,
             steady_torque_variance,
             offset: t.encoder.offset(),
+            offsets: DVector::from_iterator(
+                rows,
+                std::iter::once(t.encoder.offset())
+                    .chain(config.extra_sensors.iter().map(FusedSensor::offset)),
+            ),
+            nu: DVector::zeros(rows),
             gain: steady_gain.clone(),
             steady_gain,
             steady_covariance,
@@ -770,7 +970,6 @@ impl KalmanEstimator {
             x_next: DVector::zeros(n_states),
             p: p0.clone(),
             p_tmp: DMatrix::zeros(n_states, n_states),
-            row: DVector::zeros(n_states),
             transition_t,
             p0,
             started: false,
@@ -797,8 +996,9 @@ impl KalmanEstimator {
         &self.model
     }
 
-    /// The steady-state gain `K` (zeros in time-varying mode).
-    pub fn steady_state_gain(&self) -> &DVector<f64> {
+    /// The steady-state gain `K` (N×m, one column per measurement row; zeros in
+    /// time-varying mode).
+    pub fn steady_state_gain(&self) -> &DMatrix<f64> {
         &self.steady_gain
     }
 
@@ -808,7 +1008,7 @@ impl KalmanEstimator {
     }
 
     /// The gain used at the last step (the steady-state gain, or the current time-varying gain).
-    pub fn gain(&self) -> &DVector<f64> {
+    pub fn gain(&self) -> &DMatrix<f64> {
         &self.gain
     }
 
@@ -819,7 +1019,7 @@ impl KalmanEstimator {
 
     /// The motor torque `u = k_to i - τ̂_par,nl` for one sample at motor velocity `velocity`, N·m.
     #[inline]
-    fn motor_torque(&self, s: &MeasuredSample, velocity: f64) -> f64 {
+    fn motor_torque(&self, s: &MeasuredSample, motor_angle: f64, velocity: f64) -> f64 {
         // The current is held over the sample while the rotor turns: evaluate the
         // angle-dependent terms (ripple, cogging) at the mid-sample angle, the
         // midpoint rule for their mean over the hold. Measured on the Table I chain,
@@ -827,7 +1027,7 @@ impl KalmanEstimator {
         // at the sample angle, 0.4 % at the midpoint (a three-point Simpson mean: 0.7 %).
         let a = AlignedSample {
             current: s.current,
-            angle: s.angle + self.offset + 0.5 * velocity * self.config.sample_period,
+            angle: motor_angle + 0.5 * velocity * self.config.sample_period,
             velocity,
             acceleration: 0.0,
         };
@@ -836,8 +1036,20 @@ impl KalmanEstimator {
         self.torque_constant * s.current - nonlinear
     }
 
-    /// Take sample `k`; return the filtered state at `t_k`. No allocation.
+    /// Take sample `k` with the main encoder alone; return the filtered state at `t_k`.
+    /// With [`KalmanConfig::extra_sensors`] their rows get no reading (see
+    /// [`KalmanEstimator::step_with`]).
     pub fn step(&mut self, sample: &MeasuredSample) -> &KalmanEstimate {
+        self.step_with(sample, &[])
+    }
+
+    /// Take sample `k` and the readings of the extra sensors (`extra[j]` of
+    /// [`KalmanConfig::extra_sensors`]`[j]`, rad or N·m); return the filtered state at
+    /// `t_k`. A sensor without a reading (`extra` shorter than the list, or a NaN)
+    /// gets a zero innovation: the sample is updated from the others, with the gain
+    /// that expected it (use [`KalmanEstimator::filter_with`] to have the lengths
+    /// checked). No allocation with the steady-state gain.
+    pub fn step_with(&mut self, sample: &MeasuredSample, extra: &[f64]) -> &KalmanEstimate {
         let n = self.model.masses;
         let t_scale = self.config.tuning.torque_scale_uncertainty;
         let y = sample.angle + self.offset;
@@ -851,23 +1063,35 @@ impl KalmanEstimator {
                 self.p.copy_from(&self.p0);
             }
         }
-        let innovation = y - self.x[0];
-        if self.config.gain == GainMode::TimeVarying {
-            let r = self.model.measurement_variance;
-            let s = self.p[(0, 0)] + r;
-            self.gain.copy_from(&self.p.column(0));
-            self.gain /= s;
-            // Joseph form P ← (I - K Cᵀ) P (I - K Cᵀ)ᵀ + R K Kᵀ (C = e_0): keeps P
-            // symmetric positive semi-definite in floating point, which the short
-            // form P - K S Kᵀ does not when the variances span ten decades.
-            self.row.copy_from(&self.p.row(0).transpose());
-            self.p.ger(-1.0, &self.gain, &self.row, 1.0);
-            self.row.copy_from(&self.p.column(0));
-            self.p.ger(-1.0, &self.row, &self.gain, 1.0);
-            self.p.ger(r, &self.gain, &self.gain, 1.0);
-            symmetrize(&mut self.p);
+        // ν = y - C x̂⁻ (row 0 the main encoder).
+        self.nu.gemv(-1.0, &self.model.measurement, &self.x, 0.0);
+        self.nu[0] += y;
+        for j in 1..self.nu.len() {
+            match extra.get(j - 1) {
+                Some(v) if v.is_finite() => self.nu[j] += v + self.offsets[j],
+                _ => self.nu[j] = 0.0,
+            }
         }
-        self.x.axpy(innovation, &self.gain, 1.0);
+        let innovation = self.nu[0];
+        if self.config.gain == GainMode::TimeVarying {
+            let c = &self.model.measurement;
+            let r = &self.model.measurement_noise;
+            if let Some(k) = kalman_gain(&self.p, c, r) {
+                // Joseph form P ← (I - KC) P (I - KC)ᵀ + K R Kᵀ: keeps P symmetric
+                // positive semi-definite in floating point, which the short form
+                // P - K S Kᵀ does not when the variances span ten decades.
+                let big_n = self.p.nrows();
+                let ikc = DMatrix::<f64>::identity(big_n, big_n) - &k * c;
+                let mut p = &ikc * &self.p * ikc.transpose();
+                for (j, &rj) in r.iter().enumerate() {
+                    p.ger(rj, &k.column(j), &k.column(j), 1.0);
+                }
+                self.p = p;
+                symmetrize(&mut self.p);
+                self.gain = k;
+            }
+        }
+        self.x.gemv(1.0, &self.gain, &self.nu, 1.0);
         let e = &mut self.estimate;
         e.motor_angle = self.x[0];
         e.motor_velocity = self.x[n + 1];
@@ -896,7 +1120,14 @@ impl KalmanEstimator {
             }
         }
         e.innovation = innovation;
-        let u = self.motor_torque(sample, self.x[n + 1]);
+        // The angle the ripple and cogging are evaluated at: the motor encoder's
+        // reading, or the filter's motor angle when the encoder sits elsewhere.
+        let motor_angle = if self.config.encoder_dof == 0 {
+            y
+        } else {
+            self.x[0]
+        };
+        let u = self.motor_torque(sample, motor_angle, self.x[n + 1]);
         self.estimate.motor_torque = u;
         self.x_next.gemv(1.0, &self.model.transition, &self.x, 0.0);
         self.x_next.axpy(u, &self.model.input, 1.0);
@@ -908,6 +1139,54 @@ impl KalmanEstimator {
             symmetrize(&mut self.p);
         }
         &self.estimate
+    }
+
+    /// Checks that `extra` has one column per extra sensor, each as long as `record`.
+    fn check_extra(&self, record: &[MeasuredSample], extra: &[&[f64]]) -> Result<(), KalmanError> {
+        let want = self.config.extra_sensors.len();
+        if extra.len() != want {
+            return Err(EstimatorError::InvalidParameter {
+                name: "extra sensor columns",
+                value: extra.len() as f64,
+                requirement: "one per KalmanConfig::extra_sensors entry",
+            }
+            .into());
+        }
+        if extra.iter().any(|c| c.len() != record.len()) {
+            return Err(EstimatorError::InvalidParameter {
+                name: "extra sensor column length",
+                value: extra
+                    .iter()
+                    .map(|c| c.len())
+                    .find(|l| *l != record.len())
+                    .unwrap_or(0) as f64,
+                requirement: "as many readings as samples",
+            }
+            .into());
+        }
+        Ok(())
+    }
+
+    /// Run a whole record with the extra sensors' columns (`extra[j]` one reading per
+    /// sample of sensor `j`), from a fresh state; one estimate per sample.
+    pub fn filter_with(
+        &mut self,
+        record: &[MeasuredSample],
+        extra: &[&[f64]],
+    ) -> Result<Vec<KalmanEstimate>, KalmanError> {
+        self.check_extra(record, extra)?;
+        self.reset();
+        let mut row = vec![0.0; extra.len()];
+        Ok(record
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                for (r, c) in row.iter_mut().zip(extra) {
+                    *r = c[k];
+                }
+                self.step_with(s, &row).clone()
+            })
+            .collect())
     }
 
     /// Forget all state (the next sample restarts the filter at rest).
@@ -944,6 +1223,17 @@ impl KalmanEstimator {
         &mut self,
         record: &[MeasuredSample],
     ) -> Result<Vec<KalmanEstimate>, KalmanError> {
+        self.smooth_with(record, &[])
+    }
+
+    /// [`KalmanEstimator::smooth`] with the extra sensors' columns (as
+    /// [`KalmanEstimator::filter_with`]).
+    pub fn smooth_with(
+        &mut self,
+        record: &[MeasuredSample],
+        extra: &[&[f64]],
+    ) -> Result<Vec<KalmanEstimate>, KalmanError> {
+        self.check_extra(record, extra)?;
         if self.config.gain != GainMode::SteadyState {
             return Err(EstimatorError::Unsupported(
                 "the Kalman smoother uses the steady-state gains: build it with GainMode::SteadyState",
@@ -953,9 +1243,15 @@ impl KalmanEstimator {
         let big_n = self.model.states();
         let n = self.model.masses;
         let t_scale = self.config.tuning.torque_scale_uncertainty;
-        let r = self.model.measurement_variance;
         let prior = self.steady_covariance.clone();
-        let post = posterior(&prior, r);
+        let post = posterior(
+            &prior,
+            &self.model.measurement,
+            &self.model.measurement_noise,
+        )
+        .ok_or(EstimatorError::Unsupported(
+            "the Kalman smoother: the innovation covariance is singular",
+        ))?;
         // G = P⁺ Φᵀ (P⁻)⁻¹, i.e. Gᵀ = (P⁻)⁻¹ Φ P⁺ (both covariances symmetric).
         let rhs = &self.model.transition * &post;
         let gt = match prior.clone().cholesky() {
@@ -973,8 +1269,12 @@ impl KalmanEstimator {
         self.reset();
         let mut filtered = Vec::with_capacity(record.len() * big_n);
         let mut out = Vec::with_capacity(record.len());
-        for s in record {
-            out.push(self.step(s).clone());
+        let mut row = vec![0.0; extra.len()];
+        for (k, s) in record.iter().enumerate() {
+            for (r, c) in row.iter_mut().zip(extra) {
+                *r = c[k];
+            }
+            out.push(self.step_with(s, &row).clone());
             // After `step`, `x_next` holds x̂_{k|k} (swapped with the prediction).
             filtered.extend_from_slice(self.x_next.as_slice());
         }
@@ -1366,7 +1666,13 @@ mod tests {
             torque_acceleration: 0.05,
         };
         let f = KalmanEstimator::new(c, &report).unwrap();
-        let p = posterior(f.steady_state_covariance(), f.model().measurement_variance);
+        let m = f.model();
+        let p = posterior(
+            f.steady_state_covariance(),
+            &m.measurement,
+            &m.measurement_noise,
+        )
+        .unwrap();
         let t0 = f.model().torque_index;
         let var = p[(t0, t0)] + p[(t0 + 2, t0 + 2)] + 2.0 * p[(t0, t0 + 2)];
         assert!((bank[100].external_torque_std - var.sqrt()).abs() < 1e-12 * var.sqrt().max(1e-30));
@@ -1544,6 +1850,218 @@ mod tests {
         cfg.gain = GainMode::TimeVarying;
         let mut tv = KalmanEstimator::new(cfg, &report).unwrap();
         assert!(tv.smooth(&record).is_err());
+    }
+
+    /// Simulate the filter's own model with a sine external torque; the main encoder
+    /// (on `encoder_dof`) and the extra sensors read the state through quantization
+    /// (`counts`) and a deterministic pseudo-noise of `torque_noise` N·m RMS. Returns
+    /// the filter's (or smoother's) torque RMS error after the first second, and the
+    /// torque's own RMS (the zero baseline).
+    fn fused_error(
+        encoder_dof: usize,
+        extra: &[FusedSensor],
+        counts: u64,
+        smooth: bool,
+    ) -> (f64, f64) {
+        let dt = 1e-3;
+        let mut cfg = KalmanConfig::new(three_masses(), dt);
+        cfg.tuning.encoder.counts_per_rev = Some(counts);
+        cfg.tuning.torque_model = TorqueModel::Harmonic {
+            frequency: 0.0,
+            torque_acceleration: 0.5,
+        };
+        cfg.encoder_dof = encoder_dof;
+        cfg.extra_sensors = extra.to_vec();
+        let report = nominal_report(dt);
+        let mut f = KalmanEstimator::new(cfg.clone(), &report).unwrap();
+        let m = f.model().clone();
+        let q = cfg.tuning.encoder.step();
+        let kt = report.nominal.torque_constant;
+        let mut x = DVector::<f64>::zeros(m.states());
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut noise = || {
+            // xorshift64*, uniform on [-√3, √3): unit variance.
+            seed ^= seed >> 12;
+            seed ^= seed << 25;
+            seed ^= seed >> 27;
+            let u = (seed.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64;
+            (2.0 * u - 1.0) * 3f64.sqrt()
+        };
+        let (mut record, mut truth) = (Vec::new(), Vec::new());
+        let mut columns = vec![Vec::new(); extra.len()];
+        for k in 0..8000 {
+            let t = k as f64 * dt;
+            x[m.torque_index] = 0.02 * (2.0 * t).sin() + 0.01 * (7.0 * t).cos();
+            truth.push(x[m.torque_index]);
+            let current = 0.2 * (3.0 * t).sin() + 0.05 * (40.0 * t).cos();
+            record.push(MeasuredSample {
+                current,
+                angle: (x[encoder_dof] / q).floor() * q,
+                velocity: 0.0,
+            });
+            for (j, sensor) in extra.iter().enumerate() {
+                let reading = match *sensor {
+                    FusedSensor::Encoder { dof, noise } => {
+                        let q = noise.step();
+                        (x[dof] / q).floor() * q
+                    }
+                    FusedSensor::LinkTorque { link, noise_std } => {
+                        let c = &cfg.chain;
+                        let v0 = 4;
+                        c.stiffness[link - 1] * (x[link - 1] - x[link])
+                            + c.damping[link - 1] * (x[v0 + link - 1] - x[v0 + link])
+                            + noise_std * noise()
+                    }
+                };
+                columns[j].push(reading);
+            }
+            x = &m.transition * &x + &m.input * (kt * current);
+        }
+        let cols: Vec<&[f64]> = columns.iter().map(|c| c.as_slice()).collect();
+        let out = if smooth {
+            f.smooth_with(&record, &cols).unwrap()
+        } else {
+            f.filter_with(&record, &cols).unwrap()
+        };
+        // The filter's torque at k is the one held over [t_{k-1}, t_k); the smoother's
+        // the one held over [t_k, t_{k+1}).
+        let lag = usize::from(!smooth);
+        let range = 1000..7999;
+        let len = range.len() as f64;
+        let err = range
+            .clone()
+            .map(|k| (out[k + lag].external_torque - truth[k]).powi(2))
+            .sum::<f64>();
+        let base = range.map(|k| truth[k].powi(2)).sum::<f64>();
+        ((err / len).sqrt(), (base / len).sqrt())
+    }
+
+    #[test]
+    fn fusing_a_tip_encoder_or_a_link_transducer_beats_the_motor_encoder_alone() {
+        let counts = 4096;
+        let tip = FusedSensor::Encoder {
+            dof: 3,
+            noise: EncoderNoise {
+                counts_per_rev: Some(counts),
+                ..EncoderNoise::default()
+            },
+        };
+        let transducer = FusedSensor::LinkTorque {
+            link: 3,
+            noise_std: 1e-3,
+        };
+        let (motor, base) = fused_error(0, &[], counts, false);
+        let (with_tip, _) = fused_error(0, &[tip], counts, false);
+        let (with_link, _) = fused_error(0, &[transducer], counts, false);
+        let (tip_alone, _) = fused_error(3, &[], counts, false);
+        let (motor_s, _) = fused_error(0, &[], counts, true);
+        let (with_tip_s, _) = fused_error(0, &[tip], counts, true);
+        eprintln!(
+            "torque RMS error (zero baseline {base:.3e}): motor {motor:.3e}, + tip encoder {with_tip:.3e}, + link-3 transducer {with_link:.3e}, tip encoder alone {tip_alone:.3e}; smoothed: motor {motor_s:.3e}, + tip {with_tip_s:.3e}"
+        );
+        // Measured (4096 counts): motor 1.90e-3, + tip 8.06e-4 (0.42×), + transducer
+        // 1.18e-3 (0.62×), tip alone 1.18e-3; smoothed motor 7.6e-5, + tip 4.6e-5 (0.61×);
+        // the zero baseline 1.53e-2.
+        assert!(motor < 0.25 * base, "{motor} vs baseline {base}");
+        assert!(with_tip < 0.7 * motor, "{with_tip} vs {motor}");
+        assert!(with_link < 0.7 * motor, "{with_link} vs {motor}");
+        assert!(tip_alone < 0.16 * base, "{tip_alone} vs baseline {base}");
+        assert!(with_tip_s < 0.7 * motor_s, "{with_tip_s} vs {motor_s}");
+    }
+
+    #[test]
+    fn fused_steady_state_gain_equals_the_converged_time_varying_gain() {
+        let dt = 1e-3;
+        let mut cfg = KalmanConfig::new(three_masses(), dt);
+        cfg.extra_sensors = vec![
+            FusedSensor::Encoder {
+                dof: 3,
+                noise: EncoderNoise::default(),
+            },
+            FusedSensor::LinkTorque {
+                link: 2,
+                noise_std: 1e-3,
+            },
+        ];
+        cfg.ground_stiffness = vec![0.0, 0.1, 0.0];
+        cfg.ground_damping = vec![1e-4, 0.0, 2e-4];
+        let report = nominal_report(dt);
+        let ss = KalmanEstimator::new(cfg.clone(), &report).unwrap();
+        assert_eq!(ss.steady_state_gain().shape(), (ss.model().states(), 3));
+        cfg.gain = GainMode::TimeVarying;
+        let mut tv = KalmanEstimator::new(cfg, &report).unwrap();
+        let s = MeasuredSample::default();
+        for _ in 0..40_000 {
+            tv.step_with(&s, &[0.0, 0.0]);
+        }
+        let (k_ss, k_tv) = (ss.steady_state_gain(), tv.gain());
+        let rel = (k_ss - k_tv).norm() / k_ss.norm();
+        eprintln!("fused: |K_ss - K_tv|/|K_ss| = {rel:.3e}");
+        assert!(rel < 1e-6, "{rel}");
+    }
+
+    #[test]
+    fn ground_terms_enter_the_model_with_their_sign() {
+        // One mass on a ground spring, a very soft link: the mass's free oscillation
+        // is √(k_g/J); Φ's angle-angle block shows the frequency as cos(ωdt).
+        let dt = 1e-3;
+        let mut cfg = KalmanConfig::new(ChainParameters::uniform(vec![4e-4], 1e-9, 0.0), dt);
+        cfg.ground_stiffness = vec![0.4];
+        let f = KalmanEstimator::new(cfg.clone(), &nominal_report(dt)).unwrap();
+        let w = (0.4f64 / 4e-4).sqrt();
+        let phi = &f.model().transition;
+        assert!(
+            (phi[(1, 1)] - (w * dt).cos()).abs() < 1e-6,
+            "{}",
+            phi[(1, 1)]
+        );
+        cfg.ground_stiffness = vec![-0.4];
+        assert!(KalmanEstimator::new(cfg.clone(), &nominal_report(dt)).is_err());
+        cfg.ground_stiffness = vec![0.4, 0.1];
+        assert!(KalmanEstimator::new(cfg, &nominal_report(dt)).is_err());
+    }
+
+    #[test]
+    fn refuses_sensors_off_the_chain_and_missing_columns() {
+        let dt = 1e-3;
+        let report = nominal_report(dt);
+        let mut cfg = KalmanConfig::new(three_masses(), dt);
+        cfg.encoder_dof = 4;
+        assert!(KalmanEstimator::new(cfg.clone(), &report).is_err());
+        cfg.encoder_dof = 0;
+        for bad in [
+            FusedSensor::Encoder {
+                dof: 4,
+                noise: EncoderNoise::default(),
+            },
+            FusedSensor::LinkTorque {
+                link: 0,
+                noise_std: 1e-3,
+            },
+            FusedSensor::LinkTorque {
+                link: 4,
+                noise_std: 1e-3,
+            },
+            FusedSensor::LinkTorque {
+                link: 1,
+                noise_std: 0.0,
+            },
+        ] {
+            cfg.extra_sensors = vec![bad];
+            assert!(
+                KalmanEstimator::new(cfg.clone(), &report).is_err(),
+                "{bad:?}"
+            );
+        }
+        cfg.extra_sensors = vec![FusedSensor::LinkTorque {
+            link: 1,
+            noise_std: 1e-3,
+        }];
+        let mut f = KalmanEstimator::new(cfg, &report).unwrap();
+        let record = vec![MeasuredSample::default(); 10];
+        assert!(f.filter_with(&record, &[]).is_err());
+        assert!(f.filter_with(&record, &[&[0.0; 9]]).is_err());
+        assert!(f.smooth_with(&record, &[&[0.0; 10]]).is_ok());
     }
 
     #[test]

@@ -32,6 +32,10 @@
 //! floor the likelihood wants is what makes the reported σ match the errors
 //! of a model that is not exact. The current noise and the encoder stay as
 //! configured: they come from the sensors' datasheet.
+//!
+//! The likelihood is the main encoder's (`y` = [`KalmanConfig::encoder_dof`]'s
+//! angle): the search leaves [`KalmanConfig::extra_sensors`] out, and the model
+//! it chooses is then used with them.
 
 use crate::actuator_identification::ActuatorReport;
 use crate::error::EstimatorError;
@@ -325,7 +329,8 @@ fn evaluate(
         Err(KalmanError::RiccatiNotConverged { .. }) => return Ok(None),
         Err(e) => return Err(e),
     };
-    let s = kf.steady_state_covariance()[(0, 0)] + kf.model().measurement_variance;
+    let d = config.encoder_dof;
+    let s = kf.steady_state_covariance()[(d, d)] + kf.model().measurement_variance;
     let (mut sum_e2, mut count) = (0.0, 0usize);
     for &(first, scored, end) in blocks {
         kf.reset();
@@ -499,6 +504,9 @@ pub fn tune_by_likelihood(
     let samples: usize = blocks.iter().map(|(_, scored, end)| end - scored).sum();
     let mut steady = config.clone();
     steady.gain = GainMode::SteadyState;
+    // The likelihood is the main encoder's: the extra sensors are left out of the
+    // search (module docs), and the chosen model is used with them.
+    steady.extra_sensors.clear();
     let mut evaluated: Vec<Candidate> = Vec::new();
     let mut best: Option<(Candidate, bool)> = None;
     let mut best_constant_rate: Option<Candidate> = None;
