@@ -1,7 +1,9 @@
 //! The simulator's configuration: plant parameters, timing, input and external torques.
 
 use crate::error::SimError;
-use crate::params::{Actuator, Chain, Harmonic, NominalActuator, Sensors, Substeps, Timing};
+use crate::params::{
+    Actuator, Chain, ExtraSensor, Harmonic, NominalActuator, Sensors, Substeps, Timing,
+};
 use crate::signal::Signal;
 
 /// Which side of its stop angle a [`ContactStop`] blocks.
@@ -226,6 +228,10 @@ pub struct SimConfig {
     pub initial: InitialState,
     /// Integrator. Default: automatic.
     pub engine: EngineChoice,
+    /// Sensors beside the drive's own, one reading each per sample
+    /// ([`crate::Sample::extra`], [`crate::record::MeasuredRecord::extra`]), in this order.
+    /// Default: none.
+    pub extra_sensors: Vec<ExtraSensor>,
 }
 
 impl SimConfig {
@@ -243,6 +249,7 @@ impl SimConfig {
             external: Vec::new(),
             initial: InitialState::default(),
             engine: EngineChoice::Auto,
+            extra_sensors: Vec::new(),
         }
     }
 
@@ -400,6 +407,54 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
                 finite(|| format!("external[{e}].angle"), s.angle)?;
                 positive(|| format!("external[{e}].stiffness"), s.stiffness)?;
                 non_negative(|| format!("external[{e}].damping"), s.damping)?;
+            }
+        }
+    }
+
+    if c.sensors.encoder_dof > n {
+        return Err(SimError::Invalid {
+            field: "sensors.encoder_dof".into(),
+            reason: format!(
+                "must be in 0..={n} (0 = the motor, i = mass i, 1-based), got {}",
+                c.sensors.encoder_dof
+            ),
+        });
+    }
+    for (i, s) in c.extra_sensors.iter().enumerate() {
+        match *s {
+            ExtraSensor::Encoder {
+                dof,
+                counts_per_rev,
+            } => {
+                if dof > n {
+                    return Err(SimError::Invalid {
+                        field: format!("extra_sensors[{i}].dof"),
+                        reason: format!(
+                            "must be in 0..={n} (0 = the motor, i = mass i, 1-based), got {dof}"
+                        ),
+                    });
+                }
+                if counts_per_rev == Some(0) {
+                    return Err(SimError::Invalid {
+                        field: format!("extra_sensors[{i}].counts_per_rev"),
+                        reason: "must be >= 1 count (None: no quantization), got 0".into(),
+                    });
+                }
+            }
+            ExtraSensor::LinkTorque { link, noise_std } => {
+                if link == 0 || link > n {
+                    return Err(SimError::Invalid {
+                        field: format!("extra_sensors[{i}].link"),
+                        reason: if n == 0 {
+                            format!("the chain has no link (n = 0), got {link}")
+                        } else {
+                            format!(
+                                "must be in 1..={n} (1-based, link l joins dof l-1 and l), got {link}"
+                            )
+                        },
+                    });
+                }
+                non_negative(|| format!("extra_sensors[{i}].noise_std"), noise_std)?;
             }
         }
     }

@@ -28,6 +28,16 @@
 //! accelerations and torques at `t_k` are those acting just after `t_k`
 //! (with `u_k` applied), so the equations above hold exactly on each sample.
 //!
+//! # Sensors ([`sensors`])
+//!
+//! The drive's own sensors ([`Sensors`]) give [`Measured`]: the current reading and one
+//! encoder, on the motor by default or on any body ([`Sensors::encoder_dof`]: 0 = motor,
+//! `i` = mass `i`), with its velocity. Extra sensors ([`SimConfig::extra_sensors`],
+//! [`ExtraSensor`]: encoders on any body, torque transducers on any link) give one reading
+//! each per sample in [`Sample::extra`] and [`record::MeasuredRecord::extra`]
+//! (`[sensor][sample]`), each with its own noise stream (`Sensors::seed`, stream
+//! `100 + index`), so adding one leaves every other reading bit-identical.
+//!
 //! # Engines ([`engine`])
 //!
 //! - **Exact** (linear plant: [`params::Actuator::is_linear`] and no contact

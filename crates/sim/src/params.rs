@@ -167,6 +167,12 @@ pub struct Sensors {
     pub current_adc_range: f64,
     /// Seed of the sensor noise generator. Default: 0. Same seed, bit-identical stream.
     pub seed: u64,
+    /// Degree of freedom the primary encoder sits on: 0 (default) = the motor, `i` = mass `i`
+    /// (1-based, `0..=n`). [`Measured::angle`](crate::Measured::angle) and
+    /// [`Measured::velocity`](crate::Measured::velocity) are then that body's encoder
+    /// reading and velocity (same quantization and velocity rules), in its own physical
+    /// units (rad, rad/s; with gears, the body's own angle, not the motor-side one).
+    pub encoder_dof: usize,
 }
 
 impl Default for Sensors {
@@ -179,8 +185,38 @@ impl Default for Sensors {
             current_adc_bits: None,
             current_adc_range: 10.0,
             seed: 0,
+            encoder_dof: 0,
         }
     }
+}
+
+/// An extra sensor beside the drive's own ([`crate::SimConfig::extra_sensors`]): each
+/// sample yields one reading per extra sensor, in order ([`crate::Sample::extra`]).
+///
+/// Noise: one ChaCha20 stream per extra sensor, seeded by [`Sensors::seed`] on stream
+/// `100 + index` (index in [`crate::SimConfig::extra_sensors`]), so adding a sensor shifts
+/// no other noise stream.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ExtraSensor {
+    /// An extra encoder on degree of freedom `dof` (0 = motor, `i` = mass `i`, `0..=n`):
+    /// the body's own angle, rad (unwrapped), floor-quantized like the main encoder
+    /// (`floor(θ / q) · q`, `q = 2π / counts_per_rev`).
+    Encoder {
+        /// Degree of freedom, `0..=n` (0 = motor). No default.
+        dof: usize,
+        /// Counts per revolution (≥ 1); `None` = no quantization (the truth angle exactly).
+        counts_per_rev: Option<u64>,
+    },
+    /// A torque transducer on link `link` (1-based, `1..=n`; link `l` joins dof `l-1` and
+    /// `l`) reading the link torque `τ_l`, N·m (the same `τ_l` as
+    /// [`crate::Truth::link_torques`]: with gears, the torque in the physical spring) plus
+    /// white Gaussian noise of `noise_std` N·m.
+    LinkTorque {
+        /// Link, `1..=n`. No default.
+        link: usize,
+        /// Noise standard deviation, N·m (finite, ≥ 0). No default.
+        noise_std: f64,
+    },
 }
 
 /// Engine substeps per control sample.

@@ -16,6 +16,9 @@ pub struct MeasuredRecord {
     pub angle: Vec<f64>,
     /// Velocity reading, rad/s.
     pub velocity: Vec<f64>,
+    /// Extra sensor readings ([`Sample::extra`]), `[sensor][sample]`: one vector per extra
+    /// sensor, in the order of [`crate::SimConfig::extra_sensors`]. Empty without extra sensors.
+    pub extra: Vec<Vec<f64>>,
 }
 
 /// Actuator disturbance parts, one entry per sample (N·m); see [`crate::sample::ActuatorTruth`].
@@ -99,6 +102,7 @@ impl Record {
                 current: v(),
                 angle: v(),
                 velocity: v(),
+                extra: Vec::new(),
             },
             truth: TruthRecord {
                 motor_angle: v(),
@@ -141,13 +145,26 @@ impl Record {
         self.truth.angles.len()
     }
 
-    /// Appends one sample. Panics if the sample's mass count differs from the record's.
+    /// Appends one sample. Panics if the sample's mass count differs from the record's, or
+    /// its extra-sensor count does (an empty record takes the first sample's extra sensors).
     pub fn push(&mut self, s: &Sample) {
         assert_eq!(
             s.truth.angles.len(),
             self.masses(),
             "sample and record mass counts differ"
         );
+        if self.measured.extra.len() != s.extra.len() && self.is_empty() {
+            let cap = self.time.capacity();
+            self.measured.extra = per_mass(s.extra.len(), cap);
+        }
+        assert_eq!(
+            s.extra.len(),
+            self.measured.extra.len(),
+            "sample and record extra-sensor counts differ"
+        );
+        for (r, &x) in self.measured.extra.iter_mut().zip(&s.extra) {
+            r.push(x);
+        }
         self.index.push(s.index);
         self.time.push(s.time);
         self.measured.current.push(s.measured.current);

@@ -5,8 +5,11 @@
 //! The current command `u_k` is held (zero-order hold) over `[t_k, t_{k+1})`;
 //! `measured.current` is the sensor reading of the true motor current at `t_k`
 //! (with no current loop that is `u_k`, the current that drives the coming interval).
-//! `measured.angle` is the encoder reading of `θ_m(t_k)`; `measured.velocity` is
-//! as configured in [`crate::params::VelocityMeasurement`].
+//! `measured.angle` is the encoder reading of `θ_m(t_k)` (of the body
+//! [`crate::Sensors::encoder_dof`] when the encoder sits elsewhere); `measured.velocity` is
+//! as configured in [`crate::params::VelocityMeasurement`]. `extra` holds the readings of
+//! the extra sensors at `t_k` (from the truth below, a link transducer's torque being
+//! the truth link torque just after `t_k`).
 //! Accelerations, torques and disturbance parts in the truth are those acting
 //! just after `t_k` (with `u_k` and the held external torques applied), so the
 //! equations of motion hold exactly on every sample; a contact-stop torque is
@@ -19,9 +22,9 @@
 pub struct Measured {
     /// Motor current reading, A.
     pub current: f64,
-    /// Encoder angle of the motor, rad (unwrapped).
+    /// Encoder angle of the motor (or of the body [`crate::Sensors::encoder_dof`]), rad (unwrapped).
     pub angle: f64,
-    /// Motor velocity reading, rad/s.
+    /// Velocity reading of the motor (or of the body [`crate::Sensors::encoder_dof`]), rad/s.
     pub velocity: f64,
 }
 
@@ -86,6 +89,9 @@ pub struct Sample {
     pub time: f64,
     /// What the drive measures.
     pub measured: Measured,
+    /// One reading per extra sensor ([`crate::SimConfig::extra_sensors`]), in order:
+    /// an encoder's angle (rad) or a link transducer's torque (N·m). Empty (default) without.
+    pub extra: Vec<f64>,
     /// Ground truth.
     pub truth: Truth,
 }

@@ -11,6 +11,11 @@
 //!
 //! Noise is drawn from ChaCha20 seeded with [`Sensors::seed`], one stream per
 //! noise source (adding a source does not shift another). Same seed, bit-identical readings.
+//!
+//! The primary encoder reads the body [`Sensors::encoder_dof`] (the motor by default);
+//! the [`ExtraSensor`]s of [`crate::SimConfig::extra_sensors`] read the truth of their own
+//! body or link, extra sensor `j` drawing its noise from stream
+//! [`EXTRA_NOISE_STREAM`]` + j`.
 
 use std::f64::consts::TAU;
 
@@ -18,11 +23,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha20Rng;
 use rand_distr::StandardNormal;
 
-use crate::params::{Sensors, VelocityMeasurement};
-use crate::sample::Measured;
+use crate::params::{ExtraSensor, Sensors, VelocityMeasurement};
+use crate::sample::{Measured, Truth};
 
 /// ChaCha stream of the current-sensor noise (other sources get other streams).
 const CURRENT_NOISE_STREAM: u64 = 1;
+/// ChaCha stream of extra sensor 0's noise; extra sensor `j` uses `EXTRA_NOISE_STREAM + j`.
+pub const EXTRA_NOISE_STREAM: u64 = 100;
 
 /// Why a sensor configuration was refused. The message names the field and the requirement.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -193,5 +200,85 @@ impl SensorModel {
     /// The sample period `dt`, s.
     pub fn sample_period(&self) -> f64 {
         self.sample_period
+    }
+}
+
+/// The extra sensors of a simulator, running: each reads its body's angle or its link's
+/// torque from the truth. The configuration is validated by [`crate::Simulator::new`]
+/// (`extra_sensors[j].*` fields).
+#[derive(Debug, Clone)]
+pub(crate) struct ExtraSensorModel {
+    sensors: Vec<ExtraSensor>,
+    /// Encoder step per sensor, rad (0: none or not an encoder).
+    steps: Vec<f64>,
+    rngs: Vec<ChaCha20Rng>,
+    seed: u64,
+}
+
+fn extra_rng(seed: u64, index: usize) -> ChaCha20Rng {
+    let mut rng = ChaCha20Rng::seed_from_u64(seed);
+    rng.set_stream(EXTRA_NOISE_STREAM + index as u64);
+    rng
+}
+
+impl ExtraSensorModel {
+    pub(crate) fn new(sensors: &[ExtraSensor], seed: u64) -> Self {
+        let steps = sensors
+            .iter()
+            .map(|s| match s {
+                ExtraSensor::Encoder {
+                    counts_per_rev: Some(c),
+                    ..
+                } if *c > 0 => TAU / *c as f64,
+                _ => 0.0,
+            })
+            .collect();
+        Self {
+            sensors: sensors.to_vec(),
+            steps,
+            rngs: (0..sensors.len()).map(|j| extra_rng(seed, j)).collect(),
+            seed,
+        }
+    }
+
+    /// Number of extra sensors.
+    pub(crate) fn len(&self) -> usize {
+        self.sensors.len()
+    }
+
+    /// One reading per sensor from the truth of the sample, into `out` (one entry each).
+    pub(crate) fn measure(&mut self, t: &Truth, out: &mut [f64]) {
+        for (j, (s, o)) in self.sensors.iter().zip(out.iter_mut()).enumerate() {
+            *o = match *s {
+                ExtraSensor::Encoder { dof, .. } => {
+                    let angle = if dof == 0 {
+                        t.motor_angle
+                    } else {
+                        t.angles[dof - 1]
+                    };
+                    let q = self.steps[j];
+                    if q > 0.0 {
+                        (angle / q).floor() * q
+                    } else {
+                        angle
+                    }
+                }
+                ExtraSensor::LinkTorque { link, noise_std } => {
+                    let mut torque = t.link_torques[link - 1];
+                    if noise_std > 0.0 {
+                        let n: f64 = self.rngs[j].sample(StandardNormal);
+                        torque += noise_std * n;
+                    }
+                    torque
+                }
+            };
+        }
+    }
+
+    /// Back to the first sample: restarts the noise streams.
+    pub(crate) fn reset(&mut self) {
+        for (j, r) in self.rngs.iter_mut().enumerate() {
+            *r = extra_rng(self.seed, j);
+        }
     }
 }

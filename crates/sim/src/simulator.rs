@@ -13,7 +13,7 @@ use crate::modal::{Modes, modal_analysis};
 use crate::plant::Plant;
 use crate::record::Record;
 use crate::sample::{Sample, Truth};
-use crate::sensors::SensorModel;
+use crate::sensors::{ExtraSensorModel, SensorModel};
 use crate::signal::SignalGenerator;
 
 /// The plant simulator: yields one [`Sample`] per control period.
@@ -30,6 +30,7 @@ pub struct Simulator {
     /// (degree of freedom, generator) of each signal torque.
     externals: Vec<(usize, SignalGenerator)>,
     sensors: SensorModel,
+    extra_sensors: ExtraSensorModel,
     modes: Modes,
     fastest_rate: f64,
     initial_state: Vec<f64>,
@@ -71,6 +72,7 @@ impl Simulator {
             }
         }
         let sensors = SensorModel::new(&config.sensors, dt)?;
+        let extra_sensors = ExtraSensorModel::new(&config.extra_sensors, config.sensors.seed);
         let plant = Plant::new(&config);
         let n = plant.n;
         let modes = modal_analysis(config.actuator.inertia, &config.chain);
@@ -141,7 +143,13 @@ impl Simulator {
             engine,
             input,
             externals,
+            sample: Sample {
+                truth,
+                extra: vec![0.0; extra_sensors.len()],
+                ..Sample::default()
+            },
             sensors,
+            extra_sensors,
             modes,
             fastest_rate: rate,
             state: initial_state.clone(),
@@ -149,10 +157,6 @@ impl Simulator {
             ext: vec![0.0; nd],
             ext_truth: vec![0.0; nd],
             previous: vec![0.0; plant_state_len],
-            sample: Sample {
-                truth,
-                ..Sample::default()
-            },
             index: 0,
         };
         sim.engine.reset(&sim.state);
@@ -186,9 +190,12 @@ impl Simulator {
             self.engine.advance(&mut self.state, u, &self.ext);
         }
         let t = &self.sample.truth;
-        self.sample.measured = self
-            .sensors
-            .measure(t.motor_angle, t.motor_velocity, t.current);
+        let (angle, velocity) = match self.config.sensors.encoder_dof {
+            0 => (t.motor_angle, t.motor_velocity),
+            d => (t.angles[d - 1], t.velocities[d - 1]),
+        };
+        self.sample.measured = self.sensors.measure(angle, velocity, t.current);
+        self.extra_sensors.measure(t, &mut self.sample.extra);
         self.sample.index = self.index;
         self.sample.time = self.index as f64 * self.config.timing.sample_period;
         self.index += 1;
@@ -199,6 +206,9 @@ impl Simulator {
     pub fn run(&mut self, samples: usize) -> Record {
         let mut record =
             Record::with_capacity(self.plant.n, samples, self.config.timing.sample_period);
+        record.measured.extra = (0..self.extra_sensors.len())
+            .map(|_| Vec::with_capacity(samples))
+            .collect();
         for _ in 0..samples {
             self.step();
             record.push(&self.sample);
@@ -214,6 +224,7 @@ impl Simulator {
             g.reset();
         }
         self.sensors.reset();
+        self.extra_sensors.reset();
         self.engine.reset(&self.state);
         self.index = 0;
     }
