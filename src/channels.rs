@@ -251,4 +251,7 @@ pub struct PhaseRecord {
     pub angle: Vec<f64>,
     /// Measured velocity, rad/s.
     pub velocity: Vec<f64>,
+    /// The model's extra sensors' readings (rad, N·m), one column per sensor in
+    /// [`crate::setup::Model::extra_sensors`]' order (the main run only; empty elsewhere).
+    pub sensors: Vec<Vec<f64>>,
 }

@@ -109,6 +109,7 @@ fn phase_record(phase: Phase, log: &logs::Log) -> PhaseRecord {
         current: log.samples.iter().map(|s| s.current).collect(),
         angle: log.samples.iter().map(|s| s.angle).collect(),
         velocity: log.samples.iter().map(|s| s.velocity).collect(),
+        sensors: log.sensors.clone(),
     }
 }
 
@@ -205,6 +206,7 @@ pub fn estimate_logs_streaming(
         &chain,
         &run.time,
         &run.samples,
+        &run.sensors,
         progress,
     )
     .with_context(|| format!("{}: the estimators failed", paths.run.display()))?;
@@ -527,6 +529,7 @@ pub fn write_csv(dir: &Path, e: &Estimated) -> Result<()> {
             current: Vec::new(),
             angle: Vec::new(),
             velocity: Vec::new(),
+            sensors: Vec::new(),
         },
         warnings: e.notes.clone(),
     };
@@ -633,8 +636,44 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
             .iter()
             .map(|(q, v)| (q.as_str(), v.as_slice()))
             .collect();
-        logs::write(&path, &comment, &r.time, &samples, rig.encoder, &columns)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        // The extra sensors' readings in the log's units (encoder counts whole).
+        let sensor_columns = rig.sensor_columns();
+        let raw: Vec<Vec<f64>> = r
+            .sensors
+            .iter()
+            .zip(&sensor_columns)
+            .zip(&rig.setup.model.extra_sensors)
+            .map(|((v, c), spec)| {
+                let counts = matches!(
+                    (spec, rig.encoder),
+                    (crate::setup::SensorSpec::Encoder { .. }, Encoder::Counts(_))
+                );
+                v.iter()
+                    .map(|x| {
+                        if counts {
+                            (x / c.scale).round()
+                        } else {
+                            x / c.scale
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let sensors: Vec<(&str, &[f64])> = sensor_columns
+            .iter()
+            .zip(&raw)
+            .map(|(c, v)| (c.name.as_str(), v.as_slice()))
+            .collect();
+        logs::write(
+            &path,
+            &comment,
+            &r.time,
+            &samples,
+            rig.encoder,
+            &sensors,
+            &columns,
+        )
+        .with_context(|| format!("cannot write {}", path.display()))?;
         written.push(path);
         Ok(())
     };

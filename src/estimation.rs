@@ -620,15 +620,20 @@ fn relative_channels(
     }
 }
 
-/// Every selected estimator on the main run (`time` and `run` sample by sample), with
-/// the actuator model of phase 1 and the chain (and total inertia) of [`choose_chain`]. A method that cannot
-/// run (no chain, a constructor refusing the chain) is left out with a warning.
+/// Every selected estimator on the main run (`time` and `run` sample by sample; `extra`
+/// the readings of the model's extra sensors, one column each in
+/// [`crate::setup::Model::extra_sensors`]' order, rad or N·m), with the actuator model of
+/// phase 1 and the chain (and total inertia) of [`choose_chain`]. A method that cannot
+/// run (no chain, a constructor refusing the chain) is left out with a warning. Only
+/// the Kalman methods use the extra sensors; the paper's chain keeps to the motor side,
+/// and a note says so.
 pub fn run_estimators(
     setup: &Setup,
     actuator: &ActuatorReport,
     choice: &ChainChoice,
     time: &[f64],
     run: &[MeasuredSample],
+    extra: &[Vec<f64>],
     progress: Progress<'_>,
 ) -> Result<Estimation> {
     anyhow::ensure!(
@@ -637,6 +642,14 @@ pub fn run_estimators(
         run.len(),
         time.len()
     );
+    anyhow::ensure!(
+        extra.len() == setup.model.extra_sensors.len()
+            && extra.iter().all(|c| c.len() == run.len()),
+        "estimators: the model declares {} extra sensor(s) and the run has {} column(s) of readings (one per sensor, one reading per sample)",
+        setup.model.extra_sensors.len(),
+        extra.len()
+    );
+    let extra: Vec<&[f64]> = extra.iter().map(Vec::as_slice).collect();
     let dt = setup.sample_period;
     let settings = &setup.estimators;
     let observer = ObserverConfig {
@@ -672,6 +685,36 @@ pub fn run_estimators(
             unit,
             values,
         });
+    }
+    for (spec, column) in setup.model.extra_sensors.iter().zip(&extra) {
+        channels.push(Channel {
+            quantity: spec.column(),
+            source: Source::Measured,
+            unit: spec.unit(),
+            values: column[..len].to_vec(),
+        });
+    }
+    if !extra.is_empty() {
+        let used: Vec<&str> = [Method::Kalman, Method::KalmanRts]
+            .into_iter()
+            .filter(|m| settings.has(*m))
+            .map(|m| m.as_str())
+            .collect();
+        warnings.push(format!(
+            "the extra sensors ({}) are fused by {}; the paper's chain and the observers keep to the motor's encoder and current",
+            setup
+                .model
+                .extra_sensors
+                .iter()
+                .map(|e| e.column())
+                .collect::<Vec<_>>()
+                .join(", "),
+            if used.is_empty() {
+                "no selected method (add kalman or kalman_rts)".to_owned()
+            } else {
+                used.join(" and ")
+            }
+        ));
     }
 
     let mut reflected = ReflectedTorqueObserver::new(observer, actuator)
@@ -885,6 +928,7 @@ pub fn run_estimators(
             actuator,
             params,
             run,
+            &extra,
             &kalman_methods,
             &mut tuned,
             &mut warnings,
@@ -937,6 +981,7 @@ fn kalman_estimates(
     actuator: &ActuatorReport,
     params: &ChainParameters,
     run: &[MeasuredSample],
+    extra: &[&[f64]],
     methods: &[Method],
     tuned: &mut Vec<ParameterResult>,
     warnings: &mut Vec<String>,
@@ -950,6 +995,12 @@ fn kalman_estimates(
         external_mass: kalman.external_mass,
         tuning: kalman.tuning,
         gain: kalman.gain,
+        extra_sensors: setup
+            .model
+            .extra_sensors
+            .iter()
+            .map(|e| e.fused())
+            .collect(),
         ..KalmanConfig::new(params.clone(), dt)
     };
     // A settling time in s as a sample count of the run.
@@ -1054,10 +1105,15 @@ fn kalman_estimates(
     // forward pass is the filter).
     let filtered = match kalman.detect_frequency_after {
         None if !methods.contains(&Method::Kalman) => None,
-        None => Some(KalmanEstimator::new(config.clone(), actuator)?.filter(run)),
+        None => Some(KalmanEstimator::new(config.clone(), actuator)?.filter_with(run, extra)?),
         Some(skip) => {
-            let (out, w) =
-                KalmanEstimator::filter_detecting_frequency(&config, actuator, run, samples(skip))?;
+            let (out, w) = KalmanEstimator::filter_detecting_frequency(
+                &config,
+                actuator,
+                run,
+                extra,
+                samples(skip),
+            )?;
             tuned.push(ParameterResult::new(
                 "torque_frequency",
                 label,
@@ -1080,7 +1136,7 @@ fn kalman_estimates(
     if methods.contains(&Method::KalmanRts) {
         let mut c = config;
         c.gain = GainMode::SteadyState;
-        let smoothed = KalmanEstimator::new(c, actuator)?.smooth(run)?;
+        let smoothed = KalmanEstimator::new(c, actuator)?.smooth_with(run, extra)?;
         out.push((Method::KalmanRts, smoothed, 0));
     }
     Ok(out)

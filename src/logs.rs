@@ -104,6 +104,20 @@ pub struct LogSpec {
     pub resample: Resample,
     /// What the drive logs as its input.
     pub input: Input,
+    /// The extra sensors' columns the log must have (the model's
+    /// `[[model.sensors.extra]]`, in order). Default: none.
+    pub sensors: Vec<SensorColumn>,
+}
+
+/// A column of an extra sensor: its name and the scale that turns a cell into SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorColumn {
+    /// The column's name (`mass3.position`, `link2.torque`).
+    pub name: String,
+    /// SI units (rad or N·m) per unit of the column.
+    pub scale: f64,
+    /// The model entry that declares it, for messages (`model.sensors.extra[0]`).
+    pub declared_by: String,
 }
 
 /// The actuator input a log carries.
@@ -211,6 +225,9 @@ pub struct Log {
     /// The `truth.<quantity>` columns, in header order: the quantity (`external_torque`,
     /// `mass3.deflection`, ...) and its values, one per sample (SI units).
     pub truth: Vec<(String, Vec<f64>)>,
+    /// The extra sensors' readings, one column per [`LogSpec::sensors`] entry, in SI
+    /// units (rad, N·m).
+    pub sensors: Vec<Vec<f64>>,
 }
 
 /// The prefix of a truth column's name.
@@ -301,7 +318,19 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     let mut index = [None::<usize>; 4];
     // `truth.<quantity>` columns: the rig's own truth sensors, for `estimate`'s errors.
     let mut truth_columns: Vec<(usize, String)> = Vec::new();
+    let mut sensor_index: Vec<Option<usize>> = vec![None; spec.sensors.len()];
     for (c, name) in names.iter().enumerate() {
+        if let Some(j) = spec.sensors.iter().position(|s| s.name == *name) {
+            if sensor_index[j].is_some() {
+                return Err(err(
+                    Some(header_line),
+                    Some(name),
+                    "the column appears twice in the header".into(),
+                ));
+            }
+            sensor_index[j] = Some(c);
+            continue;
+        }
         if let Some(q) = name.strip_prefix(TRUTH_PREFIX) {
             if q.is_empty() || truth_columns.iter().any(|(_, t)| t == q) {
                 return Err(err(
@@ -380,6 +409,22 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     let [Some(ti), Some(ci), Some(pi), vi] = index else {
         unreachable!("checked above")
     };
+    let mut sensor_columns = Vec::with_capacity(spec.sensors.len());
+    for (s, c) in spec.sensors.iter().zip(&sensor_index) {
+        match c {
+            Some(c) => sensor_columns.push(*c),
+            None => {
+                return Err(err(
+                    Some(header_line),
+                    Some(&s.name),
+                    format!(
+                        "missing column: {} declares this sensor, so its readings must be in the log (or remove the sensor from the rig file)",
+                        s.declared_by
+                    ),
+                ));
+            }
+        }
+    }
     if vi.is_none() && spec.velocity_required {
         return Err(err(
             Some(header_line),
@@ -403,6 +448,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     // then said as a time-base mismatch if the whole log runs on another period.
     let mut off_period: Option<(usize, String)> = None;
     let mut truth: Vec<Vec<f64>> = vec![Vec::new(); truth_columns.len()];
+    let mut sensors: Vec<Vec<f64>> = vec![Vec::new(); sensor_columns.len()];
     let mut cells: Vec<&str> = Vec::with_capacity(names.len());
     for (n, l) in lines {
         if l.trim().is_empty() {
@@ -489,6 +535,13 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         };
         for ((c, _), column) in truth_columns.iter().zip(truth.iter_mut()) {
             column.push(number(*c)?);
+        }
+        for ((c, s), column) in sensor_columns
+            .iter()
+            .zip(&spec.sensors)
+            .zip(sensors.iter_mut())
+        {
+            column.push(number(*c)? * s.scale);
         }
         if let Some(&prev_t) = time.last() {
             let dt: f64 = t - prev_t;
@@ -592,7 +645,11 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         let median = median_step(&time);
         if spec.resample == Resample::Linear {
             let rows = time.len();
-            let (t, s, tr) = resample_linear(&time, &samples, &truth, period);
+            // The sensors' columns are interpolated with the truth's.
+            let truths = truth.len();
+            truth.append(&mut sensors);
+            let (t, s, mut tr) = resample_linear(&time, &samples, &truth, period);
+            sensors = tr.split_off(truths);
             truth = tr;
             warnings.push(Warning {
                 file: path.to_path_buf(),
@@ -684,6 +741,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 .map(|(_, q)| q)
                 .zip(truth)
                 .collect(),
+            sensors,
         },
         warnings,
     ))
@@ -795,9 +853,10 @@ pub fn write(
     time: &[f64],
     samples: &[MeasuredSample],
     encoder: Encoder,
+    sensors: &[(&str, &[f64])],
     truth: &[(&str, &[f64])],
 ) -> anyhow::Result<()> {
-    for (q, v) in truth {
+    for (q, v) in sensors.iter().chain(truth) {
         anyhow::ensure!(
             v.len() == samples.len(),
             "truth column {q}: {} values for {} samples",
@@ -817,6 +876,7 @@ pub fn write(
     let header: Vec<String> = COLUMNS
         .iter()
         .map(|c| (*c).to_owned())
+        .chain(sensors.iter().map(|(q, _)| (*q).to_owned()))
         .chain(truth.iter().map(|(q, _)| format!("{TRUTH_PREFIX}{q}")))
         .collect();
     w.write_record(&header)?;
@@ -842,6 +902,7 @@ pub fn write(
         ];
         w.write_record(
             row.into_iter()
+                .chain(sensors.iter().map(|(_, v)| v[k].to_string()))
                 .chain(truth.iter().map(|(_, v)| v[k].to_string())),
         )?;
     }
@@ -864,6 +925,7 @@ mod tests {
             velocity_required: false,
             resample: Resample::Refuse,
             input: Input::Current,
+            sensors: Vec::new(),
         }
     }
 

@@ -12,7 +12,7 @@ use flexsense_estimators::sample::{CurrentTiming, SampleTiming, VelocityTiming};
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::locate::{ScenarioError, Source};
-use crate::setup::{BasisTerm, Model, Oracle, OracleScope};
+use crate::setup::{BasisTerm, Model, Oracle, OracleScope, SensorSpec};
 
 /// The word `truth`.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
@@ -139,6 +139,36 @@ pub struct ModelSensors {
     /// (a current loop filters it). Default zero-order hold.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub current: Option<Field<CurrentWord>>,
+    /// Sensors besides the motor's encoder and current, one table each
+    /// (`[[model.sensors.extra]]`); the Kalman methods fuse them. Default: none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra: Vec<ExtraSensorEntry>,
+}
+
+/// `[[model.sensors.extra]]`: a sensor besides the motor's encoder and current.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ExtraSensorEntry {
+    /// `type = "encoder"`: an encoder on `mass` (1-based; 0 the motor). Its log column
+    /// is `mass<i>.position` (`motor.position`), in the unit of `log.position`.
+    Encoder {
+        /// The mass, 0..=n.
+        mass: usize,
+        /// Counts per revolution (0: none). Default: the main encoder's.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        counts_per_rev: Option<u64>,
+    },
+    /// `type = "link_torque"`: a torque transducer on `link` (1-based; link `l` joins
+    /// mass `l-1` and `l`) reading the spring's torque. Its log column is `link<l>.torque`.
+    LinkTorque {
+        /// The link, 1..=n.
+        link: usize,
+        /// Reading noise, N·m RMS (> 0; quantization included).
+        noise_std_nm: f64,
+        /// N·m per unit of the logged column (≠ 0). Default 1 (a column in N·m).
+        #[serde(skip_serializing_if = "Option::is_none")]
+        scale_nm_per_unit: Option<f64>,
+    },
 }
 
 /// Sensor presets of the model (datasheet figures).
@@ -512,6 +542,78 @@ pub fn validate(
             CurrentWord::Sampled => CurrentTiming::Sampled,
         },
     };
+    let mut extra_sensors: Vec<SensorSpec> = Vec::new();
+    for (i, e) in s.extra.iter().enumerate() {
+        let here = format!("model.sensors.extra[{i}]");
+        let spec = match *e {
+            ExtraSensorEntry::Encoder {
+                mass,
+                counts_per_rev,
+            } => {
+                if mass > n {
+                    return Err(c.err(
+                        &format!("{here}.mass"),
+                        format!("the chain has {n} masses (0 is the motor), got {mass}"),
+                    ));
+                }
+                let counts_per_rev = match counts_per_rev {
+                    None => counts,
+                    Some(0) => None,
+                    Some(1) => {
+                        return Err(c.err(
+                            &format!("{here}.counts_per_rev"),
+                            "must be 0 (none) or >= 2, got 1",
+                        ));
+                    }
+                    Some(v) => Some(v),
+                };
+                SensorSpec::Encoder {
+                    mass,
+                    counts_per_rev,
+                }
+            }
+            ExtraSensorEntry::LinkTorque {
+                link,
+                noise_std_nm,
+                scale_nm_per_unit,
+            } => {
+                if link == 0 || link > n {
+                    return Err(c.err(
+                        &format!("{here}.link"),
+                        format!(
+                            "links are numbered 1..={n} (link l joins mass l-1 and l), got {link}"
+                        ),
+                    ));
+                }
+                let noise_std = c.positive(&format!("{here}.noise_std_nm"), noise_std_nm)?;
+                let scale = scale_nm_per_unit.unwrap_or(1.0);
+                if !scale.is_finite() || scale == 0.0 {
+                    return Err(c.err(
+                        &format!("{here}.scale_nm_per_unit"),
+                        format!("must be a finite, non-zero number, got {scale}"),
+                    ));
+                }
+                SensorSpec::LinkTorque {
+                    link,
+                    noise_std,
+                    scale,
+                }
+            }
+        };
+        if let Some(j) = extra_sensors
+            .iter()
+            .position(|o| o.column() == spec.column())
+        {
+            return Err(c.err(
+                &here,
+                format!(
+                    "the same sensor as model.sensors.extra[{j}] ({}): list each once",
+                    spec.column()
+                ),
+            ));
+        }
+        extra_sensors.push(spec);
+    }
     Ok(Model {
         nominal: NominalActuator {
             inertia,
@@ -526,6 +628,7 @@ pub fn validate(
         timing: SampleTiming { current, velocity },
         encoder_counts_per_rev: counts,
         current_noise_std: noise,
+        extra_sensors,
         oracles: c.oracles,
     })
 }
@@ -565,6 +668,28 @@ pub fn section_of(model: &Model) -> ModelSection {
                 CurrentTiming::ZeroOrderHold => CurrentWord::ZeroOrderHold,
                 CurrentTiming::Sampled => CurrentWord::Sampled,
             })),
+            extra: model
+                .extra_sensors
+                .iter()
+                .map(|e| match *e {
+                    SensorSpec::Encoder {
+                        mass,
+                        counts_per_rev,
+                    } => ExtraSensorEntry::Encoder {
+                        mass,
+                        counts_per_rev: Some(counts_per_rev.unwrap_or(0)),
+                    },
+                    SensorSpec::LinkTorque {
+                        link,
+                        noise_std,
+                        scale,
+                    } => ExtraSensorEntry::LinkTorque {
+                        link,
+                        noise_std_nm: noise_std,
+                        scale_nm_per_unit: Some(scale),
+                    },
+                })
+                .collect(),
         },
     }
 }

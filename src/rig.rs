@@ -315,6 +315,21 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
         (PositionWord::Deg, _) => Encoder::Deg,
         (PositionWord::Rev, _) => Encoder::Rev,
     };
+    for (i, e) in model.extra_sensors.iter().enumerate() {
+        if let (
+            Encoder::Counts(_),
+            crate::setup::SensorSpec::Encoder {
+                counts_per_rev: None,
+                ..
+            },
+        ) = (encoder, e)
+        {
+            return Err(src.field_error(
+                &format!("model.sensors.extra[{i}].counts_per_rev"),
+                "log.position = \"counts\" needs every encoder's counts per revolution",
+            ));
+        }
+    }
 
     // Phase 1.
     let actuator = match &f.identification.actuator {
@@ -632,7 +647,39 @@ impl Rig {
             velocity_required: s.model.timing.velocity == VelocityTiming::Instantaneous,
             resample: crate::logs::Resample::Refuse,
             input: self.input,
+            // The identification phases' logs are the motor's alone.
+            sensors: match kind {
+                LogKind::Run => self.sensor_columns(),
+                LogKind::Unloaded | LogKind::Rigid => Vec::new(),
+            },
         }
+    }
+
+    /// The extra sensors' log columns, their scales from the position unit (encoders)
+    /// or the transducer's `scale_nm_per_unit`.
+    pub fn sensor_columns(&self) -> Vec<crate::logs::SensorColumn> {
+        use crate::setup::SensorSpec;
+        self.setup
+            .model
+            .extra_sensors
+            .iter()
+            .enumerate()
+            .map(|(i, e)| crate::logs::SensorColumn {
+                name: e.column(),
+                scale: match (*e, self.encoder) {
+                    (
+                        SensorSpec::Encoder {
+                            counts_per_rev: Some(c),
+                            ..
+                        },
+                        Encoder::Counts(_),
+                    ) => Encoder::Counts(c).to_rad(),
+                    (SensorSpec::Encoder { .. }, unit) => unit.to_rad(),
+                    (SensorSpec::LinkTorque { scale, .. }, _) => scale,
+                },
+                declared_by: format!("model.sensors.extra[{i}]"),
+            })
+            .collect()
     }
 
     /// The rig of a simulated scenario: its model, phases and estimator settings, as
@@ -680,8 +727,26 @@ impl Rig {
             spec.extra_fits.clear();
         }
         let plant_counts = plan.run.sensors.encoder_counts_per_rev;
+        // Counts when every encoder the model declares has the plant's resolution (the
+        // log has one position unit).
+        let extras_match =
+            setup
+                .model
+                .extra_sensors
+                .iter()
+                .zip(&plan.sensor_map)
+                .all(|(spec, &j)| match (spec, plan.run.extra_sensors.get(j)) {
+                    (
+                        crate::setup::SensorSpec::Encoder { counts_per_rev, .. },
+                        Some(flexsense_sim::ExtraSensor::Encoder {
+                            counts_per_rev: plant,
+                            ..
+                        }),
+                    ) => counts_per_rev.is_some() && counts_per_rev == plant,
+                    _ => true,
+                });
         let encoder = match (setup.model.encoder_counts_per_rev, plant_counts) {
-            (Some(c), Some(p)) if c == p => Encoder::Counts(c),
+            (Some(c), Some(p)) if c == p && extras_match => Encoder::Counts(c),
             _ => Encoder::Rad,
         };
         Ok(Rig {

@@ -13,7 +13,7 @@ use flexsense_estimators::disturbance_observer::NominalActuator;
 use flexsense_estimators::filters::Differentiator;
 use flexsense_estimators::flexible_motion_observer::ChainParameters;
 use flexsense_estimators::fullband_identification::Parameterization;
-use flexsense_estimators::kalman::{EncoderNoise, GainMode, KalmanTuning};
+use flexsense_estimators::kalman::{EncoderNoise, FusedSensor, GainMode, KalmanTuning};
 use flexsense_estimators::sample::SampleTiming;
 use flexsense_estimators::stiffness_identification::Mode;
 
@@ -142,8 +142,74 @@ pub struct Model {
     pub encoder_counts_per_rev: Option<u64>,
     /// Current-sensor noise the filters assume, A RMS.
     pub current_noise_std: f64,
+    /// Sensors besides the motor's encoder and current (`[[model.sensors.extra]]`),
+    /// in the order their readings reach the estimators. Default: none.
+    pub extra_sensors: Vec<SensorSpec>,
     /// Fields taken from the simulator's truth.
     pub oracles: Vec<Oracle>,
+}
+
+/// A sensor besides the motor's encoder and current, as the model declares it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorSpec {
+    /// An encoder on mass `mass` (1-based; 0 the motor), rad.
+    Encoder {
+        /// The body, 0..=n.
+        mass: usize,
+        /// Counts per revolution (`None`: no quantization).
+        counts_per_rev: Option<u64>,
+    },
+    /// A torque transducer on link `link` (1-based; link `l` joins mass `l-1` and `l`),
+    /// reading the spring's torque `τ_l`, N·m.
+    LinkTorque {
+        /// The link, 1..=n.
+        link: usize,
+        /// Reading noise, N·m RMS (> 0; its quantization included).
+        noise_std: f64,
+        /// What one unit of the logged column is, N·m (1 for a column in N·m).
+        scale: f64,
+    },
+}
+
+impl SensorSpec {
+    /// Its readings' name: `mass<i>.position` (`motor.position` on the motor) or
+    /// `link<l>.torque`: the log column, and the measured channel.
+    pub fn column(&self) -> String {
+        match self {
+            Self::Encoder { mass: 0, .. } => "motor.position".to_owned(),
+            Self::Encoder { mass, .. } => format!("mass{mass}.position"),
+            Self::LinkTorque { link, .. } => format!("link{link}.torque"),
+        }
+    }
+
+    /// The unit of its readings once converted (rad or N·m).
+    pub fn unit(&self) -> &'static str {
+        match self {
+            Self::Encoder { .. } => "rad",
+            Self::LinkTorque { .. } => "N·m",
+        }
+    }
+
+    /// The Kalman filter's measurement row for it.
+    pub fn fused(&self) -> FusedSensor {
+        match *self {
+            Self::Encoder {
+                mass,
+                counts_per_rev,
+            } => FusedSensor::Encoder {
+                dof: mass,
+                noise: KalmanPlan::encoder(counts_per_rev),
+                scale: 1.0,
+            },
+            Self::LinkTorque {
+                link, noise_std, ..
+            } => FusedSensor::LinkTorque {
+                link,
+                noise_std,
+                scale: 1.0,
+            },
+        }
+    }
 }
 
 impl Model {

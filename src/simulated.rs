@@ -203,13 +203,22 @@ pub fn measured(r: &sim::Record) -> Vec<MeasuredSample> {
         .collect()
 }
 
-fn phase_record(phase: Phase, r: &sim::Record) -> PhaseRecord {
+/// The readings of the model's extra sensors in a main-run record, in the model's order.
+pub fn model_sensors(plan: &Plan, r: &sim::Record) -> Vec<Vec<f64>> {
+    plan.sensor_map
+        .iter()
+        .map(|&j| r.measured.extra[j].clone())
+        .collect()
+}
+
+fn phase_record(phase: Phase, r: &sim::Record, sensors: Vec<Vec<f64>>) -> PhaseRecord {
     PhaseRecord {
         phase,
         time: r.time.clone(),
         current: r.measured.current.clone(),
         angle: r.measured.angle.clone(),
         velocity: r.measured.velocity.clone(),
+        sensors,
     }
 }
 
@@ -265,7 +274,7 @@ pub fn execute_streaming(
                 None,
                 None,
             )?;
-            phases.push(phase_record(Phase::Actuator, &record));
+            phases.push(phase_record(Phase::Actuator, &record, Vec::new()));
             Some(measured(&record))
         }
         None => None,
@@ -283,7 +292,7 @@ pub fn execute_streaming(
                 None,
                 None,
             )?;
-            phases.push(phase_record(Phase::Chain, &record));
+            phases.push(phase_record(Phase::Chain, &record, Vec::new()));
             Some(measured(&record))
         }
         None => None,
@@ -311,7 +320,7 @@ pub fn execute_streaming(
                 progress,
             ) {
                 Ok((record, fit)) => {
-                    phases.push(phase_record(Phase::Fullband, &record));
+                    phases.push(phase_record(Phase::Fullband, &record, Vec::new()));
                     Some(fit)
                 }
                 Err(e) => {
@@ -345,6 +354,7 @@ pub fn execute_streaming(
         &chain,
         &record.time,
         &measured(&record),
+        &model_sensors(plan, &record),
         progress,
     )?;
     warnings.extend(chain.warnings.iter().cloned());
@@ -487,7 +497,7 @@ pub fn execute_streaming(
         signals,
         expectations,
         phases,
-        run_record: phase_record(Phase::Run, &record),
+        run_record: phase_record(Phase::Run, &record, model_sensors(plan, &record)),
         warnings,
     })
 }

@@ -101,9 +101,14 @@ fn kalman_tracks_slow_and_fast_tip_torques_at_the_lab_preset() {
         let e_default = nrmse(&torque(&est), &truth, 1, SETTLE);
         let (est_h, truth_h, _) = run_case(&report, &harmonic_at(w), w, 0.02, 10.0, seed);
         let e_harm = nrmse(&torque(&est_h), &truth_h, 1, SETTLE);
-        let (est_d, found) =
-            KalmanEstimator::filter_detecting_frequency(&config, &report, &measured(&rec), SETTLE)
-                .expect("two-pass Kalman");
+        let (est_d, found) = KalmanEstimator::filter_detecting_frequency(
+            &config,
+            &report,
+            &measured(&rec),
+            &[],
+            SETTLE,
+        )
+        .expect("two-pass Kalman");
         let e_detect = nrmse(&torque(&est_d), &truth, 1, SETTLE);
         // State estimates, for the record: motor-to-tip deflection.
         let defl_truth: Vec<f64> = (0..rec.len())

@@ -59,6 +59,9 @@ pub struct Plan {
     pub run: Box<sim::SimConfig>,
     /// Main run length, samples.
     pub run_samples: usize,
+    /// For each of the model's extra sensors, the index of its reading in the main run's
+    /// [`sim::SimConfig::extra_sensors`].
+    pub sensor_map: Vec<usize>,
     /// `[expect]` bounds, in file order (sorted by key).
     pub expect: Vec<(String, f64)>,
 }
@@ -526,6 +529,9 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     let settle = settle_check("run.settle_s", f.run.settle_s, f.run.duration_s)?;
     let input = sig("run.input", &f.run.input)?;
     let mut run = base(chain.clone(), input, seed.wrapping_add(3));
+    let (extra, sensor_map) =
+        extra_sensors(&ctx, &f.plant.sensors.extra, &sensors, &chain, &model)?;
+    run.extra_sensors = extra;
     for (i, e) in f.run.external_torques.iter().enumerate() {
         let pre = format!("run.external_torques[{i}]");
         if chain.is_empty() {
@@ -824,8 +830,87 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         fullband_sim,
         run: Box::new(run),
         run_samples,
+        sensor_map,
         expect,
     })
+}
+
+/// The plant's extra sensors (`[[plant.sensors.extra]]`) as the simulator's, and for
+/// each of the model's (`[[model.sensors.extra]]`) the index of the plant's sensor at
+/// the same place: a model sensor the plant does not have is refused.
+fn extra_sensors(
+    ctx: &Ctx<'_>,
+    plant: &[PlantExtraSensor],
+    main: &sim::Sensors,
+    chain: &sim::Chain,
+    model: &crate::setup::Model,
+) -> Result<(Vec<sim::ExtraSensor>, Vec<usize>), ScenarioError> {
+    use crate::setup::SensorSpec;
+    let n = chain.len();
+    let mut out = Vec::with_capacity(plant.len());
+    for (i, e) in plant.iter().enumerate() {
+        let pre = format!("plant.sensors.extra[{i}]");
+        out.push(match *e {
+            PlantExtraSensor::Encoder {
+                mass,
+                counts_per_rev,
+            } => {
+                if mass > n {
+                    return Err(ctx.err(
+                        &format!("{pre}.mass"),
+                        format!("the chain has {n} masses (0 is the motor), got {mass}"),
+                    ));
+                }
+                sim::ExtraSensor::Encoder {
+                    dof: mass,
+                    counts_per_rev: match counts_per_rev {
+                        None => main.encoder_counts_per_rev,
+                        Some(0) => None,
+                        Some(c) => Some(c),
+                    },
+                }
+            }
+            PlantExtraSensor::LinkTorque { link, noise_std_nm } => {
+                if link == 0 || link > n {
+                    return Err(ctx.err(
+                        &format!("{pre}.link"),
+                        format!(
+                            "links are numbered 1..={n} (link l joins mass l-1 and l), got {link}"
+                        ),
+                    ));
+                }
+                sim::ExtraSensor::LinkTorque {
+                    link,
+                    noise_std: ctx.non_negative(&format!("{pre}.noise_std_nm"), noise_std_nm)?,
+                }
+            }
+        });
+    }
+    let mut map = Vec::with_capacity(model.extra_sensors.len());
+    for (i, spec) in model.extra_sensors.iter().enumerate() {
+        let found = out.iter().position(|p| match (*spec, *p) {
+            (SensorSpec::Encoder { mass, .. }, sim::ExtraSensor::Encoder { dof, .. }) => {
+                mass == dof
+            }
+            (SensorSpec::LinkTorque { link, .. }, sim::ExtraSensor::LinkTorque { link: l, .. }) => {
+                link == l
+            }
+            _ => false,
+        });
+        match found {
+            Some(j) => map.push(j),
+            None => {
+                return Err(ctx.err(
+                    &format!("model.sensors.extra[{i}]"),
+                    format!(
+                        "the model declares a sensor ({}) the plant does not have: add it to [[plant.sensors.extra]]",
+                        spec.column()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok((out, map))
 }
 
 /// True when a signal (or one inside it) is shaped at the default modes, the model's.
@@ -1120,6 +1205,7 @@ fn sensors(ctx: &Ctx<'_>, s: &Sensors, seed: u64) -> Result<(sim::Sensors, f64),
                 current_adc_bits: Some(12),
                 current_adc_range: 5.0,
                 seed,
+                encoder_dof: 0,
             },
             1e-3,
         ),
@@ -1132,6 +1218,7 @@ fn sensors(ctx: &Ctx<'_>, s: &Sensors, seed: u64) -> Result<(sim::Sensors, f64),
                 current_adc_bits: Some(10),
                 current_adc_range: 5.0,
                 seed,
+                encoder_dof: 0,
             },
             1e-3,
         ),

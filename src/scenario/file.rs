@@ -187,6 +187,33 @@ pub struct Sensors {
     pub current_adc_bits: Option<u32>,
     /// Current ADC range ±A. Default: from the preset.
     pub current_adc_range_a: Option<f64>,
+    /// `[[plant.sensors.extra]]`: sensors besides the motor's encoder and current, on
+    /// the main run (the identification phases log the motor alone). The estimators
+    /// use those `[[model.sensors.extra]]` lists. Default: none.
+    #[serde(default)]
+    pub extra: Vec<PlantExtraSensor>,
+}
+
+/// `[[plant.sensors.extra]]`: a sensor of the simulated drive besides the motor's.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PlantExtraSensor {
+    /// `type = "encoder"`: an encoder on `mass` (1-based; 0 the motor), floor-quantized.
+    Encoder {
+        /// The mass, 0..=n.
+        mass: usize,
+        /// Counts per revolution (0: none). Default: the main encoder's.
+        counts_per_rev: Option<u64>,
+    },
+    /// `type = "link_torque"`: a torque transducer on `link` (1-based), reading the
+    /// spring's torque plus white noise.
+    LinkTorque {
+        /// The link, 1..=n.
+        link: usize,
+        /// Reading noise, N·m RMS (≥ 0). Default 0.
+        #[serde(default)]
+        noise_std_nm: f64,
+    },
 }
 
 /// Sensor presets.

@@ -359,20 +359,27 @@ impl KalmanConfig {
 /// A sensor the Kalman filter fuses besides the main encoder (one measurement row).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FusedSensor {
-    /// An encoder on body `dof` (0 = the motor, `i` = mass `i`) reading its angle, rad.
+    /// An encoder on body `dof` (0 = the motor, `i` = mass `i`) reading `scale·θ_dof`, rad.
     Encoder {
         /// The body, 0..=n.
         dof: usize,
-        /// Its quantization and noise floor (a floor-quantized reading gets `q/2` added back).
+        /// Its quantization and noise floor, in the reading's units (a floor-quantized
+        /// reading gets `q/2` added back).
         noise: EncoderNoise,
+        /// The reading per unit of the model's angle (1; `1/G` for an encoder behind a
+        /// gear of total ratio `G` when the chain is referred to the motor).
+        scale: f64,
     },
     /// A torque transducer on link `link` (1-based; link `l` joins body `l-1` and `l`)
-    /// reading `τ_l = k_l (θ_{l-1} - θ_l) + B_l (θ̇_{l-1} - θ̇_l)`, N·m.
+    /// reading `scale·τ_l`, `τ_l = k_l (θ_{l-1} - θ_l) + B_l (θ̇_{l-1} - θ̇_l)`, N·m.
     LinkTorque {
         /// The link, 1..=n.
         link: usize,
         /// White reading noise, N·m RMS (> 0; its quantization included).
         noise_std: f64,
+        /// The reading per unit of the model's link torque (1; `G` for a link behind a
+        /// gear of total ratio `G` when the chain is referred to the motor).
+        scale: f64,
     },
 }
 
@@ -690,7 +697,8 @@ fn measurement_model(
     for (j, sensor) in config.extra_sensors.iter().enumerate() {
         let row = 1 + j;
         match *sensor {
-            FusedSensor::Encoder { dof, noise } => {
+            FusedSensor::Encoder { dof, noise, scale } => {
+                check("extra sensor scale", scale, true)?;
                 if dof > n {
                     return Err(invalid(
                         "extra encoder body",
@@ -699,9 +707,14 @@ fn measurement_model(
                     ));
                 }
                 check("extra encoder floor std", noise.floor_std, false)?;
-                cm[(row, dof)] = 1.0;
+                cm[(row, dof)] = scale;
             }
-            FusedSensor::LinkTorque { link, noise_std } => {
+            FusedSensor::LinkTorque {
+                link,
+                noise_std,
+                scale,
+            } => {
+                check("extra sensor scale", scale, true)?;
                 if link == 0 || link > n {
                     return Err(invalid(
                         "torque transducer link",
@@ -710,7 +723,7 @@ fn measurement_model(
                     ));
                 }
                 check("torque transducer noise std", noise_std, true)?;
-                let (k, b) = (c.stiffness[link - 1], c.damping[link - 1]);
+                let (k, b) = (scale * c.stiffness[link - 1], scale * c.damping[link - 1]);
                 cm[(row, link - 1)] = k;
                 cm[(row, link)] = -k;
                 cm[(row, v0 + link - 1)] = b;
@@ -1477,11 +1490,13 @@ impl KalmanEstimator {
     /// variation), the first pass with frequency 0. Measured on a step and a
     /// pulse torque (not periodic): the two passes agree within 0.1 % NRMSE. If
     /// the harmonic model cannot be built (its Riccati equation does not
-    /// converge), the first pass is kept too.
+    /// converge), the first pass is kept too. `extra`: the extra sensors' columns
+    /// (as [`KalmanEstimator::filter_with`]; `&[]` without them).
     pub fn filter_detecting_frequency(
         config: &KalmanConfig,
         report: &ActuatorReport,
         record: &[MeasuredSample],
+        extra: &[&[f64]],
         skip: usize,
     ) -> Result<(Vec<KalmanEstimate>, f64), KalmanError> {
         let torque_acceleration = match config.tuning.torque_model {
@@ -1503,7 +1518,7 @@ impl KalmanEstimator {
             };
             c
         };
-        let first = Self::new(with(0.0), report)?.filter(record);
+        let first = Self::new(with(0.0), report)?.filter_with(record, extra)?;
         let tau: Vec<f64> = first.iter().map(|e| e.external_torque).collect();
         let Some(w) = dominant_frequency(&tau, config.sample_period, skip) else {
             return Ok((first, 0.0));
@@ -1513,7 +1528,7 @@ impl KalmanEstimator {
         let Ok(mut harmonic) = Self::new(with(w), report) else {
             return Ok((first, 0.0));
         };
-        let second = harmonic.filter(record);
+        let second = harmonic.filter_with(record, extra)?;
         // Keep the harmonic pass only if it predicts the encoder better than the
         // constant-rate pass did (a torque that is not periodic: it does not).
         let ms = |e: &[KalmanEstimate]| -> f64 {
@@ -1901,15 +1916,20 @@ mod tests {
             });
             for (j, sensor) in extra.iter().enumerate() {
                 let reading = match *sensor {
-                    FusedSensor::Encoder { dof, noise } => {
+                    FusedSensor::Encoder { dof, noise, scale } => {
                         let q = noise.step();
-                        (x[dof] / q).floor() * q
+                        (scale * x[dof] / q).floor() * q
                     }
-                    FusedSensor::LinkTorque { link, noise_std } => {
+                    FusedSensor::LinkTorque {
+                        link,
+                        noise_std,
+                        scale,
+                    } => {
                         let c = &cfg.chain;
                         let v0 = 4;
-                        c.stiffness[link - 1] * (x[link - 1] - x[link])
-                            + c.damping[link - 1] * (x[v0 + link - 1] - x[v0 + link])
+                        scale
+                            * (c.stiffness[link - 1] * (x[link - 1] - x[link])
+                                + c.damping[link - 1] * (x[v0 + link - 1] - x[v0 + link]))
                             + noise_std * noise()
                     }
                 };
@@ -1945,11 +1965,30 @@ mod tests {
                 counts_per_rev: Some(counts),
                 ..EncoderNoise::default()
             },
+            scale: 1.0,
         };
         let transducer = FusedSensor::LinkTorque {
             link: 3,
             noise_std: 1e-3,
+            scale: 1.0,
         };
+        // Behind a 1:4 reduction: the encoder reads θ/4 (four times finer per model
+        // radian), the transducer 4τ (the torque in the slow shaft).
+        let geared_tip = FusedSensor::Encoder {
+            dof: 3,
+            noise: EncoderNoise {
+                counts_per_rev: Some(counts),
+                ..EncoderNoise::default()
+            },
+            scale: 0.25,
+        };
+        let geared_transducer = FusedSensor::LinkTorque {
+            link: 3,
+            noise_std: 4e-3,
+            scale: 4.0,
+        };
+        let (with_geared_tip, _) = fused_error(0, &[geared_tip], counts, false);
+        let (with_geared_link, _) = fused_error(0, &[geared_transducer], counts, false);
         let (motor, base) = fused_error(0, &[], counts, false);
         let (with_tip, _) = fused_error(0, &[tip], counts, false);
         let (with_link, _) = fused_error(0, &[transducer], counts, false);
@@ -1967,6 +2006,18 @@ mod tests {
         assert!(with_link < 0.7 * motor, "{with_link} vs {motor}");
         assert!(tip_alone < 0.16 * base, "{tip_alone} vs baseline {base}");
         assert!(with_tip_s < 0.7 * motor_s, "{with_tip_s} vs {motor_s}");
+        // A reading per model unit of 1/4 (or 4) is the same sensor, its noise scaled:
+        // the transducer's error is the ungeared one's, the encoder's (quantized at
+        // θ/4) the ungeared one's with a quarter of the steps.
+        eprintln!("geared: + tip {with_geared_tip:.3e}, + transducer {with_geared_link:.3e}");
+        assert!(
+            (with_geared_link / with_link - 1.0).abs() < 0.05,
+            "{with_geared_link} vs {with_link}"
+        );
+        assert!(
+            with_geared_tip < 0.9 * motor && with_geared_tip > with_tip,
+            "{with_geared_tip} vs {with_tip}, motor {motor}"
+        );
     }
 
     #[test]
@@ -1977,10 +2028,12 @@ mod tests {
             FusedSensor::Encoder {
                 dof: 3,
                 noise: EncoderNoise::default(),
+                scale: 1.0,
             },
             FusedSensor::LinkTorque {
                 link: 2,
                 noise_std: 1e-3,
+                scale: 1.0,
             },
         ];
         cfg.ground_stiffness = vec![0.0, 0.1, 0.0];
@@ -2033,18 +2086,22 @@ mod tests {
             FusedSensor::Encoder {
                 dof: 4,
                 noise: EncoderNoise::default(),
+                scale: 1.0,
             },
             FusedSensor::LinkTorque {
                 link: 0,
                 noise_std: 1e-3,
+                scale: 1.0,
             },
             FusedSensor::LinkTorque {
                 link: 4,
                 noise_std: 1e-3,
+                scale: 1.0,
             },
             FusedSensor::LinkTorque {
                 link: 1,
                 noise_std: 0.0,
+                scale: 1.0,
             },
         ] {
             cfg.extra_sensors = vec![bad];
@@ -2056,6 +2113,7 @@ mod tests {
         cfg.extra_sensors = vec![FusedSensor::LinkTorque {
             link: 1,
             noise_std: 1e-3,
+            scale: 1.0,
         }];
         let mut f = KalmanEstimator::new(cfg, &report).unwrap();
         let record = vec![MeasuredSample::default(); 10];
