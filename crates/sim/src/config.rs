@@ -366,6 +366,18 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
         non_negative(|| format!("chain.links[{i}].stiffness"), l.stiffness)?;
         non_negative(|| format!("chain.links[{i}].damping"), l.damping)?;
     }
+    gear_ratios(&c.chain)?;
+    if !c.chain.ground.is_empty() && c.chain.ground.len() != n {
+        return Err(SimError::LengthMismatch {
+            field: "chain.ground".into(),
+            expected: n,
+            got: c.chain.ground.len(),
+        });
+    }
+    for (i, g) in c.chain.ground.iter().enumerate() {
+        non_negative(|| format!("chain.ground[{i}].stiffness"), g.stiffness)?;
+        non_negative(|| format!("chain.ground[{i}].damping"), g.damping)?;
+    }
 
     positive(|| "timing.sample_period".into(), c.timing.sample_period)?;
     if c.timing.substeps == Substeps::Fixed(0) {
@@ -488,6 +500,22 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
             ),
         });
     }
+    if let EngineChoice::Rapier(_) = &c.engine {
+        if c.chain.is_geared() {
+            return Err(SimError::Invalid {
+                field: "chain.gear_ratios".into(),
+                reason: "the rapier engine models ungeared chains only; use the exact or substepped engine"
+                    .into(),
+            });
+        }
+        if c.chain.is_grounded() {
+            return Err(SimError::Invalid {
+                field: "chain.ground".into(),
+                reason: "the rapier engine models no spring or damper to ground; use the exact or substepped engine"
+                    .into(),
+            });
+        }
+    }
     if let EngineChoice::Rapier(r) = &c.engine
         && u64::from(r.substeps) > crate::engine::MAX_AUTO_SUBSTEPS
     {
@@ -521,10 +549,46 @@ pub const MAX_MASSES: usize = 100;
 /// matrix-exponential routines lose their meaning before they lose their precision).
 pub const MAX_RATE: f64 = 1e8;
 
+/// Refuse gear ratios that are not one per link, not finite or not > 0, or whose
+/// cumulative product makes a referred inertia ([`Chain::referred`]) unrepresentable.
+fn gear_ratios(chain: &Chain) -> Result<(), SimError> {
+    let n = chain.len();
+    if chain.gear_ratios.is_empty() {
+        return Ok(());
+    }
+    if chain.gear_ratios.len() != n {
+        return Err(SimError::LengthMismatch {
+            field: "chain.gear_ratios".into(),
+            expected: n,
+            got: chain.gear_ratios.len(),
+        });
+    }
+    for (l, &r) in chain.gear_ratios.iter().enumerate() {
+        positive(|| format!("chain.gear_ratios[{l}]"), r)?;
+    }
+    for (i, &g) in chain.cumulative_ratios().iter().enumerate() {
+        let referred = chain.inertias.get(i).map_or(1.0, |j| j / (g * g));
+        if !(g * g).is_finite() || !referred.is_normal() {
+            return Err(SimError::Invalid {
+                field: format!("chain.gear_ratios[{i}]"),
+                reason: format!(
+                    "the cumulative ratio G_{} = {g:e} refers mass {} to {referred:e} kg·m² on the motor side: not representable",
+                    i + 1,
+                    i + 1
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Refuse a plant whose fastest rate, bounded from above without an eigenvalue problem
-/// (each body's `√(Σk/J)` and `ΣB/J`, the current loop, Coulomb and cogging slopes), is
-/// not finite or above [`MAX_RATE`]: the field that sets it is named.
+/// (each body's `√(Σk/J)` and `ΣB/J` on the chain referred to the motor side, ground terms
+/// included, the current loop, Coulomb and cogging slopes), is not finite or above
+/// [`MAX_RATE`]: the field that sets it is named.
 pub fn rate_bound(a: &Actuator, chain: &Chain) -> Result<(), SimError> {
+    gear_ratios(chain)?;
+    let chain = &chain.referred();
     let n = chain.len();
     let link = |i: usize| chain.links.get(i);
     let mut worst = (0.0_f64, String::new());
@@ -550,6 +614,12 @@ pub fn rate_bound(a: &Actuator, chain: &Chain) -> Result<(), SimError> {
                 k += l.stiffness;
                 b += l.damping;
             }
+        }
+        if body > 0
+            && let Some(g) = chain.ground.get(body - 1)
+        {
+            k += g.stiffness;
+            b += g.damping;
         }
         if body == 0 {
             b += a.friction.viscous;

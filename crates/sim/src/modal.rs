@@ -7,6 +7,13 @@
 //! eigenvalues of `[[0, I], [-G K, -G B]]` are the flexible poles; complex
 //! pairs `λ = -ζ ω_n ± j ω_n √(1-ζ²)` are underdamped modes, real eigenvalues
 //! are overdamped (non-oscillating) poles and are reported apart.
+//!
+//! A geared chain is analysed referred to the motor side ([`Chain::referred`]; the
+//! frequencies are the physical ones). With ground terms ([`Chain::ground`]) the chain is
+//! written in absolute angles instead, `M θ̈ + B θ̇ + K θ = 0`, and only the motions that
+//! neither `K` nor `B` resists (each sub-chain with no ground term, turning as one) are
+//! removed exactly, by deflection coordinates within it; a chain with a ground stiffness
+//! on a mass connected to the motor has no rigid mode.
 
 use nalgebra::{DMatrix, SymmetricEigen};
 
@@ -58,7 +65,8 @@ impl Modes {
 }
 
 /// Modal analysis of `chain` driven by a free motor of inertia `motor_inertia`
-/// (kg·m²): no motor friction, no current loop, no contact.
+/// (kg·m²): no motor friction, no current loop, no contact; a geared chain referred to the
+/// motor side, ground terms included (module docs).
 ///
 /// Cost: a dense `2n × 2n` eigenvalue problem (O(n³)), done once; about
 /// 0.1 s for `n = 300`. Inputs are assumed validated (positive inertias,
@@ -70,6 +78,10 @@ pub fn modal_analysis(motor_inertia: f64, chain: &Chain) -> Modes {
             rigid_modes: 1,
             ..Modes::default()
         };
+    }
+    let chain = &chain.referred();
+    if chain.is_grounded() {
+        return grounded_analysis(motor_inertia, chain);
     }
     let mut inertia = Vec::with_capacity(n + 1);
     inertia.push(motor_inertia);
@@ -142,6 +154,159 @@ pub fn modal_analysis(motor_inertia: f64, chain: &Chain) -> Modes {
     // Each link with k = 0 leaves a sub-chain free to drift: one more rigid mode.
     modes.rigid_modes += undamped.iter().filter(|&&w| w <= zero_tol).count();
     modes.undamped_frequencies = undamped.into_iter().filter(|&w| w > zero_tol).collect();
+    modes
+        .flexible
+        .sort_by(|x, y| x.natural_frequency.total_cmp(&y.natural_frequency));
+    modes.overdamped.sort_by(f64::total_cmp);
+    modes
+}
+
+/// [`modal_analysis`] of a (referred, gearless) chain with ground terms, in absolute angles.
+fn grounded_analysis(motor_inertia: f64, chain: &Chain) -> Modes {
+    let n = chain.len();
+    let nd = n + 1;
+    let mut inertia = Vec::with_capacity(nd);
+    inertia.push(motor_inertia);
+    inertia.extend_from_slice(&chain.inertias);
+    let ground = |j: usize| {
+        (j > 0)
+            .then(|| chain.ground.get(j - 1))
+            .flatten()
+            .copied()
+            .unwrap_or_default()
+    };
+    // K and B, (n+1) × (n+1) tridiagonal: links between dof l and l+1, ground on the diagonal.
+    let mut k: DMatrix<f64> = DMatrix::zeros(nd, nd);
+    let mut b: DMatrix<f64> = DMatrix::zeros(nd, nd);
+    for (l, link) in chain.links.iter().enumerate().take(n) {
+        for (m, v) in [(&mut k, link.stiffness), (&mut b, link.damping)] {
+            m[(l, l)] += v;
+            m[(l + 1, l + 1)] += v;
+            m[(l, l + 1)] -= v;
+            m[(l + 1, l)] -= v;
+        }
+    }
+    for j in 1..nd {
+        k[(j, j)] += ground(j).stiffness;
+        b[(j, j)] += ground(j).damping;
+    }
+
+    // Undamped: eigenvalues of M^-1/2 K M^-1/2; its zeros are the rigid modes.
+    let s = DMatrix::from_fn(nd, nd, |r, c| {
+        k[(r, c)] / (inertia[r].sqrt() * inertia[c].sqrt())
+    });
+    let Some(sym) = SymmetricEigen::try_new(s, f64::EPSILON, MAX_EIGEN_ITERATIONS) else {
+        return Modes::default();
+    };
+    let mut undamped: Vec<f64> = sym
+        .eigenvalues
+        .iter()
+        .map(|&w2| w2.max(0.0).sqrt())
+        .collect();
+    undamped.sort_by(f64::total_cmp);
+    let scale = undamped
+        .last()
+        .copied()
+        .unwrap_or(0.0)
+        .max((0..nd).map(|j| b[(j, j)] / inertia[j]).fold(0.0, f64::max));
+    let zero_tol = 1e-9 * scale;
+
+    // The motions neither K nor B resists: each sub-chain joined by links with k or B > 0
+    // and without any ground term turns freely as one (a double, defective zero eigenvalue).
+    // They are removed exactly: p = R θ with R the deflections inside each free sub-chain
+    // and the angle of every other dof, θ = S p + (free motions) with R S = I; then
+    // p̈ = -R M⁻¹ (K S p + B S ṗ).
+    let joined = |l: usize| {
+        chain
+            .links
+            .get(l)
+            .is_some_and(|x| x.stiffness > 0.0 || x.damping > 0.0)
+    };
+    let mut segments: Vec<(usize, usize)> = Vec::new(); // [start, end] dofs
+    let mut start = 0;
+    for j in 0..nd {
+        if j + 1 == nd || !joined(j) {
+            segments.push((start, j));
+            start = j + 1;
+        }
+    }
+    let mut r_rows: Vec<Vec<(usize, f64)>> = Vec::new();
+    let mut s_cols: Vec<Vec<(usize, f64)>> = Vec::new();
+    for &(a, e) in &segments {
+        let free = (a..=e).all(|j| {
+            let g = ground(j);
+            g.stiffness == 0.0 && g.damping == 0.0
+        });
+        if free {
+            for j in a..e {
+                r_rows.push(vec![(j, 1.0), (j + 1, -1.0)]);
+                s_cols.push((a..=j).map(|i| (i, 1.0)).collect());
+            }
+        } else {
+            for j in a..=e {
+                r_rows.push(vec![(j, 1.0)]);
+                s_cols.push(vec![(j, 1.0)]);
+            }
+        }
+    }
+    let m = r_rows.len();
+    let mut rmi = DMatrix::zeros(m, nd); // R M⁻¹
+    for (row, entries) in r_rows.iter().enumerate() {
+        for &(j, v) in entries {
+            rmi[(row, j)] = v / inertia[j];
+        }
+    }
+    let mut sm = DMatrix::zeros(nd, m);
+    for (col, entries) in s_cols.iter().enumerate() {
+        for &(j, v) in entries {
+            sm[(j, col)] = v;
+        }
+    }
+    let ks = &rmi * &k * &sm;
+    let bs = &rmi * &b * &sm;
+    let mut a = DMatrix::zeros(2 * m, 2 * m);
+    for r in 0..m {
+        a[(r, m + r)] = 1.0;
+        for c in 0..m {
+            a[(m + r, c)] = -ks[(r, c)];
+            a[(m + r, m + c)] = -bs[(r, c)];
+        }
+    }
+    let mut modes = classify(&bounded_eigenvalues(a), zero_tol);
+    // Zero frequencies, counted exactly: one per sub-chain joined by stiff links (k > 0)
+    // without a ground stiffness (the eigenvalue problem puts them near √ε of the fastest).
+    let stiff = |l: usize| chain.links.get(l).is_some_and(|x| x.stiffness > 0.0);
+    let mut rigid = 0;
+    let mut free = true;
+    for j in 0..nd {
+        free &= ground(j).stiffness == 0.0;
+        if j + 1 == nd || !stiff(j) {
+            rigid += usize::from(free);
+            free = true;
+        }
+    }
+    modes.rigid_modes = rigid;
+    modes.undamped_frequencies = undamped.into_iter().skip(rigid).collect();
+    modes
+}
+
+/// Flexible modes and overdamped poles of the eigenvalues `eig` (zeros dropped), sorted.
+fn classify(eig: &[nalgebra::Complex<f64>], zero_tol: f64) -> Modes {
+    let mut modes = Modes::default();
+    for l in eig {
+        let mag = l.norm();
+        if mag <= zero_tol {
+            // a rigid (zero) pole: counted from the undamped problem
+        } else if l.im.abs() <= 1e-12 * mag {
+            modes.overdamped.push(-l.re);
+        } else if l.im > 0.0 {
+            modes.flexible.push(Mode {
+                natural_frequency: mag,
+                damping_ratio: -l.re / mag,
+                damped_frequency: l.im,
+            });
+        }
+    }
     modes
         .flexible
         .sort_by(|x, y| x.natural_frequency.total_cmp(&y.natural_frequency));

@@ -66,7 +66,30 @@ pub struct Actuator {
     pub friction: Friction,
     /// Bandwidth of a first-order current loop, rad/s: the true current obeys
     /// `di/dt = ω_c (i_cmd - i)`. `None` (default): the current equals the command.
+    /// With [`ActuatorInput::Torque`] it is the drive's torque loop (`i` is then a torque).
     pub current_loop_bandwidth: Option<f64>,
+    /// What the input signal commands. Default: [`ActuatorInput::Current`].
+    pub input: ActuatorInput,
+}
+
+/// What the input signal ([`crate::SimConfig::input`]) commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ActuatorInput {
+    /// The motor current, A (default): mean torque `k_t i` with `k_t` =
+    /// [`Actuator::torque_constant`].
+    #[default]
+    Current,
+    /// The motor torque, N·m: the drive closes its own torque loop, so the mean torque
+    /// constant is exactly 1 N·m per unit ([`Actuator::torque_constant`] is not used) and
+    /// every "current" of the simulator is a torque in N·m: the command and the true
+    /// current of [`crate::Truth`], [`crate::Measured::current`] (the drive's torque reading,
+    /// same offset/noise/ADC model with [`Sensors`]' values read in N·m),
+    /// [`InitialState::current`](crate::InitialState::current). Ripple is still relative
+    /// to the mean torque, cogging still adds to it, and a current loop
+    /// ([`Actuator::current_loop_bandwidth`]) is then the torque loop's first-order lag.
+    /// The truth's disturbance split uses `k_t = 1`: set
+    /// [`NominalActuator::torque_constant`] to 1 for a model that knows it.
+    Torque,
 }
 
 impl Actuator {
@@ -83,6 +106,16 @@ impl Actuator {
                 ..Friction::default()
             },
             current_loop_bandwidth: None,
+            input: ActuatorInput::Current,
+        }
+    }
+
+    /// The mean torque constant in effect, N·m per unit of input: [`Actuator::torque_constant`]
+    /// for a current input, 1 for a torque input.
+    pub fn effective_torque_constant(&self) -> f64 {
+        match self.input {
+            ActuatorInput::Current => self.torque_constant,
+            ActuatorInput::Torque => 1.0,
         }
     }
 
@@ -102,22 +135,115 @@ pub struct Link {
     pub damping: f64,
 }
 
+/// A spring and damper from one mass to the fixed frame: torque `-(k_g θ_i + c_g θ̇_i)` on mass `i`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Ground {
+    /// Stiffness to the fixed frame `k_g`, N·m/rad (finite, ≥ 0). Default: 0.
+    pub stiffness: f64,
+    /// Damping to the fixed frame `c_g`, N·m·s/rad (finite, ≥ 0). Default: 0.
+    pub damping: f64,
+}
+
 /// The driven chain: `n ≥ 0` lumped inertias, `links[i]` joining mass `i` (0 = motor) to mass `i+1`.
 ///
 /// `n = 0` is the unloaded actuator.
+///
+/// **Gears.** Link `l` (1-based) may carry an ideal gear of ratio `r_l`
+/// ([`Chain::gear_ratios`]) between mass `l-1` and its spring: the spring's input end turns at
+/// `θ_{l-1} / r_l` (`r > 1` a reduction), so the link torque is
+/// `τ_l = k_l (θ_{l-1}/r_l - θ_l) + B_l (θ̇_{l-1}/r_l - θ̇_l)` and mass `l-1` feels
+/// `τ_l / r_l`. Every value (inertias, stiffness, damping, ground terms) is the physical one
+/// on its own side. The simulator refers the chain to the motor ([`Chain::referred`],
+/// cumulative ratio `G_i` = [`Chain::cumulative_ratios`]) and reports everything back in
+/// each body's own units.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Chain {
     /// Inertia of each mass `J_1..J_n`, kg·m² (> 0).
     pub inertias: Vec<f64>,
     /// One link per mass: `links[i]` joins mass `i` (0 = motor) to mass `i+1`.
     pub links: Vec<Link>,
+    /// Gear ratio of each link, dimensionless: empty (default) = every ratio 1; else one per
+    /// link (`gear_ratios[i]` on `links[i]`), each finite and > 0 (`r > 1`: a reduction).
+    pub gear_ratios: Vec<f64>,
+    /// A spring-damper from each mass to the fixed frame: empty (default) = none; else one per
+    /// mass (`ground[i]` on mass `i+1`).
+    pub ground: Vec<Ground>,
 }
 
 impl Chain {
     /// A chain with the same stiffness `k` (N·m/rad) and damping `b` (N·m·s/rad) on every link.
     pub fn uniform(inertias: Vec<f64>, stiffness: f64, damping: f64) -> Self {
         let links = vec![Link { stiffness, damping }; inertias.len()];
-        Self { inertias, links }
+        Self {
+            inertias,
+            links,
+            ..Self::default()
+        }
+    }
+
+    /// Cumulative gear ratios `G_1..G_n` (`G_i = Π_{l≤i} r_l`, multiplied from `r_1` on;
+    /// `G_0 = 1` for the motor is not included): all 1 without gears. A missing ratio counts
+    /// as 1.
+    pub fn cumulative_ratios(&self) -> Vec<f64> {
+        let mut g = 1.0;
+        (0..self.len())
+            .map(|l| {
+                if let Some(r) = self.gear_ratios.get(l) {
+                    g *= r;
+                }
+                g
+            })
+            .collect()
+    }
+
+    /// True when some gear ratio is not 1.
+    pub fn is_geared(&self) -> bool {
+        self.gear_ratios.iter().any(|&r| r != 1.0)
+    }
+
+    /// True when some mass has a non-zero ground stiffness or damping.
+    pub fn is_grounded(&self) -> bool {
+        self.ground
+            .iter()
+            .any(|g| g.stiffness != 0.0 || g.damping != 0.0)
+    }
+
+    /// The equivalent gearless chain, referred to the motor side: coordinates
+    /// `θ'_i = G_i θ_i`, inertias `J_i / G_i²`, link stiffness and damping `k_l / G_l²`,
+    /// `B_l / G_l²`, ground terms `k_g / G_i²`, `c_g / G_i²` (empty when `self.ground` is);
+    /// `gear_ratios` empty. A torque `τ` on mass `i` enters it as `τ / G_i`; its link torque
+    /// `τ'_l` is the physical one over `G_l`. Without gears it is `self` value for value.
+    pub fn referred(&self) -> Chain {
+        let g = self.cumulative_ratios();
+        // Robust to unvalidated lengths: an entry without a ratio is ungeared.
+        let sq = |i: usize| g.get(i).map_or(1.0, |x| x * x);
+        Chain {
+            inertias: self
+                .inertias
+                .iter()
+                .enumerate()
+                .map(|(i, j)| j / sq(i))
+                .collect(),
+            links: self
+                .links
+                .iter()
+                .enumerate()
+                .map(|(l, k)| Link {
+                    stiffness: k.stiffness / sq(l),
+                    damping: k.damping / sq(l),
+                })
+                .collect(),
+            gear_ratios: Vec::new(),
+            ground: self
+                .ground
+                .iter()
+                .enumerate()
+                .map(|(i, gr)| Ground {
+                    stiffness: gr.stiffness / sq(i),
+                    damping: gr.damping / sq(i),
+                })
+                .collect(),
+        }
     }
 
     /// Number of masses `n` (the motor not counted).

@@ -5,6 +5,11 @@
 //! `x[N..2N]` the velocities (rad/s) and `x[2N]` the true motor current (A).
 //! Without a current loop `x[2N]` is not integrated: it is set to the command
 //! at each sample.
+//!
+//! With gears the state is the chain referred to the motor ([`crate::Chain::referred`]):
+//! `x[i] = θ'_i = G_i θ_i`, and the signal torques the engines take are referred too
+//! (`τ / G_i`). [`Plant::truth`] takes the physical signal torques and reports every
+//! quantity in its body's own units.
 
 use crate::config::{ContactStop, ExternalTorque, SimConfig, StopSide};
 use crate::params::Harmonic;
@@ -23,16 +28,31 @@ pub(crate) struct Contact {
 }
 
 impl Contact {
-    pub(crate) fn new(stop: &ContactStop, masses: usize) -> Self {
+    /// The stop referred to the motor side: on dof `i` with cumulative ratio `G_i`
+    /// (`ratios[i]`), angle `G_i θ_stop`, stiffness `k / G_i²`, damping `c / G_i²`. The
+    /// penetration scales by `G_i > 0`, so the stop engages and pushes exactly when the
+    /// physical one does, with the physical torque over `G_i`.
+    pub(crate) fn new(stop: &ContactStop, masses: usize, ratios: &[f64]) -> Self {
+        let dof = stop.mass.unwrap_or(masses);
+        let g = ratios[dof];
+        let (angle, stiffness, damping) = if g == 1.0 {
+            (stop.angle, stop.stiffness, stop.damping)
+        } else {
+            (
+                g * stop.angle,
+                stop.stiffness / (g * g),
+                stop.damping / (g * g),
+            )
+        };
         Self {
-            dof: stop.mass.unwrap_or(masses),
-            angle: stop.angle,
+            dof,
+            angle,
             sign: match stop.side {
                 StopSide::Positive => 1.0,
                 StopSide::Negative => -1.0,
             },
-            stiffness: stop.stiffness,
-            damping: stop.damping,
+            stiffness,
+            damping,
         }
     }
 
@@ -54,12 +74,20 @@ impl Contact {
 pub(crate) struct Plant {
     /// Number of masses `n`.
     pub n: usize,
-    /// `J_m, J_1..J_n`.
+    /// `J_m, J_1..J_n`, referred to the motor side (`J_i / G_i²`).
     pub inertia: Vec<f64>,
     pub inv_inertia: Vec<f64>,
-    /// Link `l` (0-based) joins dof `l` and `l + 1`.
+    /// Link `l` (0-based) joins dof `l` and `l + 1`; referred (`k / G²`, `B / G²`).
     pub stiffness: Vec<f64>,
     pub damping: Vec<f64>,
+    /// Cumulative gear ratio of each dof, `G_0 = 1, G_1..G_n`.
+    pub ratios: Vec<f64>,
+    /// True when some `G_i ≠ 1` (the truth is then converted back to physical units).
+    pub geared: bool,
+    /// Referred ground stiffness and damping per dof (`[0]`, the motor, is 0); empty
+    /// without ground terms.
+    pub ground_stiffness: Vec<f64>,
+    pub ground_damping: Vec<f64>,
     pub torque_constant: f64,
     pub pole_pairs: f64,
     pub ripple: Vec<Harmonic>,
@@ -78,27 +106,48 @@ pub(crate) struct Plant {
 
 impl Plant {
     pub(crate) fn new(c: &SimConfig) -> Self {
-        let n = c.chain.len();
+        let chain = c.chain.referred();
+        let n = chain.len();
+        let mut ratios = Vec::with_capacity(n + 1);
+        ratios.push(1.0);
+        ratios.extend(c.chain.cumulative_ratios());
+        let geared = ratios.iter().any(|&g| g != 1.0);
         let mut inertia = Vec::with_capacity(n + 1);
         inertia.push(c.actuator.inertia);
-        inertia.extend_from_slice(&c.chain.inertias);
+        inertia.extend_from_slice(&chain.inertias);
         let inv_inertia = inertia.iter().map(|j| 1.0 / j).collect();
         let contacts = c
             .external
             .iter()
             .filter_map(|e| match e {
-                ExternalTorque::ContactStop(s) => Some(Contact::new(s, n)),
+                ExternalTorque::ContactStop(s) => Some(Contact::new(s, n, &ratios)),
                 ExternalTorque::Signal { .. } => None,
             })
             .collect();
+        let (ground_stiffness, ground_damping) = if c.chain.is_grounded() {
+            (
+                std::iter::once(0.0)
+                    .chain(chain.ground.iter().map(|g| g.stiffness))
+                    .collect(),
+                std::iter::once(0.0)
+                    .chain(chain.ground.iter().map(|g| g.damping))
+                    .collect(),
+            )
+        } else {
+            (Vec::new(), Vec::new())
+        };
         let a = &c.actuator;
         Self {
             n,
             inertia,
             inv_inertia,
-            stiffness: c.chain.links.iter().map(|l| l.stiffness).collect(),
-            damping: c.chain.links.iter().map(|l| l.damping).collect(),
-            torque_constant: a.torque_constant,
+            stiffness: chain.links.iter().map(|l| l.stiffness).collect(),
+            damping: chain.links.iter().map(|l| l.damping).collect(),
+            ratios,
+            geared,
+            ground_stiffness,
+            ground_damping,
+            torque_constant: a.effective_torque_constant(),
             pole_pairs: f64::from(a.pole_pairs),
             ripple: a.ripple.clone(),
             cogging: a.cogging.clone(),
@@ -217,13 +266,18 @@ impl Plant {
             0.0
         };
         acc[0] = (self.motor_torque(i, x[0]) - self.friction(x[nd]) - tau) * self.inv_inertia[0];
+        let grounded = !self.ground_stiffness.is_empty();
         for j in 1..nd {
             let next = if j < self.n {
                 self.link_torque(x, j)
             } else {
                 0.0
             };
-            acc[j] = (tau - next + ext[j]) * self.inv_inertia[j];
+            acc[j] = if grounded {
+                (tau - next + ext[j] + self.ground_torque(x, j)) * self.inv_inertia[j]
+            } else {
+                (tau - next + ext[j]) * self.inv_inertia[j]
+            };
             tau = next;
         }
         for c in &self.contacts {
@@ -235,8 +289,19 @@ impl Plant {
         };
     }
 
-    /// Fills the ground truth at state `x` (sample `t_k`) with command `u_k`
-    /// and held signal torques `ext`. O(n), no allocation.
+    /// Ground torque on dof `j` (referred), N·m; 0 without ground terms.
+    #[inline]
+    fn ground_torque(&self, x: &[f64], j: usize) -> f64 {
+        if self.ground_stiffness.is_empty() {
+            0.0
+        } else {
+            -(self.ground_stiffness[j] * x[j] + self.ground_damping[j] * x[self.dofs() + j])
+        }
+    }
+
+    /// Fills the ground truth at state `x` (sample `t_k`, referred coordinates) with
+    /// command `u_k` and held signal torques `ext` (physical, N·m on each body). Every
+    /// reported quantity is in its body's own physical units. O(n), no allocation.
     pub(crate) fn truth(&self, x: &[f64], u: f64, ext: &[f64], t: &mut Truth) {
         let nd = self.dofs();
         let n = self.n;
@@ -245,12 +310,19 @@ impl Plant {
         t.motor_velocity = x[nd];
         t.current_command = u;
         t.current = i;
+        // Referred first (the equations of motion), converted back below when geared.
         t.angles.copy_from_slice(&x[1..nd]);
         t.velocities.copy_from_slice(&x[nd + 1..2 * nd]);
         for l in 0..n {
             t.link_torques[l] = self.link_torque(x, l);
         }
-        t.external_torques.copy_from_slice(&ext[1..nd]);
+        if self.geared {
+            for j in 1..nd {
+                t.external_torques[j - 1] = ext[j] / self.ratios[j];
+            }
+        } else {
+            t.external_torques.copy_from_slice(&ext[1..nd]);
+        }
         for c in &self.contacts {
             t.external_torques[c.dof - 1] += c.torque(x[c.dof], x[nd + c.dof]);
         }
@@ -272,10 +344,38 @@ impl Plant {
         let acc_m = (motor_torque - friction - t.reflected_torque) * self.inv_inertia[0];
         t.motor_torque = motor_torque;
         t.motor_acceleration = acc_m;
-        for j in 1..nd {
-            let next = if j < n { t.link_torques[j] } else { 0.0 };
-            t.accelerations[j - 1] =
-                (t.link_torques[j - 1] - next + t.external_torques[j - 1]) * self.inv_inertia[j];
+        if self.ground_stiffness.is_empty() {
+            for j in 1..nd {
+                let next = if j < n { t.link_torques[j] } else { 0.0 };
+                t.accelerations[j - 1] = (t.link_torques[j - 1] - next + t.external_torques[j - 1])
+                    * self.inv_inertia[j];
+            }
+            t.ground_torques.fill(0.0);
+        } else {
+            for j in 1..nd {
+                let next = if j < n { t.link_torques[j] } else { 0.0 };
+                let ground = self.ground_torque(x, j);
+                t.ground_torques[j - 1] = ground;
+                t.accelerations[j - 1] =
+                    (t.link_torques[j - 1] - next + t.external_torques[j - 1] + ground)
+                        * self.inv_inertia[j];
+            }
+        }
+        if self.geared {
+            // Physical units: θ_i = θ'_i / G_i, τ_l = G_l τ'_l, a torque on mass i = G_i τ'.
+            for j in 1..nd {
+                let g = self.ratios[j];
+                t.angles[j - 1] /= g;
+                t.velocities[j - 1] /= g;
+                t.accelerations[j - 1] /= g;
+                t.link_torques[j - 1] *= g;
+                t.ground_torques[j - 1] *= g;
+            }
+            t.external_torques.copy_from_slice(&ext[1..nd]);
+            for c in &self.contacts {
+                t.external_torques[c.dof - 1] +=
+                    self.ratios[c.dof] * c.torque(x[c.dof], x[nd + c.dof]);
+            }
         }
 
         let a = &mut t.actuator;

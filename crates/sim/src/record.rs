@@ -65,6 +65,8 @@ pub struct TruthRecord {
     pub reflected_torque: Vec<f64>,
     /// External torque on each mass, N·m, `[mass][sample]`.
     pub external_torques: Vec<Vec<f64>>,
+    /// Ground torque on each mass, N·m, `[mass][sample]` (zeros without ground terms).
+    pub ground_torques: Vec<Vec<f64>>,
     /// Motor torque `τ_m`, N·m.
     pub motor_torque: Vec<f64>,
     /// Actuator disturbance parts.
@@ -116,6 +118,7 @@ impl Record {
                 link_torques: per_mass(masses, capacity),
                 reflected_torque: v(),
                 external_torques: per_mass(masses, capacity),
+                ground_torques: per_mass(masses, capacity),
                 motor_torque: v(),
                 actuator: ActuatorRecord {
                     inertia_mismatch: v(),
@@ -183,6 +186,7 @@ impl Record {
             t.accelerations[i].push(st.accelerations[i]);
             t.link_torques[i].push(st.link_torques[i]);
             t.external_torques[i].push(st.external_torques[i]);
+            t.ground_torques[i].push(st.ground_torques[i]);
         }
         t.reflected_torque.push(st.reflected_torque);
         t.motor_torque.push(st.motor_torque);

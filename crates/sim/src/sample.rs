@@ -29,6 +29,11 @@ pub struct Measured {
 }
 
 /// Ground truth at one control sample. Vectors have one entry per mass (`n`).
+///
+/// Every quantity is in the physical units of its own body, gears or not
+/// ([`crate::Chain::gear_ratios`]): a mass's angle, velocity and acceleration are its own
+/// (not referred to the motor), a link torque is the torque in the physical spring, an
+/// external or ground torque is the one acting on that mass.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Truth {
     /// Motor angle `θ_m`, rad.
@@ -47,12 +52,18 @@ pub struct Truth {
     pub velocities: Vec<f64>,
     /// Accelerations, rad/s².
     pub accelerations: Vec<f64>,
-    /// Link torques `τ_1..τ_n`, N·m: `τ_i = k_i (θ_{i-1} - θ_i) + B_i (θ̇_{i-1} - θ̇_i)`.
+    /// Link torques `τ_1..τ_n`, N·m: `τ_i = k_i (θ_{i-1} - θ_i) + B_i (θ̇_{i-1} - θ̇_i)`;
+    /// with a gear of ratio `r_i` on link `i`, `τ_i = k_i (θ_{i-1}/r_i - θ_i) + B_i (θ̇_{i-1}/r_i - θ̇_i)`
+    /// (the torque in the physical spring).
     pub link_torques: Vec<f64>,
-    /// Reflected torque `τ_ref = τ_1` (0 for `n = 0`), N·m.
+    /// Reflected torque: the load torque on the motor, `τ_ref = τ_1 / r_1` (`= τ_1` without a
+    /// gear on link 1; 0 for `n = 0`), N·m.
     pub reflected_torque: f64,
-    /// External torque on each mass, N·m.
+    /// External torque on each mass (signals and contact stops), N·m.
     pub external_torques: Vec<f64>,
+    /// Torque of each mass's ground spring-damper ([`crate::Chain::ground`]),
+    /// `-(k_g θ_i + c_g θ̇_i)`, N·m; 0 without ground terms.
+    pub ground_torques: Vec<f64>,
     /// Electromagnetic motor torque `τ_m` (mean + ripple + cogging), N·m.
     pub motor_torque: f64,
     /// Parts of the actuator disturbance, N·m.

@@ -35,8 +35,12 @@ pub struct Simulator {
     fastest_rate: f64,
     initial_state: Vec<f64>,
     state: Vec<f64>,
-    /// Held signal torque per degree of freedom (index 0, the motor, stays 0).
+    /// Held signal torque per degree of freedom (index 0, the motor, stays 0), physical N·m.
     ext: Vec<f64>,
+    /// The same referred to the motor side (`τ / G_i`), what the engines take (geared chains).
+    ext_referred: Vec<f64>,
+    /// Engine-environment torques of the sample, referred (engines with an environment).
+    env: Vec<f64>,
     /// Signal plus engine-environment torques of the sample (engines with an environment).
     ext_truth: Vec<f64>,
     /// The state at `t_k`, kept while an engine with an environment advances.
@@ -121,11 +125,18 @@ impl Simulator {
         let init = &config.initial;
         initial_state[0] = init.motor_angle;
         initial_state[nd] = init.motor_velocity;
+        // Physical initial angles and velocities, referred: θ'_i = G_i θ_i.
         if !init.angles.is_empty() {
             initial_state[1..nd].copy_from_slice(&init.angles);
         }
         if !init.velocities.is_empty() {
             initial_state[nd + 1..2 * nd].copy_from_slice(&init.velocities);
+        }
+        if plant.geared {
+            for j in 1..nd {
+                initial_state[j] *= plant.ratios[j];
+                initial_state[nd + j] *= plant.ratios[j];
+            }
         }
         initial_state[2 * nd] = init.current;
 
@@ -135,6 +146,7 @@ impl Simulator {
             accelerations: vec![0.0; n],
             link_torques: vec![0.0; n],
             external_torques: vec![0.0; n],
+            ground_torques: vec![0.0; n],
             ..Truth::default()
         };
         let mut sim = Self {
@@ -155,6 +167,8 @@ impl Simulator {
             state: initial_state.clone(),
             initial_state,
             ext: vec![0.0; nd],
+            ext_referred: vec![0.0; nd],
+            env: vec![0.0; nd],
             ext_truth: vec![0.0; nd],
             previous: vec![0.0; plant_state_len],
             index: 0,
@@ -175,19 +189,40 @@ impl Simulator {
         if self.plant.current_loop.is_none() {
             self.state[2 * nd] = u;
         }
+        // The engines integrate the referred chain: signal torques τ / G_i.
+        let geared = self.plant.geared;
+        if geared {
+            for (j, (r, e)) in self.ext_referred.iter_mut().zip(&self.ext).enumerate() {
+                *r = e / self.plant.ratios[j];
+            }
+        }
+        let ext = if geared {
+            &self.ext_referred
+        } else {
+            &self.ext
+        };
         if self.engine.has_environment() {
             // The environment's torque over [t_k, t_{k+1}) is known only once the engine has
             // advanced: advance first, then fill the truth at t_k with it (like a held signal).
             self.previous.copy_from_slice(&self.state);
-            self.engine.advance(&mut self.state, u, &self.ext);
+            self.engine.advance(&mut self.state, u, ext);
             self.ext_truth.copy_from_slice(&self.ext);
-            self.engine.environment_torques(&mut self.ext_truth);
+            if geared {
+                // Referred environment torques, back to each body's own units.
+                self.env.fill(0.0);
+                self.engine.environment_torques(&mut self.env);
+                for (j, (t, e)) in self.ext_truth.iter_mut().zip(&self.env).enumerate() {
+                    *t += self.plant.ratios[j] * e;
+                }
+            } else {
+                self.engine.environment_torques(&mut self.ext_truth);
+            }
             self.plant
                 .truth(&self.previous, u, &self.ext_truth, &mut self.sample.truth);
         } else {
             self.plant
                 .truth(&self.state, u, &self.ext, &mut self.sample.truth);
-            self.engine.advance(&mut self.state, u, &self.ext);
+            self.engine.advance(&mut self.state, u, ext);
         }
         let t = &self.sample.truth;
         let (angle, velocity) = match self.config.sensors.encoder_dof {
@@ -229,7 +264,8 @@ impl Simulator {
         self.index = 0;
     }
 
-    /// The modes of the chain driven by the free true motor (see [`modal_analysis`]).
+    /// The modes of the chain driven by the free true motor (see [`modal_analysis`]: the
+    /// chain referred to the motor side, ground terms included; physical frequencies).
     pub fn modes(&self) -> &Modes {
         &self.modes
     }

@@ -114,6 +114,7 @@ proptest! {
         let chain = Chain {
             inertias: js.clone(),
             links: ks.iter().map(|&k| flexsense_sim::Link { stiffness: k, damping: 0.0 }).collect(),
+            ..Chain::default()
         };
         let mut c = SimConfig::new(chain, Signal::Constant(0.0));
         c.actuator.inertia = jm;
