@@ -22,6 +22,8 @@ pub enum StopSide {
 /// `-1` for [`StopSide::Negative`]), the torque on the mass is
 /// `τ = -s max(0, k p + c ṗ)` while `p > 0`, and `0` otherwise: the stop pushes,
 /// it never pulls (the damper cannot glue the mass to the stop).
+/// Angle, stiffness and damping are the mass's own (physical); on a geared chain the
+/// simulator refers them (`G θ_stop`, `k / G²`, `c / G²`), which keeps the same engagement.
 /// The torque is a function of the state, so it acts *within* each sample
 /// (it is not held over the sample like signal torques) and the plant is
 /// integrated by the substepped engine.
@@ -59,7 +61,7 @@ pub enum ExternalTorque {
     Signal {
         /// The mass, 1-based (`1..=n`).
         mass: usize,
-        /// The torque, N·m.
+        /// The torque on the mass itself, N·m (physical, gears or not).
         signal: Signal,
     },
     /// A compliant end stop (state-dependent torque).
@@ -73,11 +75,13 @@ pub struct InitialState {
     pub motor_angle: f64,
     /// Motor velocity `θ̇_m(0)`, rad/s. Default: 0.
     pub motor_velocity: f64,
-    /// Angles `θ_1..θ_n` at `t = 0`, rad; empty (default) or `n` entries.
+    /// Angles `θ_1..θ_n` at `t = 0`, rad, each mass's own (physical, gears or not); empty
+    /// (default) or `n` entries.
     pub angles: Vec<f64>,
-    /// Velocities at `t = 0`, rad/s; empty (default) or `n` entries.
+    /// Velocities at `t = 0`, rad/s, each mass's own; empty (default) or `n` entries.
     pub velocities: Vec<f64>,
-    /// True motor current at `t = 0`, A; used only with a current loop. Default: 0.
+    /// True motor current at `t = 0`, A (N·m with a torque input); used only with a current
+    /// loop. Default: 0.
     pub current: f64,
 }
 
@@ -220,7 +224,9 @@ pub struct SimConfig {
     pub sensors: Sensors,
     /// Sample period and substeps.
     pub timing: Timing,
-    /// Current command `u`, A, sampled at `t_k` and held over the sample.
+    /// Current command `u`, A (a torque command, N·m, with
+    /// [`ActuatorInput::Torque`](crate::ActuatorInput::Torque)), sampled at `t_k` and held
+    /// over the sample.
     pub input: Signal,
     /// External torques (signals and contact stops). Default: none.
     pub external: Vec<ExternalTorque>,

@@ -5,6 +5,10 @@
 //! (index 0 is the motor), `x[0..N]` are the angles `θ_m, θ_1..θ_n` (rad),
 //! `x[N..2N]` the velocities (rad/s), `x[2N]` the true motor current (A; only
 //! integrated with a current loop, otherwise set to the command each sample).
+//! With gears the engines integrate the chain referred to the motor side
+//! ([`crate::Chain::referred`]): `x[i] = G_i θ_i`, and the signal torques they take are
+//! `τ / G_i`; the simulator converts to and from physical units. Ground terms
+//! ([`crate::Chain::ground`]) are part of the linear plant of every engine.
 //!
 //! - [`ExactEngine`]: linear plant only. `x_{k+1} = Φ x_k + Γ w_k` with
 //!   `Φ = e^{A dt}`, `Γ = ∫_0^dt e^{As} ds B`, computed once from the matrix
@@ -139,7 +143,8 @@ pub trait Engine: std::fmt::Debug + Send {
     fn kind(&self) -> EngineKind;
     /// Integrates `state` (layout in the module docs) from `t_k` to `t_{k+1}`
     /// with current command `command` (A) and signal torques `external`
-    /// (N·m, one per degree of freedom, `external[0]` = motor = 0) held constant.
+    /// (N·m referred to the motor side, `τ / G_i`, one per degree of freedom,
+    /// `external[0]` = motor = 0) held constant.
     /// Must not allocate.
     fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64]);
     /// Re-synchronises any internal state with `state` (called on reset).
@@ -152,8 +157,9 @@ pub trait Engine: std::fmt::Debug + Send {
     fn has_environment(&self) -> bool {
         false
     }
-    /// Adds to `out` (N·m, one per degree of freedom) the mean external torque the engine's
-    /// environment applied over the last [`advance`](Self::advance). Default: none.
+    /// Adds to `out` (N·m referred to the motor side, one per degree of freedom) the mean
+    /// external torque the engine's environment applied over the last
+    /// [`advance`](Self::advance). Default: none.
     fn environment_torques(&self, out: &mut [f64]) {
         let _ = out;
     }

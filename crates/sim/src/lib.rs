@@ -23,6 +23,30 @@
 //! disturbance   τ_dis = k_to i - J_mo θ̈_m = τ_ref + τ_par           (paper's d = -τ_dis)
 //! ```
 //!
+//! **Drivetrain as built** ([`Chain::gear_ratios`], [`Chain::ground`],
+//! [`params::ActuatorInput`]). With an ideal gear of ratio `r_l` on link `l` (between mass
+//! `l-1` and the spring; `r > 1` a reduction) and a ground spring-damper `k_g, c_g` on each
+//! mass, in each body's own physical units:
+//!
+//! ```text
+//! link torque   τ_l = k_l (θ_{l-1}/r_l - θ_l) + B_l (θ̇_{l-1}/r_l - θ̇_l)    τ_ref = τ_1 / r_1
+//! motor         J_m θ̈_m = τ_m - τ_f - τ_1 / r_1
+//! mass i        J_i θ̈_i = τ_i - τ_{i+1} / r_{i+1} + τ_ext,i + τ_g,i          τ_g,i = -(k_g θ_i + c_g θ̇_i)
+//! ```
+//!
+//! (so eq. 2, `Σ J_i θ̈_i = τ_ref + Σ τ_ext,i`, holds only ungeared and ungrounded). Inside, the
+//! simulator integrates the chain referred to the motor ([`Chain::referred`]): cumulative ratio
+//! `G_0 = 1`, `G_i = Π_{l≤i} r_l` ([`Chain::cumulative_ratios`]), `θ'_i = G_i θ_i`,
+//! `J'_i = J_i / G_i²`, `k'_l = k_l / G_l²`, `B'_l = B_l / G_l²`, ground `k_g / G_i²`,
+//! `c_g / G_i²`, a signal torque `τ / G_i`, a contact stop at `G_i θ_stop` with `k / G_i²`,
+//! `c / G_i²`. Everything it takes and reports is physical: [`InitialState`] angles and
+//! velocities, every [`Truth`] angle, velocity and acceleration (the mass's own), link torque
+//! (`G_l τ'_l`, the torque in the physical spring), external and ground torque (on the mass),
+//! the encoder on a mass and the extra sensors. [`Simulator::modes`] are those of the referred
+//! chain (physical frequencies). Without gears and ground every number is bit-identical to the
+//! plain chain. With [`params::ActuatorInput::Torque`] the input is the motor torque command
+//! (N·m): `k_t = 1` and every "current" (command, truth, reading) is a torque in N·m.
+//!
 //! Timing (see [`sample`]): sample `k` is the state at `t_k = k·dt`; the
 //! command `u_k` and the signal torques are held (ZOH) over `[t_k, t_{k+1})`;
 //! accelerations and torques at `t_k` are those acting just after `t_k`
@@ -62,7 +86,9 @@
 //!   chain as rapier3d-f64 rigid disks, spring torques applied per rapier step (or rapier
 //!   joint motors), and optionally a lever on the last disk striking a fixed compliant
 //!   obstacle ([`RapierContact`]), whose reported contact impulses give the truth external
-//!   torque. Never chosen by `Auto`. [`Simulator::bodies`] and [`Simulator::contacts`]
+//!   torque. Never chosen by `Auto`. It refuses gear ratios other than 1
+//!   (`chain.gear_ratios`) and ground terms (`chain.ground`); torque input, contact stops,
+//!   a current loop, the encoder on any body and the extra sensors work as elsewhere. [`Simulator::bodies`] and [`Simulator::contacts`]
 //!   give its poses and contact points for a 3D view.
 //!
 //! # Example
@@ -90,7 +116,8 @@
 //! - No 3-D geometry or contact detection in the exact and RK4 engines: their only
 //!   contact is the penalty [`ContactStop`] on one rotation angle. The rapier engine
 //!   has one lever and one obstacle, nothing more general.
-//! - No backlash, stiction (friction is smooth), or nonlinear springs.
+//! - No backlash, stiction (friction is smooth), or nonlinear springs. Gears are ideal:
+//!   no gear inertia, losses or compliance of their own (put those in the masses and links).
 //! - It never parses files (except CSV samples in [`signal`]); scenario
 //!   files are the runner's job.
 //!

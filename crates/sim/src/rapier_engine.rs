@@ -35,6 +35,9 @@
 //!   collider 1, `+n·λ` otherwise, torque `((p - axis) × f)_z`); the mean over the sample
 //!   (`Σ λ-torques / dt`) is the truth external torque on the last mass for `[t_k, t_{k+1})`.
 //!
+//! Not modelled (refused by [`crate::Simulator::new`], naming the field): gear ratios other
+//! than 1 (`chain.gear_ratios`) and ground springs or dampers (`chain.ground`).
+//!
 //! Angles are read as `2 atan2(q_z, q_w)` of each body's rotation and unwrapped step by
 //! step (a body must turn less than π per rapier step).
 
