@@ -237,7 +237,7 @@ pub fn estimate_logs_streaming(
         bodies: Vec::new(),
         contacts: Default::default(),
     };
-    add_truth(&mut data, &run.truth, &paths.run, &mut notes);
+    add_truth(&mut data, &run.truth, rig, &paths.run, &mut notes);
     let errors = if paths.band.is_some() || paths.detrend {
         let judged = conditioned(&data, paths.band, paths.detrend)?;
         crate::metrics::signal_results(&judged, setup.settle, &|_| Vec::new())
@@ -272,17 +272,29 @@ pub fn estimate_logs_streaming(
 /// estimates' length; a column no estimate matches is a note. A mass angle's truth
 /// without its deflection's gives the deflection's, `θ_m - θ_i`, with `θ_m` from
 /// `truth.motor.angle` or, without it, the encoder (its quantization is then in the
-/// truth: said in a note).
+/// truth: said in a note). The columns are each body's own (physical) values; with
+/// gears they are referred to the motor first, as the estimates are
+/// ([`crate::setup::PhysicalChain::referred_factor`]).
 fn add_truth(
     data: &mut RunData,
     truth: &[(String, Vec<f64>)],
+    rig: &Rig,
     log: &Path,
     notes: &mut Vec<String>,
 ) {
     let n = data.time.len();
+    let chain = &rig.setup.model.physical;
+    let loaded = rig.setup.external_mass();
+    let truth: Vec<(String, Vec<f64>)> = truth
+        .iter()
+        .map(|(q, v)| {
+            let f = chain.referred_factor(q, loaded);
+            (q.clone(), v.iter().map(|x| x * f).collect())
+        })
+        .collect();
     let given = |q: &str| truth.iter().find(|(t, _)| t == q).map(|(_, v)| v);
-    let mut columns: Vec<(String, Vec<f64>)> = truth.to_vec();
-    for (q, v) in truth {
+    let mut columns: Vec<(String, Vec<f64>)> = truth.clone();
+    for (q, v) in &truth {
         let Some(mass) = q.strip_suffix(".angle").filter(|m| m.starts_with("mass")) else {
             continue;
         };
@@ -614,7 +626,13 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
                             || c.quantity.ends_with(".twist"))
                 })
                 .map(|c| {
-                    let mut v = c.values.clone();
+                    // Each body's own units, as a rig's truth sensors would log them.
+                    let f = plan
+                        .setup
+                        .model
+                        .physical
+                        .referred_factor(&c.quantity, plan.setup.external_mass());
+                    let mut v: Vec<f64> = c.values.iter().map(|x| x / f).collect();
                     v.truncate(samples.len());
                     while v.len() < samples.len() {
                         v.push(v.last().copied().unwrap_or(0.0));

@@ -181,7 +181,16 @@ pub fn identify_chain(
     let model = &setup.model;
     let mut obs = ReflectedTorqueObserver::new(identification_observer(setup), actuator)
         .context("identification.chain: building the reflected torque observer")?;
-    let rigid = RigidRecord::from_measurements(&mut obs, samples);
+    let mut rigid = RigidRecord::from_measurements(&mut obs, samples);
+    // The model's bearing drag and ground springs would read as the chain's inertia and
+    // damping: taken out at the motor's motion (the rigid band's).
+    let (kg, cg): (f64, f64) = (
+        setup.model.ground_stiffness.iter().sum(),
+        setup.model.ground_damping.iter().sum(),
+    );
+    if kg != 0.0 || cg != 0.0 {
+        rigid.remove_ground_torque(kg, cg);
+    }
     let fit = |mode: Mode, lines: Option<&Vec<f64>>| -> Result<StiffnessReport> {
         let mut id =
             StiffnessIdentification::new(model.inertias.clone(), setup.sample_period).mode(mode);
@@ -527,7 +536,16 @@ pub fn fit_fullband(
 ) -> Result<FullbandReport> {
     let mut obs = ReflectedTorqueObserver::new(identification_observer(setup), actuator)
         .context("identification.fullband: building the reflected torque observer")?;
-    let rigid = RigidRecord::from_measurements(&mut obs, samples);
+    let mut rigid = RigidRecord::from_measurements(&mut obs, samples);
+    // The model's bearing drag and ground springs would read as the chain's inertia and
+    // damping: taken out at the motor's motion (the rigid band's).
+    let (kg, cg): (f64, f64) = (
+        setup.model.ground_stiffness.iter().sum(),
+        setup.model.ground_damping.iter().sum(),
+    );
+    if kg != 0.0 || cg != 0.0 {
+        rigid.remove_ground_torque(kg, cg);
+    }
     FullbandIdentification::new(setup.sample_period, guess.clone(), exc, fb.settle)
         .parameterization(fb.parameterization)
         .identify(&rigid)
@@ -717,6 +735,23 @@ pub fn run_estimators(
         ));
     }
 
+    let model = &setup.model;
+    if model.physical.is_geared() {
+        warnings.push(format!(
+            "geared chain (ratios {:?}): every mass quantity is referred to the motor side (θ' = G θ, ω' = G ω, a torque τ/G, J/G², k/G²; G the product of the ratios up to the mass), its truth as well; the NRMSE and skill do not depend on it",
+            model.physical.gear_ratios
+        ));
+    }
+    if model
+        .ground_stiffness
+        .iter()
+        .chain(&model.ground_damping)
+        .any(|&g| g != 0.0)
+    {
+        warnings.push(
+            "the model's ground stiffness and damping are in the Kalman methods' model only: the paper's chain, the observers and the identification phases leave them out, so their torque reads as external torque there".to_owned(),
+        );
+    }
     let mut reflected = ReflectedTorqueObserver::new(observer, actuator)
         .context("estimators: reflected torque observer")?;
     let q = reflected.q();
@@ -975,7 +1010,7 @@ pub fn run_estimators(
 /// (`kalman`) and the smoother (`kalman_rts`); with each method, the sample offset of
 /// its external torque (1 for the filter, whose torque at `t_k` is the one held over
 /// `[t_{k-1}, t_k)`; 0 for the smoother's, the one held over `[t_k, t_{k+1})`).
-#[allow(clippy::type_complexity)]
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 fn kalman_estimates(
     setup: &Setup,
     actuator: &ActuatorReport,
@@ -999,8 +1034,10 @@ fn kalman_estimates(
             .model
             .extra_sensors
             .iter()
-            .map(|e| e.fused())
+            .map(|e| e.fused(&setup.model.physical))
             .collect(),
+        ground_stiffness: setup.model.ground_stiffness.clone(),
+        ground_damping: setup.model.ground_damping.clone(),
         ..KalmanConfig::new(params.clone(), dt)
     };
     // A settling time in s as a sample count of the run.

@@ -948,7 +948,7 @@ mod tests {
             .collect();
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("log.csv");
-        write(&p, "test", &time, &samples, Encoder::Counts(4096), &[]).unwrap();
+        write(&p, "test", &time, &samples, Encoder::Counts(4096), &[], &[]).unwrap();
         let (log, warnings) = read(&p, &spec()).unwrap();
         assert!(warnings.is_empty(), "{warnings:?}");
         assert_eq!(log.time, time);

@@ -12,7 +12,7 @@ use flexsense_estimators::sample::{CurrentTiming, SampleTiming, VelocityTiming};
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::locate::{ScenarioError, Source};
-use crate::setup::{BasisTerm, Model, Oracle, OracleScope, SensorSpec};
+use crate::setup::{BasisTerm, Model, Oracle, OracleScope, PhysicalChain, SensorSpec};
 
 /// The word `truth`.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
@@ -113,6 +113,19 @@ pub struct ModelChain {
     /// Default: none (the fallback is then a 1 % damping ratio at the first mode).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub damping_nms_per_rad: Option<Field<PerLink>>,
+    /// Gear ratio of each link (> 0; `r > 1` a reduction), an ideal gear between mass
+    /// `l-1` and the link's spring. Every other chain value is on its own side; the
+    /// estimators work on the chain referred to the motor. Default: every ratio 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gear_ratios: Option<Field<Vec<f64>>>,
+    /// Stiffness of each mass to the fixed frame, N·m/rad (≥ 0; one number or one per
+    /// mass). Only the Kalman methods model it. Default: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ground_stiffness_nm_per_rad: Option<Field<PerLink>>,
+    /// Viscous damping of each mass to the fixed frame (bearing drag), N·m·s/rad (≥ 0;
+    /// one number or one per mass). Only the Kalman methods model it. Default: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ground_damping_nms_per_rad: Option<Field<PerLink>>,
 }
 
 /// `[model.sensors]`.
@@ -222,6 +235,12 @@ pub struct PlantFacts {
     pub stiffness: Vec<f64>,
     /// True link damping, N·m·s/rad.
     pub damping: Vec<f64>,
+    /// True gear ratio of each link (1 without gears).
+    pub gear_ratios: Vec<f64>,
+    /// True ground stiffness per mass, N·m/rad (empty: none).
+    pub ground_stiffness: Vec<f64>,
+    /// True ground damping per mass, N·m·s/rad (empty: none).
+    pub ground_damping: Vec<f64>,
     /// The encoder's resolution.
     pub encoder_counts_per_rev: Option<u64>,
     /// The current sensor's noise with its ADC step, A RMS.
@@ -487,6 +506,59 @@ pub fn validate(
         true,
         |t| t.damping.clone(),
     )?;
+    let ground_stiffness = prior(
+        "model.chain.ground_stiffness_nm_per_rad",
+        &ch.ground_stiffness_nm_per_rad,
+        true,
+        |t| {
+            if t.ground_stiffness.is_empty() {
+                vec![0.0; t.inertias.len()]
+            } else {
+                t.ground_stiffness.clone()
+            }
+        },
+    )?
+    .unwrap_or_default();
+    let ground_damping = prior(
+        "model.chain.ground_damping_nms_per_rad",
+        &ch.ground_damping_nms_per_rad,
+        true,
+        |t| {
+            if t.ground_damping.is_empty() {
+                vec![0.0; t.inertias.len()]
+            } else {
+                t.ground_damping.clone()
+            }
+        },
+    )?
+    .unwrap_or_default();
+    let p = "model.chain.gear_ratios";
+    let gear_ratios = match &ch.gear_ratios {
+        None => vec![1.0; n],
+        Some(f) => {
+            let r = c.resolve(p, f, Chain, |t| t.gear_ratios.clone())?;
+            if r.len() != n {
+                return Err(c.err(
+                    p,
+                    format!("needs one ratio per link ({n}), got {}", r.len()),
+                ));
+            }
+            for (i, v) in r.iter().enumerate() {
+                c.positive(&format!("{p}[{i}]"), *v)?;
+            }
+            r
+        }
+    };
+    let physical = PhysicalChain {
+        gear_ratios,
+        inertias,
+        stiffness_ratios: ratios,
+        stiffness_prior,
+        damping_prior,
+        ground_stiffness,
+        ground_damping,
+    };
+    let referred = refer(&physical);
 
     // Sensors.
     let s = &m.sensors;
@@ -621,16 +693,49 @@ pub fn validate(
         },
         pole_pairs,
         basis,
-        inertias,
-        stiffness_ratios: ratios,
-        stiffness_prior,
-        damping_prior,
+        inertias: referred.inertias,
+        stiffness_ratios: referred.stiffness_ratios,
+        stiffness_prior: referred.stiffness_prior,
+        damping_prior: referred.damping_prior,
+        ground_stiffness: referred.ground_stiffness,
+        ground_damping: referred.ground_damping,
+        physical,
         timing: SampleTiming { current, velocity },
         encoder_counts_per_rev: counts,
         current_noise_std: noise,
         extra_sensors,
         oracles: c.oracles,
     })
+}
+
+/// The chain referred to the motor side (the [`Model`]'s fields; see its docs): with
+/// `G_i` the product of the ratios up to mass `i`, `J_i/G_i²`, `k_l/G_l²` (so the
+/// ratios `r_l G_1²/G_l²`), `B_l/G_l²`, ground terms `/G_i²`. Without gears, `chain`
+/// value for value.
+pub fn refer(chain: &PhysicalChain) -> PhysicalChain {
+    let g = chain.cumulative_ratios();
+    if !chain.is_geared() {
+        return PhysicalChain {
+            gear_ratios: vec![1.0; g.len()],
+            ..chain.clone()
+        };
+    }
+    let scale = |v: &[f64]| -> Vec<f64> { v.iter().zip(&g).map(|(x, gi)| x / (gi * gi)).collect() };
+    let g1 = g.first().copied().unwrap_or(1.0);
+    PhysicalChain {
+        gear_ratios: vec![1.0; g.len()],
+        inertias: scale(&chain.inertias),
+        stiffness_ratios: chain
+            .stiffness_ratios
+            .iter()
+            .zip(&g)
+            .map(|(r, gi)| r * (g1 * g1) / (gi * gi))
+            .collect(),
+        stiffness_prior: chain.stiffness_prior.as_deref().map(scale),
+        damping_prior: chain.damping_prior.as_deref().map(scale),
+        ground_stiffness: scale(&chain.ground_stiffness),
+        ground_damping: scale(&chain.ground_damping),
+    }
 }
 
 /// The `[model]` section of a validated model, every field an explicit value (the inverse
@@ -641,6 +746,9 @@ pub fn section_of(model: &Model) -> ModelSection {
         _ => None,
     });
     let per_link = |v: &Option<Vec<f64>>| v.clone().map(|l| Field::Value(PerLink::PerLink(l)));
+    let ph = &model.physical;
+    let per_mass =
+        |v: &Vec<f64>| (!v.is_empty()).then(|| Field::Value(PerLink::PerLink(v.clone())));
     ModelSection {
         actuator: ModelActuator {
             inertia_kgm2: Field::Value(model.nominal.inertia),
@@ -650,11 +758,14 @@ pub fn section_of(model: &Model) -> ModelSection {
             coulomb_velocity_scale_rad_per_s: coulomb.map(Field::Value),
         },
         chain: ModelChain {
-            inertias_kgm2: Field::Value(model.inertias.clone()),
-            stiffness_ratios: Some(Ratios::List(model.stiffness_ratios.clone()))
-                .filter(|_| !model.inertias.is_empty()),
-            stiffness_nm_per_rad: per_link(&model.stiffness_prior),
-            damping_nms_per_rad: per_link(&model.damping_prior),
+            inertias_kgm2: Field::Value(ph.inertias.clone()),
+            stiffness_ratios: Some(Ratios::List(ph.stiffness_ratios.clone()))
+                .filter(|_| !ph.inertias.is_empty()),
+            stiffness_nm_per_rad: per_link(&ph.stiffness_prior),
+            damping_nms_per_rad: per_link(&ph.damping_prior),
+            gear_ratios: ph.is_geared().then(|| Field::Value(ph.gear_ratios.clone())),
+            ground_stiffness_nm_per_rad: per_mass(&ph.ground_stiffness),
+            ground_damping_nms_per_rad: per_mass(&ph.ground_damping),
         },
         sensors: ModelSensors {
             preset: None,

@@ -119,6 +119,13 @@ pub struct Oracle {
 
 /// The engineer's model of the drive and the chain (datasheet and CAD): what every
 /// estimator starts from. Units SI.
+///
+/// With gears ([`PhysicalChain::gear_ratios`]) the chain fields here (inertias, stiffness
+/// ratios, priors, ground terms) are **referred to the motor side**, the equivalent
+/// gearless chain the estimators work on: with `G_i` the product of the ratios up to
+/// mass `i`, coordinates `θ'_i = G_i θ_i`, inertias `J_i/G_i²`, link stiffness and
+/// damping `k_l/G_l²`, `B_l/G_l²`, ground terms `/G_i²`, a torque `τ` on mass `i`
+/// `τ/G_i`. [`Model::physical`] keeps the values as the engineer wrote them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
     /// The nominal actuator `J_mo`, `k_to`.
@@ -136,6 +143,12 @@ pub struct Model {
     pub stiffness_prior: Option<Vec<f64>>,
     /// Prior link damping `B_i`, N·m·s/rad: the fallback when no phase identifies it.
     pub damping_prior: Option<Vec<f64>>,
+    /// Stiffness of each mass to the fixed frame, N·m/rad (referred; empty: none).
+    pub ground_stiffness: Vec<f64>,
+    /// Viscous damping of each mass to the fixed frame, N·m·s/rad (referred; empty: none).
+    pub ground_damping: Vec<f64>,
+    /// The chain as written, on each body's own side (gears, physical values).
+    pub physical: PhysicalChain,
     /// When the drive samples the current and the velocity.
     pub timing: SampleTiming,
     /// Encoder resolution the filters assume, counts per revolution (`None`: none).
@@ -147,6 +160,90 @@ pub struct Model {
     pub extra_sensors: Vec<SensorSpec>,
     /// Fields taken from the simulator's truth.
     pub oracles: Vec<Oracle>,
+}
+
+/// The model's chain as the engineer wrote it: each value on its own side of the gears.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PhysicalChain {
+    /// Gear ratio of each link (`r > 1` a reduction; all 1 without gears).
+    pub gear_ratios: Vec<f64>,
+    /// `J_1..J_n`, kg·m².
+    pub inertias: Vec<f64>,
+    /// `k_i / k_1` of the physical links.
+    pub stiffness_ratios: Vec<f64>,
+    /// Prior link stiffness, N·m/rad.
+    pub stiffness_prior: Option<Vec<f64>>,
+    /// Prior link damping, N·m·s/rad.
+    pub damping_prior: Option<Vec<f64>>,
+    /// Ground stiffness per mass, N·m/rad (empty: none).
+    pub ground_stiffness: Vec<f64>,
+    /// Ground damping per mass, N·m·s/rad (empty: none).
+    pub ground_damping: Vec<f64>,
+}
+
+impl PhysicalChain {
+    /// `G_1..G_n`, the products of the gear ratios from the motor to each mass.
+    pub fn cumulative_ratios(&self) -> Vec<f64> {
+        let mut g = 1.0;
+        self.gear_ratios
+            .iter()
+            .map(|r| {
+                g *= r;
+                g
+            })
+            .collect()
+    }
+
+    /// True when some ratio is not 1.
+    pub fn is_geared(&self) -> bool {
+        self.gear_ratios.iter().any(|&r| r != 1.0)
+    }
+
+    /// The factor that turns a physical value of the channel `quantity` (each body's own
+    /// units) into its value referred to the motor, as the estimates are: `G_i` for mass
+    /// `i`'s angle, velocity, deflection (`θ_m/G_i - θ_i` physically) and its rate, and
+    /// for link `l`'s twist `G_l`; `1/G_l` for link `l`'s torque, `1/G` of the loaded
+    /// mass `external_mass` (1-based) for the external torque; 1 for the rest.
+    pub fn referred_factor(&self, quantity: &str, external_mass: usize) -> f64 {
+        let index = |rest: &str, suffixes: &[&str]| -> Option<usize> {
+            suffixes
+                .iter()
+                .find_map(|s| rest.strip_suffix(s))
+                .and_then(|i| i.parse::<usize>().ok())
+        };
+        if let Some(rest) = quantity.strip_prefix("mass")
+            && let Some(i) = index(
+                rest,
+                &[".angle", ".velocity", ".deflection", ".deflection_rate"],
+            )
+        {
+            return self.ratio_of(i);
+        }
+        if let Some(rest) = quantity.strip_prefix("link") {
+            if let Some(l) = index(rest, &[".twist"]) {
+                return self.ratio_of(l);
+            }
+            if let Some(l) = index(rest, &[".torque"]) {
+                return 1.0 / self.ratio_of(l);
+            }
+        }
+        if quantity == "external_torque" {
+            return 1.0 / self.ratio_of(external_mass);
+        }
+        1.0
+    }
+
+    /// `G` of body `dof` (0: the motor, 1).
+    pub fn ratio_of(&self, dof: usize) -> f64 {
+        if dof == 0 {
+            1.0
+        } else {
+            self.cumulative_ratios()
+                .get(dof - 1)
+                .copied()
+                .unwrap_or(1.0)
+        }
+    }
 }
 
 /// A sensor besides the motor's encoder and current, as the model declares it.
@@ -190,8 +287,9 @@ impl SensorSpec {
         }
     }
 
-    /// The Kalman filter's measurement row for it.
-    pub fn fused(&self) -> FusedSensor {
+    /// The Kalman filter's measurement row for it, on the chain referred to the motor:
+    /// an encoder on mass `i` reads `θ'_i/G_i`, a transducer on link `l` `G_l τ'_l`.
+    pub fn fused(&self, chain: &PhysicalChain) -> FusedSensor {
         match *self {
             Self::Encoder {
                 mass,
@@ -199,14 +297,14 @@ impl SensorSpec {
             } => FusedSensor::Encoder {
                 dof: mass,
                 noise: KalmanPlan::encoder(counts_per_rev),
-                scale: 1.0,
+                scale: 1.0 / chain.ratio_of(mass),
             },
             Self::LinkTorque {
                 link, noise_std, ..
             } => FusedSensor::LinkTorque {
                 link,
                 noise_std,
-                scale: 1.0,
+                scale: chain.ratio_of(link),
             },
         }
     }
@@ -527,4 +625,15 @@ pub struct Setup {
     pub fullband: Option<FullbandSetup>,
     /// The summary's and the metrics' settling window of the main run, s.
     pub settle: f64,
+}
+
+impl Setup {
+    /// The mass the estimators put the external torque on, 1-based (the Kalman plan's,
+    /// else the last).
+    pub fn external_mass(&self) -> usize {
+        self.estimators
+            .kalman
+            .external_mass
+            .unwrap_or(self.model.masses())
+    }
 }

@@ -142,7 +142,7 @@ fn simulate(
             if have - streamed >= st.chunk.max(1) || (have == streamed_len && have > streamed) {
                 let range = streamed..have;
                 let mut channels = Vec::new();
-                truth_channels_in(&record, &cfg.chain.inertias, range.clone(), &mut channels);
+                truth_channels_in(&record, &cfg.chain, range.clone(), &mut channels);
                 measured_channels_in(&record, range.clone(), &mut channels);
                 (st.sink)(&record.time[range], &channels)?;
                 streamed = have;
@@ -370,7 +370,7 @@ pub fn execute_streaming(
     let truth = PlantTruth {
         actuator: &run_cfg.actuator,
         nominal: &run_cfg.nominal,
-        chain: &run_cfg.chain,
+        chain: &run_cfg.chain.referred(),
     };
     for p in &mut parameters {
         p.set_truth(truth.of(&p.name, setup.model.basis_coulomb_scale()));
@@ -397,7 +397,7 @@ pub fn execute_streaming(
     }
     data.contacts.points.truncate(len);
     data.contacts.forces.truncate(len);
-    truth_channels_in(&record, &run_cfg.chain.inertias, 0..len, &mut data.channels);
+    truth_channels_in(&record, &run_cfg.chain, 0..len, &mut data.channels);
     data.channels.extend(est.channels.iter().cloned());
     for m in data
         .methods()
@@ -462,7 +462,7 @@ pub fn execute_streaming(
             }
         }
         if n > 0 {
-            let ext = external_sum(&record, len);
+            let ext = external_sum(&record, &run_cfg.chain, len);
             refs.push(Channel {
                 quantity: "external_torque".into(),
                 source: Source::TruthFiltered,
@@ -542,7 +542,8 @@ fn fullband_phase(
     Ok((record, fit))
 }
 
-/// The plant's values of the identified parameters.
+/// The plant's values of the identified parameters (its chain referred to the motor,
+/// as the model's).
 struct PlantTruth<'a> {
     actuator: &'a sim::Actuator,
     nominal: &'a sim::NominalActuator,
@@ -596,20 +597,37 @@ impl PlantTruth<'_> {
     }
 }
 
-fn external_sum(r: &sim::Record, len: usize) -> Vec<f64> {
+/// The external torques' sum referred to the motor side, `Σ τ_i / G_i` (their plain sum
+/// without gears): what the estimators' single external torque is.
+fn external_sum(r: &sim::Record, chain: &sim::Chain, len: usize) -> Vec<f64> {
+    let g = chain.cumulative_ratios();
     (0..len)
-        .map(|k| r.truth.external_torques.iter().map(|e| e[k]).sum())
+        .map(|k| {
+            r.truth
+                .external_torques
+                .iter()
+                .zip(&g)
+                .map(|(e, gi)| e[k] / gi)
+                .sum()
+        })
         .collect()
 }
 
 /// The truth of a run: motor, masses (absolute and relative to the motor), link twists,
-/// the centroid's deflection, the reflected and the external torque.
+/// the centroid's deflection, the reflected and the external torque. With gears every
+/// mass quantity is referred to the motor side as the estimators' are (`θ'_i = G_i θ_i`,
+/// torques `/G_i`; the simulator reports each body's own).
 fn truth_channels_in(
     r: &sim::Record,
-    inertias: &[f64],
+    chain: &sim::Chain,
     range: std::ops::Range<usize>,
     out: &mut Vec<Channel>,
 ) {
+    let g = chain.cumulative_ratios();
+    let referred = chain.referred();
+    let inertias = &referred.inertias;
+    let angle = |i: usize, k: usize| g[i] * r.truth.angles[i][k];
+    let velocity = |i: usize, k: usize| g[i] * r.truth.velocities[i][k];
     let ch = |quantity: &str, unit: &'static str, values: Vec<f64>| Channel {
         quantity: quantity.into(),
         source: Source::Truth,
@@ -633,19 +651,19 @@ fn truth_channels_in(
         out.push(ch(
             &format!("mass{}.angle", i + 1),
             "rad",
-            t.angles[i][range.clone()].to_vec(),
+            range.clone().map(|k| angle(i, k)).collect(),
         ));
         out.push(ch(
             &format!("mass{}.velocity", i + 1),
             "rad/s",
-            t.velocities[i][range.clone()].to_vec(),
+            range.clone().map(|k| velocity(i, k)).collect(),
         ));
         out.push(ch(
             &format!("mass{}.deflection", i + 1),
             "rad",
             range
                 .clone()
-                .map(|k| t.motor_angle[k] - t.angles[i][k])
+                .map(|k| t.motor_angle[k] - angle(i, k))
                 .collect(),
         ));
         out.push(ch(
@@ -653,23 +671,26 @@ fn truth_channels_in(
             "rad/s",
             range
                 .clone()
-                .map(|k| t.motor_velocity[k] - t.velocities[i][k])
+                .map(|k| t.motor_velocity[k] - velocity(i, k))
                 .collect(),
         ));
-        let previous = if i == 0 {
-            &t.motor_angle
-        } else {
-            &t.angles[i - 1]
-        };
         out.push(ch(
             &format!("link{}.twist", i + 1),
             "rad",
             range
                 .clone()
-                .map(|k| previous[k] - t.angles[i][k])
+                .map(|k| {
+                    let previous = if i == 0 {
+                        t.motor_angle[k]
+                    } else {
+                        angle(i - 1, k)
+                    };
+                    previous - angle(i, k)
+                })
                 .collect(),
         ));
     }
+    // The torque the motor feels (the simulator's is already link 1's over its ratio).
     out.push(ch(
         "reflected_torque",
         "N·m",
@@ -679,7 +700,7 @@ fn truth_channels_in(
         let total: f64 = inertias.iter().sum();
         let centroid: Vec<f64> = range
             .clone()
-            .map(|k| (0..n).map(|i| inertias[i] * t.angles[i][k]).sum::<f64>() / total)
+            .map(|k| (0..n).map(|i| inertias[i] * angle(i, k)).sum::<f64>() / total)
             .collect();
         out.push(ch(
             "centroid.deflection",
@@ -694,10 +715,7 @@ fn truth_channels_in(
         out.push(ch(
             "external_torque",
             "N·m",
-            range
-                .clone()
-                .map(|k| r.truth.external_torques.iter().map(|e| e[k]).sum())
-                .collect(),
+            external_sum(r, chain, range.end)[range.clone()].to_vec(),
         ));
     }
 }

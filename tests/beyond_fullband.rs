@@ -134,6 +134,7 @@ fn fullband_per_link_fit_of_a_five_mass_non_uniform_chain() {
             .zip(&damping)
             .map(|(&stiffness, &damping)| Link { stiffness, damping })
             .collect(),
+        ..Default::default()
     };
     for seed in 52..60 {
         let r = fit(&report, &truth, Parameterization::PerLink, 5, seed);

@@ -251,6 +251,7 @@ proptest! {
                 max_rows: 1000,
                 resample,
                 input: logs::Input::Current,
+                sensors: Vec::new(),
             };
             match logs::read(&path, &spec) {
                 Err(e) => located(&path, &e.to_string())?,

@@ -73,6 +73,7 @@ fn scenario_text(n: usize, seed: u64) -> String {
             .zip(&prior_b)
             .map(|(&stiffness, &damping)| flexsense_sim::Link { stiffness, damping })
             .collect(),
+        ..Default::default()
     };
     let w1 = flexsense_sim::modal_analysis(2.09e-5, &chain).flexible[0].natural_frequency;
     let lines: Vec<f64> = [0.05, 0.09, 0.13].iter().map(|f| f * w1).collect();

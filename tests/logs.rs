@@ -32,7 +32,26 @@ fn paths(dir: &Path) -> LogPaths {
 /// The round trip, and the shipped `scenarios/logs/` set is what the scenario exports today.
 #[test]
 fn exported_logs_reproduce_the_run_estimates() {
-    let s = scenario::load(&root().join("scenarios/logs_demo.toml")).unwrap();
+    round_trip("logs_demo", "logs");
+}
+
+/// The same for the geared joint with its tip encoder and bearing drag
+/// (`scenarios/logs_geared/`): the gears, the ground terms and the extra sensor's
+/// column survive the rig file and the logs, number for number.
+#[test]
+fn exported_geared_logs_with_a_tip_encoder_reproduce_the_run_estimates() {
+    round_trip("geared_joint", "logs_geared");
+    let rig = rig::load(&root().join("scenarios/logs_geared/rig.toml")).unwrap();
+    let model = &rig.setup.model;
+    assert_eq!(model.physical.gear_ratios, [1.0, 4.0, 2.0]);
+    assert_eq!(model.extra_sensors.len(), 1);
+    // Referred to the motor: J/G², the drag /G².
+    assert!((model.inertias[2] - 0.040624 / 64.0).abs() < 1e-15);
+    assert!((model.ground_damping[1] - 1.65e-3 / 16.0).abs() < 1e-15);
+}
+
+fn round_trip(name: &str, shipped_dir: &str) {
+    let s = scenario::load(&root().join(format!("scenarios/{name}.toml"))).unwrap();
     let plan = convert::plan(&s, None).unwrap();
     let outcome = simulated::execute(&plan, &mut |_, _| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
@@ -108,12 +127,12 @@ fn exported_logs_reproduce_the_run_estimates() {
     assert!(matched >= 10, "only {matched} errors matched");
     assert!(est.errors.iter().all(|e| judged(&e.name)));
 
-    for name in estimate::EXPORTED {
-        let shipped = std::fs::read(root().join("scenarios/logs").join(name)).unwrap();
-        let fresh = std::fs::read(dir.path().join(name)).unwrap();
+    for file in estimate::EXPORTED {
+        let shipped = std::fs::read(root().join("scenarios").join(shipped_dir).join(file)).unwrap();
+        let fresh = std::fs::read(dir.path().join(file)).unwrap();
         assert!(
             shipped == fresh,
-            "scenarios/logs/{name} is stale: re-export with `flexsense run scenarios/logs_demo.toml --export-logs scenarios/logs`"
+            "scenarios/{shipped_dir}/{file} is stale: re-export with `flexsense run scenarios/{name}.toml --export-logs scenarios/{shipped_dir}`"
         );
     }
 }
@@ -200,6 +219,7 @@ fn malformed_spec() -> LogSpec {
         velocity_required: false,
         resample: flexsense::logs::Resample::Refuse,
         input: flexsense::logs::Input::Current,
+        sensors: Vec::new(),
     }
 }
 

@@ -128,6 +128,13 @@ fn plant_facts(a: &sim::Actuator, c: &sim::Chain, s: &sim::Sensors) -> PlantFact
         inertias: c.inertias.clone(),
         stiffness: c.links.iter().map(|l| l.stiffness).collect(),
         damping: c.links.iter().map(|l| l.damping).collect(),
+        gear_ratios: if c.gear_ratios.is_empty() {
+            vec![1.0; c.len()]
+        } else {
+            c.gear_ratios.clone()
+        },
+        ground_stiffness: c.ground.iter().map(|g| g.stiffness).collect(),
+        ground_damping: c.ground.iter().map(|g| g.damping).collect(),
         encoder_counts_per_rev: s.encoder_counts_per_rev,
         current_noise_std: current_noise_with_adc(
             s.current_noise_std,
@@ -160,6 +167,16 @@ fn model_modes(setup_model: &crate::setup::Model) -> Option<sim::Modes> {
             .map(|(&stiffness, &damping)| sim::Link { stiffness, damping })
             .collect(),
         inertias: prior.inertias,
+        gear_ratios: Vec::new(),
+        ground: {
+            let (kg, cg) = (&setup_model.ground_stiffness, &setup_model.ground_damping);
+            (0..kg.len().max(cg.len()))
+                .map(|i| sim::Ground {
+                    stiffness: kg.get(i).copied().unwrap_or(0.0),
+                    damping: cg.get(i).copied().unwrap_or(0.0),
+                })
+                .collect()
+        },
     };
     Some(sim::modal_analysis(setup_model.nominal.inertia, &chain))
 }
@@ -1087,6 +1104,7 @@ fn actuator(ctx: &Ctx<'_>, a: &Actuator) -> Result<sim::Actuator, ScenarioError>
         return Err(ctx.err(&format!("{pre}.pole_pairs"), "must be >= 1, got 0"));
     }
     Ok(sim::Actuator {
+        input: sim::ActuatorInput::Current,
         inertia: ctx.positive(
             &format!("{pre}.inertia_kgm2"),
             a.inertia_kgm2.unwrap_or(nominal.inertia),
@@ -1176,6 +1194,48 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
             ));
         }
     }
+    let gear_ratios = match &c.gear_ratios {
+        None => Vec::new(),
+        Some(r) if r.len() != n => {
+            return Err(ctx.err(
+                &format!("{pre}.gear_ratios"),
+                format!(
+                    "expected one ratio per link ({n}, as many as inertias_kgm2), got {}",
+                    r.len()
+                ),
+            ));
+        }
+        Some(r) => r
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| ctx.positive(&format!("{pre}.gear_ratios[{i}]"), x))
+            .collect::<Result<Vec<_>, _>>()?,
+    };
+    let per_mass = |name: &str, v: &Option<PerLink>| -> Result<Vec<f64>, ScenarioError> {
+        match v {
+            None => Ok(Vec::new()),
+            Some(_) if n == 0 => Err(ctx.err(
+                &format!("{pre}.{name}"),
+                "the chain has no masses (inertias_kgm2 = [])",
+            )),
+            Some(_) => per_link(name, v),
+        }
+    };
+    let kg = per_mass(
+        "ground_stiffness_nm_per_rad",
+        &c.ground_stiffness_nm_per_rad,
+    )?;
+    let cg = per_mass("ground_damping_nms_per_rad", &c.ground_damping_nms_per_rad)?;
+    let ground = if kg.is_empty() && cg.is_empty() {
+        Vec::new()
+    } else {
+        (0..n)
+            .map(|i| sim::Ground {
+                stiffness: kg.get(i).copied().unwrap_or(0.0),
+                damping: cg.get(i).copied().unwrap_or(0.0),
+            })
+            .collect()
+    };
     Ok(sim::Chain {
         inertias,
         links: k
@@ -1183,6 +1243,8 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
             .zip(b)
             .map(|(stiffness, damping)| sim::Link { stiffness, damping })
             .collect(),
+        gear_ratios,
+        ground,
     })
 }
 

@@ -166,6 +166,16 @@ pub struct Chain {
     pub stiffness_nm_per_rad: Option<PerLink>,
     /// Link damping, N·m·s/rad: one number (uniform) or one per link.
     pub damping_nms_per_rad: Option<PerLink>,
+    /// Gear ratio of each link (> 0; `r > 1` a reduction): an ideal gear between mass
+    /// `l-1` and the link's spring, which turns at `θ_{l-1}/r_l`. Inertias, stiffness and
+    /// damping are each on their own side. Default: every ratio 1.
+    pub gear_ratios: Option<Vec<f64>>,
+    /// Stiffness of each mass to the fixed frame, N·m/rad (≥ 0): one number or one per
+    /// mass. Default 0.
+    pub ground_stiffness_nm_per_rad: Option<PerLink>,
+    /// Viscous damping of each mass to the fixed frame (bearing drag), N·m·s/rad (≥ 0):
+    /// one number or one per mass. Default 0.
+    pub ground_damping_nms_per_rad: Option<PerLink>,
 }
 
 /// `[plant.sensors]`: a preset, then individual overrides.

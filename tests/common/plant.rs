@@ -57,6 +57,7 @@ pub fn actuator(kt_scale: f64) -> Actuator {
             coulomb_velocity_scale: COULOMB.1,
         },
         current_loop_bandwidth: None,
+        input: flexsense_sim::ActuatorInput::Current,
     }
 }
 

@@ -29,6 +29,7 @@ pub fn lab_sensors(seed: u64) -> Sensors {
         current_adc_bits: Some(12),
         current_adc_range: 5.0,
         seed,
+        encoder_dof: 0,
     }
 }
 

@@ -219,6 +219,22 @@ impl RigidRecord {
         r
     }
 
+    /// Takes a known torque to ground out of the reflected torque: `k_g Q[θ_m] + c_g Q[θ̇_m]`
+    /// for the chain's total ground stiffness `k_g` (N·m/rad) and damping `c_g`
+    /// (N·m·s/rad), referred to the motor. In the rigid band every mass turns with the
+    /// motor, so that is the ground's torque up to the deflections' share (`k_g`, `c_g`
+    /// times the mass's deflection): what the fit's chain model leaves out.
+    pub fn remove_ground_torque(&mut self, stiffness: f64, damping: f64) {
+        for ((t, a), v) in self
+            .reflected_torque
+            .iter_mut()
+            .zip(&self.motor_angle)
+            .zip(&self.motor_velocity)
+        {
+            *t -= stiffness * a + damping * v;
+        }
+    }
+
     fn validate(&self) -> Result<usize, EstimatorError> {
         let n = self.reflected_torque.len();
         for (what, len) in [

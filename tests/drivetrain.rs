@@ -1,0 +1,228 @@
+//! The drivetrain as built, end to end (scenario → simulator → estimators → metrics):
+//! a geared chain gives the NRMSE of its hand-referred gearless twin; what the tip
+//! encoder of `scenarios/geared_joint.toml` buys, method by method (README "A geared
+//! joint"); a model sensor the plant lacks, bad gear ratios and gears on the rapier
+//! engine are refused by name.
+
+use std::path::{Path, PathBuf};
+
+use flexsense::metrics::SignalResult;
+use flexsense::scenario::{self, convert};
+use flexsense::simulated;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn geared_text() -> String {
+    std::fs::read_to_string(root().join("scenarios/geared_joint.toml")).unwrap()
+}
+
+/// Run a scenario's text; its signal rows.
+fn run(text: &str) -> Vec<SignalResult> {
+    let path = Path::new("drivetrain_test.toml");
+    let s = scenario::parse(path, text.as_bytes().to_vec()).unwrap_or_else(|e| panic!("{e}"));
+    let plan = convert::plan(&s, None).unwrap_or_else(|e| panic!("{e}"));
+    simulated::execute(&plan, &mut |_, _| {}).unwrap().signals
+}
+
+fn nrmse(rows: &[SignalResult], name: &str, method: &str) -> f64 {
+    rows.iter()
+        .find(|r| r.name == name && r.method == method)
+        .and_then(|r| r.nrmse)
+        .unwrap_or_else(|| panic!("no NRMSE for {name} {method}"))
+}
+
+/// `text` with `old` replaced by `new`, which must occur exactly once.
+fn with(text: &str, old: &str, new: &str) -> String {
+    assert_eq!(text.matches(old).count(), 1, "{old}");
+    text.replacen(old, new, 1)
+}
+
+/// The geared joint without its tip encoder: the model's extra sensor removed (the
+/// plant keeps it, unused).
+fn motor_only(text: &str) -> String {
+    with(
+        text,
+        "extra = [{ type = \"encoder\", mass = 3, counts_per_rev = 65536 }]\n",
+        "",
+    )
+}
+
+#[test]
+fn a_geared_chain_scores_as_its_hand_referred_twin() {
+    // The plant and the model referred by hand (G = 1, 4, 8: J/G², k/G², B/G², the drag
+    // /G², the external torque /G), gears removed; without the tip encoder, whose
+    // quantization differs (its counts are on its own shaft), the estimators see the
+    // same motor signals up to rounding, and every NRMSE must agree.
+    let geared = motor_only(&geared_text());
+    let mut twin = geared.clone();
+    for (old, new) in [
+        (
+            "inertias_kgm2 = [5.1529e-4, 8.24464e-3, 3.963328e-2]",
+            "inertias_kgm2 = [5.1529e-4, 5.1529e-4, 6.1927e-4]",
+        ),
+        (
+            "stiffness_nm_per_rad = [1.5465, 24.744, 98.976]",
+            "stiffness_nm_per_rad = [1.5465, 1.5465, 1.5465]",
+        ),
+        (
+            "damping_nms_per_rad = [8.433e-4, 1.34928e-2, 5.39712e-2]",
+            "damping_nms_per_rad = [8.433e-4, 8.433e-4, 8.433e-4]",
+        ),
+        ("gear_ratios = [1.0, 4.0, 2.0]        # link 2", "# link 2"),
+        (
+            "ground_damping_nms_per_rad = [0.0, 1.6e-3, 2.56e-2]",
+            "ground_damping_nms_per_rad = [0.0, 1e-4, 4e-4]",
+        ),
+        (
+            "inertias_kgm2 = [5.2508e-4, 8.0797e-3, 4.0624e-2]",
+            "inertias_kgm2 = [5.2508e-4, 5.0498125e-4, 6.3475e-4]",
+        ),
+        (
+            "stiffness_ratios = [1.0, 16.0, 64.0]",
+            "stiffness_ratios = [1.0, 1.0, 1.0]",
+        ),
+        (
+            "stiffness_nm_per_rad = [1.454, 23.26, 93.04]",
+            "stiffness_nm_per_rad = [1.454, 1.45375, 1.45375]",
+        ),
+        (
+            "damping_nms_per_rad = [1.012e-3, 1.619e-2, 6.477e-2]",
+            "damping_nms_per_rad = [1.012e-3, 1.011875e-3, 1.01203125e-3]",
+        ),
+        (
+            "gear_ratios = [1.0, 4.0, 2.0]                       # tooth",
+            "# tooth",
+        ),
+        (
+            "ground_damping_nms_per_rad = [0.0, 1.65e-3, 2.5e-2]",
+            "ground_damping_nms_per_rad = [0.0, 1.03125e-4, 3.90625e-4]",
+        ),
+        (
+            "amplitude = 0.16, frequency_rad_per_s = 2.0 }",
+            "amplitude = 0.02, frequency_rad_per_s = 2.0 }",
+        ),
+    ] {
+        twin = with(&twin, old, new);
+    }
+    let (a, b) = (run(&geared), run(&twin));
+    let mut compared = 0;
+    for r in &a {
+        let Some(x) = r.nrmse else { continue };
+        let y = nrmse(&b, &r.name, &r.method);
+        assert!(
+            (x - y).abs() <= 1e-6 * x.max(1e-3),
+            "{} {}: geared {x} vs referred twin {y}",
+            r.name,
+            r.method
+        );
+        compared += 1;
+    }
+    assert!(compared >= 30, "only {compared} rows compared");
+}
+
+#[test]
+fn what_the_tip_encoder_buys_on_the_geared_joint() {
+    let text = geared_text();
+    let (with_tip, without) = (run(&text), run(&motor_only(&text)));
+    println!(
+        "| method | external torque, motor encoder | + tip encoder | mass 3 deflection, motor encoder | + tip encoder |"
+    );
+    for method in ["rigid", "momentum", "paper", "kalman", "kalman_rts"] {
+        let deflection = |rows: &[SignalResult]| {
+            rows.iter()
+                .find(|r| r.name == "mass3.deflection" && r.method == method)
+                .and_then(|r| r.nrmse)
+        };
+        println!(
+            "| {method} | {:.2} % | {:.2} % | {} | {} |",
+            100.0 * nrmse(&without, "external_torque", method),
+            100.0 * nrmse(&with_tip, "external_torque", method),
+            deflection(&without).map_or("-".into(), |x| format!("{:.2} %", 100.0 * x)),
+            deflection(&with_tip).map_or("-".into(), |x| format!("{:.2} %", 100.0 * x)),
+        );
+    }
+    // The methods that keep to the motor side are untouched by it.
+    for method in ["rigid", "momentum", "paper"] {
+        assert_eq!(
+            nrmse(&with_tip, "external_torque", method),
+            nrmse(&without, "external_torque", method),
+            "{method}"
+        );
+    }
+    // The Kalman methods: the load's motion three times better (measured 1.72 % vs
+    // 4.96 % filtered, 1.46 % vs 4.17 % smoothed); the torque a little (4.54 % vs
+    // 5.16 %, 2.92 % vs 2.98 %): its floor is the datasheet torque constant's 2.9 %.
+    for method in ["kalman", "kalman_rts"] {
+        let (a, b) = (
+            nrmse(&with_tip, "mass3.deflection", method),
+            nrmse(&without, "mass3.deflection", method),
+        );
+        assert!(
+            a < 0.5 * b,
+            "{method}: mass 3 deflection {a} with, {b} without"
+        );
+        let (a, b) = (
+            nrmse(&with_tip, "external_torque", method),
+            nrmse(&without, "external_torque", method),
+        );
+        assert!(a <= b, "{method}: torque {a} with, {b} without");
+    }
+}
+
+fn refused(text: &str) -> String {
+    let path = Path::new("drivetrain_test.toml");
+    match scenario::parse(path, text.as_bytes().to_vec()) {
+        Err(e) => e.to_string(),
+        Ok(s) => match convert::plan(&s, None) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("accepted"),
+        },
+    }
+}
+
+#[test]
+fn bad_drivetrains_and_sensors_are_refused_by_name() {
+    let text = geared_text();
+    for (old, new, expect) in [
+        (
+            "extra = [{ type = \"encoder\", mass = 3 }]   # the load's",
+            "extra = []   # the load's",
+            "model.sensors.extra[0]",
+        ),
+        (
+            "gear_ratios = [1.0, 4.0, 2.0]        # link 2",
+            "gear_ratios = [1.0, 4.0]        # link 2",
+            "plant.chain.gear_ratios",
+        ),
+        (
+            "gear_ratios = [1.0, 4.0, 2.0]        # link 2",
+            "gear_ratios = [1.0, -4.0, 2.0]        # link 2",
+            "plant.chain.gear_ratios[1]",
+        ),
+        (
+            "gear_ratios = [1.0, 4.0, 2.0]                       # tooth",
+            "gear_ratios = [1.0, 0.0, 2.0]                       # tooth",
+            "model.chain.gear_ratios[1]",
+        ),
+        (
+            "extra = [{ type = \"encoder\", mass = 3, counts_per_rev = 65536 }]",
+            "extra = [{ type = \"encoder\", mass = 4, counts_per_rev = 65536 }]",
+            "model.sensors.extra[0].mass",
+        ),
+        (
+            "extra = [{ type = \"encoder\", mass = 3 }]   # the load's",
+            "extra = [{ type = \"link_torque\", link = 0 }]   # the load's",
+            "plant.sensors.extra[0].link",
+        ),
+        (
+            "[plant.actuator]",
+            "[plant]\nengine = \"rapier\"\n\n[plant.actuator]",
+            "gear_ratios",
+        ),
+    ] {
+        let message = refused(&with(&text, old, new));
+        assert!(message.contains(expect), "{expect}: {message}");
+    }
+}
