@@ -97,6 +97,7 @@ scenario_tests!(
     contact_lever_exact,
     contact_lever_rapier,
     fullband_five_mass,
+    geared_joint,
     kalman_half_first_mode,
     lab_torque_contact,
     lab_torque_noise,

@@ -165,7 +165,10 @@
 //!   equation (streaming) or time-varying (short records); no
 //!   differentiators, no latency; tuned from the record by its innovation
 //!   likelihood ([`kalman_tuning`]); a fixed-interval smoother for whole
-//!   records ([`kalman::KalmanEstimator::smooth`]).
+//!   records ([`kalman::KalmanEstimator::smooth`]). It fuses every sensor it
+//!   is given ([`kalman::FusedSensor`]: encoders on any body, link torque
+//!   transducers, one measurement row each) and models known ground stiffness
+//!   and damping; a geared chain is given to it referred to the motor.
 //! - [`momentum_observer::MomentumObserver`]: the generalized momentum
 //!   observer on the rigid chain, first and second order, the robotics
 //!   baseline, gain from the model's first mode.
