@@ -179,7 +179,11 @@ pub fn estimate_logs_streaming(
         shown(
             &run.time[..len],
             &[
-                column("motor.angle", "rad", s.iter().map(|x| x.angle).collect()),
+                column(
+                    &rig.setup.model.encoder_channel(),
+                    "rad",
+                    s.iter().map(|x| x.angle).collect(),
+                ),
                 column(
                     "motor.velocity",
                     "rad/s",

@@ -680,9 +680,11 @@ pub fn run_estimators(
     let len = run.len() - 1; // estimates refer to t_{k-1}: one sample latency
     let time = time[..len].to_vec();
     let mut channels = Vec::new();
+    let encoder = setup.model.encoder_mass;
+    let encoder_channel = setup.model.encoder_channel();
     for (quantity, unit, values) in [
         (
-            "motor.angle",
+            encoder_channel.as_str(),
             "rad",
             run[..len].iter().map(|s| s.angle).collect::<Vec<_>>(),
         ),
@@ -755,6 +757,60 @@ pub fn run_estimators(
     let mut reflected = ReflectedTorqueObserver::new(observer, actuator)
         .context("estimators: reflected torque observer")?;
     let q = reflected.q();
+    if encoder != 0 {
+        // Every method but the Kalman filter and smoother reads the motor's angle.
+        let mut tuned = Vec::new();
+        for m in &settings.methods {
+            if !matches!(m, Method::Kalman | Method::KalmanRts) {
+                warnings.push(format!(
+                    "method \"{m}\" left out: the main encoder sits on mass {encoder}, and it needs the motor's angle (the Kalman methods take the encoder where it is)"
+                ));
+            }
+        }
+        let kalman_methods: Vec<Method> = [Method::Kalman, Method::KalmanRts]
+            .into_iter()
+            .filter(|m| settings.has(*m))
+            .collect();
+        match (kalman_methods.is_empty(), choice.params.as_ref()) {
+            (true, _) => {}
+            (false, None) => {
+                for m in &kalman_methods {
+                    warnings.push(format!("method \"{m}\" left out: no chain stiffness"));
+                }
+            }
+            (false, Some(params)) => match kalman_estimates(
+                setup,
+                actuator,
+                params,
+                run,
+                &extra,
+                &kalman_methods,
+                &mut tuned,
+                &mut warnings,
+            ) {
+                Ok(outputs) => {
+                    for (method, out, torque_offset) in outputs {
+                        kalman_channels(method, &out, torque_offset, n, len, &mut channels);
+                    }
+                }
+                Err(e) => {
+                    for m in &kalman_methods {
+                        warnings.push(format!("method \"{m}\" left out: {e}"));
+                    }
+                }
+            },
+        }
+        check_finite(&channels, &time)?;
+        progress("estimators", 1.0);
+        return Ok(Estimation {
+            time,
+            channels,
+            q,
+            differentiator: settings.differentiator,
+            tuned,
+            warnings,
+        });
+    }
     let mut tau_ref = Vec::with_capacity(len + 1);
     let mut inputs = Vec::with_capacity(len + 1);
     let mut motor_velocity = Vec::with_capacity(len + 1);
@@ -981,8 +1037,21 @@ pub fn run_estimators(
         }
     }
     let _ = motor_velocity;
-    // An estimate that is no longer finite is refused, never summarized as a number.
-    for c in &channels {
+    check_finite(&channels, &time)?;
+    progress("estimators", 1.0);
+    Ok(Estimation {
+        time,
+        channels,
+        q,
+        differentiator,
+        tuned,
+        warnings,
+    })
+}
+
+/// An estimate that is no longer finite is refused, never summarized as a number.
+fn check_finite(channels: &[Channel], time: &[f64]) -> Result<()> {
+    for c in channels {
         if let Some(k) = c.values.iter().position(|v| !v.is_finite()) {
             anyhow::bail!(
                 "estimators: the {} estimate of {} is not finite from sample {k} (t = {:.6} s) on: \
@@ -994,15 +1063,7 @@ pub fn run_estimators(
             );
         }
     }
-    progress("estimators", 1.0);
-    Ok(Estimation {
-        time,
-        channels,
-        q,
-        differentiator,
-        tuned,
-        warnings,
-    })
+    Ok(())
 }
 
 /// The Kalman methods' estimates on the main run: the configuration tuned once (by
@@ -1038,7 +1099,8 @@ fn kalman_estimates(
             .collect(),
         ground_stiffness: setup.model.ground_stiffness.clone(),
         ground_damping: setup.model.ground_damping.clone(),
-        ..KalmanConfig::new(params.clone(), dt)
+        encoder_dof: setup.model.encoder_mass,
+        encoder_scale: 1.0 / setup.model.physical.ratio_of(setup.model.encoder_mass),
     };
     // A settling time in s as a sample count of the run.
     let samples = |seconds: f64| ((seconds / dt).round() as usize).min(run.len());

@@ -152,6 +152,10 @@ pub struct ModelSensors {
     /// (a current loop filters it). Default zero-order hold.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub current: Option<Field<CurrentWord>>,
+    /// The mass the main encoder (the log's `position`) sits on: 0 (default) the motor.
+    /// Elsewhere, only the Kalman methods run, on known actuator and chain values.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoder_mass: Option<Field<usize>>,
     /// Sensors besides the motor's encoder and current, one table each
     /// (`[[model.sensors.extra]]`); the Kalman methods fuse them. Default: none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -243,6 +247,8 @@ pub struct PlantFacts {
     pub ground_damping: Vec<f64>,
     /// The encoder's resolution.
     pub encoder_counts_per_rev: Option<u64>,
+    /// The mass the main encoder sits on (0: the motor).
+    pub encoder_mass: usize,
     /// The current sensor's noise with its ADC step, A RMS.
     pub current_noise_std: f64,
     /// The sampling convention of the simulated drive.
@@ -614,6 +620,17 @@ pub fn validate(
             CurrentWord::Sampled => CurrentTiming::Sampled,
         },
     };
+    let p = "model.sensors.encoder_mass";
+    let encoder_mass = match &s.encoder_mass {
+        None => 0,
+        Some(f) => c.resolve(p, f, Sensors, |t| t.encoder_mass)?,
+    };
+    if encoder_mass > n {
+        return Err(c.err(
+            p,
+            format!("the chain has {n} masses (0 is the motor), got {encoder_mass}"),
+        ));
+    }
     let mut extra_sensors: Vec<SensorSpec> = Vec::new();
     for (i, e) in s.extra.iter().enumerate() {
         let here = format!("model.sensors.extra[{i}]");
@@ -703,6 +720,7 @@ pub fn validate(
         timing: SampleTiming { current, velocity },
         encoder_counts_per_rev: counts,
         current_noise_std: noise,
+        encoder_mass,
         extra_sensors,
         oracles: c.oracles,
     })
@@ -779,6 +797,7 @@ pub fn section_of(model: &Model) -> ModelSection {
                 CurrentTiming::ZeroOrderHold => CurrentWord::ZeroOrderHold,
                 CurrentTiming::Sampled => CurrentWord::Sampled,
             })),
+            encoder_mass: (model.encoder_mass != 0).then_some(Field::Value(model.encoder_mass)),
             extra: model
                 .extra_sensors
                 .iter()

@@ -374,18 +374,22 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
     // Run and estimators.
     let settle = non_negative(src, "run.settle_s", f.run.settle_s)?;
     let estimators = estimators_section::validate(src, &f.estimators, &model, dt, settle)?;
+    let setup = Setup {
+        sample_period: dt,
+        model,
+        estimators,
+        actuator,
+        chain,
+        fullband: None,
+        settle,
+    };
+    if let Some((field, message)) = setup.encoder_place_error() {
+        return Err(src.field_error(field, message));
+    }
     Ok(Rig {
         name: name.clone(),
         description: f.rig.description.clone(),
-        setup: Setup {
-            sample_period: dt,
-            model,
-            estimators,
-            actuator,
-            chain,
-            fullband: None,
-            settle,
-        },
+        setup,
         encoder,
         tolerance,
         input,

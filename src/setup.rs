@@ -155,6 +155,9 @@ pub struct Model {
     pub encoder_counts_per_rev: Option<u64>,
     /// Current-sensor noise the filters assume, A RMS.
     pub current_noise_std: f64,
+    /// The mass the main encoder sits on (0: the motor). Elsewhere only the Kalman
+    /// methods run ([`Setup::encoder_place_error`]).
+    pub encoder_mass: usize,
     /// Sensors besides the motor's encoder and current (`[[model.sensors.extra]]`),
     /// in the order their readings reach the estimators. Default: none.
     pub extra_sensors: Vec<SensorSpec>,
@@ -311,6 +314,15 @@ impl SensorSpec {
 }
 
 impl Model {
+    /// The measured channel of the main encoder: `motor.angle`, or `mass<i>.position`
+    /// when it sits on mass `i`.
+    pub fn encoder_channel(&self) -> String {
+        match self.encoder_mass {
+            0 => "motor.angle".to_owned(),
+            i => format!("mass{i}.position"),
+        }
+    }
+
     /// Number of masses.
     pub fn masses(&self) -> usize {
         self.inertias.len()
@@ -628,6 +640,39 @@ pub struct Setup {
 }
 
 impl Setup {
+    /// With the main encoder off the motor, what cannot run: the identification
+    /// phases and the full-band fit read the motor's angle, so each must be given
+    /// (`known`); `None` when the encoder is on the motor or nothing needs it. The
+    /// field and the reason.
+    pub fn encoder_place_error(&self) -> Option<(&'static str, String)> {
+        let m = self.model.encoder_mass;
+        if m == 0 {
+            return None;
+        }
+        let why = format!(
+            "the main encoder sits on mass {m} (model.sensors.encoder_mass), and this phase needs the motor's angle"
+        );
+        if matches!(self.actuator, ActuatorSetup::Measured { .. }) {
+            return Some((
+                "identification.actuator",
+                format!("{why}: make it known (identification.actuator.known)"),
+            ));
+        }
+        if matches!(self.chain, Some(ChainSetup::Measured(_))) {
+            return Some((
+                "identification.chain",
+                format!("{why}: make it known (identification.chain.known)"),
+            ));
+        }
+        if self.fullband.is_some() {
+            return Some((
+                "identification.fullband",
+                format!("{why}: remove the section"),
+            ));
+        }
+        None
+    }
+
     /// The mass the estimators put the external torque on, 1-based (the Kalman plan's,
     /// else the last).
     pub fn external_mass(&self) -> usize {

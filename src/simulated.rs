@@ -143,7 +143,12 @@ fn simulate(
                 let range = streamed..have;
                 let mut channels = Vec::new();
                 truth_channels_in(&record, &cfg.chain, range.clone(), &mut channels);
-                measured_channels_in(&record, range.clone(), &mut channels);
+                measured_channels_in(
+                    &record,
+                    cfg.sensors.encoder_dof,
+                    range.clone(),
+                    &mut channels,
+                );
                 (st.sink)(&record.time[range], &channels)?;
                 streamed = have;
             }
@@ -176,10 +181,19 @@ fn diverged(r: &sim::Record, k: usize, what: &str) -> Result<()> {
     )
 }
 
-/// The measured channels of `range` of a record.
-fn measured_channels_in(r: &sim::Record, range: std::ops::Range<usize>, out: &mut Vec<Channel>) {
+/// The measured channels of `range` of a record whose main encoder is on body `encoder`.
+fn measured_channels_in(
+    r: &sim::Record,
+    encoder: usize,
+    range: std::ops::Range<usize>,
+    out: &mut Vec<Channel>,
+) {
+    let angle = match encoder {
+        0 => "motor.angle".to_owned(),
+        i => format!("mass{i}.position"),
+    };
     for (quantity, unit, values) in [
-        ("motor.angle", "rad", &r.measured.angle),
+        (angle.as_str(), "rad", &r.measured.angle),
         ("motor.velocity", "rad/s", &r.measured.velocity),
         ("motor.current", "A", &r.measured.current),
     ] {

@@ -226,3 +226,88 @@ fn bad_drivetrains_and_sensors_are_refused_by_name() {
         assert!(message.contains(expect), "{expect}: {message}");
     }
 }
+
+/// The geared joint with its only motor-side angle behind the first coupling (the
+/// main encoder on mass 1): the phases known (they need the motor's angle), the
+/// Kalman methods alone; its exported rig estimates the same.
+#[test]
+fn an_encoder_behind_the_coupling_runs_the_kalman_methods_alone() {
+    let text = geared_text();
+    let start = text.find("[identification.actuator]").unwrap();
+    let end = text.find("[run]").unwrap();
+    let mut t = format!(
+        "{}[identification.actuator]\nknown = \"none\"\n\n[identification.chain]\nknown = \"prior\"\n\n{}",
+        &text[..start],
+        &text[end..text.find("[expect]").unwrap()]
+    );
+    for section in [
+        "[plant.sensors]\npreset = \"lab\"\n",
+        "[model.sensors]\npreset = \"lab\"\n",
+    ] {
+        t = with(&t, section, &format!("{section}encoder_mass = 1\n"));
+    }
+    let t = motor_only(&t);
+    let path = Path::new("drivetrain_test.toml");
+    let s = scenario::parse(path, t.as_bytes().to_vec()).unwrap();
+    let plan = convert::plan(&s, None).unwrap();
+    let outcome = simulated::execute(&plan, &mut |_, _| {}).unwrap();
+    for m in ["paper", "rigid", "momentum"] {
+        assert!(
+            outcome
+                .warnings
+                .iter()
+                .any(|w| w.contains(&format!("method \"{m}\" left out")) && w.contains("mass 1")),
+            "{m}: {:?}",
+            outcome.warnings
+        );
+        assert!(outcome.signals.iter().all(|r| r.method != m));
+    }
+    // Measured 2.62 % (filter; the anchor's 2.9 % is most of it) and 8.9 % for the
+    // coupling's own deflection, now seen from the other side.
+    let tau = nrmse(&outcome.signals, "external_torque", "kalman");
+    assert!(tau < 0.052, "{tau}");
+    let d1 = nrmse(&outcome.signals, "mass1.deflection", "kalman");
+    assert!(d1 < 0.18, "{d1}");
+    // The rig it exports says where the encoder is, and estimates the same.
+    let dir = tempfile::tempdir().unwrap();
+    flexsense::estimate::export_logs(dir.path(), &plan, &outcome).unwrap();
+    let rig = flexsense::rig::load(&dir.path().join("rig.toml")).unwrap();
+    assert_eq!(rig.setup.model.encoder_mass, 1);
+    let est = flexsense::estimate::estimate_logs(
+        &rig,
+        &flexsense::estimate::LogPaths {
+            unloaded: None,
+            rigid: None,
+            run: dir.path().join("run.csv"),
+            resample: flexsense::logs::Resample::Refuse,
+            band: None,
+            detrend: false,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let e = est
+        .errors
+        .iter()
+        .find(|e| e.name == "external_torque" && e.method == "kalman")
+        .unwrap();
+    assert_eq!(e.nrmse, Some(tau));
+    // A measured phase needs the motor's angle: refused by name.
+    let measured_phase = with(
+        &t,
+        "[identification.actuator]\nknown = \"none\"\n",
+        "[identification.actuator]\nduration_s = 6.0\ninput = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 3.0 }\n",
+    );
+    let message = refused(&measured_phase);
+    assert!(
+        message.contains("identification.actuator") && message.contains("mass 1"),
+        "{message}"
+    );
+    // The model must say where the plant's encoder is.
+    let message = refused(&with(
+        &t,
+        "[model.sensors]\npreset = \"lab\"\nencoder_mass = 1\n",
+        "[model.sensors]\npreset = \"lab\"\n",
+    ));
+    assert!(message.contains("model.sensors.encoder_mass"), "{message}");
+}

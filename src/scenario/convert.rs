@@ -136,6 +136,7 @@ fn plant_facts(a: &sim::Actuator, c: &sim::Chain, s: &sim::Sensors) -> PlantFact
         ground_stiffness: c.ground.iter().map(|g| g.stiffness).collect(),
         ground_damping: c.ground.iter().map(|g| g.damping).collect(),
         encoder_counts_per_rev: s.encoder_counts_per_rev,
+        encoder_mass: s.encoder_dof,
         current_noise_std: current_noise_with_adc(
             s.current_noise_std,
             s.current_adc_bits.map(|b| (b, s.current_adc_range)),
@@ -266,6 +267,19 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     let actuator = actuator(&ctx, &f.plant.actuator)?;
     let chain = chain(&ctx, &f.plant.chain)?;
     let (sensors, preset_period) = sensors(&ctx, &f.plant.sensors, seed)?;
+    // The main encoder's place: the main run's (the phases are refused with it off
+    // the motor, below).
+    let encoder_mass = f.plant.sensors.encoder_mass.unwrap_or(0);
+    if encoder_mass > chain.len() {
+        return Err(ctx.err(
+            "plant.sensors.encoder_mass",
+            format!(
+                "the chain has {} masses (0 is the motor), got {encoder_mass}",
+                chain.len()
+            ),
+        ));
+    }
+
     let sample_period = match f.plant.timing.sample_period_s {
         Some(v) => ctx.positive("plant.timing.sample_period_s", v)?,
         None => preset_period,
@@ -283,8 +297,18 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     };
 
     // The model: what the estimators (and the experimenter's input design) know.
-    let facts = plant_facts(&actuator, &chain, &sensors);
+    let mut facts = plant_facts(&actuator, &chain, &sensors);
+    facts.encoder_mass = encoder_mass;
     let mut model = model_section::validate(&ctx.src, &f.model, Some(&facts), Some(chain.len()))?;
+    if model.encoder_mass != encoder_mass {
+        return Err(ctx.err(
+            "model.sensors.encoder_mass",
+            format!(
+                "the model's main encoder is on mass {} and the plant's on mass {encoder_mass} (plant.sensors.encoder_mass; 0 is the motor): the model must say where it is",
+                model.encoder_mass
+            ),
+        ));
+    }
     let modes = model_modes(&model);
     let nominal = sim::NominalActuator {
         inertia: model.nominal.inertia,
@@ -546,6 +570,7 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     let settle = settle_check("run.settle_s", f.run.settle_s, f.run.duration_s)?;
     let input = sig("run.input", &f.run.input)?;
     let mut run = base(chain.clone(), input, seed.wrapping_add(3));
+    run.sensors.encoder_dof = encoder_mass;
     let (extra, sensor_map) =
         extra_sensors(&ctx, &f.plant.sensors.extra, &sensors, &chain, &model)?;
     run.extra_sensors = extra;
@@ -829,19 +854,23 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         ));
     }
 
+    let setup = Setup {
+        sample_period,
+        model,
+        estimators,
+        actuator: actuator_setup,
+        chain: chain_setup,
+        fullband,
+        settle,
+    };
+    if let Some((field, message)) = setup.encoder_place_error() {
+        return Err(ctx.err(field, message));
+    }
     Ok(Plan {
         name: name.clone(),
         description: f.scenario.description.clone(),
         seed,
-        setup: Setup {
-            sample_period,
-            model,
-            estimators,
-            actuator: actuator_setup,
-            chain: chain_setup,
-            fullband,
-            settle,
-        },
+        setup,
         actuator_sim,
         chain_sim,
         fullband_sim,

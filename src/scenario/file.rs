@@ -197,6 +197,10 @@ pub struct Sensors {
     pub current_adc_bits: Option<u32>,
     /// Current ADC range ±A. Default: from the preset.
     pub current_adc_range_a: Option<f64>,
+    /// The mass the main encoder sits on (0, the default: the motor): a drive whose only
+    /// angle is behind a coupling. Only the main run has it there; the identification
+    /// phases then must be `known`.
+    pub encoder_mass: Option<usize>,
     /// `[[plant.sensors.extra]]`: sensors besides the motor's encoder and current, on
     /// the main run (the identification phases log the motor alone). The estimators
     /// use those `[[model.sensors.extra]]` lists. Default: none.

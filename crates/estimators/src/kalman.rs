@@ -328,6 +328,9 @@ pub struct KalmanConfig {
     /// The body the main encoder ([`MeasuredSample::angle`]) sits on: 0 (default) the
     /// motor, `i` mass `i`. Its noise is [`KalmanTuning::encoder`].
     pub encoder_dof: usize,
+    /// The main encoder's reading per unit of the model's angle (default 1; `1/G` for an
+    /// encoder behind a gear of total ratio `G` on a chain referred to the motor).
+    pub encoder_scale: f64,
     /// Further sensors fused with the main encoder, one measurement row each, their
     /// readings given to [`KalmanEstimator::step_with`] in this order. Default: none.
     pub extra_sensors: Vec<FusedSensor>,
@@ -349,6 +352,7 @@ impl KalmanConfig {
             tuning: KalmanTuning::default(),
             gain: GainMode::SteadyState,
             encoder_dof: 0,
+            encoder_scale: 1.0,
             extra_sensors: Vec::new(),
             ground_stiffness: Vec::new(),
             ground_damping: Vec::new(),
@@ -692,7 +696,8 @@ fn measurement_model(
             "0 (the motor) up to the number of masses",
         ));
     }
-    cm[(0, config.encoder_dof)] = 1.0;
+    check("main encoder scale", config.encoder_scale, true)?;
+    cm[(0, config.encoder_dof)] = config.encoder_scale;
     r[0] = config.tuning.encoder.variance();
     for (j, sensor) in config.extra_sensors.iter().enumerate() {
         let row = 1 + j;
@@ -1070,7 +1075,7 @@ impl KalmanEstimator {
             self.started = true;
             self.x.fill(0.0);
             for i in 0..=n {
-                self.x[i] = y;
+                self.x[i] = y / self.config.encoder_scale;
             }
             if self.config.gain == GainMode::TimeVarying {
                 self.p.copy_from(&self.p0);
