@@ -692,6 +692,7 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
             &r.time,
             &samples,
             rig.encoder,
+            rig.input,
             &sensors,
             &columns,
         )

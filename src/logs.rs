@@ -847,12 +847,14 @@ fn empty_lines_from(text: &str, first: usize) -> usize {
 /// Rust's shortest round-trip form, so reading it back gives the same `f64`s; with
 /// [`Encoder::Counts`] the angles (which must be whole multiples of the count) are written
 /// as integer counts.
+#[allow(clippy::too_many_arguments)] // the log's parts, each its own column group
 pub fn write(
     path: &Path,
     comment: &str,
     time: &[f64],
     samples: &[MeasuredSample],
     encoder: Encoder,
+    input: Input,
     sensors: &[(&str, &[f64])],
     truth: &[(&str, &[f64])],
 ) -> anyhow::Result<()> {
@@ -875,7 +877,8 @@ pub fn write(
     let mut w = csv::Writer::from_writer(file);
     let header: Vec<String> = COLUMNS
         .iter()
-        .map(|c| (*c).to_owned())
+        .map(|c| if *c == "current" { input.column() } else { c })
+        .map(|c| c.to_owned())
         .chain(sensors.iter().map(|(q, _)| (*q).to_owned()))
         .chain(truth.iter().map(|(q, _)| format!("{TRUTH_PREFIX}{q}")))
         .collect();
@@ -896,7 +899,10 @@ pub fn write(
         };
         let row = [
             t.to_string(),
-            m.current.to_string(),
+            match input {
+                Input::Current => m.current.to_string(),
+                Input::Torque { torque_constant } => (m.current * torque_constant).to_string(),
+            },
             position,
             m.velocity.to_string(),
         ];
@@ -948,7 +954,17 @@ mod tests {
             .collect();
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("log.csv");
-        write(&p, "test", &time, &samples, Encoder::Counts(4096), &[], &[]).unwrap();
+        write(
+            &p,
+            "test",
+            &time,
+            &samples,
+            Encoder::Counts(4096),
+            Input::Current,
+            &[],
+            &[],
+        )
+        .unwrap();
         let (log, warnings) = read(&p, &spec()).unwrap();
         assert!(warnings.is_empty(), "{warnings:?}");
         assert_eq!(log.time, time);

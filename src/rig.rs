@@ -759,7 +759,13 @@ impl Rig {
             setup,
             encoder,
             tolerance: 1e-6,
-            input: crate::logs::Input::Current,
+            // A torque-commanded drive logs its torque (the model's constant is 1).
+            input: match plan.run.actuator.input {
+                flexsense_sim::ActuatorInput::Current => crate::logs::Input::Current,
+                flexsense_sim::ActuatorInput::Torque => crate::logs::Input::Torque {
+                    torque_constant: plan.setup.model.nominal.torque_constant,
+                },
+            },
         })
     }
 

@@ -311,3 +311,107 @@ fn an_encoder_behind_the_coupling_runs_the_kalman_methods_alone() {
     ));
     assert!(message.contains("model.sensors.encoder_mass"), "{message}");
 }
+
+/// A torque-commanded drive: `plant.actuator.input = "torque"`, its current channel the
+/// drive's torque in N·m, the model's torque constant 1. The anchor is then exact, its
+/// exported run log has a `torque` column, and `estimate` on it is the run's.
+#[test]
+fn a_torque_commanded_drive_is_its_own_anchor() {
+    let mut t = geared_text();
+    t.truncate(t.find("[expect]").unwrap());
+    for (old, new) in [
+        (
+            "torque_constant_nm_per_a = 0.0418    # +3 % over the datasheet k_to\n",
+            "input = \"torque\"\n",
+        ),
+        (
+            "torque_constant_nm_per_a = 0.0406    # k_to, datasheet (40.6 mN·m/A)\n",
+            "torque_constant_nm_per_a = 1.0\n",
+        ),
+        (
+            "[plant.sensors]\npreset = \"lab\"\n",
+            // The lab sensor's 5 mA and ±5 A in N·m at the plant's 0.0418 N·m/A.
+            "[plant.sensors]\npreset = \"lab\"\ncurrent_noise_std_a = 2.09e-4\ncurrent_adc_range_a = 0.209\n",
+        ),
+        (
+            "current_noise_std_a = 0.004 ",
+            "current_noise_std_a = 1.672e-4 ",
+        ),
+        (
+            "amplitude = 0.1, frequency_rad_per_s = 1.3",
+            "amplitude = 0.00418, frequency_rad_per_s = 1.3",
+        ),
+    ] {
+        t = with(&t, old, new);
+    }
+    // Every current amplitude of the phases as the same torque.
+    for (a, b) in [
+        ("amplitude = 0.03,", "amplitude = 0.001254,"),
+        ("amplitude = 0.08,", "amplitude = 0.003344,"),
+        ("amplitude = 0.05,", "amplitude = 0.00209,"),
+        ("amplitude = 0.04,", "amplitude = 0.001672,"),
+    ] {
+        t = with(&t, a, b);
+    }
+    let t = t.replace("amplitude = 0.6,", "amplitude = 0.02508,");
+    let path = Path::new("drivetrain_test.toml");
+    let s = scenario::parse(path, t.as_bytes().to_vec()).unwrap();
+    let plan = convert::plan(&s, None).unwrap();
+    let outcome = simulated::execute(&plan, &mut |_, _| {}).unwrap();
+    let kt = outcome
+        .parameters
+        .iter()
+        .find(|p| p.name == "torque_constant" && p.method == "identified")
+        .unwrap();
+    assert_eq!((kt.truth, kt.estimate), (Some(1.0), 1.0));
+    let dir = tempfile::tempdir().unwrap();
+    flexsense::estimate::export_logs(dir.path(), &plan, &outcome).unwrap();
+    let run_log = std::fs::read_to_string(dir.path().join("run.csv")).unwrap();
+    let header = run_log.lines().find(|l| !l.starts_with('#')).unwrap();
+    assert!(header.starts_with("time,torque,position,"), "{header}");
+    let rig = flexsense::rig::load(&dir.path().join("rig.toml")).unwrap();
+    let est = flexsense::estimate::estimate_logs(
+        &rig,
+        &flexsense::estimate::LogPaths {
+            unloaded: Some(dir.path().join("unloaded.csv")),
+            rigid: Some(dir.path().join("rigid.csv")),
+            run: dir.path().join("run.csv"),
+            resample: flexsense::logs::Resample::Refuse,
+            band: None,
+            detrend: false,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    for method in ["paper", "kalman", "kalman_rts"] {
+        let e = est
+            .errors
+            .iter()
+            .find(|e| e.name == "external_torque" && e.method == method)
+            .unwrap();
+        assert_eq!(
+            e.nrmse,
+            Some(nrmse(&outcome.signals, "external_torque", method)),
+            "{method}"
+        );
+    }
+    // A torque constant on a torque drive, or a model that does not know it, is refused.
+    let message = refused(&with(
+        &t,
+        "input = \"torque\"\n",
+        "input = \"torque\"\ntorque_constant_nm_per_a = 0.0418\n",
+    ));
+    assert!(
+        message.contains("plant.actuator.torque_constant_nm_per_a"),
+        "{message}"
+    );
+    let message = refused(&with(
+        &t,
+        "torque_constant_nm_per_a = 1.0\n",
+        "torque_constant_nm_per_a = 0.0406\n",
+    ));
+    assert!(
+        message.contains("model.actuator.torque_constant_nm_per_a"),
+        "{message}"
+    );
+}

@@ -300,6 +300,15 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     let mut facts = plant_facts(&actuator, &chain, &sensors);
     facts.encoder_mass = encoder_mass;
     let mut model = model_section::validate(&ctx.src, &f.model, Some(&facts), Some(chain.len()))?;
+    if actuator.input == sim::ActuatorInput::Torque && model.nominal.torque_constant != 1.0 {
+        return Err(ctx.err(
+            crate::setup::TORQUE_CONSTANT_FIELD,
+            format!(
+                "the plant takes a torque command (plant.actuator.input = \"torque\"): its current channel is the drive's torque in N·m, so the model's torque constant is 1 N·m per N·m, got {}",
+                model.nominal.torque_constant
+            ),
+        ));
+    }
     if model.encoder_mass != encoder_mass {
         return Err(ctx.err(
             "model.sensors.encoder_mass",
@@ -1132,17 +1141,30 @@ fn actuator(ctx: &Ctx<'_>, a: &Actuator) -> Result<sim::Actuator, ScenarioError>
     if pole_pairs == 0 {
         return Err(ctx.err(&format!("{pre}.pole_pairs"), "must be >= 1, got 0"));
     }
+    let (input, torque_constant) = match a.input {
+        InputChoice::Current => (
+            sim::ActuatorInput::Current,
+            ctx.positive(
+                &format!("{pre}.torque_constant_nm_per_a"),
+                a.torque_constant_nm_per_a
+                    .unwrap_or(nominal.torque_constant),
+            )?,
+        ),
+        InputChoice::Torque if a.torque_constant_nm_per_a.is_some() => {
+            return Err(ctx.err(
+                &format!("{pre}.torque_constant_nm_per_a"),
+                "not used with input = \"torque\" (the drive commands its torque: 1 N·m per N·m); remove it",
+            ));
+        }
+        InputChoice::Torque => (sim::ActuatorInput::Torque, 1.0),
+    };
     Ok(sim::Actuator {
-        input: sim::ActuatorInput::Current,
+        input,
         inertia: ctx.positive(
             &format!("{pre}.inertia_kgm2"),
             a.inertia_kgm2.unwrap_or(nominal.inertia),
         )?,
-        torque_constant: ctx.positive(
-            &format!("{pre}.torque_constant_nm_per_a"),
-            a.torque_constant_nm_per_a
-                .unwrap_or(nominal.torque_constant),
-        )?,
+        torque_constant,
         pole_pairs,
         ripple: harmonics("ripple", &a.ripple)?,
         cogging: harmonics("cogging", &a.cogging)?,

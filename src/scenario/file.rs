@@ -140,6 +140,23 @@ pub struct Actuator {
     pub coulomb_velocity_scale_rad_per_s: Option<f64>,
     /// First-order current-loop bandwidth, rad/s. Default: none (current = command).
     pub current_loop_bandwidth_rad_per_s: Option<f64>,
+    /// What the input signals command: `"current"` (default; A) or `"torque"` (N·m: the
+    /// drive closes its own torque loop; its "current" channel is then its torque
+    /// reading in N·m, the sensor figures read in N·m, and the model's torque constant
+    /// must be 1).
+    #[serde(default)]
+    pub input: InputChoice,
+}
+
+/// What a drive's input commands.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum InputChoice {
+    /// The motor current, A.
+    #[default]
+    Current,
+    /// The motor torque, N·m.
+    Torque,
 }
 
 /// One harmonic `cos·cos(h x) + sin·sin(h x)`.
