@@ -23,7 +23,6 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use crate::channels::Source;
 use crate::estimation::Progress;
 use crate::metrics::{Expectation, ParameterResult, SignalResult};
 use crate::scenario;
@@ -34,13 +33,12 @@ use crate::table::{Align, Table};
 /// Errors of one signal of one method, with its lag.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CompareSignal {
-    /// RMSE, NRMSE, max error (and NRMSE against the lagged truth).
+    /// RMSE, NRMSE, max error (and NRMSE against the lagged truth), and the lag in
+    /// seconds ([`SignalResult::lag_s`]).
     #[serde(flatten)]
     pub errors: SignalResult,
     /// Lag of the estimate behind the truth, samples (`null` when the truth has no variation).
     pub lag_samples: Option<f64>,
-    /// The same in seconds.
-    pub lag_s: Option<f64>,
 }
 
 /// The `compare --report FILE.json` document: the `run --report` one, with lags.
@@ -176,66 +174,17 @@ pub fn scenario_with_everything(path: &Path, sensors: Option<&str>) -> Result<sc
     Ok(scenario::parse(path, text.into_bytes())?)
 }
 
-/// Lag of `estimate` behind `truth` from index `start`, samples (module docs): the
-/// least-squares fit `e ≈ g x + c ẋ` (`e ≈ a x(t - τ)` to first order in `τ`: `g = a`,
-/// `c = -a τ`), `τ = -c/g`, `x` the detrended truth, `ẋ` its central difference. `None` when the truth does
-/// not vary or an estimate is not finite.
-pub fn lag(estimate: &[f64], truth: &[f64], start: usize) -> Option<f64> {
-    let n = estimate.len().min(truth.len());
-    if start >= n || n - start < 8 {
-        return None;
-    }
-    let (e, t) = (&estimate[start..n], &truth[start..n]);
-    if !e.iter().chain(t).all(|x| x.is_finite()) {
-        return None;
-    }
-    // Detrend both with the truth's line (a drift common to both is not a lag).
-    let line = crate::metrics::trend(t);
-    let x: Vec<f64> = t.iter().zip(&line).map(|(a, b)| a - b).collect();
-    let y: Vec<f64> = e.iter().zip(&line).map(|(a, b)| a - b).collect();
-    let (mut sxx, mut sxd, mut sdd, mut sxy, mut sdy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for k in 1..x.len() - 1 {
-        let d = 0.5 * (x[k + 1] - x[k - 1]);
-        sxx += x[k] * x[k];
-        sxd += x[k] * d;
-        sdd += d * d;
-        sxy += x[k] * y[k];
-        sdy += d * y[k];
-    }
-    let det = sxx * sdd - sxd * sxd;
-    if !(sdd > 0.0 && det > 1e-12 * sxx * sdd) {
-        return None;
-    }
-    // [sxx sxd; sxd sdd] [g; c] = [sxy; sdy]: e ≈ g x + c ẋ, and for e = a x(t - τ),
-    // g ≈ a, c ≈ -a τ (exactly a cos ωτ and -a sin(ωτ)/ω for a sine): τ = -c/g.
-    let g = (sdd * sxy - sxd * sdy) / det;
-    let c = (sxx * sdy - sxd * sxy) / det;
-    (g > 0.0).then(|| -c / g)
-}
+pub use crate::metrics::lag;
 
 /// The lags of every estimated signal.
-pub fn report(outcome: &Outcome, settle: f64, dt: f64) -> CompareReport {
+pub fn report(outcome: &Outcome, dt: f64) -> CompareReport {
     let data = &outcome.data;
-    let start = data
-        .time
-        .iter()
-        .position(|&t| t >= settle)
-        .unwrap_or(data.time.len());
     let signals = outcome
         .signals
         .iter()
-        .map(|s| {
-            let est = data.channel(&s.name, &Source::Estimate(s.method.clone()));
-            let truth = data.channel(&s.name, &Source::Truth);
-            let lag_samples = match (est, truth) {
-                (Some(e), Some(t)) => lag(&e.values, &t.values, start),
-                _ => None,
-            };
-            CompareSignal {
-                errors: s.clone(),
-                lag_samples,
-                lag_s: lag_samples.map(|l| l * dt),
-            }
+        .map(|s| CompareSignal {
+            errors: s.clone(),
+            lag_samples: s.lag_s.map(|l| l / dt),
         })
         .collect();
     let mut methods: Vec<String> = Vec::new();
@@ -348,7 +297,10 @@ impl CompareReport {
             match i.checked_sub(crate::report::SIGNAL_COLUMNS.len()) {
                 None => crate::report::signal_cells(&r.errors)[i].clone(),
                 Some(0) => r.lag_samples.map_or("-".into(), |l| format!("{l:.1} smp")),
-                Some(_) => r.lag_s.map_or("-".into(), |l| format!("{:.2} ms", 1e3 * l)),
+                Some(_) => r
+                    .errors
+                    .lag_s
+                    .map_or("-".into(), |l| format!("{:.2} ms", 1e3 * l)),
             }
         };
         for n in names {
@@ -422,7 +374,7 @@ pub fn execute_recorded(
     let outcome =
         simulated::execute_recorded(&plan, &format!("{}_compare", plan.name), recorder, progress)
             .with_context(|| format!("{}: the run failed", path.display()))?;
-    let report = report(&outcome, plan.settle(), plan.run.timing.sample_period);
+    let report = report(&outcome, plan.run.timing.sample_period);
     Ok((plan, outcome, report))
 }
 

@@ -152,6 +152,11 @@ pub struct SignalResult {
     /// error of each impact's impulse `∫τ dt` over its window, in time order.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub impulse_errors: Vec<f64>,
+    /// The least-squares delay of the estimate behind its truth after the settling
+    /// window, s ([`lag`]: the one-sample latency already aligned); `null` when the
+    /// truth does not vary.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lag_s: Option<f64>,
     /// The oracle fields (taken from the simulator's truth) this estimate depends on.
     pub oracle: Vec<String>,
 }
@@ -243,6 +248,43 @@ pub fn errors(estimate: &[f64], truth: &[f64], start: usize, detrend: bool) -> E
     }
 }
 
+/// Lag of `estimate` behind `truth` from index `start`, samples (`compare`'s module docs): the
+/// least-squares fit `e ≈ g x + c ẋ` (`e ≈ a x(t - τ)` to first order in `τ`: `g = a`,
+/// `c = -a τ`), `τ = -c/g`, `x` the detrended truth, `ẋ` its central difference. `None` when the truth does
+/// not vary or an estimate is not finite.
+pub fn lag(estimate: &[f64], truth: &[f64], start: usize) -> Option<f64> {
+    let n = estimate.len().min(truth.len());
+    if start >= n || n - start < 8 {
+        return None;
+    }
+    let (e, t) = (&estimate[start..n], &truth[start..n]);
+    if !e.iter().chain(t).all(|x| x.is_finite()) {
+        return None;
+    }
+    // Detrend both with the truth's line (a drift common to both is not a lag).
+    let line = trend(t);
+    let x: Vec<f64> = t.iter().zip(&line).map(|(a, b)| a - b).collect();
+    let y: Vec<f64> = e.iter().zip(&line).map(|(a, b)| a - b).collect();
+    let (mut sxx, mut sxd, mut sdd, mut sxy, mut sdy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for k in 1..x.len() - 1 {
+        let d = 0.5 * (x[k + 1] - x[k - 1]);
+        sxx += x[k] * x[k];
+        sxd += x[k] * d;
+        sdd += d * d;
+        sxy += x[k] * y[k];
+        sdy += d * y[k];
+    }
+    let det = sxx * sdd - sxd * sxd;
+    if !(sdd > 0.0 && det > 1e-12 * sxx * sdd) {
+        return None;
+    }
+    // [sxx sxd; sxd sdd] [g; c] = [sxy; sdy]: e ≈ g x + c ẋ, and for e = a x(t - τ),
+    // g ≈ a, c ≈ -a τ (exactly a cos ωτ and -a sin(ωτ)/ω for a sine): τ = -c/g.
+    let g = (sdd * sxy - sxd * sdy) / det;
+    let c = (sxx * sdy - sxd * sxy) / det;
+    (g > 0.0).then(|| -c / g)
+}
+
 /// The first index at or after `settle` seconds.
 pub fn settle_index(time: &[f64], settle: f64) -> usize {
     time.iter().position(|&t| t >= settle).unwrap_or(time.len())
@@ -256,6 +298,10 @@ pub fn signal_results(
     oracle_of: &dyn Fn(&str) -> Vec<String>,
 ) -> Vec<SignalResult> {
     let start = settle_index(&data.time, settle);
+    let dt = match data.time.as_slice() {
+        [a, b, ..] => b - a,
+        _ => 0.0,
+    };
     let mut out = Vec::new();
     for c in &data.channels {
         let Source::Estimate(method) = &c.source else {
@@ -300,6 +346,7 @@ pub fn signal_results(
             coverage_2sigma,
             mean_std,
             impulse_errors,
+            lag_s: lag(&c.values, &truth.values, start).map(|l| l * dt),
             oracle: oracle_of(method),
         });
     }
@@ -635,6 +682,7 @@ mod tests {
             coverage_2sigma: None,
             mean_std: None,
             impulse_errors: Vec::new(),
+            lag_s: None,
             oracle: Vec::new(),
         };
         for metric in ["rmse", "nrmse", "max_error"] {

@@ -608,6 +608,7 @@ mod tests {
             coverage_2sigma: None,
             mean_std: None,
             impulse_errors: Vec::new(),
+            lag_s: None,
             oracle: Vec::new(),
         };
         let s = scorecard(&[], &[sig("rigid", 0.46), sig("kalman", 0.033)]);

@@ -76,7 +76,7 @@ fn compare_on_ivd_puts_every_method_side_by_side_with_kalman_first() {
     );
     // The lags the filters predict: the chain observers' differentiators delay each
     // stage, so mass 3 lags mass 1; the Kalman filter has no differentiator.
-    let lag = |q: &str, m: &str| report.signal(q, m).unwrap().lag_s.unwrap();
+    let lag = |q: &str, m: &str| report.signal(q, m).unwrap().errors.lag_s.unwrap();
     assert!(lag("mass3.deflection", "paper") > lag("mass1.deflection", "paper"));
     assert!(lag("mass3.deflection", "kalman").abs() < lag("mass3.deflection", "paper"));
     ordering(&report);

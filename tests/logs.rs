@@ -117,8 +117,8 @@ fn round_trip(name: &str, shipped_dir: &str) {
             r.name
         );
         assert_eq!(
-            (e.skill, e.coverage_2sigma),
-            (r.skill, r.coverage_2sigma),
+            (e.skill, e.coverage_2sigma, e.lag_s),
+            (r.skill, r.coverage_2sigma, r.lag_s),
             "{}",
             r.name
         );
