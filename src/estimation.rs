@@ -172,6 +172,15 @@ pub fn identify_chain(
     let samples = samples.context(
         "identification.chain: the phase is measured and no rigid-band record was given",
     )?;
+    // A spring to ground holds the chain in the rigid band: the fit's rigid chain
+    // model does not hold, and the k it returned would pass as identified (measured
+    // on the geared joint: 4e-4 N·m/rad referred, 0.03 % of the coupling's, put k 22 %
+    // off with the ground stiffness known exactly).
+    let kg: f64 = setup.model.ground_stiffness.iter().sum();
+    anyhow::ensure!(
+        kg == 0.0,
+        "identification.chain: not fitted: the model has a ground stiffness ({kg:e} N·m/rad referred to the motor), and the rigid-band fit models a free chain (its k comes out 20-98 % off, yet within its standard error); the chain falls back to the full-band fit or the model's priors"
+    );
     let ChainFitSpec {
         settle,
         use_mode,
@@ -487,7 +496,12 @@ pub fn fullband_guess(
     let model = &setup.model;
     let inertias = fitted_inertias(fit).unwrap_or_else(|| model.inertias.clone());
     let stiffness = match fb.guess {
-        Some((k, _)) => model.stiffness_ratios.iter().map(|r| r * k).collect(),
+        // The guess is link 1's, on its own side: referred by G_1².
+        Some((k, _)) => model
+            .stiffness_ratios
+            .iter()
+            .map(|r| r * k / model.physical.ratio_of(1).powi(2))
+            .collect(),
         None => match (&setup.chain, fit) {
             (Some(ChainSetup::Known { stiffness, .. }), _) => stiffness.clone(),
             (_, Some(f)) if f.corrected.stiffness_identified() => link_stiffness(f),
@@ -502,7 +516,11 @@ pub fn fullband_guess(
         damping: vec![0.0; model.masses()],
     };
     chain.damping = match fb.guess {
-        Some((_, b)) => model.stiffness_ratios.iter().map(|r| r * b).collect(),
+        Some((_, b)) => model
+            .stiffness_ratios
+            .iter()
+            .map(|r| r * b / model.physical.ratio_of(1).powi(2))
+            .collect(),
         None => fallback_damping(actuator.rotor_inertia(), &chain),
     };
     Ok(chain)
@@ -751,7 +769,7 @@ pub fn run_estimators(
         .any(|&g| g != 0.0)
     {
         warnings.push(
-            "the model's ground stiffness and damping are in the Kalman methods' model only: the paper's chain, the observers and the identification phases leave them out, so their torque reads as external torque there".to_owned(),
+            "the model's ground stiffness and damping are in the Kalman methods' model only: the paper's chain and the observers leave them out, so their torque reads as external torque there (phase 2 takes the damping's torque out at the motor's motion, and is not fitted with a ground stiffness)".to_owned(),
         );
     }
     let mut reflected = ReflectedTorqueObserver::new(observer, actuator)

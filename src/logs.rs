@@ -116,6 +116,9 @@ pub struct SensorColumn {
     pub name: String,
     /// SI units (rad or N·m) per unit of the column.
     pub scale: f64,
+    /// `Some(counts)` for an encoder's column: unwrapped (a step of more than half a
+    /// revolution is refused) and, with `counts`, whole numbers.
+    pub encoder: Option<bool>,
     /// The model entry that declares it, for messages (`model.sensors.extra[0]`).
     pub declared_by: String,
 }
@@ -363,14 +366,24 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 ));
             }
             None => {
+                let known: Vec<String> = columns
+                    .iter()
+                    .map(|s| s.to_string())
+                    .chain(spec.sensors.iter().map(|s| s.name.clone()))
+                    .collect();
                 let mut message = format!(
                     "column not used by the estimators (known: {}), ignored",
-                    columns.join(", ")
+                    known.join(", ")
                 );
-                if let Some(best) = crate::scenario::locate::closest(
-                    name,
-                    &columns.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
-                ) {
+                let sensor_like = (name.starts_with("mass") || name.starts_with("motor."))
+                    && name.ends_with(".position")
+                    || name.starts_with("link") && name.ends_with(".torque");
+                if sensor_like {
+                    let _ = write!(
+                        message,
+                        "; a sensor's readings are used when [[model.sensors.extra]] declares it"
+                    );
+                } else if let Some(best) = crate::scenario::locate::closest(name, &known) {
                     let _ = write!(message, "; did you mean `{best}`?");
                 }
                 warnings.push(Warning {
@@ -414,11 +427,15 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         match c {
             Some(c) => sensor_columns.push(*c),
             None => {
+                let known: Vec<String> = names.iter().map(|s| s.to_string()).collect();
+                let hint = crate::scenario::locate::closest(&s.name, &known)
+                    .map(|h| format!(" (is `{h}` meant to be `{}`?)", s.name))
+                    .unwrap_or_default();
                 return Err(err(
                     Some(header_line),
                     Some(&s.name),
                     format!(
-                        "missing column: {} declares this sensor, so its readings must be in the log (or remove the sensor from the rig file)",
+                        "missing column: {} declares this sensor, so its readings must be in the log (or remove the sensor from the rig file){hint}",
                         s.declared_by
                     ),
                 ));
@@ -541,7 +558,33 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             .zip(&spec.sensors)
             .zip(sensors.iter_mut())
         {
-            column.push(number(*c)? * s.scale);
+            let v = number(*c)?;
+            if let Some(counts) = s.encoder {
+                if counts && v.fract() != 0.0 {
+                    return Err(err(
+                        Some(n),
+                        Some(&s.name),
+                        format!(
+                            "encoder counts must be integers, got {:?} (the rig file says log.position = \"counts\")",
+                            cells[*c]
+                        ),
+                    ));
+                }
+                if let Some(prev) = column.last()
+                    && (v * s.scale - prev).abs() > PI
+                {
+                    return Err(err(
+                        Some(n),
+                        Some(&s.name),
+                        format!(
+                            "the encoder jumps by {} {} in one sample, more than half a revolution: a wrap-around or a glitch (unwrap the position before logging it)",
+                            v - prev / s.scale,
+                            spec.encoder.word()
+                        ),
+                    ));
+                }
+            }
+            column.push(v * s.scale);
         }
         if let Some(&prev_t) = time.last() {
             let dt: f64 = t - prev_t;

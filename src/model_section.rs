@@ -102,7 +102,8 @@ pub struct ModelChain {
     /// `J_1..J_n`, kg·m² (> 0; `[]`: the unloaded actuator). Required; as many as the
     /// plant's masses in a scenario. Phase 2 fits their total, keeping their shape.
     pub inertias_kgm2: Field<Vec<f64>>,
-    /// `k_i / k_1` per link (a design input): `"uniform"` (default), or a list whose first is 1.
+    /// `k_i / k_1` per link, each link on its own side (a design input): `"uniform"`, or a
+    /// list whose first is 1. Default: the ratios of a per-link stiffness prior, else uniform.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stiffness_ratios: Option<Ratios>,
     /// Prior link stiffness, N·m/rad (> 0; one number or one per link): the fallback when
@@ -330,10 +331,16 @@ impl Check<'_, '_> {
             PerLink::Uniform(x) => vec![*x; n],
             PerLink::PerLink(l) if l.len() == n => l.clone(),
             PerLink::PerLink(l) => {
+                // Ground terms are per mass; the rest per link (as many).
+                let per = if path.contains(".ground_") {
+                    "mass"
+                } else {
+                    "link"
+                };
                 return Err(self.err(
                     path,
                     format!(
-                        "expected one value per link ({n}, as many as model.chain.inertias_kgm2), got {}",
+                        "expected one value per {per} ({n}, as many as model.chain.inertias_kgm2), got {}",
                         l.len()
                     ),
                 ));
@@ -459,7 +466,7 @@ pub fn validate(
         ));
     }
     let p = "model.chain.stiffness_ratios";
-    let ratios = match &ch.stiffness_ratios {
+    let mut ratios = match &ch.stiffness_ratios {
         None | Some(Ratios::Word(RatioWord::Uniform)) => vec![1.0; n],
         Some(Ratios::Word(RatioWord::Truth)) => {
             c.resolve(p, &Field::<Vec<f64>>::Truth(TruthWord::Truth), Chain, |t| {
@@ -512,6 +519,13 @@ pub fn validate(
         true,
         |t| t.damping.clone(),
     )?;
+    // Without ratios, a per-link stiffness prior gives them (it is the better design
+    // input than "uniform", which would contradict it: with gears, badly).
+    if let (None, Some(k)) = (&ch.stiffness_ratios, &stiffness_prior)
+        && let Some(&k1) = k.first()
+    {
+        ratios = k.iter().map(|x| x / k1).collect();
+    }
     let ground_stiffness = prior(
         "model.chain.ground_stiffness_nm_per_rad",
         &ch.ground_stiffness_nm_per_rad,
@@ -546,7 +560,10 @@ pub fn validate(
             if r.len() != n {
                 return Err(c.err(
                     p,
-                    format!("needs one ratio per link ({n}), got {}", r.len()),
+                    format!(
+                        "expected one ratio per link ({n}, as many as model.chain.inertias_kgm2), got {}",
+                        r.len()
+                    ),
                 ));
             }
             for (i, v) in r.iter().enumerate() {

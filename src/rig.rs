@@ -355,7 +355,7 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
             phasor_lines: None,
             extra_fits: Vec::new(),
         })),
-        (Some(c), _) => Some(chain_setup(src, c, n, dt)?),
+        (Some(c), _) => Some(chain_setup(src, c, &model, dt)?),
     };
     if matches!(chain, Some(ChainSetup::Prior)) && model.stiffness_prior.is_none() {
         return Err(src.field_error(
@@ -497,9 +497,10 @@ fn actuator_setup(
 fn chain_setup(
     src: &Source<'_>,
     c: &ChainIdentSection,
-    n: usize,
+    model: &crate::setup::Model,
     dt: f64,
 ) -> Result<ChainSetup, ScenarioError> {
+    let n = model.masses();
     let pre = "identification.chain";
     if let Some(k) = &c.known {
         for (field, set) in [
@@ -543,9 +544,19 @@ fn chain_setup(
                 }
                 Ok(list)
             };
+        // Each link's own values, referred to the motor as the model's chain is.
+        let chain = &model.physical;
         return Ok(ChainSetup::Known {
-            stiffness: per_link("stiffness_nm_per_rad", stiffness_nm_per_rad, false)?,
-            damping: per_link("damping_nms_per_rad", damping_nms_per_rad, true)?,
+            stiffness: chain.refer_links(&per_link(
+                "stiffness_nm_per_rad",
+                stiffness_nm_per_rad,
+                false,
+            )?),
+            damping: chain.refer_links(&per_link(
+                "damping_nms_per_rad",
+                damping_nms_per_rad,
+                true,
+            )?),
         });
     }
     let settle = non_negative(
@@ -682,6 +693,10 @@ impl Rig {
                     (SensorSpec::LinkTorque { scale, .. }, _) => scale,
                 },
                 declared_by: format!("model.sensors.extra[{i}]"),
+                encoder: match e {
+                    SensorSpec::Encoder { .. } => Some(matches!(self.encoder, Encoder::Counts(_))),
+                    SensorSpec::LinkTorque { .. } => None,
+                },
             })
             .collect()
     }
@@ -813,8 +828,10 @@ impl Rig {
         let chain = s.chain.as_ref().map(|c| match c {
             ChainSetup::Known { stiffness, damping } => ChainIdentSection {
                 known: Some(KnownChain::Values {
-                    stiffness_nm_per_rad: PerLink::PerLink(stiffness.clone()),
-                    damping_nms_per_rad: PerLink::PerLink(damping.clone()),
+                    stiffness_nm_per_rad: PerLink::PerLink(
+                        s.model.physical.unrefer_links(stiffness),
+                    ),
+                    damping_nms_per_rad: PerLink::PerLink(s.model.physical.unrefer_links(damping)),
                 }),
                 settle_s: None,
                 use_mode: None,

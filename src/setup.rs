@@ -197,6 +197,23 @@ impl PhysicalChain {
             .collect()
     }
 
+    /// Per-link physical values (stiffness or damping, link `l` on its own side)
+    /// referred to the motor: `v_l / G_l²`.
+    pub fn refer_links(&self, v: &[f64]) -> Vec<f64> {
+        v.iter()
+            .zip(self.cumulative_ratios())
+            .map(|(x, g)| x / (g * g))
+            .collect()
+    }
+
+    /// The inverse of [`PhysicalChain::refer_links`]: `v'_l G_l²`.
+    pub fn unrefer_links(&self, v: &[f64]) -> Vec<f64> {
+        v.iter()
+            .zip(self.cumulative_ratios())
+            .map(|(x, g)| x * (g * g))
+            .collect()
+    }
+
     /// True when some ratio is not 1.
     pub fn is_geared(&self) -> bool {
         self.gear_ratios.iter().any(|&r| r != 1.0)

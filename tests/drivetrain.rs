@@ -415,3 +415,81 @@ fn a_torque_commanded_drive_is_its_own_anchor() {
         "{message}"
     );
 }
+
+/// What phase 2 cannot fit is said, and the run goes on: a model with a ground
+/// stiffness falls back to the priors. `known = "truth"` on a geared chain is the
+/// referred truth (an oracle): the Kalman filter is then at the anchor's floor.
+#[test]
+fn ground_stiffness_and_known_truth_on_a_geared_chain() {
+    let mut t = geared_text();
+    t.truncate(t.find("[expect]").unwrap());
+    let stiff = with(
+        &t,
+        "ground_damping_nms_per_rad = [0.0, 1.6e-3, 2.56e-2]",
+        "ground_damping_nms_per_rad = [0.0, 1.6e-3, 2.56e-2]\nground_stiffness_nm_per_rad = [0.0, 6.4e-3, 0.0]",
+    );
+    let stiff = with(
+        &stiff,
+        "ground_damping_nms_per_rad = [0.0, 1.65e-3, 2.5e-2]",
+        "ground_damping_nms_per_rad = [0.0, 1.65e-3, 2.5e-2]\nground_stiffness_nm_per_rad = [0.0, 6.4e-3, 0.0]",
+    );
+    let path = Path::new("drivetrain_test.toml");
+    let plan = convert::plan(&scenario::parse(path, stiff.into_bytes()).unwrap(), None).unwrap();
+    let o = simulated::execute(&plan, &mut |_, _| {}).unwrap();
+    assert!(
+        o.warnings
+            .iter()
+            .any(|w| w.contains("identification.chain: not fitted")
+                && w.contains("ground stiffness")),
+        "{:?}",
+        o.warnings
+    );
+    // Measured 3.38 % on the model's priors.
+    let tau = nrmse(&o.signals, "external_torque", "kalman");
+    assert!(tau < 0.068, "{tau}");
+
+    let start = t.find("[identification.chain]").unwrap();
+    let end = t.find("[run]").unwrap();
+    let truth = format!(
+        "{}[identification.chain]\nknown = \"truth\"\n\n{}",
+        &t[..start],
+        &t[end..]
+    );
+    let rows = run(&truth);
+    // Measured 1.47 % (the anchor's 2.9 % bias partly cancels); unreferred it was 48 %.
+    let tau = nrmse(&rows, "external_torque", "kalman");
+    assert!(tau < 0.03, "{tau}");
+}
+
+/// The extra encoder's column is checked as the main one is: unwrapped, whole counts.
+#[test]
+fn an_extra_encoder_column_is_checked_like_the_position() {
+    let shipped = root().join("scenarios/logs_geared");
+    let text = std::fs::read_to_string(shipped.join("run.csv")).unwrap();
+    let rig = flexsense::rig::load(&shipped.join("rig.toml")).unwrap();
+    let spec = rig.log_spec(flexsense::rig::LogKind::Run);
+    let header = text.lines().position(|l| !l.starts_with('#')).unwrap();
+    let column = text
+        .lines()
+        .nth(header)
+        .unwrap()
+        .split(',')
+        .position(|c| c == "mass3.position")
+        .unwrap();
+    for (value, expect) in [(98_304.0_f64, "half a revolution"), (12.5, "integers")] {
+        let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+        let row = header + 4000;
+        let mut cells: Vec<String> = lines[row].split(',').map(str::to_owned).collect();
+        let old: f64 = cells[column].parse().unwrap();
+        cells[column] = format!("{}", old + value);
+        lines[row] = cells.join(",");
+        let e = flexsense::logs::parse(Path::new("run.csv"), &lines.join("\n"), &spec).unwrap_err();
+        let message = e.to_string();
+        assert!(
+            message.contains("mass3.position")
+                && message.contains(expect)
+                && message.contains(&format!(":{}:", row + 1)),
+            "{message}"
+        );
+    }
+}

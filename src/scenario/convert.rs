@@ -155,6 +155,13 @@ fn plant_facts(a: &sim::Actuator, c: &sim::Chain, s: &sim::Sensors) -> PlantFact
     }
 }
 
+/// `G_1²`, the square of link 1's gear ratio (1 without gears): what a link-1 value
+/// is divided by on the chain referred to the motor.
+fn g1_squared(model: &crate::setup::Model) -> f64 {
+    let g = model.physical.ratio_of(1);
+    g * g
+}
+
 /// The modes the experimenter designs shaped inputs for: the model's chain (its
 /// inertias, prior stiffness and damping) on the nominal rotor. `None` without a
 /// stiffness prior.
@@ -479,9 +486,11 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                 ..
             }) => {
                 oracle("identification.chain.known", OracleScope::Chain);
+                // Referred to the motor, as the model's chain is.
+                let referred = chain.referred();
                 ChainSetup::Known {
-                    stiffness: chain.links.iter().map(|l| l.stiffness).collect(),
-                    damping: chain.links.iter().map(|l| l.damping).collect(),
+                    stiffness: referred.links.iter().map(|l| l.stiffness).collect(),
+                    damping: referred.links.iter().map(|l| l.damping).collect(),
                 }
             }
             Some(ChainPhase {
@@ -501,8 +510,17 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                     *damping_nms_per_rad,
                 )?;
                 ChainSetup::Known {
-                    stiffness: model.stiffness_ratios.iter().map(|r| r * k).collect(),
-                    damping: model.stiffness_ratios.iter().map(|r| r * b).collect(),
+                    // k and B are link 1's, on its own side: referred by G_1².
+                    stiffness: model
+                        .stiffness_ratios
+                        .iter()
+                        .map(|r| r * k / g1_squared(&model))
+                        .collect(),
+                    damping: model
+                        .stiffness_ratios
+                        .iter()
+                        .map(|r| r * b / g1_squared(&model))
+                        .collect(),
                 }
             }
             Some(p) => {
@@ -1216,10 +1234,15 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
             }
             Some(PerLink::PerLink(list)) => {
                 if list.len() != n {
+                    let per = if name.starts_with("ground_") {
+                        "mass"
+                    } else {
+                        "link"
+                    };
                     return Err(ctx.err(
                         &format!("{pre}.{name}"),
                         format!(
-                            "expected one value per link ({n}, as many as inertias_kgm2), got {}",
+                            "expected one value per {per} ({n}, as many as inertias_kgm2), got {}",
                             list.len()
                         ),
                     ));
