@@ -785,39 +785,28 @@ pub fn run_estimators(
                 ));
             }
         }
-        let kalman_methods: Vec<Method> = [Method::Kalman, Method::KalmanRts]
-            .into_iter()
-            .filter(|m| settings.has(*m))
-            .collect();
-        match (kalman_methods.is_empty(), choice.params.as_ref()) {
-            (true, _) => {}
-            (false, None) => {
-                for m in &kalman_methods {
-                    warnings.push(format!("method \"{m}\" left out: no chain stiffness"));
-                }
+        if choice.params.is_none() {
+            for m in [Method::Kalman, Method::KalmanRts]
+                .iter()
+                .filter(|m| settings.has(**m))
+            {
+                warnings.push(format!("method \"{m}\" left out: no chain stiffness"));
             }
-            (false, Some(params)) => match kalman_estimates(
-                setup,
-                actuator,
-                params,
-                run,
-                &extra,
-                &kalman_methods,
-                &mut tuned,
-                &mut warnings,
-            ) {
-                Ok(outputs) => {
-                    for (method, out, torque_offset) in outputs {
-                        kalman_channels(method, &out, torque_offset, n, len, &mut channels);
-                    }
-                }
-                Err(e) => {
-                    for m in &kalman_methods {
-                        warnings.push(format!("method \"{m}\" left out: {e}"));
-                    }
-                }
-            },
         }
+        let mut out = Outputs {
+            tuned: &mut tuned,
+            warnings: &mut warnings,
+            channels: &mut channels,
+        };
+        add_kalman_methods(
+            setup,
+            actuator,
+            choice.params.as_ref(),
+            run,
+            &extra,
+            len,
+            &mut out,
+        );
         check_finite(&channels, &time)?;
         progress("estimators", 1.0);
         return Ok(Estimation {
@@ -1027,33 +1016,12 @@ pub fn run_estimators(
             )),
         }
     }
-    let kalman_methods = [Method::Kalman, Method::KalmanRts]
-        .into_iter()
-        .filter(|m| settings.has(*m))
-        .collect::<Vec<_>>();
-    if let (false, Some(params)) = (kalman_methods.is_empty(), chain) {
-        match kalman_estimates(
-            setup,
-            actuator,
-            params,
-            run,
-            &extra,
-            &kalman_methods,
-            &mut tuned,
-            &mut warnings,
-        ) {
-            Ok(outputs) => {
-                for (method, out, torque_offset) in outputs {
-                    kalman_channels(method, &out, torque_offset, n, len, &mut channels);
-                }
-            }
-            Err(e) => {
-                for m in &kalman_methods {
-                    warnings.push(format!("method \"{m}\" left out: {e}"));
-                }
-            }
-        }
-    }
+    let mut out = Outputs {
+        tuned: &mut tuned,
+        warnings: &mut warnings,
+        channels: &mut channels,
+    };
+    add_kalman_methods(setup, actuator, chain, run, &extra, len, &mut out);
     let _ = motor_velocity;
     check_finite(&channels, &time)?;
     progress("estimators", 1.0);
@@ -1065,6 +1033,55 @@ pub fn run_estimators(
         tuned,
         warnings,
     })
+}
+
+/// Where the estimators' results go: parameter rows, warnings, channels.
+struct Outputs<'a> {
+    tuned: &'a mut Vec<ParameterResult>,
+    warnings: &'a mut Vec<String>,
+    channels: &'a mut Vec<Channel>,
+}
+
+/// The selected Kalman methods on the main run (`len` estimates) into `out`; nothing
+/// without a chain, and a method that fails is left out with a warning.
+fn add_kalman_methods(
+    setup: &Setup,
+    actuator: &ActuatorReport,
+    chain: Option<&ChainParameters>,
+    run: &[MeasuredSample],
+    extra: &[&[f64]],
+    len: usize,
+    out: &mut Outputs<'_>,
+) {
+    let methods: Vec<Method> = [Method::Kalman, Method::KalmanRts]
+        .into_iter()
+        .filter(|m| setup.estimators.has(*m))
+        .collect();
+    let (false, Some(params)) = (methods.is_empty(), chain) else {
+        return;
+    };
+    let n = setup.model.masses();
+    match kalman_estimates(
+        setup,
+        actuator,
+        params,
+        run,
+        extra,
+        &methods,
+        out.tuned,
+        out.warnings,
+    ) {
+        Ok(outputs) => {
+            for (method, estimates, torque_offset) in outputs {
+                kalman_channels(method, &estimates, torque_offset, n, len, out.channels);
+            }
+        }
+        Err(e) => {
+            for m in &methods {
+                out.warnings.push(format!("method \"{m}\" left out: {e}"));
+            }
+        }
+    }
 }
 
 /// An estimate that is no longer finite is refused, never summarized as a number.

@@ -14,6 +14,18 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The exported logs of `dir`: the run's, and the phases' when `phases`.
+fn log_paths(dir: &Path, phases: bool) -> flexsense::estimate::LogPaths {
+    flexsense::estimate::LogPaths {
+        unloaded: phases.then(|| dir.join("unloaded.csv")),
+        rigid: phases.then(|| dir.join("rigid.csv")),
+        run: dir.join("run.csv"),
+        resample: flexsense::logs::Resample::Refuse,
+        band: None,
+        detrend: false,
+    }
+}
+
 fn geared_text() -> String {
     std::fs::read_to_string(root().join("scenarios/geared_joint.toml")).unwrap()
 }
@@ -273,19 +285,9 @@ fn an_encoder_behind_the_coupling_runs_the_kalman_methods_alone() {
     flexsense::estimate::export_logs(dir.path(), &plan, &outcome).unwrap();
     let rig = flexsense::rig::load(&dir.path().join("rig.toml")).unwrap();
     assert_eq!(rig.setup.model.encoder_mass, 1);
-    let est = flexsense::estimate::estimate_logs(
-        &rig,
-        &flexsense::estimate::LogPaths {
-            unloaded: None,
-            rigid: None,
-            run: dir.path().join("run.csv"),
-            resample: flexsense::logs::Resample::Refuse,
-            band: None,
-            detrend: false,
-        },
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let est =
+        flexsense::estimate::estimate_logs(&rig, &log_paths(dir.path(), false), &mut |_, _| {})
+            .unwrap();
     let e = est
         .errors
         .iter()
@@ -370,19 +372,9 @@ fn a_torque_commanded_drive_is_its_own_anchor() {
     let header = run_log.lines().find(|l| !l.starts_with('#')).unwrap();
     assert!(header.starts_with("time,torque,position,"), "{header}");
     let rig = flexsense::rig::load(&dir.path().join("rig.toml")).unwrap();
-    let est = flexsense::estimate::estimate_logs(
-        &rig,
-        &flexsense::estimate::LogPaths {
-            unloaded: Some(dir.path().join("unloaded.csv")),
-            rigid: Some(dir.path().join("rigid.csv")),
-            run: dir.path().join("run.csv"),
-            resample: flexsense::logs::Resample::Refuse,
-            band: None,
-            detrend: false,
-        },
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let est =
+        flexsense::estimate::estimate_logs(&rig, &log_paths(dir.path(), true), &mut |_, _| {})
+            .unwrap();
     for method in ["paper", "kalman", "kalman_rts"] {
         let e = est
             .errors
