@@ -724,12 +724,17 @@ pub fn run_estimators(
             values,
         });
     }
+    // Referred to the motor like the estimates they are drawn with.
     for (spec, column) in setup.model.extra_sensors.iter().zip(&extra) {
+        let f = setup
+            .model
+            .physical
+            .referred_factor(&spec.column(), setup.external_mass());
         channels.push(Channel {
             quantity: spec.column(),
             source: Source::Measured,
             unit: spec.unit(),
-            values: column[..len].to_vec(),
+            values: column[..len].iter().map(|x| x * f).collect(),
         });
     }
     if !extra.is_empty() {
@@ -1060,7 +1065,6 @@ fn add_kalman_methods(
     let (false, Some(params)) = (methods.is_empty(), chain) else {
         return;
     };
-    let n = setup.model.masses();
     match kalman_estimates(
         setup,
         actuator,
@@ -1073,7 +1077,7 @@ fn add_kalman_methods(
     ) {
         Ok(outputs) => {
             for (method, estimates, torque_offset) in outputs {
-                kalman_channels(method, &estimates, torque_offset, n, len, out.channels);
+                kalman_channels(method, &estimates, torque_offset, params, len, out.channels);
             }
         }
         Err(e) => {
@@ -1283,10 +1287,11 @@ fn kalman_channels(
     method: Method,
     out: &[KalmanEstimate],
     torque_offset: usize,
-    n: usize,
+    chain: &ChainParameters,
     len: usize,
     channels: &mut Vec<Channel>,
 ) {
+    let n = chain.len();
     let label = method.as_str();
     let angle = |i: usize| -> Vec<f64> { out[..len].iter().map(|e| e.angles[i]).collect() };
     let angles: Vec<Vec<f64>> = (0..n).map(angle).collect();
@@ -1315,6 +1320,27 @@ fn kalman_channels(
             .collect()
     };
     relative_channels(label, &references, &angles, rate, &twists, channels);
+    // Each link's torque through the chain the filter runs on: what a link torque
+    // transducer (a log's truth.link<l>.torque) reads, referred to the motor.
+    for l in 0..n {
+        let (k, b) = (chain.stiffness[l], chain.damping[l]);
+        channels.push(est(
+            &format!("link{}.torque", l + 1),
+            label,
+            "N·m",
+            out[..len]
+                .iter()
+                .map(|e| {
+                    let (a0, v0) = if l == 0 {
+                        (e.motor_angle, e.motor_velocity)
+                    } else {
+                        (e.angles[l - 1], e.velocities[l - 1])
+                    };
+                    k * (a0 - e.angles[l]) + b * (v0 - e.velocities[l])
+                })
+                .collect(),
+        ));
+    }
     for i in 0..n {
         channels.push(est(
             &format!("mass{}.deflection.std", i + 1),

@@ -5,7 +5,7 @@
 //! already measures): mass motion is judged on `mass<i>.deflection` (`θ_m - θ_i`),
 //! `mass<i>.deflection_rate` (`θ̇_m - θ̇_i`) and `link<i>.twist` (`θ_{i-1} - θ_i`), the
 //! centroid estimate on `centroid.deflection` (`θ_m - θ_c`), torques as they are
-//! ([`JUDGED`]). Absolute mass angles stay in the recording and the CSV, unjudged.
+//! ([`JUDGED`]; each link's spring torque `link<i>.torque` too, what a transducer reads). Absolute mass angles stay in the recording and the CSV, unjudged.
 //!
 //! **The numbers.** Over the samples after the settling window: RMSE; NRMSE = RMSE /
 //! RMS of the truth, the truth detrended (its least-squares line removed) for the
@@ -174,7 +174,9 @@ pub const JUDGED: &[&str] = &[
 /// True when `quantity` is judged (module docs).
 pub fn is_judged(quantity: &str) -> bool {
     let last = quantity.rsplit('.').next().unwrap_or(quantity);
-    JUDGED.contains(&quantity) || matches!(last, "deflection" | "deflection_rate" | "twist")
+    JUDGED.contains(&quantity)
+        || matches!(last, "deflection" | "deflection_rate" | "twist")
+        || last == "torque" && quantity.starts_with("link")
 }
 
 /// True for the kinematic quantities whose NRMSE normaliser is the detrended truth.

@@ -221,7 +221,7 @@ impl PhysicalChain {
 
     /// The factor that turns a physical value of the channel `quantity` (each body's own
     /// units) into its value referred to the motor, as the estimates are: `G_i` for mass
-    /// `i`'s angle, velocity, deflection (`θ_m/G_i - θ_i` physically) and its rate, and
+    /// `i`'s angle (and an encoder's `position` there), velocity, deflection (`θ_m/G_i - θ_i` physically) and its rate, and
     /// for link `l`'s twist `G_l`; `1/G_l` for link `l`'s torque, `1/G` of the loaded
     /// mass `external_mass` (1-based) for the external torque; 1 for the rest.
     pub fn referred_factor(&self, quantity: &str, external_mass: usize) -> f64 {
@@ -234,7 +234,13 @@ impl PhysicalChain {
         if let Some(rest) = quantity.strip_prefix("mass")
             && let Some(i) = index(
                 rest,
-                &[".angle", ".velocity", ".deflection", ".deflection_rate"],
+                &[
+                    ".angle",
+                    ".position",
+                    ".velocity",
+                    ".deflection",
+                    ".deflection_rate",
+                ],
             )
         {
             return self.ratio_of(i);

@@ -703,6 +703,15 @@ fn truth_channels_in(
                 })
                 .collect(),
         ));
+        // The spring's torque, referred to the motor (the simulator's is the physical one).
+        out.push(ch(
+            &format!("link{}.torque", i + 1),
+            "N·m",
+            t.link_torques[i][range.clone()]
+                .iter()
+                .map(|x| x / g[i])
+                .collect(),
+        ));
     }
     // The torque the motor feels (the simulator's is already link 1's over its ratio).
     out.push(ch(
