@@ -666,10 +666,7 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
             .zip(&sensor_columns)
             .zip(&rig.setup.model.extra_sensors)
             .map(|((v, c), spec)| {
-                let counts = matches!(
-                    (spec, rig.encoder),
-                    (crate::setup::SensorSpec::Encoder { .. }, Encoder::Counts(_))
-                );
+                let counts = matches!(rig.sensor_unit(spec), Some(Encoder::Counts(_)));
                 v.iter()
                     .map(|x| {
                         if counts {

@@ -12,7 +12,7 @@ use flexsense_estimators::sample::{CurrentTiming, SampleTiming, VelocityTiming};
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::locate::{ScenarioError, Source};
-use crate::setup::{BasisTerm, Model, Oracle, OracleScope, PhysicalChain, SensorSpec};
+use crate::setup::{AngleUnit, BasisTerm, Model, Oracle, OracleScope, PhysicalChain, SensorSpec};
 
 /// The word `truth`.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
@@ -175,6 +175,10 @@ pub enum ExtraSensorEntry {
         /// Counts per revolution (0: none). Default: the main encoder's.
         #[serde(skip_serializing_if = "Option::is_none")]
         counts_per_rev: Option<u64>,
+        /// Its log column's unit: `"counts"` (needs `counts_per_rev`), `"rad"`, `"deg"` or
+        /// `"rev"`. Default: the log's `position` unit.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        unit: Option<UnitWord>,
     },
     /// `type = "link_torque"`: a torque transducer on `link` (1-based; link `l` joins
     /// mass `l-1` and `l`) reading the spring's torque. Its log column is `link<l>.torque`.
@@ -187,6 +191,20 @@ pub enum ExtraSensorEntry {
         #[serde(skip_serializing_if = "Option::is_none")]
         scale_nm_per_unit: Option<f64>,
     },
+}
+
+/// An angle unit of a log column.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum UnitWord {
+    /// Whole encoder counts.
+    Counts,
+    /// Radians.
+    Rad,
+    /// Degrees.
+    Deg,
+    /// Revolutions.
+    Rev,
 }
 
 /// Sensor presets of the model (datasheet figures).
@@ -655,6 +673,7 @@ pub fn validate(
             ExtraSensorEntry::Encoder {
                 mass,
                 counts_per_rev,
+                unit,
             } => {
                 if mass > n {
                     return Err(c.err(
@@ -673,9 +692,22 @@ pub fn validate(
                     }
                     Some(v) => Some(v),
                 };
+                let unit = unit.map(|u| match u {
+                    UnitWord::Counts => AngleUnit::Counts,
+                    UnitWord::Rad => AngleUnit::Rad,
+                    UnitWord::Deg => AngleUnit::Deg,
+                    UnitWord::Rev => AngleUnit::Rev,
+                });
+                if unit == Some(AngleUnit::Counts) && counts_per_rev.is_none() {
+                    return Err(c.err(
+                        &format!("{here}.unit"),
+                        "\"counts\" needs the encoder's counts_per_rev (0 here means none)",
+                    ));
+                }
                 SensorSpec::Encoder {
                     mass,
                     counts_per_rev,
+                    unit,
                 }
             }
             ExtraSensorEntry::LinkTorque {
@@ -822,9 +854,16 @@ pub fn section_of(model: &Model) -> ModelSection {
                     SensorSpec::Encoder {
                         mass,
                         counts_per_rev,
+                        unit,
                     } => ExtraSensorEntry::Encoder {
                         mass,
                         counts_per_rev: Some(counts_per_rev.unwrap_or(0)),
+                        unit: unit.map(|u| match u {
+                            AngleUnit::Counts => UnitWord::Counts,
+                            AngleUnit::Rad => UnitWord::Rad,
+                            AngleUnit::Deg => UnitWord::Deg,
+                            AngleUnit::Rev => UnitWord::Rev,
+                        }),
                     },
                     SensorSpec::LinkTorque {
                         link,

@@ -320,6 +320,7 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
             Encoder::Counts(_),
             crate::setup::SensorSpec::Encoder {
                 counts_per_rev: None,
+                unit: None,
                 ..
             },
         ) = (encoder, e)
@@ -670,8 +671,35 @@ impl Rig {
         }
     }
 
-    /// The extra sensors' log columns, their scales from the position unit (encoders)
-    /// or the transducer's `scale_nm_per_unit`.
+    /// The unit of an extra encoder's log column: its own `unit`, else the log's
+    /// `position` unit (counts: the encoder's own per revolution); `None` for a
+    /// transducer.
+    pub fn sensor_unit(&self, spec: &crate::setup::SensorSpec) -> Option<Encoder> {
+        use crate::setup::{AngleUnit, SensorSpec};
+        let SensorSpec::Encoder {
+            counts_per_rev,
+            unit,
+            ..
+        } = *spec
+        else {
+            return None;
+        };
+        // Validation guarantees counts for a counts unit; without them a count is a radian.
+        let counts = |c: Option<u64>| c.map_or(Encoder::Rad, Encoder::Counts);
+        Some(match unit {
+            Some(AngleUnit::Counts) => counts(counts_per_rev),
+            Some(AngleUnit::Rad) => Encoder::Rad,
+            Some(AngleUnit::Deg) => Encoder::Deg,
+            Some(AngleUnit::Rev) => Encoder::Rev,
+            None => match self.encoder {
+                Encoder::Counts(_) => counts(counts_per_rev),
+                other => other,
+            },
+        })
+    }
+
+    /// The extra sensors' log columns, their scales from their unit (encoders) or the
+    /// transducer's `scale_nm_per_unit`.
     pub fn sensor_columns(&self) -> Vec<crate::logs::SensorColumn> {
         use crate::setup::SensorSpec;
         self.setup
@@ -679,24 +707,18 @@ impl Rig {
             .extra_sensors
             .iter()
             .enumerate()
-            .map(|(i, e)| crate::logs::SensorColumn {
-                name: e.column(),
-                scale: match (*e, self.encoder) {
-                    (
-                        SensorSpec::Encoder {
-                            counts_per_rev: Some(c),
-                            ..
-                        },
-                        Encoder::Counts(_),
-                    ) => Encoder::Counts(c).to_rad(),
-                    (SensorSpec::Encoder { .. }, unit) => unit.to_rad(),
-                    (SensorSpec::LinkTorque { scale, .. }, _) => scale,
-                },
-                declared_by: format!("model.sensors.extra[{i}]"),
-                encoder: match e {
-                    SensorSpec::Encoder { .. } => Some(matches!(self.encoder, Encoder::Counts(_))),
-                    SensorSpec::LinkTorque { .. } => None,
-                },
+            .map(|(i, e)| {
+                let unit = self.sensor_unit(e);
+                crate::logs::SensorColumn {
+                    name: e.column(),
+                    scale: match (e, unit) {
+                        (SensorSpec::LinkTorque { scale, .. }, _) => *scale,
+                        (_, Some(u)) => u.to_rad(),
+                        (_, None) => 1.0,
+                    },
+                    declared_by: format!("model.sensors.extra[{i}]"),
+                    encoder: unit.map(|u| matches!(u, Encoder::Counts(_))),
+                }
             })
             .collect()
     }
@@ -756,7 +778,11 @@ impl Rig {
                 .zip(&plan.sensor_map)
                 .all(|(spec, &j)| match (spec, plan.run.extra_sensors.get(j)) {
                     (
-                        crate::setup::SensorSpec::Encoder { counts_per_rev, .. },
+                        crate::setup::SensorSpec::Encoder {
+                            counts_per_rev,
+                            unit: None,
+                            ..
+                        },
                         Some(flexsense_sim::ExtraSensor::Encoder {
                             counts_per_rev: plant,
                             ..
@@ -764,6 +790,32 @@ impl Rig {
                     ) => counts_per_rev.is_some() && counts_per_rev == plant,
                     _ => true,
                 });
+        // An encoder logged in counts by its own unit must count as the plant's does.
+        for (i, (spec, &j)) in setup
+            .model
+            .extra_sensors
+            .iter()
+            .zip(&plan.sensor_map)
+            .enumerate()
+        {
+            if let (
+                crate::setup::SensorSpec::Encoder {
+                    counts_per_rev,
+                    unit: Some(crate::setup::AngleUnit::Counts),
+                    ..
+                },
+                Some(flexsense_sim::ExtraSensor::Encoder {
+                    counts_per_rev: plant,
+                    ..
+                }),
+            ) = (spec, plan.run.extra_sensors.get(j))
+            {
+                anyhow::ensure!(
+                    counts_per_rev == plant,
+                    "model.sensors.extra[{i}]: its log column is in counts (unit = \"counts\") of {counts_per_rev:?} per revolution, the plant's encoder has {plant:?}: the exported readings would not be whole counts; give unit = \"rad\""
+                );
+            }
+        }
         let encoder = match (setup.model.encoder_counts_per_rev, plant_counts) {
             (Some(c), Some(p)) if c == p && extras_match => Encoder::Counts(c),
             _ => Encoder::Rad,

@@ -272,6 +272,19 @@ impl PhysicalChain {
     }
 }
 
+/// The unit an encoder's readings are logged in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AngleUnit {
+    /// Whole encoder counts (of the encoder's own counts per revolution).
+    Counts,
+    /// Radians.
+    Rad,
+    /// Degrees.
+    Deg,
+    /// Revolutions.
+    Rev,
+}
+
 /// A sensor besides the motor's encoder and current, as the model declares it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SensorSpec {
@@ -281,6 +294,8 @@ pub enum SensorSpec {
         mass: usize,
         /// Counts per revolution (`None`: no quantization).
         counts_per_rev: Option<u64>,
+        /// The unit of its log column (`None`: the log's position unit).
+        unit: Option<AngleUnit>,
     },
     /// A torque transducer on link `link` (1-based; link `l` joins mass `l-1` and `l`),
     /// reading the spring's torque `τ_l`, N·m.
@@ -320,6 +335,7 @@ impl SensorSpec {
             Self::Encoder {
                 mass,
                 counts_per_rev,
+                ..
             } => FusedSensor::Encoder {
                 dof: mass,
                 noise: KalmanPlan::encoder(counts_per_rev),

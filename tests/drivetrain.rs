@@ -485,3 +485,71 @@ fn an_extra_encoder_column_is_checked_like_the_position() {
         );
     }
 }
+
+/// An extra encoder logged in its own unit (degrees, beside a main position in counts)
+/// gives the same estimates; `unit = "counts"` without counts is refused by name.
+#[test]
+fn an_extra_encoder_in_its_own_unit() {
+    let shipped = root().join("scenarios/logs_geared");
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["unloaded.csv", "rigid.csv"] {
+        std::fs::copy(shipped.join(f), dir.path().join(f)).unwrap();
+    }
+    let rig_text = std::fs::read_to_string(shipped.join("rig.toml")).unwrap();
+    let entry = "[[model.sensors.extra]]\ntype = \"encoder\"\nmass = 3\ncounts_per_rev = 65536\n";
+    std::fs::write(
+        dir.path().join("rig.toml"),
+        with(&rig_text, entry, &format!("{entry}unit = \"deg\"\n")),
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(shipped.join("run.csv")).unwrap();
+    let mut column = None;
+    let lines: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with('#') {
+                return l.to_owned();
+            }
+            let mut cells: Vec<String> = l.split(',').map(str::to_owned).collect();
+            match column {
+                None => column = cells.iter().position(|c| c == "mass3.position"),
+                Some(c) => {
+                    let counts: f64 = cells[c].parse().unwrap();
+                    cells[c] = (counts * 360.0 / 65536.0).to_string();
+                }
+            }
+            cells.join(",")
+        })
+        .collect();
+    std::fs::write(dir.path().join("run.csv"), lines.join("\n") + "\n").unwrap();
+    let estimate = |d: &Path| {
+        let rig = flexsense::rig::load(&d.join("rig.toml")).unwrap();
+        flexsense::estimate::estimate_logs(&rig, &log_paths(d, true), &mut |_, _| {}).unwrap()
+    };
+    let (a, b) = (estimate(&shipped), estimate(dir.path()));
+    let tau = |e: &flexsense::estimate::Estimated, m: &str| {
+        e.errors
+            .iter()
+            .find(|r| r.name == "external_torque" && r.method == m)
+            .and_then(|r| r.nrmse)
+            .unwrap()
+    };
+    for m in ["kalman", "kalman_rts"] {
+        assert!(
+            (tau(&a, m) - tau(&b, m)).abs() < 1e-9,
+            "{m}: {} vs {}",
+            tau(&a, m),
+            tau(&b, m)
+        );
+    }
+    let bad = with(
+        &rig_text,
+        entry,
+        "[[model.sensors.extra]]\ntype = \"encoder\"\nmass = 3\ncounts_per_rev = 0\nunit = \"counts\"\n",
+    );
+    std::fs::write(dir.path().join("rig.toml"), bad).unwrap();
+    let e = flexsense::rig::load(&dir.path().join("rig.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("model.sensors.extra[0].unit"), "{e}");
+}
