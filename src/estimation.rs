@@ -159,6 +159,29 @@ pub fn fit_suffix(phasor_lines: Option<&Vec<f64>>) -> &'static str {
     }
 }
 
+/// An identification phase's record as its fit needs it: the reflected torque observer
+/// over `samples` (`phase` names it in errors), with the model's ground stiffness and
+/// damping taken out at the motor's motion (exact in the rigid band, where every mass
+/// turns with the motor; the full-band fit gets the same approximation away from it).
+fn identification_record(
+    setup: &Setup,
+    actuator: &ActuatorReport,
+    samples: &[MeasuredSample],
+    phase: &str,
+) -> Result<RigidRecord> {
+    let mut obs = ReflectedTorqueObserver::new(identification_observer(setup), actuator)
+        .with_context(|| format!("{phase}: building the reflected torque observer"))?;
+    let mut rigid = RigidRecord::from_measurements(&mut obs, samples);
+    let (kg, cg): (f64, f64) = (
+        setup.model.ground_stiffness.iter().sum(),
+        setup.model.ground_damping.iter().sum(),
+    );
+    if kg != 0.0 || cg != 0.0 {
+        rigid.remove_ground_torque(kg, cg);
+    }
+    Ok(rigid)
+}
+
 /// Phase 2 from its record (`samples`, required when the setup measures it). `None` for
 /// known values or the model's priors (nothing is fitted).
 pub fn identify_chain(
@@ -188,18 +211,7 @@ pub fn identify_chain(
         extra_fits,
     } = spec;
     let model = &setup.model;
-    let mut obs = ReflectedTorqueObserver::new(identification_observer(setup), actuator)
-        .context("identification.chain: building the reflected torque observer")?;
-    let mut rigid = RigidRecord::from_measurements(&mut obs, samples);
-    // The model's bearing drag and ground springs would read as the chain's inertia and
-    // damping: taken out at the motor's motion (the rigid band's).
-    let (kg, cg): (f64, f64) = (
-        setup.model.ground_stiffness.iter().sum(),
-        setup.model.ground_damping.iter().sum(),
-    );
-    if kg != 0.0 || cg != 0.0 {
-        rigid.remove_ground_torque(kg, cg);
-    }
+    let rigid = identification_record(setup, actuator, samples, "identification.chain")?;
     let fit = |mode: Mode, lines: Option<&Vec<f64>>| -> Result<StiffnessReport> {
         let mut id =
             StiffnessIdentification::new(model.inertias.clone(), setup.sample_period).mode(mode);
@@ -552,18 +564,7 @@ pub fn fit_fullband(
     exc: &Excitation,
     samples: &[MeasuredSample],
 ) -> Result<FullbandReport> {
-    let mut obs = ReflectedTorqueObserver::new(identification_observer(setup), actuator)
-        .context("identification.fullband: building the reflected torque observer")?;
-    let mut rigid = RigidRecord::from_measurements(&mut obs, samples);
-    // The model's bearing drag and ground springs would read as the chain's inertia and
-    // damping: taken out at the motor's motion (the rigid band's).
-    let (kg, cg): (f64, f64) = (
-        setup.model.ground_stiffness.iter().sum(),
-        setup.model.ground_damping.iter().sum(),
-    );
-    if kg != 0.0 || cg != 0.0 {
-        rigid.remove_ground_torque(kg, cg);
-    }
+    let rigid = identification_record(setup, actuator, samples, "identification.fullband")?;
     FullbandIdentification::new(setup.sample_period, guess.clone(), exc, fb.settle)
         .parameterization(fb.parameterization)
         .identify(&rigid)

@@ -132,32 +132,14 @@ pub fn modal_analysis(motor_inertia: f64, chain: &Chain) -> Modes {
             a[(n + r, n + c)] = -g(r, c) * b[c];
         }
     }
-    let eig = bounded_eigenvalues(a);
+    // The rigid (zero) poles of detached sub-chains are counted below.
     let mut modes = Modes {
         rigid_modes: 1,
-        ..Modes::default()
+        ..classify(&bounded_eigenvalues(a), zero_tol)
     };
-    for l in eig.iter() {
-        let mag = l.norm();
-        if mag <= zero_tol {
-            // rigid (zero) pole of a detached sub-chain: counted below
-        } else if l.im.abs() <= 1e-12 * mag {
-            modes.overdamped.push(-l.re);
-        } else if l.im > 0.0 {
-            modes.flexible.push(Mode {
-                natural_frequency: mag,
-                damping_ratio: -l.re / mag,
-                damped_frequency: l.im,
-            });
-        }
-    }
     // Each link with k = 0 leaves a sub-chain free to drift: one more rigid mode.
     modes.rigid_modes += undamped.iter().filter(|&&w| w <= zero_tol).count();
     modes.undamped_frequencies = undamped.into_iter().filter(|&w| w > zero_tol).collect();
-    modes
-        .flexible
-        .sort_by(|x, y| x.natural_frequency.total_cmp(&y.natural_frequency));
-    modes.overdamped.sort_by(f64::total_cmp);
     modes
 }
 
