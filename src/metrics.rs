@@ -218,35 +218,261 @@ pub struct Errors {
 /// RMSE, NRMSE, max error and the zero baseline of `estimate` against `truth` from index
 /// `start`; `detrend`: normalise by the RMS of the detrended truth (module docs).
 pub fn errors(estimate: &[f64], truth: &[f64], start: usize, detrend: bool) -> Errors {
-    let n = estimate.len().min(truth.len());
-    let start = start.min(n);
-    let count = (n - start).max(1) as f64;
-    let t = &truth[start..n];
-    let line = if detrend {
-        trend(t)
-    } else {
-        vec![0.0; t.len()]
-    };
-    let (mut se, mut st, mut sd, mut max) = (0.0, 0.0, 0.0, 0.0_f64);
-    let mut finite = true;
-    for k in start..n {
-        let e = estimate[k] - truth[k];
-        finite &= e.is_finite();
-        se += e * e;
-        st += truth[k] * truth[k];
-        let d = truth[k] - line[k - start];
-        sd += d * d;
-        max = max.max(e.abs());
+    accumulated(estimate, truth, start).errors(detrend)
+}
+
+/// The [`ErrorAccumulator`] of `estimate` against `truth` from index `start`.
+fn accumulated(estimate: &[f64], truth: &[f64], start: usize) -> ErrorAccumulator {
+    let mut acc = ErrorAccumulator::new();
+    for (e, t) in estimate.iter().zip(truth).skip(start) {
+        acc.push(*e, *t);
     }
-    let rmse = (se / count).sqrt();
-    let rms = (st / count).sqrt();
-    let norm = (sd / count).sqrt();
-    let ratio = |x: f64| (norm > 0.0 && norm.is_finite()).then(|| x / norm);
-    Errors {
-        rmse: if finite { rmse } else { f64::NAN },
-        nrmse: ratio(if finite { rmse } else { f64::NAN }),
-        max_error: if finite { max } else { f64::NAN },
-        baseline_nrmse: ratio(rms),
+    acc
+}
+
+/// Running means and co-moments of a `D`-vector (Welford's update, stable against
+/// offsets: the centred sums never subtract two large numbers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Moments<const D: usize> {
+    count: f64,
+    mean: [f64; D],
+    /// `Σ (z_i - mean_i)(z_j - mean_j)`.
+    co: [[f64; D]; D],
+}
+
+impl<const D: usize> Default for Moments<D> {
+    fn default() -> Self {
+        Self {
+            count: 0.0,
+            mean: [0.0; D],
+            co: [[0.0; D]; D],
+        }
+    }
+}
+
+impl<const D: usize> Moments<D> {
+    fn push(&mut self, z: [f64; D]) {
+        self.count += 1.0;
+        let mut before = [0.0; D];
+        for i in 0..D {
+            before[i] = z[i] - self.mean[i];
+            self.mean[i] += before[i] / self.count;
+        }
+        for i in 0..D {
+            for j in 0..D {
+                self.co[i][j] += before[i] * (z[j] - self.mean[j]);
+            }
+        }
+    }
+
+    /// `Σ u v` over the samples for the linear forms `u = α·z + a`, `v = β·z + b`.
+    fn sum_of_products(&self, alpha: [f64; D], a: f64, beta: [f64; D], b: f64) -> f64 {
+        let mut s = 0.0;
+        for i in 0..D {
+            for j in 0..D {
+                s += alpha[i] * self.co[i][j] * beta[j];
+            }
+        }
+        let mean = |w: [f64; D], c: f64| c + (0..D).map(|i| w[i] * self.mean[i]).sum::<f64>();
+        s + self.count * mean(alpha, a) * mean(beta, b)
+    }
+
+    /// The moments of `z' = M z + c`.
+    fn transform(&mut self, m: [[f64; D]; D], c: [f64; D]) {
+        let mut mean = c;
+        let mut co = [[0.0; D]; D];
+        for i in 0..D {
+            for j in 0..D {
+                mean[i] += m[i][j] * self.mean[j];
+                for p in 0..D {
+                    for q in 0..D {
+                        co[i][j] += m[i][p] * self.co[p][q] * m[j][q];
+                    }
+                }
+            }
+        }
+        self.mean = mean;
+        self.co = co;
+    }
+}
+
+/// The errors of one estimate against its truth in a single pass, sample by sample,
+/// without keeping the samples: what [`errors`], [`lag`] and [`coverage`] compute
+/// (they are this accumulator over a slice), for runs too long to keep. Push the
+/// samples after the settling window, in time order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ErrorAccumulator {
+    samples: usize,
+    /// `Σ e²`, `Σ t²` (e the error, t the truth).
+    squared_error: f64,
+    squared_truth: f64,
+    max_error: f64,
+    finite: bool,
+    /// (sample index, truth) over every sample: the truth's least-squares line.
+    line: Moments<2>,
+    /// (index, truth, estimate, central difference of the truth) over the samples that
+    /// have both neighbours: the lag's normal equations.
+    inner: Moments<4>,
+    /// The two samples before the current one, (truth, estimate).
+    previous: [(f64, f64); 2],
+    /// The moments are of the truth and the estimate less this line `a + b k`
+    /// (re-fitted as the samples come: a truth that is a steep line plus a small
+    /// oscillation keeps its digits).
+    reference: (f64, f64),
+    /// Samples inside ±2σ, and `Σ σ`, of the samples pushed with a σ.
+    inside: usize,
+    std_sum: f64,
+    std_samples: usize,
+    std_finite: bool,
+}
+
+impl ErrorAccumulator {
+    /// No samples yet.
+    pub fn new() -> Self {
+        Self {
+            finite: true,
+            std_finite: true,
+            ..Self::default()
+        }
+    }
+
+    /// The next sample: an estimate and its truth.
+    pub fn push(&mut self, estimate: f64, truth: f64) {
+        let e = estimate - truth;
+        self.finite &= e.is_finite() && estimate.is_finite() && truth.is_finite();
+        self.squared_error += e * e;
+        self.squared_truth += truth * truth;
+        self.max_error = self.max_error.max(e.abs());
+        let k = self.samples as f64;
+        let (ra, rb) = self.reference;
+        let at = |k: f64| ra + rb * k;
+        self.line.push([k, truth - at(k)]);
+        if self.samples >= 2 {
+            // The sample before this one now has both neighbours.
+            let (t_mid, e_mid) = self.previous[1];
+            let (t_before, _) = self.previous[0];
+            let mid = at(k - 1.0);
+            self.inner.push([
+                k - 1.0,
+                t_mid - mid,
+                e_mid - mid,
+                0.5 * (truth - t_before) - rb,
+            ]);
+        }
+        self.previous = [self.previous[1], (truth, estimate)];
+        self.samples += 1;
+        if self.samples.is_power_of_two() || self.samples % (1 << 16) == 0 {
+            self.refit_reference();
+        }
+    }
+
+    /// Move the reference line onto the truth's current least-squares line: the moments
+    /// are then of what is left, which is small when the truth is nearly a line.
+    fn refit_reference(&mut self) {
+        let (a, b) = self.truth_line();
+        if !(a.is_finite() && b.is_finite()) {
+            return;
+        }
+        self.reference.0 += a;
+        self.reference.1 += b;
+        self.line.transform([[1.0, 0.0], [-b, 1.0]], [0.0, -a]);
+        self.inner.transform(
+            [
+                [1.0, 0.0, 0.0, 0.0],
+                [-b, 1.0, 0.0, 0.0],
+                [-b, 0.0, 1.0, 0.0],
+                [0.0, 0.0, 0.0, 1.0],
+            ],
+            [0.0, -a, -a, -b],
+        );
+    }
+
+    /// The next sample with the σ the method reports for it ([`coverage`]).
+    pub fn push_with_std(&mut self, estimate: f64, truth: f64, std: f64) {
+        self.push(estimate, truth);
+        let e = estimate - truth;
+        self.std_finite &= e.is_finite() && std.is_finite();
+        self.inside += usize::from(e.abs() <= 2.0 * std);
+        self.std_sum += std;
+        self.std_samples += 1;
+    }
+
+    /// Samples pushed.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// The least-squares line of the truth less the reference line, against the sample
+    /// index, `t - reference ≈ a + b k`: `(a, b)`.
+    fn truth_line(&self) -> (f64, f64) {
+        let l = &self.line;
+        let slope = if l.co[0][0] > 0.0 {
+            l.co[0][1] / l.co[0][0]
+        } else {
+            0.0
+        };
+        (l.mean[1] - slope * l.mean[0], slope)
+    }
+
+    /// RMSE, NRMSE, max error and the zero baseline ([`errors`]); `detrend`: normalise
+    /// by the RMS of the detrended truth.
+    pub fn errors(&self, detrend: bool) -> Errors {
+        let count = self.samples.max(1) as f64;
+        let sd = if detrend {
+            let l = &self.line;
+            if l.co[0][0] > 0.0 {
+                (l.co[1][1] - l.co[0][1] * l.co[0][1] / l.co[0][0]).max(0.0)
+            } else {
+                l.co[1][1]
+            }
+        } else {
+            self.squared_truth
+        };
+        let rmse = (self.squared_error / count).sqrt();
+        let rms = (self.squared_truth / count).sqrt();
+        let norm = (sd / count).sqrt();
+        let ratio = |x: f64| (norm > 0.0 && norm.is_finite()).then(|| x / norm);
+        let finite = self.finite;
+        Errors {
+            rmse: if finite { rmse } else { f64::NAN },
+            nrmse: ratio(if finite { rmse } else { f64::NAN }),
+            max_error: if finite { self.max_error } else { f64::NAN },
+            baseline_nrmse: ratio(rms),
+        }
+    }
+
+    /// The lag of the estimate behind its truth, samples ([`lag`]).
+    pub fn lag(&self) -> Option<f64> {
+        if self.samples < 8 || !self.finite {
+            return None;
+        }
+        let (a, b) = self.truth_line();
+        // x = t - a - b k and y = e - a - b k (both detrended by the truth's line),
+        // d = ẋ = D - b (D the truth's central difference).
+        let x = ([-b, 1.0, 0.0, 0.0], -a);
+        let y = ([-b, 0.0, 1.0, 0.0], -a);
+        let d = ([0.0, 0.0, 0.0, 1.0], -b);
+        let s = |u: ([f64; 4], f64), v: ([f64; 4], f64)| self.inner.sum_of_products(u.0, u.1, v.0, v.1);
+        let (sxx, sxd, sdd, sxy, sdy) = (s(x, x), s(x, d), s(d, d), s(x, y), s(d, y));
+        let det = sxx * sdd - sxd * sxd;
+        if !(sdd > 0.0 && det > 1e-12 * sxx * sdd) {
+            return None;
+        }
+        // [sxx sxd; sxd sdd] [g; c] = [sxy; sdy]: e ≈ g x + c ẋ, and for e = a x(t - τ),
+        // g ≈ a, c ≈ -a τ (exactly a cos ωτ and -a sin(ωτ)/ω for a sine): τ = -c/g.
+        let g = (sdd * sxy - sxd * sdy) / det;
+        let c = (sxx * sdy - sxd * sxy) / det;
+        (g > 0.0).then(|| -c / g)
+    }
+
+    /// The share of the samples pushed with a σ whose error lies within ±2σ, and the
+    /// mean σ ([`coverage`]).
+    pub fn coverage(&self) -> Option<(f64, f64)> {
+        if self.std_samples == 0 || !self.std_finite {
+            return None;
+        }
+        let count = self.std_samples as f64;
+        Some((self.inside as f64 / count, self.std_sum / count))
     }
 }
 
@@ -255,36 +481,7 @@ pub fn errors(estimate: &[f64], truth: &[f64], start: usize, detrend: bool) -> E
 /// `c = -a τ`), `τ = -c/g`, `x` the detrended truth, `ẋ` its central difference. `None` when the truth does
 /// not vary or an estimate is not finite.
 pub fn lag(estimate: &[f64], truth: &[f64], start: usize) -> Option<f64> {
-    let n = estimate.len().min(truth.len());
-    if start >= n || n - start < 8 {
-        return None;
-    }
-    let (e, t) = (&estimate[start..n], &truth[start..n]);
-    if !e.iter().chain(t).all(|x| x.is_finite()) {
-        return None;
-    }
-    // Detrend both with the truth's line (a drift common to both is not a lag).
-    let line = trend(t);
-    let x: Vec<f64> = t.iter().zip(&line).map(|(a, b)| a - b).collect();
-    let y: Vec<f64> = e.iter().zip(&line).map(|(a, b)| a - b).collect();
-    let (mut sxx, mut sxd, mut sdd, mut sxy, mut sdy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for k in 1..x.len() - 1 {
-        let d = 0.5 * (x[k + 1] - x[k - 1]);
-        sxx += x[k] * x[k];
-        sxd += x[k] * d;
-        sdd += d * d;
-        sxy += x[k] * y[k];
-        sdy += d * y[k];
-    }
-    let det = sxx * sdd - sxd * sxd;
-    if !(sdd > 0.0 && det > 1e-12 * sxx * sdd) {
-        return None;
-    }
-    // [sxx sxd; sxd sdd] [g; c] = [sxy; sdy]: e ≈ g x + c ẋ, and for e = a x(t - τ),
-    // g ≈ a, c ≈ -a τ (exactly a cos ωτ and -a sin(ωτ)/ω for a sine): τ = -c/g.
-    let g = (sdd * sxy - sxd * sdy) / det;
-    let c = (sxx * sdy - sxd * sxy) / det;
-    (g > 0.0).then(|| -c / g)
+    accumulated(estimate, truth, start).lag()
 }
 
 /// The first index at or after `settle` seconds.
@@ -424,24 +621,204 @@ pub fn impulse_errors(estimate: &[f64], truth: &[f64], windows: &[(usize, usize)
         .collect()
 }
 
+/// The impulse errors of one external-torque estimate in one pass (what [`impacts`] and
+/// [`impulse_errors`] give on the whole record), keeping only the samples that may lie
+/// in an impact's window: those within [`IMPACT_MARGIN_S`] of a sample above
+/// [`IMPACT_THRESHOLD`] of the largest `|τ|` so far (a superset of the final windows,
+/// whose threshold can only be higher). A torque that is not impulsive keeps more; past
+/// `budget` samples the keeper re-thresholds at the current peak, and if half the budget
+/// is still kept it gives up (the torque is not impulsive enough to judge impacts by:
+/// [`ImpulseAccumulator::finish`] says so).
+#[derive(Debug, Clone)]
+pub struct ImpulseAccumulator {
+    /// Samples kept on each side of a candidate (at least the final window's margin).
+    pad: usize,
+    budget: usize,
+    samples: usize,
+    peak: f64,
+    first_time: f64,
+    last_time: f64,
+    /// The last `pad` samples not kept, (index, truth, estimate).
+    recent: std::collections::VecDeque<(usize, f64, f64)>,
+    kept: Vec<(usize, f64, f64)>,
+    /// Samples still to keep after the last candidate.
+    tail: usize,
+    overflow: bool,
+}
+
+/// The samples an [`ImpulseAccumulator`] keeps at most (24 bytes each).
+pub const IMPULSE_BUDGET: usize = 1 << 20;
+
+impl ImpulseAccumulator {
+    /// For samples `sample_period` s apart, keeping at most `budget` samples.
+    pub fn new(sample_period: f64, budget: usize) -> Self {
+        let pad = if sample_period > 0.0 && sample_period.is_finite() {
+            ((IMPACT_MARGIN_S / sample_period) * 1.01).ceil() as usize + 2
+        } else {
+            0
+        };
+        Self {
+            pad,
+            budget: budget.max(2),
+            samples: 0,
+            peak: 0.0,
+            first_time: f64::NAN,
+            last_time: f64::NAN,
+            recent: std::collections::VecDeque::with_capacity(pad + 1),
+            kept: Vec::new(),
+            tail: 0,
+            overflow: false,
+        }
+    }
+
+    /// The next sample after the settling window: its time, the estimate and the truth.
+    pub fn push(&mut self, time: f64, estimate: f64, truth: f64) {
+        let k = self.samples;
+        self.samples += 1;
+        if k == 0 {
+            self.first_time = time;
+        }
+        self.last_time = time;
+        self.peak = self.peak.max(truth.abs());
+        if self.overflow {
+            return;
+        }
+        let entry = (k, truth, estimate);
+        if truth.abs() > IMPACT_THRESHOLD * self.peak {
+            self.kept.extend(self.recent.drain(..));
+            self.kept.push(entry);
+            self.tail = self.pad;
+        } else if self.tail > 0 {
+            self.kept.push(entry);
+            self.tail -= 1;
+        } else {
+            self.recent.push_back(entry);
+            if self.recent.len() > self.pad {
+                self.recent.pop_front();
+            }
+        }
+        if self.kept.len() > self.budget {
+            self.prune();
+        }
+    }
+
+    /// Keep only the samples within `pad` of one above the threshold at the current peak.
+    fn prune(&mut self) {
+        let threshold = IMPACT_THRESHOLD * self.peak;
+        let near = near_marks(&self.kept, threshold, self.pad);
+        let mut i = 0;
+        self.kept.retain(|_| {
+            i += 1;
+            near[i - 1]
+        });
+        if 2 * self.kept.len() > self.budget {
+            self.overflow = true;
+            self.kept = Vec::new();
+            self.recent = Default::default();
+        }
+    }
+
+    /// The relative impulse error of each impact, in time order (empty when the torque
+    /// is not impulsive, as [`impacts`] decides); an error when too many samples lay near
+    /// the impacts to keep.
+    pub fn finish(&self) -> Result<Vec<f64>, String> {
+        if self.overflow {
+            return Err(format!(
+                "more than {} samples lay near the external torque's peaks: the impulse errors are not computed (a torque this busy is not impulsive)",
+                self.budget / 2
+            ));
+        }
+        let n = self.samples;
+        if n < 3 || !(self.peak.is_finite() && self.peak > 0.0) {
+            return Ok(Vec::new());
+        }
+        let dt = (self.last_time - self.first_time) / (n - 1) as f64;
+        let pad = (IMPACT_MARGIN_S / dt).round() as usize;
+        if pad > self.pad {
+            return Err(format!(
+                "the samples are {dt} s apart, wider than the sample period the impulse errors were set up for: not computed"
+            ));
+        }
+        let threshold = IMPACT_THRESHOLD * self.peak;
+        let mut windows: Vec<(usize, usize)> = Vec::new();
+        let mut j = 0;
+        while j < self.kept.len() {
+            let (k, t, _) = self.kept[j];
+            if t.abs() <= threshold {
+                j += 1;
+                continue;
+            }
+            let mut end = j;
+            while end < self.kept.len()
+                && self.kept[end].0 == k + (end - j)
+                && self.kept[end].1.abs() > threshold
+            {
+                end += 1;
+            }
+            let last = k + (end - j);
+            let w = (k.saturating_sub(pad), (last + pad).min(n));
+            match windows.last_mut() {
+                Some(prev) if w.0 <= prev.1 => prev.1 = w.1,
+                _ => windows.push(w),
+            }
+            j = end;
+        }
+        let covered: usize = windows.iter().map(|(a, b)| b - a).sum();
+        if 2 * covered > n {
+            return Ok(Vec::new());
+        }
+        windows
+            .iter()
+            .map(|&(a, b)| {
+                let from = self.kept.partition_point(|e| e.0 < a);
+                let to = self.kept.partition_point(|e| e.0 < b);
+                if to - from != b - a {
+                    return Err(format!(
+                        "an impact's window (samples {a}..{b} after the settling window) was not kept whole: the impulse errors are not computed"
+                    ));
+                }
+                let (ie, it) = self.kept[from..to]
+                    .iter()
+                    .fold((0.0, 0.0), |(ie, it), e| (ie + e.2, it + e.1));
+                Ok(if it != 0.0 {
+                    ((ie - it) / it).abs()
+                } else {
+                    f64::NAN
+                })
+            })
+            .collect()
+    }
+}
+
+/// For each kept sample (index order), whether it lies within `pad` samples of one whose
+/// `|truth|` exceeds `threshold`.
+fn near_marks(kept: &[(usize, f64, f64)], threshold: f64, pad: usize) -> Vec<bool> {
+    let mut near = vec![false; kept.len()];
+    let mut last_above: Option<usize> = None;
+    for (i, e) in kept.iter().enumerate() {
+        if e.1.abs() > threshold {
+            last_above = Some(e.0);
+        }
+        near[i] = last_above.is_some_and(|a| e.0 - a <= pad);
+    }
+    let mut next_above: Option<usize> = None;
+    for (i, e) in kept.iter().enumerate().rev() {
+        if e.1.abs() > threshold {
+            next_above = Some(e.0);
+        }
+        near[i] |= next_above.is_some_and(|a| a - e.0 <= pad);
+    }
+    near
+}
+
 /// The share of samples from `start` with `|estimate - truth| ≤ 2σ`, and the mean σ;
 /// `None` without samples or with a non-finite value (never a pass by default).
 pub fn coverage(estimate: &[f64], truth: &[f64], std: &[f64], start: usize) -> Option<(f64, f64)> {
-    let n = estimate.len().min(truth.len()).min(std.len());
-    if start >= n {
-        return None;
+    let mut acc = ErrorAccumulator::new();
+    for ((e, t), s) in estimate.iter().zip(truth).zip(std).skip(start) {
+        acc.push_with_std(*e, *t, *s);
     }
-    let (mut inside, mut sum) = (0usize, 0.0);
-    for k in start..n {
-        let (e, s) = (estimate[k] - truth[k], std[k]);
-        if !(e.is_finite() && s.is_finite()) {
-            return None;
-        }
-        inside += usize::from(e.abs() <= 2.0 * s);
-        sum += s;
-    }
-    let count = (n - start) as f64;
-    Some((inside as f64 / count, sum / count))
+    acc.coverage()
 }
 
 /// Which number a bound limits.
@@ -581,6 +958,191 @@ pub fn check(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    // The two-pass definitions the one-pass accumulator replaced, kept as the reference
+    // it is checked against.
+    fn two_pass_errors(estimate: &[f64], truth: &[f64], start: usize, detrend: bool) -> Errors {
+        let n = estimate.len().min(truth.len());
+        let start = start.min(n);
+        let count = (n - start).max(1) as f64;
+        let t = &truth[start..n];
+        let line = if detrend {
+            trend(t)
+        } else {
+            vec![0.0; t.len()]
+        };
+        let (mut se, mut st, mut sd, mut max) = (0.0, 0.0, 0.0, 0.0_f64);
+        let mut finite = true;
+        for k in start..n {
+            let e = estimate[k] - truth[k];
+            finite &= e.is_finite();
+            se += e * e;
+            st += truth[k] * truth[k];
+            let d = truth[k] - line[k - start];
+            sd += d * d;
+            max = max.max(e.abs());
+        }
+        let rmse = (se / count).sqrt();
+        let rms = (st / count).sqrt();
+        let norm = (sd / count).sqrt();
+        let ratio = |x: f64| (norm > 0.0 && norm.is_finite()).then(|| x / norm);
+        Errors {
+            rmse: if finite { rmse } else { f64::NAN },
+            nrmse: ratio(if finite { rmse } else { f64::NAN }),
+            max_error: if finite { max } else { f64::NAN },
+            baseline_nrmse: ratio(rms),
+        }
+    }
+    fn two_pass_lag(estimate: &[f64], truth: &[f64], start: usize) -> Option<f64> {
+        let n = estimate.len().min(truth.len());
+        if start >= n || n - start < 8 {
+            return None;
+        }
+        let (e, t) = (&estimate[start..n], &truth[start..n]);
+        if !e.iter().chain(t).all(|x| x.is_finite()) {
+            return None;
+        }
+        // Detrend both with the truth's line (a drift common to both is not a lag).
+        let line = trend(t);
+        let x: Vec<f64> = t.iter().zip(&line).map(|(a, b)| a - b).collect();
+        let y: Vec<f64> = e.iter().zip(&line).map(|(a, b)| a - b).collect();
+        let (mut sxx, mut sxd, mut sdd, mut sxy, mut sdy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for k in 1..x.len() - 1 {
+            let d = 0.5 * (x[k + 1] - x[k - 1]);
+            sxx += x[k] * x[k];
+            sxd += x[k] * d;
+            sdd += d * d;
+            sxy += x[k] * y[k];
+            sdy += d * y[k];
+        }
+        let det = sxx * sdd - sxd * sxd;
+        if !(sdd > 0.0 && det > 1e-12 * sxx * sdd) {
+            return None;
+        }
+        // [sxx sxd; sxd sdd] [g; c] = [sxy; sdy]: e ≈ g x + c ẋ, and for e = a x(t - τ),
+        // g ≈ a, c ≈ -a τ (exactly a cos ωτ and -a sin(ωτ)/ω for a sine): τ = -c/g.
+        let g = (sdd * sxy - sxd * sdy) / det;
+        let c = (sxx * sdy - sxd * sxy) / det;
+        (g > 0.0).then(|| -c / g)
+    }
+
+    /// The accumulator against the two-pass definitions on signals that make a naive
+    /// one-pass sum lose digits: a large offset, a steep ramp, a small oscillation, a
+    /// lagged and noisy estimate, and several start indices.
+    /// (1e-7: at an offset 2·10⁹ times the oscillation the two-pass sums themselves
+    /// carry errors of that order.)
+    #[test]
+    fn one_pass_errors_and_lag_match_the_two_pass_definitions() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for case in 0..40 {
+            let n = rng.random_range(8..5000);
+            let offset = [0.0, 1e3, -4e4][case % 3];
+            let ramp = [0.0, 1e-2, -3.0][case % 3] / n as f64;
+            let amp = [1.0, 1e-3, 2e-5][case / 3 % 3];
+            let w = rng.random_range(0.001..0.5);
+            let delay = rng.random_range(0.0..5.0);
+            let truth: Vec<f64> = (0..n)
+                .map(|k| offset + ramp * k as f64 * 1e3 + amp * (w * k as f64).sin())
+                .collect();
+            let estimate: Vec<f64> = (0..n)
+                .map(|k| {
+                    offset
+                        + ramp * k as f64 * 1e3
+                        + 0.9 * amp * (w * (k as f64 - delay)).sin()
+                        + amp * 1e-2 * rng.random_range(-1.0..1.0)
+                })
+                .collect();
+            let start = [0, 3, n / 2][case % 3].min(n);
+            for detrend in [false, true] {
+                let (a, b) = (
+                    errors(&estimate, &truth, start, detrend),
+                    two_pass_errors(&estimate, &truth, start, detrend),
+                );
+                let close = |x: f64, y: f64, tol: f64| (x - y).abs() <= tol * y.abs().max(1e-300);
+                assert!(close(a.rmse, b.rmse, 1e-12), "case {case}: {a:?} {b:?}");
+                assert_eq!(a.max_error, b.max_error);
+                match (a.nrmse, b.nrmse) {
+                    (Some(x), Some(y)) => assert!(close(x, y, 1e-7), "case {case}: {x} {y}"),
+                    (x, y) => assert_eq!(x, y, "case {case}"),
+                }
+                match (a.baseline_nrmse, b.baseline_nrmse) {
+                    (Some(x), Some(y)) => assert!(close(x, y, 1e-7), "case {case}: {x} {y}"),
+                    (x, y) => assert_eq!(x, y, "case {case}"),
+                }
+            }
+            match (lag(&estimate, &truth, start), two_pass_lag(&estimate, &truth, start)) {
+                (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-7 * y.abs().max(1.0), "case {case}: {x} {y}"),
+                (x, y) => assert_eq!(x, y, "case {case}"),
+            }
+        }
+    }
+
+    /// The one-pass impulse errors against [`impacts`] and [`impulse_errors`] on the
+    /// whole record: pulses of random heights and widths on a noise floor (a late tall
+    /// pulse raises the threshold after the early ones were kept), a sine (not
+    /// impulsive: no impacts), and a budget too small to keep the impacts (an error).
+    #[test]
+    fn one_pass_impulse_errors_match_the_whole_record() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let dt = 1e-3;
+        let mut judged = 0;
+        for case in 0..30 {
+            let n = rng.random_range(500..8000);
+            let start = rng.random_range(0..200);
+            let mut truth: Vec<f64> = (0..n).map(|_| 0.01 * rng.random_range(-1.0..1.0)).collect();
+            for _ in 0..rng.random_range(1..5) {
+                let at = rng.random_range(0..n);
+                let width = rng.random_range(1..60);
+                let height = rng.random_range(-20.0..20.0) * if case % 2 == 0 { 1.0 } else { 0.1 };
+                for v in truth.iter_mut().skip(at).take(width) {
+                    *v += height;
+                }
+            }
+            if case % 7 == 0 {
+                truth = (0..n).map(|k| (k as f64 * 0.01).sin()).collect();
+            }
+            let estimate: Vec<f64> = truth.iter().map(|t| 0.9 * t + 0.02 * rng.random_range(-1.0..1.0)).collect();
+            let time: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
+            let windows = impacts(&truth, &time, start);
+            let whole = impulse_errors(&estimate, &truth, &windows);
+            let mut acc = ImpulseAccumulator::new(dt, IMPULSE_BUDGET);
+            for k in start..n {
+                acc.push(time[k], estimate[k], truth[k]);
+            }
+            let one_pass = acc.finish().unwrap();
+            assert_eq!(one_pass.len(), whole.len(), "case {case}");
+            for (a, b) in one_pass.iter().zip(&whole) {
+                assert!((a - b).abs() <= 1e-9 * b.abs().max(1e-3), "case {case}: {a} {b}");
+            }
+            if case % 7 == 0 {
+                assert!(whole.is_empty());
+            }
+            judged += whole.len();
+        }
+        assert!(judged > 20, "{judged} impacts judged");
+        // A long pulse and a budget smaller than its window: refused, not guessed.
+        let truth: Vec<f64> = (0..5000).map(|k| if (1000..3000).contains(&k) { 1.0 } else { 0.0 }).collect();
+        let mut acc = ImpulseAccumulator::new(dt, 500);
+        for (k, t) in truth.iter().enumerate() {
+            acc.push(k as f64 * dt, *t, *t);
+        }
+        assert!(acc.finish().unwrap_err().contains("not computed"));
+    }
+
+    /// A NaN anywhere after the start makes every error NaN and the lag unknown, however
+    /// the samples are pushed.
+    #[test]
+    fn a_nan_poisons_the_one_pass_errors() {
+        let t: Vec<f64> = (0..100).map(|k| (k as f64 * 0.1).sin()).collect();
+        let mut e = t.clone();
+        e[60] = f64::NAN;
+        let r = errors(&e, &t, 10, true);
+        assert!(r.rmse.is_nan() && r.max_error.is_nan() && r.nrmse.unwrap().is_nan());
+        assert_eq!(lag(&e, &t, 10), None);
+        assert_eq!(errors(&e, &t, 61, true).rmse.is_nan(), false);
+    }
 
     #[test]
     fn nrmse_of_a_scaled_signal_is_the_scale_error_and_zero_scores_one() {
