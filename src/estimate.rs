@@ -548,6 +548,8 @@ pub fn write_csv(dir: &Path, e: &Estimated) -> Result<()> {
             sensors: Vec::new(),
         },
         warnings: e.notes.clone(),
+        samples: e.data.time.len(),
+        kept: true,
     };
     crate::report::write_csv(dir, &outcome)
 }

@@ -657,6 +657,54 @@ fn relative_channels(
     }
 }
 
+/// What the run says about the model before any method runs: where the extra sensors
+/// go, the gears' referral, the ground terms only the Kalman methods model.
+pub fn setup_notes(setup: &Setup) -> Vec<String> {
+    let settings = &setup.estimators;
+    let mut warnings = Vec::new();
+    if !setup.model.extra_sensors.is_empty() {
+        let used: Vec<&str> = [Method::Kalman, Method::KalmanRts]
+            .into_iter()
+            .filter(|m| settings.has(*m))
+            .map(|m| m.as_str())
+            .collect();
+        warnings.push(format!(
+            "the extra sensors ({}) are fused by {}; the paper's chain and the observers keep to the motor's encoder and current",
+            setup
+                .model
+                .extra_sensors
+                .iter()
+                .map(|e| e.column())
+                .collect::<Vec<_>>()
+                .join(", "),
+            if used.is_empty() {
+                "no selected method (add kalman or kalman_rts)".to_owned()
+            } else {
+                used.join(" and ")
+            }
+        ));
+    }
+
+    let model = &setup.model;
+    if model.physical.is_geared() {
+        warnings.push(format!(
+            "geared chain (ratios {:?}): every mass quantity is referred to the motor side (θ' = G θ, ω' = G ω, a torque τ/G, J/G², k/G²; G the product of the ratios up to the mass), its truth as well; the NRMSE and skill do not depend on it",
+            model.physical.gear_ratios
+        ));
+    }
+    if model
+        .ground_stiffness
+        .iter()
+        .chain(&model.ground_damping)
+        .any(|&g| g != 0.0)
+    {
+        warnings.push(
+            "the model's ground stiffness and damping are in the Kalman methods' model only: the paper's chain and the observers leave them out, so their torque reads as external torque there (phase 2 takes the damping's torque out at the motor's motion, and is not fitted with a ground stiffness)".to_owned(),
+        );
+    }
+    warnings
+}
+
 /// Every selected estimator on the main run (`time` and `run` sample by sample; `extra`
 /// the readings of the model's extra sensors, one column each in
 /// [`crate::setup::Model::extra_sensors`]' order, rad or N·m), with the actuator model of
@@ -738,46 +786,7 @@ pub fn run_estimators(
             values: column[..len].iter().map(|x| x * f).collect(),
         });
     }
-    if !extra.is_empty() {
-        let used: Vec<&str> = [Method::Kalman, Method::KalmanRts]
-            .into_iter()
-            .filter(|m| settings.has(*m))
-            .map(|m| m.as_str())
-            .collect();
-        warnings.push(format!(
-            "the extra sensors ({}) are fused by {}; the paper's chain and the observers keep to the motor's encoder and current",
-            setup
-                .model
-                .extra_sensors
-                .iter()
-                .map(|e| e.column())
-                .collect::<Vec<_>>()
-                .join(", "),
-            if used.is_empty() {
-                "no selected method (add kalman or kalman_rts)".to_owned()
-            } else {
-                used.join(" and ")
-            }
-        ));
-    }
-
-    let model = &setup.model;
-    if model.physical.is_geared() {
-        warnings.push(format!(
-            "geared chain (ratios {:?}): every mass quantity is referred to the motor side (θ' = G θ, ω' = G ω, a torque τ/G, J/G², k/G²; G the product of the ratios up to the mass), its truth as well; the NRMSE and skill do not depend on it",
-            model.physical.gear_ratios
-        ));
-    }
-    if model
-        .ground_stiffness
-        .iter()
-        .chain(&model.ground_damping)
-        .any(|&g| g != 0.0)
-    {
-        warnings.push(
-            "the model's ground stiffness and damping are in the Kalman methods' model only: the paper's chain and the observers leave them out, so their torque reads as external torque there (phase 2 takes the damping's torque out at the motor's motion, and is not fitted with a ground stiffness)".to_owned(),
-        );
-    }
+    warnings.extend(setup_notes(setup));
     let mut reflected = ReflectedTorqueObserver::new(observer, actuator)
         .context("estimators: reflected torque observer")?;
     let q = reflected.q();
@@ -1093,17 +1102,73 @@ fn add_kalman_methods(
 fn check_finite(channels: &[Channel], time: &[f64]) -> Result<()> {
     for c in channels {
         if let Some(k) = c.values.iter().position(|v| !v.is_finite()) {
-            anyhow::bail!(
-                "estimators: the {} estimate of {} is not finite from sample {k} (t = {:.6} s) on: \
-                 the run's measurements are out of the drive's range (a current or angle far beyond \
-                 the model's), or the model is far from the drive",
+            return Err(not_finite(
                 c.source.label(),
-                c.quantity,
-                time.get(k).copied().unwrap_or(f64::NAN)
-            );
+                &c.quantity,
+                k,
+                time.get(k).copied().unwrap_or(f64::NAN),
+            ));
         }
     }
     Ok(())
+}
+
+/// The error of an estimate (`method`'s `quantity`) no longer finite from sample `k`
+/// (time `t`, s) on.
+pub fn not_finite(method: &str, quantity: &str, k: usize, t: f64) -> anyhow::Error {
+    anyhow::anyhow!(
+        "estimators: the {method} estimate of {quantity} is not finite from sample {k} (t = {t:.6} s) on: \
+         the run's measurements are out of the drive's range (a current or angle far beyond \
+         the model's), or the model is far from the drive"
+    )
+}
+
+/// The Kalman methods' configuration from the setup and the chain, before any tuning.
+pub(crate) fn kalman_config(setup: &Setup, params: &ChainParameters) -> KalmanConfig {
+    let kalman = &setup.estimators.kalman;
+    KalmanConfig {
+        sample_period: setup.sample_period,
+        chain: params.clone(),
+        external_mass: kalman.external_mass,
+        tuning: kalman.tuning,
+        gain: kalman.gain,
+        extra_sensors: setup
+            .model
+            .extra_sensors
+            .iter()
+            .map(|e| e.fused(&setup.model.physical))
+            .collect(),
+        ground_stiffness: setup.model.ground_stiffness.clone(),
+        ground_damping: setup.model.ground_damping.clone(),
+        encoder_dof: setup.model.encoder_mass,
+        encoder_scale: 1.0 / setup.model.physical.ratio_of(setup.model.encoder_mass),
+    }
+}
+
+/// What the Kalman methods' σ leaves out under this setup, as warnings.
+pub(crate) fn kalman_notes(setup: &Setup, config: &KalmanConfig) -> Vec<String> {
+    let mut warnings = Vec::new();
+    // The datasheet torque constant scales every torque estimate by an error no
+    // measurement reveals: without its tolerance the torque σ covers the noise only.
+    let datasheet_anchor = matches!(
+        setup.actuator,
+        ActuatorSetup::Nominal
+            | ActuatorSetup::Measured {
+                anchor: AnchorPlan::Nominal,
+                ..
+            }
+    );
+    let exact_constant = setup
+        .model
+        .oracles
+        .iter()
+        .any(|o| o.field == crate::setup::TORQUE_CONSTANT_FIELD);
+    if datasheet_anchor && !exact_constant && config.tuning.torque_scale_uncertainty == 0.0 {
+        warnings.push(
+            "kalman: the external torque's σ covers the noise and the model only: the datasheet torque constant's tolerance, which scales every torque estimate, is not in it (measured on the coarse preset: the truth inside ±2σ on 6-12 % of the samples); declare it as [estimators.kalman] torque_scale_uncertainty (e.g. 0.05 for ±5 %)".to_owned(),
+        );
+    }
+    warnings
 }
 
 /// The Kalman methods' estimates on the main run: the configuration tuned once (by
@@ -1125,45 +1190,10 @@ fn kalman_estimates(
     let dt = setup.sample_period;
     let kalman = &setup.estimators.kalman;
     let label = Method::Kalman.as_str();
-    let mut config = KalmanConfig {
-        sample_period: dt,
-        chain: params.clone(),
-        external_mass: kalman.external_mass,
-        tuning: kalman.tuning,
-        gain: kalman.gain,
-        extra_sensors: setup
-            .model
-            .extra_sensors
-            .iter()
-            .map(|e| e.fused(&setup.model.physical))
-            .collect(),
-        ground_stiffness: setup.model.ground_stiffness.clone(),
-        ground_damping: setup.model.ground_damping.clone(),
-        encoder_dof: setup.model.encoder_mass,
-        encoder_scale: 1.0 / setup.model.physical.ratio_of(setup.model.encoder_mass),
-    };
+    let mut config = kalman_config(setup, params);
+    warnings.extend(kalman_notes(setup, &config));
     // A settling time in s as a sample count of the run.
     let samples = |seconds: f64| ((seconds / dt).round() as usize).min(run.len());
-    // The datasheet torque constant scales every torque estimate by an error no
-    // measurement reveals: without its tolerance the torque σ covers the noise only.
-    let datasheet_anchor = matches!(
-        setup.actuator,
-        ActuatorSetup::Nominal
-            | ActuatorSetup::Measured {
-                anchor: AnchorPlan::Nominal,
-                ..
-            }
-    );
-    let exact_constant = setup
-        .model
-        .oracles
-        .iter()
-        .any(|o| o.field == crate::setup::TORQUE_CONSTANT_FIELD);
-    if datasheet_anchor && !exact_constant && config.tuning.torque_scale_uncertainty == 0.0 {
-        warnings.push(
-            "kalman: the external torque's σ covers the noise and the model only: the datasheet torque constant's tolerance, which scales every torque estimate, is not in it (measured on the coarse preset: the truth inside ±2σ on 6-12 % of the samples); declare it as [estimators.kalman] torque_scale_uncertainty (e.g. 0.05 for ±5 %)".to_owned(),
-        );
-    }
     // The likelihood weighs the innovations against the sensors' noise: with none
     // declared they are the model's own errors, which a fast torque model buys.
     let noiseless =
@@ -1368,7 +1398,7 @@ fn kalman_channels(
 /// A momentum observer of `order` on the main run's observer settings, with the
 /// scenario's gain or the rule's gain from the first free-motor mode of the chain the
 /// estimators use; and how the gain was chosen.
-fn momentum_observer(
+pub(crate) fn momentum_observer(
     setup: &Setup,
     actuator: &ActuatorReport,
     choice: &ChainChoice,

@@ -19,6 +19,7 @@ pub mod limits;
 pub mod logs;
 pub mod metrics;
 pub mod model_section;
+pub mod online;
 pub mod recording;
 pub mod report;
 pub mod rig;

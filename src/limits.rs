@@ -6,7 +6,10 @@
 //!   [`flexsense_sim::MAX_RATE`] rad/s; at most 10 000 integrator or rapier substeps per
 //!   sample (checked by the simulator's validation, before any eigenvalue problem);
 //! - memory: a run's samples times [`bytes_per_sample`] must fit under the memory limit
-//!   ([`memory_limit`], 8 GiB unless `--memory-limit` says otherwise); `validate` checks it;
+//!   ([`memory_limit`], 8 GiB unless `--memory-limit` says otherwise); `validate` checks
+//!   it for the identification phases (their fits keep every sample) and a main run judged
+//!   sample by sample ([`BOUNDED_RUN_BYTES`], where its methods allow), and a command that
+//!   keeps the main run (a recording, `--csv`, `--export-logs`) checks it for every sample;
 //! - input files (scenarios, rig files, logs, CSV signals): regular files of at most
 //!   [`MAX_FILE_BYTES`];
 //! - a Savitzky-Golay window of at most [`MAX_SG_WINDOW`] samples, and no longer than the run;
@@ -45,6 +48,13 @@ pub fn set_memory_limit(bytes: u64) {
 pub fn bytes_per_sample(masses: usize) -> u64 {
     2000 + 200 * masses as u64
 }
+
+/// The memory of a main run judged sample by sample (`simulated::execute_bounded`),
+/// whatever its length, bytes: a chunk of samples, the estimators, and the samples kept
+/// near impacts (at most [`crate::metrics::IMPULSE_BUDGET`] per external torque
+/// estimate); measured below 110 MB in all for a 3-mass run with its identification
+/// phases, so 256 MiB with the margin.
+pub const BOUNDED_RUN_BYTES: u64 = 256 << 20;
 
 /// `GiB` with one decimal, for messages.
 pub fn gib(bytes: u64) -> String {

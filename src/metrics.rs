@@ -361,7 +361,7 @@ impl ErrorAccumulator {
         }
         self.previous = [self.previous[1], (truth, estimate)];
         self.samples += 1;
-        if self.samples.is_power_of_two() || self.samples % (1 << 16) == 0 {
+        if self.samples.is_power_of_two() || self.samples.is_multiple_of(1 << 16) {
             self.refit_reference();
         }
     }
@@ -452,7 +452,8 @@ impl ErrorAccumulator {
         let x = ([-b, 1.0, 0.0, 0.0], -a);
         let y = ([-b, 0.0, 1.0, 0.0], -a);
         let d = ([0.0, 0.0, 0.0, 1.0], -b);
-        let s = |u: ([f64; 4], f64), v: ([f64; 4], f64)| self.inner.sum_of_products(u.0, u.1, v.0, v.1);
+        let s =
+            |u: ([f64; 4], f64), v: ([f64; 4], f64)| self.inner.sum_of_products(u.0, u.1, v.0, v.1);
         let (sxx, sxd, sdd, sxy, sdy) = (s(x, x), s(x, d), s(d, d), s(x, y), s(d, y));
         let det = sxx * sdd - sxd * sxd;
         if !(sdd > 0.0 && det > 1e-12 * sxx * sdd) {
@@ -552,6 +553,158 @@ pub fn signal_results(
     out
 }
 
+/// One judged estimate of a [`SignalStream`]: where its values sit in the rows.
+#[derive(Debug, Clone)]
+struct StreamedSignal {
+    quantity: String,
+    method: String,
+    estimate: usize,
+    truth: usize,
+    std: Option<usize>,
+    filtered: Option<usize>,
+    errors: ErrorAccumulator,
+    errors_filtered: ErrorAccumulator,
+    impulses: Option<ImpulseAccumulator>,
+}
+
+/// [`signal_results`] without the samples: rows of estimates, truths and lagged truths
+/// go in one sample at a time and the same results come out at the end. Memory is
+/// bounded by the number of signals (and [`IMPULSE_BUDGET`] per external torque).
+#[derive(Debug, Clone)]
+pub struct SignalStream {
+    signals: Vec<StreamedSignal>,
+    settle: f64,
+    samples: usize,
+    first_times: [f64; 2],
+}
+
+impl SignalStream {
+    /// The pairing of `estimates` (quantity, method; `<quantity>.std` a method's σ)
+    /// with `truths` and the lagged `filtered` truths (for the methods `filtered_for`),
+    /// as [`signal_results`] pairs channels; metrics after `settle` s of samples
+    /// `sample_period` s apart.
+    pub fn new(
+        estimates: &[(String, String)],
+        truths: &[String],
+        filtered: &[String],
+        filtered_for: &[String],
+        settle: f64,
+        sample_period: f64,
+    ) -> Self {
+        let position = |names: &[String], q: &str| names.iter().position(|n| n == q);
+        let mut signals = Vec::new();
+        for (j, (quantity, method)) in estimates.iter().enumerate() {
+            if !is_judged(quantity) {
+                continue;
+            }
+            let Some(truth) = position(truths, quantity) else {
+                continue;
+            };
+            let std_name = format!("{quantity}.std");
+            signals.push(StreamedSignal {
+                quantity: quantity.clone(),
+                method: method.clone(),
+                estimate: j,
+                truth,
+                std: estimates
+                    .iter()
+                    .position(|(q, m)| *q == std_name && m == method),
+                filtered: position(filtered, quantity)
+                    .filter(|_| filtered_for.iter().any(|m| m == method)),
+                errors: ErrorAccumulator::new(),
+                errors_filtered: ErrorAccumulator::new(),
+                impulses: (quantity == "external_torque")
+                    .then(|| ImpulseAccumulator::new(sample_period, IMPULSE_BUDGET)),
+            });
+        }
+        Self {
+            signals,
+            settle,
+            samples: 0,
+            first_times: [f64::NAN; 2],
+        }
+    }
+
+    /// The next sample: its time and its rows (`filtered` may be empty when no lagged
+    /// truth is judged).
+    pub fn push(&mut self, time: f64, estimates: &[f64], truths: &[f64], filtered: &[f64]) {
+        if self.samples < 2 {
+            self.first_times[self.samples] = time;
+        }
+        self.samples += 1;
+        if time < self.settle {
+            return;
+        }
+        for s in &mut self.signals {
+            let (e, t) = (estimates[s.estimate], truths[s.truth]);
+            match s.std {
+                Some(j) => s.errors.push_with_std(e, t, estimates[j]),
+                None => s.errors.push(e, t),
+            }
+            if let Some(f) = s.filtered {
+                s.errors_filtered.push(e, filtered[f]);
+            }
+            if let Some(i) = s.impulses.as_mut() {
+                i.push(time, e, t);
+            }
+        }
+    }
+
+    /// The results, in the estimates' order, and what could not be computed;
+    /// `oracle_of(method)` lists the oracle fields an estimate depends on.
+    pub fn finish(
+        &self,
+        oracle_of: &dyn Fn(&str) -> Vec<String>,
+    ) -> (Vec<SignalResult>, Vec<String>) {
+        let dt = if self.samples >= 2 {
+            self.first_times[1] - self.first_times[0]
+        } else {
+            0.0
+        };
+        let mut warnings = Vec::new();
+        let results = self
+            .signals
+            .iter()
+            .map(|s| {
+                let detrend = is_kinematic(&s.quantity);
+                let e = s.errors.errors(detrend);
+                let skill = match (e.nrmse, e.baseline_nrmse) {
+                    (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
+                    _ => None,
+                };
+                let impulse_errors = match s.impulses.as_ref().map(ImpulseAccumulator::finish) {
+                    Some(Ok(v)) => v,
+                    Some(Err(why)) => {
+                        warnings.push(format!("{} ({}): {why}", s.quantity, s.method));
+                        Vec::new()
+                    }
+                    None => Vec::new(),
+                };
+                let (coverage_2sigma, mean_std) = s.errors.coverage().unzip();
+                SignalResult {
+                    name: s.quantity.clone(),
+                    method: s.method.clone(),
+                    rmse: e.rmse,
+                    nrmse: e.nrmse,
+                    max_error: e.max_error,
+                    nrmse_filtered: s
+                        .filtered
+                        .and_then(|_| s.errors_filtered.errors(detrend).nrmse),
+                    baseline: "zero",
+                    baseline_nrmse: e.baseline_nrmse,
+                    skill,
+                    coverage_2sigma,
+                    mean_std,
+                    impulse_errors,
+                    lag_s: s.errors.lag().map(|l| l * dt),
+                    oracle: oracle_of(&s.method),
+                }
+            })
+            .collect();
+        (results, warnings)
+    }
+}
+
 /// The fraction of the largest `|τ|` above which a torque sample belongs to an impact.
 pub const IMPACT_THRESHOLD: f64 = 0.05;
 /// The time an impact's window reaches before and after it, s: long enough to hold
@@ -647,7 +800,7 @@ pub struct ImpulseAccumulator {
 }
 
 /// The samples an [`ImpulseAccumulator`] keeps at most (24 bytes each).
-pub const IMPULSE_BUDGET: usize = 1 << 20;
+pub const IMPULSE_BUDGET: usize = 1 << 18;
 
 impl ImpulseAccumulator {
     /// For samples `sample_period` s apart, keeping at most `budget` samples.
@@ -1071,8 +1224,14 @@ mod tests {
                     (x, y) => assert_eq!(x, y, "case {case}"),
                 }
             }
-            match (lag(&estimate, &truth, start), two_pass_lag(&estimate, &truth, start)) {
-                (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-7 * y.abs().max(1.0), "case {case}: {x} {y}"),
+            match (
+                lag(&estimate, &truth, start),
+                two_pass_lag(&estimate, &truth, start),
+            ) {
+                (Some(x), Some(y)) => assert!(
+                    (x - y).abs() <= 1e-7 * y.abs().max(1.0),
+                    "case {case}: {x} {y}"
+                ),
                 (x, y) => assert_eq!(x, y, "case {case}"),
             }
         }
@@ -1103,7 +1262,10 @@ mod tests {
             if case % 7 == 0 {
                 truth = (0..n).map(|k| (k as f64 * 0.01).sin()).collect();
             }
-            let estimate: Vec<f64> = truth.iter().map(|t| 0.9 * t + 0.02 * rng.random_range(-1.0..1.0)).collect();
+            let estimate: Vec<f64> = truth
+                .iter()
+                .map(|t| 0.9 * t + 0.02 * rng.random_range(-1.0..1.0))
+                .collect();
             let time: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
             let windows = impacts(&truth, &time, start);
             let whole = impulse_errors(&estimate, &truth, &windows);
@@ -1114,7 +1276,10 @@ mod tests {
             let one_pass = acc.finish().unwrap();
             assert_eq!(one_pass.len(), whole.len(), "case {case}");
             for (a, b) in one_pass.iter().zip(&whole) {
-                assert!((a - b).abs() <= 1e-9 * b.abs().max(1e-3), "case {case}: {a} {b}");
+                assert!(
+                    (a - b).abs() <= 1e-9 * b.abs().max(1e-3),
+                    "case {case}: {a} {b}"
+                );
             }
             if case % 7 == 0 {
                 assert!(whole.is_empty());
@@ -1123,7 +1288,9 @@ mod tests {
         }
         assert!(judged > 20, "{judged} impacts judged");
         // A long pulse and a budget smaller than its window: refused, not guessed.
-        let truth: Vec<f64> = (0..5000).map(|k| if (1000..3000).contains(&k) { 1.0 } else { 0.0 }).collect();
+        let truth: Vec<f64> = (0..5000)
+            .map(|k| if (1000..3000).contains(&k) { 1.0 } else { 0.0 })
+            .collect();
         let mut acc = ImpulseAccumulator::new(dt, 500);
         for (k, t) in truth.iter().enumerate() {
             acc.push(k as f64 * dt, *t, *t);
@@ -1141,7 +1308,7 @@ mod tests {
         let r = errors(&e, &t, 10, true);
         assert!(r.rmse.is_nan() && r.max_error.is_nan() && r.nrmse.unwrap().is_nan());
         assert_eq!(lag(&e, &t, 10), None);
-        assert_eq!(errors(&e, &t, 61, true).rmse.is_nan(), false);
+        assert!(!errors(&e, &t, 61, true).rmse.is_nan());
     }
 
     #[test]

@@ -40,6 +40,11 @@ pub struct Outcome {
     pub run_record: PhaseRecord,
     /// What could not be identified or run, and what was used instead.
     pub warnings: Vec<String>,
+    /// Samples of the main run's estimates (one short of the simulated samples).
+    pub samples: usize,
+    /// False when the main run was estimated and judged sample by sample
+    /// ([`execute_bounded`]): `data` then holds no series and `run_record` no samples.
+    pub kept: bool,
 }
 
 impl Outcome {
@@ -130,7 +135,7 @@ fn simulate(
     let mut streamed = 0;
     for k in 0..samples {
         record.push(s.step());
-        diverged(&record, k, what)?;
+        diverged(&record, k, 0, what)?;
         if let Some(scene) = scene.as_deref_mut() {
             scene.push(&s, samples);
         }
@@ -158,9 +163,10 @@ fn simulate(
     Ok(record)
 }
 
-/// Stop at the first sample whose state or measurement is not finite: the phase, the
-/// sample and its time, and what usually causes it.
-fn diverged(r: &sim::Record, k: usize, what: &str) -> Result<()> {
+/// Stop at the first sample whose state or measurement is not finite (sample `k` of a
+/// record whose first is the run's sample `first`): the phase, the sample and its time,
+/// and what usually causes it.
+fn diverged(r: &sim::Record, k: usize, first: usize, what: &str) -> Result<()> {
     let t = &r.truth;
     let finite = r.measured.current[k].is_finite()
         && r.measured.angle[k].is_finite()
@@ -174,9 +180,10 @@ fn diverged(r: &sim::Record, k: usize, what: &str) -> Result<()> {
         return Ok(());
     }
     anyhow::bail!(
-        "{what}: the simulation diverged at sample {k} (t = {:.6} s): the state is no longer finite. \
+        "{what}: the simulation diverged at sample {} (t = {:.6} s): the state is no longer finite. \
          Likely causes: an input amplitude far beyond the drive's range, or a plant too stiff or \
          too fast for the sample period (check the input, the stiffness and the current loop)",
+        first + k,
         r.time[k]
     )
 }
@@ -273,85 +280,25 @@ pub fn execute_streaming(
     progress: Progress<'_>,
     stream: Option<&mut Stream<'_>>,
 ) -> Result<Outcome> {
+    let limit = crate::limits::memory_limit();
+    if plan.kept_bytes > limit {
+        anyhow::bail!(
+            "run.duration_s: keeping the main run's {} samples needs about {} with the identification phases, above the memory limit of {}; this command keeps every sample (a recording, --csv, --export-logs, compare): shorten the run, raise --memory-limit, or judge it without keeping it (check, sweep, or run --no-rerun without --csv), in memory independent of its length",
+            plan.run_samples,
+            crate::limits::gib(plan.kept_bytes),
+            crate::limits::gib(limit)
+        );
+    }
     let setup = &plan.setup;
     let run_cfg = &plan.run;
-    let mut phases = Vec::new();
-
-    // Phase 1: the unloaded actuator.
-    let unloaded = match &plan.actuator_sim {
-        Some(p) => {
-            let record = simulate(
-                &p.sim,
-                p.samples,
-                "actuator identification",
-                progress,
-                None,
-                None,
-            )?;
-            phases.push(phase_record(Phase::Actuator, &record, Vec::new()));
-            Some(measured(&record))
-        }
-        None => None,
-    };
-    let actuator = estimation::identify_actuator(setup, unloaded.as_deref())?;
-
-    // Phase 2: stiffness, damping and the total inertia in the rigid band.
-    let rigid = match &plan.chain_sim {
-        Some(p) => {
-            let record = simulate(
-                &p.sim,
-                p.samples,
-                "stiffness identification",
-                progress,
-                None,
-                None,
-            )?;
-            phases.push(phase_record(Phase::Chain, &record, Vec::new()));
-            Some(measured(&record))
-        }
-        None => None,
-    };
-    let mut warnings = Vec::new();
-    // A fit that fails is a phase that identified nothing: say so, and go on with the
-    // fallbacks (estimation::choose_chain).
-    let stiffness = match estimation::identify_chain(setup, &actuator.report, rigid.as_deref()) {
-        Ok(s) => s,
-        Err(e) => {
-            warnings.push(format!("{e:#}"));
-            None
-        }
-    };
-
-    // Phase 2b: the full-band fit, designed from what phases 1 and 2 found.
-    let fullband = match (&setup.fullband, &plan.fullband_sim) {
-        (Some(fb), Some(cfg)) => {
-            match fullband_phase(
-                setup,
-                fb,
-                cfg,
-                &actuator.report,
-                stiffness.as_ref(),
-                progress,
-            ) {
-                Ok((record, fit)) => {
-                    phases.push(phase_record(Phase::Fullband, &record, Vec::new()));
-                    Some(fit)
-                }
-                Err(e) => {
-                    warnings.push(format!("{e:#}; the full-band values are not available"));
-                    None
-                }
-            }
-        }
-        _ => None,
-    };
-    let chain = estimation::choose_chain(
-        setup,
-        &actuator.report,
-        stiffness.as_ref(),
-        fullband.as_ref(),
-    );
-
+    let Identification {
+        actuator,
+        stiffness,
+        fullband,
+        chain,
+        phases,
+        mut warnings,
+    } = identification_phases(plan, progress)?;
     // Main run.
     let mut scene = Scene::default();
     let record = simulate(
@@ -379,17 +326,7 @@ pub fn execute_streaming(
         fullband,
         chain,
     };
-    let (mut parameters, mut reports) =
-        estimation::identification_results(&identified, &est.tuned, &setup.model);
-    let truth = PlantTruth {
-        actuator: &run_cfg.actuator,
-        nominal: &run_cfg.nominal,
-        chain: &run_cfg.chain.referred(),
-    };
-    for p in &mut parameters {
-        p.set_truth(truth.of(&p.name, setup.model.basis_coulomb_scale()));
-        p.oracle = setup.model.oracles_for(&p.method);
-    }
+    let (parameters, reports) = parameters_with_truth(plan, &identified, &est.tuned);
 
     let len = est.time.len();
     let n = run_cfg.chain.len();
@@ -491,19 +428,7 @@ pub fn execute_streaming(
 
     let model = &setup.model;
     let signals = metrics::signal_results(&data, plan.settle(), &|m| model.oracles_for(m));
-    let expectations = metrics::check(&plan.expect, &parameters, &signals);
-    reports.push(TextReport {
-        title: "Run summary".into(),
-        markdown: summary_markdown(plan, &parameters, &signals, &expectations, &warnings),
-    });
-    // The scorecard first: the report the default layout opens on.
-    reports.insert(
-        0,
-        TextReport {
-            title: crate::report::SCORECARD.into(),
-            markdown: crate::report::scorecard(&parameters, &signals),
-        },
-    );
+    let (expectations, reports) = judged(plan, &parameters, &signals, &warnings, reports);
     data.reports = reports;
     Ok(Outcome {
         data,
@@ -512,6 +437,366 @@ pub fn execute_streaming(
         expectations,
         phases,
         run_record: phase_record(Phase::Run, &record, model_sensors(plan, &record)),
+        warnings,
+        samples: len,
+        kept: true,
+    })
+}
+
+/// The samples [`execute_bounded`] simulates at a time.
+const CHUNK: usize = 4096;
+
+/// [`execute`] for the commands that keep no series (`check`, `sweep`, `run` without a
+/// recording, a CSV or an export): the main run is simulated, estimated and judged
+/// sample by sample ([`crate::online`], [`metrics::SignalStream`]), so the memory it
+/// takes does not grow with its length; the results are [`execute`]'s. The
+/// identification phases keep their records (their fits need them). A main run with a
+/// method that needs the whole run ([`crate::online::refusal`]) is kept as [`execute`]
+/// keeps it, and a warning says so.
+pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
+    let setup = &plan.setup;
+    if let Some(why) = crate::online::refusal(setup) {
+        let mut outcome = execute(plan, progress)?;
+        outcome.warnings.push(format!(
+            "memory: the main run's {} samples are kept in memory ({why})",
+            outcome.samples
+        ));
+        return Ok(outcome);
+    }
+    let run_cfg = &plan.run;
+    let dt = run_cfg.timing.sample_period;
+    let n = run_cfg.chain.len();
+    let Identification {
+        actuator,
+        stiffness,
+        fullband,
+        chain,
+        phases,
+        mut warnings,
+    } = identification_phases(plan, progress)?;
+    let mut bank = crate::online::OnlineEstimators::new(setup, &actuator.report, &chain)?;
+    let estimates: Vec<(String, String)> = bank
+        .slots()
+        .iter()
+        .map(|s| (s.quantity.clone(), s.method.clone()))
+        .collect();
+
+    // The truth's channels (their names from an empty record) and the lagged truths.
+    let mut names = Vec::new();
+    truth_channels_in(
+        &sim::Record::with_capacity(n, 0, dt),
+        &run_cfg.chain,
+        0..0,
+        &mut names,
+    );
+    let truths: Vec<String> = names.into_iter().map(|c| c.quantity).collect();
+    let truth_index = |q: &str| truths.iter().position(|t| t == q);
+    let q = bank.q.clone();
+    let mut lagged: Vec<(String, usize, LowPassCascade)> = Vec::new();
+    if let Some(t) = truth_index("reflected_torque") {
+        lagged.push((
+            "reflected_torque".into(),
+            t,
+            LowPassCascade::new(vec![q.clone()]),
+        ));
+    }
+    if let (true, Some(params), Differentiator::Filtered { .. }) = (
+        setup.estimators.has(Method::Paper),
+        chain.params.as_ref(),
+        setup.estimators.differentiator,
+    ) && let Ok(observer_chain) = FlexibleMotionObserver::new(
+        params.clone(),
+        setup.estimators.differentiator,
+        setup.sample_period,
+    ) {
+        for i in 1..=n {
+            for (name, qty) in [
+                (format!("mass{i}.deflection"), Quantity::Angle(i)),
+                (format!("link{i}.twist"), Quantity::Angle(i)),
+                (format!("mass{i}.deflection_rate"), Quantity::Velocity(i)),
+            ] {
+                if let Some(t) = truth_index(&name) {
+                    lagged.push((name, t, observer_chain.reference_filter(&q, qty)));
+                }
+            }
+        }
+        if let (true, Some(t)) = (n > 0, truth_index("external_torque")) {
+            lagged.push((
+                "external_torque".into(),
+                t,
+                observer_chain.reference_filter(&q, Quantity::ExternalTorque),
+            ));
+        }
+    }
+    let lagged_names: Vec<String> = lagged.iter().map(|l| l.0.clone()).collect();
+    let filtered_for = FILTERED_LABELS.map(str::to_owned).to_vec();
+    let mut stream = metrics::SignalStream::new(
+        &estimates,
+        &truths,
+        &lagged_names,
+        &filtered_for,
+        plan.settle(),
+        setup.sample_period,
+    );
+
+    // The main run, a chunk at a time: estimates at t_{k-1} pair with the truth of k-1.
+    let what = "main run";
+    let mut s = sim::Simulator::new((**run_cfg).clone())
+        .with_context(|| format!("{what}: the simulator refused the configuration"))?;
+    let total = plan.run_samples;
+    let mut previous: Option<(f64, Vec<f64>)> = None;
+    let mut truth_row = vec![0.0; truths.len()];
+    let mut lagged_row = vec![0.0; lagged.len()];
+    let mut extra = vec![0.0; plan.sensor_map.len()];
+    let mut done = 0;
+    while done < total {
+        progress(what, done as f64 / total as f64);
+        let len = CHUNK.min(total - done);
+        let mut record = sim::Record::with_capacity(n, len, dt);
+        for k in 0..len {
+            record.push(s.step());
+            diverged(&record, k, done, what)?;
+        }
+        let mut channels = Vec::new();
+        truth_channels_in(&record, &run_cfg.chain, 0..len, &mut channels);
+        for k in 0..len {
+            let sample = MeasuredSample {
+                current: record.measured.current[k],
+                angle: record.measured.angle[k],
+                velocity: record.measured.velocity[k],
+            };
+            for (x, &j) in extra.iter_mut().zip(&plan.sensor_map) {
+                *x = record.measured.extra[j][k];
+            }
+            if let Some(row) = bank.step(&sample, &extra) {
+                let time = if k > 0 {
+                    for (t, c) in truth_row.iter_mut().zip(&channels) {
+                        *t = c.values[k - 1];
+                    }
+                    record.time[k - 1]
+                } else {
+                    let (time, row) = previous.as_ref().context("main run: no first sample")?;
+                    truth_row.copy_from_slice(row);
+                    *time
+                };
+                let index = done + k - 1;
+                if let Some(j) = row.iter().position(|v| !v.is_finite()) {
+                    let slot = &bank.slots()[j];
+                    return Err(estimation::not_finite(
+                        &slot.method,
+                        &slot.quantity,
+                        index,
+                        time,
+                    ));
+                }
+                for ((_, t, filter), out) in lagged.iter_mut().zip(lagged_row.iter_mut()) {
+                    *out = filter.step(truth_row[*t]);
+                }
+                stream.push(time, row, &truth_row, &lagged_row);
+            }
+        }
+        previous = Some((
+            record.time[len - 1],
+            channels.iter().map(|c| c.values[len - 1]).collect(),
+        ));
+        done += len;
+    }
+    progress(what, 1.0);
+
+    let model = &setup.model;
+    let (signals, impulse_notes) = stream.finish(&|m| model.oracles_for(m));
+    warnings.extend(chain.warnings.iter().cloned());
+    warnings.extend(bank.warnings.iter().cloned());
+    warnings.extend(impulse_notes);
+    let identified = Identified {
+        actuator,
+        stiffness,
+        fullband,
+        chain,
+    };
+    let (parameters, reports) = parameters_with_truth(plan, &identified, &bank.tuned);
+    let (expectations, reports) = judged(plan, &parameters, &signals, &warnings, reports);
+    let mut oracle_methods: Vec<(String, Vec<String>)> = Vec::new();
+    for (_, m) in &estimates {
+        let fields = model.oracles_for(m);
+        if !fields.is_empty() && !oracle_methods.iter().any(|(o, _)| o == m) {
+            oracle_methods.push((m.clone(), fields));
+        }
+    }
+    Ok(Outcome {
+        data: RunData {
+            scenario: plan.name.clone(),
+            time: Vec::new(),
+            inertias: run_cfg.chain.inertias.clone(),
+            motor_inertia: run_cfg.actuator.inertia,
+            channels: Vec::new(),
+            reports,
+            filtered_for,
+            oracle_methods,
+            bodies: Vec::new(),
+            contacts: ContactTrack::default(),
+        },
+        parameters,
+        signals,
+        expectations,
+        phases,
+        run_record: PhaseRecord {
+            phase: Phase::Run,
+            time: Vec::new(),
+            current: Vec::new(),
+            angle: Vec::new(),
+            velocity: Vec::new(),
+            sensors: Vec::new(),
+        },
+        warnings,
+        samples: recorded(total),
+        kept: false,
+    })
+}
+
+/// The identified parameters with the plant's values and their oracle marks, and the
+/// identification reports.
+fn parameters_with_truth(
+    plan: &Plan,
+    identified: &Identified,
+    tuned: &[ParameterResult],
+) -> (Vec<ParameterResult>, Vec<TextReport>) {
+    let setup = &plan.setup;
+    let run_cfg = &plan.run;
+    let (mut parameters, reports) =
+        estimation::identification_results(identified, tuned, &setup.model);
+    let truth = PlantTruth {
+        actuator: &run_cfg.actuator,
+        nominal: &run_cfg.nominal,
+        chain: &run_cfg.chain.referred(),
+    };
+    for p in &mut parameters {
+        p.set_truth(truth.of(&p.name, setup.model.basis_coulomb_scale()));
+        p.oracle = setup.model.oracles_for(&p.method);
+    }
+    (parameters, reports)
+}
+
+/// The bounds' outcomes, and the reports with the run summary and the scorecard.
+fn judged(
+    plan: &Plan,
+    parameters: &[ParameterResult],
+    signals: &[SignalResult],
+    warnings: &[String],
+    mut reports: Vec<TextReport>,
+) -> (Vec<Expectation>, Vec<TextReport>) {
+    let expectations = metrics::check(&plan.expect, parameters, signals);
+    reports.push(TextReport {
+        title: "Run summary".into(),
+        markdown: summary_markdown(plan, parameters, signals, &expectations, warnings),
+    });
+    // The scorecard first: the report the default layout opens on.
+    reports.insert(
+        0,
+        TextReport {
+            title: crate::report::SCORECARD.into(),
+            markdown: crate::report::scorecard(parameters, signals),
+        },
+    );
+    (expectations, reports)
+}
+
+/// What the identification phases found, with their records and warnings.
+struct Identification {
+    actuator: estimation::ActuatorModel,
+    stiffness: Option<estimation::StiffnessFit>,
+    fullband: Option<flexsense_estimators::fullband_identification::FullbandReport>,
+    chain: estimation::ChainChoice,
+    phases: Vec<PhaseRecord>,
+    warnings: Vec<String>,
+}
+
+/// Phases 1, 2 and 2b, and the chain the main run's estimators use.
+fn identification_phases(plan: &Plan, progress: Progress<'_>) -> Result<Identification> {
+    let setup = &plan.setup;
+    let mut phases = Vec::new();
+
+    // Phase 1: the unloaded actuator.
+    let unloaded = match &plan.actuator_sim {
+        Some(p) => {
+            let record = simulate(
+                &p.sim,
+                p.samples,
+                "actuator identification",
+                progress,
+                None,
+                None,
+            )?;
+            phases.push(phase_record(Phase::Actuator, &record, Vec::new()));
+            Some(measured(&record))
+        }
+        None => None,
+    };
+    let actuator = estimation::identify_actuator(setup, unloaded.as_deref())?;
+
+    // Phase 2: stiffness, damping and the total inertia in the rigid band.
+    let rigid = match &plan.chain_sim {
+        Some(p) => {
+            let record = simulate(
+                &p.sim,
+                p.samples,
+                "stiffness identification",
+                progress,
+                None,
+                None,
+            )?;
+            phases.push(phase_record(Phase::Chain, &record, Vec::new()));
+            Some(measured(&record))
+        }
+        None => None,
+    };
+    let mut warnings = Vec::new();
+    // A fit that fails is a phase that identified nothing: say so, and go on with the
+    // fallbacks (estimation::choose_chain).
+    let stiffness = match estimation::identify_chain(setup, &actuator.report, rigid.as_deref()) {
+        Ok(s) => s,
+        Err(e) => {
+            warnings.push(format!("{e:#}"));
+            None
+        }
+    };
+
+    // Phase 2b: the full-band fit, designed from what phases 1 and 2 found.
+    let fullband = match (&setup.fullband, &plan.fullband_sim) {
+        (Some(fb), Some(cfg)) => {
+            match fullband_phase(
+                setup,
+                fb,
+                cfg,
+                &actuator.report,
+                stiffness.as_ref(),
+                progress,
+            ) {
+                Ok((record, fit)) => {
+                    phases.push(phase_record(Phase::Fullband, &record, Vec::new()));
+                    Some(fit)
+                }
+                Err(e) => {
+                    warnings.push(format!("{e:#}; the full-band values are not available"));
+                    None
+                }
+            }
+        }
+        _ => None,
+    };
+    let chain = estimation::choose_chain(
+        setup,
+        &actuator.report,
+        stiffness.as_ref(),
+        fullband.as_ref(),
+    );
+
+    Ok(Identification {
+        actuator,
+        stiffness,
+        fullband,
+        chain,
+        phases,
         warnings,
     })
 }

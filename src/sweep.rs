@@ -532,7 +532,7 @@ fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u
         let text = toml::to_string(&doc).context("re-serializing the scenario")?;
         let s = scenario::parse(path, text.into_bytes())?;
         let plan = scenario::convert::plan(&s, Some(seed))?;
-        let outcome = simulated::execute(&plan, &mut |_, _| {})?;
+        let outcome = simulated::execute_bounded(&plan, &mut |_, _| {})?;
         Ok((outcome.parameters, outcome.signals, outcome.expectations))
     }));
     match result {

@@ -32,7 +32,7 @@ fn estimation_and_setup_import_neither_the_simulator_nor_a_format() {
         "crate::recording",
     ];
     let mut found = Vec::new();
-    for file in ["src/estimation.rs", "src/setup.rs"] {
+    for file in ["src/estimation.rs", "src/online.rs", "src/setup.rs"] {
         for (n, line) in code_lines(file) {
             for f in FORBIDDEN {
                 let at = line.find(f);

@@ -80,7 +80,9 @@ fn hostile_inputs_are_refused_quickly_with_the_field_named() {
         ("substeps", base().replace("sample_period_s = 1e-4", "sample_period_s = 1e-4\nsubsteps = 4000000000"), &["validate"], "plant.timing.substeps"),
         ("rapier", base().replace("[plant.chain]", "[plant]\nengine = \"rapier\"\n\n[plant.rapier]\nsubsteps = 100000000\n\n[plant.chain]"), &["validate"], "plant.rapier.substeps"),
         ("window", base().replace("differentiator = { kind = \"filtered\", bandwidth_rad_per_s = 600.0 }", "differentiator = { kind = \"savitzky_golay\", window = 1000001, order = 3 }"), &["validate"], "estimators.differentiator.window"),
-        ("duration", base().replace("duration_s = 1.0", "duration_s = 2e3"), &["run", "--no-rerun"], "run.duration_s"),
+        // Judged sample by sample, 2000 s would fit; kept for a CSV, it would not.
+        ("duration", base().replace("duration_s = 1.0", "duration_s = 2e3"), &["run", "--no-rerun", "--csv", "csv"], "run.duration_s"),
+        ("duration_kept", base().replace("duration_s = 1.0", "duration_s = 2e3").replace("methods = [\"paper\", \"rigid\"]", "methods = [\"paper\", \"rigid\", \"kalman_rts\"]"), &["check"], "run.duration_s"),
         ("devzero", base().replace("input = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 3.0 }", "input = { kind = \"csv\", path = \"/dev/zero\", value_column = \"value\" }"), &["run", "--no-rerun"], "run.input.path"),
         ("amplitude", base().replace("amplitude = 0.1,", "amplitude = 1e308,"), &["run", "--no-rerun"], "diverged"),
     ];
@@ -98,6 +100,43 @@ fn hostile_inputs_are_refused_quickly_with_the_field_named() {
         }
         assert!(took < Duration::from_secs(10), "{name}: {took:?}");
     }
+}
+
+/// A main run longer than the address space would hold kept whole (3 million samples,
+/// about 7 GB kept, in 1.5 GiB of address space): `run --no-rerun` judges it sample by
+/// sample, and its numbers come out.
+#[test]
+fn a_run_longer_than_memory_is_judged_sample_by_sample() {
+    if Command::new("prlimit").arg("--version").output().is_err() {
+        eprintln!("prlimit is not installed: skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("long.toml");
+    std::fs::write(
+        &file,
+        base().replace("duration_s = 1.0", "duration_s = 300.0"),
+    )
+    .unwrap();
+    let o = Command::new("prlimit")
+        .arg(ADDRESS_SPACE)
+        .arg(env!("CARGO_BIN_EXE_flexsense"))
+        .args(["run", "--no-rerun"])
+        .arg(&file)
+        .current_dir(dir.path())
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.code().is_some_and(|c| c < 2), "{err}");
+    assert!(out.contains("2999999 samples at 0.0001 s"), "{out}");
+    assert!(
+        out.contains("external_torque") && out.contains("paper"),
+        "{out}"
+    );
 }
 
 #[test]

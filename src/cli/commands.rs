@@ -24,17 +24,31 @@ fn load(path: &Path, seed: Option<u64>) -> Result<Plan> {
     Ok(scenario::convert::plan(&s, seed)?)
 }
 
+/// How much of the main run a command needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Keep {
+    /// Every sample (a recording, a CSV, an export).
+    Samples,
+    /// Only the results: the main run is judged sample by sample when its methods allow
+    /// (`simulated::execute_bounded`), in memory independent of its length.
+    Results,
+}
+
 /// Load and run a scenario (streaming to `recorder` when it is a viewer), warnings on stderr.
 fn execute(
     path: &Path,
     seed: Option<u64>,
     recorder: Option<&mut Recorder>,
+    keep: Keep,
 ) -> Result<(Plan, Outcome)> {
     let plan = load(path, seed)?;
     let bar = Progress::phases();
-    let outcome =
-        simulated::execute_recorded(&plan, &plan.name, recorder, &mut |w, f| bar.phase(w, f))
-            .with_context(|| format!("{}: the run failed", path.display()))?;
+    let mut progress = |w: &str, f: f64| bar.phase(w, f);
+    let outcome = match (keep, recorder) {
+        (Keep::Results, None) => simulated::execute_bounded(&plan, &mut progress),
+        (_, recorder) => simulated::execute_recorded(&plan, &plan.name, recorder, &mut progress),
+    }
+    .with_context(|| format!("{}: the run failed", path.display()))?;
     drop(bar);
     eprint!("{}", report::warning_lines(&outcome.warnings));
     Ok((plan, outcome))
@@ -110,12 +124,17 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
     let outputs: Vec<&Path> = outputs.iter().map(|p| p.as_path()).collect();
     flexsense::files::refuse_inputs_as_outputs(&[&a.scenario], &outputs)?;
     let mut recorder = a.recording.recorder();
-    let (plan, outcome) = execute(&a.scenario, a.seed, recorder.as_mut())?;
+    let keep = if a.files.csv.is_some() || a.export_logs.is_some() {
+        Keep::Samples
+    } else {
+        Keep::Results
+    };
+    let (plan, outcome) = execute(&a.scenario, a.seed, recorder.as_mut(), keep)?;
     writeln!(out, "scenario {}: {}", plan.name, plan.description)?;
     writeln!(
         out,
         "{} samples at {} s ({} masses), seed {}\n",
-        outcome.data.time.len(),
+        outcome.samples,
         plan.run.timing.sample_period,
         outcome.data.masses(),
         plan.seed
@@ -264,7 +283,7 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
 pub fn check(a: CheckArgs, out: &mut Out) -> Result<ExitCode> {
     let mut all_pass = true;
     for path in &a.scenarios {
-        let (plan, outcome) = execute(path, a.seed, None)?;
+        let (plan, outcome) = execute(path, a.seed, None, Keep::Results)?;
         writeln!(out, "== {} ({})", plan.name, path.display())?;
         if outcome.expectations.is_empty() {
             writeln!(out, "no [expect] bounds in this scenario")?;

@@ -64,6 +64,9 @@ pub struct Plan {
     pub sensor_map: Vec<usize>,
     /// `[expect]` bounds, in file order (sorted by key).
     pub expect: Vec<(String, f64)>,
+    /// The memory the experiment needs with its main run kept whole (a recording, a CSV,
+    /// an export), bytes: [`crate::simulated::execute`] refuses past the memory limit.
+    pub kept_bytes: u64,
 }
 
 impl Plan {
@@ -830,7 +833,8 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         }
     };
 
-    // Memory: every phase's record is held at once, with the run's channels.
+    // Memory (checked once the setup is known): every identification phase's record is
+    // held at once, and the main run's unless it is judged sample by sample.
     let fullband_samples = fullband.as_ref().map_or(0, |fb| {
         ((fb.settle + fb.periods as f64 * fb.period) / sample_period).ceil() as u64
     });
@@ -846,28 +850,6 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         ("identification.fullband.period_s", fullband_samples),
         ("run.duration_s", run_samples as u64),
     ];
-    let per_sample = crate::limits::bytes_per_sample(chain.len());
-    let needed: u64 = phases
-        .iter()
-        .map(|(_, n)| n.saturating_mul(per_sample))
-        .fold(0, u64::saturating_add);
-    let limit = crate::limits::memory_limit();
-    if needed > limit {
-        let (field, n) = phases
-            .iter()
-            .max_by_key(|(_, n)| *n)
-            .copied()
-            .unwrap_or(phases[3]);
-        return Err(ctx.err(
-            field,
-            format!(
-                "the experiment needs about {} ({n} samples in its longest phase, about {per_sample} bytes per sample with {} masses), above the memory limit of {}: shorten it, or raise the limit with --memory-limit",
-                crate::limits::gib(needed),
-                chain.len(),
-                crate::limits::gib(limit)
-            ),
-        ));
-    }
     if let flexsense_estimators::filters::Differentiator::SavitzkyGolay { half_window, .. } =
         estimators.differentiator
         && 2 * half_window + 1 > run_samples
@@ -893,6 +875,35 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     if let Some((field, message)) = setup.encoder_place_error() {
         return Err(ctx.err(field, message));
     }
+    let per_sample = crate::limits::bytes_per_sample(chain.len());
+    let identification: u64 = phases[..3]
+        .iter()
+        .map(|(_, n)| n.saturating_mul(per_sample))
+        .fold(0, u64::saturating_add);
+    let kept_bytes = identification.saturating_add((run_samples as u64).saturating_mul(per_sample));
+    // The least this experiment needs: its main run not kept where its methods allow.
+    let needed = if crate::online::refusal(&setup).is_none() {
+        identification.saturating_add(crate::limits::BOUNDED_RUN_BYTES)
+    } else {
+        kept_bytes
+    };
+    let limit = crate::limits::memory_limit();
+    if needed > limit {
+        let (field, n) = phases
+            .iter()
+            .max_by_key(|(_, n)| *n)
+            .copied()
+            .unwrap_or(phases[3]);
+        return Err(ctx.err(
+            field,
+            format!(
+                "the experiment needs about {} ({n} samples in its longest phase, about {per_sample} bytes per sample with {} masses), above the memory limit of {}: shorten it, or raise the limit with --memory-limit",
+                crate::limits::gib(needed),
+                chain.len(),
+                crate::limits::gib(limit)
+            ),
+        ));
+    }
     Ok(Plan {
         name: name.clone(),
         description: f.scenario.description.clone(),
@@ -905,6 +916,7 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         run_samples,
         sensor_map,
         expect,
+        kept_bytes,
     })
 }
 

@@ -1,0 +1,188 @@
+//! The bounded path (`simulated::execute_bounded`: the main run estimated and judged
+//! sample by sample, nothing of it kept) against the batch path (`simulated::execute`),
+//! run against run: the same signals, parameters, bounds and warnings.
+
+use std::path::Path;
+
+use flexsense::metrics::SignalResult;
+use flexsense::scenario;
+use flexsense::simulated::{self, Outcome};
+
+fn plan(name: &str) -> scenario::convert::Plan {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(format!("{name}.toml"));
+    let s = scenario::load(&path).unwrap();
+    scenario::convert::plan(&s, None).unwrap()
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * b.abs().max(1e-12) || (a.is_nan() && b.is_nan())
+}
+
+fn close_opt(a: Option<f64>, b: Option<f64>) -> bool {
+    match (a, b) {
+        (Some(x), Some(y)) => close(x, y),
+        (x, y) => x == y,
+    }
+}
+
+fn same_signal(a: &SignalResult, b: &SignalResult) -> bool {
+    a.name == b.name
+        && a.method == b.method
+        && close(a.rmse, b.rmse)
+        && close_opt(a.nrmse, b.nrmse)
+        && close(a.max_error, b.max_error)
+        && close_opt(a.nrmse_filtered, b.nrmse_filtered)
+        && close_opt(a.baseline_nrmse, b.baseline_nrmse)
+        && close_opt(a.skill, b.skill)
+        && close_opt(a.coverage_2sigma, b.coverage_2sigma)
+        && close_opt(a.mean_std, b.mean_std)
+        && a.impulse_errors.len() == b.impulse_errors.len()
+        && a.impulse_errors
+            .iter()
+            .zip(&b.impulse_errors)
+            .all(|(x, y)| close(*x, *y))
+        && close_opt(a.lag_s, b.lag_s)
+        && a.oracle == b.oracle
+}
+
+fn assert_same(name: &str, bounded: &Outcome, batch: &Outcome) {
+    assert!(!bounded.kept, "{name}: the bounded path kept the run");
+    assert!(bounded.data.channels.is_empty() && bounded.run_record.time.is_empty());
+    assert_eq!(bounded.samples, batch.samples, "{name}");
+    let names = |o: &Outcome| {
+        o.signals
+            .iter()
+            .map(|s| format!("{}.{}", s.name, s.method))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(names(bounded), names(batch), "{name}: the signals differ");
+    for (a, b) in bounded.signals.iter().zip(&batch.signals) {
+        assert!(same_signal(a, b), "{name}: {a:#?}\nbatch: {b:#?}");
+    }
+    assert_eq!(bounded.parameters, batch.parameters, "{name}");
+    assert_eq!(bounded.warnings, batch.warnings, "{name}");
+    let passes = |o: &Outcome| o.expectations.iter().map(|e| e.pass).collect::<Vec<_>>();
+    assert_eq!(passes(bounded), passes(batch), "{name}");
+}
+
+/// Every shipped scenario whose methods are causal: the bounded path's results are the
+/// batch path's; the others are run whole, and say so.
+#[test]
+fn the_bounded_path_scores_every_causal_scenario_as_the_batch_path() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut streamed = Vec::new();
+    let mut kept = Vec::new();
+    let mut paths: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    paths.sort();
+    for path in paths {
+        let name = path.file_stem().unwrap().to_string_lossy().into_owned();
+        let p = plan(&name);
+        if flexsense::online::refusal(&p.setup).is_some() {
+            kept.push(name);
+            continue;
+        }
+        let bounded = simulated::execute_bounded(&p, &mut |_, _| {}).unwrap();
+        let batch = simulated::execute(&p, &mut |_, _| {}).unwrap();
+        assert_same(&name, &bounded, &batch);
+        streamed.push(name);
+    }
+    eprintln!("streamed: {streamed:?}\nkept: {kept:?}");
+    assert!(streamed.len() >= 8, "{streamed:?}");
+}
+
+/// A shipped scenario with its methods and Kalman settings replaced, the causal
+/// differentiator, its bounds left out, and `edit` applied.
+fn variant(
+    name: &str,
+    methods: &str,
+    kalman: Option<&str>,
+    edit: &dyn Fn(String) -> String,
+) -> scenario::convert::Plan {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(format!("{name}.toml"));
+    let mut text = String::new();
+    for line in std::fs::read_to_string(&path).unwrap().lines() {
+        let line = if line.starts_with("methods = ") {
+            format!("methods = {methods}")
+        } else if line.starts_with("differentiator = ") && line.contains("savitzky_golay") {
+            // The causal differentiator (the zero-phase one needs the whole run).
+            "differentiator = { kind = \"filtered\", bandwidth_rad_per_s = 100.0 }".to_owned()
+        } else if line.starts_with("kalman = ") {
+            kalman.map_or(String::new(), str::to_owned)
+        } else {
+            line.to_owned()
+        };
+        text.push_str(&line);
+        text.push('\n');
+    }
+    // The bounds name the methods left out: not this test's concern.
+    let text = text[..text.find("[expect]").unwrap_or(text.len())].to_owned();
+    let s = scenario::parse(&path, edit(text).into_bytes()).unwrap();
+    scenario::convert::plan(&s, None).unwrap()
+}
+
+/// The paths agree where the shipped causal scenarios do not go: momentum observers on
+/// pulses and contacts (impulse errors), a geared chain with bearing drag and a tip
+/// encoder fused by the Kalman filter, and the main encoder behind the first coupling
+/// (the Kalman filter alone).
+#[test]
+fn the_bounded_path_agrees_on_momentum_gears_extra_sensors_and_an_encoder_off_the_motor() {
+    let all = "[\"paper\", \"rigid\", \"momentum\", \"momentum2\", \"kalman\"]";
+    let kalman = Some("kalman = { torque_scale_uncertainty = 0.05 }");
+    let same = |t: String| t;
+    // The phases known (they need the motor's angle), the encoder on mass 1.
+    let behind = |t: String| {
+        let start = t.find("[identification.actuator]").unwrap();
+        let end = t.find("[run]").unwrap();
+        let t = format!(
+            "{}[identification.actuator]\nknown = \"none\"\n\n[identification.chain]\nknown = \"prior\"\n\n{}",
+            &t[..start],
+            &t[end..]
+        );
+        t.replace("[plant.sensors]", "[plant.sensors]\nencoder_mass = 1")
+            .replace("[model.sensors]", "[model.sensors]\nencoder_mass = 1")
+    };
+    for (label, p) in [
+        ("pulses", variant("lab_torque_pulses", all, kalman, &same)),
+        ("contact", variant("lab_torque_contact", all, kalman, &same)),
+        (
+            "geared",
+            variant(
+                "geared_joint",
+                "[\"paper\", \"rigid\", \"momentum\", \"kalman\"]",
+                kalman,
+                &same,
+            ),
+        ),
+        (
+            "encoder_on_mass_1",
+            variant("geared_joint", "[\"rigid\", \"kalman\"]", kalman, &behind),
+        ),
+    ] {
+        let bounded = simulated::execute_bounded(&p, &mut |_, _| {}).unwrap();
+        let batch = simulated::execute(&p, &mut |_, _| {}).unwrap();
+        assert_same(label, &bounded, &batch);
+        if label != "encoder_on_mass_1" {
+            assert!(
+                bounded
+                    .signals
+                    .iter()
+                    .any(|s| s.method == "momentum2" || s.method == "momentum"),
+                "{label}: no momentum observer"
+            );
+        }
+        if label == "pulses" {
+            assert!(
+                bounded.signals.iter().any(|s| !s.impulse_errors.is_empty()),
+                "{label}: no impacts judged"
+            );
+        }
+    }
+}
