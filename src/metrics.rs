@@ -775,13 +775,18 @@ pub fn impulse_errors(estimate: &[f64], truth: &[f64], windows: &[(usize, usize)
 }
 
 /// The impulse errors of one external-torque estimate in one pass (what [`impacts`] and
-/// [`impulse_errors`] give on the whole record), keeping only the samples that may lie
-/// in an impact's window: those within [`IMPACT_MARGIN_S`] of a sample above
-/// [`IMPACT_THRESHOLD`] of the largest `|τ|` so far (a superset of the final windows,
-/// whose threshold can only be higher). A torque that is not impulsive keeps more; past
-/// `budget` samples the keeper re-thresholds at the current peak, and if half the budget
-/// is still kept it gives up (the torque is not impulsive enough to judge impacts by:
-/// [`ImpulseAccumulator::finish`] says so).
+/// [`impulse_errors`] give on the whole record), without keeping the record.
+///
+/// The windows need the record's peak, known only at its end. The accumulator first
+/// keeps the samples that may lie in a window: those within [`IMPACT_MARGIN_S`] of a
+/// sample above [`IMPACT_THRESHOLD`] of the largest `|τ|` so far (a superset of the
+/// final windows, whose threshold can only rise). Past `budget` kept samples it
+/// re-thresholds at the current peak, and if half the budget still stays it fixes the
+/// threshold there and sums the windows as they come. A larger peak later keeps the
+/// windows exact when the higher threshold passes no summed sample above the old one
+/// (the windows are the same), or when it is twenty times all before it (nothing before
+/// reaches its threshold: the windows start again); otherwise the errors are not
+/// computed, and [`ImpulseAccumulator::finish`] says so.
 #[derive(Debug, Clone)]
 pub struct ImpulseAccumulator {
     /// Samples kept on each side of a candidate (at least the final window's margin).
@@ -791,15 +796,42 @@ pub struct ImpulseAccumulator {
     peak: f64,
     first_time: f64,
     last_time: f64,
-    /// The last `pad` samples not kept, (index, truth, estimate).
+    /// The last `pad` samples not kept, (index, truth, estimate); the last samples
+    /// whatever they are once the windows are summed.
     recent: std::collections::VecDeque<(usize, f64, f64)>,
     kept: Vec<(usize, f64, f64)>,
     /// Samples still to keep after the last candidate.
     tail: usize,
-    overflow: bool,
+    sums: Option<WindowSums>,
 }
 
-/// The samples an [`ImpulseAccumulator`] keeps at most (24 bytes each).
+/// The windows at a fixed threshold, summed as the samples come.
+#[derive(Debug, Clone)]
+struct WindowSums {
+    peak: f64,
+    threshold: f64,
+    pad: usize,
+    /// `(first, end, Σ estimate, Σ truth)`; `end` may lie past the record.
+    closed: Vec<(usize, usize, f64, f64)>,
+    open: Option<OpenWindow>,
+    /// The smallest `|τ|` of the summed samples above the threshold: a higher threshold
+    /// below it changes no window.
+    smallest_above: f64,
+    /// A larger peak came after the threshold was fixed, and moved a window.
+    broken: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct OpenWindow {
+    first: usize,
+    /// The next sample to add.
+    next: usize,
+    end: usize,
+    estimate: f64,
+    truth: f64,
+}
+
+/// The samples an [`ImpulseAccumulator`] keeps at most before it sums (24 bytes each).
 pub const IMPULSE_BUDGET: usize = 1 << 18;
 
 impl ImpulseAccumulator {
@@ -820,7 +852,7 @@ impl ImpulseAccumulator {
             recent: std::collections::VecDeque::with_capacity(pad + 1),
             kept: Vec::new(),
             tail: 0,
-            overflow: false,
+            sums: None,
         }
     }
 
@@ -832,11 +864,34 @@ impl ImpulseAccumulator {
             self.first_time = time;
         }
         self.last_time = time;
-        self.peak = self.peak.max(truth.abs());
-        if self.overflow {
-            return;
-        }
         let entry = (k, truth, estimate);
+        if let Some(s) = self.sums.as_mut() {
+            if truth.abs() > s.peak
+                && !s.broken
+                && IMPACT_THRESHOLD * truth.abs() < s.smallest_above
+            {
+                // A higher threshold that no summed sample above the old one falls
+                // under: the windows stay as they are.
+                s.peak = truth.abs();
+                s.threshold = IMPACT_THRESHOLD * s.peak;
+            }
+            if truth.abs() <= s.peak || s.broken {
+                self.peak = self.peak.max(truth.abs());
+                s.push(entry, &mut self.recent);
+                return;
+            }
+            if s.peak > IMPACT_THRESHOLD * truth.abs() {
+                // Some summed sample may lie above the new threshold: its window is lost.
+                s.broken = true;
+                self.peak = truth.abs();
+                return;
+            }
+            // A peak twenty times all before it: nothing summed reaches the new
+            // threshold, so the windows start again, the last samples kept as before.
+            self.sums = None;
+            self.kept.clear();
+        }
+        self.peak = self.peak.max(truth.abs());
         if truth.abs() > IMPACT_THRESHOLD * self.peak {
             self.kept.extend(self.recent.drain(..));
             self.kept.push(entry);
@@ -855,7 +910,8 @@ impl ImpulseAccumulator {
         }
     }
 
-    /// Keep only the samples within `pad` of one above the threshold at the current peak.
+    /// Keep only the samples within `pad` of one above the threshold at the current peak;
+    /// if half the budget still stays, sum from here on.
     fn prune(&mut self) {
         let threshold = IMPACT_THRESHOLD * self.peak;
         let near = near_marks(&self.kept, threshold, self.pad);
@@ -865,31 +921,95 @@ impl ImpulseAccumulator {
             near[i - 1]
         });
         if 2 * self.kept.len() > self.budget {
-            self.overflow = true;
-            self.kept = Vec::new();
-            self.recent = Default::default();
+            self.start_sums();
         }
     }
 
-    /// The relative impulse error of each impact, in time order (empty when the torque
-    /// is not impulsive, as [`impacts`] decides); an error when too many samples lay near
-    /// the impacts to keep.
-    pub fn finish(&self) -> Result<Vec<f64>, String> {
-        if self.overflow {
-            return Err(format!(
-                "more than {} samples lay near the external torque's peaks: the impulse errors are not computed (a torque this busy is not impulsive)",
-                self.budget / 2
-            ));
+    /// True once the windows are summed rather than kept.
+    pub fn summing(&self) -> bool {
+        self.sums.is_some()
+    }
+
+    /// The window margin in samples for the samples so far.
+    fn final_pad(&self) -> usize {
+        let dt = (self.last_time - self.first_time) / (self.samples - 1) as f64;
+        (IMPACT_MARGIN_S / dt).round() as usize
+    }
+
+    /// Fix the threshold at the current peak: the kept samples become window sums (the
+    /// last window may still be open) and the last samples the running buffer.
+    fn start_sums(&mut self) {
+        let n = self.samples;
+        let pad = self.final_pad().min(self.pad);
+        let threshold = IMPACT_THRESHOLD * self.peak;
+        let mut s = WindowSums {
+            peak: self.peak,
+            threshold,
+            pad,
+            closed: Vec::new(),
+            open: None,
+            smallest_above: f64::INFINITY,
+            broken: false,
+        };
+        let mut recent: Vec<(usize, f64, f64)> = self
+            .kept
+            .iter()
+            .chain(self.recent.iter())
+            .filter(|e| e.0 + pad >= n)
+            .copied()
+            .collect();
+        recent.sort_by_key(|e| e.0);
+        // Replay the kept samples through the summing rule: every sample a window
+        // needs is among them.
+        let mut ring = std::collections::VecDeque::with_capacity(pad + 1);
+        let kept = std::mem::take(&mut self.kept);
+        let mut previous: Option<usize> = None;
+        for e in kept {
+            if previous.is_some_and(|p| e.0 != p + 1) {
+                ring.clear();
+            }
+            previous = Some(e.0);
+            s.push(e, &mut ring);
         }
+        self.recent = recent.into_iter().collect();
+        self.sums = Some(s);
+    }
+
+    /// The relative impulse error of each impact, in time order (empty when the torque
+    /// is not impulsive, as [`impacts`] decides); an error when the windows could not be
+    /// kept.
+    pub fn finish(&self) -> Result<Vec<f64>, String> {
         let n = self.samples;
         if n < 3 || !(self.peak.is_finite() && self.peak > 0.0) {
             return Ok(Vec::new());
         }
-        let dt = (self.last_time - self.first_time) / (n - 1) as f64;
-        let pad = (IMPACT_MARGIN_S / dt).round() as usize;
+        let pad = self.final_pad();
+        if let Some(s) = &self.sums {
+            if s.broken {
+                return Err(format!(
+                    "a larger peak came after the impact windows were fixed (past {} samples near the peaks): the impulse errors are not computed",
+                    self.budget / 2
+                ));
+            }
+            if s.pad != pad {
+                return Err("the samples' spacing changed after the impact windows were fixed: the impulse errors are not computed".to_owned());
+            }
+            let windows: Vec<(usize, usize, f64, f64)> = s
+                .closed
+                .iter()
+                .copied()
+                .chain(s.open.map(|w| (w.first, w.end, w.estimate, w.truth)))
+                .collect();
+            let covered: usize = windows.iter().map(|w| w.1.min(n) - w.0).sum();
+            if 2 * covered > n {
+                return Ok(Vec::new());
+            }
+            return Ok(windows.iter().map(|w| relative_impulse(w.2, w.3)).collect());
+        }
         if pad > self.pad {
             return Err(format!(
-                "the samples are {dt} s apart, wider than the sample period the impulse errors were set up for: not computed"
+                "the samples are {:e} s apart, wider than the sample period the impulse errors were set up for: not computed",
+                (self.last_time - self.first_time) / (n - 1) as f64
             ));
         }
         let threshold = IMPACT_THRESHOLD * self.peak;
@@ -933,13 +1053,74 @@ impl ImpulseAccumulator {
                 let (ie, it) = self.kept[from..to]
                     .iter()
                     .fold((0.0, 0.0), |(ie, it), e| (ie + e.2, it + e.1));
-                Ok(if it != 0.0 {
-                    ((ie - it) / it).abs()
-                } else {
-                    f64::NAN
-                })
+                Ok(relative_impulse(ie, it))
             })
             .collect()
+    }
+}
+
+/// `|∫τ̂ - ∫τ| / |∫τ|`; NaN for a zero truth impulse.
+fn relative_impulse(estimate: f64, truth: f64) -> f64 {
+    if truth != 0.0 {
+        ((estimate - truth) / truth).abs()
+    } else {
+        f64::NAN
+    }
+}
+
+impl WindowSums {
+    /// The next sample, `ring` the samples before it (at most `pad`, consecutive).
+    fn push(
+        &mut self,
+        (k, t, e): (usize, f64, f64),
+        ring: &mut std::collections::VecDeque<(usize, f64, f64)>,
+    ) {
+        if self.broken {
+            return;
+        }
+        if t.abs() > self.threshold {
+            self.smallest_above = self.smallest_above.min(t.abs());
+            match self.open.as_mut() {
+                Some(w) if k.saturating_sub(self.pad) <= w.end => {
+                    for r in ring.iter().filter(|r| r.0 >= w.next) {
+                        w.estimate += r.2;
+                        w.truth += r.1;
+                    }
+                    w.estimate += e;
+                    w.truth += t;
+                    w.next = k + 1;
+                    w.end = k + 1 + self.pad;
+                }
+                _ => {
+                    if let Some(w) = self.open.take() {
+                        self.closed.push((w.first, w.end, w.estimate, w.truth));
+                    }
+                    let first = k.saturating_sub(self.pad);
+                    let mut w = OpenWindow {
+                        first,
+                        next: k + 1,
+                        end: k + 1 + self.pad,
+                        estimate: e,
+                        truth: t,
+                    };
+                    for r in ring.iter().filter(|r| r.0 >= first) {
+                        w.estimate += r.2;
+                        w.truth += r.1;
+                    }
+                    self.open = Some(w);
+                }
+            }
+        } else if let Some(w) = self.open.as_mut()
+            && k < w.end
+        {
+            w.estimate += e;
+            w.truth += t;
+            w.next = k + 1;
+        }
+        ring.push_back((k, t, e));
+        if ring.len() > self.pad {
+            ring.pop_front();
+        }
     }
 }
 
@@ -1246,7 +1427,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let dt = 1e-3;
-        let mut judged = 0;
+        let (mut judged, mut summed, mut refused) = (0, 0, 0);
         for case in 0..30 {
             let n = rng.random_range(500..8000);
             let start = rng.random_range(0..200);
@@ -1269,17 +1450,31 @@ mod tests {
             let time: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
             let windows = impacts(&truth, &time, start);
             let whole = impulse_errors(&estimate, &truth, &windows);
-            let mut acc = ImpulseAccumulator::new(dt, IMPULSE_BUDGET);
-            for k in start..n {
-                acc.push(time[k], estimate[k], truth[k]);
-            }
-            let one_pass = acc.finish().unwrap();
-            assert_eq!(one_pass.len(), whole.len(), "case {case}");
-            for (a, b) in one_pass.iter().zip(&whole) {
-                assert!(
-                    (a - b).abs() <= 1e-9 * b.abs().max(1e-3),
-                    "case {case}: {a} {b}"
-                );
+            // The budget as shipped (everything kept), and one so small that the
+            // windows are summed early: the same numbers, or (a larger peak after the
+            // threshold was fixed) a refusal.
+            for budget in [IMPULSE_BUDGET, 256] {
+                let mut acc = ImpulseAccumulator::new(dt, budget);
+                for k in start..n {
+                    acc.push(time[k], estimate[k], truth[k]);
+                }
+                let one_pass = match acc.finish() {
+                    Ok(v) => v,
+                    Err(e) if budget == 256 => {
+                        assert!(e.contains("larger peak"), "case {case}: {e}");
+                        refused += 1;
+                        continue;
+                    }
+                    Err(e) => panic!("case {case}: {e}"),
+                };
+                summed += usize::from(budget == 256 && acc.summing());
+                assert_eq!(one_pass.len(), whole.len(), "case {case}, budget {budget}");
+                for (a, b) in one_pass.iter().zip(&whole) {
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs().max(1e-3),
+                        "case {case}, budget {budget}: {a} {b}"
+                    );
+                }
             }
             if case % 7 == 0 {
                 assert!(whole.is_empty());
@@ -1287,15 +1482,84 @@ mod tests {
             judged += whole.len();
         }
         assert!(judged > 20, "{judged} impacts judged");
-        // A long pulse and a budget smaller than its window: refused, not guessed.
+        assert!(
+            summed >= 3 && refused > 0,
+            "{summed} summed, {refused} refused"
+        );
+        // Fourteen near-equal impacts, far more samples near them than the budget: summed,
+        // every impact judged as on the whole record.
+        let n = 9000;
+        let truth: Vec<f64> = (0..n)
+            .map(|k| {
+                if k % 600 < 30 && k > 500 {
+                    1.0 + 0.001 * (k % 7) as f64
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let estimate: Vec<f64> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| 0.8 * t + 1e-3 * (k % 5) as f64)
+            .collect();
+        let time: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
+        let whole = impulse_errors(&estimate, &truth, &impacts(&truth, &time, 0));
+        let mut acc = ImpulseAccumulator::new(dt, 256);
+        for k in 0..n {
+            acc.push(time[k], estimate[k], truth[k]);
+        }
+        assert!(acc.summing());
+        let one_pass = acc.finish().unwrap();
+        assert!(one_pass.len() > 10, "{one_pass:?}");
+        assert_eq!(one_pass.len(), whole.len());
+        for (a, b) in one_pass.iter().zip(&whole) {
+            assert!((a - b).abs() < 1e-12, "{a} {b}");
+        }
+        // A long pulse and a budget smaller than its window: summed, exact.
         let truth: Vec<f64> = (0..5000)
             .map(|k| if (1000..3000).contains(&k) { 1.0 } else { 0.0 })
             .collect();
+        let estimate: Vec<f64> = truth.iter().map(|t| 1.1 * t).collect();
         let mut acc = ImpulseAccumulator::new(dt, 500);
-        for (k, t) in truth.iter().enumerate() {
-            acc.push(k as f64 * dt, *t, *t);
+        for k in 0..truth.len() {
+            acc.push(k as f64 * dt, estimate[k], truth[k]);
         }
-        assert!(acc.finish().unwrap_err().contains("not computed"));
+        let e = acc.finish().unwrap();
+        assert_eq!(e.len(), 1);
+        assert!((e[0] - 0.1).abs() < 1e-9, "{e:?}");
+        // After the windows were fixed, a taller pulse than a first one that ramps up
+        // from 0 to 1 in 100 samples and stays: 1.005 (the new threshold passes no sample above the old one: the
+        // windows stand); ten times taller (the ramp's window at the new threshold is
+        // lost: refused); fifty times (the ramp is under 5 % of it: the windows start
+        // again). Where it answers, the whole record agrees.
+        for (height, refused) in [(1.005, false), (10.0, true), (50.0, false)] {
+            let t: Vec<f64> = (0..8000)
+                .map(|k| match k {
+                    1000..3000 => ((k - 1000) as f64 / 100.0).min(1.0),
+                    0..5000 => 0.0,
+                    6000..6010 => height,
+                    _ => 0.0,
+                })
+                .collect();
+            let e: Vec<f64> = t.iter().map(|x| 0.7 * x).collect();
+            let time: Vec<f64> = (0..t.len()).map(|k| k as f64 * dt).collect();
+            let mut acc = ImpulseAccumulator::new(dt, 500);
+            for k in 0..t.len() {
+                acc.push(time[k], e[k], t[k]);
+            }
+            match acc.finish() {
+                Err(why) => assert!(refused && why.contains("not computed"), "{height}: {why}"),
+                Ok(v) => {
+                    assert!(!refused, "{height}: {v:?}");
+                    let whole = impulse_errors(&e, &t, &impacts(&t, &time, 0));
+                    assert_eq!(v.len(), whole.len());
+                    for (a, b) in v.iter().zip(&whole) {
+                        assert!((a - b).abs() < 1e-12, "{height}: {a} {b}");
+                    }
+                }
+            }
+        }
     }
 
     /// A NaN anywhere after the start makes every error NaN and the lag unknown, however
