@@ -394,3 +394,55 @@ fn shaped_constant_is_unchanged() {
         run(&pulse(), DT, 1000)
     );
 }
+
+/// ZVD shapers for `modes`, undamped.
+fn zvd_all(modes: &[f64]) -> Vec<Shaper> {
+    modes
+        .iter()
+        .map(|&w| Shaper::Zvd {
+            frequency: w,
+            damping_ratio: 0.0,
+        })
+        .collect()
+}
+
+/// A cascade past `MAX_EXACT_IMPULSES` (3^8 = 6561 impulses for eight ZVD shapers, 3^30
+/// for thirty, once an afternoon and 24 GB) is built on the sample grid: it still
+/// removes the energy at every shaped mode, and its output follows the continuous
+/// impulse sum on a slow sine.
+#[test]
+fn a_long_cascade_is_built_on_the_sample_grid_and_still_shapes() {
+    assert!(3usize.pow(8) > flexsense_sim::signal::MAX_EXACT_IMPULSES);
+    let eight: Vec<f64> = (0..8).map(|i| 40.0 + 45.0 * i as f64).collect();
+    for w in [eight[0], eight[3], eight[7]] {
+        let a = attenuation(zvd_all(&eight), w, 1.0);
+        assert!(a <= -40.0, "8 modes, at {w}: {a:.1} dB");
+    }
+    // Thirty modes: built at once (the grid holds the train's duration in samples).
+    let thirty: Vec<f64> = (0..30).map(|i| 60.0 + 20.0 * i as f64).collect();
+    for w in [thirty[0], thirty[29]] {
+        let a = attenuation(zvd_all(&thirty), w, 3.0);
+        assert!(a <= -40.0, "30 modes, at {w}: {a:.1} dB");
+    }
+    // The continuous sum Σ a_i sin(ω (t - t_i)) of the eight-mode train, long after it.
+    let omega = 2.0;
+    let sine = || Signal::Sine(Sine::new(1.0, omega));
+    let mut train = vec![(0.0, 1.0)];
+    for &w in &eight {
+        let h = std::f64::consts::PI / w;
+        train = train
+            .iter()
+            .flat_map(|&(t, a)| [(t, a / 4.0), (t + h, a / 2.0), (t + 2.0 * h, a / 4.0)])
+            .collect();
+    }
+    let n = 20_000;
+    let y = run(&shaped(sine(), zvd_all(&eight)), DT, n);
+    for k in [15_000, 17_500, n - 1] {
+        let t = k as f64 * DT;
+        let exact: f64 = train
+            .iter()
+            .map(|(ti, a)| a * (omega * (t - ti)).sin())
+            .sum();
+        assert!((y[k] - exact).abs() < 1e-6, "at {t} s: {} vs {exact}", y[k]);
+    }
+}

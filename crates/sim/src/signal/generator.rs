@@ -604,9 +604,39 @@ fn noise_table(std: f64, first: usize, last: usize, seed: u64) -> Arc<[f64]> {
     re.into()
 }
 
+/// The most impulses a cascade of shapers keeps at their exact times: past it (3^8 for
+/// eight ZVD shapers) the train is built on the sample grid instead: each stage's
+/// impulses split between their two neighbouring samples and summed per delay, which
+/// bounds the taps by the train's duration in samples and smooths it by under a sample
+/// per stage.
+pub const MAX_EXACT_IMPULSES: usize = 4096;
+
+/// The longest shaper train on the sample grid, samples: past it the signal is refused.
+pub const MAX_SHAPER_SAMPLES: usize = 1 << 20;
+
+/// `a` at `t` s as taps on the sample grid: `a(1-f)` at `m`, `a f` at `m + 1` (the
+/// exact taps' interpolation).
+fn grid_taps(t: f64, a: f64, dt: f64) -> [(usize, f64); 2] {
+    let d = t / dt;
+    let m = (d + INSTANT_TOLERANCE).floor();
+    let f = (d - m).max(0.0);
+    let f = if f < INSTANT_TOLERANCE { 0.0 } else { f };
+    [(m as usize, a * (1.0 - f)), (m as usize + 1, a * f)]
+}
+
+/// Impulse shapers followed by notches. The impulse train of the cascade is kept at its
+/// exact times while it has at most [`MAX_EXACT_IMPULSES`] impulses (each stage
+/// multiplies their number: 3^n for n ZVD shapers). Past that it is built on the sample
+/// grid: every stage's impulse split between its two neighbouring samples, the
+/// coefficients at each delay summed, so the train has at most as many taps as its
+/// duration in samples, at the price of a smoothing under one sample per stage (each
+/// stage interpolates once, not the whole train); past [`MAX_SHAPER_SAMPLES`] it is
+/// refused.
 fn build_shaped(inner: Node, shapers: &[Shaper], p: &str, dt: f64) -> Result<Node, SignalError> {
-    // Impulse train (time s, amplitude) of the cascade of impulse shapers.
+    // Impulse train (time s, amplitude) of the cascade of impulse shapers; on the sample
+    // grid (coefficient per whole-sample delay) once it is too long.
     let mut train = vec![(0.0, 1.0)];
+    let mut grid: Option<Vec<f64>> = None;
     let mut biquads = Vec::new();
     for (i, shaper) in shapers.iter().enumerate() {
         let sp = format!("{p}.shapers[{i}]");
@@ -647,10 +677,51 @@ fn build_shaped(inner: Node, shapers: &[Shaper], p: &str, dt: f64) -> Result<Nod
                         (2.0 * half_period, k * k / s),
                     ]
                 };
-                train = train
-                    .iter()
-                    .flat_map(|&(t1, a1)| impulses.iter().map(move |&(t2, a2)| (t1 + t2, a1 * a2)))
-                    .collect();
+                if grid.is_none() && train.len() * impulses.len() > MAX_EXACT_IMPULSES {
+                    let mut g = Vec::new();
+                    for &(t, a) in &train {
+                        for (m, c) in grid_taps(t, a, dt) {
+                            if g.len() <= m {
+                                g.resize(m + 1, 0.0);
+                            }
+                            g[m] += c;
+                        }
+                    }
+                    grid = Some(g);
+                }
+                if let Some(g) = grid.as_mut() {
+                    let stage: Vec<(usize, f64)> = impulses
+                        .iter()
+                        .flat_map(|&(t, a)| grid_taps(t, a, dt))
+                        .collect();
+                    let longest = stage.iter().map(|s| s.0).max().unwrap_or(0);
+                    let len = g.len() + longest;
+                    if len > MAX_SHAPER_SAMPLES {
+                        return Err(SignalError::InvalidParameter {
+                            path: sp,
+                            value: format!("{} shapers", shapers.len()),
+                            requirement: format!(
+                                "the cascade's impulse train would span {len} samples, more than {MAX_SHAPER_SAMPLES}: shape fewer or faster modes"
+                            ),
+                        });
+                    }
+                    let mut out = vec![0.0; len];
+                    for (m1, &c1) in g.iter().enumerate() {
+                        if c1 != 0.0 {
+                            for &(m2, c2) in &stage {
+                                out[m1 + m2] += c1 * c2;
+                            }
+                        }
+                    }
+                    *g = out;
+                } else {
+                    train = train
+                        .iter()
+                        .flat_map(|&(t1, a1)| {
+                            impulses.iter().map(move |&(t2, a2)| (t1 + t2, a1 * a2))
+                        })
+                        .collect();
+                }
             }
             Shaper::Notch {
                 frequency: w,
@@ -669,15 +740,23 @@ fn build_shaped(inner: Node, shapers: &[Shaper], p: &str, dt: f64) -> Result<Nod
             }
         }
     }
-    let taps: Vec<(f64, usize, f64)> = train
-        .iter()
-        .map(|&(t, a)| {
-            let d = t / dt;
-            let m = (d + INSTANT_TOLERANCE).floor();
-            let f = (d - m).max(0.0);
-            (a, m as usize, if f < INSTANT_TOLERANCE { 0.0 } else { f })
-        })
-        .collect();
+    let taps: Vec<(f64, usize, f64)> = match grid {
+        Some(g) => g
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c != 0.0)
+            .map(|(m, &c)| (c, m, 0.0))
+            .collect(),
+        None => train
+            .iter()
+            .map(|&(t, a)| {
+                let d = t / dt;
+                let m = (d + INSTANT_TOLERANCE).floor();
+                let f = (d - m).max(0.0);
+                (a, m as usize, if f < INSTANT_TOLERANCE { 0.0 } else { f })
+            })
+            .collect(),
+    };
     let longest = taps.iter().map(|&(_, m, _)| m).max().unwrap_or(0);
     Ok(Node::Shaped(Box::new(Shaped {
         inner,

@@ -23,7 +23,7 @@ mod fft;
 mod generator;
 mod samples;
 
-pub use generator::SignalGenerator;
+pub use generator::{MAX_EXACT_IMPULSES, MAX_SHAPER_SAMPLES, SignalGenerator};
 pub use samples::SampledSignal;
 
 use std::path::PathBuf;
