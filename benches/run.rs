@@ -3,7 +3,9 @@
 //! (`simulated::execute_bounded`, what `check`, `sweep` and `run --no-rerun` use), on
 //! the plant of `tests/data/sweep_small.toml` (ripple, Coulomb friction, `lab` sensors;
 //! identification phases skipped, so the main run is all there is) at 10 kHz, 1 s,
-//! with `n` equal masses.
+//! with `n` equal masses and a plain sine input (a ZVD shaper at every mode is a FIR as
+//! long as the modes' periods together: 12 000 taps at n = 10, which would be what this
+//! measures).
 //!
 //! `cargo bench --profile dev -p flexsense --bench run`; criterion's throughput line
 //! reads "elem/s" = control samples per second (its inverse is the cost per sample).
@@ -39,6 +41,10 @@ fn plan(n: usize, methods: &str) -> scenario::convert::Plan {
         .replace("duration_s = 6.0", "duration_s = 1.0")
         .replace("settle_s = 2.0", "settle_s = 0.2")
         .replace(
+            "input = { kind = \"shaped\", shaper = \"zvd\", signal = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 1.3 } }",
+            "input = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 1.3 }",
+        )
+        .replace(
             "methods = [\"paper\", \"rigid\", \"kalman\"]",
             &format!("methods = {methods}"),
         )
@@ -67,7 +73,13 @@ fn bench(c: &mut Criterion) {
             "[\"paper\", \"rigid\", \"kalman\"]",
             "paper_rigid_kalman",
         ),
+        (10, "[\"paper\", \"rigid\"]", "paper_rigid"),
         (30, "[\"paper\", \"rigid\"]", "paper_rigid"),
+        (
+            100,
+            "[\"paper\", \"rigid\", \"kalman\"]",
+            "paper_rigid_kalman",
+        ),
         (100, "[\"paper\", \"rigid\"]", "paper_rigid"),
     ] {
         let p = plan(n, methods);

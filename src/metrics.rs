@@ -1082,7 +1082,9 @@ impl WindowSums {
             self.smallest_above = self.smallest_above.min(t.abs());
             match self.open.as_mut() {
                 Some(w) if k.saturating_sub(self.pad) <= w.end => {
-                    for r in ring.iter().filter(|r| r.0 >= w.next) {
+                    // The ring ends at sample k-1: its last k - next samples are the
+                    // window's missing ones.
+                    for r in ring.iter().rev().take(k - w.next) {
                         w.estimate += r.2;
                         w.truth += r.1;
                     }
@@ -1103,7 +1105,7 @@ impl WindowSums {
                         estimate: e,
                         truth: t,
                     };
-                    for r in ring.iter().filter(|r| r.0 >= first) {
+                    for r in ring.iter().rev().take(k - first) {
                         w.estimate += r.2;
                         w.truth += r.1;
                     }

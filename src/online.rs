@@ -71,7 +71,8 @@ pub struct Slot {
 /// [`crate::estimation::run_estimators`]: each stage carries the lag `P²` of those before).
 struct PaperOnline {
     observer: FlexibleMotionObserver,
-    /// The motor angle through `P^{2i}`, mass i's reference.
+    /// `P²` from mass i-1's reference to mass i's (the motor angle for mass 1, so mass
+    /// i's is the motor angle through `P^{2(i-1)}`), one cascade per mass: O(n) a sample.
     references: Vec<LowPassCascade>,
     /// Mass i-1's angle through `P²` (i ≥ 1), link i's twist reference.
     twist_references: Vec<LowPassCascade>,
@@ -223,7 +224,7 @@ impl OnlineEstimators {
                         slot(&mut slots, "external_torque".into(), label);
                         paper = Some(PaperOnline {
                             observer,
-                            references: (0..n).map(|i| cascade(2 * i)).collect(),
+                            references: (0..n).map(|_| cascade(2)).collect(),
                             twist_references: (0..n).map(|_| cascade(2)).collect(),
                             rates: (0..n)
                                 .map(|_| LowPassDerivative::new(bandwidth, dt))
@@ -316,8 +317,11 @@ impl OnlineEstimators {
                     reflected_torque: r.reflected_torque,
                 });
                 let mut at = p.first;
+                let mut reference = motor;
                 for i in 0..e.angles.len() {
-                    let reference = p.references[i].step(motor);
+                    if i > 0 {
+                        reference = p.references[i].step(reference);
+                    }
                     let previous = if i == 0 {
                         motor
                     } else {
