@@ -300,7 +300,7 @@ impl<const D: usize> Moments<D> {
 /// without keeping the samples: what [`errors`], [`lag`] and [`coverage`] compute
 /// (they are this accumulator over a slice), for runs too long to keep. Push the
 /// samples after the settling window, in time order.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ErrorAccumulator {
     samples: usize,
     /// `Σ e²`, `Σ t²` (e the error, t the truth).
@@ -326,13 +326,29 @@ pub struct ErrorAccumulator {
     std_finite: bool,
 }
 
+impl Default for ErrorAccumulator {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl ErrorAccumulator {
     /// No samples yet.
     pub fn new() -> Self {
         Self {
+            samples: 0,
+            squared_error: 0.0,
+            squared_truth: 0.0,
+            max_error: 0.0,
             finite: true,
+            line: Moments::default(),
+            inner: Moments::default(),
+            previous: [(0.0, 0.0); 2],
+            reference: (0.0, 0.0),
+            inside: 0,
+            std_sum: 0.0,
+            std_samples: 0,
             std_finite: true,
-            ..Self::default()
         }
     }
 
@@ -569,7 +585,8 @@ struct StreamedSignal {
 
 /// [`signal_results`] without the samples: rows of estimates, truths and lagged truths
 /// go in one sample at a time and the same results come out at the end. Memory is
-/// bounded by the number of signals (and [`IMPULSE_BUDGET`] per external torque).
+/// bounded by the number of signals (and per external torque, [`IMPULSE_BUDGET`]
+/// samples and one sum per impact once past it).
 #[derive(Debug, Clone)]
 pub struct SignalStream {
     signals: Vec<StreamedSignal>,
@@ -866,28 +883,30 @@ impl ImpulseAccumulator {
         self.last_time = time;
         let entry = (k, truth, estimate);
         if let Some(s) = self.sums.as_mut() {
-            if truth.abs() > s.peak
-                && !s.broken
-                && IMPACT_THRESHOLD * truth.abs() < s.smallest_above
-            {
-                // A higher threshold that no summed sample above the old one falls
-                // under: the windows stay as they are.
-                s.peak = truth.abs();
-                s.threshold = IMPACT_THRESHOLD * s.peak;
+            let a = truth.abs();
+            let mut restart = false;
+            if a > s.peak {
+                if self.peak <= IMPACT_THRESHOLD * a {
+                    // A peak twenty times all before it: nothing before reaches the new
+                    // threshold, so the windows start again, the last samples kept.
+                    restart = true;
+                } else if !s.broken && IMPACT_THRESHOLD * a < s.smallest_above {
+                    // A higher threshold that no summed sample above the old one falls
+                    // under: the windows stay as they are.
+                    s.peak = a;
+                    s.threshold = IMPACT_THRESHOLD * a;
+                } else {
+                    // Some summed sample may fall under the new threshold: its window
+                    // is lost (until a peak twenty times all before it).
+                    s.broken = true;
+                    s.peak = a;
+                }
             }
-            if truth.abs() <= s.peak || s.broken {
-                self.peak = self.peak.max(truth.abs());
+            if !restart {
+                self.peak = self.peak.max(a);
                 s.push(entry, &mut self.recent);
                 return;
             }
-            if s.peak > IMPACT_THRESHOLD * truth.abs() {
-                // Some summed sample may lie above the new threshold: its window is lost.
-                s.broken = true;
-                self.peak = truth.abs();
-                return;
-            }
-            // A peak twenty times all before it: nothing summed reaches the new
-            // threshold, so the windows start again, the last samples kept as before.
             self.sums = None;
             self.kept.clear();
         }
@@ -1075,10 +1094,7 @@ impl WindowSums {
         (k, t, e): (usize, f64, f64),
         ring: &mut std::collections::VecDeque<(usize, f64, f64)>,
     ) {
-        if self.broken {
-            return;
-        }
-        if t.abs() > self.threshold {
+        if !self.broken && t.abs() > self.threshold {
             self.smallest_above = self.smallest_above.min(t.abs());
             match self.open.as_mut() {
                 Some(w) if k.saturating_sub(self.pad) <= w.end => {
@@ -1535,12 +1551,20 @@ mod tests {
         // windows stand); ten times taller (the ramp's window at the new threshold is
         // lost: refused); fifty times (the ramp is under 5 % of it: the windows start
         // again). Where it answers, the whole record agrees.
-        for (height, refused) in [(1.005, false), (10.0, true), (50.0, false)] {
+        // Last, ten times and then 250 times: refused at the first, exact again at the
+        // second (twenty times all before it).
+        for (height, later, refused) in [
+            (1.005, 0.0, false),
+            (10.0, 0.0, true),
+            (50.0, 0.0, false),
+            (10.0, 250.0, false),
+        ] {
             let t: Vec<f64> = (0..8000)
                 .map(|k| match k {
                     1000..3000 => ((k - 1000) as f64 / 100.0).min(1.0),
                     0..5000 => 0.0,
                     6000..6010 => height,
+                    7000..7005 => later,
                     _ => 0.0,
                 })
                 .collect();

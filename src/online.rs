@@ -291,8 +291,8 @@ impl OnlineEstimators {
         &self.slots
     }
 
-    /// Take sample `k` (with the readings of the model's extra sensors, in its order,
-    /// referred as the batch path refers them: rad or N·m); return the estimates at
+    /// Take sample `k` (with the raw readings of the model's extra sensors, in its
+    /// order, rad or N·m, as the batch path hands them to the Kalman filter); return the estimates at
     /// `t_{k-1}`, one value per [`Self::slots`] (none for the first sample).
     pub fn step(&mut self, sample: &MeasuredSample, extra: &[f64]) -> Option<&[f64]> {
         let k = self.samples;

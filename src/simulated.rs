@@ -452,7 +452,8 @@ const CHUNK: usize = 4096;
 /// takes does not grow with its length; the results are [`execute`]'s. The
 /// identification phases keep their records (their fits need them). A main run with a
 /// method that needs the whole run ([`crate::online::refusal`]) is kept as [`execute`]
-/// keeps it, and a warning says so.
+/// keeps it, and a warning says so; so is one whose impacts could not be judged in one
+/// pass ([`metrics::ImpulseAccumulator`]) when it fits in memory whole (it is run again).
 pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     let setup = &plan.setup;
     if let Some(why) = crate::online::refusal(setup) {
@@ -605,6 +606,16 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
 
     let model = &setup.model;
     let (signals, impulse_notes) = stream.finish(&|m| model.oracles_for(m));
+    if !impulse_notes.is_empty() && plan.kept_bytes <= crate::limits::memory_limit() {
+        // The impact windows could not be judged sample by sample; the run fits whole:
+        // the same run again, kept (the simulation is deterministic).
+        let mut outcome = execute(plan, progress)?;
+        outcome.warnings.push(format!(
+            "memory: the run was repeated with its samples kept, as its impacts could not be judged sample by sample ({})",
+            impulse_notes.join("; ")
+        ));
+        return Ok(outcome);
+    }
     warnings.extend(chain.warnings.iter().cloned());
     warnings.extend(bank.warnings.iter().cloned());
     warnings.extend(impulse_notes);

@@ -356,7 +356,7 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         if n > 5e8 {
             return Err(ctx.err(
                 path,
-                format!("{d} s is {n:e} samples: more than 5e8 would not fit in memory"),
+                format!("{d} s is {n:e} samples: a phase has at most 5e8 (14 h at 10 kHz)"),
             ));
         }
         Ok(n as usize)
@@ -881,18 +881,26 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         .map(|(_, n)| n.saturating_mul(per_sample))
         .fold(0, u64::saturating_add);
     let kept_bytes = identification.saturating_add((run_samples as u64).saturating_mul(per_sample));
-    // The least this experiment needs: its main run not kept where its methods allow.
-    let needed = if crate::online::refusal(&setup).is_none() {
-        identification.saturating_add(crate::limits::BOUNDED_RUN_BYTES)
+    // The least this experiment needs: its main run not kept where its methods allow
+    // (then the phases are what to shorten).
+    let run_bytes = (run_samples as u64).saturating_mul(per_sample);
+    let bounded =
+        crate::online::refusal(&setup).is_none() && run_bytes > crate::limits::BOUNDED_RUN_BYTES;
+    let (needed, candidates) = if bounded {
+        (
+            identification.saturating_add(crate::limits::BOUNDED_RUN_BYTES),
+            &phases[..3],
+        )
     } else {
-        kept_bytes
+        (kept_bytes, &phases[..])
     };
     let limit = crate::limits::memory_limit();
     if needed > limit {
-        let (field, n) = phases
+        let (field, n) = candidates
             .iter()
             .max_by_key(|(_, n)| *n)
             .copied()
+            .filter(|(_, n)| *n > 0)
             .unwrap_or(phases[3]);
         return Err(ctx.err(
             field,

@@ -446,3 +446,15 @@ fn a_long_cascade_is_built_on_the_sample_grid_and_still_shapes() {
         assert!((y[k] - exact).abs() < 1e-6, "at {t} s: {} vs {exact}", y[k]);
     }
 }
+
+/// A shaper for a mode so slow that its train would span days is refused with the
+/// shaper's path, before the train is allocated.
+#[test]
+fn a_train_longer_than_the_limit_is_refused() {
+    let slow = shaped(pulse(), zvd_all(&[1e-6]));
+    let Err(err) = slow.generator(DT).map(|_| ()) else {
+        panic!("a train spanning days was accepted")
+    };
+    let err = err.to_string();
+    assert!(err.contains("shapers[0]") && err.contains("span"), "{err}");
+}

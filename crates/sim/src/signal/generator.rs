@@ -630,13 +630,16 @@ fn grid_taps(t: f64, a: f64, dt: f64) -> [(usize, f64); 2] {
 /// grid: every stage's impulse split between its two neighbouring samples, the
 /// coefficients at each delay summed, so the train has at most as many taps as its
 /// duration in samples, at the price of a smoothing under one sample per stage (each
-/// stage interpolates once, not the whole train); past [`MAX_SHAPER_SAMPLES`] it is
-/// refused.
+/// stage interpolates once, not the whole train). A train longer than
+/// [`MAX_SHAPER_SAMPLES`] is refused, on either path, before it is allocated.
 fn build_shaped(inner: Node, shapers: &[Shaper], p: &str, dt: f64) -> Result<Node, SignalError> {
     // Impulse train (time s, amplitude) of the cascade of impulse shapers; on the sample
     // grid (coefficient per whole-sample delay) once it is too long.
     let mut train = vec![(0.0, 1.0)];
     let mut grid: Option<Vec<f64>> = None;
+    // The train's duration so far, s: refused past MAX_SHAPER_SAMPLES before anything
+    // that long is allocated (a mode at 1e-6 rad/s spans days).
+    let mut span = 0.0;
     let mut biquads = Vec::new();
     for (i, shaper) in shapers.iter().enumerate() {
         let sp = format!("{p}.shapers[{i}]");
@@ -677,6 +680,17 @@ fn build_shaped(inner: Node, shapers: &[Shaper], p: &str, dt: f64) -> Result<Nod
                         (2.0 * half_period, k * k / s),
                     ]
                 };
+                span += impulses.last().map_or(0.0, |i| i.0);
+                if span / dt > MAX_SHAPER_SAMPLES as f64 {
+                    return Err(SignalError::InvalidParameter {
+                        path: sp,
+                        value: format!("{w} rad/s"),
+                        requirement: format!(
+                            "the shapers' impulse train would span {:.3e} samples, more than {MAX_SHAPER_SAMPLES}: shape fewer or faster modes",
+                            span / dt
+                        ),
+                    });
+                }
                 if grid.is_none() && train.len() * impulses.len() > MAX_EXACT_IMPULSES {
                     let mut g = Vec::new();
                     for &(t, a) in &train {
