@@ -82,7 +82,7 @@ fn hostile_inputs_are_refused_quickly_with_the_field_named() {
         ("window", base().replace("differentiator = { kind = \"filtered\", bandwidth_rad_per_s = 600.0 }", "differentiator = { kind = \"savitzky_golay\", window = 1000001, order = 3 }"), &["validate"], "estimators.differentiator.window"),
         // Judged sample by sample, 2000 s would fit; kept for a CSV, it would not.
         ("duration", base().replace("duration_s = 1.0", "duration_s = 2e3"), &["run", "--no-rerun", "--csv", "csv"], "run.duration_s"),
-        ("duration_kept", base().replace("duration_s = 1.0", "duration_s = 2e3").replace("methods = [\"paper\", \"rigid\"]", "methods = [\"paper\", \"rigid\", \"kalman_rts\"]"), &["check"], "run.duration_s"),
+        ("duration_kept", base().replace("duration_s = 1.0", "duration_s = 2e3").replace("methods = [\"paper\", \"rigid\"]", "methods = [\"paper\", \"rigid\", \"kalman_rts\"]"), &["check"], "kept whole: kalman_rts smooths"),
         ("devzero", base().replace("input = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 3.0 }", "input = { kind = \"csv\", path = \"/dev/zero\", value_column = \"value\" }"), &["run", "--no-rerun"], "run.input.path"),
         ("amplitude", base().replace("amplitude = 0.1,", "amplitude = 1e308,"), &["run", "--no-rerun"], "diverged"),
     ];

@@ -884,8 +884,8 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     // The least this experiment needs: its main run not kept where its methods allow
     // (then the phases are what to shorten).
     let run_bytes = (run_samples as u64).saturating_mul(per_sample);
-    let bounded =
-        crate::online::refusal(&setup).is_none() && run_bytes > crate::limits::BOUNDED_RUN_BYTES;
+    let refusal = crate::online::refusal(&setup);
+    let bounded = refusal.is_none() && run_bytes > crate::limits::BOUNDED_RUN_BYTES;
     let (needed, candidates) = if bounded {
         (
             identification.saturating_add(crate::limits::BOUNDED_RUN_BYTES),
@@ -905,10 +905,16 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         return Err(ctx.err(
             field,
             format!(
-                "the experiment needs about {} ({n} samples in its longest phase, about {per_sample} bytes per sample with {} masses), above the memory limit of {}: shorten it, or raise the limit with --memory-limit",
+                "the experiment needs about {} ({n} samples in its longest phase, about {per_sample} bytes per sample with {} masses), above the memory limit of {}: shorten it, or raise the limit with --memory-limit{}",
                 crate::limits::gib(needed),
                 chain.len(),
-                crate::limits::gib(limit)
+                crate::limits::gib(limit),
+                match &refusal {
+                    Some(why) if field == "run.duration_s" => format!(
+                        " (the main run is kept whole: {why}; without those methods it would be judged sample by sample in bounded memory)"
+                    ),
+                    _ => String::new(),
+                }
             ),
         ));
     }
