@@ -255,3 +255,17 @@ pub struct PhaseRecord {
     /// [`crate::setup::Model::extra_sensors`]' order (the main run only; empty elsewhere).
     pub sensors: Vec<Vec<f64>>,
 }
+
+impl PhaseRecord {
+    /// A record of `phase` without samples (a run not kept, or logs without it).
+    pub fn empty(phase: Phase) -> Self {
+        Self {
+            phase,
+            time: Vec::new(),
+            current: Vec::new(),
+            angle: Vec::new(),
+            velocity: Vec::new(),
+            sensors: Vec::new(),
+        }
+    }
+}

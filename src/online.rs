@@ -66,6 +66,24 @@ pub struct Slot {
     pub method: String,
 }
 
+/// The chain-relative slots of `method` for `n` masses, in the batch channels' order
+/// (`relative_channels` in [`crate::estimation`]): per mass its deflection rate,
+/// deflection and link twist.
+fn relative_slots(slots: &mut Vec<Slot>, n: usize, method: &str) {
+    for i in 1..=n {
+        for quantity in [
+            format!("mass{i}.deflection_rate"),
+            format!("mass{i}.deflection"),
+            format!("link{i}.twist"),
+        ] {
+            slots.push(Slot {
+                quantity,
+                method: method.to_owned(),
+            });
+        }
+    }
+}
+
 /// The paper's chain with the causal filtered differentiator, and the references its
 /// chain-relative estimates are taken against (module docs of
 /// [`crate::estimation::run_estimators`]: each stage carries the lag `P²` of those before).
@@ -216,11 +234,7 @@ impl OnlineEstimators {
                         let cascade = |order: usize| LowPassCascade::new(vec![p.clone(); order]);
                         let first = slots.len();
                         let label = Method::Paper.as_str();
-                        for i in 1..=n {
-                            slot(&mut slots, format!("mass{i}.deflection_rate"), label);
-                            slot(&mut slots, format!("mass{i}.deflection"), label);
-                            slot(&mut slots, format!("link{i}.twist"), label);
-                        }
+                        relative_slots(&mut slots, n, label);
                         slot(&mut slots, "external_torque".into(), label);
                         paper = Some(PaperOnline {
                             observer,
@@ -247,11 +261,7 @@ impl OnlineEstimators {
                 Ok(filter) => {
                     let first = slots.len();
                     let label = Method::Kalman.as_str();
-                    for i in 1..=n {
-                        slot(&mut slots, format!("mass{i}.deflection_rate"), label);
-                        slot(&mut slots, format!("mass{i}.deflection"), label);
-                        slot(&mut slots, format!("link{i}.twist"), label);
-                    }
+                    relative_slots(&mut slots, n, label);
                     for l in 1..=n {
                         slot(&mut slots, format!("link{l}.torque"), label);
                     }

@@ -651,14 +651,7 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         signals,
         expectations,
         phases,
-        run_record: PhaseRecord {
-            phase: Phase::Run,
-            time: Vec::new(),
-            current: Vec::new(),
-            angle: Vec::new(),
-            velocity: Vec::new(),
-            sensors: Vec::new(),
-        },
+        run_record: PhaseRecord::empty(Phase::Run),
         warnings,
         samples: recorded(total),
         kept: false,
@@ -727,40 +720,27 @@ fn identification_phases(plan: &Plan, progress: Progress<'_>) -> Result<Identifi
     let setup = &plan.setup;
     let mut phases = Vec::new();
 
+    // An identification phase simulated (when measured), its record kept.
+    let mut phase = |sim: &Option<crate::scenario::convert::PhaseSim>,
+                     which: Phase,
+                     what: &str|
+     -> Result<Option<Vec<MeasuredSample>>> {
+        let Some(p) = sim else {
+            return Ok(None);
+        };
+        let record = simulate(&p.sim, p.samples, what, progress, None, None)?;
+        phases.push(phase_record(which, &record, Vec::new()));
+        Ok(Some(measured(&record)))
+    };
     // Phase 1: the unloaded actuator.
-    let unloaded = match &plan.actuator_sim {
-        Some(p) => {
-            let record = simulate(
-                &p.sim,
-                p.samples,
-                "actuator identification",
-                progress,
-                None,
-                None,
-            )?;
-            phases.push(phase_record(Phase::Actuator, &record, Vec::new()));
-            Some(measured(&record))
-        }
-        None => None,
-    };
+    let unloaded = phase(
+        &plan.actuator_sim,
+        Phase::Actuator,
+        "actuator identification",
+    )?;
     let actuator = estimation::identify_actuator(setup, unloaded.as_deref())?;
-
     // Phase 2: stiffness, damping and the total inertia in the rigid band.
-    let rigid = match &plan.chain_sim {
-        Some(p) => {
-            let record = simulate(
-                &p.sim,
-                p.samples,
-                "stiffness identification",
-                progress,
-                None,
-                None,
-            )?;
-            phases.push(phase_record(Phase::Chain, &record, Vec::new()));
-            Some(measured(&record))
-        }
-        None => None,
-    };
+    let rigid = phase(&plan.chain_sim, Phase::Chain, "stiffness identification")?;
     let mut warnings = Vec::new();
     // A fit that fails is a phase that identified nothing: say so, and go on with the
     // fallbacks (estimation::choose_chain).
