@@ -55,8 +55,8 @@
 //! kink where no fixed-step method keeps its order. Through one, the engine is as far from
 //! fine RK4 as RK4 at its own automatic substeps is (both 2.8e-4 rad in the test).
 //!
-//! Cost: not below RK4's on the shipped plants (crate README, benchmark: 380 ns against
-//! 265 ns per 10 kHz sample on the paper plant; 2.2 µs against 1.4 µs at 1 kHz, where
+//! Cost: not below RK4's on the shipped plants (crate README, benchmark: 300 ns against
+//! 252 ns per 10 kHz sample on the paper plant; 2.2 µs against 1.4 µs at 1 kHz, where
 //! resolving the ripple of a rotor at 10 rad/s takes several substeps), so
 //! [`EngineChoice::Auto`](crate::EngineChoice::Auto) keeps RK4 and this engine is chosen
 //! explicitly.
@@ -64,7 +64,7 @@
 use nalgebra::DMatrix;
 
 use crate::engine::{Engine, EngineKind, MAX_AUTO_SUBSTEPS, integrated_len, linear_matrices};
-use crate::plant::{Contact, Plant};
+use crate::plant::{Anchor, Contact, Plant};
 
 /// Target `L h` of the automatic substep choice (see the module docs).
 pub const EXPONENTIAL_LAMBDA_H: f64 = 0.25;
@@ -148,6 +148,8 @@ pub struct ExponentialEngine {
     ga: Vec<f64>,
     gb: Vec<f64>,
     gc: Vec<f64>,
+    /// The actuator harmonics' anchor and the stage row value it was taken at.
+    anchor: (Anchor, f64),
 }
 
 /// The plant with every nonlinear term removed (ripple, cogging, Coulomb, contacts).
@@ -345,20 +347,34 @@ impl ExponentialEngine {
             ga: vec![0.0; c],
             gb: vec![0.0; c],
             gc: vec![0.0; c],
+            anchor: (plant.harmonics.anchor(0.0), 0.0),
             channels,
             rows,
             plant,
         }
     }
 
+    /// Takes the anchor of the actuator's harmonics at the stage rows `s` (angles `shift`
+    /// below the plant's): the stages of a substep evaluate them by a small turn from it.
+    #[inline]
+    fn anchor(plant: &Plant, channels: &[Channel], s: &[f64], shift: f64) -> (Anchor, f64) {
+        let rel = channels
+            .first()
+            .filter(|ch| ch.actuator)
+            .map_or(0.0, |ch| s[ch.angle]);
+        (plant.harmonics.anchor(rel + shift), rel)
+    }
+
     /// The nonlinear torques `g` (N·m), one per channel, from the stage rows `s` whose
-    /// angles are `shift` below the plant's.
+    /// angles are `shift` below the plant's. The actuator's harmonics are evaluated from
+    /// `anchor` (its [`Anchor`] and the stage row value it was taken at).
     #[inline]
     fn nonlinear(
         plant: &Plant,
         channels: &[Channel],
         (s, shift): (&[f64], f64),
         u: f64,
+        anchor: &(Anchor, f64),
         g: &mut [f64],
     ) {
         for (out, ch) in g.iter_mut().zip(channels) {
@@ -366,9 +382,13 @@ impl ExponentialEngine {
             let mut t = 0.0;
             if ch.actuator {
                 let i = ch.current.map_or(u, |k| s[k]);
-                t += plant.motor_torque_nonlinear(i, theta);
+                t += plant.motor_torque_nonlinear_near(
+                    i,
+                    theta,
+                    (&anchor.0, s[ch.angle] - anchor.1),
+                );
                 if plant.coulomb != 0.0 {
-                    t -= plant.coulomb * (omega / plant.coulomb_scale).tanh();
+                    t -= plant.coulomb_friction(omega);
                 }
             }
             for c in &ch.contacts {
@@ -408,7 +428,8 @@ impl Engine for ExponentialEngine {
         for (s, &r) in self.stage.iter_mut().zip(&self.rows) {
             *s = x[r];
         }
-        Self::nonlinear(p, ch, (&self.stage, 0.0), u, &mut self.g0);
+        self.anchor = Self::anchor(p, ch, &self.stage, 0.0);
+        Self::nonlinear(p, ch, (&self.stage, 0.0), u, &self.anchor, &mut self.g0);
         let nd = p.dofs();
         let level = if self.levels.len() > 1 {
             let (row_x, row_w) = self.acc_row.split_at(d);
@@ -438,6 +459,8 @@ impl Engine for ExponentialEngine {
             for v in &mut x[..nd] {
                 *v -= shift;
             }
+            // The anchor's row value in the shifted frame.
+            self.anchor.1 -= shift;
             // The exact linear flows: E(h) x in full, E(h/2) x on the stage rows.
             self.lin.fill(0.0);
             add_columns(&mut self.lin, &level.phi, &x[..d]);
@@ -451,14 +474,15 @@ impl Engine for ExponentialEngine {
                 for (s, &r) in self.stage.iter_mut().zip(&self.rows) {
                     *s = x[r];
                 }
-                Self::nonlinear(p, ch, (&self.stage, shift), u, &mut self.g0);
+                self.anchor = Self::anchor(p, ch, &self.stage, shift);
+                Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, &mut self.g0);
             }
             self.stage.copy_from_slice(&self.half);
             add_columns(&mut self.stage, &level.q, &self.g0);
-            Self::nonlinear(p, ch, (&self.stage, shift), u, &mut self.ga);
+            Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, &mut self.ga);
             self.stage.copy_from_slice(&self.half);
             add_columns(&mut self.stage, &level.q, &self.ga);
-            Self::nonlinear(p, ch, (&self.stage, shift), u, &mut self.gb);
+            Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, &mut self.gb);
             // c = E(h) x + e^{Ah/2} Q g(x) + Q (2 g(b) − g(x)) on the stage rows.
             for (s, &r) in self.stage.iter_mut().zip(&self.rows) {
                 *s = self.lin[r];
@@ -468,7 +492,7 @@ impl Engine for ExponentialEngine {
                 *gc = 2.0 * gb - g0;
             }
             add_columns(&mut self.stage, &level.q, &self.gc);
-            Self::nonlinear(p, ch, (&self.stage, shift), u, &mut self.gc);
+            Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, &mut self.gc);
             // x_next = E(h) x + F₁ g(x) + F₂ (g(a) + g(b)) + F₃ g(c).
             for (ga, gb) in self.ga.iter_mut().zip(&self.gb) {
                 *ga += gb;

@@ -15,6 +15,10 @@ use crate::config::{ContactStop, ExternalTorque, SimConfig, StopSide};
 use crate::params::Harmonic;
 use crate::sample::Truth;
 
+/// Beyond this argument `tanh` is ±1 in `f64`: `1 − tanh x = 2/(e^{2x} + 1) < 2e^{−2x}`,
+/// below half an ulp under 1 (`2⁻⁵⁴`) once `x > (55 ln 2)/2 ≈ 19.06`.
+pub(crate) const TANH_SATURATED: f64 = 19.1;
+
 /// A contact stop resolved to a degree-of-freedom index.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Contact {
@@ -184,33 +188,8 @@ impl Plant {
         }
     }
 
-    /// Ripple factor `Σ_h a_h cos(h θ_e) + b_h sin(h θ_e)`.
-    #[inline]
-    pub(crate) fn ripple_factor(&self, theta_m: f64) -> f64 {
-        let theta_e = self.pole_pairs * theta_m;
-        self.ripple
-            .iter()
-            .map(|h| {
-                let (s, c) = (f64::from(h.order) * theta_e).sin_cos();
-                h.cos * c + h.sin * s
-            })
-            .sum()
-    }
-
-    /// Cogging torque `Σ_h c_h cos(h θ_m) + d_h sin(h θ_m)`, N·m.
-    #[inline]
-    pub(crate) fn cogging_torque(&self, theta_m: f64) -> f64 {
-        self.cogging
-            .iter()
-            .map(|h| {
-                let (s, c) = (f64::from(h.order) * theta_m).sin_cos();
-                h.cos * c + h.sin * s
-            })
-            .sum()
-    }
-
     /// The motor torque's nonlinear part `k_t i · ripple + cogging`, N·m, by [`Harmonics`]
-    /// (one `sin_cos` for every harmonic; the exponential engine's nonlinear torque).
+    /// (one `sin_cos` for all harmonics).
     #[inline]
     pub(crate) fn motor_torque_nonlinear(&self, i: f64, theta_m: f64) -> f64 {
         if self.harmonics.is_empty() {
@@ -220,12 +199,40 @@ impl Plant {
         self.torque_constant * i * ripple + cogging
     }
 
+    /// [`Plant::motor_torque_nonlinear`] at `theta_m`, `delta` (rad) past `anchor`'s angle,
+    /// with [`Harmonics::eval_near`]: no `sin_cos` when `delta` is small.
+    #[inline]
+    pub(crate) fn motor_torque_nonlinear_near(
+        &self,
+        i: f64,
+        theta_m: f64,
+        (anchor, delta): (&Anchor, f64),
+    ) -> f64 {
+        if self.harmonics.is_empty() {
+            return 0.0;
+        }
+        let (ripple, cogging) = self.harmonics.eval_near(theta_m, (anchor, delta));
+        self.torque_constant * i * ripple + cogging
+    }
+
+    /// Coulomb friction `τ_c tanh(ω / ω_s)`, N·m. Past `|ω/ω_s| >` [`TANH_SATURATED`]
+    /// `tanh` rounds to ±1, which is returned without calling it.
+    #[inline]
+    pub(crate) fn coulomb_friction(&self, omega: f64) -> f64 {
+        let x = omega / self.coulomb_scale;
+        if x.abs() > TANH_SATURATED {
+            self.coulomb.copysign(x)
+        } else {
+            self.coulomb * x.tanh()
+        }
+    }
+
     /// Friction `B_m ω + τ_c tanh(ω / ω_s)`, N·m.
     #[inline]
     pub(crate) fn friction(&self, omega: f64) -> f64 {
         let mut f = self.viscous * omega;
         if self.coulomb != 0.0 {
-            f += self.coulomb * (omega / self.coulomb_scale).tanh();
+            f += self.coulomb_friction(omega);
         }
         f
     }
@@ -233,14 +240,7 @@ impl Plant {
     /// Motor torque `k_t i (1 + ripple) + cogging`, N·m.
     #[inline]
     pub(crate) fn motor_torque(&self, i: f64, theta_m: f64) -> f64 {
-        let mut t = self.torque_constant * i;
-        if !self.ripple.is_empty() {
-            t *= 1.0 + self.ripple_factor(theta_m);
-        }
-        if !self.cogging.is_empty() {
-            t += self.cogging_torque(theta_m);
-        }
-        t
+        self.torque_constant * i + self.motor_torque_nonlinear(i, theta_m)
     }
 
     /// Link torque `τ_{l+1}` of link `l` (0-based).
@@ -329,16 +329,8 @@ impl Plant {
         t.reflected_torque = if n > 0 { t.link_torques[0] } else { 0.0 };
 
         let mean = self.torque_constant * i;
-        let ripple = if self.ripple.is_empty() {
-            0.0
-        } else {
-            mean * self.ripple_factor(x[0])
-        };
-        let cogging = if self.cogging.is_empty() {
-            0.0
-        } else {
-            self.cogging_torque(x[0])
-        };
+        let (ripple_factor, cogging) = self.harmonics.eval(x[0]);
+        let ripple = mean * ripple_factor;
         let motor_torque = mean + ripple + cogging;
         let friction = self.friction(x[nd]);
         let acc_m = (motor_torque - friction - t.reflected_torque) * self.inv_inertia[0];
@@ -480,20 +472,67 @@ impl Harmonics {
     /// `(ripple factor, cogging torque)` at motor angle `theta_m`.
     #[inline]
     pub(crate) fn eval(&self, theta_m: f64) -> (f64, f64) {
-        let (mut ripple, mut cogging) = (0.0, 0.0);
         if self.terms.is_empty() {
-            return (ripple, cogging);
+            return (0.0, 0.0);
         }
         let angle = self.base * theta_m;
         if self.direct {
-            for &(k, rc, rs, cc, cs) in &self.terms {
-                let (s, c) = (k as f64 * angle).sin_cos();
-                ripple += rc * c + rs * s;
-                cogging += cc * c + cs * s;
-            }
-            return (ripple, cogging);
+            return self.direct_sum(angle);
         }
         let (s1, c1) = angle.sin_cos();
+        self.sum(s1, c1)
+    }
+
+    /// The anchor for [`Harmonics::eval_near`] at motor angle `theta_m` (one `sin_cos`).
+    #[inline]
+    pub(crate) fn anchor(&self, theta_m: f64) -> Anchor {
+        let (s, c) = if self.terms.is_empty() || self.direct {
+            (0.0, 1.0)
+        } else {
+            (self.base * theta_m).sin_cos()
+        };
+        Anchor { s, c }
+    }
+
+    /// [`Harmonics::eval`] at `theta_m`, which is `delta` past the anchor's angle. The
+    /// base angle's `e^{i g δ}` is a Taylor polynomial ([`small_sin_cos`]) when
+    /// `|g δ| ≤` [`Harmonics::NEAR`], turned by the anchor's `e^{i g θ_a}`; farther away,
+    /// or with [`Harmonics::eval`]'s direct sum, `theta_m` is evaluated afresh. The caller
+    /// passes `δ` apart from `theta_m` to keep its digits: a stage's few µrad are not
+    /// rounded against a rotor angle of hundreds of rad.
+    #[inline]
+    pub(crate) fn eval_near(&self, theta_m: f64, (anchor, delta): (&Anchor, f64)) -> (f64, f64) {
+        if self.terms.is_empty() {
+            return (0.0, 0.0);
+        }
+        let d = self.base * delta;
+        if self.direct || d.abs() > Self::NEAR {
+            return self.eval(theta_m);
+        }
+        let (sd, cd) = small_sin_cos(d);
+        let s1 = anchor.s * cd + anchor.c * sd;
+        let c1 = anchor.c * cd - anchor.s * sd;
+        self.sum(s1, c1)
+    }
+
+    /// Largest base-angle step (rad) [`Harmonics::eval_near`] takes by polynomial.
+    pub(crate) const NEAR: f64 = 0.25;
+
+    /// Every harmonic by its own `sin_cos` of `k` times the base angle.
+    fn direct_sum(&self, angle: f64) -> (f64, f64) {
+        let (mut ripple, mut cogging) = (0.0, 0.0);
+        for &(k, rc, rs, cc, cs) in &self.terms {
+            let (s, c) = (k as f64 * angle).sin_cos();
+            ripple += rc * c + rs * s;
+            cogging += cc * c + cs * s;
+        }
+        (ripple, cogging)
+    }
+
+    /// The harmonics from the base angle's sine and cosine, by complex multiplication.
+    #[inline]
+    fn sum(&self, s1: f64, c1: f64) -> (f64, f64) {
+        let (mut ripple, mut cogging) = (0.0, 0.0);
         let (mut s, mut c, mut at) = (s1, c1, 1u64);
         for &(k, rc, rs, cc, cs) in &self.terms {
             while at < k {
@@ -504,5 +543,135 @@ impl Harmonics {
             cogging += cc * c + cs * s;
         }
         (ripple, cogging)
+    }
+}
+
+/// The sine and cosine of a motor angle's base angle ([`Harmonics::anchor`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Anchor {
+    s: f64,
+    c: f64,
+}
+
+/// `(sin x, cos x)` by their Taylor polynomials, for `|x| ≤` [`Harmonics::NEAR`]:
+/// through `x⁷` and `x⁸` when `|x| ≤ 1/32` (the first terms left out are below
+/// `x⁹/9! ≤ 3·10⁻¹⁹ |x|` and `x¹⁰/10! < 10⁻²¹`), else through `x¹³` and `x¹²` (below
+/// `x¹⁴/14! < 5·10⁻²⁰`). Both by Estrin's scheme in `z = x²`, which shortens the chain of
+/// dependent operations that bounds a call's latency.
+#[inline]
+fn small_sin_cos(x: f64) -> (f64, f64) {
+    // sin x = x Σ (-z)^k / (2k+1)!, cos x = Σ (-z)^k / (2k)!.
+    const S: [f64; 6] = [
+        -1.0 / 6.0,
+        1.0 / 120.0,
+        -1.0 / 5040.0,
+        1.0 / 362_880.0,
+        -1.0 / 39_916_800.0,
+        1.0 / 6_227_020_800.0,
+    ];
+    const C: [f64; 6] = [
+        -1.0 / 2.0,
+        1.0 / 24.0,
+        -1.0 / 720.0,
+        1.0 / 40_320.0,
+        -1.0 / 3_628_800.0,
+        1.0 / 479_001_600.0,
+    ];
+    let z = x * x;
+    let z2 = z * z;
+    let (s, c) = if x.abs() <= 1.0 / 32.0 {
+        (
+            1.0 + z * S[0] + z2 * (S[1] + z * S[2]),
+            1.0 + z * C[0] + z2 * ((C[1] + z * C[2]) + z2 * C[3]),
+        )
+    } else {
+        let z4 = z2 * z2;
+        (
+            1.0 + z * S[0] + z2 * (S[1] + z * S[2]) + z4 * ((S[3] + z * S[4]) + z2 * S[5]),
+            1.0 + z * C[0] + z2 * (C[1] + z * C[2]) + z4 * ((C[3] + z * C[4]) + z2 * C[5]),
+        )
+    };
+    (x * s, c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn h(order: u32, cos: f64, sin: f64) -> Harmonic {
+        Harmonic { order, cos, sin }
+    }
+
+    /// The harmonics summed one `sin_cos` each, as their definition reads.
+    fn reference(p: u32, ripple: &[Harmonic], cogging: &[Harmonic], theta: f64) -> (f64, f64) {
+        let sum = |hs: &[Harmonic], angle: f64| -> f64 {
+            hs.iter()
+                .map(|h| {
+                    let (s, c) = (f64::from(h.order) * angle).sin_cos();
+                    h.cos * c + h.sin * s
+                })
+                .sum()
+        };
+        (sum(ripple, f64::from(p) * theta), sum(cogging, theta))
+    }
+
+    #[test]
+    fn harmonics_match_their_definition_near_and_far() {
+        let cases = [
+            // The paper's ripple (orders 6 and 12, 4 pole pairs): base 24, multiples 1, 2.
+            (4, vec![h(6, 0.02, -0.012), h(12, 0.006, 0.004)], vec![]),
+            // Ripple with cogging of another order: base gcd(12, 18) = 6.
+            (2, vec![h(6, 0.02, 0.01)], vec![h(18, 1e-3, -2e-4)]),
+            // Coprime orders: the direct sum.
+            (1, vec![h(1, 0.01, 0.0)], vec![h(97, 1e-3, 1e-3)]),
+        ];
+        for (p, ripple, cogging) in cases {
+            let hs = Harmonics::new(p, &ripple, &cogging);
+            for theta in [0.0, 0.3, -2.0, 123.456, -987.6, 4.0e4] {
+                let (r0, c0) = reference(p, &ripple, &cogging, theta);
+                let (r, c) = hs.eval(theta);
+                let tol = 1e-15 * (1.0 + theta.abs()) * 64.0;
+                assert!(
+                    (r - r0).abs() < tol && (c - c0).abs() < tol,
+                    "eval at {theta}"
+                );
+                let anchor = hs.anchor(theta);
+                // Steps within the polynomial's range, at its edge and past it.
+                for delta in [0.0, 1e-7, -3e-4, 0.01, -0.01, 0.2, 1.0] {
+                    let (r0, c0) = reference(p, &ripple, &cogging, theta + delta);
+                    let (r, c) = hs.eval_near(theta + delta, (&anchor, delta));
+                    assert!(
+                        (r - r0).abs() < tol && (c - c0).abs() < tol,
+                        "p {p}: near {theta} + {delta}: {r} vs {r0}, {c} vs {c0}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn small_sin_cos_is_accurate_over_its_range() {
+        let n = 20_000;
+        // Over the whole range, then densely across the switch between the two degrees.
+        let range = (-n..=n).map(|i| Harmonics::NEAR * f64::from(i) / f64::from(n));
+        let switch = (-n..=n).map(|i| (1.0 + 1e-3 * f64::from(i) / f64::from(n)) / 32.0);
+        for x in range.chain(switch) {
+            let (s, c) = small_sin_cos(x);
+            assert!(
+                (s - x.sin()).abs() <= 2.0 * f64::EPSILON * x.abs(),
+                "sin {x}"
+            );
+            assert!((c - x.cos()).abs() <= 2.0 * f64::EPSILON, "cos {x}");
+        }
+    }
+
+    #[test]
+    fn tanh_is_one_past_the_saturation_threshold() {
+        for x in [TANH_SATURATED, 19.5, 21.9, 22.0, 30.0, 1e3] {
+            assert_eq!(x.tanh(), 1.0, "tanh({x})");
+            assert_eq!((-x).tanh(), -1.0, "tanh(-{x})");
+        }
+        // Just below it tanh is still under 1, so the threshold is not far too low.
+        assert!(18.5f64.tanh() < 1.0);
     }
 }
