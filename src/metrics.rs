@@ -218,12 +218,16 @@ pub struct Errors {
 /// RMSE, NRMSE, max error and the zero baseline of `estimate` against `truth` from index
 /// `start`; `detrend`: normalise by the RMS of the detrended truth (module docs).
 pub fn errors(estimate: &[f64], truth: &[f64], start: usize, detrend: bool) -> Errors {
-    accumulated(estimate, truth, start).errors(detrend)
+    accumulated(ErrorAccumulator::without_lag(), estimate, truth, start).errors(detrend)
 }
 
-/// The [`ErrorAccumulator`] of `estimate` against `truth` from index `start`.
-fn accumulated(estimate: &[f64], truth: &[f64], start: usize) -> ErrorAccumulator {
-    let mut acc = ErrorAccumulator::new();
+/// `acc` after `estimate` against `truth` from index `start`.
+fn accumulated(
+    mut acc: ErrorAccumulator,
+    estimate: &[f64],
+    truth: &[f64],
+    start: usize,
+) -> ErrorAccumulator {
     for (e, t) in estimate.iter().zip(truth).skip(start) {
         acc.push(*e, *t);
     }
@@ -236,7 +240,8 @@ fn accumulated(estimate: &[f64], truth: &[f64], start: usize) -> ErrorAccumulato
 struct Moments<const D: usize> {
     count: f64,
     mean: [f64; D],
-    /// `Σ (z_i - mean_i)(z_j - mean_j)`.
+    /// `Σ (z_i - mean_i)(z_j - mean_j)`, kept for `i ≤ j` only (it is symmetric; read it
+    /// through [`Moments::co`]).
     co: [[f64; D]; D],
 }
 
@@ -251,18 +256,28 @@ impl<const D: usize> Default for Moments<D> {
 }
 
 impl<const D: usize> Moments<D> {
+    #[inline]
     fn push(&mut self, z: [f64; D]) {
         self.count += 1.0;
+        let weight = 1.0 / self.count;
         let mut before = [0.0; D];
+        let mut after = [0.0; D];
         for i in 0..D {
             before[i] = z[i] - self.mean[i];
-            self.mean[i] += before[i] / self.count;
+            self.mean[i] += before[i] * weight;
+            after[i] = z[i] - self.mean[i];
         }
         for i in 0..D {
-            for j in 0..D {
-                self.co[i][j] += before[i] * (z[j] - self.mean[j]);
+            for j in i..D {
+                self.co[i][j] += before[i] * after[j];
             }
         }
+    }
+
+    /// `Σ (z_i - mean_i)(z_j - mean_j)`.
+    #[inline]
+    fn co(&self, i: usize, j: usize) -> f64 {
+        self.co[i.min(j)][i.max(j)]
     }
 
     /// `Σ u v` over the samples for the linear forms `u = α·z + a`, `v = β·z + b`.
@@ -270,7 +285,7 @@ impl<const D: usize> Moments<D> {
         let mut s = 0.0;
         for i in 0..D {
             for j in 0..D {
-                s += alpha[i] * self.co[i][j] * beta[j];
+                s += alpha[i] * self.co(i, j) * beta[j];
             }
         }
         let mean = |w: [f64; D], c: f64| c + (0..D).map(|i| w[i] * self.mean[i]).sum::<f64>();
@@ -286,7 +301,7 @@ impl<const D: usize> Moments<D> {
                 mean[i] += m[i][j] * self.mean[j];
                 for p in 0..D {
                     for q in 0..D {
-                        co[i][j] += m[i][p] * self.co[p][q] * m[j][q];
+                        co[i][j] += m[i][p] * self.co(p, q) * m[j][q];
                     }
                 }
             }
@@ -311,8 +326,10 @@ pub struct ErrorAccumulator {
     /// (sample index, truth) over every sample: the truth's least-squares line.
     line: Moments<2>,
     /// (index, truth, estimate, central difference of the truth) over the samples that
-    /// have both neighbours: the lag's normal equations.
+    /// have both neighbours: the lag's normal equations; not kept when `with_lag` is
+    /// false ([`ErrorAccumulator::without_lag`]).
     inner: Moments<4>,
+    with_lag: bool,
     /// The two samples before the current one, (truth, estimate).
     previous: [(f64, f64); 2],
     /// The moments are of the truth and the estimate less this line `a + b k`
@@ -343,12 +360,23 @@ impl ErrorAccumulator {
             finite: true,
             line: Moments::default(),
             inner: Moments::default(),
+            with_lag: true,
             previous: [(0.0, 0.0); 2],
             reference: (0.0, 0.0),
             inside: 0,
             std_sum: 0.0,
             std_samples: 0,
             std_finite: true,
+        }
+    }
+
+    /// No samples yet, and no lag: [`ErrorAccumulator::lag`] is `None`. About half the
+    /// cost per sample, for the errors against a lagged truth (NRMSE vs Q[.]), where
+    /// only the errors are reported.
+    pub fn without_lag() -> Self {
+        Self {
+            with_lag: false,
+            ..Self::new()
         }
     }
 
@@ -363,7 +391,7 @@ impl ErrorAccumulator {
         let (ra, rb) = self.reference;
         let at = |k: f64| ra + rb * k;
         self.line.push([k, truth - at(k)]);
-        if self.samples >= 2 {
+        if self.with_lag && self.samples >= 2 {
             // The sample before this one now has both neighbours.
             let (t_mid, e_mid) = self.previous[1];
             let (t_before, _) = self.previous[0];
@@ -459,7 +487,7 @@ impl ErrorAccumulator {
 
     /// The lag of the estimate behind its truth, samples ([`lag`]).
     pub fn lag(&self) -> Option<f64> {
-        if self.samples < 8 || !self.finite {
+        if self.samples < 8 || !self.finite || !self.with_lag {
             return None;
         }
         let (a, b) = self.truth_line();
@@ -498,7 +526,7 @@ impl ErrorAccumulator {
 /// `c = -a τ`), `τ = -c/g`, `x` the detrended truth, `ẋ` its central difference. `None` when the truth does
 /// not vary or an estimate is not finite.
 pub fn lag(estimate: &[f64], truth: &[f64], start: usize) -> Option<f64> {
-    accumulated(estimate, truth, start).lag()
+    accumulated(ErrorAccumulator::new(), estimate, truth, start).lag()
 }
 
 /// The first index at or after `settle` seconds.
@@ -530,7 +558,8 @@ pub fn signal_results(
             continue;
         };
         let detrend = is_kinematic(&c.quantity);
-        let e = errors(&c.values, &truth.values, start, detrend);
+        let acc = accumulated(ErrorAccumulator::new(), &c.values, &truth.values, start);
+        let e = acc.errors(detrend);
         let nrmse_filtered = data
             .channel(&c.quantity, &Source::TruthFiltered)
             .filter(|_| data.filtered_for.iter().any(|m| m == method))
@@ -562,7 +591,7 @@ pub fn signal_results(
             coverage_2sigma,
             mean_std,
             impulse_errors,
-            lag_s: lag(&c.values, &truth.values, start).map(|l| l * dt),
+            lag_s: acc.lag().map(|l| l * dt),
             oracle: oracle_of(method),
         });
     }
@@ -629,7 +658,7 @@ impl SignalStream {
                 filtered: position(filtered, quantity)
                     .filter(|_| filtered_for.iter().any(|m| m == method)),
                 errors: ErrorAccumulator::new(),
-                errors_filtered: ErrorAccumulator::new(),
+                errors_filtered: ErrorAccumulator::without_lag(),
                 impulses: (quantity == "external_torque")
                     .then(|| ImpulseAccumulator::new(sample_period, IMPULSE_BUDGET)),
             });
@@ -1413,6 +1442,10 @@ mod tests {
                 );
                 let close = |x: f64, y: f64, tol: f64| (x - y).abs() <= tol * y.abs().max(1e-300);
                 assert!(close(a.rmse, b.rmse, 1e-12), "case {case}: {a:?} {b:?}");
+                // Keeping the lag's moments does not change the errors.
+                let with_lag = accumulated(ErrorAccumulator::new(), &estimate, &truth, start);
+                assert_eq!(with_lag.errors(detrend), a, "case {case}");
+                assert!(ErrorAccumulator::without_lag().lag().is_none());
                 assert_eq!(a.max_error, b.max_error);
                 match (a.nrmse, b.nrmse) {
                     (Some(x), Some(y)) => assert!(close(x, y, 1e-7), "case {case}: {x} {y}"),
