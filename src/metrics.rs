@@ -620,6 +620,7 @@ struct StreamedSignal {
 pub struct SignalStream {
     signals: Vec<StreamedSignal>,
     settle: f64,
+    sample_period: f64,
     samples: usize,
     first_times: [f64; 2],
 }
@@ -666,9 +667,32 @@ impl SignalStream {
         Self {
             signals,
             settle,
+            sample_period,
             samples: 0,
             first_times: [f64::NAN; 2],
         }
+    }
+
+    /// The largest `|τ|` of each signal's truth so far, for the signals judged by their
+    /// impacts (`None` for the others), in the signals' order.
+    pub fn impulse_peaks(&self) -> Vec<Option<f64>> {
+        self.signals
+            .iter()
+            .map(|s| s.impulses.as_ref().map(ImpulseAccumulator::peak))
+            .collect()
+    }
+
+    /// This stream, unused, with the impacts judged at the given peaks from the first
+    /// sample on ([`ImpulseAccumulator::with_peak`]): for a second pass over the same
+    /// run when the first could not judge them ([`SignalStream::finish`]'s notes), with
+    /// the peaks [`SignalStream::impulse_peaks`] gave at its end.
+    pub fn with_impulse_peaks(mut self, peaks: &[Option<f64>]) -> Self {
+        for (s, peak) in self.signals.iter_mut().zip(peaks) {
+            if let (Some(i), Some(peak)) = (s.impulses.as_mut(), peak) {
+                *i = ImpulseAccumulator::with_peak(self.sample_period, IMPULSE_BUDGET, *peak);
+            }
+        }
+        self
     }
 
     /// The next sample: its time and its rows (`filtered` may be empty when no lagged
@@ -900,6 +924,33 @@ impl ImpulseAccumulator {
             tail: 0,
             sums: None,
         }
+    }
+
+    /// For samples `sample_period` s apart whose largest `|τ|` is known to be `peak` (a
+    /// first pass over the same deterministic run measured it): the windows are summed
+    /// from the first sample at their final threshold, so nothing is kept but one sum per
+    /// impact, and the errors are exact however the impacts come.
+    pub fn with_peak(sample_period: f64, budget: usize, peak: f64) -> Self {
+        let mut acc = Self::new(sample_period, budget);
+        if sample_period > 0.0 && sample_period.is_finite() && peak.is_finite() && peak > 0.0 {
+            acc.peak = peak;
+            acc.sums = Some(WindowSums {
+                peak,
+                threshold: IMPACT_THRESHOLD * peak,
+                pad: (IMPACT_MARGIN_S / sample_period).round() as usize,
+                closed: Vec::new(),
+                open: None,
+                smallest_above: f64::INFINITY,
+                broken: false,
+            });
+        }
+        acc
+    }
+
+    /// The largest `|τ|` of the truth pushed so far (or given to
+    /// [`ImpulseAccumulator::with_peak`]).
+    pub fn peak(&self) -> f64 {
+        self.peak
     }
 
     /// The next sample after the settling window: its time, the estimate and the truth.
@@ -1508,6 +1559,21 @@ mod tests {
                 let mut acc = ImpulseAccumulator::new(dt, budget);
                 for k in start..n {
                     acc.push(time[k], estimate[k], truth[k]);
+                }
+                // A second pass at the peak the first one measured: exact whatever the
+                // first pass did, with one sum per impact kept.
+                let mut second = ImpulseAccumulator::with_peak(dt, budget, acc.peak());
+                assert!(second.summing());
+                for k in start..n {
+                    second.push(time[k], estimate[k], truth[k]);
+                }
+                let two_pass = second.finish().unwrap();
+                assert_eq!(two_pass.len(), whole.len(), "case {case}, budget {budget}");
+                for (a, b) in two_pass.iter().zip(&whole) {
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs().max(1e-3),
+                        "case {case}, budget {budget}, second pass: {a} {b}"
+                    );
                 }
                 let one_pass = match acc.finish() {
                     Ok(v) => v,

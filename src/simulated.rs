@@ -452,8 +452,10 @@ const CHUNK: usize = 4096;
 /// takes does not grow with its length; the results are [`execute`]'s. The
 /// identification phases keep their records (their fits need them). A main run with a
 /// method that needs the whole run ([`crate::online::refusal`]) is kept as [`execute`]
-/// keeps it, and a warning says so; so is one whose impacts could not be judged in one
-/// pass ([`metrics::ImpulseAccumulator`]) when it fits in memory whole (it is run again).
+/// keeps it, and a warning says so. A main run whose impacts could not be judged in one
+/// pass ([`metrics::ImpulseAccumulator`]: a taller impact after the windows were fixed)
+/// is simulated again with its peaks known, still in bounded memory, and a warning says
+/// so.
 pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     let setup = &plan.setup;
     if let Some(why) = crate::online::refusal(setup) {
@@ -475,146 +477,160 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         phases,
         mut warnings,
     } = identification_phases(plan, progress)?;
-    let mut bank = crate::online::OnlineEstimators::new(setup, &actuator.report, &chain)?;
-    let estimates: Vec<(String, String)> = bank
-        .slots()
-        .iter()
-        .map(|s| (s.quantity.clone(), s.method.clone()))
-        .collect();
+    // The main run; a second time, from the start, when the first pass could not judge
+    // its impacts (a larger peak came after their windows were fixed): the second pass
+    // knows the final peaks, so its windows are exact and summed as they come.
+    let model = &setup.model;
+    let mut peaks: Option<Vec<Option<f64>>> = None;
+    let (bank, estimates, signals, impulse_notes, filtered_for) = loop {
+        let mut bank = crate::online::OnlineEstimators::new(setup, &actuator.report, &chain)?;
+        let estimates: Vec<(String, String)> = bank
+            .slots()
+            .iter()
+            .map(|s| (s.quantity.clone(), s.method.clone()))
+            .collect();
 
-    // The truth's channels (their names from an empty record) and the lagged truths.
-    let mut names = Vec::new();
-    truth_channels_in(
-        &sim::Record::with_capacity(n, 0, dt),
-        &run_cfg.chain,
-        0..0,
-        &mut names,
-    );
-    let truths: Vec<String> = names.into_iter().map(|c| c.quantity).collect();
-    let truth_index = |q: &str| truths.iter().position(|t| t == q);
-    let q = bank.q.clone();
-    let mut lagged: Vec<(String, usize, LowPassCascade)> = Vec::new();
-    if let Some(t) = truth_index("reflected_torque") {
-        lagged.push((
-            "reflected_torque".into(),
-            t,
-            LowPassCascade::new(vec![q.clone()]),
-        ));
-    }
-    if let (true, Some(params), Differentiator::Filtered { .. }) = (
-        setup.estimators.has(Method::Paper),
-        chain.params.as_ref(),
-        setup.estimators.differentiator,
-    ) && let Ok(observer_chain) = FlexibleMotionObserver::new(
-        params.clone(),
-        setup.estimators.differentiator,
-        setup.sample_period,
-    ) {
-        for i in 1..=n {
-            for (name, qty) in [
-                (format!("mass{i}.deflection"), Quantity::Angle(i)),
-                (format!("link{i}.twist"), Quantity::Angle(i)),
-                (format!("mass{i}.deflection_rate"), Quantity::Velocity(i)),
-            ] {
-                if let Some(t) = truth_index(&name) {
-                    lagged.push((name, t, observer_chain.reference_filter(&q, qty)));
-                }
-            }
-        }
-        if let (true, Some(t)) = (n > 0, truth_index("external_torque")) {
+        // The truth's channels (their names from an empty record) and the lagged truths.
+        let mut names = Vec::new();
+        truth_channels_in(
+            &sim::Record::with_capacity(n, 0, dt),
+            &run_cfg.chain,
+            0..0,
+            &mut names,
+        );
+        let truths: Vec<String> = names.into_iter().map(|c| c.quantity).collect();
+        let truth_index = |q: &str| truths.iter().position(|t| t == q);
+        let q = bank.q.clone();
+        let mut lagged: Vec<(String, usize, LowPassCascade)> = Vec::new();
+        if let Some(t) = truth_index("reflected_torque") {
             lagged.push((
-                "external_torque".into(),
+                "reflected_torque".into(),
                 t,
-                observer_chain.reference_filter(&q, Quantity::ExternalTorque),
+                LowPassCascade::new(vec![q.clone()]),
             ));
         }
-    }
-    let lagged_names: Vec<String> = lagged.iter().map(|l| l.0.clone()).collect();
-    let filtered_for = FILTERED_LABELS.map(str::to_owned).to_vec();
-    let mut stream = metrics::SignalStream::new(
-        &estimates,
-        &truths,
-        &lagged_names,
-        &filtered_for,
-        plan.settle(),
-        setup.sample_period,
-    );
-
-    // The main run, a chunk at a time: estimates at t_{k-1} pair with the truth of k-1.
-    let what = "main run";
-    let mut s = sim::Simulator::new((**run_cfg).clone())
-        .with_context(|| format!("{what}: the simulator refused the configuration"))?;
-    let total = plan.run_samples;
-    let mut previous: Option<(f64, Vec<f64>)> = None;
-    let mut truth_row = vec![0.0; truths.len()];
-    let mut lagged_row = vec![0.0; lagged.len()];
-    let mut extra = vec![0.0; plan.sensor_map.len()];
-    let mut done = 0;
-    while done < total {
-        progress(what, done as f64 / total as f64);
-        let len = CHUNK.min(total - done);
-        let mut record = sim::Record::with_capacity(n, len, dt);
-        for k in 0..len {
-            record.push(s.step());
-            diverged(&record, k, done, what)?;
-        }
-        let mut channels = Vec::new();
-        truth_channels_in(&record, &run_cfg.chain, 0..len, &mut channels);
-        for k in 0..len {
-            let sample = MeasuredSample {
-                current: record.measured.current[k],
-                angle: record.measured.angle[k],
-                velocity: record.measured.velocity[k],
-            };
-            for (x, &j) in extra.iter_mut().zip(&plan.sensor_map) {
-                *x = record.measured.extra[j][k];
-            }
-            if let Some(row) = bank.step(&sample, &extra) {
-                let time = if k > 0 {
-                    for (t, c) in truth_row.iter_mut().zip(&channels) {
-                        *t = c.values[k - 1];
+        if let (true, Some(params), Differentiator::Filtered { .. }) = (
+            setup.estimators.has(Method::Paper),
+            chain.params.as_ref(),
+            setup.estimators.differentiator,
+        ) && let Ok(observer_chain) = FlexibleMotionObserver::new(
+            params.clone(),
+            setup.estimators.differentiator,
+            setup.sample_period,
+        ) {
+            for i in 1..=n {
+                for (name, qty) in [
+                    (format!("mass{i}.deflection"), Quantity::Angle(i)),
+                    (format!("link{i}.twist"), Quantity::Angle(i)),
+                    (format!("mass{i}.deflection_rate"), Quantity::Velocity(i)),
+                ] {
+                    if let Some(t) = truth_index(&name) {
+                        lagged.push((name, t, observer_chain.reference_filter(&q, qty)));
                     }
-                    record.time[k - 1]
-                } else {
-                    let (time, row) = previous.as_ref().context("main run: no first sample")?;
-                    truth_row.copy_from_slice(row);
-                    *time
-                };
-                let index = done + k - 1;
-                if let Some(j) = row.iter().position(|v| !v.is_finite()) {
-                    let slot = &bank.slots()[j];
-                    return Err(estimation::not_finite(
-                        &slot.method,
-                        &slot.quantity,
-                        index,
-                        time,
-                    ));
                 }
-                for ((_, t, filter), out) in lagged.iter_mut().zip(lagged_row.iter_mut()) {
-                    *out = filter.step(truth_row[*t]);
-                }
-                stream.push(time, row, &truth_row, &lagged_row);
+            }
+            if let (true, Some(t)) = (n > 0, truth_index("external_torque")) {
+                lagged.push((
+                    "external_torque".into(),
+                    t,
+                    observer_chain.reference_filter(&q, Quantity::ExternalTorque),
+                ));
             }
         }
-        previous = Some((
-            record.time[len - 1],
-            channels.iter().map(|c| c.values[len - 1]).collect(),
-        ));
-        done += len;
-    }
-    progress(what, 1.0);
+        let lagged_names: Vec<String> = lagged.iter().map(|l| l.0.clone()).collect();
+        let filtered_for = FILTERED_LABELS.map(str::to_owned).to_vec();
+        let stream = metrics::SignalStream::new(
+            &estimates,
+            &truths,
+            &lagged_names,
+            &filtered_for,
+            plan.settle(),
+            setup.sample_period,
+        );
+        let mut stream = match &peaks {
+            Some(p) => stream.with_impulse_peaks(p),
+            None => stream,
+        };
 
-    let model = &setup.model;
-    let (signals, impulse_notes) = stream.finish(&|m| model.oracles_for(m));
-    if !impulse_notes.is_empty() && plan.kept_bytes <= crate::limits::memory_limit() {
-        // The impact windows could not be judged sample by sample; the run fits whole:
-        // the same run again, kept (the simulation is deterministic).
-        let mut outcome = execute(plan, progress)?;
-        outcome.warnings.push(format!(
-            "memory: the run was repeated with its samples kept, as its impacts could not be judged sample by sample ({})",
-            impulse_notes.join("; ")
-        ));
-        return Ok(outcome);
+        // The main run, a chunk at a time: estimates at t_{k-1} pair with the truth of k-1.
+        let what = if peaks.is_some() {
+            "main run (again, for its impacts)"
+        } else {
+            "main run"
+        };
+        let mut s = sim::Simulator::new((**run_cfg).clone())
+            .with_context(|| format!("{what}: the simulator refused the configuration"))?;
+        let total = plan.run_samples;
+        let mut previous: Option<(f64, Vec<f64>)> = None;
+        let mut truth_row = vec![0.0; truths.len()];
+        let mut lagged_row = vec![0.0; lagged.len()];
+        let mut extra = vec![0.0; plan.sensor_map.len()];
+        let mut done = 0;
+        while done < total {
+            progress(what, done as f64 / total as f64);
+            let len = CHUNK.min(total - done);
+            let mut record = sim::Record::with_capacity(n, len, dt);
+            for k in 0..len {
+                record.push(s.step());
+                diverged(&record, k, done, what)?;
+            }
+            let mut channels = Vec::new();
+            truth_channels_in(&record, &run_cfg.chain, 0..len, &mut channels);
+            for k in 0..len {
+                let sample = MeasuredSample {
+                    current: record.measured.current[k],
+                    angle: record.measured.angle[k],
+                    velocity: record.measured.velocity[k],
+                };
+                for (x, &j) in extra.iter_mut().zip(&plan.sensor_map) {
+                    *x = record.measured.extra[j][k];
+                }
+                if let Some(row) = bank.step(&sample, &extra) {
+                    let time = if k > 0 {
+                        for (t, c) in truth_row.iter_mut().zip(&channels) {
+                            *t = c.values[k - 1];
+                        }
+                        record.time[k - 1]
+                    } else {
+                        let (time, row) = previous.as_ref().context("main run: no first sample")?;
+                        truth_row.copy_from_slice(row);
+                        *time
+                    };
+                    let index = done + k - 1;
+                    if let Some(j) = row.iter().position(|v| !v.is_finite()) {
+                        let slot = &bank.slots()[j];
+                        return Err(estimation::not_finite(
+                            &slot.method,
+                            &slot.quantity,
+                            index,
+                            time,
+                        ));
+                    }
+                    for ((_, t, filter), out) in lagged.iter_mut().zip(lagged_row.iter_mut()) {
+                        *out = filter.step(truth_row[*t]);
+                    }
+                    stream.push(time, row, &truth_row, &lagged_row);
+                }
+            }
+            previous = Some((
+                record.time[len - 1],
+                channels.iter().map(|c| c.values[len - 1]).collect(),
+            ));
+            done += len;
+        }
+
+        progress(what, 1.0);
+        let (signals, notes) = stream.finish(&|m| model.oracles_for(m));
+        if !notes.is_empty() && peaks.is_none() {
+            peaks = Some(stream.impulse_peaks());
+            continue;
+        }
+        break (bank, estimates, signals, notes, filtered_for);
+    };
+    if peaks.is_some() {
+        warnings.push(
+            "memory: the main run was simulated twice: its impacts were judged on a second pass that knew their peaks (a taller impact came after the first pass had fixed its windows)".to_owned(),
+        );
     }
     warnings.extend(chain.warnings.iter().cloned());
     warnings.extend(bank.warnings.iter().cloned());
@@ -653,7 +669,7 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         phases,
         run_record: PhaseRecord::empty(Phase::Run),
         warnings,
-        samples: recorded(total),
+        samples: recorded(plan.run_samples),
         kept: false,
     })
 }

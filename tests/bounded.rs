@@ -128,6 +128,18 @@ fn variant(
     scenario::convert::plan(&s, None).unwrap()
 }
 
+/// A scenario's text with its identification phases replaced by known parameters (the
+/// nominal actuator, the model's chain).
+fn phases_known(t: &str) -> String {
+    let start = t.find("[identification.actuator]").unwrap();
+    let end = t.find("[run]").unwrap();
+    format!(
+        "{}[identification.actuator]\nknown = \"none\"\n\n[identification.chain]\nknown = \"prior\"\n\n{}",
+        &t[..start],
+        &t[end..]
+    )
+}
+
 /// The paths agree where the shipped causal scenarios do not go: momentum observers on
 /// pulses and contacts (impulse errors), a geared chain with bearing drag and a tip
 /// encoder fused by the Kalman filter, and the main encoder behind the first coupling
@@ -139,14 +151,8 @@ fn the_bounded_path_agrees_on_momentum_gears_extra_sensors_and_an_encoder_off_th
     let same = |t: String| t;
     // The phases known (they need the motor's angle), the encoder on mass 1.
     let behind = |t: String| {
-        let start = t.find("[identification.actuator]").unwrap();
-        let end = t.find("[run]").unwrap();
-        let t = format!(
-            "{}[identification.actuator]\nknown = \"none\"\n\n[identification.chain]\nknown = \"prior\"\n\n{}",
-            &t[..start],
-            &t[end..]
-        );
-        t.replace("[plant.sensors]", "[plant.sensors]\nencoder_mass = 1")
+        phases_known(&t)
+            .replace("[plant.sensors]", "[plant.sensors]\nencoder_mass = 1")
             .replace("[model.sensors]", "[model.sensors]\nencoder_mass = 1")
     };
     for (label, p) in [
@@ -185,4 +191,70 @@ fn the_bounded_path_agrees_on_momentum_gears_extra_sensors_and_an_encoder_off_th
             );
         }
     }
+}
+
+/// Impacts that outgrow the one-pass windows: 30 equal pulses, each with a low shoulder
+/// (6 % of its height, above the 5 % threshold), fill more than the 2^18 samples the
+/// accumulator keeps near the peaks, so it fixes their windows; then a pulse 1.5 times
+/// taller raises the threshold above the shoulders, which moves every window. The
+/// bounded path runs the main run again knowing the peak and judges every impact as the
+/// batch path does.
+#[test]
+fn impacts_that_outgrow_the_one_pass_windows_are_judged_on_a_second_pass() {
+    let mut terms = String::new();
+    for k in 0..30 {
+        let t = 3.0 + 2.5 * k as f64;
+        terms.push_str(&format!(
+            "    {{ kind = \"pulse\", start_s = {t}, width_s = 0.8, amplitude = 0.04 }},\n    \
+             {{ kind = \"pulse\", start_s = {}, width_s = 0.1, amplitude = 0.0024 }},\n",
+            t + 0.8
+        ));
+    }
+    terms.push_str("    { kind = \"pulse\", start_s = 78.0, width_s = 0.5, amplitude = 0.06 },\n");
+    let edit = |t: String| {
+        let t = phases_known(&t);
+        let torques = t.find("[[run.external_torques]]").unwrap();
+        let after = torques + t[torques..].find("\n[estimators]").unwrap();
+        format!(
+            "{}[[run.external_torques]]\nmass = 3\nsignal = {{ kind = \"sum\", terms = [\n{terms}] }}\n{}",
+            &t[..torques],
+            &t[after..]
+        )
+        .replace("duration_s = 20.0", "duration_s = 80.0")
+        // 10 kHz: the run holds more samples near its peaks than the accumulator keeps.
+        .replace("sample_period_s = 1e-3", "sample_period_s = 1e-4")
+    };
+    let p = variant(
+        "lab_torque_pulses",
+        "[\"rigid\", \"momentum\"]",
+        None,
+        &edit,
+    );
+    assert!(p.run_samples > 750_000, "{} samples", p.run_samples);
+    let bounded = simulated::execute_bounded(&p, &mut |_, _| {}).unwrap();
+    let batch = simulated::execute(&p, &mut |_, _| {}).unwrap();
+    assert!(!bounded.kept);
+    let twice = "memory: the main run was simulated twice";
+    assert!(
+        bounded.warnings.iter().any(|w| w.starts_with(twice)),
+        "{:?}",
+        bounded.warnings
+    );
+    let others: Vec<&String> = bounded
+        .warnings
+        .iter()
+        .filter(|w| !w.starts_with(twice))
+        .collect();
+    assert_eq!(others, batch.warnings.iter().collect::<Vec<_>>());
+    for (a, b) in bounded.signals.iter().zip(&batch.signals) {
+        assert!(same_signal(a, b), "{a:#?}\nbatch: {b:#?}");
+    }
+    let impacts = |o: &Outcome| {
+        o.signals
+            .iter()
+            .find(|s| s.name == "external_torque" && s.method == "momentum")
+            .map(|s| s.impulse_errors.len())
+    };
+    assert_eq!(impacts(&batch), Some(31), "every pulse is an impact");
+    assert_eq!(impacts(&bounded), impacts(&batch));
 }
