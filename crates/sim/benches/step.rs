@@ -65,10 +65,15 @@ fn bench(cr: &mut Criterion) {
     // The paper scenarios' true actuator (ripple 6 and 12, viscous and Coulomb friction,
     // +15 % inertia) on Table I's chain at 10 kHz: the exponential engine against RK4
     // (Auto, its automatic substeps).
-    for engine in [EngineChoice::Exponential, EngineChoice::Auto] {
-        let mut sim = Simulator::new(paper(engine)).unwrap();
-        let id = format!("step/n=3/paper_nonlinear ({:?})", sim.engine_kind());
-        cr.bench_function(&id, |b| b.iter(|| black_box(sim.step().truth.motor_angle)));
+    // The same at 1 kHz, where RK4's rule (from the linear modes) takes 6 substeps.
+    for (rate, dt) in [("", 1e-4), (" 1 kHz", 1e-3)] {
+        for engine in [EngineChoice::Exponential, EngineChoice::Auto] {
+            let mut c = paper(engine);
+            c.timing.sample_period = dt;
+            let mut sim = Simulator::new(c).unwrap();
+            let id = format!("step/n=3/paper_nonlinear{rate} ({:?})", sim.engine_kind());
+            cr.bench_function(&id, |b| b.iter(|| black_box(sim.step().truth.motor_angle)));
+        }
     }
     // Overhead without the sine: constant input.
     let mut c = config(3, false, EngineChoice::Exact);

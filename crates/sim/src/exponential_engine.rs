@@ -55,11 +55,10 @@
 //! kink where no fixed-step method keeps its order. Through one, the engine is as far from
 //! fine RK4 as RK4 at its own automatic substeps is (both 2.8e-4 rad in the test).
 //!
-//! Cost: not below RK4's on the shipped plants (crate README, benchmark: 300 ns against
-//! 252 ns per 10 kHz sample on the paper plant; 2.2 µs against 1.4 µs at 1 kHz, where
-//! resolving the ripple of a rotor at 10 rad/s takes several substeps), so
-//! [`EngineChoice::Auto`](crate::EngineChoice::Auto) keeps RK4 and this engine is chosen
-//! explicitly.
+//! Cost (crate README, benchmark): 260 ns against RK4's 210 ns per 10 kHz sample on the
+//! paper plant (one substep each); at 1 kHz 465 ns against 1.12 µs, RK4 taking 6
+//! substeps. [`EngineChoice::Auto`](crate::EngineChoice::Auto) keeps RK4 (the crate
+//! README says why); this engine is chosen explicitly.
 
 use nalgebra::DMatrix;
 
