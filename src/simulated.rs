@@ -566,10 +566,12 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         let mut lagged_row = vec![0.0; lagged.len()];
         let mut extra = vec![0.0; plan.sensor_map.len()];
         let mut done = 0;
+        // One record for every chunk: allocating one per chunk faults its pages in anew.
+        let mut record = sim::Record::with_capacity(n, CHUNK.min(total), dt);
         while done < total {
             progress(what, done as f64 / total as f64);
             let len = CHUNK.min(total - done);
-            let mut record = sim::Record::with_capacity(n, len, dt);
+            record.clear();
             for k in 0..len {
                 record.push(s.step());
                 diverged(&record, k, done, what)?;

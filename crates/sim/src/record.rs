@@ -133,6 +133,87 @@ impl Record {
         }
     }
 
+    /// Empties the record and keeps its capacity (and its masses and extra sensors): a
+    /// caller that records a long run a chunk at a time reuses one record.
+    pub fn clear(&mut self) {
+        let Self {
+            sample_period: _,
+            index,
+            time,
+            measured,
+            truth,
+        } = self;
+        index.clear();
+        time.clear();
+        let MeasuredRecord {
+            current,
+            angle,
+            velocity,
+            extra,
+        } = measured;
+        for v in [current, angle, velocity]
+            .into_iter()
+            .chain(extra.iter_mut())
+        {
+            v.clear();
+        }
+        let TruthRecord {
+            motor_angle,
+            motor_velocity,
+            motor_acceleration,
+            current_command,
+            current,
+            angles,
+            velocities,
+            accelerations,
+            link_torques,
+            reflected_torque,
+            external_torques,
+            ground_torques,
+            motor_torque,
+            actuator,
+        } = truth;
+        let ActuatorRecord {
+            inertia_mismatch,
+            torque_constant_error,
+            ripple,
+            cogging,
+            friction,
+            parameter_variation,
+            total_disturbance,
+        } = actuator;
+        let single = [
+            motor_angle,
+            motor_velocity,
+            motor_acceleration,
+            current_command,
+            current,
+            reflected_torque,
+            motor_torque,
+            inertia_mismatch,
+            torque_constant_error,
+            ripple,
+            cogging,
+            friction,
+            parameter_variation,
+            total_disturbance,
+        ];
+        let per_mass = [
+            angles,
+            velocities,
+            accelerations,
+            link_torques,
+            external_torques,
+            ground_torques,
+        ];
+        for v in single
+            .into_iter()
+            .chain(per_mass.into_iter().flat_map(|m| m.iter_mut()))
+        {
+            v.clear();
+        }
+    }
+
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.time.len()

@@ -311,3 +311,31 @@ fn bad_sensor_indices_and_values_are_refused_naming_the_field() {
     }];
     assert_refused(c, "extra_sensors[0].link", "n = 0");
 }
+
+/// A record emptied by `clear` and filled again equals a new record of the same samples
+/// (every series, the extra sensors' included), whatever it held before.
+#[test]
+fn a_cleared_record_refills_as_a_new_one() {
+    let mut c = base();
+    c.extra_sensors = vec![ExtraSensor::Encoder {
+        dof: 2,
+        counts_per_rev: Some(4096),
+    }];
+    let mut sim = Simulator::new(c).unwrap();
+    let n = sim.config().chain.len();
+    let mut reused = Record::with_capacity(n, 4, 1e-4);
+    for _ in 0..7 {
+        reused.push(sim.step());
+    }
+    reused.clear();
+    assert!(reused.is_empty() && reused.masses() == n);
+    let mut fresh = Record::with_capacity(n, 0, 1e-4);
+    for _ in 0..3 {
+        let s = sim.step().clone();
+        reused.push(&s);
+        fresh.push(&s);
+    }
+    assert_eq!(reused, fresh);
+    assert_eq!(reused.measured.extra.len(), 1);
+    assert_eq!(reused.truth.actuator.ripple.len(), 3);
+}
