@@ -673,6 +673,18 @@ impl SignalStream {
         }
     }
 
+    /// True when some signal's impacts could not be judged in this pass only because a
+    /// larger peak came after their windows were fixed
+    /// ([`ImpulseAccumulator::needs_peak`]): a second pass at
+    /// [`SignalStream::impulse_peaks`] judges them.
+    pub fn impacts_need_peaks(&self) -> bool {
+        self.signals.iter().any(|s| {
+            s.impulses
+                .as_ref()
+                .is_some_and(ImpulseAccumulator::needs_peak)
+        })
+    }
+
     /// The largest `|τ|` of each signal's truth so far, for the signals judged by their
     /// impacts (`None` for the others), in the signals' order.
     pub fn impulse_peaks(&self) -> Vec<Option<f64>> {
@@ -945,6 +957,13 @@ impl ImpulseAccumulator {
             });
         }
         acc
+    }
+
+    /// True when [`ImpulseAccumulator::finish`] fails only because a larger peak came
+    /// after the windows were fixed: [`ImpulseAccumulator::with_peak`] at
+    /// [`ImpulseAccumulator::peak`] judges the same samples exactly.
+    pub fn needs_peak(&self) -> bool {
+        self.sums.as_ref().is_some_and(|s| s.broken)
     }
 
     /// The largest `|τ|` of the truth pushed so far (or given to
@@ -1496,7 +1515,8 @@ mod tests {
                 // Keeping the lag's moments does not change the errors.
                 let with_lag = accumulated(ErrorAccumulator::new(), &estimate, &truth, start);
                 assert_eq!(with_lag.errors(detrend), a, "case {case}");
-                assert!(ErrorAccumulator::without_lag().lag().is_none());
+                let no_lag = accumulated(ErrorAccumulator::without_lag(), &estimate, &truth, start);
+                assert_eq!(no_lag.lag(), None, "case {case}");
                 assert_eq!(a.max_error, b.max_error);
                 match (a.nrmse, b.nrmse) {
                     (Some(x), Some(y)) => assert!(close(x, y, 1e-7), "case {case}: {x} {y}"),
@@ -1579,12 +1599,17 @@ mod tests {
                     Ok(v) => v,
                     Err(e) if budget == 256 => {
                         assert!(e.contains("larger peak"), "case {case}: {e}");
+                        assert!(acc.needs_peak(), "case {case}");
                         refused += 1;
                         continue;
                     }
                     Err(e) => panic!("case {case}: {e}"),
                 };
                 summed += usize::from(budget == 256 && acc.summing());
+                assert!(
+                    !acc.needs_peak(),
+                    "case {case}: judged, yet asks for a peak"
+                );
                 assert_eq!(one_pass.len(), whole.len(), "case {case}, budget {budget}");
                 for (a, b) in one_pass.iter().zip(&whole) {
                     assert!(

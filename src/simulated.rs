@@ -623,16 +623,18 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
 
         progress(what, 1.0);
         let (signals, notes) = stream.finish(&|m| model.oracles_for(m));
-        if !notes.is_empty() && peaks.is_none() {
+        if peaks.is_none() && stream.impacts_need_peaks() {
             peaks = Some(stream.impulse_peaks());
             continue;
         }
         break (bank, estimates, signals, notes, filtered_for);
     };
     if peaks.is_some() {
-        warnings.push(
-            "memory: the main run was simulated twice: its impacts were judged on a second pass that knew their peaks (a taller impact came after the first pass had fixed its windows)".to_owned(),
-        );
+        warnings.push(if impulse_notes.is_empty() {
+            "memory: the main run was simulated twice: its impacts were judged on a second pass that knew their peaks (a taller impact came after the first pass had fixed its windows)".to_owned()
+        } else {
+            "memory: the main run was simulated twice for its impacts, and the second pass could not judge them either".to_owned()
+        });
     }
     warnings.extend(chain.warnings.iter().cloned());
     warnings.extend(bank.warnings.iter().cloned());

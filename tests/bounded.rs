@@ -231,24 +231,13 @@ fn impacts_that_outgrow_the_one_pass_windows_are_judged_on_a_second_pass() {
         &edit,
     );
     assert!(p.run_samples > 750_000, "{} samples", p.run_samples);
-    let bounded = simulated::execute_bounded(&p, &mut |_, _| {}).unwrap();
+    let mut bounded = simulated::execute_bounded(&p, &mut |_, _| {}).unwrap();
     let batch = simulated::execute(&p, &mut |_, _| {}).unwrap();
-    assert!(!bounded.kept);
-    let twice = "memory: the main run was simulated twice";
-    assert!(
-        bounded.warnings.iter().any(|w| w.starts_with(twice)),
-        "{:?}",
-        bounded.warnings
-    );
-    let others: Vec<&String> = bounded
-        .warnings
-        .iter()
-        .filter(|w| !w.starts_with(twice))
-        .collect();
-    assert_eq!(others, batch.warnings.iter().collect::<Vec<_>>());
-    for (a, b) in bounded.signals.iter().zip(&batch.signals) {
-        assert!(same_signal(a, b), "{a:#?}\nbatch: {b:#?}");
-    }
+    let twice = "memory: the main run was simulated twice: its impacts were judged";
+    let before = bounded.warnings.len();
+    bounded.warnings.retain(|w| !w.starts_with(twice));
+    assert_eq!(bounded.warnings.len(), before - 1, "{:?}", bounded.warnings);
+    assert_same("impacts that outgrow the windows", &bounded, &batch);
     let impacts = |o: &Outcome| {
         o.signals
             .iter()

@@ -193,8 +193,9 @@ impl Default for RapierSettings {
 pub enum EngineChoice {
     /// [`EngineChoice::Exact`] when the plant is linear (actuator linear, no contact stop)
     /// and `n ≤` [`crate::engine::EXACT_MAX_MASSES`]; [`EngineChoice::Substepped`] otherwise
-    /// (default). Never [`EngineChoice::Exponential`]: it is more accurate on fast-spinning
-    /// phases but not faster (crate README, "Engines").
+    /// (default). Never [`EngineChoice::Exponential`], though it is more accurate on
+    /// fast-spinning phases and faster at coarse sample periods: switching would move every
+    /// lab scenario's chaotic 1 kHz phase (crate README, "Engines").
     #[default]
     Auto,
     /// Exact zero-order-hold discretisation (matrix exponential). Refused for a nonlinear plant.

@@ -458,8 +458,11 @@ impl Engine for ExponentialEngine {
             for v in &mut x[..nd] {
                 *v -= shift;
             }
-            // The anchor's row value in the shifted frame.
-            self.anchor.1 -= shift;
+            if step == 0 {
+                // The sample's anchor, taken before the shift: its row value in the
+                // shifted frame (later substeps take theirs in it).
+                self.anchor.1 -= shift;
+            }
             // The exact linear flows: E(h) x in full, E(h/2) x on the stage rows.
             self.lin.fill(0.0);
             add_columns(&mut self.lin, &level.phi, &x[..d]);

@@ -73,7 +73,8 @@
 //!   stops) treated as an input over each substep (fourth-order exponential Runge-Kutta,
 //!   [`exponential_engine`]). Substeps adapt per sample to the ripple's phase advance and
 //!   to the Coulomb term near zero speed. Within 1e-8 rad of fine RK4 on the shipped
-//!   scenarios' non-chaotic phases, but not faster than RK4, so `Auto` does not pick it.
+//!   scenarios' non-chaotic phases; faster than RK4 at 1 kHz, slower at 10 kHz. `Auto`
+//!   does not pick it (crate README, "Engines", says why).
 //! - **Substepped**: RK4 with substeps chosen from the fastest eigenvalue of
 //!   the plant linearised at its stiffest, O(n) per substep (the tridiagonal
 //!   chain is never assembled). Used for every nonlinear plant (actuator or contact

@@ -101,8 +101,8 @@ pub(crate) struct Plant {
     pub coulomb_scale: f64,
     pub current_loop: Option<f64>,
     pub contacts: Vec<Contact>,
-    /// Ripple and cogging as harmonics of one base angle, for the exponential engine's
-    /// nonlinear torque (see [`Harmonics`]).
+    /// Ripple and cogging as harmonics of one base angle, one `sin_cos` per evaluation on
+    /// every path (see [`Harmonics`]).
     pub harmonics: Harmonics,
     pub nominal_inertia: f64,
     pub nominal_torque_constant: f64,
@@ -555,7 +555,7 @@ pub(crate) struct Anchor {
 
 /// `(sin x, cos x)` by their Taylor polynomials, for `|x| ≤` [`Harmonics::NEAR`]:
 /// through `x⁷` and `x⁸` when `|x| ≤ 1/32` (the first terms left out are below
-/// `x⁹/9! ≤ 3·10⁻¹⁹ |x|` and `x¹⁰/10! < 10⁻²¹`), else through `x¹³` and `x¹²` (below
+/// `x⁹/9! ≤ 2.5·10⁻¹⁸ |x|` and `x¹⁰/10! < 10⁻²¹`), else through `x¹³` and `x¹²` (below
 /// `x¹⁴/14! < 5·10⁻²⁰`). Both by Estrin's scheme in `z = x²`, which shortens the chain of
 /// dependent operations that bounds a call's latency.
 #[inline]
