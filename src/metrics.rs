@@ -946,15 +946,8 @@ impl ImpulseAccumulator {
         let mut acc = Self::new(sample_period, budget);
         if sample_period > 0.0 && sample_period.is_finite() && peak.is_finite() && peak > 0.0 {
             acc.peak = peak;
-            acc.sums = Some(WindowSums {
-                peak,
-                threshold: IMPACT_THRESHOLD * peak,
-                pad: (IMPACT_MARGIN_S / sample_period).round() as usize,
-                closed: Vec::new(),
-                open: None,
-                smallest_above: f64::INFINITY,
-                broken: false,
-            });
+            let pad = (IMPACT_MARGIN_S / sample_period).round() as usize;
+            acc.sums = Some(WindowSums::new(peak, pad));
         }
         acc
     }
@@ -1059,16 +1052,7 @@ impl ImpulseAccumulator {
     fn start_sums(&mut self) {
         let n = self.samples;
         let pad = self.final_pad().min(self.pad);
-        let threshold = IMPACT_THRESHOLD * self.peak;
-        let mut s = WindowSums {
-            peak: self.peak,
-            threshold,
-            pad,
-            closed: Vec::new(),
-            open: None,
-            smallest_above: f64::INFINITY,
-            broken: false,
-        };
+        let mut s = WindowSums::new(self.peak, pad);
         let mut recent: Vec<(usize, f64, f64)> = self
             .kept
             .iter()
@@ -1187,6 +1171,19 @@ fn relative_impulse(estimate: f64, truth: f64) -> f64 {
 }
 
 impl WindowSums {
+    /// No windows yet, at the threshold of `peak`, `pad` samples each side.
+    fn new(peak: f64, pad: usize) -> Self {
+        Self {
+            peak,
+            threshold: IMPACT_THRESHOLD * peak,
+            pad,
+            closed: Vec::new(),
+            open: None,
+            smallest_above: f64::INFINITY,
+            broken: false,
+        }
+    }
+
     /// The next sample, `ring` the samples before it (at most `pad`, consecutive).
     fn push(
         &mut self,
