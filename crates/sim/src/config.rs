@@ -201,7 +201,7 @@ pub enum EngineChoice {
     /// Exact zero-order-hold discretisation (matrix exponential). Refused for a nonlinear plant.
     Exact,
     /// The exact linear part with the nonlinear terms (ripple, cogging, Coulomb friction,
-    /// contact stops) as an input over each substep: second-order exponential Runge-Kutta,
+    /// contact stops) as an input over each substep: fourth-order exponential Runge-Kutta (ETDRK4),
     /// substeps ([`Timing::substeps`]) chosen from the nonlinear terms alone. Dense in the
     /// state: `(2n + 2)²` multiply-adds per substep. Chosen explicitly only.
     Exponential,

@@ -22,11 +22,15 @@
 //!   eigenvalue `λ` of the plant linearised with every nonlinear term at its
 //!   stiffest (Coulomb slope at zero speed, cogging slope, contact stops
 //!   engaged, current-loop pole): RK4's local relative error is then below
-//!   `(0.05)⁵/120 ≈ 3e-9` per substep.
+//!   `(0.05)⁵/120 ≈ 3e-9` per substep. The actuator's ripple and cogging take one
+//!   `sin_cos` per substep (on the first, the one the simulator took for the truth,
+//!   [`SampleStart`]); the later stages turn it by the stage's small angle step
+//!   (a Taylor polynomial, exact to rounding within 0.25 rad of base angle,
+//!   `Harmonics::NEAR`).
 //!
 //! - `ExponentialEngine` (module `exponential_engine`): the nonlinear plant (ripple,
 //!   cogging, Coulomb friction, contact stops) with the exact linear part and the
-//!   nonlinear torques as an input over each substep (second-order exponential
+//!   nonlinear torques as an input over each substep (fourth-order exponential
 //!   Runge-Kutta). Chosen explicitly ([`crate::EngineChoice::Exponential`]); `Auto`
 //!   does not pick it (crate README, "Engines").
 //!
@@ -41,7 +45,8 @@ use nalgebra::DMatrix;
 use crate::error::SimError;
 use crate::modal::spectral_radius;
 use crate::params::Substeps;
-use crate::plant::Plant;
+pub use crate::plant::SampleStart;
+use crate::plant::{Anchor, Plant};
 
 /// Largest chain (masses) integrated by the exact engine under [`crate::EngineChoice::Auto`];
 /// above it the O(n) substepped engine is cheaper (see the crate README's benchmark).
@@ -145,8 +150,10 @@ pub trait Engine: std::fmt::Debug + Send {
     /// with current command `command` (A) and signal torques `external`
     /// (N·m referred to the motor side, `τ / G_i`, one per degree of freedom,
     /// `external[0]` = motor = 0) held constant.
-    /// Must not allocate.
-    fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64]);
+    /// `start` holds the actuator's nonlinear terms at `state`, already evaluated for the
+    /// ground truth (engines that need them start from it instead of evaluating them
+    /// again). Must not allocate.
+    fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64], start: &SampleStart);
     /// Re-synchronises any internal state with `state` (called on reset).
     fn reset(&mut self, state: &[f64]) {
         let _ = state;
@@ -328,7 +335,7 @@ impl Engine for ExactEngine {
     }
 
     #[inline]
-    fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64]) {
+    fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64], _: &SampleStart) {
         self.w[0] = command;
         for (c, &dof) in self.input_dofs.iter().enumerate() {
             self.w[c + 1] = external[dof];
@@ -388,26 +395,121 @@ impl Engine for SubsteppedEngine {
         }
     }
 
-    fn advance(&mut self, x: &mut [f64], u: f64, ext: &[f64]) {
+    fn advance(&mut self, x: &mut [f64], u: f64, ext: &[f64], start: &SampleStart) {
         let h = self.h;
         let p = &self.plant;
-        for _ in 0..self.substeps {
-            p.derivative(x, u, ext, &mut self.k1);
+        let nd = p.dofs();
+        // The harmonics at a stage: a small turn of the substep's anchor by the stage's
+        // angle step (passed apart from the angle, module `plant`: `Harmonics::eval_near`).
+        let stage = |anchor: &Anchor, theta: f64, delta: f64, omega: f64| {
+            p.actuator_terms(p.harmonics.eval_near(theta, (anchor, delta)), omega)
+        };
+        for step in 0..self.substeps {
+            // k₁ at the sample's start comes with the truth's evaluation of the same state.
+            let (anchor, terms) = if step == 0 {
+                (start.anchor, start.terms)
+            } else {
+                let s = p.sample_start(x);
+                (s.anchor, s.terms)
+            };
+            p.derivative_given(x, u, ext, terms, &mut self.k1);
             for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k1) {
                 *t = xi + 0.5 * h * k;
             }
-            p.derivative(&self.tmp, u, ext, &mut self.k2);
+            let terms = stage(&anchor, self.tmp[0], 0.5 * h * self.k1[0], self.tmp[nd]);
+            p.derivative_given(&self.tmp, u, ext, terms, &mut self.k2);
             for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k2) {
                 *t = xi + 0.5 * h * k;
             }
-            p.derivative(&self.tmp, u, ext, &mut self.k3);
+            let terms = stage(&anchor, self.tmp[0], 0.5 * h * self.k2[0], self.tmp[nd]);
+            p.derivative_given(&self.tmp, u, ext, terms, &mut self.k3);
             for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k3) {
                 *t = xi + h * k;
             }
-            p.derivative(&self.tmp, u, ext, &mut self.k4);
+            let terms = stage(&anchor, self.tmp[0], h * self.k3[0], self.tmp[nd]);
+            p.derivative_given(&self.tmp, u, ext, terms, &mut self.k4);
             for (j, xi) in x.iter_mut().enumerate() {
                 *xi += h / 6.0 * (self.k1[j] + 2.0 * (self.k2[j] + self.k3[j]) + self.k4[j]);
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::SimConfig;
+    use crate::params::{Chain, Harmonic};
+    use crate::signal::Signal;
+
+    /// RK4 with every stage's harmonics by their own `sin_cos` and `tanh` (`Plant::derivative`).
+    fn reference_rk4(p: &Plant, x: &mut [f64], u: f64, ext: &[f64], h: f64, substeps: u32) {
+        let len = x.len();
+        let (mut k1, mut k2, mut k3, mut k4, mut t) = (
+            vec![0.0; len],
+            vec![0.0; len],
+            vec![0.0; len],
+            vec![0.0; len],
+            vec![0.0; len],
+        );
+        for _ in 0..substeps {
+            p.derivative(x, u, ext, &mut k1);
+            (0..len).for_each(|j| t[j] = x[j] + 0.5 * h * k1[j]);
+            p.derivative(&t, u, ext, &mut k2);
+            (0..len).for_each(|j| t[j] = x[j] + 0.5 * h * k2[j]);
+            p.derivative(&t, u, ext, &mut k3);
+            (0..len).for_each(|j| t[j] = x[j] + h * k3[j]);
+            p.derivative(&t, u, ext, &mut k4);
+            (0..len).for_each(|j| x[j] += h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]));
+        }
+    }
+
+    /// The engine's shortcuts (the first stage from the truth's `SampleStart`, the later
+    /// stages' harmonics by a turn of the anchor, `tanh` by `exp`) give RK4's answer: a
+    /// spinning rotor with ripple, cogging and Coulomb friction, through zero speed, on one
+    /// and on three substeps per sample, stays within rounding of RK4 evaluated afresh.
+    #[test]
+    fn rk4_with_anchored_stages_is_rk4() {
+        let mut c = SimConfig::new(Chain::paper_table1(8.433e-4), Signal::Constant(0.0));
+        let h = |order, cos, sin| Harmonic { order, cos, sin };
+        c.actuator.ripple = vec![h(6, 0.02, -0.012), h(12, 0.006, 0.004)];
+        c.actuator.cogging = vec![h(24, 2e-3, 1e-3)];
+        c.actuator.friction.coulomb = 1e-3;
+        c.actuator.friction.coulomb_velocity_scale = 0.1;
+        let p = Plant::new(&c);
+        let (dt, nd) = (1e-4, p.dofs());
+        for substeps in [1, 3] {
+            let mut engine = SubsteppedEngine::new(p.clone(), dt, substeps);
+            let mut x = vec![0.0; p.state_len()];
+            x[nd] = 40.0; // rad/s: the base angle turns ~0.1 rad per stage
+            let mut reference = x.clone();
+            let ext = vec![0.0; nd];
+            let (mut worst, mut crossed) = (0.0f64, false);
+            for k in 0..20_000 {
+                // A current that brakes the rotor through zero speed and back.
+                let u = -0.8 * (2.0 * std::f64::consts::PI * k as f64 / 20_000.0).cos();
+                let start = p.sample_start(&x);
+                engine.advance(&mut x, u, &ext, &start);
+                reference_rk4(
+                    &p,
+                    &mut reference,
+                    u,
+                    &ext,
+                    dt / f64::from(substeps),
+                    substeps,
+                );
+                crossed |= x[nd].abs() < 0.5;
+                for (a, b) in x.iter().zip(&reference) {
+                    worst = worst.max((a - b).abs() / (1.0 + b.abs()));
+                }
+            }
+            assert!(crossed, "the run must cross the Coulomb band");
+            // Measured 4.4e-13 (1 substep) and 4.5e-13 (3); a stage that took the wrong
+            // step's angle is off by 4e-5.
+            assert!(
+                worst < 9e-13,
+                "{substeps} substeps: worst relative difference {worst:e}"
+            );
         }
     }
 }

@@ -63,7 +63,7 @@
 use nalgebra::DMatrix;
 
 use crate::engine::{Engine, EngineKind, MAX_AUTO_SUBSTEPS, integrated_len, linear_matrices};
-use crate::plant::{Anchor, Contact, Plant};
+use crate::plant::{Anchor, Contact, Plant, SampleStart};
 
 /// Target `L h` of the automatic substep choice (see the module docs).
 pub const EXPONENTIAL_LAMBDA_H: f64 = 0.25;
@@ -398,6 +398,39 @@ impl ExponentialEngine {
     }
 }
 
+impl ExponentialEngine {
+    /// [`ExponentialEngine::nonlinear`] at the sample's start state (stage rows `s`, no
+    /// shift), the actuator's terms taken from `start` (evaluated for the truth).
+    #[inline]
+    fn nonlinear_at_start(
+        plant: &Plant,
+        channels: &[Channel],
+        s: &[f64],
+        u: f64,
+        start: &SampleStart,
+        g: &mut [f64],
+    ) {
+        let [ripple, cogging, coulomb] = start.terms;
+        for (out, ch) in g.iter_mut().zip(channels) {
+            let (theta, omega) = (s[ch.angle], s[ch.velocity]);
+            let mut t = 0.0;
+            if ch.actuator {
+                if !plant.harmonics.is_empty() {
+                    let i = ch.current.map_or(u, |k| s[k]);
+                    t += plant.torque_constant * i * ripple + cogging;
+                }
+                if plant.coulomb != 0.0 {
+                    t -= coulomb;
+                }
+            }
+            for c in &ch.contacts {
+                t += c.torque(theta, omega);
+            }
+            *out = t;
+        }
+    }
+}
+
 /// `out += Σ_c cols[c] v[c]` over column-major `cols` (out.len() × v.len()).
 #[inline]
 fn add_columns(out: &mut [f64], cols: &[f64], v: &[f64]) {
@@ -416,7 +449,7 @@ impl Engine for ExponentialEngine {
         }
     }
 
-    fn advance(&mut self, x: &mut [f64], u: f64, ext: &[f64]) {
+    fn advance(&mut self, x: &mut [f64], u: f64, ext: &[f64], start: &SampleStart) {
         let d = self.d;
         self.w[0] = u;
         for (c, &dof) in self.input_dofs.iter().enumerate() {
@@ -427,8 +460,8 @@ impl Engine for ExponentialEngine {
         for (s, &r) in self.stage.iter_mut().zip(&self.rows) {
             *s = x[r];
         }
-        self.anchor = Self::anchor(p, ch, &self.stage, 0.0);
-        Self::nonlinear(p, ch, (&self.stage, 0.0), u, &self.anchor, &mut self.g0);
+        self.anchor = (start.anchor, start.theta);
+        Self::nonlinear_at_start(p, ch, &self.stage, u, start, &mut self.g0);
         let nd = p.dofs();
         let level = if self.levels.len() > 1 {
             let (row_x, row_w) = self.acc_row.split_at(d);

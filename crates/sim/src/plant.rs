@@ -188,18 +188,8 @@ impl Plant {
         }
     }
 
-    /// The motor torque's nonlinear part `k_t i · ripple + cogging`, N·m, by [`Harmonics`]
-    /// (one `sin_cos` for all harmonics).
-    #[inline]
-    pub(crate) fn motor_torque_nonlinear(&self, i: f64, theta_m: f64) -> f64 {
-        if self.harmonics.is_empty() {
-            return 0.0;
-        }
-        let (ripple, cogging) = self.harmonics.eval(theta_m);
-        self.torque_constant * i * ripple + cogging
-    }
-
-    /// [`Plant::motor_torque_nonlinear`] at `theta_m`, `delta` (rad) past `anchor`'s angle,
+    /// The motor torque's nonlinear part `k_t i · ripple + cogging` (N·m) at `theta_m`,
+    /// `delta` (rad) past `anchor`'s angle,
     /// with [`Harmonics::eval_near`]: no `sin_cos` when `delta` is small.
     #[inline]
     pub(crate) fn motor_torque_nonlinear_near(
@@ -217,30 +207,9 @@ impl Plant {
 
     /// Coulomb friction `τ_c tanh(ω / ω_s)`, N·m. Past `|ω/ω_s| >` [`TANH_SATURATED`]
     /// `tanh` rounds to ±1, which is returned without calling it.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn coulomb_friction(&self, omega: f64) -> f64 {
-        let x = omega / self.coulomb_scale;
-        if x.abs() > TANH_SATURATED {
-            self.coulomb.copysign(x)
-        } else {
-            self.coulomb * x.tanh()
-        }
-    }
-
-    /// Friction `B_m ω + τ_c tanh(ω / ω_s)`, N·m.
-    #[inline]
-    pub(crate) fn friction(&self, omega: f64) -> f64 {
-        let mut f = self.viscous * omega;
-        if self.coulomb != 0.0 {
-            f += self.coulomb_friction(omega);
-        }
-        f
-    }
-
-    /// Motor torque `k_t i (1 + ripple) + cogging`, N·m.
-    #[inline]
-    pub(crate) fn motor_torque(&self, i: f64, theta_m: f64) -> f64 {
-        self.torque_constant * i + self.motor_torque_nonlinear(i, theta_m)
+        self.coulomb * tanh(omega / self.coulomb_scale)
     }
 
     /// Link torque `τ_{l+1}` of link `l` (0-based).
@@ -255,31 +224,79 @@ impl Plant {
     /// added here from the state.
     #[inline]
     pub(crate) fn derivative(&self, x: &[f64], u: f64, ext: &[f64], dx: &mut [f64]) {
-        let nd = self.dofs();
-        let (pos, rest) = dx.split_at_mut(nd);
-        let (acc, di) = rest.split_at_mut(nd);
-        pos.copy_from_slice(&x[nd..2 * nd]);
-        let i = self.current(x, u);
-        let mut tau = if self.n > 0 {
-            self.link_torque(x, 0)
+        let terms = self.actuator_terms(self.harmonics.eval(x[0]), x[self.dofs()]);
+        self.derivative_given(x, u, ext, terms, dx);
+    }
+
+    /// The actuator's nonlinear terms from the harmonics `(ripple factor, cogging)` and
+    /// the motor speed `omega`: `(ripple factor, cogging torque, Coulomb friction)`.
+    #[inline(always)]
+    pub(crate) fn actuator_terms(&self, (ripple, cogging): (f64, f64), omega: f64) -> [f64; 3] {
+        let coulomb = if self.coulomb != 0.0 {
+            self.coulomb_friction(omega)
         } else {
             0.0
         };
-        acc[0] = (self.motor_torque(i, x[0]) - self.friction(x[nd]) - tau) * self.inv_inertia[0];
-        let grounded = !self.ground_stiffness.is_empty();
-        for j in 1..nd {
-            let next = if j < self.n {
-                self.link_torque(x, j)
-            } else {
-                0.0
-            };
-            acc[j] = if grounded {
-                (tau - next + ext[j] + self.ground_torque(x, j)) * self.inv_inertia[j]
-            } else {
-                (tau - next + ext[j]) * self.inv_inertia[j]
-            };
-            tau = next;
+        [ripple, cogging, coulomb]
+    }
+
+    /// [`Plant::derivative`] with the actuator's nonlinear terms at `x` given
+    /// ([`Plant::actuator_terms`]): the engines evaluate them once per stage, by
+    /// [`Harmonics::eval_near`] or from a [`SampleStart`].
+    #[inline]
+    pub(crate) fn derivative_given(
+        &self,
+        x: &[f64],
+        u: f64,
+        ext: &[f64],
+        [ripple, cogging, coulomb]: [f64; 3],
+        dx: &mut [f64],
+    ) {
+        let (nd, n) = (self.dofs(), self.n);
+        let (theta, rest) = x.split_at(nd);
+        let omega = &rest[..nd];
+        let (pos, rest) = dx.split_at_mut(nd);
+        let (acc, di) = rest.split_at_mut(nd);
+        pos.copy_from_slice(omega);
+        // The link torques first (acc[l] = τ_{l+1} of link l), then each mass's balance
+        // from the last one down, in place.
+        for ((((a, k), b), t), w) in acc[..n]
+            .iter_mut()
+            .zip(&self.stiffness)
+            .zip(&self.damping)
+            .zip(theta.windows(2))
+            .zip(omega.windows(2))
+        {
+            *a = k * (t[0] - t[1]) + b * (w[0] - w[1]);
         }
+        let (inv, ext) = (&self.inv_inertia[..nd], &ext[..nd]);
+        let mut next = 0.0;
+        if self.ground_stiffness.is_empty() {
+            for j in (1..nd).rev() {
+                let tau = acc[j - 1];
+                acc[j] = (tau - next + ext[j]) * inv[j];
+                next = tau;
+            }
+        } else {
+            for j in (1..nd).rev() {
+                let tau = acc[j - 1];
+                acc[j] = (tau - next + ext[j] + self.ground_torque(x, j)) * inv[j];
+                next = tau;
+            }
+        }
+        // `next` is now link 0's torque, the reflected torque (0 without masses).
+        let i = self.current(x, u);
+        let mean = self.torque_constant * i;
+        let motor_torque = if self.harmonics.is_empty() {
+            mean
+        } else {
+            mean + (mean * ripple + cogging)
+        };
+        let mut friction = self.viscous * omega[0];
+        if self.coulomb != 0.0 {
+            friction += coulomb;
+        }
+        acc[0] = (motor_torque - friction - next) * inv[0];
         for c in &self.contacts {
             acc[c.dof] += c.torque(x[c.dof], x[nd + c.dof]) * self.inv_inertia[c.dof];
         }
@@ -302,7 +319,7 @@ impl Plant {
     /// Fills the ground truth at state `x` (sample `t_k`, referred coordinates) with
     /// command `u_k` and held signal torques `ext` (physical, N·m on each body). Every
     /// reported quantity is in its body's own physical units. O(n), no allocation.
-    pub(crate) fn truth(&self, x: &[f64], u: f64, ext: &[f64], t: &mut Truth) {
+    pub(crate) fn truth(&self, x: &[f64], u: f64, ext: &[f64], start: &SampleStart, t: &mut Truth) {
         let nd = self.dofs();
         let n = self.n;
         let i = self.current(x, u);
@@ -329,10 +346,13 @@ impl Plant {
         t.reflected_torque = if n > 0 { t.link_torques[0] } else { 0.0 };
 
         let mean = self.torque_constant * i;
-        let (ripple_factor, cogging) = self.harmonics.eval(x[0]);
+        let [ripple_factor, cogging, coulomb] = start.terms;
         let ripple = mean * ripple_factor;
         let motor_torque = mean + ripple + cogging;
-        let friction = self.friction(x[nd]);
+        let mut friction = self.viscous * x[nd];
+        if self.coulomb != 0.0 {
+            friction += coulomb;
+        }
         let acc_m = (motor_torque - friction - t.reflected_torque) * self.inv_inertia[0];
         t.motor_torque = motor_torque;
         t.motor_acceleration = acc_m;
@@ -379,6 +399,24 @@ impl Plant {
         a.parameter_variation =
             a.inertia_mismatch + a.friction - (a.torque_constant_error + a.ripple + a.cogging);
         a.total_disturbance = self.nominal_torque_constant * i - self.nominal_inertia * acc_m;
+    }
+
+    /// The actuator's nonlinear terms at a sample's start state `x` (one `sin_cos`, one
+    /// `tanh`), shared by the truth and the engine's first stage.
+    #[inline]
+    pub(crate) fn sample_start(&self, x: &[f64]) -> SampleStart {
+        let theta = x[0];
+        let (anchor, harmonics) = if self.harmonics.direct {
+            (Anchor::default(), self.harmonics.eval(theta))
+        } else {
+            let a = self.harmonics.anchor(theta);
+            (a, self.harmonics.at_anchor(&a))
+        };
+        SampleStart {
+            anchor,
+            theta,
+            terms: self.actuator_terms(harmonics, x[self.dofs()]),
+        }
     }
 
     /// Worst-case extra motor-to-ground stiffness (N·m/rad) and damping (N·m·s/rad)
@@ -483,6 +521,17 @@ impl Harmonics {
         self.sum(s1, c1)
     }
 
+    /// [`Harmonics::eval`] at the anchor's own angle: the same value, without a second
+    /// `sin_cos`. Not for the direct sum (its anchor carries no angle).
+    #[inline]
+    pub(crate) fn at_anchor(&self, anchor: &Anchor) -> (f64, f64) {
+        if self.terms.is_empty() {
+            return (0.0, 0.0);
+        }
+        debug_assert!(!self.direct);
+        self.sum(anchor.s, anchor.c)
+    }
+
     /// The anchor for [`Harmonics::eval_near`] at motor angle `theta_m` (one `sin_cos`).
     #[inline]
     pub(crate) fn anchor(&self, theta_m: f64) -> Anchor {
@@ -500,7 +549,7 @@ impl Harmonics {
     /// or with [`Harmonics::eval`]'s direct sum, `theta_m` is evaluated afresh. The caller
     /// passes `δ` apart from `theta_m` to keep its digits: a stage's few µrad are not
     /// rounded against a rotor angle of hundreds of rad.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn eval_near(&self, theta_m: f64, (anchor, delta): (&Anchor, f64)) -> (f64, f64) {
         if self.terms.is_empty() {
             return (0.0, 0.0);
@@ -530,7 +579,7 @@ impl Harmonics {
     }
 
     /// The harmonics from the base angle's sine and cosine, by complex multiplication.
-    #[inline]
+    #[inline(always)]
     fn sum(&self, s1: f64, c1: f64) -> (f64, f64) {
         let (mut ripple, mut cogging) = (0.0, 0.0);
         let (mut s, mut c, mut at) = (s1, c1, 1u64);
@@ -553,12 +602,35 @@ pub(crate) struct Anchor {
     c: f64,
 }
 
+impl Default for Anchor {
+    /// The base angle 0 (what [`Harmonics::anchor`] returns without harmonics or for the
+    /// direct sum, where it is not used).
+    fn default() -> Self {
+        Self { s: 0.0, c: 1.0 }
+    }
+}
+
+/// The actuator's nonlinear terms at the state a control sample starts from, evaluated
+/// once by the simulator and shared by the ground truth and the engine's first stage
+/// (RK4's `k₁`, the exponential engine's `g(x)`), instead of each taking its own `sin_cos`
+/// and `tanh` of the same angle and speed. Opaque: built by the simulator only.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SampleStart {
+    /// The harmonics' anchor at the start angle (later stages turn it by a small step).
+    pub(crate) anchor: Anchor,
+    /// The motor angle it was taken at, rad (referred state `x[0]`).
+    pub(crate) theta: f64,
+    /// `[ripple factor, cogging torque (N·m), Coulomb friction (N·m)]` at the start state
+    /// ([`Plant::actuator_terms`]).
+    pub(crate) terms: [f64; 3],
+}
+
 /// `(sin x, cos x)` by their Taylor polynomials, for `|x| ≤` [`Harmonics::NEAR`]:
 /// through `x⁷` and `x⁸` when `|x| ≤ 1/32` (the first terms left out are below
 /// `x⁹/9! ≤ 2.5·10⁻¹⁸ |x|` and `x¹⁰/10! < 10⁻²¹`), else through `x¹³` and `x¹²` (below
 /// `x¹⁴/14! < 5·10⁻²⁰`). Both by Estrin's scheme in `z = x²`, which shortens the chain of
 /// dependent operations that bounds a call's latency.
-#[inline]
+#[inline(always)]
 fn small_sin_cos(x: f64) -> (f64, f64) {
     // sin x = x Σ (-z)^k / (2k+1)!, cos x = Σ (-z)^k / (2k)!.
     const S: [f64; 6] = [
@@ -594,9 +666,46 @@ fn small_sin_cos(x: f64) -> (f64, f64) {
     (x * s, c)
 }
 
+/// `tanh x`: ±1 past [`TANH_SATURATED`], where it rounds to ±1; `1 − 2/(e^{2|x|} + 1)` with
+/// the sign of `x` from [`TANH_BY_EXP`] on (within 2 ulp of the library's `tanh`, one `exp`
+/// against its `expm1`); the library's `tanh` below it, where that difference would cancel.
+#[inline(always)]
+pub(crate) fn tanh(x: f64) -> f64 {
+    let a = x.abs();
+    if a > TANH_SATURATED {
+        1.0f64.copysign(x)
+    } else if a >= TANH_BY_EXP {
+        (1.0 - 2.0 / ((2.0 * a).exp() + 1.0)).copysign(x)
+    } else {
+        x.tanh()
+    }
+}
+
+/// Smallest `|x|` [`tanh`] computes by `exp`: `tanh x ≥ 0.5` there, so `1 − 2/(e^{2|x|} + 1)`
+/// subtracts at most half of 1 and loses no digits.
+pub(crate) const TANH_BY_EXP: f64 = 0.55;
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tanh_by_exp_is_within_two_ulp_of_the_library() {
+        let ulp = |v: f64| f64::from_bits(v.abs().to_bits() + 1) - v.abs();
+        let mut worst: f64 = 0.0;
+        for k in 0..=200_000 {
+            let x = -20.0 + 40.0 * f64::from(k) / 200_000.0;
+            let (got, want) = (tanh(x), x.tanh());
+            worst = worst.max((got - want).abs() / ulp(want));
+            assert_eq!(got.signum(), want.signum(), "tanh({x})");
+        }
+        assert!(worst <= 2.0, "worst {worst} ulp");
+        // Below the switch the library itself is used; at it, the two agree.
+        assert_eq!(tanh(0.3), 0.3f64.tanh());
+        assert!((tanh(TANH_BY_EXP) - TANH_BY_EXP.tanh()).abs() <= 2.0 * ulp(0.5));
+        assert_eq!(tanh(0.0), 0.0);
+        assert_eq!(tanh(-25.0), -1.0);
+    }
 
     fn h(order: u32, cos: f64, sin: f64) -> Harmonic {
         Harmonic { order, cos, sin }

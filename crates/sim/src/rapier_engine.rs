@@ -45,7 +45,7 @@ use rapier3d_f64::prelude as rp;
 use rp::{Vector, nalgebra as _};
 
 use crate::config::{RapierContact, RapierSettings, RapierSprings, StopSide};
-use crate::engine::{BodyPose, BodyRole, BodyShape, ContactPoint, Engine, EngineKind};
+use crate::engine::{BodyPose, BodyRole, BodyShape, ContactPoint, Engine, EngineKind, SampleStart};
 use crate::plant::Plant;
 
 /// Distance between consecutive disks along the axis, m (visual only).
@@ -348,7 +348,7 @@ impl Engine for RapierEngine {
         }
     }
 
-    fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64]) {
+    fn advance(&mut self, state: &mut [f64], command: f64, external: &[f64], _: &SampleStart) {
         let nd = self.plant.dofs();
         // The simulator may have set the current slot (no current loop): take it.
         self.x[2 * nd] = state[2 * nd];

@@ -201,11 +201,13 @@ impl Simulator {
         } else {
             &self.ext
         };
+        // The actuator's nonlinear terms at t_k, once for the truth and the engine.
+        let start = self.plant.sample_start(&self.state);
         if self.engine.has_environment() {
             // The environment's torque over [t_k, t_{k+1}) is known only once the engine has
             // advanced: advance first, then fill the truth at t_k with it (like a held signal).
             self.previous.copy_from_slice(&self.state);
-            self.engine.advance(&mut self.state, u, ext);
+            self.engine.advance(&mut self.state, u, ext, &start);
             self.ext_truth.copy_from_slice(&self.ext);
             if geared {
                 // Referred environment torques, back to each body's own units.
@@ -217,12 +219,17 @@ impl Simulator {
             } else {
                 self.engine.environment_torques(&mut self.ext_truth);
             }
-            self.plant
-                .truth(&self.previous, u, &self.ext_truth, &mut self.sample.truth);
+            self.plant.truth(
+                &self.previous,
+                u,
+                &self.ext_truth,
+                &start,
+                &mut self.sample.truth,
+            );
         } else {
             self.plant
-                .truth(&self.state, u, &self.ext, &mut self.sample.truth);
-            self.engine.advance(&mut self.state, u, ext);
+                .truth(&self.state, u, &self.ext, &start, &mut self.sample.truth);
+            self.engine.advance(&mut self.state, u, ext, &start);
         }
         let t = &self.sample.truth;
         let (angle, velocity) = match self.config.sensors.encoder_dof {
