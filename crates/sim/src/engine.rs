@@ -406,12 +406,8 @@ impl Engine for SubsteppedEngine {
         };
         for step in 0..self.substeps {
             // k₁ at the sample's start comes with the truth's evaluation of the same state.
-            let (anchor, terms) = if step == 0 {
-                (start.anchor, start.terms)
-            } else {
-                let s = p.sample_start(x);
-                (s.anchor, s.terms)
-            };
+            let SampleStart { anchor, terms, .. } =
+                if step == 0 { *start } else { p.sample_start(x) };
             p.derivative_given(x, u, ext, terms, &mut self.k1);
             for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k1) {
                 *t = xi + 0.5 * h * k;

@@ -189,8 +189,8 @@ impl Plant {
     }
 
     /// The motor torque's nonlinear part `k_t i · ripple + cogging` (N·m) at `theta_m`,
-    /// `delta` (rad) past `anchor`'s angle,
-    /// with [`Harmonics::eval_near`]: no `sin_cos` when `delta` is small.
+    /// `delta` (rad) past `anchor`'s angle, with [`Harmonics::eval_near`]: no `sin_cos`
+    /// when `delta` is small.
     #[inline]
     pub(crate) fn motor_torque_nonlinear_near(
         &self,
@@ -205,8 +205,18 @@ impl Plant {
         self.torque_constant * i * ripple + cogging
     }
 
-    /// Coulomb friction `τ_c tanh(ω / ω_s)`, N·m. Past `|ω/ω_s| >` [`TANH_SATURATED`]
-    /// `tanh` rounds to ±1, which is returned without calling it.
+    /// Motor friction `B_m ω + Coulomb` (N·m) at speed `omega`, the Coulomb term given
+    /// ([`Plant::actuator_terms`]).
+    #[inline(always)]
+    fn friction(&self, omega: f64, coulomb: f64) -> f64 {
+        let mut f = self.viscous * omega;
+        if self.coulomb != 0.0 {
+            f += coulomb;
+        }
+        f
+    }
+
+    /// Coulomb friction `τ_c tanh(ω / ω_s)`, N·m, by [`tanh`].
     #[inline(always)]
     pub(crate) fn coulomb_friction(&self, omega: f64) -> f64 {
         self.coulomb * tanh(omega / self.coulomb_scale)
@@ -292,11 +302,7 @@ impl Plant {
         } else {
             mean + (mean * ripple + cogging)
         };
-        let mut friction = self.viscous * omega[0];
-        if self.coulomb != 0.0 {
-            friction += coulomb;
-        }
-        acc[0] = (motor_torque - friction - next) * inv[0];
+        acc[0] = (motor_torque - self.friction(omega[0], coulomb) - next) * inv[0];
         for c in &self.contacts {
             acc[c.dof] += c.torque(x[c.dof], x[nd + c.dof]) * self.inv_inertia[c.dof];
         }
@@ -349,10 +355,7 @@ impl Plant {
         let [ripple_factor, cogging, coulomb] = start.terms;
         let ripple = mean * ripple_factor;
         let motor_torque = mean + ripple + cogging;
-        let mut friction = self.viscous * x[nd];
-        if self.coulomb != 0.0 {
-            friction += coulomb;
-        }
+        let friction = self.friction(x[nd], coulomb);
         let acc_m = (motor_torque - friction - t.reflected_torque) * self.inv_inertia[0];
         t.motor_torque = motor_torque;
         t.motor_acceleration = acc_m;
@@ -614,7 +617,7 @@ impl Default for Anchor {
 /// once by the simulator and shared by the ground truth and the engine's first stage
 /// (RK4's `k₁`, the exponential engine's `g(x)`), instead of each taking its own `sin_cos`
 /// and `tanh` of the same angle and speed. Opaque: built by the simulator only.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub struct SampleStart {
     /// The harmonics' anchor at the start angle (later stages turn it by a small step).
     pub(crate) anchor: Anchor,
