@@ -28,3 +28,4 @@ pub mod setup;
 pub mod simulated;
 pub mod sweep;
 pub mod table;
+pub mod truth_channels;

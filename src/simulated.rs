@@ -9,7 +9,7 @@
 
 use anyhow::{Context, Result};
 use flexsense_estimators::actuator_identification::Regressor;
-use flexsense_estimators::filters::{Differentiator, LowPassCascade};
+use flexsense_estimators::filters::{Differentiator, LowPassBank, LowPassCascade};
 use flexsense_estimators::flexible_motion_observer::{FlexibleMotionObserver, Quantity};
 use flexsense_estimators::sample::MeasuredSample;
 use flexsense_estimators::stiffness_identification::compliance_factor;
@@ -22,6 +22,7 @@ use crate::estimation::{self, Identified, Progress};
 use crate::metrics::{self, Expectation, ParameterResult, SignalResult};
 use crate::scenario::convert::{Plan, truth_of_regressor};
 use crate::setup::{FILTERED_LABELS, Method};
+use crate::truth_channels::{TruthRow, truth_channels_in};
 
 /// Everything a run produced.
 #[derive(Debug, Clone)]
@@ -134,8 +135,9 @@ fn simulate(
     let streamed_len = recorded(samples);
     let mut streamed = 0;
     for k in 0..samples {
-        record.push(s.step());
-        diverged(&record, k, 0, what)?;
+        let sample = s.step();
+        diverged(sample, what)?;
+        record.push(sample);
         if let Some(scene) = scene.as_deref_mut() {
             scene.push(&s, samples);
         }
@@ -166,16 +168,16 @@ fn simulate(
 /// Stop at the first sample whose state or measurement is not finite (sample `k` of a
 /// record whose first is the run's sample `first`): the phase, the sample and its time,
 /// and what usually causes it.
-fn diverged(r: &sim::Record, k: usize, first: usize, what: &str) -> Result<()> {
-    let t = &r.truth;
-    let finite = r.measured.current[k].is_finite()
-        && r.measured.angle[k].is_finite()
-        && r.measured.velocity[k].is_finite()
-        && t.motor_angle[k].is_finite()
-        && t.motor_velocity[k].is_finite()
-        && t.current_command[k].is_finite()
-        && t.angles.iter().all(|a| a[k].is_finite())
-        && t.velocities.iter().all(|v| v[k].is_finite());
+fn diverged(sample: &sim::Sample, what: &str) -> Result<()> {
+    let (m, t) = (&sample.measured, &sample.truth);
+    let finite = m.current.is_finite()
+        && m.angle.is_finite()
+        && m.velocity.is_finite()
+        && t.motor_angle.is_finite()
+        && t.motor_velocity.is_finite()
+        && t.current_command.is_finite()
+        && t.angles.iter().all(|a| a.is_finite())
+        && t.velocities.iter().all(|v| v.is_finite());
     if finite {
         return Ok(());
     }
@@ -183,8 +185,8 @@ fn diverged(r: &sim::Record, k: usize, first: usize, what: &str) -> Result<()> {
         "{what}: the simulation diverged at sample {} (t = {:.6} s): the state is no longer finite. \
          Likely causes: an input amplitude far beyond the drive's range, or a plant too stiff or \
          too fast for the sample period (check the input, the stiffness and the current loop)",
-        first + k,
-        r.time[k]
+        sample.index,
+        sample.time
     )
 }
 
@@ -412,15 +414,14 @@ pub fn execute_streaming(
                 }
             }
         }
-        if n > 0 {
-            let ext = external_sum(&record, &run_cfg.chain, len);
+        if let (true, Some(ext)) = (n > 0, data.channel("external_torque", &Source::Truth)) {
             refs.push(Channel {
                 quantity: "external_torque".into(),
                 source: Source::TruthFiltered,
                 unit: "N·m",
                 values: observer_chain
                     .reference_filter(q, Quantity::ExternalTorque)
-                    .filter(&ext),
+                    .filter(&ext.values),
             });
         }
         data.channels.extend(refs);
@@ -443,8 +444,9 @@ pub fn execute_streaming(
     })
 }
 
-/// The samples [`execute_bounded`] simulates at a time.
-const CHUNK: usize = 4096;
+/// The samples [`execute_bounded`] simulates past an estimate that is not finite, to
+/// report a plant that diverges soon after as the cause.
+const LOOKAHEAD: usize = 1 << 16;
 
 /// [`execute`] for the commands that keep no series (`check`, `sweep`, `run` without a
 /// recording, a CSV or an export): the main run is simulated, estimated and judged
@@ -467,7 +469,6 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         return Ok(outcome);
     }
     let run_cfg = &plan.run;
-    let dt = run_cfg.timing.sample_period;
     let n = run_cfg.chain.len();
     let Identification {
         actuator,
@@ -490,25 +491,17 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             .map(|s| (s.quantity.clone(), s.method.clone()))
             .collect();
 
-        // The truth's channels (their names from an empty record) and the lagged truths.
-        let mut names = Vec::new();
-        truth_channels_in(
-            &sim::Record::with_capacity(n, 0, dt),
-            &run_cfg.chain,
-            0..0,
-            &mut names,
-        );
-        let truths: Vec<String> = names.into_iter().map(|c| c.quantity).collect();
+        // The truth's channels, a row per sample, and the lagged truths.
+        let truth_of = TruthRow::new(&run_cfg.chain);
+        let truths: Vec<String> = truth_of.names().into_iter().map(|(q, _)| q).collect();
         let truth_index = |q: &str| truths.iter().position(|t| t == q);
         let q = bank.q.clone();
-        let mut lagged: Vec<(String, usize, LowPassCascade)> = Vec::new();
+        // (name, truth index, how many differentiator low-passes after Q).
+        let mut lagged: Vec<(String, usize, usize)> = Vec::new();
         if let Some(t) = truth_index("reflected_torque") {
-            lagged.push((
-                "reflected_torque".into(),
-                t,
-                LowPassCascade::new(vec![q.clone()]),
-            ));
+            lagged.push(("reflected_torque".into(), t, 0));
         }
+        let mut stage = None;
         if let (true, Some(params), Differentiator::Filtered { .. }) = (
             setup.estimators.has(Method::Paper),
             chain.params.as_ref(),
@@ -525,7 +518,7 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
                     (format!("mass{i}.deflection_rate"), Quantity::Velocity(i)),
                 ] {
                     if let Some(t) = truth_index(&name) {
-                        lagged.push((name, t, observer_chain.reference_filter(&q, qty)));
+                        lagged.push((name, t, observer_chain.reference_order(qty)));
                     }
                 }
             }
@@ -533,10 +526,14 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
                 lagged.push((
                     "external_torque".into(),
                     t,
-                    observer_chain.reference_filter(&q, Quantity::ExternalTorque),
+                    observer_chain.reference_order(Quantity::ExternalTorque),
                 ));
             }
+            stage = Some(observer_chain.reference_stage());
         }
+        let orders: Vec<usize> = lagged.iter().map(|l| l.2).collect();
+        let mut lagged_bank = LowPassBank::new(&q, stage.as_ref().unwrap_or(&q), &orders);
+        let mut lagged_in = vec![0.0; lagged.len()];
         let lagged_names: Vec<String> = lagged.iter().map(|l| l.0.clone()).collect();
         let filtered_for = FILTERED_LABELS.map(str::to_owned).to_vec();
         let stream = metrics::SignalStream::new(
@@ -561,64 +558,54 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         let mut s = sim::Simulator::new((**run_cfg).clone())
             .with_context(|| format!("{what}: the simulator refused the configuration"))?;
         let total = plan.run_samples;
-        let mut previous: Option<(f64, Vec<f64>)> = None;
+        // The truth of the sample before (its time and row): estimates at t_{k-1} pair
+        // with it.
         let mut truth_row = vec![0.0; truths.len()];
+        let mut previous_row = vec![0.0; truths.len()];
+        let mut previous_time = f64::NAN;
         let mut lagged_row = vec![0.0; lagged.len()];
         let mut extra = vec![0.0; plan.sensor_map.len()];
-        let mut done = 0;
-        // One record for every chunk: allocating one per chunk faults its pages in anew.
-        let mut record = sim::Record::with_capacity(n, CHUNK.min(total), dt);
-        while done < total {
-            progress(what, done as f64 / total as f64);
-            let len = CHUNK.min(total - done);
-            record.clear();
-            for k in 0..len {
-                record.push(s.step());
-                diverged(&record, k, done, what)?;
+        let every = (total / 100).max(1);
+        for k in 0..total {
+            if k % every == 0 {
+                progress(what, k as f64 / total as f64);
             }
-            let mut channels = Vec::new();
-            truth_channels_in(&record, &run_cfg.chain, 0..len, &mut channels);
-            for k in 0..len {
-                let sample = MeasuredSample {
-                    current: record.measured.current[k],
-                    angle: record.measured.angle[k],
-                    velocity: record.measured.velocity[k],
-                };
-                for (x, &j) in extra.iter_mut().zip(&plan.sensor_map) {
-                    *x = record.measured.extra[j][k];
-                }
-                if let Some(row) = bank.step(&sample, &extra) {
-                    let time = if k > 0 {
-                        for (t, c) in truth_row.iter_mut().zip(&channels) {
-                            *t = c.values[k - 1];
-                        }
-                        record.time[k - 1]
-                    } else {
-                        let (time, row) = previous.as_ref().context("main run: no first sample")?;
-                        truth_row.copy_from_slice(row);
-                        *time
-                    };
-                    let index = done + k - 1;
-                    if let Some(j) = row.iter().position(|v| !v.is_finite()) {
-                        let slot = &bank.slots()[j];
-                        return Err(estimation::not_finite(
-                            &slot.method,
-                            &slot.quantity,
-                            index,
-                            time,
-                        ));
-                    }
-                    for ((_, t, filter), out) in lagged.iter_mut().zip(lagged_row.iter_mut()) {
-                        *out = filter.step(truth_row[*t]);
-                    }
-                    stream.push(time, row, &truth_row, &lagged_row);
-                }
+            let sample = s.step();
+            diverged(sample, what)?;
+            let measured = MeasuredSample {
+                current: sample.measured.current,
+                angle: sample.measured.angle,
+                velocity: sample.measured.velocity,
+            };
+            for (x, &j) in extra.iter_mut().zip(&plan.sensor_map) {
+                *x = sample.extra[j];
             }
-            previous = Some((
-                record.time[len - 1],
-                channels.iter().map(|c| c.values[len - 1]).collect(),
-            ));
-            done += len;
+            let time = sample.time;
+            truth_of.fill(&sample.truth, &mut truth_row);
+            if let Some(row) = bank.step(&measured, &extra) {
+                anyhow::ensure!(k > 0, "main run: an estimate before the first sample");
+                if let Some(j) = row.iter().position(|v| !v.is_finite()) {
+                    // A plant that diverges soon after is the cause (the batch path,
+                    // which simulates first, reports it): look ahead for it.
+                    for _ in k + 1..total.min(k + LOOKAHEAD) {
+                        diverged(s.step(), what)?;
+                    }
+                    let slot = &bank.slots()[j];
+                    return Err(estimation::not_finite(
+                        &slot.method,
+                        &slot.quantity,
+                        k - 1,
+                        previous_time,
+                    ));
+                }
+                for ((_, t, _), x) in lagged.iter().zip(lagged_in.iter_mut()) {
+                    *x = previous_row[*t];
+                }
+                lagged_bank.step(&lagged_in, &mut lagged_row);
+                stream.push(previous_time, row, &previous_row, &lagged_row);
+            }
+            std::mem::swap(&mut truth_row, &mut previous_row);
+            previous_time = time;
         }
 
         progress(what, 1.0);
@@ -904,138 +891,6 @@ impl PlantTruth<'_> {
                     .map(|r| truth_of_regressor(r, self.actuator, self.nominal))
             }
         }
-    }
-}
-
-/// The external torques' sum referred to the motor side, `Σ τ_i / G_i` (their plain sum
-/// without gears): what the estimators' single external torque is.
-fn external_sum(r: &sim::Record, chain: &sim::Chain, len: usize) -> Vec<f64> {
-    let g = chain.cumulative_ratios();
-    (0..len)
-        .map(|k| {
-            r.truth
-                .external_torques
-                .iter()
-                .zip(&g)
-                .map(|(e, gi)| e[k] / gi)
-                .sum()
-        })
-        .collect()
-}
-
-/// The truth of a run: motor, masses (absolute and relative to the motor), link twists,
-/// the centroid's deflection, the reflected and the external torque. With gears every
-/// mass quantity is referred to the motor side as the estimators' are (`θ'_i = G_i θ_i`,
-/// torques `/G_i`; the simulator reports each body's own).
-fn truth_channels_in(
-    r: &sim::Record,
-    chain: &sim::Chain,
-    range: std::ops::Range<usize>,
-    out: &mut Vec<Channel>,
-) {
-    let g = chain.cumulative_ratios();
-    let referred = chain.referred();
-    let inertias = &referred.inertias;
-    let angle = |i: usize, k: usize| g[i] * r.truth.angles[i][k];
-    let velocity = |i: usize, k: usize| g[i] * r.truth.velocities[i][k];
-    let ch = |quantity: &str, unit: &'static str, values: Vec<f64>| Channel {
-        quantity: quantity.into(),
-        source: Source::Truth,
-        unit,
-        values,
-    };
-    let t = &r.truth;
-    out.push(ch(
-        "motor.angle",
-        "rad",
-        t.motor_angle[range.clone()].to_vec(),
-    ));
-    out.push(ch(
-        "motor.velocity",
-        "rad/s",
-        t.motor_velocity[range.clone()].to_vec(),
-    ));
-    out.push(ch("motor.current", "A", t.current[range.clone()].to_vec()));
-    let n = r.masses();
-    for i in 0..n {
-        out.push(ch(
-            &format!("mass{}.angle", i + 1),
-            "rad",
-            range.clone().map(|k| angle(i, k)).collect(),
-        ));
-        out.push(ch(
-            &format!("mass{}.velocity", i + 1),
-            "rad/s",
-            range.clone().map(|k| velocity(i, k)).collect(),
-        ));
-        out.push(ch(
-            &format!("mass{}.deflection", i + 1),
-            "rad",
-            range
-                .clone()
-                .map(|k| t.motor_angle[k] - angle(i, k))
-                .collect(),
-        ));
-        out.push(ch(
-            &format!("mass{}.deflection_rate", i + 1),
-            "rad/s",
-            range
-                .clone()
-                .map(|k| t.motor_velocity[k] - velocity(i, k))
-                .collect(),
-        ));
-        out.push(ch(
-            &format!("link{}.twist", i + 1),
-            "rad",
-            range
-                .clone()
-                .map(|k| {
-                    let previous = if i == 0 {
-                        t.motor_angle[k]
-                    } else {
-                        angle(i - 1, k)
-                    };
-                    previous - angle(i, k)
-                })
-                .collect(),
-        ));
-        // The spring's torque, referred to the motor (the simulator's is the physical one).
-        out.push(ch(
-            &format!("link{}.torque", i + 1),
-            "N·m",
-            t.link_torques[i][range.clone()]
-                .iter()
-                .map(|x| x / g[i])
-                .collect(),
-        ));
-    }
-    // The torque the motor feels (the simulator's is already link 1's over its ratio).
-    out.push(ch(
-        "reflected_torque",
-        "N·m",
-        t.reflected_torque[range.clone()].to_vec(),
-    ));
-    if n > 0 {
-        let total: f64 = inertias.iter().sum();
-        let centroid: Vec<f64> = range
-            .clone()
-            .map(|k| (0..n).map(|i| inertias[i] * angle(i, k)).sum::<f64>() / total)
-            .collect();
-        out.push(ch(
-            "centroid.deflection",
-            "rad",
-            range
-                .clone()
-                .zip(&centroid)
-                .map(|(k, c)| t.motor_angle[k] - c)
-                .collect(),
-        ));
-        out.push(ch("centroid.angle", "rad", centroid));
-        out.push(ch(
-            "external_torque",
-            "N·m",
-            external_sum(r, chain, range.end)[range.clone()].to_vec(),
-        ));
     }
 }
 

@@ -302,6 +302,99 @@ impl LowPassCascade {
     }
 }
 
+/// Many signals stepped together, each through the same first low-pass and then its
+/// own number of one repeated low-pass: signal `c` sees `first · rest^{orders[c]}`, what
+/// [`LowPassCascade`] `[first, rest × orders[c]]` gives it, bit for bit (each stage is
+/// [`LowPass::step`]'s arithmetic). The lagged truths of a chain of `n` masses are `3n`
+/// such cascades of up to `2n` stages; a cascade steps its stages one after the other,
+/// each waiting for the one before, while this steps stage `j` of every signal at once
+/// (independent, so they pipeline and vectorise). O(Σ orders) per sample, no
+/// allocation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LowPassBank {
+    /// `(a, b0, b1, gain)` of the first stage and of the repeated one.
+    first: (f64, f64, f64, f64),
+    rest: (f64, f64, f64, f64),
+    /// The signals by decreasing order (`sorted[r]` = the signal at rank `r`).
+    sorted: Vec<usize>,
+    /// `active[j]`: how many signals have a stage `j` (the first `active[j]` ranks).
+    active: Vec<usize>,
+    /// Each stage's output and last input, by stage, then rank.
+    y: Vec<f64>,
+    x_prev: Vec<f64>,
+    /// Each rank's value as it goes through the stages of a sample.
+    work: Vec<f64>,
+    primed: bool,
+}
+
+impl LowPassBank {
+    /// The signals `orders.len()`, signal `c` through `first` then `orders[c]` times
+    /// `rest` (both from their coefficients; their state is not used).
+    pub fn new(first: &LowPass, rest: &LowPass, orders: &[usize]) -> Self {
+        let coefficients = |p: &LowPass| (p.a, p.b0, p.b1, p.gain);
+        let mut sorted: Vec<usize> = (0..orders.len()).collect();
+        sorted.sort_by_key(|&c| std::cmp::Reverse(orders[c]));
+        let stages = orders.iter().max().map_or(0, |m| m + 1);
+        let active: Vec<usize> = (0..stages)
+            .map(|j| orders.iter().filter(|&&o| o + 1 > j).count())
+            .collect();
+        Self {
+            first: coefficients(first),
+            rest: coefficients(rest),
+            sorted,
+            y: vec![0.0; active.iter().sum()],
+            x_prev: vec![0.0; active.iter().sum()],
+            active,
+            work: vec![0.0; orders.len()],
+            primed: false,
+        }
+    }
+
+    /// Number of signals.
+    pub fn len(&self) -> usize {
+        self.work.len()
+    }
+
+    /// True without signals.
+    pub fn is_empty(&self) -> bool {
+        self.work.is_empty()
+    }
+
+    /// One sample of every signal: `inputs[c]` in, `outputs[c]` out (both as long as
+    /// the orders).
+    pub fn step(&mut self, inputs: &[f64], outputs: &mut [f64]) {
+        for (w, &c) in self.work.iter_mut().zip(&self.sorted) {
+            *w = inputs[c];
+        }
+        let mut offset = 0;
+        for (j, &m) in self.active.iter().enumerate() {
+            let (a, b0, b1, gain) = if j == 0 { self.first } else { self.rest };
+            let y = &mut self.y[offset..offset + m];
+            let x_prev = &mut self.x_prev[offset..offset + m];
+            let work = &mut self.work[..m];
+            if self.primed {
+                for ((y, x_prev), w) in y.iter_mut().zip(x_prev.iter_mut()).zip(work.iter_mut()) {
+                    let x = *w;
+                    *y = a * *y + gain * (b0 * x + b1 * *x_prev);
+                    *x_prev = x;
+                    *w = *y;
+                }
+            } else {
+                for ((y, x_prev), w) in y.iter_mut().zip(x_prev.iter_mut()).zip(work.iter_mut()) {
+                    *x_prev = *w;
+                    *y = gain * *w;
+                    *w = *y;
+                }
+            }
+            offset += m;
+        }
+        self.primed = true;
+        for (w, &c) in self.work.iter().zip(&self.sorted) {
+            outputs[c] = *w;
+        }
+    }
+}
+
 /// How the flexible-motion observers differentiate an estimated angle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Differentiator {
@@ -467,6 +560,41 @@ impl SavitzkyGolay {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The bank gives each signal what its own cascade gives, bit for bit, orders 0 to
+    /// 7 in any order, from a start that is not zero.
+    #[test]
+    fn the_bank_is_its_cascades() {
+        let dt = 1e-4;
+        let q = LowPass::new(300.0, dt).unwrap();
+        let p = LowPass::with_gain(2000.0, 1.5, dt).unwrap();
+        let orders = [3, 0, 7, 1, 3, 5];
+        let mut bank = LowPassBank::new(&q, &p, &orders);
+        let mut cascades: Vec<LowPassCascade> = orders
+            .iter()
+            .map(|&o| {
+                let mut stages = vec![q.clone()];
+                stages.extend(std::iter::repeat_n(p.clone(), o));
+                LowPassCascade::new(stages)
+            })
+            .collect();
+        let mut out = vec![0.0; orders.len()];
+        for k in 0..500 {
+            let inputs: Vec<f64> = (0..orders.len())
+                .map(|c| 1.0 + (0.01 * k as f64 * (c + 1) as f64).sin())
+                .collect();
+            bank.step(&inputs, &mut out);
+            for (c, f) in cascades.iter_mut().enumerate() {
+                assert_eq!(
+                    out[c].to_bits(),
+                    f.step(inputs[c]).to_bits(),
+                    "signal {c} at {k}"
+                );
+            }
+        }
+        assert_eq!(bank.len(), 6);
+        assert!(LowPassBank::new(&q, &p, &[]).is_empty());
+    }
 
     #[test]
     fn the_savitzky_golay_window_for_a_cutoff_passes_about_half_power_there() {

@@ -272,22 +272,37 @@ impl FlexibleMotionObserver {
     }
 
     /// The low-pass an output carries relative to the truth (module docs), given
-    /// the observers' `Q`: pass the truth through it to compare like with like.
+    /// the observers' `Q`: pass the truth through it to compare like with like. It is
+    /// `Q` then [`reference_order`](Self::reference_order) times
+    /// [`reference_stage`](Self::reference_stage) (a [`crate::filters::LowPassBank`]
+    /// steps many of them at once).
     pub fn reference_filter(&self, q: &LowPass, quantity: Quantity) -> LowPassCascade {
-        let n = self.params.len();
-        let order = match quantity {
-            Quantity::Angle(i) | Quantity::LinkTorque(i) => 2 * (i.max(1) - 1),
-            Quantity::Velocity(i) => 2 * (i.max(1) - 1) + 1,
-            Quantity::Acceleration(i) => 2 * i.max(1),
-            Quantity::ExternalTorque => 2 * n,
-        };
-        let p = LowPass::new(self.differentiator_bandwidth, self.sample_period)
-            .expect("validated at construction");
         let mut q = q.clone();
         q.reset();
         let mut stages = vec![q];
-        stages.extend(std::iter::repeat_n(p, order));
+        stages.extend(std::iter::repeat_n(
+            self.reference_stage(),
+            self.reference_order(quantity),
+        ));
         LowPassCascade::new(stages)
+    }
+
+    /// How many differentiator low-passes `P` an output carries after `Q` (module docs):
+    /// `2(i-1)` for mass `i`'s angle and link torque, one more for its velocity, `2i`
+    /// for its acceleration, `2n` for the external torque.
+    pub fn reference_order(&self, quantity: Quantity) -> usize {
+        match quantity {
+            Quantity::Angle(i) | Quantity::LinkTorque(i) => 2 * (i.max(1) - 1),
+            Quantity::Velocity(i) => 2 * (i.max(1) - 1) + 1,
+            Quantity::Acceleration(i) => 2 * i.max(1),
+            Quantity::ExternalTorque => 2 * self.params.len(),
+        }
+    }
+
+    /// The differentiator's low-pass `P = g_d/(s+g_d)`, at rest.
+    pub fn reference_stage(&self) -> LowPass {
+        LowPass::new(self.differentiator_bandwidth, self.sample_period)
+            .expect("validated at construction")
     }
 }
 

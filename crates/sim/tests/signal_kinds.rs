@@ -137,6 +137,56 @@ fn sine_has_its_amplitude_frequency_and_phase() {
     }
 }
 
+/// The generator turns each sine's phasor sample by sample instead of calling `sin`
+/// (afresh every 1024 samples): it stays within rounding of `a sin(ω t_k + φ)`
+/// evaluated directly, slow or near Nyquist, over a long run and far from `t = 0`, and
+/// a sum of sines adds its lines the same way. Measured: 0.43 of the allowance below;
+/// the plain rotation by `(sin ω dt, cos ω dt)`, whose phasor drifts in length by an ulp
+/// a turn, measured 5.0 (slow sine).
+#[test]
+fn sines_by_turning_stay_within_rounding_of_sin() {
+    let dt = 1e-4;
+    let direct = |s: &Sine, k: usize| s.amplitude * (s.frequency * (k as f64 * dt) + s.phase).sin();
+    let sines = [
+        Sine {
+            amplitude: 0.3,
+            frequency: 2.0,
+            phase: 0.0,
+        },
+        Sine {
+            amplitude: 1.5,
+            frequency: 1234.5,
+            phase: -0.7,
+        },
+        Sine {
+            amplitude: 2.0,
+            frequency: 0.999 * PI / dt,
+            phase: 1.1,
+        },
+    ];
+    // The direct evaluation rounds its argument `ω t + φ` (an ulp of a large angle is
+    // far more than an ulp of the sine): the difference is judged beside that.
+    let slack = |s: &Sine, k: usize| {
+        s.amplitude * (1e-14 + 4.0 * f64::EPSILON * (s.frequency * k as f64 * dt).abs())
+    };
+    let mut worst = 0.0f64;
+    for s in &sines {
+        let x = run(&Signal::Sine(*s), dt, 300_000);
+        let mut w = 0.0f64;
+        for (k, v) in x.iter().enumerate() {
+            w = w.max((v - direct(s, k)).abs() / slack(s, k));
+        }
+        worst = worst.max(w);
+    }
+    let sum = run(&Signal::SumOfSines(sines.to_vec()), dt, 50_000);
+    for (k, v) in sum.iter().enumerate() {
+        let d: f64 = sines.iter().map(|s| direct(s, k)).sum();
+        let bound: f64 = sines.iter().map(|s| slack(s, k)).sum();
+        worst = worst.max((v - d).abs() / bound);
+    }
+    assert!(worst < 0.8, "worst difference {worst:e} of the allowance");
+}
+
 #[test]
 fn sum_of_sines_has_each_line() {
     let (dt, n) = (1e-3, 5000);

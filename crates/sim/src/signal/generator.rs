@@ -83,7 +83,7 @@ enum Node {
         amplitude: f64,
     },
     /// `Σ a sin(ω t + φ)`.
-    Sines(Vec<Sine>),
+    Sines(Vec<Rotor>),
     Chirp {
         amplitude: f64,
         w0: f64,
@@ -155,10 +155,7 @@ impl Node {
                     0.0
                 }
             }
-            Node::Sines(sines) => sines
-                .iter()
-                .map(|s| s.amplitude * (s.frequency * t + s.phase).sin())
-                .sum(),
+            Node::Sines(sines) => sines.iter_mut().map(|s| s.next(t, dt)).sum(),
             Node::Chirp {
                 amplitude,
                 w0,
@@ -212,6 +209,7 @@ impl Node {
     fn reset(&mut self) {
         match self {
             Node::Samples { cursor, .. } => *cursor = 0,
+            Node::Sines(sines) => sines.iter_mut().for_each(Rotor::reset),
             Node::Shaped(shaped) => shaped.reset(),
             Node::Sum(nodes) => nodes.iter_mut().for_each(Node::reset),
             Node::Scaled { inner, .. }
@@ -220,10 +218,73 @@ impl Node {
             Node::Constant(_)
             | Node::Step { .. }
             | Node::Pulse { .. }
-            | Node::Sines(_)
             | Node::Chirp { .. }
             | Node::Noise(_) => {}
         }
+    }
+}
+
+/// One sine `a sin(ω t + φ)` evaluated sample after sample by turning its phasor
+/// `(sin, cos)` by the sample's angle `ω dt` (four multiplies and adds instead of a
+/// `sin`), from a fresh `sin_cos` every [`Rotor::RESYNC`] samples and whenever the times
+/// do not come one sample period apart (a delay, a reset). The turn is applied as a
+/// correction, `s' = s + (c sin ω dt - s v)`, `c' = c - (s sin ω dt + c v)` with the
+/// versine `v = 1 - cos ω dt = 2 sin²(ω dt / 2)`: the turn's own rounding then hardly
+/// changes the phasor's length, and what is left is each sample's rounding to `f64`
+/// (`tests/signal_kinds.rs`: within `10⁻¹⁴` of the amplitude of the direct `sin`,
+/// beside the rounding of its argument).
+#[derive(Debug, Clone)]
+struct Rotor {
+    sine: Sine,
+    /// `(sin ω dt, 1 - cos ω dt)`.
+    turn: (f64, f64),
+    /// `(sin, cos)` of the phase at `next_t`.
+    phasor: (f64, f64),
+    /// The time the phasor is at, s.
+    next_t: f64,
+    /// Turns left before the next fresh `sin_cos` (0: evaluate afresh).
+    left: u32,
+}
+
+impl Rotor {
+    /// Turns between two fresh evaluations.
+    const RESYNC: u32 = 1024;
+
+    fn new(sine: Sine, dt: f64) -> Self {
+        Self {
+            turn: {
+                let half = 0.5 * sine.frequency * dt;
+                ((2.0 * half).sin(), 2.0 * half.sin().powi(2))
+            },
+            sine,
+            phasor: (0.0, 1.0),
+            next_t: f64::NAN,
+            left: 0,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.left = 0;
+    }
+
+    #[inline]
+    fn next(&mut self, t: f64, dt: f64) -> f64 {
+        let Sine {
+            amplitude,
+            frequency,
+            phase,
+        } = self.sine;
+        let (s, c) = if self.left > 0 && (t - self.next_t).abs() <= INSTANT_TOLERANCE * dt {
+            self.left -= 1;
+            self.phasor
+        } else {
+            self.left = Self::RESYNC;
+            (frequency * t + phase).sin_cos()
+        };
+        let (ts, v) = self.turn;
+        self.phasor = (s + (c * ts - s * v), c - (s * ts + c * v));
+        self.next_t = t + dt;
+        amplitude * s
     }
 }
 
@@ -421,12 +482,12 @@ fn build(signal: &Signal, parent: &str, dt: f64) -> Result<Node, SignalError> {
                 amplitude: finite(p, "amplitude", amplitude)?,
             }
         }
-        Signal::Sine(s) => Node::Sines(vec![sine(p, s)?]),
+        Signal::Sine(s) => Node::Sines(vec![Rotor::new(sine(p, s)?, dt)]),
         Signal::SumOfSines(sines) => Node::Sines(
             sines
                 .iter()
                 .enumerate()
-                .map(|(i, s)| sine(&format!("{p}[{i}]"), s))
+                .map(|(i, s)| Ok(Rotor::new(sine(&format!("{p}[{i}]"), s)?, dt)))
                 .collect::<Result<_, _>>()?,
         ),
         Signal::Multisine {
@@ -478,7 +539,7 @@ fn build(signal: &Signal, parent: &str, dt: f64) -> Result<Node, SignalError> {
                     phase: phi + PI / 2.0,
                 });
             }
-            Node::Sines(sines)
+            Node::Sines(sines.into_iter().map(|s| Rotor::new(s, dt)).collect())
         }
         &Signal::Chirp {
             amplitude,
