@@ -8,92 +8,86 @@
 //! measures).
 //!
 //! `cargo bench --profile dev -p flexsense --bench run`; criterion's throughput line
-//! reads "elem/s" = control samples per second (its inverse is the cost per sample).
+//! reads "elem/s" = control samples per second (its inverse is the cost per sample,
+//! the run's setup included). `run_bounded_setup` times the same runs 0.01 s long
+//! (100 samples): the setup (the plant's and the estimators' matrices, O(n³) once),
+//! so that the cost per sample of a long run is `(run − setup) / 9 900`.
 
 // `criterion_group!` generates an undocumented public function.
 #![allow(missing_docs)]
 
-use std::path::Path;
+#[path = "../tests/common/long_chain.rs"]
+mod long_chain;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use flexsense::scenario;
 use flexsense::simulated;
 
-/// The bench scenario with `n` masses and the given methods.
-fn plan(n: usize, methods: &str) -> scenario::convert::Plan {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/sweep_small.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let list = |v: &str| vec![v; n].join(", ");
+/// The bench scenario with `n` masses and the given methods, 1 s long, or 0.01 s when
+/// `setup_only`.
+fn plan(n: usize, methods: &str, setup_only: bool) -> scenario::convert::Plan {
+    let (path, text) = long_chain::sweep_small_with_masses(n);
     let text = text
-        .replace(
-            "inertias_kgm2 = [5.1529e-4, 5.1529e-4, 6.1927e-4]",
-            &format!("inertias_kgm2 = [{}]", list("5.1529e-4")),
-        )
-        .replace(
-            "inertias_kgm2 = [5.2508e-4, 5.0498e-4, 6.3475e-4]",
-            &format!("inertias_kgm2 = [{}]", list("5.2508e-4")),
-        )
-        .replace("mass = 3", &format!("mass = {n}"))
         .replace(
             "[plant.sensors]",
             "[plant.timing]\nsample_period_s = 1e-4\n\n[plant.sensors]",
         )
-        .replace("duration_s = 6.0", "duration_s = 1.0")
-        .replace("settle_s = 2.0", "settle_s = 0.2")
         .replace(
-            "input = { kind = \"shaped\", shaper = \"zvd\", signal = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 1.3 } }",
-            "input = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 1.3 }",
+            "duration_s = 6.0",
+            if setup_only {
+                "duration_s = 0.01"
+            } else {
+                "duration_s = 1.0"
+            },
+        )
+        .replace(
+            "settle_s = 2.0",
+            if setup_only {
+                "settle_s = 0.005"
+            } else {
+                "settle_s = 0.2"
+            },
         )
         .replace(
             "methods = [\"paper\", \"rigid\", \"kalman\"]",
             &format!("methods = {methods}"),
-        )
-        .replace("\"external_torque.rigid.nrmse\" = 0.75", "");
+        );
     let s = scenario::parse(&path, text.into_bytes()).expect("bench scenario");
     scenario::convert::plan(&s, None).expect("bench plan")
 }
 
 fn bench(c: &mut Criterion) {
-    let mut g = c.benchmark_group("run_bounded");
-    g.sample_size(10);
-    for (n, methods, label) in [
-        (
-            3,
-            "[\"paper\", \"rigid\", \"kalman\"]",
-            "paper_rigid_kalman",
-        ),
-        (3, "[\"paper\", \"rigid\"]", "paper_rigid"),
-        (
-            10,
-            "[\"paper\", \"rigid\", \"kalman\"]",
-            "paper_rigid_kalman",
-        ),
-        (
-            30,
-            "[\"paper\", \"rigid\", \"kalman\"]",
-            "paper_rigid_kalman",
-        ),
-        (10, "[\"paper\", \"rigid\"]", "paper_rigid"),
-        (30, "[\"paper\", \"rigid\"]", "paper_rigid"),
-        (
-            100,
-            "[\"paper\", \"rigid\", \"kalman\"]",
-            "paper_rigid_kalman",
-        ),
-        (100, "[\"paper\", \"rigid\"]", "paper_rigid"),
-    ] {
-        let p = plan(n, methods);
-        let samples = simulated::recorded_samples(&p) as u64;
-        g.throughput(Throughput::Elements(samples));
-        g.bench_with_input(BenchmarkId::new(label, n), &p, |b, p| {
-            b.iter(|| {
-                let o = simulated::execute_bounded(p, &mut |_, _| {}).expect("run");
-                assert!(!o.kept && !o.signals.is_empty());
-                o
-            })
-        });
+    let with_kalman = "[\"paper\", \"rigid\", \"kalman\"]";
+    let without = "[\"paper\", \"rigid\"]";
+    let cases = [
+        (3, with_kalman, "paper_rigid_kalman"),
+        (3, without, "paper_rigid"),
+        (10, with_kalman, "paper_rigid_kalman"),
+        (10, without, "paper_rigid"),
+        (30, with_kalman, "paper_rigid_kalman"),
+        (30, without, "paper_rigid"),
+        (100, with_kalman, "paper_rigid_kalman"),
+        (100, without, "paper_rigid"),
+        (300, with_kalman, "paper_rigid_kalman"),
+        (300, without, "paper_rigid"),
+    ];
+    for (group, setup_only) in [("run_bounded", false), ("run_bounded_setup", true)] {
+        let mut g = c.benchmark_group(group);
+        g.sample_size(10);
+        for (n, methods, label) in cases {
+            let p = plan(n, methods, setup_only);
+            let samples = simulated::recorded_samples(&p) as u64;
+            g.throughput(Throughput::Elements(samples));
+            g.bench_with_input(BenchmarkId::new(label, n), &p, |b, p| {
+                b.iter(|| {
+                    let o = simulated::execute_bounded(p, &mut |_, _| {}).expect("run");
+                    assert!(!o.kept && !o.signals.is_empty());
+                    o
+                })
+            });
+        }
+        g.finish();
     }
-    g.finish();
 }
 
 criterion_group!(benches, bench);

@@ -393,25 +393,16 @@ pub fn execute_streaming(
         FlexibleMotionObserver::new(params.clone(), est.differentiator, setup.sample_period)
     {
         let mut refs = Vec::new();
-        for i in 1..=n {
-            for (what, qty, unit) in [
-                ("deflection", Quantity::Angle(i), "rad"),
-                ("twist", Quantity::Angle(i), "rad"),
-                ("deflection_rate", Quantity::Velocity(i), "rad/s"),
-            ] {
-                let name = if what == "twist" {
-                    format!("link{i}.twist")
-                } else {
-                    format!("mass{i}.{what}")
-                };
-                if let Some(t) = data.channel(&name, &Source::Truth) {
-                    refs.push(Channel {
-                        quantity: name,
-                        source: Source::TruthFiltered,
-                        unit,
-                        values: observer_chain.reference_filter(q, qty).filter(&t.values),
-                    });
-                }
+        let (per_mass, note) = lagged_mass_truths(n, &observer_chain);
+        warnings.extend(note);
+        for (name, qty, unit) in per_mass {
+            if let Some(t) = data.channel(&name, &Source::Truth) {
+                refs.push(Channel {
+                    quantity: name,
+                    source: Source::TruthFiltered,
+                    unit,
+                    values: observer_chain.reference_filter(q, qty).filter(&t.values),
+                });
             }
         }
         if let (true, Some(ext)) = (n > 0, data.channel("external_torque", &Source::Truth)) {
@@ -442,6 +433,49 @@ pub fn execute_streaming(
         samples: len,
         kept: true,
     })
+}
+
+/// The most differentiator low-passes a mass's lagged truth (its truth through the lag
+/// its paper estimate carries, for the NRMSE vs Q[.]) may pass: past it (the masses
+/// past 32) none is computed, and a warning says so.
+pub const LAGGED_ORDER_MAX: usize = 64;
+
+/// The per-mass lagged truths of the paper's chain observer (each mass's deflection,
+/// twist and deflection rate through the lag its estimate carries, for the NRMSE vs
+/// Q[.]): `(quantity, observer quantity, unit)`, those whose lag has at most
+/// [`LAGGED_ORDER_MAX`] stages (the masses up to 32), and a note naming what is left
+/// out. Mass `i`'s lag has about `2i` stages, so all of them would cost O(n²) per
+/// sample; with the cap the lagged truths cost O(n) (the external torque's, `2n`
+/// stages, is always kept).
+fn lagged_mass_truths(
+    n: usize,
+    observer_chain: &FlexibleMotionObserver,
+) -> (Vec<(String, Quantity, &'static str)>, Option<String>) {
+    let mut kept = Vec::new();
+    let mut first_left = None;
+    for i in 1..=n {
+        for (name, qty, unit) in [
+            (format!("mass{i}.deflection"), Quantity::Angle(i), "rad"),
+            (format!("link{i}.twist"), Quantity::Angle(i), "rad"),
+            (
+                format!("mass{i}.deflection_rate"),
+                Quantity::Velocity(i),
+                "rad/s",
+            ),
+        ] {
+            if observer_chain.reference_order(qty) <= LAGGED_ORDER_MAX {
+                kept.push((name, qty, unit));
+            } else {
+                first_left.get_or_insert(name);
+            }
+        }
+    }
+    let note = first_left.map(|name| {
+        format!(
+            "NRMSE vs Q[.]: not computed from {name} on (its lag would pass more than {LAGGED_ORDER_MAX} differentiator low-passes; the mass quantities' lagged truths are kept to O(n) per sample)"
+        )
+    });
+    (kept, note)
 }
 
 /// The samples [`execute_bounded`] simulates past an estimate that is not finite, to
@@ -483,6 +517,7 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     // knows the final peaks, so its windows are exact and summed as they come.
     let model = &setup.model;
     let mut peaks: Option<Vec<Option<f64>>> = None;
+    let mut lagged_note = None;
     let (bank, estimates, signals, impulse_notes, filtered_for) = loop {
         let mut bank = crate::online::OnlineEstimators::new(setup, &actuator.report, &chain)?;
         let estimates: Vec<(String, String)> = bank
@@ -511,15 +546,11 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             setup.estimators.differentiator,
             setup.sample_period,
         ) {
-            for i in 1..=n {
-                for (name, qty) in [
-                    (format!("mass{i}.deflection"), Quantity::Angle(i)),
-                    (format!("link{i}.twist"), Quantity::Angle(i)),
-                    (format!("mass{i}.deflection_rate"), Quantity::Velocity(i)),
-                ] {
-                    if let Some(t) = truth_index(&name) {
-                        lagged.push((name, t, observer_chain.reference_order(qty)));
-                    }
+            let (per_mass, note) = lagged_mass_truths(n, &observer_chain);
+            lagged_note = note;
+            for (name, qty, _) in per_mass {
+                if let Some(t) = truth_index(&name) {
+                    lagged.push((name, t, observer_chain.reference_order(qty)));
                 }
             }
             if let (true, Some(t)) = (n > 0, truth_index("external_torque")) {
@@ -625,6 +656,7 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
     }
     warnings.extend(chain.warnings.iter().cloned());
     warnings.extend(bank.warnings.iter().cloned());
+    warnings.extend(lagged_note);
     warnings.extend(impulse_notes);
     let identified = Identified {
         actuator,

@@ -4,6 +4,9 @@
 
 use std::path::Path;
 
+#[path = "common/long_chain.rs"]
+mod long_chain;
+
 use flexsense::metrics::SignalResult;
 use flexsense::scenario;
 use flexsense::simulated::{self, Outcome};
@@ -246,4 +249,44 @@ fn impacts_that_outgrow_the_one_pass_windows_are_judged_on_a_second_pass() {
     };
     assert_eq!(impacts(&batch), Some(31), "every pulse is an impact");
     assert_eq!(impacts(&bounded), impacts(&batch));
+}
+
+/// A 40-mass chain: the lagged truths of the masses past 32 (a lag of more than 64
+/// low-passes) are left out on both paths, which say so alike; the external torque's
+/// (80 low-passes) is kept.
+#[test]
+fn a_long_chains_lagged_truths_stop_at_64_low_passes_on_both_paths() {
+    let (path, text) = long_chain::sweep_small_with_masses(40);
+    let text = text
+        .replace("duration_s = 6.0", "duration_s = 0.3")
+        .replace("settle_s = 2.0", "settle_s = 0.1");
+    let s = scenario::parse(&path, text.into_bytes()).unwrap();
+    let p = scenario::convert::plan(&s, None).unwrap();
+    let bounded = simulated::execute_bounded(&p, &mut |_, _| {}).unwrap();
+    let batch = simulated::execute(&p, &mut |_, _| {}).unwrap();
+    assert_same("40 masses", &bounded, &batch);
+    let filtered = |name: &str| {
+        bounded
+            .signals
+            .iter()
+            .find(|s| s.name == name && s.method == "paper")
+            .unwrap_or_else(|| panic!("no {name}"))
+            .nrmse_filtered
+    };
+    assert!(filtered("mass1.deflection").is_some());
+    assert!(
+        filtered("mass33.deflection").is_some(),
+        "64 low-passes: kept"
+    );
+    assert!(filtered("mass33.deflection_rate").is_none(), "65: left out");
+    assert!(filtered("mass40.deflection").is_none());
+    assert!(filtered("external_torque").is_some(), "always kept");
+    assert!(
+        bounded
+            .warnings
+            .iter()
+            .any(|w| w.contains("not computed from mass33.deflection_rate on")),
+        "{:?}",
+        bounded.warnings
+    );
 }

@@ -74,7 +74,11 @@
 //! Riccati equation once (structured doubling, quadratic convergence; a
 //! [`KalmanError::RiccatiNotConverged`] if it does not converge) and the
 //! filter is then a fixed gain: `O(N(N + m))` per sample for `N = 2n + 3` states and
-//! `m` measurement rows.
+//! `m` measurement rows, or `O(N(b + m))` when `Φ` is nearly banded (a long chain at a
+//! short sample period: its entries below `2^-60` of their row's largest are dropped
+//! when that leaves at most a quarter of them, `b` entries a row, about 17 at 60
+//! masses and 10 kHz; within rounding of the dense product, module tests). The
+//! Riccati equation itself costs `O(N³)` per doubling step, once.
 //! [`GainMode::TimeVarying`] propagates the covariance from
 //! [`KalmanTuning`]'s initial uncertainty (`O(N³)` per sample): for short
 //! records, where the start-up transient matters.
@@ -96,6 +100,9 @@
 //! first sample's angle, with no external torque.
 
 use nalgebra::{DMatrix, DVector};
+use nalgebra_sparse::CsrMatrix;
+use nalgebra_sparse::ops::Op;
+use nalgebra_sparse::ops::serial::spmm_csr_dense;
 
 use crate::actuator_identification::{ActuatorReport, Regressor};
 use crate::error::EstimatorError;
@@ -503,11 +510,46 @@ pub struct KalmanEstimator {
     /// The innovations `y - C x̂` of the last sample.
     nu: DVector<f64>,
     transition_t: DMatrix<f64>,
+    /// `Φ` without its negligible entries, when that leaves it sparse
+    /// ([`sparse_transition`]): the prediction `Φ x̂` in O(n) instead of O(n²).
+    transition_sparse: Option<CsrMatrix<f64>>,
     p0: DMatrix<f64>,
     steady_deflection_std: Vec<f64>,
     steady_torque_variance: f64,
     started: bool,
     estimate: KalmanEstimate,
+}
+
+/// An entry of `Φ` at most this fraction of its row's largest is dropped by
+/// [`sparse_transition`]: its share of `Φ x̂` lies far below the rounding of the sum
+/// (the states of a row differ by far less than `2^50` in magnitude).
+const TRANSITION_DROP: f64 = 1.0 / (1u64 << 60) as f64;
+
+/// `Φ` as a sparse matrix without the entries below [`TRANSITION_DROP`] of their row's
+/// largest, when at most a quarter of the entries are left; `None` (dense) otherwise.
+/// The transition of a long chain at a short sample period is nearly banded: mass `i`
+/// feels mass `j` over one sample through `(ω dt)^{2|i-j|}/(2|i-j|)!`, which falls
+/// below `2^-60` within a few masses at `ω dt ≈ 0.01` (10 kHz, `ω` ≈ 100 rad/s).
+fn sparse_transition(phi: &DMatrix<f64>) -> Option<CsrMatrix<f64>> {
+    let (rows, cols) = phi.shape();
+    let mut offsets = Vec::with_capacity(rows + 1);
+    let (mut indices, mut values) = (Vec::new(), Vec::new());
+    offsets.push(0);
+    for i in 0..rows {
+        let row = phi.row(i);
+        let largest = row.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (j, &v) in row.iter().enumerate() {
+            if v != 0.0 && v.abs() > TRANSITION_DROP * largest {
+                indices.push(j);
+                values.push(v);
+            }
+        }
+        offsets.push(indices.len());
+        if 4 * indices.len() > rows * cols {
+            return None;
+        }
+    }
+    CsrMatrix::try_from_csr_data(rows, cols, offsets, indices, values).ok()
 }
 
 fn invalid(name: &'static str, value: f64, requirement: &'static str) -> EstimatorError {
@@ -988,6 +1030,7 @@ impl KalmanEstimator {
             x_next: DVector::zeros(n_states),
             p: p0.clone(),
             p_tmp: DMatrix::zeros(n_states, n_states),
+            transition_sparse: sparse_transition(&model.transition),
             transition_t,
             p0,
             started: false,
@@ -1147,7 +1190,13 @@ impl KalmanEstimator {
         };
         let u = self.motor_torque(sample, motor_angle, self.x[n + 1]);
         self.estimate.motor_torque = u;
-        self.x_next.gemv(1.0, &self.model.transition, &self.x, 0.0);
+        match &self.transition_sparse {
+            Some(phi) => {
+                self.x_next.fill(0.0);
+                spmm_csr_dense(0.0, &mut self.x_next, 1.0, Op::NoOp(phi), Op::NoOp(&self.x));
+            }
+            None => self.x_next.gemv(1.0, &self.model.transition, &self.x, 0.0),
+        }
         self.x_next.axpy(u, &self.model.input, 1.0);
         std::mem::swap(&mut self.x, &mut self.x_next);
         if self.config.gain == GainMode::TimeVarying {
@@ -1756,6 +1805,76 @@ mod tests {
             eprintln!("{model:?}: |K_ss - K_tv|/|K_ss| = {rel:.3e}");
             assert!(rel < 1e-6, "{model:?}: {rel}");
         }
+    }
+
+    /// A long chain at 10 kHz predicts through a sparse `Φ` (a seventh of its
+    /// entries at 60 masses) within rounding of the dense product, for states of very
+    /// different sizes (angles of 10⁴ rad, deflections of 10⁻³, velocities of 10, a
+    /// torque of 0.1), and the filter's estimates over a run stay within rounding of the
+    /// dense filter's; a short chain's `Φ` stays dense. Dropping the entries up to
+    /// `2^-30` of their row instead of `2^-60` fails the product's check (row 0 off by
+    /// 1.3e-8 rad).
+    #[test]
+    fn a_long_chains_transition_is_sparse_and_predicts_as_the_dense_one() {
+        let dt = 1e-4;
+        let report = nominal_report(dt);
+        let short = KalmanEstimator::new(
+            KalmanConfig::new(ChainParameters::uniform(vec![5e-4; 3], 1.5, 1e-3), dt),
+            &report,
+        )
+        .unwrap();
+        assert!(short.transition_sparse.is_none());
+        let n = 60;
+        let chain = ChainParameters::uniform(vec![5e-4; n], 1.5, 1e-3);
+        let mut sparse = KalmanEstimator::new(KalmanConfig::new(chain, dt), &report).unwrap();
+        let phi = sparse.model().transition.clone();
+        let csr = sparse
+            .transition_sparse
+            .clone()
+            .expect("sparse at 60 masses");
+        let big = phi.nrows();
+        // Measured 2132 of 15 376 (14 %).
+        assert!(
+            csr.nnz() * 5 < big * big,
+            "{} of {} entries",
+            csr.nnz(),
+            big * big
+        );
+        let x = DVector::from_fn(big, |i, _| match i {
+            i if i <= n => 1e4 + 1e-3 * (i as f64).sin(),
+            i if i <= 2 * n + 1 => 10.0 + (i as f64).cos(),
+            _ => 0.1,
+        });
+        let dense = &phi * &x;
+        let mut y = DVector::zeros(big);
+        spmm_csr_dense(0.0, &mut y, 1.0, Op::NoOp(&csr), Op::NoOp(&x));
+        for i in 0..big {
+            let scale: f64 = (0..big).map(|j| (phi[(i, j)] * x[j]).abs()).sum();
+            assert!(
+                (y[i] - dense[i]).abs() <= 4.0 * f64::EPSILON * scale,
+                "row {i}: {} against {}",
+                y[i],
+                dense[i]
+            );
+        }
+        let mut dense_filter = sparse.clone();
+        dense_filter.transition_sparse = None;
+        let mut worst = 0.0f64;
+        for k in 0..3000 {
+            let t = k as f64 * dt;
+            let s = MeasuredSample {
+                current: 0.3 * (20.0 * t).sin(),
+                angle: 0.05 * (1.0 - (20.0 * t).cos()) + 1e-6 * (k % 7) as f64,
+                velocity: 0.0,
+            };
+            let (a, b) = (sparse.step(&s).clone(), dense_filter.step(&s).clone());
+            worst = worst.max((a.external_torque - b.external_torque).abs() / 1e-3);
+            for i in 0..n {
+                worst = worst.max((a.angles[i] - b.angles[i]).abs() / 0.05);
+            }
+        }
+        // Measured 3.4e-20 (of 1 mN·m and 50 mrad).
+        assert!(worst < 1e-15, "sparse against dense filter: {worst:e}");
     }
 
     /// Simulate the filter's own discrete model with a constant external torque

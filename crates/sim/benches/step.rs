@@ -1,5 +1,5 @@
 //! ns per control sample (`Simulator::step`: signals, engine, truth, sensors)
-//! for n = 3, 30, 100 masses (the simulator's maximum), linear and nonlinear actuator, and the paper scenarios'
+//! for n = 3, 30, 100, 300 masses (the simulator's maximum), linear and nonlinear actuator, and the paper scenarios'
 //! nonlinear plant on the exponential and the RK4 engine.
 #![allow(missing_docs)] // criterion_group!/criterion_main! generate undocumented public items
 
@@ -43,7 +43,7 @@ fn paper(engine: EngineChoice) -> SimConfig {
 }
 
 fn bench(cr: &mut Criterion) {
-    for n in [3usize, 30, 100] {
+    for n in [3usize, 30, 100, 300] {
         for (name, nonlinear, engine) in [
             ("linear_auto", false, EngineChoice::Auto),
             ("linear_exact", false, EngineChoice::Exact),
@@ -54,7 +54,7 @@ fn bench(cr: &mut Criterion) {
             if name == "nonlinear_exponential" && n > 12 {
                 continue; // dense in the state, like the exact engine
             }
-            if n == 100 && engine == EngineChoice::Exact {
+            if n >= 100 && engine == EngineChoice::Exact {
                 continue; // dense 202 x 202 mat-vec: not a configuration anyone should run
             }
             let mut sim = Simulator::new(config(n, nonlinear, engine)).unwrap();

@@ -549,7 +549,7 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
 }
 
 /// Most masses a chain may have.
-pub const MAX_MASSES: usize = 100;
+pub const MAX_MASSES: usize = 300;
 
 /// Fastest rate a plant may have, rad/s: `√(k/J)`, `B/J`, the current loop. Beyond it
 /// no sample period this workbench simulates resolves the plant (and the eigenvalue and
