@@ -580,7 +580,7 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             None => stream,
         };
 
-        // The main run, a chunk at a time: estimates at t_{k-1} pair with the truth of k-1.
+        // The main run, a sample at a time: estimates at t_{k-1} pair with the truth of k-1.
         let what = if peaks.is_some() {
             "main run (again, for its impacts)"
         } else {
