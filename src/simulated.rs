@@ -435,16 +435,16 @@ pub fn execute_streaming(
     })
 }
 
-/// The most differentiator low-passes a mass's lagged truth (its truth through the lag
-/// its paper estimate carries, for the NRMSE vs Q[.]) may pass: past it (the masses
-/// past 32) none is computed, and a warning says so.
+/// The most differentiator low-passes (after `Q`) a mass's lagged truth (its truth
+/// through the lag its paper estimate carries, for the NRMSE vs Q[.]) may pass: past it
+/// (from mass 33's deflection rate on) none is computed, and a warning says so.
 pub const LAGGED_ORDER_MAX: usize = 64;
 
 /// The per-mass lagged truths of the paper's chain observer (each mass's deflection,
 /// twist and deflection rate through the lag its estimate carries, for the NRMSE vs
 /// Q[.]): `(quantity, observer quantity, unit)`, those whose lag has at most
-/// [`LAGGED_ORDER_MAX`] stages (the masses up to 32), and a note naming what is left
-/// out. Mass `i`'s lag has about `2i` stages, so all of them would cost O(n²) per
+/// [`LAGGED_ORDER_MAX`] differentiator stages after `Q` (up to mass 33's deflection and
+/// twist), and a note naming the first left out. Mass `i`'s lag has about `2i` stages, so all of them would cost O(n²) per
 /// sample; with the cap the lagged truths cost O(n) (the external torque's, `2n`
 /// stages, is always kept).
 fn lagged_mass_truths(

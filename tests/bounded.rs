@@ -251,9 +251,9 @@ fn impacts_that_outgrow_the_one_pass_windows_are_judged_on_a_second_pass() {
     assert_eq!(impacts(&bounded), impacts(&batch));
 }
 
-/// A 40-mass chain: the lagged truths of the masses past 32 (a lag of more than 64
-/// low-passes) are left out on both paths, which say so alike; the external torque's
-/// (80 low-passes) is kept.
+/// A 40-mass chain: the lagged truths with a lag of more than 64 differentiator
+/// low-passes (from mass 33's deflection rate on) are left out on both paths, which say
+/// so alike; the external torque's (80 low-passes) is kept.
 #[test]
 fn a_long_chains_lagged_truths_stop_at_64_low_passes_on_both_paths() {
     let (path, text) = long_chain::sweep_small_with_masses(40);

@@ -305,8 +305,9 @@ impl LowPassCascade {
 /// Many signals stepped together, each through the same first low-pass and then its
 /// own number of one repeated low-pass: signal `c` sees `first · rest^{orders[c]}`, what
 /// [`LowPassCascade`] `[first, rest × orders[c]]` gives it, bit for bit (each stage is
-/// [`LowPass::step`]'s arithmetic). The lagged truths of a chain of `n` masses are `3n`
-/// such cascades of up to `2n` stages; a cascade steps its stages one after the other,
+/// [`LowPass::step`]'s arithmetic). The lagged truths of a chain of `n` masses are up to
+/// `3n` such cascades of up to 64 stages each (and one of `2n`, the external torque's);
+/// a cascade steps its stages one after the other,
 /// each waiting for the one before, while this steps stage `j` of every signal at once
 /// (independent, so they pipeline and vectorise). O(Σ orders) per sample, no
 /// allocation.

@@ -526,7 +526,8 @@ pub struct KalmanEstimator {
 const TRANSITION_DROP: f64 = 1.0 / (1u64 << 60) as f64;
 
 /// `Φ` as a sparse matrix without the entries below [`TRANSITION_DROP`] of their row's
-/// largest, when at most a quarter of the entries are left; `None` (dense) otherwise.
+/// largest, when at most a quarter of the entries are left; `None` (dense) otherwise,
+/// and for a `Φ` with an entry that is not finite.
 /// The transition of a long chain at a short sample period is nearly banded: mass `i`
 /// feels mass `j` over one sample through `(ω dt)^{2|i-j|}/(2|i-j|)!`, which falls
 /// below `2^-60` within a few masses at `ω dt ≈ 0.01` (10 kHz, `ω` ≈ 100 rad/s).
@@ -537,6 +538,9 @@ fn sparse_transition(phi: &DMatrix<f64>) -> Option<CsrMatrix<f64>> {
     offsets.push(0);
     for i in 0..rows {
         let row = phi.row(i);
+        if row.iter().any(|v| !v.is_finite()) {
+            return None; // the dense product carries it into the estimate, as it should
+        }
         let largest = row.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for (j, &v) in row.iter().enumerate() {
             if v != 0.0 && v.abs() > TRANSITION_DROP * largest {

@@ -231,8 +231,11 @@ impl Node {
 /// correction, `s' = s + (c sin ω dt - s v)`, `c' = c - (s sin ω dt + c v)` with the
 /// versine `v = 1 - cos ω dt = 2 sin²(ω dt / 2)`: the turn's own rounding then hardly
 /// changes the phasor's length, and what is left is each sample's rounding to `f64`
-/// (`tests/signal_kinds.rs`: within `10⁻¹⁴` of the amplitude of the direct `sin`,
-/// beside the rounding of its argument).
+/// (about `10⁻¹³` of the amplitude after 1024 turns, below the rounding of the direct
+/// `sin`'s argument `ω t + φ` once `|ω t|` passes a few hundred radians;
+/// `tests/signal_kinds.rs`). The times count as one period apart within the rounding
+/// of `t` itself (`4 ε |t|`), so that a long run, whose `t` rounds to more than
+/// `10⁻⁹ dt`, still turns.
 #[derive(Debug, Clone)]
 struct Rotor {
     sine: Sine,
@@ -274,7 +277,8 @@ impl Rotor {
             frequency,
             phase,
         } = self.sine;
-        let (s, c) = if self.left > 0 && (t - self.next_t).abs() <= INSTANT_TOLERANCE * dt {
+        let tolerance = INSTANT_TOLERANCE * dt + 4.0 * f64::EPSILON * t.abs();
+        let (s, c) = if self.left > 0 && (t - self.next_t).abs() <= tolerance {
             self.left -= 1;
             self.phasor
         } else {
@@ -841,4 +845,42 @@ fn build_shaped(inner: Node, shapers: &[Shaper], p: &str, dt: f64) -> Result<Nod
         first: 0.0,
         biquads,
     })))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An hour into a 10 kHz run `t = k·dt` rounds to more than `10⁻⁹ dt` from the last
+    /// time plus `dt`: the rotor still counts the samples as consecutive and turns (no
+    /// `sin_cos` each sample), and stays within the rounding of the direct `sin`.
+    #[test]
+    fn the_rotor_turns_far_from_t_zero() {
+        let dt = 1e-4;
+        let sine = Sine {
+            amplitude: 1.0,
+            frequency: 3.0,
+            phase: 0.2,
+        };
+        let mut r = Rotor::new(sine, dt);
+        let start = 36_000_000u64; // t = 3600 s
+        let mut irregular = 0;
+        for k in 0..Rotor::RESYNC as u64 {
+            let t = (start + k) as f64 * dt;
+            let before = (start + k).saturating_sub(1) as f64 * dt;
+            irregular += usize::from(k > 0 && (t - (before + dt)).abs() > INSTANT_TOLERANCE * dt);
+            let v = r.next(t, dt);
+            assert_eq!(
+                r.left,
+                Rotor::RESYNC - k as u32,
+                "sample {k}: evaluated afresh"
+            );
+            let direct = (sine.frequency * t + sine.phase).sin();
+            assert!(
+                (v - direct).abs() < 1e-11,
+                "sample {k}: {v} against {direct}"
+            );
+        }
+        assert!(irregular > 0, "the times must round irregularly here");
+    }
 }
