@@ -196,6 +196,12 @@ pub fn estimate_logs_streaming(
     let actuator = estimation::identify_actuator(setup, unloaded.as_deref())
         .with_context(|| unloaded_context(paths))?;
     let mut notes = Vec::new();
+    if let Some((_, why)) = &actuator.rejected {
+        notes.push(match &paths.unloaded {
+            Some(p) => format!("{}: {why}", p.display()),
+            None => why.clone(),
+        });
+    }
     let stiffness = match estimation::identify_chain(setup, &actuator.report, rigid.as_deref()) {
         Ok(s) => s,
         Err(e) => {

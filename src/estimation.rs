@@ -12,7 +12,7 @@
 
 use anyhow::{Context, Result};
 use flexsense_estimators::actuator_identification::{
-    ActuatorIdentification, ActuatorReport, Anchor, Basis,
+    ActuatorIdentification, ActuatorReport, Anchor, Basis, Regressor,
 };
 use flexsense_estimators::disturbance_observer::ObserverConfig;
 use flexsense_estimators::external_torque::RigidBaseline;
@@ -72,6 +72,49 @@ pub struct ActuatorModel {
     pub report: ActuatorReport,
     /// True when it was fitted to a record (its rows go in the parameter table).
     pub identified: bool,
+    /// A fit no motor could have (a rotor inertia or torque constant not positive, or
+    /// more than [`ACTUATOR_PLAUSIBLE_RATIO`] from the datasheet's), which the estimators
+    /// do not use: the rejected fit (its rows are reported, not identified) and why.
+    /// `report` is then the nominal actuator.
+    pub rejected: Option<(ActuatorReport, String)>,
+}
+
+/// How far (a factor either way) phase 1's rotor inertia and torque constant may lie
+/// from the datasheet's before the fit is taken for a wrong log (current in mA, a
+/// flipped sign, the loaded log for the unloaded one) and the nominal actuator is used
+/// instead. Real drives differ from their datasheets by tens of percent.
+pub const ACTUATOR_PLAUSIBLE_RATIO: f64 = 10.0;
+
+/// Why phase 2's corrected stiffness `k` is not taken although its fit identified it:
+/// more than [`ACTUATOR_PLAUSIBLE_RATIO`] from the model's prior `k` (a wrong log, or a
+/// restraint the model lacks; real chains differ from their datasheets by tens of
+/// percent). `None` without a prior. (The printed eq. 30's `k/C` is not held to it: the
+/// centroid's compliance `C` grows with the chain.)
+fn implausible_stiffness(k: f64, prior: Option<f64>) -> Option<String> {
+    let p = prior.filter(|p| p.is_finite() && *p > 0.0)?;
+    let r = ACTUATOR_PLAUSIBLE_RATIO;
+    (!(p / r..=p * r).contains(&k)).then(|| {
+        format!(
+            "{k:.4e} N·m/rad is more than {r}x from the model's {p:.4e}: a wrong log (current in mA? a sign flipped?), or a restraint the model lacks (a spring to ground?)"
+        )
+    })
+}
+
+/// Why phase 1's fit cannot be a motor's, if it cannot ([`ActuatorModel::rejected`]).
+fn implausible_actuator(report: &ActuatorReport) -> Option<String> {
+    let (j, kt) = (report.rotor_inertia(), report.torque_constant());
+    let (j0, kt0) = (report.nominal.inertia, report.nominal.torque_constant);
+    let off = |x: f64, nominal: f64| {
+        !(x.is_finite() && x > 0.0)
+            || (nominal > 0.0
+                && !(nominal / ACTUATOR_PLAUSIBLE_RATIO..=nominal * ACTUATOR_PLAUSIBLE_RATIO)
+                    .contains(&x))
+    };
+    (off(j, j0) || off(kt, kt0)).then(|| {
+        format!(
+            "identification.actuator: the fit gave a rotor inertia of {j:.4e} kg·m² (datasheet {j0:.4e}) and a torque constant of {kt:.4e} N·m/A (datasheet {kt0:.4e}): no motor within {ACTUATOR_PLAUSIBLE_RATIO}x of its datasheet, so the log is likely not what the rig says (current in mA, not A? the current's or the encoder's sign flipped? the loaded run's log given as the unloaded one?); not used: the estimators use the model's nominal actuator"
+        )
+    })
 }
 
 /// Phase 1 from its record (`samples`, required when the setup measures it).
@@ -85,6 +128,7 @@ pub fn identify_actuator(
         ActuatorSetup::Nominal => ActuatorModel {
             report: ActuatorReport::nominal(observer),
             identified: false,
+            rejected: None,
         },
         ActuatorSetup::Known { regressors, values } => {
             let mut report = ActuatorReport::nominal(observer);
@@ -98,6 +142,7 @@ pub fn identify_actuator(
             ActuatorModel {
                 report,
                 identified: false,
+                rejected: None,
             }
         }
         ActuatorSetup::Measured { settle, anchor } => {
@@ -115,9 +160,17 @@ pub fn identify_actuator(
             let report = ident
                 .identify(samples)
                 .context("identification.actuator: the actuator fit failed")?;
-            ActuatorModel {
-                report,
-                identified: true,
+            match implausible_actuator(&report) {
+                None => ActuatorModel {
+                    report,
+                    identified: true,
+                    rejected: None,
+                },
+                Some(why) => ActuatorModel {
+                    report: ActuatorReport::nominal(observer),
+                    identified: false,
+                    rejected: Some((report, why)),
+                },
             }
         }
     })
@@ -405,11 +458,17 @@ pub fn choose_chain(
         ),
         (Some(ChainSetup::Measured(_)), Some(f)) => {
             let r = f.chosen();
+            let off = (f.use_mode == Mode::Corrected)
+                .then(|| {
+                    let prior = model.stiffness_prior.as_ref().and_then(|k| k.first());
+                    implausible_stiffness(r.stiffness, prior.copied())
+                })
+                .flatten();
             let k = pick(
                 "stiffness",
-                r.stiffness_identified()
+                (r.stiffness_identified() && off.is_none())
                     .then(|| (r.link_stiffness.clone(), format!("phase 2 ({mode})"))),
-                Some(why(r.stiffness, r.stiffness_se)),
+                Some(off.unwrap_or_else(|| why(r.stiffness, r.stiffness_se))),
                 full_k,
                 model.stiffness_prior.clone(),
             );
@@ -1468,23 +1527,42 @@ pub fn identification_results(
 ) -> (Vec<ParameterResult>, Vec<TextReport>) {
     let mut parameters = Vec::new();
     let mut reports = Vec::new();
-    let actuator = &id.actuator.report;
-    if id.actuator.identified {
+    let fitted = match &id.actuator.rejected {
+        Some((report, _)) => Some((report, false)),
+        None => id
+            .actuator
+            .identified
+            .then_some((&id.actuator.report, true)),
+    };
+    if let Some((actuator, used)) = fitted {
+        let rejected = (!used).then(|| "not used: no motor's (see the warnings)".to_owned());
+        // A coefficient is identified when its standard error is below its magnitude.
         for (j, r) in actuator.basis.regressors.iter().enumerate() {
             if actuator.fixed[j] {
                 continue;
             }
+            let (c, se) = (actuator.coefficients[j], actuator.standard_errors[j]);
+            let ok = c.is_finite() && se.is_finite() && se < c.abs();
+            let note = rejected
+                .clone()
+                .or_else(|| (!ok).then(|| "within its standard error of zero".to_owned()));
             parameters.push(
-                ParameterResult::new(
-                    &r.key(),
-                    "identified",
-                    None,
-                    actuator.coefficients[j],
-                    Some(actuator.standard_errors[j]),
-                )
-                .with_model(Some(0.0)),
+                ParameterResult::new(&r.key(), "identified", None, c, Some(se))
+                    .with_model(Some(0.0))
+                    .with_identified(used && ok, note),
             );
         }
+        // The derived values are identified when their term was fitted.
+        let fit_of = |r: Regressor| {
+            (actuator.basis.regressors.iter().zip(&actuator.fixed)).any(|(q, f)| *q == r && !f)
+        };
+        let derived = |fitted: bool, datasheet: &str| {
+            let note = rejected
+                .clone()
+                .or_else(|| (!fitted).then(|| format!("not fitted: the datasheet's {datasheet}")));
+            (used && fitted, note)
+        };
+        let (ok, note) = derived(fit_of(Regressor::InertiaMismatch), "rotor inertia");
         parameters.push(
             ParameterResult::new(
                 "rotor_inertia",
@@ -1493,7 +1571,12 @@ pub fn identification_results(
                 actuator.rotor_inertia(),
                 None,
             )
-            .with_model(Some(model.nominal.inertia)),
+            .with_model(Some(model.nominal.inertia))
+            .with_identified(ok, note),
+        );
+        let (ok, note) = derived(
+            fit_of(Regressor::TorqueConstantError),
+            "torque constant (the fit's anchor)",
         );
         parameters.push(
             ParameterResult::new(
@@ -1503,7 +1586,8 @@ pub fn identification_results(
                 actuator.torque_constant(),
                 None,
             )
-            .with_model(Some(model.nominal.torque_constant)),
+            .with_model(Some(model.nominal.torque_constant))
+            .with_identified(ok, note),
         );
         reports.push(TextReport {
             title: "Actuator identification".into(),
@@ -1530,12 +1614,19 @@ pub fn identification_results(
             Some(paper.stiffness_se),
         ));
         let mut rows = |name: &str, method: &str, r: &StiffnessReport| {
-            let k_note = (!r.stiffness_identified()).then(|| "not identified".to_owned());
+            let off = (name == Mode::Corrected.as_str())
+                .then(|| implausible_stiffness(r.stiffness, prior_k))
+                .flatten();
+            let k_ok = r.stiffness_identified() && off.is_none();
+            let k_note = match off {
+                Some(off) => Some(format!("not used: {off}")),
+                None => (!k_ok).then(|| "not identified".to_owned()),
+            };
             let b_note = (!r.damping_identified()).then(|| "not identified".to_owned());
             parameters.push(
                 ParameterResult::new("stiffness", method, None, r.stiffness, Some(r.stiffness_se))
                     .with_model(prior_k)
-                    .with_identified(r.stiffness_identified(), k_note),
+                    .with_identified(k_ok, k_note),
             );
             parameters.push(
                 ParameterResult::new("damping", method, None, r.damping, Some(r.damping_se))

@@ -461,7 +461,16 @@ impl ErrorAccumulator {
     /// RMSE, NRMSE, max error and the zero baseline ([`errors`]); `detrend`: normalise
     /// by the RMS of the detrended truth.
     pub fn errors(&self, detrend: bool) -> Errors {
-        let count = self.samples.max(1) as f64;
+        if self.samples == 0 {
+            // Nothing judged: no error is known, and NaN fails every bound.
+            return Errors {
+                rmse: f64::NAN,
+                nrmse: Some(f64::NAN),
+                max_error: f64::NAN,
+                baseline_nrmse: Some(f64::NAN),
+            };
+        }
+        let count = self.samples as f64;
         let sd = if detrend {
             let l = &self.line;
             if l.co[0][0] > 0.0 {
@@ -560,9 +569,10 @@ pub fn signal_results(
         let detrend = is_kinematic(&c.quantity);
         let acc = accumulated(ErrorAccumulator::new(), &c.values, &truth.values, start);
         let e = acc.errors(detrend);
+        // Not applicable where the plain NRMSE is not ([`SignalStream::finish`]).
         let nrmse_filtered = data
             .channel(&c.quantity, &Source::TruthFiltered)
-            .filter(|_| data.filtered_for.iter().any(|m| m == method))
+            .filter(|_| e.nrmse.is_some() && data.filtered_for.iter().any(|m| m == method))
             .and_then(|f| errors(&c.values, &f.values, start, detrend).nrmse);
         let skill = match (e.nrmse, e.baseline_nrmse) {
             (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
@@ -769,8 +779,11 @@ impl SignalStream {
                     rmse: e.rmse,
                     nrmse: e.nrmse,
                     max_error: e.max_error,
+                    // Not applicable where the plain NRMSE is not (a zero truth: its
+                    // lagged copy's RMS is no scale either).
                     nrmse_filtered: s
                         .filtered
+                        .filter(|_| e.nrmse.is_some())
                         .and_then(|_| s.errors_filtered.errors(detrend).nrmse),
                     baseline: "zero",
                     baseline_nrmse: e.baseline_nrmse,
@@ -1476,15 +1489,20 @@ mod tests {
 
     /// The accumulator against the two-pass definitions on signals that make a naive
     /// one-pass sum lose digits: a large offset, a steep ramp, a small oscillation, a
-    /// lagged and noisy estimate, and several start indices.
+    /// lagged and noisy estimate, several start indices and lengths.
     /// (1e-7: at an offset 2·10⁹ times the oscillation the two-pass sums themselves
     /// carry errors of that order.)
     #[test]
     fn one_pass_errors_and_lag_match_the_two_pass_definitions() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        for case in 0..40 {
-            let n = rng.random_range(8..5000);
+        for case in 0..42 {
+            // Two long cases: past the re-fit at 2¹⁶ samples.
+            let n = if case >= 40 {
+                140_001
+            } else {
+                rng.random_range(8..5000)
+            };
             let offset = [0.0, 1e3, -4e4][case % 3];
             let ramp = [0.0, 1e-2, -3.0][case % 3] / n as f64;
             let amp = [1.0, 1e-3, 2e-5][case / 3 % 3];
@@ -1835,10 +1853,37 @@ mod tests {
             );
             assert!(!r[0].pass, "{metric}");
         }
+        // Nothing after the settling window: no error is zero, every bound fails.
+        let none = errors(&[1.0, 2.0], &[1.0, 2.0], 2, false);
+        assert!(none.rmse.is_nan() && none.max_error.is_nan() && none.nrmse.unwrap().is_nan());
         let mut p = ParameterResult::new("stiffness", "paper", Some(1.0), f64::NAN, None);
         assert!(p.rel_error.unwrap().is_nan());
         p.set_truth(Some(0.0));
         assert_eq!(p.rel_error, None);
+    }
+
+    /// A truth that is zero after the settling window has no NRMSE, and none against its
+    /// lagged copy either, however small that copy's RMS is (a torque that died out:
+    /// the ratio would be any size).
+    #[test]
+    fn a_zero_truth_has_no_nrmse_against_its_lagged_copy() {
+        let name = |s: &str| vec![s.to_owned()];
+        let mut stream = SignalStream::new(
+            &[("external_torque".to_owned(), "paper".to_owned())],
+            &name("external_torque"),
+            &name("external_torque"),
+            &name("paper"),
+            0.0,
+            1e-3,
+        );
+        for k in 0..200 {
+            let decaying = 1e-30 * (-(k as f64)).exp2();
+            stream.push(k as f64 * 1e-3, &[0.1], &[0.0], &[decaying]);
+        }
+        let (results, _) = stream.finish(&|_| Vec::new());
+        assert_eq!(results[0].nrmse, None);
+        assert_eq!(results[0].nrmse_filtered, None);
+        assert!((results[0].rmse - 0.1).abs() < 1e-15);
     }
 
     #[test]

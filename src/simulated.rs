@@ -744,6 +744,37 @@ fn judged(
     (expectations, reports)
 }
 
+/// A warning when the main run's external torque acts on a mass the estimators do not
+/// put it on (the Kalman filter's `external_mass`, by default the last mass, where the
+/// paper's chain always puts it): their mass and torque estimates then carry the chain's
+/// response between the two masses, and the filter's σ does not know it.
+fn torque_location_note(plan: &Plan) -> Option<String> {
+    let n = plan.run.chain.len();
+    let assumed = plan.setup.external_mass();
+    if n == 0 || plan.setup.model.masses() == 0 {
+        return None;
+    }
+    let mut masses: Vec<usize> = plan
+        .run
+        .external
+        .iter()
+        .map(|e| match e {
+            sim::ExternalTorque::Signal { mass, .. } => *mass,
+            sim::ExternalTorque::ContactStop(c) => c.mass.unwrap_or(n),
+        })
+        .filter(|m| *m != assumed)
+        .collect();
+    masses.sort_unstable();
+    masses.dedup();
+    (!masses.is_empty()).then(|| {
+        let list: Vec<String> = masses.iter().map(usize::to_string).collect();
+        format!(
+            "the run's external torque acts on mass {}, and the estimators put it on mass {assumed} (the Kalman filter's [estimators.kalman] external_mass, by default the last mass, where the paper's chain always puts it): their deflections and torques then carry the chain's response between the two (measured on a 3-mass chain with the torque on mass 1: 195-277 % NRMSE on the deflections of masses 2 and 3, under a Kalman σ that covers 3 % of the errors); set external_mass where the rig's load acts",
+            list.join(", ")
+        )
+    })
+}
+
 /// What the identification phases found, with their records and warnings.
 struct Identification {
     actuator: estimation::ActuatorModel,
@@ -781,6 +812,10 @@ fn identification_phases(plan: &Plan, progress: Progress<'_>) -> Result<Identifi
     // Phase 2: stiffness, damping and the total inertia in the rigid band.
     let rigid = phase(&plan.chain_sim, Phase::Chain, "stiffness identification")?;
     let mut warnings = Vec::new();
+    if let Some((_, why)) = &actuator.rejected {
+        warnings.push(why.clone());
+    }
+    warnings.extend(torque_location_note(plan));
     // A fit that fails is a phase that identified nothing: say so, and go on with the
     // fallbacks (estimation::choose_chain).
     let stiffness = match estimation::identify_chain(setup, &actuator.report, rigid.as_deref()) {

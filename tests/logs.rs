@@ -763,3 +763,53 @@ fn a_drive_that_logs_torque_gives_the_same_estimates() {
     // And the rig file round-trips its input.
     assert!(rig.to_toml().unwrap().contains("input = \"torque\""));
 }
+
+/// Current logged in mA (every log ×1000): phase 1's motor is 1000× off its datasheet,
+/// which no drive is, so it is reported, not identified and not used (the nominal
+/// actuator is); phase 2's k, 100× off the model's, is not used either. Without the
+/// guard the estimators ran on a rotor 1120× its datasheet's inertia.
+#[test]
+fn a_log_no_motor_could_give_is_rejected_with_its_likely_cause() {
+    let shipped = root().join("scenarios/logs");
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["unloaded.csv", "rigid.csv", "run.csv"] {
+        let text = std::fs::read_to_string(shipped.join(f)).unwrap();
+        let mut out = String::new();
+        for line in text.lines() {
+            let mut cells: Vec<String> = line.split(',').map(str::to_owned).collect();
+            if !line.starts_with('#') && cells[1] != "current" {
+                cells[1] = format!("{:?}", 1e3 * cells[1].parse::<f64>().unwrap());
+            }
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        std::fs::write(dir.path().join(f), out).unwrap();
+    }
+    std::fs::copy(shipped.join("rig.toml"), dir.path().join("rig.toml")).unwrap();
+    let rig = rig::load(&dir.path().join("rig.toml")).unwrap();
+    let est = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();
+    let notes = est.notes.join("\n");
+    assert!(
+        notes.contains("no motor within 10x of its datasheet") && notes.contains("mA"),
+        "{notes}"
+    );
+    assert!(notes.contains("more than 10x from the model's"), "{notes}");
+    let row = |name: &str, method: &str| {
+        est.parameters
+            .iter()
+            .find(|p| p.name == name && p.method == method)
+            .unwrap_or_else(|| panic!("{name} {method}"))
+    };
+    let j = row("rotor_inertia", "identified");
+    assert!(!j.identified && j.estimate > 100.0 * 2.09e-5, "{j:?}");
+    assert!(!row("stiffness", "corrected").identified);
+    // The shipped logs pass both guards: phase 1's inertia is identified.
+    let shipped_est = shipped_estimate();
+    assert!(shipped_est.notes.iter().all(|n| !n.contains("no motor")));
+    assert!(
+        shipped_est
+            .parameters
+            .iter()
+            .any(|p| p.name == "rotor_inertia" && p.identified)
+    );
+}

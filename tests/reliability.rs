@@ -78,6 +78,35 @@ fn a_csv_signal_may_not_leave_the_scenario_directory() {
         "{err}"
     );
     assert!(!err.contains("SECRET-LINE"), "{err}");
+    // The same scenario named by its bare file name, from its own directory (whose
+    // parent path is empty): still refused, for a relative and an absolute path.
+    for path in [
+        "../secret.csv".to_owned(),
+        dir.path().join("secret.csv").display().to_string(),
+    ] {
+        std::fs::write(
+            &s,
+            base().replace(
+                "input = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 3.0 }",
+                &format!(
+                    "input = {{ kind = \"csv\", path = \"{path}\", value_column = \"value\" }}"
+                ),
+            ),
+        )
+        .unwrap();
+        let o = bin()
+            .current_dir(dir.path().join("sub"))
+            .arg("validate")
+            .arg("s.toml")
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{path}: {err}");
+        assert!(
+            err.contains("outside the scenario's directory"),
+            "{path}: {err}"
+        );
+    }
     // A foreign file inside the tree: its line is not echoed either.
     std::fs::copy(
         dir.path().join("secret.csv"),
@@ -189,4 +218,26 @@ fn a_log_that_makes_the_estimators_diverge_is_refused_and_no_partial_file_is_lef
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("not finite"), "{err}");
     assert!(!report.exists(), "no report of a failed run");
+}
+
+/// An external torque on a mass the estimators do not put it on is named: their
+/// deflections carry the chain's response between the two masses.
+#[test]
+fn a_torque_where_the_estimators_do_not_look_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = dir.path().join("s.toml");
+    let run = |text: &str| {
+        std::fs::write(&s, text).unwrap();
+        let o = bin().args(["run", "--no-rerun"]).arg(&s).output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let note = "acts on mass 1, and the estimators put it on mass 2";
+    assert!(!run(&base()).contains("the estimators put it on"));
+    let moved = base().replace(
+        "[[run.external_torques]]\nmass = 2",
+        "[[run.external_torques]]\nmass = 1",
+    );
+    assert_ne!(moved, base());
+    assert!(run(&moved).contains(note), "{}", run(&moved));
 }

@@ -28,6 +28,46 @@ use crate::setup::{
     OracleScope, Setup,
 };
 
+/// The directory a scenario's relative paths start from: its file's, `.` for a bare
+/// file name (whose parent is the empty path, which every path would start with).
+fn scenario_dir(path: &Path) -> &Path {
+    path.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+/// `angle` when a stop there leaves the chain's start (at rest, every angle 0) outside
+/// it: a chain that starts inside its stop is thrown out of it at `t = 0` by the whole
+/// penetration's spring torque.
+fn stop_clear_of_start(
+    ctx: &Ctx<'_>,
+    path: &str,
+    angle: f64,
+    side: ContactSide,
+) -> Result<f64, ScenarioError> {
+    let inside = match side {
+        ContactSide::Positive => angle < 0.0,
+        ContactSide::Negative => angle > 0.0,
+    };
+    if inside {
+        let (word, fix) = match side {
+            ContactSide::Positive => ("positive", "angle_rad >= 0"),
+            ContactSide::Negative => ("negative", "angle_rad <= 0"),
+        };
+        return Err(ctx.err(
+            path,
+            format!(
+                "the chain starts at rest at angle 0, inside this stop (side = \"{word}\", angle_rad = {angle}): it would be thrown out of it at t = 0; place the stop outside the start ({fix})"
+            ),
+        ));
+    }
+    Ok(angle)
+}
+
+/// Samples a phase must keep after its settling window: its metrics and fits are taken
+/// over them.
+pub const MIN_SETTLED_SAMPLES: usize = 10;
+
 /// A phase's simulation: configuration and length.
 #[derive(Debug, Clone)]
 pub struct PhaseSim {
@@ -206,7 +246,7 @@ pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
 fn independent_errors(scenario: &Scenario, seed_override: Option<u64>) -> Vec<ScenarioError> {
     let ctx = Ctx {
         src: Source::new(&scenario.path, &scenario.text),
-        dir: scenario.path.parent().unwrap_or(Path::new(".")),
+        dir: scenario_dir(&scenario.path),
     };
     let f = &scenario.file;
     let seed = seed_override.unwrap_or(f.scenario.seed);
@@ -266,7 +306,7 @@ fn check_name(ctx: &Ctx<'_>, name: &str) -> Result<(), ScenarioError> {
 fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, ScenarioError> {
     let ctx = Ctx {
         src: Source::new(&scenario.path, &scenario.text),
-        dir: scenario.path.parent().unwrap_or(Path::new(".")),
+        dir: scenario_dir(&scenario.path),
     };
     let f = &scenario.file;
     let name = &f.scenario.name;
@@ -361,12 +401,22 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         }
         Ok(n as usize)
     };
-    let settle_check = |path: &str, settle: f64, duration: f64| -> Result<f64, ScenarioError> {
+    // The samples are at k dt, k = 0..n: those at or after the settling window are judged
+    // (and the fits use them), so it must leave some.
+    let settle_check = |path: &str,
+                        settle: f64,
+                        duration: f64,
+                        n: usize|
+     -> Result<f64, ScenarioError> {
         let s = ctx.non_negative(path, settle)?;
-        if s >= duration {
+        let first = (s / sample_period - 1e-9).ceil().max(0.0);
+        let left = (n as f64 - first).max(0.0);
+        if s >= duration || left < MIN_SETTLED_SAMPLES as f64 {
             return Err(ctx.err(
                 path,
-                format!("settling window {s} s leaves nothing of the {duration} s record"),
+                format!(
+                    "settling window {s} s leaves {left} of the {n} samples of the {duration} s record ({sample_period} s apart): at least {MIN_SETTLED_SAMPLES} are needed after it"
+                ),
             ));
         }
         Ok(s)
@@ -388,7 +438,7 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         let duration = duration.ok_or_else(|| required("duration_s"))?;
         let input = input.ok_or_else(|| required("input"))?;
         let n = samples(&format!("{pre}.duration_s"), duration)?;
-        let settle = settle_check(&format!("{pre}.settle_s"), settle, duration)?;
+        let settle = settle_check(&format!("{pre}.settle_s"), settle, duration, n)?;
         let signal = sig(&format!("{pre}.input"), input)?;
         Ok((n, settle, signal))
     };
@@ -597,7 +647,12 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
 
     // Main run.
     let run_samples = samples("run.duration_s", f.run.duration_s)?;
-    let settle = settle_check("run.settle_s", f.run.settle_s, f.run.duration_s)?;
+    let settle = settle_check(
+        "run.settle_s",
+        f.run.settle_s,
+        f.run.duration_s,
+        run_samples,
+    )?;
     let input = sig("run.input", &f.run.input)?;
     let mut run = base(chain.clone(), input, seed.wrapping_add(3));
     run.sensors.encoder_dof = encoder_mass;
@@ -631,7 +686,11 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                 run.external
                     .push(sim::ExternalTorque::ContactStop(sim::ContactStop {
                         mass: Some(e.mass),
-                        angle: ctx.finite(&format!("{pre}.contact.angle_rad"), c.angle_rad)?,
+                        angle: {
+                            let at = format!("{pre}.contact.angle_rad");
+                            let angle = ctx.finite(&at, c.angle_rad)?;
+                            stop_clear_of_start(&ctx, &at, angle, c.side)?
+                        },
                         side: match c.side {
                             ContactSide::Positive => sim::StopSide::Positive,
                             ContactSide::Negative => sim::StopSide::Negative,
@@ -1107,6 +1166,7 @@ fn lever_contact(
             format!("must be in (-pi, pi), got {angle}"),
         ));
     }
+    stop_clear_of_start(ctx, &format!("{pre}.angle_rad"), angle, c.side)?;
     let restitution = ctx.non_negative(&format!("{pre}.restitution"), c.restitution)?;
     if restitution > 1.0 {
         return Err(ctx.err(
@@ -1529,10 +1589,15 @@ fn signal(
             let here = format!("{path}.path");
             // A scenario reads files of its own directory tree only (no `..`, no absolute
             // path elsewhere), and only regular files of bounded size.
-            let root = ctx
-                .dir
-                .canonicalize()
-                .unwrap_or_else(|_| ctx.dir.to_path_buf());
+            let root = ctx.dir.canonicalize().map_err(|e| {
+                ctx.err(
+                    &here,
+                    format!(
+                        "cannot resolve the scenario's directory {}: {e}",
+                        ctx.dir.display()
+                    ),
+                )
+            })?;
             let resolved = full
                 .canonicalize()
                 .map_err(|e| ctx.err(&here, format!("cannot read {}: {e}", full.display())))?;
