@@ -1151,9 +1151,20 @@ fn add_kalman_methods(
         }
         Err(e) => {
             for m in &methods {
-                out.warnings.push(format!("method \"{m}\" left out: {e}"));
+                out.warnings
+                    .push(format!("method \"{m}\" left out: {e}{}", kalman_hint(&e)));
             }
         }
+    }
+}
+
+/// The scenario's (and rig file's) words for what a Kalman error asks for.
+pub fn kalman_hint(e: &KalmanError) -> &'static str {
+    match e {
+        KalmanError::RiccatiNotConverged { .. } => {
+            " ([estimators.kalman] model_torque_std_nm sets the model torque σ; gain = \"time_varying\" needs no steady-state solution, except for kalman_rts)"
+        }
+        _ => "",
     }
 }
 

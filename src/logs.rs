@@ -98,8 +98,13 @@ pub struct LogSpec {
     /// True when the estimators expect an instantaneous velocity: a log without a
     /// velocity column (which would be differenced) is then refused.
     pub velocity_required: bool,
-    /// Most rows accepted (the memory limit over the bytes a sample costs).
-    pub max_rows: usize,
+    /// The memory the log's rows may take, bytes (the memory limit): the most rows
+    /// accepted are this over a row's bytes, [`LogSpec::row_bytes`] plus 16 for each
+    /// truth and sensor column (8 as read, 8 as the run's channel).
+    pub memory_bytes: u64,
+    /// What a row costs without its truth and sensor columns, bytes (the estimators'
+    /// memory per sample: [`crate::limits::bytes_per_sample`]).
+    pub row_bytes: u64,
     /// What to do with time stamps off the sample period.
     pub resample: Resample,
     /// What the drive logs as its input.
@@ -266,8 +271,10 @@ pub fn read(path: &Path, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError
     parse(path, &text, spec)
 }
 
-/// Parse and check log text (the contents of `path`, named in messages).
+/// Parse and check log text (the contents of `path`, named in messages). A UTF-8 byte
+/// order mark (spreadsheets write one) is skipped.
 pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let err = |line: Option<usize>, column: Option<&str>, reason: String| LogError {
         file: path.to_path_buf(),
         line,
@@ -453,6 +460,13 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         ));
     }
 
+    // The row cap ([`LogSpec::memory_bytes`]): each truth and sensor column adds its
+    // own 8 bytes a row, kept twice (as read, then as the run's channel).
+    let columns = truth_columns.len() + spec.sensors.len();
+    let max_rows = usize::try_from(
+        spec.memory_bytes / spec.row_bytes.saturating_add(16 * columns as u64).max(1),
+    )
+    .unwrap_or(usize::MAX);
     // Rows.
     let mut time = Vec::new();
     let mut samples: Vec<MeasuredSample> = Vec::new();
@@ -464,6 +478,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     // The first sample off the period (line, reason): an error unless resampled, and
     // then said as a time-base mismatch if the whole log runs on another period.
     let mut off_period: Option<(usize, String)> = None;
+    let mut gap: Option<(usize, String)> = None;
     let mut truth: Vec<Vec<f64>> = vec![Vec::new(); truth_columns.len()];
     let mut sensors: Vec<Vec<f64>> = vec![Vec::new(); sensor_columns.len()];
     let mut cells: Vec<&str> = Vec::with_capacity(names.len());
@@ -532,6 +547,14 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 let cell = cells[pi];
                 match cell.parse::<i64>() {
                     Ok(c) => c as f64,
+                    // A whole number written as a float (`298683.0`, `2.98683e5`), as the
+                    // extra sensors' counts are accepted; exact below 2^53.
+                    Err(_)
+                        if number(pi)
+                            .is_ok_and(|v| v.fract() == 0.0 && v.abs() < 2f64.powi(53)) =>
+                    {
+                        number(pi)?
+                    }
                     Err(_) => {
                         number(pi)?; // non-numeric or non-finite: say so first
                         return Err(err(
@@ -586,6 +609,21 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             }
             column.push(v * s.scale);
         }
+        if time.is_empty() {
+            // Stamps from an epoch (1.7e9 s) keep too few digits for the period.
+            let resolution = t.abs() * f64::EPSILON;
+            let needed = 0.1 * spec.tolerance * spec.sample_period;
+            if resolution > needed {
+                return Err(err(
+                    Some(n),
+                    Some("time"),
+                    format!(
+                        "time {t} s: an f64 holds stamps this large only to {resolution:.1e} s, coarser than a tenth of the tolerance on the {} s period ({needed:.1e} s): time from an epoch? log the time since the start",
+                        spec.sample_period
+                    ),
+                ));
+            }
+        }
         if let Some(&prev_t) = time.last() {
             let dt: f64 = t - prev_t;
             let period = spec.sample_period;
@@ -602,16 +640,18 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             if ((dt - period) / period).abs() > spec.tolerance {
                 let missing = (dt / period).round();
                 if missing >= 2.0 && ((dt - missing * period) / period).abs() <= spec.tolerance {
-                    return Err(err(
-                        Some(n),
-                        Some("time"),
-                        format!(
-                            "gap: {} missing samples between {prev_t} s and {t} s (sample period {period} s)",
-                            missing - 1.0
-                        ),
-                    ));
-                }
-                if spec.resample == Resample::Linear && dt > 1.5 * period {
+                    // Reported at the end, unless the whole log is on another time base
+                    // (every step a gap: another rate, or stamps in ms).
+                    gap.get_or_insert_with(|| {
+                        (
+                            n,
+                            format!(
+                                "gap: {} missing samples between {prev_t} s and {t} s (sample period {period} s)",
+                                missing - 1.0
+                            ),
+                        )
+                    });
+                } else if spec.resample == Resample::Linear && dt > 1.5 * period {
                     // Nothing is made up across a hole in the record.
                     return Err(err(
                         Some(n),
@@ -652,14 +692,18 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         }
         let angle = position * t_step;
         let velocity = velocity.unwrap_or(0.0); // differenced below when not logged
-        if time.len() >= spec.max_rows {
+        if time.len() >= max_rows {
             return Err(err(
                 Some(n),
                 None,
                 format!(
-                    "more than {} rows: the memory limit of {} holds no more for this rig (split the log, or raise the limit with --memory-limit)",
-                    spec.max_rows,
-                    crate::limits::gib(crate::limits::memory_limit())
+                    "more than {max_rows} rows: the memory limit of {} holds no more for this rig{} (split the log, or raise the limit with --memory-limit)",
+                    crate::limits::gib(spec.memory_bytes),
+                    if columns > 0 {
+                        format!(" and the log's {columns} truth and sensor columns")
+                    } else {
+                        String::new()
+                    }
                 ),
             ));
         }
@@ -682,6 +726,15 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 message: format!("{count} trailing empty line(s) ignored"),
             });
         }
+    }
+    if let Some((line, reason)) = gap {
+        let period = spec.sample_period;
+        let median = median_step(&time);
+        return Err(if ((median - period) / period).abs() > spec.tolerance {
+            err(None, Some("time"), time_base_error(median, period))
+        } else {
+            err(Some(line), Some("time"), reason)
+        });
     }
     if let Some((line, reason)) = off_period {
         let period = spec.sample_period;
@@ -706,14 +759,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             time = t;
             samples = s;
         } else if ((median - period) / period).abs() > spec.tolerance {
-            return Err(err(
-                None,
-                Some("time"),
-                format!(
-                    "the log's time base is not the rig's: its median sample step is {median:e} s, the rig file's sample period {period} s ({:+.2} %): a clock of its own, or another rig's log? `estimate --resample linear` interpolates it onto the rig's period",
-                    100.0 * (median / period - 1.0)
-                ),
-            ));
+            return Err(err(None, Some("time"), time_base_error(median, period)));
         } else {
             return Err(err(Some(line), Some("time"), reason));
         }
@@ -788,6 +834,30 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         },
         warnings,
     ))
+}
+
+/// The message for a log whose median step is not the rig's sample period, with the likely
+/// cause: time stamps in ms, a log at a whole fraction of the rig's rate, or a clock of
+/// its own (the one `--resample linear` fixes).
+fn time_base_error(median: f64, period: f64) -> String {
+    let ratio = median / period;
+    let near = |x: f64, k: f64| (x / k - 1.0).abs() < 0.01;
+    let cause = if near(median, 1000.0 * period) {
+        "time stamps in ms? the time column is in s".to_owned()
+    } else if ratio >= 1.5 && near(ratio, ratio.round()) {
+        format!(
+            "a log at 1/{} of the rig's rate? log at the rig's period, or give the rig file the log's period",
+            ratio.round()
+        )
+    } else if (ratio - 1.0).abs() < 0.5 {
+        "a clock of its own, or another rig's log? `estimate --resample linear` interpolates it onto the rig's period".to_owned()
+    } else {
+        "another rig's log? give the rig file the log's sample period".to_owned()
+    };
+    format!(
+        "the log's time base is not the rig's: its median sample step is {median:e} s, the rig file's sample period {period} s ({:+.2} %): {cause}",
+        100.0 * (ratio - 1.0)
+    )
 }
 
 /// The median of the steps between consecutive times, s.
@@ -966,7 +1036,8 @@ mod tests {
 
     fn spec() -> LogSpec {
         LogSpec {
-            max_rows: usize::MAX,
+            memory_bytes: u64::MAX,
+            row_bytes: 1,
             sample_period: 0.001,
             tolerance: 0.01,
             encoder: Encoder::Counts(4096),

@@ -277,7 +277,11 @@ impl OnlineEstimators {
                         first,
                     });
                 }
-                Err(e) => warnings.push(format!("method \"{}\" left out: {e}", Method::Kalman)),
+                Err(e) => warnings.push(format!(
+                    "method \"{}\" left out: {e}{}",
+                    Method::Kalman,
+                    estimation::kalman_hint(&e)
+                )),
             }
         }
         Ok(Self {

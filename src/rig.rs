@@ -652,10 +652,8 @@ impl Rig {
             }
         };
         LogSpec {
-            max_rows: (crate::limits::memory_limit()
-                / crate::limits::bytes_per_sample(s.model.masses()))
-            .try_into()
-            .unwrap_or(usize::MAX),
+            memory_bytes: crate::limits::memory_limit(),
+            row_bytes: crate::limits::bytes_per_sample(s.model.masses()),
             sample_period: s.sample_period,
             tolerance: self.tolerance,
             encoder: self.encoder,

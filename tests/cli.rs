@@ -116,6 +116,21 @@ fn check_passes_and_fails_with_the_right_status() {
         out.contains("one_mass_sanity: PASS") && out.contains("FAIL"),
         "{out}"
     );
+
+    // A scenario that cannot run does not stop the ones after it: its error, the
+    // others' results, and status 2.
+    let invalid = root().join("tests/malformed/settle_longer_than_run.toml");
+    let o = bin()
+        .arg("check")
+        .arg(&invalid)
+        .arg(scenario("one_mass_sanity"))
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{out}{err}");
+    assert!(err.contains("run.settle_s"), "{err}");
+    assert!(out.contains("one_mass_sanity: PASS"), "{out}");
+    assert!(out.contains("1 of 2 scenarios did not run"), "{out}");
 }
 
 #[test]

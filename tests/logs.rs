@@ -211,7 +211,8 @@ const MALFORMED: &[(&str, &[&str])] = &[
 
 fn malformed_spec() -> LogSpec {
     LogSpec {
-        max_rows: usize::MAX,
+        memory_bytes: u64::MAX,
+        row_bytes: 1,
         sample_period: 1e-3,
         tolerance: 0.01,
         encoder: Encoder::Counts(65536),
@@ -272,6 +273,24 @@ fn tolerated_oddities_are_warnings() {
     assert_eq!(all.len(), 2, "{all:?}");
     assert!(all[0].contains("w.csv:2: column `temperature`: column not used"));
     assert!(all[1].contains("2 trailing empty line(s)"));
+    // A spreadsheet's byte order mark, and whole counts written as floats, read as the
+    // plain file does.
+    let plain: String = text
+        .lines()
+        .filter(|l| !l.is_empty())
+        .fold(String::new(), |s, l| s + l + "\n");
+    let floats = plain
+        .replace(",0.1,17,", ",0.1,17.0,")
+        .replace(",0.1,18,", ",0.1,1.8e1,");
+    assert_ne!(floats, plain);
+    let (a, _) = logs::parse(Path::new("w.csv"), &plain, &malformed_spec()).unwrap();
+    let (b, _) = logs::parse(
+        Path::new("w.csv"),
+        &format!("\u{feff}{floats}"),
+        &malformed_spec(),
+    )
+    .unwrap();
+    assert_eq!(a.samples, b.samples);
 }
 
 #[test]
@@ -811,5 +830,78 @@ fn a_log_no_motor_could_give_is_rejected_with_its_likely_cause() {
             .parameters
             .iter()
             .any(|p| p.name == "rotor_inertia" && p.identified)
+    );
+}
+
+/// The row cap counts a log's truth columns: each keeps 16 bytes a row. Before, a log
+/// of 400 truth columns took 8 GB under a 2 GiB limit.
+#[test]
+fn the_row_cap_counts_the_truth_columns() {
+    let log = |truths: usize| {
+        let mut text = String::from("time,current,position,velocity");
+        for q in 0..truths {
+            text.push_str(&format!(",truth.q{q}"));
+        }
+        text.push('\n');
+        for k in 0..150 {
+            text.push_str(&format!("{},0.01,{},0", k as f64 * 1e-3, k % 3));
+            text.push_str(&",0".repeat(truths));
+            text.push('\n');
+        }
+        text
+    };
+    let spec = LogSpec {
+        memory_bytes: 200 * 2600,
+        row_bytes: 2600,
+        ..malformed_spec()
+    };
+    let path = Path::new("wide.csv");
+    assert!(logs::parse(path, &log(0), &spec).is_ok());
+    // 520000 / (2600 + 200 · 16) = 89 rows.
+    let e = logs::parse(path, &log(200), &spec).unwrap_err().to_string();
+    assert!(
+        e.contains("more than 89 rows") && e.contains("200 truth and sensor columns"),
+        "{e}"
+    );
+}
+
+/// A log on another time base is named for its likely cause, not as a gap at its
+/// first step: a log at half the rig's rate, time stamps in ms, stamps from an epoch
+/// (which keep too few digits in an f64 for a 1 ms period).
+#[test]
+fn a_log_on_another_time_base_is_named_for_its_cause() {
+    let log = |time: &dyn Fn(usize) -> f64| {
+        let mut text = String::from("time,current,position\n");
+        for k in 0..400 {
+            text.push_str(&format!("{:?},0.01,{}\n", time(k), k % 5));
+        }
+        text
+    };
+    let error_at = |text: String, tolerance: f64| {
+        let spec = LogSpec {
+            tolerance,
+            ..malformed_spec()
+        };
+        match logs::parse(Path::new("t.csv"), &text, &spec) {
+            Ok(_) => panic!("accepted"),
+            Err(e) => e.to_string(),
+        }
+    };
+    let error = |text: String| error_at(text, 0.01);
+    let e = error(log(&|k| 2e-3 * k as f64));
+    assert!(e.contains("a log at 1/2 of the rig's rate"), "{e}");
+    let e = error(log(&|k| k as f64));
+    assert!(e.contains("time stamps in ms"), "{e}");
+    // The shipped rig's tolerance, 1e-6 of the period (at 0.01 the stamps would do).
+    let e = error_at(log(&|k| 1.735e9 + 1e-3 * k as f64), 1e-6);
+    assert!(
+        e.contains("t.csv:2:") && e.contains("time from an epoch"),
+        "{e}"
+    );
+    // One gap in a log on the rig's period is still a gap, at its line.
+    let e = error(log(&|k| 1e-3 * (k + usize::from(k >= 100) * 3) as f64));
+    assert!(
+        e.contains("t.csv:102:") && e.contains("gap: 3 missing samples"),
+        "{e}"
     );
 }

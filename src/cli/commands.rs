@@ -133,10 +133,10 @@ pub fn run(a: RunArgs, out: &mut Out) -> Result<ExitCode> {
     writeln!(out, "scenario {}: {}", plan.name, plan.description)?;
     writeln!(
         out,
-        "{} samples at {} s ({} masses), seed {}\n",
+        "{} samples at {} s ({}), seed {}\n",
         outcome.samples,
         plan.run.timing.sample_period,
-        outcome.data.masses(),
+        masses(outcome.data.masses()),
         plan.seed
     )?;
     let params = report::parameter_table(&outcome.parameters);
@@ -228,10 +228,10 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
     writeln!(out, "rig {}: {}", rig.name, rig.description)?;
     writeln!(
         out,
-        "{} samples at {} s ({} masses), measured logs ({})\n",
+        "{} samples at {} s ({}), measured logs ({})\n",
         e.data.time.len(),
         rig.setup.sample_period,
-        e.data.masses(),
+        masses(e.data.masses()),
         if e.errors.is_empty() {
             "no truth"
         } else {
@@ -280,10 +280,27 @@ pub fn estimate(a: EstimateArgs, out: &mut Out) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `1 mass`, `3 masses`.
+fn masses(n: usize) -> String {
+    format!("{n} mass{}", if n == 1 { "" } else { "es" })
+}
+
 pub fn check(a: CheckArgs, out: &mut Out) -> Result<ExitCode> {
     let mut all_pass = true;
+    let mut failed = Vec::new();
     for path in &a.scenarios {
-        let (plan, outcome) = execute(path, a.seed, None, Keep::Results)?;
+        let (plan, outcome) = match execute(path, a.seed, None, Keep::Results) {
+            Ok(r) => r,
+            // One scenario that cannot run does not stop the others: its error now,
+            // and exit status 2 at the end.
+            Err(e) if a.scenarios.len() > 1 && !super::output::is_broken_pipe(&e) => {
+                out.flush()?;
+                super::output::print_error(&e);
+                failed.push(path.display().to_string());
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
         writeln!(out, "== {} ({})", plan.name, path.display())?;
         if outcome.expectations.is_empty() {
             writeln!(out, "no [expect] bounds in this scenario")?;
@@ -299,6 +316,16 @@ pub fn check(a: CheckArgs, out: &mut Out) -> Result<ExitCode> {
         )?;
         out.flush()?;
         all_pass &= pass;
+    }
+    if !failed.is_empty() {
+        writeln!(
+            out,
+            "{} of {} scenarios did not run (errors above): {}",
+            failed.len(),
+            a.scenarios.len(),
+            failed.join(", ")
+        )?;
+        return Ok(ExitCode::from(2));
     }
     Ok(if all_pass {
         ExitCode::SUCCESS

@@ -87,18 +87,23 @@ pub fn exit(result: anyhow::Result<ExitCode>) -> ExitCode {
         Ok(code) => return code,
         Err(e) => e,
     };
-    let broken_pipe = e.chain().any(|c| {
-        c.downcast_ref::<io::Error>()
-            .is_some_and(|io| io.kind() == io::ErrorKind::BrokenPipe)
-    });
-    if broken_pipe {
+    if is_broken_pipe(&e) {
         return ExitCode::from(141);
     }
-    let color = io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
-    let _ = writeln!(
-        io::stderr(),
-        "{}",
-        flexsense::diagnostics::render(&e, color)
-    );
+    print_error(&e);
     ExitCode::from(2)
+}
+
+/// True when the reader of the output went away.
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<io::Error>()
+            .is_some_and(|io| io.kind() == io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// An error on stderr, located and coloured as every command prints it.
+pub fn print_error(e: &anyhow::Error) {
+    let color = io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
+    let _ = writeln!(io::stderr(), "{}", flexsense::diagnostics::render(e, color));
 }

@@ -118,7 +118,7 @@ pub enum KalmanError {
     /// The discrete algebraic Riccati equation did not converge (the model is
     /// not detectable from the encoder, or the noise does not reach every unstable mode).
     #[error(
-        "steady-state Riccati equation did not converge after {iterations} doubling steps (relative residual {residual:.3e}); add process noise (model_torque_std) or use GainMode::TimeVarying"
+        "steady-state Riccati equation did not converge after {iterations} doubling steps (relative residual {residual:.3e}); add process noise (a larger model torque σ) or use the time-varying gain"
     )]
     RiccatiNotConverged {
         /// Doubling steps taken.
