@@ -248,6 +248,12 @@ pub fn estimate_logs_streaming(
         contacts: Default::default(),
     };
     add_truth(&mut data, &run.truth, rig, &paths.run, &mut notes);
+    if (paths.band.is_some() || paths.detrend) && run.truth.is_empty() {
+        notes.push(
+            "--band and --detrend condition the errors against the run log's truth.* columns, and it has none: ignored"
+                .to_owned(),
+        );
+    }
     let errors = if paths.band.is_some() || paths.detrend {
         let judged = conditioned(&data, paths.band, paths.detrend)?;
         crate::metrics::signal_results(&judged, setup.settle, &|_| Vec::new())
@@ -362,11 +368,21 @@ fn conditioned(data: &RunData, band: Option<(f64, f64)>, detrend: bool) -> Resul
         [a, b, ..] => b - a,
         _ => return Ok(data.clone()),
     };
-    if let Some((_, hi)) = band {
+    if let Some((lo, hi)) = band {
         let nyquist = std::f64::consts::PI / dt;
         anyhow::ensure!(
             hi <= nyquist,
             "--band: {hi} rad/s is above the logs' Nyquist frequency ({nyquist:.1} rad/s)"
+        );
+        // The record's DFT bins, k·2π/(n dt): one must fall in the band, or every
+        // conditioned series is zero and every error with it.
+        let n = data.time.len();
+        let bin = std::f64::consts::TAU / (n as f64 * dt);
+        let first = (lo / bin).ceil();
+        anyhow::ensure!(
+            first * bin <= hi && first <= (n / 2) as f64,
+            "--band: {lo}..{hi} rad/s holds none of the run log's frequencies (its DFT bins are {bin:.4} rad/s apart over its {:.3} s): widen the band",
+            n as f64 * dt
         );
     }
     let mut out = data.clone();

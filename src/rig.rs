@@ -340,6 +340,11 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
         },
         Some(a) => actuator_setup(src, a, model.basis_coulomb_scale())?,
     };
+    if let ActuatorSetup::Measured { anchor, .. } = &actuator
+        && let Some(why) = crate::setup::nothing_to_fit(&model.basis, anchor)
+    {
+        return Err(src.field_error("model.actuator.basis", why));
+    }
 
     // Phase 2.
     let chain = match (&f.identification.chain, n) {

@@ -576,6 +576,23 @@ pub enum AnchorPlan {
     Inertia(f64),
 }
 
+/// The message when phase 1 would fit nothing: every term of `basis` is the anchor's,
+/// which the fit holds fixed (`current` under a torque-constant anchor, `acceleration`
+/// under an inertia anchor). `None` when some term is fitted.
+pub fn nothing_to_fit(basis: &[BasisTerm], anchor: &AnchorPlan) -> Option<String> {
+    let anchored = |t: &BasisTerm| match anchor {
+        AnchorPlan::Nominal | AnchorPlan::TorqueConstant(_) => *t == BasisTerm::Current,
+        AnchorPlan::Inertia(_) => *t == BasisTerm::Acceleration,
+    };
+    basis.iter().all(anchored).then(|| {
+        let names: Vec<String> = basis.iter().map(|t| t.name()).collect();
+        format!(
+            "phase 1 would fit nothing: the basis [{}] holds only the anchor's term, which the fit keeps fixed; add the terms to fit (velocity, acceleration, coulomb, ripple:<h>, ...), or make identification.actuator known",
+            names.join(", ")
+        )
+    })
+}
+
 /// How phase 1 (the unloaded actuator) is done.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ActuatorSetup {

@@ -714,6 +714,15 @@ fn errors_in_a_band_and_detrended_are_on_request() {
     above.band = Some((1.0, 5000.0));
     let e = estimate::estimate_logs(&rig, &above, &mut |_, _| {}).unwrap_err();
     assert!(format!("{e:#}").contains("Nyquist"), "{e:#}");
+    // A band between two of the 8 s log's bins (0.785 rad/s apart) would zero every
+    // series, and every error with it.
+    let mut empty = paths(&shipped);
+    empty.band = Some((0.001, 0.002));
+    let e = estimate::estimate_logs(&rig, &empty, &mut |_, _| {}).unwrap_err();
+    assert!(
+        format!("{e:#}").contains("holds none of the run log's frequencies"),
+        "{e:#}"
+    );
 }
 
 #[test]

@@ -39,7 +39,8 @@ fn model(n: usize) -> impl Strategy<Value = (String, bool, bool)> {
             "ripple:12",
             "cogging:4",
         ],
-        0..=6,
+        // At least one term besides the anchor's `current`: phase 1 must fit something.
+        1..=6,
     );
     let actuator = (
         float(1e-6, 1e-3),

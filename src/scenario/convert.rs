@@ -64,6 +64,50 @@ fn stop_clear_of_start(
     Ok(angle)
 }
 
+/// Why a bound on an estimated signal can never be produced by this scenario, if it
+/// cannot: its method is not selected (or is no method), or its mass or link is not in
+/// the chain. (Parameter bounds, `rel_error`, are left to the run: whether a phase
+/// reports a value depends on what it identifies.)
+fn never_produced(
+    b: &crate::metrics::Bound,
+    methods: &[crate::setup::Method],
+    masses: usize,
+) -> Option<String> {
+    use crate::metrics::Metric;
+    use crate::setup::{Method, OBSERVER};
+    if b.metric == Metric::RelError {
+        return None;
+    }
+    let selected: Vec<&str> = methods.iter().map(|m| m.as_str()).collect();
+    if b.method != OBSERVER && !selected.contains(&b.method.as_str()) {
+        let known = Method::ALL.iter().any(|m| m.as_str() == b.method);
+        return Some(if known {
+            format!(
+                "method {:?} is not among the scenario's [estimators] methods ({}): the bound could never be checked",
+                b.method,
+                selected.join(", ")
+            )
+        } else {
+            format!(
+                "no estimator is called {:?}: the signals' methods are {OBSERVER} (the reflected torque) and the selected [estimators] methods ({})",
+                b.method,
+                selected.join(", ")
+            )
+        });
+    }
+    let head = b.quantity.split('.').next().unwrap_or("");
+    let index = ["mass", "link"]
+        .iter()
+        .find_map(|p| head.strip_prefix(p))
+        .and_then(|i| i.parse::<usize>().ok());
+    match index {
+        Some(i) if i == 0 || i > masses => Some(format!(
+            "{head}: the chain has {masses} masses (1-based), so the bound could never be checked"
+        )),
+        _ => None,
+    }
+}
+
 /// Samples a phase must keep after its settling window: its metrics and fits are taken
 /// over them.
 pub const MIN_SETTLED_SAMPLES: usize = 10;
@@ -507,6 +551,9 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                 )?;
                 let cfg = base(sim::Chain::default(), signal, seed.wrapping_add(1));
                 let anchor = anchor(&ctx, p.anchor.as_ref(), &actuator, &mut oracle)?;
+                if let Some(why) = crate::setup::nothing_to_fit(&model.basis, &anchor) {
+                    return Err(ctx.err("model.actuator.basis", why));
+                }
                 check_sim(&ctx, &cfg, pre)?;
                 actuator_sim = Some(PhaseSim {
                     sim: Box::new(cfg),
@@ -803,7 +850,10 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     for (k, v) in &expect {
         let path = format!("expect.\"{k}\"");
         ctx.non_negative(&path, *v)?;
-        crate::metrics::Bound::parse(k).map_err(|m| ctx.err(&path, m))?;
+        let bound = crate::metrics::Bound::parse(k).map_err(|m| ctx.err(&path, m))?;
+        if let Some(why) = never_produced(&bound, &estimators.methods, chain.len()) {
+            return Err(ctx.err(&path, why));
+        }
     }
 
     // Phase 2b.
