@@ -1771,6 +1771,23 @@ pub(crate) fn sine_lines(s: &sim::Signal) -> Vec<f64> {
 fn check_sim(ctx: &Ctx<'_>, cfg: &sim::SimConfig, phase: &str) -> Result<(), ScenarioError> {
     match sim::Simulator::new(cfg.clone()) {
         Ok(_) => Ok(()),
+        Err(sim::SimError::Signal {
+            field,
+            source:
+                sim::signal::SignalError::InvalidParameter {
+                    path,
+                    value,
+                    requirement,
+                },
+        }) => {
+            // The signal's own path (`Sum[1].Chirp.end_frequency`) as the file's keys.
+            let field = scenario_field(&field, phase);
+            let key = signal_key(&path);
+            Err(ctx.err(
+                &format!("{field}{key}"),
+                format!("got {value}: {requirement}"),
+            ))
+        }
         Err(e) => {
             let field = scenario_field(e.field(), phase);
             let full = e.to_string();
@@ -1781,6 +1798,72 @@ fn check_sim(ctx: &Ctx<'_>, cfg: &sim::SimConfig, phase: &str) -> Result<(), Sce
             Err(ctx.err(&field, message))
         }
     }
+}
+
+/// A simulator signal's parameter path (`Sum[1].Chirp.end_frequency`, the signal kinds
+/// as types) as the scenario's keys under the signal (`.terms[1].end_frequency_rad_per_s`);
+/// a part with no key of its own (a shaper's impulses, an internal wrapper) is left out.
+fn signal_key(path: &str) -> String {
+    let mut out = String::new();
+    let mut kind = "";
+    for part in path.split('.') {
+        let (name, index) = match part.split_once('[') {
+            Some((n, rest)) => (n, Some(rest.trim_end_matches(']'))),
+            None => (part, None),
+        };
+        let key = match (kind, name) {
+            (_, "Sum") => Some("terms"),
+            (_, "SumOfSines") => Some("components"),
+            (
+                _,
+                "Constant" | "Step" | "Pulse" | "Sine" | "Multisine" | "Chirp" | "BandLimitedNoise"
+                | "Shaped" | "Samples" | "Scaled" | "Delayed" | "Window",
+            ) => None,
+            (_, "signal") => Some("signal"),
+            ("Shaped", "shapers") => Some("modes_rad_per_s"),
+            ("Constant", "0") => Some("value"),
+            ("Step", "time") => Some("time_s"),
+            ("Pulse", "start") => Some("start_s"),
+            ("Pulse", "width") => Some("width_s"),
+            ("Chirp", "start_frequency") => Some("start_frequency_rad_per_s"),
+            ("Chirp", "end_frequency") => Some("end_frequency_rad_per_s"),
+            ("Chirp", "duration") => Some("duration_s"),
+            ("BandLimitedNoise", "low") => Some("low_rad_per_s"),
+            ("BandLimitedNoise", "high") => Some("high_rad_per_s"),
+            ("Sine" | "SumOfSines", "frequency") => Some("frequency_rad_per_s"),
+            ("Sine" | "SumOfSines", "phase") => Some("phase_rad"),
+            ("Multisine", "lines") => Some("frequencies_rad_per_s"),
+            ("Shaped", _) => None,
+            (_, other) => Some(other),
+        };
+        if matches!(
+            name,
+            "Constant"
+                | "Step"
+                | "Pulse"
+                | "Sine"
+                | "SumOfSines"
+                | "Multisine"
+                | "Chirp"
+                | "BandLimitedNoise"
+                | "Shaped"
+                | "Samples"
+                | "Sum"
+                | "Scaled"
+                | "Delayed"
+                | "Window"
+        ) {
+            kind = name;
+        }
+        if let Some(k) = key {
+            out.push('.');
+            out.push_str(k);
+            if let Some(i) = index {
+                out.push_str(&format!("[{i}]"));
+            }
+        }
+    }
+    out
 }
 
 /// Map a simulator field path (`chain.inertias[2]`) to the scenario's (`plant.chain.inertias_kgm2[2]`).
