@@ -81,6 +81,9 @@ impl From<ScenarioError> for ScenarioErrors {
 pub fn from_toml_all<T: serde::de::DeserializeOwned>(
     src: &Source<'_>,
 ) -> Result<T, ScenarioErrors> {
+    // A misspelled section first: its keys would otherwise be read as missing from the
+    // section it meant (`[runn]` as `run` without `duration_s`).
+    ScenarioErrors::check(unknown_sections::<T>(src))?;
     let mut text = src.text.to_owned();
     let mut errors = Vec::new();
     for _ in 0..50 {
@@ -96,12 +99,28 @@ pub fn from_toml_all<T: serde::de::DeserializeOwned>(
                 };
                 // Blank the key's line (keeping every byte offset), then look again.
                 let start = text[..span.start].rfind('\n').map_or(0, |i| i + 1);
-                let end = text[span.start..]
+                let mut end = text[span.start..]
                     .find('\n')
                     .map_or(text.len(), |i| span.start + i);
+                if text[start..end].trim_start().starts_with('[') {
+                    // A misspelled table: its keys go with it, or they would be read as
+                    // the previous table's.
+                    let mut at = end;
+                    while at < text.len() {
+                        let next = text[at + 1..].find('\n').map_or(text.len(), |i| at + 1 + i);
+                        if text[at + 1..next].trim_start().starts_with('[') {
+                            break;
+                        }
+                        at = next;
+                    }
+                    end = at;
+                }
                 let blank: String = text[start..end]
                     .chars()
-                    .map(|c| " ".repeat(c.len_utf8()))
+                    .map(|c| match c {
+                        '\n' | '\r' => c.to_string(),
+                        _ => " ".repeat(c.len_utf8()),
+                    })
                     .collect();
                 text.replace_range(start..end, &blank);
                 if DeTable::parse(&text).is_err() {
@@ -120,6 +139,41 @@ pub fn from_toml_all<T: serde::de::DeserializeOwned>(
             None,
         )])
     }))
+}
+
+/// The file's top-level keys (its sections) that `T` does not have, each located at its
+/// key with the closest known name: each key is tried alone, as an empty table, where the
+/// only error `T` can give first is that the field is unknown.
+fn unknown_sections<T: serde::de::DeserializeOwned>(src: &Source<'_>) -> Vec<ScenarioError> {
+    let Some(table) = &src.table else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for (key, _) in table.get_ref().iter() {
+        let name: &str = key.get_ref();
+        let quoted = name.replace('\\', "\\\\").replace('"', "\\\"");
+        let Err(e) = toml::from_str::<T>(&format!("[\"{quoted}\"]\n")) else {
+            continue;
+        };
+        let message = first_line(e.message());
+        if between_backticks(&message, "unknown field `").as_deref() != Some(name) {
+            continue;
+        }
+        let candidates = expected_list(&message);
+        let hint = closest(name, &candidates)
+            .map(|best| format!("did you mean `{best}`?"))
+            .or_else(|| {
+                (!candidates.is_empty())
+                    .then(|| format!("valid sections: {}", candidates.join(", ")))
+            });
+        out.push(src.error_at(
+            Some(key.span()),
+            Some(name.to_owned()),
+            format!("unknown section `{name}`"),
+            hint,
+        ));
+    }
+    out
 }
 
 impl ScenarioErrors {
