@@ -248,17 +248,20 @@ pub fn estimate_logs_streaming(
         contacts: Default::default(),
     };
     add_truth(&mut data, &run.truth, rig, &paths.run, &mut notes);
-    if (paths.band.is_some() || paths.detrend) && run.truth.is_empty() {
+    let conditioning = paths.band.is_some() || paths.detrend;
+    if conditioning && run.truth.is_empty() {
         notes.push(
             "--band and --detrend condition the errors against the run log's truth.* columns, and it has none: ignored"
                 .to_owned(),
         );
     }
-    let errors = if paths.band.is_some() || paths.detrend {
+    // The settling window counts from the log's first stamp, wherever its clock starts.
+    let settle = setup.settle + data.time.first().copied().unwrap_or(0.0);
+    let errors = if conditioning && !run.truth.is_empty() {
         let judged = conditioned(&data, paths.band, paths.detrend)?;
-        crate::metrics::signal_results(&judged, setup.settle, &|_| Vec::new())
+        crate::metrics::signal_results(&judged, settle, &|_| Vec::new())
     } else {
-        crate::metrics::signal_results(&data, setup.settle, &|_| Vec::new())
+        crate::metrics::signal_results(&data, settle, &|_| Vec::new())
     };
     let signals = signal_summaries(&data, setup.settle);
     reports.push(TextReport {
@@ -334,6 +337,7 @@ fn add_truth(
         let d: Vec<f64> = motor.iter().zip(v).map(|(m, a)| m - a).collect();
         columns.push((deflection, d));
     }
+    let mut unused = Vec::new();
     for (q, mut v) in columns {
         let unit = data
             .channels
@@ -351,12 +355,24 @@ fn add_truth(
                 });
             }
             None if q == "motor.angle" => {}
-            None => notes.push(format!(
-                "{}: column `truth.{q}`: no estimate of {q} in this run (the rig's methods give {}); not used",
-                log.display(),
-                estimated_quantities(data).join(", ")
-            )),
+            None => unused.push(q),
         }
+    }
+    // One note a column for the first few, then one for the rest.
+    const NAMED: usize = 8;
+    for q in unused.iter().take(NAMED) {
+        notes.push(format!(
+            "{}: column `truth.{q}`: no estimate of {q} in this run (the rig's methods give {}); not used",
+            log.display(),
+            estimated_quantities(data).join(", ")
+        ));
+    }
+    if unused.len() > NAMED {
+        notes.push(format!(
+            "{}: and {} more truth columns with no estimate in this run; not used",
+            log.display(),
+            unused.len() - NAMED
+        ));
     }
 }
 

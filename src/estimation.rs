@@ -100,6 +100,18 @@ fn implausible_stiffness(k: f64, prior: Option<f64>) -> Option<String> {
     })
 }
 
+/// Why phase 2's fit is not used, if it is not: its corrected `k` (link 1's, the physical
+/// one whichever form the observers use) is implausible ([`implausible_stiffness`]).
+fn rejected_fit(setup: &Setup, fit: &StiffnessFit) -> Option<String> {
+    let prior = setup.model.stiffness_prior.as_ref().and_then(|k| k.first());
+    let k = &fit.corrected;
+    if !k.stiffness_identified() {
+        return None;
+    }
+    implausible_stiffness(k.stiffness, prior.copied())
+        .map(|why| format!("the fitted k is not used, nor the B and ΣJ of the same fit: {why}"))
+}
+
 /// Why phase 1's fit cannot be a motor's, if it cannot ([`ActuatorModel::rejected`]).
 fn implausible_actuator(report: &ActuatorReport) -> Option<String> {
     let (j, kt) = (report.rotor_inertia(), report.torque_constant());
@@ -110,7 +122,13 @@ fn implausible_actuator(report: &ActuatorReport) -> Option<String> {
                 && !(nominal / ACTUATOR_PLAUSIBLE_RATIO..=nominal * ACTUATOR_PLAUSIBLE_RATIO)
                     .contains(&x))
     };
-    (off(j, j0) || off(kt, kt0)).then(|| {
+    // A value the engineer gave as the anchor is theirs, not the log's.
+    let (j_given, kt_given) = match report.anchor {
+        Anchor::Inertia(_) => (true, false),
+        Anchor::TorqueConstant(_) => (false, true),
+        Anchor::NominalTorqueConstant | Anchor::None => (false, false),
+    };
+    ((!j_given && off(j, j0)) || (!kt_given && off(kt, kt0))).then(|| {
         format!(
             "identification.actuator: the fit gave a rotor inertia of {j:.4e} kg·m² (datasheet {j0:.4e}) and a torque constant of {kt:.4e} N·m/A (datasheet {kt0:.4e}): no motor within {ACTUATOR_PLAUSIBLE_RATIO}x of its datasheet, so the log is likely not what the rig says (current in mA, not A? the current's or the encoder's sign flipped? the loaded run's log given as the unloaded one?); not used: the estimators use the model's nominal actuator"
         )
@@ -367,6 +385,10 @@ pub fn choose_chain(
     let model = &setup.model;
     let n = model.masses();
     let mut warnings = Vec::new();
+    // A fit whose k no chain near the model's could give is not used at all (its B and
+    // ΣJ come from the same wrong record).
+    let rejected = fit.and_then(|f| rejected_fit(setup, f));
+    let fit = fit.filter(|_| rejected.is_none());
     let use_fullband = setup
         .fullband
         .as_ref()
@@ -458,17 +480,11 @@ pub fn choose_chain(
         ),
         (Some(ChainSetup::Measured(_)), Some(f)) => {
             let r = f.chosen();
-            let off = (f.use_mode == Mode::Corrected)
-                .then(|| {
-                    let prior = model.stiffness_prior.as_ref().and_then(|k| k.first());
-                    implausible_stiffness(r.stiffness, prior.copied())
-                })
-                .flatten();
             let k = pick(
                 "stiffness",
-                (r.stiffness_identified() && off.is_none())
+                r.stiffness_identified()
                     .then(|| (r.link_stiffness.clone(), format!("phase 2 ({mode})"))),
-                Some(off.unwrap_or_else(|| why(r.stiffness, r.stiffness_se))),
+                Some(why(r.stiffness, r.stiffness_se)),
                 full_k,
                 model.stiffness_prior.clone(),
             );
@@ -486,14 +502,14 @@ pub fn choose_chain(
             pick(
                 "stiffness",
                 None,
-                Some("the fit failed".into()),
+                Some(rejected.clone().unwrap_or_else(|| "the fit failed".into())),
                 full_k,
                 model.stiffness_prior.clone(),
             ),
             pick(
                 "damping",
                 None,
-                Some("the fit failed".into()),
+                Some(rejected.clone().unwrap_or_else(|| "the fit failed".into())),
                 full_b,
                 model.damping_prior.clone(),
             ),
@@ -565,6 +581,7 @@ pub fn fullband_guess(
     fit: Option<&StiffnessFit>,
 ) -> Result<ChainParameters, String> {
     let model = &setup.model;
+    let fit = fit.filter(|f| rejected_fit(setup, f).is_none());
     let inertias = fitted_inertias(fit).unwrap_or_else(|| model.inertias.clone());
     let stiffness = match fb.guess {
         // The guess is link 1's, on its own side: referred by G_1².
@@ -1567,13 +1584,23 @@ pub fn identification_results(
         let fit_of = |r: Regressor| {
             (actuator.basis.regressors.iter().zip(&actuator.fixed)).any(|(q, f)| *q == r && !f)
         };
-        let derived = |fitted: bool, datasheet: &str| {
-            let note = rejected
-                .clone()
-                .or_else(|| (!fitted).then(|| format!("not fitted: the datasheet's {datasheet}")));
+        let derived = |fitted: bool, anchored: bool, datasheet: &str| {
+            let note = rejected.clone().or_else(|| {
+                (!fitted).then(|| {
+                    if anchored {
+                        "not fitted: the anchor given (identification.actuator.anchor)".to_owned()
+                    } else {
+                        format!("not fitted: the datasheet's {datasheet}")
+                    }
+                })
+            });
             (used && fitted, note)
         };
-        let (ok, note) = derived(fit_of(Regressor::InertiaMismatch), "rotor inertia");
+        let (ok, note) = derived(
+            fit_of(Regressor::InertiaMismatch),
+            matches!(actuator.anchor, Anchor::Inertia(_)),
+            "rotor inertia",
+        );
         parameters.push(
             ParameterResult::new(
                 "rotor_inertia",
@@ -1587,6 +1614,7 @@ pub fn identification_results(
         );
         let (ok, note) = derived(
             fit_of(Regressor::TorqueConstantError),
+            matches!(actuator.anchor, Anchor::TorqueConstant(_)),
             "torque constant (the fit's anchor)",
         );
         parameters.push(
@@ -1624,16 +1652,18 @@ pub fn identification_results(
             paper.stiffness,
             Some(paper.stiffness_se),
         ));
+        // A rejected fit's rows are reported, none identified.
+        let off = implausible_stiffness(corrected.stiffness, prior_k)
+            .filter(|_| corrected.stiffness_identified());
         let mut rows = |name: &str, method: &str, r: &StiffnessReport| {
-            let off = (name == Mode::Corrected.as_str())
-                .then(|| implausible_stiffness(r.stiffness, prior_k))
-                .flatten();
-            let k_ok = r.stiffness_identified() && off.is_none();
-            let k_note = match off {
+            let note = |identified: bool| match &off {
                 Some(off) => Some(format!("not used: {off}")),
-                None => (!k_ok).then(|| "not identified".to_owned()),
+                None => (!identified).then(|| "not identified".to_owned()),
             };
-            let b_note = (!r.damping_identified()).then(|| "not identified".to_owned());
+            let k_ok = r.stiffness_identified() && off.is_none();
+            let b_ok = r.damping_identified() && off.is_none();
+            let k_note = note(r.stiffness_identified());
+            let b_note = note(r.damping_identified());
             parameters.push(
                 ParameterResult::new("stiffness", method, None, r.stiffness, Some(r.stiffness_se))
                     .with_model(prior_k)
@@ -1642,10 +1672,10 @@ pub fn identification_results(
             parameters.push(
                 ParameterResult::new("damping", method, None, r.damping, Some(r.damping_se))
                     .with_model(prior_b)
-                    .with_identified(r.damping_identified(), b_note),
+                    .with_identified(b_ok, b_note),
             );
             if name == Mode::Corrected.as_str() && r.total_inertia_fitted {
-                let ok = significant(r.total_inertia, r.total_inertia_se);
+                let ok = significant(r.total_inertia, r.total_inertia_se) && off.is_none();
                 for (i, j) in r.inertias().iter().enumerate() {
                     parameters.push(
                         ParameterResult::new(&format!("inertia{}", i + 1), method, None, *j, None)

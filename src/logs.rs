@@ -328,6 +328,8 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     let mut index = [None::<usize>; 4];
     // `truth.<quantity>` columns: the rig's own truth sensors, for `estimate`'s errors.
     let mut truth_columns: Vec<(usize, String)> = Vec::new();
+    let mut truth_seen = std::collections::HashSet::new();
+    let mut unused = 0;
     let mut sensor_index: Vec<Option<usize>> = vec![None; spec.sensors.len()];
     for (c, name) in names.iter().enumerate() {
         if let Some(j) = spec.sensors.iter().position(|s| s.name == *name) {
@@ -342,7 +344,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             continue;
         }
         if let Some(q) = name.strip_prefix(TRUTH_PREFIX) {
-            if q.is_empty() || truth_columns.iter().any(|(_, t)| t == q) {
+            if q.is_empty() || !truth_seen.insert(q) {
                 return Err(err(
                     Some(header_line),
                     Some(name),
@@ -393,14 +395,28 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 } else if let Some(best) = crate::scenario::locate::closest(name, &known) {
                     let _ = write!(message, "; did you mean `{best}`?");
                 }
-                warnings.push(Warning {
-                    file: path.to_path_buf(),
-                    line: Some(header_line),
-                    column: Some((*name).to_owned()),
-                    message,
-                });
+                unused += 1;
+                if unused <= UNUSED_WARNINGS {
+                    warnings.push(Warning {
+                        file: path.to_path_buf(),
+                        line: Some(header_line),
+                        column: Some((*name).to_owned()),
+                        message,
+                    });
+                }
             }
         }
+    }
+    if unused > UNUSED_WARNINGS {
+        warnings.push(Warning {
+            file: path.to_path_buf(),
+            line: Some(header_line),
+            column: None,
+            message: format!(
+                "and {} more columns not used by the estimators, ignored",
+                unused - UNUSED_WARNINGS
+            ),
+        });
     }
     for k in 0..3 {
         if index[k].is_none() {
@@ -610,15 +626,17 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             column.push(v * s.scale);
         }
         if time.is_empty() {
-            // Stamps from an epoch (1.7e9 s) keep too few digits for the period.
-            let resolution = t.abs() * f64::EPSILON;
-            let needed = 0.1 * spec.tolerance * spec.sample_period;
-            if resolution > needed {
+            // Stamps from an epoch (1.7e9 s) keep too few digits for the period: a step,
+            // the difference of two stamps, is off by up to their spacing in f64.
+            let spacing = t.abs().next_up() - t.abs();
+            let allowed = spec.tolerance * spec.sample_period;
+            if 2.0 * spacing > allowed {
                 return Err(err(
                     Some(n),
                     Some("time"),
                     format!(
-                        "time {t} s: an f64 holds stamps this large only to {resolution:.1e} s, coarser than a tenth of the tolerance on the {} s period ({needed:.1e} s): time from an epoch? log the time since the start",
+                        "time {t} s: f64 values this large are {spacing:.1e} s apart, so a step between two stamps is off by up to {:.1e} s, more than the tolerance allows on the {} s period ({allowed:.1e} s): time from an epoch? log the time since the start",
+                        2.0 * spacing,
                         spec.sample_period
                     ),
                 ));
@@ -627,6 +645,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         if let Some(&prev_t) = time.last() {
             let dt: f64 = t - prev_t;
             let period = spec.sample_period;
+            let mut is_gap = false;
             if dt <= 0.0 {
                 return Err(err(
                     Some(n),
@@ -639,6 +658,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             }
             if ((dt - period) / period).abs() > spec.tolerance {
                 let missing = (dt / period).round();
+                is_gap = missing >= 2.0;
                 if missing >= 2.0 && ((dt - missing * period) / period).abs() <= spec.tolerance {
                     // Reported at the end, unless the whole log is on another time base
                     // (every step a gap: another rate, or stamps in ms).
@@ -672,7 +692,8 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 });
             }
             let prev_p = *positions.last().expect("one per sample");
-            if (position - prev_p).abs() > half_rev {
+            // Across a gap the motor may have turned any amount: the gap is the error.
+            if !is_gap && (position - prev_p).abs() > half_rev {
                 let jump = position - prev_p;
                 let hint = if spec.encoder == Encoder::Rad && jump.abs() <= 180.0 {
                     " (or degrees logged as rad: log.position = \"deg\")"
@@ -859,6 +880,9 @@ fn time_base_error(median: f64, period: f64) -> String {
         100.0 * (ratio - 1.0)
     )
 }
+
+/// Unused columns warned about one by one; the rest are counted in one warning.
+const UNUSED_WARNINGS: usize = 8;
 
 /// The median of the steps between consecutive times, s.
 fn median_step(time: &[f64]) -> f64 {

@@ -744,13 +744,14 @@ fn judged(
     (expectations, reports)
 }
 
-/// A warning when the main run's external torque acts on a mass the estimators do not
-/// put it on (the Kalman filter's `external_mass`, by default the last mass, where the
-/// paper's chain always puts it): their mass and torque estimates then carry the chain's
-/// response between the two masses, and the filter's σ does not know it.
+/// A warning when the main run's external torque acts on a mass where a chain method
+/// does not put it (the paper's chain: always the last mass; the Kalman methods: their
+/// `external_mass`, by default the last): their mass and torque estimates then carry the
+/// chain's response between the two masses, and the filter's σ does not know it.
 fn torque_location_note(plan: &Plan) -> Option<String> {
+    use crate::setup::Method;
     let n = plan.run.chain.len();
-    let assumed = plan.setup.external_mass();
+    let settings = &plan.setup.estimators;
     if n == 0 || plan.setup.model.masses() == 0 {
         return None;
     }
@@ -762,15 +763,27 @@ fn torque_location_note(plan: &Plan) -> Option<String> {
             sim::ExternalTorque::Signal { mass, .. } => *mass,
             sim::ExternalTorque::ContactStop(c) => c.mass.unwrap_or(n),
         })
-        .filter(|m| *m != assumed)
         .collect();
     masses.sort_unstable();
     masses.dedup();
-    (!masses.is_empty()).then(|| {
+    let kalman = plan.setup.external_mass();
+    let mut off = Vec::new();
+    if settings.has(Method::Paper) && masses.iter().any(|m| *m != n) {
+        off.push(format!("the paper's chain on mass {n}, the last"));
+    }
+    if (settings.has(Method::Kalman) || settings.has(Method::KalmanRts))
+        && masses.iter().any(|m| *m != kalman)
+    {
+        off.push(format!(
+            "the Kalman methods on mass {kalman} ([estimators.kalman] external_mass, by default the last)"
+        ));
+    }
+    (!off.is_empty()).then(|| {
         let list: Vec<String> = masses.iter().map(usize::to_string).collect();
         format!(
-            "the run's external torque acts on mass {}, and the estimators put it on mass {assumed} (the Kalman filter's [estimators.kalman] external_mass, by default the last mass, where the paper's chain always puts it): their deflections and torques then carry the chain's response between the two (measured on a 3-mass chain with the torque on mass 1: 195-277 % NRMSE on the deflections of masses 2 and 3, under a Kalman σ that covers 3 % of the errors); set external_mass where the rig's load acts",
-            list.join(", ")
+            "the run's external torque acts on mass {}, and the estimators put it elsewhere: {}; their deflections and torques then carry the chain's response between the masses (measured on a 3-mass chain with the torque on mass 1: 195-277 % NRMSE on the deflections of masses 2 and 3, under a Kalman σ that covers 3 % of the errors); set external_mass where the rig's load acts",
+            list.join(", "),
+            off.join("; ")
         )
     })
 }

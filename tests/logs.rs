@@ -914,3 +914,52 @@ fn a_log_on_another_time_base_is_named_for_its_cause() {
         "{e}"
     );
 }
+
+/// A header of many unused columns gives a bounded number of warnings: eight by name,
+/// one for the rest.
+#[test]
+fn unused_columns_are_warned_about_in_bounded_number() {
+    let mut text = String::from("time,current,position");
+    for c in 0..20 {
+        text.push_str(&format!(",x{c}"));
+    }
+    text.push('\n');
+    for k in 0..150 {
+        text.push_str(&format!("{},0.01,{}", k as f64 * 1e-3, k % 3));
+        text.push_str(&",0".repeat(20));
+        text.push('\n');
+    }
+    let (_, warnings) = logs::parse(Path::new("w.csv"), &text, &malformed_spec()).unwrap();
+    let all: Vec<String> = warnings.iter().map(|w| w.to_string()).collect();
+    assert_eq!(all.len(), 9, "{all:#?}");
+    assert!(all[0].contains("column `x0`"), "{}", all[0]);
+    assert!(
+        all[8].contains("and 12 more columns not used"),
+        "{}",
+        all[8]
+    );
+}
+
+/// A rig's clock need not start at 0: the settling window counts from the log's first
+/// stamp, so the errors of a log shifted by 100 s are those of the log (they took the
+/// start-up transient in before).
+#[test]
+fn the_settling_window_counts_from_the_logs_first_stamp() {
+    let dir = tempfile::tempdir().unwrap();
+    converted_set(dir.path(), "counts", &|p| p, &|t| t + 100.0);
+    let rig = rig::load(&dir.path().join("rig.toml")).unwrap();
+    let shifted = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();
+    let reference = shipped_estimate();
+    assert_eq!(shifted.errors.len(), reference.errors.len());
+    for (a, b) in shifted.errors.iter().zip(&reference.errors) {
+        assert_eq!((&a.name, &a.method), (&b.name, &b.method));
+        assert!(
+            (a.max_error - b.max_error).abs() <= 1e-9 * b.max_error.abs().max(1e-12),
+            "{} {}: {} vs {}",
+            a.name,
+            a.method,
+            a.max_error,
+            b.max_error
+        );
+    }
+}

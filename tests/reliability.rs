@@ -232,8 +232,8 @@ fn a_torque_where_the_estimators_do_not_look_is_named() {
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
         stderr(&o)
     };
-    let note = "acts on mass 1, and the estimators put it on mass 2";
-    assert!(!run(&base()).contains("the estimators put it on"));
+    let note = "acts on mass 1, and the estimators put it elsewhere: the paper's chain on mass 2, the last";
+    assert!(!run(&base()).contains("the estimators put it elsewhere"));
     let moved = base().replace(
         "[[run.external_torques]]\nmass = 2",
         "[[run.external_torques]]\nmass = 1",

@@ -95,6 +95,27 @@ fn never_produced(
             )
         });
     }
+    if b.method == OBSERVER && b.quantity != "reflected_torque" {
+        return Some(format!(
+            "the {OBSERVER} estimates reflected_torque only, not {}",
+            b.quantity
+        ));
+    }
+    if b.metric == Metric::ImpulseError && b.quantity != "external_torque" {
+        return Some(format!(
+            "impulse_error judges external_torque's impacts, not {}",
+            b.quantity
+        ));
+    }
+    if b.metric == Metric::NrmseFiltered
+        && !crate::setup::FILTERED_LABELS.contains(&b.method.as_str())
+    {
+        return Some(format!(
+            "nrmse_filtered (NRMSE vs the lagged truth Q[.]) is computed for {} only, not {}",
+            crate::setup::FILTERED_LABELS.join(", "),
+            b.method
+        ));
+    }
     let head = b.quantity.split('.').next().unwrap_or("");
     let index = ["mass", "link"]
         .iter()
@@ -445,8 +466,8 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         }
         Ok(n as usize)
     };
-    // The samples are at k dt, k = 0..n: those at or after the settling window are judged
-    // (and the fits use them), so it must leave some.
+    // The samples are at k dt, k = 0..n-1: those at or after the settling window are
+    // judged (and the fits use them), so it must leave some.
     let settle_check = |path: &str,
                         settle: f64,
                         duration: f64,
@@ -694,11 +715,12 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
 
     // Main run.
     let run_samples = samples("run.duration_s", f.run.duration_s)?;
+    // The main run's estimates lag by a sample: its judged record is one sample shorter.
     let settle = settle_check(
         "run.settle_s",
         f.run.settle_s,
         f.run.duration_s,
-        run_samples,
+        run_samples - 1,
     )?;
     let input = sig("run.input", &f.run.input)?;
     let mut run = base(chain.clone(), input, seed.wrapping_add(3));
@@ -762,6 +784,11 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     match f.plant.engine {
         EngineChoice::Exact => {
             if let (Some(c), Some(&j_n)) = (&contact, chain.inertias.last()) {
+                // The equivalent stop is a half-plane (rapier's obstacle is a finite box,
+                // which a lever can start clear of from either side).
+                if let Some(spec) = &f.run.contact {
+                    stop_clear_of_start(&ctx, "run.contact.angle_rad", c.angle, spec.side)?;
+                }
                 let mut stop = c.equivalent_stop(j_n);
                 stop.mass = Some(chain.len());
                 run.external.push(sim::ExternalTorque::ContactStop(stop));
@@ -1216,7 +1243,6 @@ fn lever_contact(
             format!("must be in (-pi, pi), got {angle}"),
         ));
     }
-    stop_clear_of_start(ctx, &format!("{pre}.angle_rad"), angle, c.side)?;
     let restitution = ctx.non_negative(&format!("{pre}.restitution"), c.restitution)?;
     if restitution > 1.0 {
         return Err(ctx.err(
@@ -1357,6 +1383,17 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
         .enumerate()
         .map(|(i, &j)| ctx.positive(&format!("{pre}.inertias_kgm2[{i}]"), j))
         .collect::<Result<Vec<_>, _>>()?;
+    // A stiffness must be > 0 (a link without one detaches the rest of the chain); the
+    // others >= 0. Both say the same whether the value is negative or zero.
+    let check = |path: &str, name: &str, x: f64| -> Result<f64, ScenarioError> {
+        if name == "stiffness_nm_per_rad" && x.is_finite() && x <= 0.0 {
+            return Err(ctx.err(
+                path,
+                format!("must be > 0, got {x:e}: a link without stiffness detaches the rest of the chain"),
+            ));
+        }
+        ctx.non_negative(path, x)
+    };
     let per_link = |name: &str, v: &Option<PerLink>| -> Result<Vec<f64>, ScenarioError> {
         match v {
             None if n == 0 => Ok(Vec::new()),
@@ -1365,7 +1402,7 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
                 format!("required: the chain has {n} links"),
             )),
             Some(PerLink::Uniform(x)) => {
-                let x = ctx.non_negative(&format!("{pre}.{name}"), *x)?;
+                let x = check(&format!("{pre}.{name}"), name, *x)?;
                 Ok(vec![x; n])
             }
             Some(PerLink::PerLink(list)) => {
@@ -1385,25 +1422,13 @@ fn chain(ctx: &Ctx<'_>, c: &Chain) -> Result<sim::Chain, ScenarioError> {
                 }
                 list.iter()
                     .enumerate()
-                    .map(|(i, &x)| ctx.non_negative(&format!("{pre}.{name}[{i}]"), x))
+                    .map(|(i, &x)| check(&format!("{pre}.{name}[{i}]"), name, x))
                     .collect()
             }
         }
     };
     let k = per_link("stiffness_nm_per_rad", &c.stiffness_nm_per_rad)?;
     let b = per_link("damping_nms_per_rad", &c.damping_nms_per_rad)?;
-    for (i, &ki) in k.iter().enumerate() {
-        if ki == 0.0 {
-            let path = match c.stiffness_nm_per_rad {
-                Some(PerLink::PerLink(_)) => format!("{pre}.stiffness_nm_per_rad[{i}]"),
-                _ => format!("{pre}.stiffness_nm_per_rad"),
-            };
-            return Err(ctx.err(
-                &path,
-                "must be > 0: a link without stiffness detaches the rest of the chain",
-            ));
-        }
-    }
     let gear_ratios = match &c.gear_ratios {
         None => Vec::new(),
         Some(r) if r.len() != n => {
