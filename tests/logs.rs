@@ -963,3 +963,36 @@ fn the_settling_window_counts_from_the_logs_first_stamp() {
         );
     }
 }
+
+/// A gap across which the motor turned more than half a revolution is a gap (it was
+/// called an encoder wrap), and a clock that started long ago (5e5 s, 5.8 days) is read
+/// when its f64 spacing holds the step tolerance.
+#[test]
+fn a_gap_stays_a_gap_and_a_late_clock_is_read() {
+    let mut text = String::from("time,current,position\n");
+    for k in 0..400usize {
+        let (t, p) = if k < 100 {
+            (k, k)
+        } else {
+            (k + 50, k + 40_000)
+        };
+        text.push_str(&format!("{:?},0.01,{p}\n", t as f64 * 1e-3));
+    }
+    let e = match logs::parse(Path::new("g.csv"), &text, &malformed_spec()) {
+        Ok(_) => panic!("accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        e.contains("g.csv:102:") && e.contains("gap: 50 missing samples"),
+        "{e}"
+    );
+    let mut late = String::from("time,current,position\n");
+    for k in 0..400 {
+        late.push_str(&format!("{:?},0.01,{}\n", 5e5 + k as f64 * 1e-3, k % 5));
+    }
+    let tight = LogSpec {
+        tolerance: 1e-6,
+        ..malformed_spec()
+    };
+    assert!(logs::parse(Path::new("l.csv"), &late, &tight).is_ok());
+}
