@@ -359,19 +359,19 @@ fn add_truth(
         }
     }
     // One note a column for the first few, then one for the rest.
-    const NAMED: usize = 8;
-    for q in unused.iter().take(NAMED) {
+    let named = crate::logs::UNUSED_WARNINGS;
+    let estimated = estimated_quantities(data).join(", ");
+    for q in unused.iter().take(named) {
         notes.push(format!(
-            "{}: column `truth.{q}`: no estimate of {q} in this run (the rig's methods give {}); not used",
+            "{}: column `truth.{q}`: no estimate of {q} in this run (the rig's methods give {estimated}); not used",
             log.display(),
-            estimated_quantities(data).join(", ")
         ));
     }
-    if unused.len() > NAMED {
+    if unused.len() > named {
         notes.push(format!(
             "{}: and {} more truth columns with no estimate in this run; not used",
             log.display(),
-            unused.len() - NAMED
+            unused.len() - named
         ));
     }
 }

@@ -73,64 +73,59 @@ pub struct ActuatorModel {
     /// True when it was fitted to a record (its rows go in the parameter table).
     pub identified: bool,
     /// A fit no motor could have (a rotor inertia or torque constant not positive, or
-    /// more than [`ACTUATOR_PLAUSIBLE_RATIO`] from the datasheet's), which the estimators
+    /// more than [`PLAUSIBLE_RATIO`] from the datasheet's), which the estimators
     /// do not use: the rejected fit (its rows are reported, not identified) and why.
     /// `report` is then the nominal actuator.
     pub rejected: Option<(ActuatorReport, String)>,
 }
 
-/// How far (a factor either way) phase 1's rotor inertia and torque constant may lie
-/// from the datasheet's before the fit is taken for a wrong log (current in mA, a
-/// flipped sign, the loaded log for the unloaded one) and the nominal actuator is used
-/// instead. Real drives differ from their datasheets by tens of percent.
-pub const ACTUATOR_PLAUSIBLE_RATIO: f64 = 10.0;
+/// How far (a factor either way) a fitted value may lie from the engineer's (phase 1's
+/// rotor inertia and torque constant from the datasheet's, phase 2's k from the model's
+/// prior) before the fit is taken for a wrong log (current in mA, a flipped sign, the
+/// loaded log for the unloaded one) and not used. Real drives differ from their
+/// datasheets by tens of percent.
+pub const PLAUSIBLE_RATIO: f64 = 10.0;
 
-/// Why phase 2's corrected stiffness `k` is not taken although its fit identified it:
-/// more than [`ACTUATOR_PLAUSIBLE_RATIO`] from the model's prior `k` (a wrong log, or a
-/// restraint the model lacks; real chains differ from their datasheets by tens of
-/// percent). `None` without a prior. (The printed eq. 30's `k/C` is not held to it: the
-/// centroid's compliance `C` grows with the chain.)
-fn implausible_stiffness(k: f64, prior: Option<f64>) -> Option<String> {
-    let p = prior.filter(|p| p.is_finite() && *p > 0.0)?;
-    let r = ACTUATOR_PLAUSIBLE_RATIO;
-    (!(p / r..=p * r).contains(&k)).then(|| {
-        format!(
-            "{k:.4e} N·m/rad is more than {r}x from the model's {p:.4e}: a wrong log (current in mA? a sign flipped?), or a restraint the model lacks (a spring to ground?)"
-        )
-    })
+/// True when `x` is positive and within [`PLAUSIBLE_RATIO`] of `given` (any positive `x`
+/// when `given` is not positive: nothing to hold it to).
+fn plausible(x: f64, given: f64) -> bool {
+    x.is_finite()
+        && x > 0.0
+        && (!(given.is_finite() && given > 0.0)
+            || (given / PLAUSIBLE_RATIO..=given * PLAUSIBLE_RATIO).contains(&x))
 }
 
-/// Why phase 2's fit is not used, if it is not: its corrected `k` (link 1's, the physical
-/// one whichever form the observers use) is implausible ([`implausible_stiffness`]).
-fn rejected_fit(setup: &Setup, fit: &StiffnessFit) -> Option<String> {
-    let prior = setup.model.stiffness_prior.as_ref().and_then(|k| k.first());
-    let k = &fit.corrected;
-    if !k.stiffness_identified() {
-        return None;
-    }
-    implausible_stiffness(k.stiffness, prior.copied())
-        .map(|why| format!("the fitted k is not used, nor the B and ΣJ of the same fit: {why}"))
+/// Why phase 2's fit is not used although it identified k, if it is not: its corrected
+/// `k` (link 1's, the physical one whichever form the observers use) more than
+/// [`PLAUSIBLE_RATIO`] from the model's prior (a wrong log, or a restraint the model
+/// lacks). `None` without a prior. (The printed eq. 30's `k/C` is not held to it: the
+/// centroid's compliance `C` grows with the chain.) Its B and ΣJ come from the same
+/// record, so none of the fit is used.
+fn rejected_fit(model: &Model, fit: &StiffnessFit) -> Option<String> {
+    let p = *model.stiffness_prior.as_ref()?.first()?;
+    let k = fit.corrected.stiffness;
+    (fit.corrected.stiffness_identified() && p.is_finite() && p > 0.0 && !plausible(k, p)).then(
+        || {
+            format!(
+                "{k:.4e} N·m/rad is more than {PLAUSIBLE_RATIO}x from the model's {p:.4e}: a wrong log (current in mA? a sign flipped?), or a restraint the model lacks (a spring to ground?)"
+            )
+        },
+    )
 }
 
 /// Why phase 1's fit cannot be a motor's, if it cannot ([`ActuatorModel::rejected`]).
 fn implausible_actuator(report: &ActuatorReport) -> Option<String> {
     let (j, kt) = (report.rotor_inertia(), report.torque_constant());
     let (j0, kt0) = (report.nominal.inertia, report.nominal.torque_constant);
-    let off = |x: f64, nominal: f64| {
-        !(x.is_finite() && x > 0.0)
-            || (nominal > 0.0
-                && !(nominal / ACTUATOR_PLAUSIBLE_RATIO..=nominal * ACTUATOR_PLAUSIBLE_RATIO)
-                    .contains(&x))
-    };
     // A value the engineer gave as the anchor is theirs, not the log's.
     let (j_given, kt_given) = match report.anchor {
         Anchor::Inertia(_) => (true, false),
         Anchor::TorqueConstant(_) => (false, true),
         Anchor::NominalTorqueConstant | Anchor::None => (false, false),
     };
-    ((!j_given && off(j, j0)) || (!kt_given && off(kt, kt0))).then(|| {
+    ((!j_given && !plausible(j, j0)) || (!kt_given && !plausible(kt, kt0))).then(|| {
         format!(
-            "identification.actuator: the fit gave a rotor inertia of {j:.4e} kg·m² (datasheet {j0:.4e}) and a torque constant of {kt:.4e} N·m/A (datasheet {kt0:.4e}): no motor within {ACTUATOR_PLAUSIBLE_RATIO}x of its datasheet, so the log is likely not what the rig says (current in mA, not A? the current's or the encoder's sign flipped? the loaded run's log given as the unloaded one?); not used: the estimators use the model's nominal actuator"
+            "identification.actuator: the fit gave a rotor inertia of {j:.4e} kg·m² (datasheet {j0:.4e}) and a torque constant of {kt:.4e} N·m/A (datasheet {kt0:.4e}): no motor within {PLAUSIBLE_RATIO}x of its datasheet, so the log is likely not what the rig says (current in mA, not A? the current's or the encoder's sign flipped? the loaded run's log given as the unloaded one?); not used: the estimators use the model's nominal actuator"
         )
     })
 }
@@ -387,7 +382,9 @@ pub fn choose_chain(
     let mut warnings = Vec::new();
     // A fit whose k no chain near the model's could give is not used at all (its B and
     // ΣJ come from the same wrong record).
-    let rejected = fit.and_then(|f| rejected_fit(setup, f));
+    let rejected = fit
+        .and_then(|f| rejected_fit(model, f))
+        .map(|why| format!("the fitted k is not used, nor the B and ΣJ of the same fit: {why}"));
     let fit = fit.filter(|_| rejected.is_none());
     let use_fullband = setup
         .fullband
@@ -581,7 +578,7 @@ pub fn fullband_guess(
     fit: Option<&StiffnessFit>,
 ) -> Result<ChainParameters, String> {
     let model = &setup.model;
-    let fit = fit.filter(|f| rejected_fit(setup, f).is_none());
+    let fit = fit.filter(|f| rejected_fit(model, f).is_none());
     let inertias = fitted_inertias(fit).unwrap_or_else(|| model.inertias.clone());
     let stiffness = match fb.guess {
         // The guess is link 1's, on its own side: referred by G_1².
@@ -1653,8 +1650,7 @@ pub fn identification_results(
             Some(paper.stiffness_se),
         ));
         // A rejected fit's rows are reported, none identified.
-        let off = implausible_stiffness(corrected.stiffness, prior_k)
-            .filter(|_| corrected.stiffness_identified());
+        let off = rejected_fit(model, fit);
         let mut rows = |name: &str, method: &str, r: &StiffnessReport| {
             let note = |identified: bool| match &off {
                 Some(off) => Some(format!("not used: {off}")),

@@ -375,6 +375,11 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 ));
             }
             None => {
+                // Past the first few, unused columns are only counted.
+                unused += 1;
+                if unused > UNUSED_WARNINGS {
+                    continue;
+                }
                 let known: Vec<String> = columns
                     .iter()
                     .map(|s| s.to_string())
@@ -395,15 +400,12 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 } else if let Some(best) = crate::scenario::locate::closest(name, &known) {
                     let _ = write!(message, "; did you mean `{best}`?");
                 }
-                unused += 1;
-                if unused <= UNUSED_WARNINGS {
-                    warnings.push(Warning {
-                        file: path.to_path_buf(),
-                        line: Some(header_line),
-                        column: Some((*name).to_owned()),
-                        message,
-                    });
-                }
+                warnings.push(Warning {
+                    file: path.to_path_buf(),
+                    line: Some(header_line),
+                    column: Some((*name).to_owned()),
+                    message,
+                });
             }
         }
     }
@@ -881,8 +883,9 @@ fn time_base_error(median: f64, period: f64) -> String {
     )
 }
 
-/// Unused columns warned about one by one; the rest are counted in one warning.
-const UNUSED_WARNINGS: usize = 8;
+/// Unused columns warned about one by one; the rest are counted in one warning (also
+/// `estimate`'s unused truth columns).
+pub const UNUSED_WARNINGS: usize = 8;
 
 /// The median of the steps between consecutive times, s.
 fn median_step(time: &[f64]) -> f64 {

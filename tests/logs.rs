@@ -465,6 +465,28 @@ fn converted_set(
     .unwrap();
 }
 
+/// The shipped logs written into `dir` with the current column renamed `header` and
+/// each current `i` written as `value(i)` (the rig file is not copied).
+fn current_rewritten(dir: &Path, header: &str, value: &dyn Fn(f64) -> f64) {
+    let shipped = root().join("scenarios/logs");
+    for f in ["unloaded.csv", "rigid.csv", "run.csv"] {
+        let text = std::fs::read_to_string(shipped.join(f)).unwrap();
+        let mut out = String::new();
+        for line in text.lines() {
+            let mut cells: Vec<String> = line.split(',').map(str::to_owned).collect();
+            if line.starts_with('#') {
+            } else if cells[1] == "current" {
+                cells[1] = header.to_owned();
+            } else {
+                cells[1] = format!("{:?}", value(cells[1].parse::<f64>().unwrap()));
+            }
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        std::fs::write(dir.join(f), out).unwrap();
+    }
+}
+
 fn kalman_torque(dir: &Path, resample: logs::Resample) -> anyhow::Result<(Vec<f64>, Vec<String>)> {
     let rig = rig::load(&dir.join("rig.toml"))?;
     let mut p = paths(dir);
@@ -737,22 +759,7 @@ fn a_drive_that_logs_torque_gives_the_same_estimates() {
         .parse()
         .unwrap();
     let dir = tempfile::tempdir().unwrap();
-    for f in ["unloaded.csv", "rigid.csv", "run.csv"] {
-        let text = std::fs::read_to_string(shipped.join(f)).unwrap();
-        let mut out = String::new();
-        for line in text.lines() {
-            let mut cells: Vec<String> = line.split(',').map(str::to_owned).collect();
-            if line.starts_with('#') {
-            } else if cells[1] == "current" {
-                cells[1] = "torque".into();
-            } else {
-                cells[1] = format!("{:?}", kt * cells[1].parse::<f64>().unwrap());
-            }
-            out.push_str(&cells.join(","));
-            out.push('\n');
-        }
-        std::fs::write(dir.path().join(f), out).unwrap();
-    }
+    current_rewritten(dir.path(), "torque", &|i| kt * i);
     let rig_path = dir.path().join("rig.toml");
     std::fs::write(&rig_path, &rig_text).unwrap();
     // The rig file still says current: the error names the way out.
@@ -800,19 +807,7 @@ fn a_drive_that_logs_torque_gives_the_same_estimates() {
 fn a_log_no_motor_could_give_is_rejected_with_its_likely_cause() {
     let shipped = root().join("scenarios/logs");
     let dir = tempfile::tempdir().unwrap();
-    for f in ["unloaded.csv", "rigid.csv", "run.csv"] {
-        let text = std::fs::read_to_string(shipped.join(f)).unwrap();
-        let mut out = String::new();
-        for line in text.lines() {
-            let mut cells: Vec<String> = line.split(',').map(str::to_owned).collect();
-            if !line.starts_with('#') && cells[1] != "current" {
-                cells[1] = format!("{:?}", 1e3 * cells[1].parse::<f64>().unwrap());
-            }
-            out.push_str(&cells.join(","));
-            out.push('\n');
-        }
-        std::fs::write(dir.path().join(f), out).unwrap();
-    }
+    current_rewritten(dir.path(), "current", &|i| 1e3 * i);
     std::fs::copy(shipped.join("rig.toml"), dir.path().join("rig.toml")).unwrap();
     let rig = rig::load(&dir.path().join("rig.toml")).unwrap();
     let est = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();

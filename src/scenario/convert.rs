@@ -1829,6 +1829,23 @@ fn check_sim(ctx: &Ctx<'_>, cfg: &sim::SimConfig, phase: &str) -> Result<(), Sce
 /// as types) as the scenario's keys under the signal (`.terms[1].end_frequency_rad_per_s`);
 /// a part with no key of its own (a shaper's impulses, an internal wrapper) is left out.
 fn signal_key(path: &str) -> String {
+    // The simulator's signal kinds, as its paths name them.
+    const SIGNAL_KINDS: [&str; 14] = [
+        "Constant",
+        "Step",
+        "Pulse",
+        "Sine",
+        "SumOfSines",
+        "Multisine",
+        "Chirp",
+        "BandLimitedNoise",
+        "Shaped",
+        "Samples",
+        "Sum",
+        "Scaled",
+        "Delayed",
+        "Window",
+    ];
     let mut out = String::new();
     let mut kind = "";
     for part in path.split('.') {
@@ -1836,14 +1853,11 @@ fn signal_key(path: &str) -> String {
             Some((n, rest)) => (n, Some(rest.trim_end_matches(']'))),
             None => (part, None),
         };
+        let is_kind = SIGNAL_KINDS.contains(&name);
         let key = match (kind, name) {
             (_, "Sum") => Some("terms"),
             (_, "SumOfSines") => Some("components"),
-            (
-                _,
-                "Constant" | "Step" | "Pulse" | "Sine" | "Multisine" | "Chirp" | "BandLimitedNoise"
-                | "Shaped" | "Samples" | "Scaled" | "Delayed" | "Window",
-            ) => None,
+            _ if is_kind => None,
             (_, "signal") => Some("signal"),
             ("Shaped", "shapers") => Some("modes_rad_per_s"),
             ("Constant", "0") => Some("value"),
@@ -1861,23 +1875,7 @@ fn signal_key(path: &str) -> String {
             ("Shaped", _) => None,
             (_, other) => Some(other),
         };
-        if matches!(
-            name,
-            "Constant"
-                | "Step"
-                | "Pulse"
-                | "Sine"
-                | "SumOfSines"
-                | "Multisine"
-                | "Chirp"
-                | "BandLimitedNoise"
-                | "Shaped"
-                | "Samples"
-                | "Sum"
-                | "Scaled"
-                | "Delayed"
-                | "Window"
-        ) {
+        if is_kind {
             kind = name;
         }
         if let Some(k) = key {
