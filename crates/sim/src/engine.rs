@@ -360,8 +360,12 @@ impl Engine for ExactEngine {
 }
 
 /// Classical RK4 with a fixed number of substeps per control sample; O(n) per substep.
+///
+/// `N` is the plant's degrees of freedom when fixed at compile time ([`substepped`] builds
+/// one for every chain up to [`EXACT_MAX_MASSES`] masses: its loops are then unrolled), 0
+/// for any chain. Both give the same numbers.
 #[derive(Debug, Clone)]
-pub struct SubsteppedEngine {
+pub struct SubsteppedEngine<const N: usize = 0> {
     plant: Plant,
     substeps: u32,
     h: f64,
@@ -372,8 +376,30 @@ pub struct SubsteppedEngine {
     tmp: Vec<f64>,
 }
 
-impl SubsteppedEngine {
+/// The RK4 engine for `plant`, `substeps` per sample period `dt`: fixed-size for chains
+/// of up to [`EXACT_MAX_MASSES`] masses (see [`SubsteppedEngine`]).
+pub(crate) fn substepped(plant: Plant, dt: f64, substeps: u32) -> Box<dyn Engine> {
+    macro_rules! sized {
+        ($($n:literal)*) => {
+            match plant.dofs() {
+                $($n => Box::new(SubsteppedEngine::<$n>::new(plant, dt, substeps)),)*
+                _ => Box::new(SubsteppedEngine::<0>::new(plant, dt, substeps)),
+            }
+        };
+    }
+    const _: () = assert!(
+        EXACT_MAX_MASSES + 1 == 13,
+        "one arm per chain up to the cap"
+    );
+    sized!(1 2 3 4 5 6 7 8 9 10 11 12 13)
+}
+
+impl<const N: usize> SubsteppedEngine<N> {
     pub(crate) fn new(plant: Plant, dt: f64, substeps: u32) -> Self {
+        assert!(
+            N == 0 || N == plant.dofs(),
+            "engine built for another chain"
+        );
         let len = plant.state_len();
         Self {
             plant,
@@ -388,7 +414,7 @@ impl SubsteppedEngine {
     }
 }
 
-impl Engine for SubsteppedEngine {
+impl<const N: usize> Engine for SubsteppedEngine<N> {
     fn kind(&self) -> EngineKind {
         EngineKind::Substepped {
             substeps: self.substeps,
@@ -398,7 +424,16 @@ impl Engine for SubsteppedEngine {
     fn advance(&mut self, x: &mut [f64], u: f64, ext: &[f64], start: &SampleStart) {
         let h = self.h;
         let p = &self.plant;
-        let nd = p.dofs();
+        let nd = if N == 0 { p.dofs() } else { N };
+        let len = 2 * nd + 1;
+        let x = &mut x[..len];
+        let (k1, k2, k3, k4) = (
+            &mut self.k1[..len],
+            &mut self.k2[..len],
+            &mut self.k3[..len],
+            &mut self.k4[..len],
+        );
+        let tmp = &mut self.tmp[..len];
         // The harmonics at a stage: a small turn of the substep's anchor by the stage's
         // angle step (passed apart from the angle, module `plant`: `Harmonics::eval_near`).
         let stage = |anchor: &Anchor, theta: f64, delta: f64, omega: f64| {
@@ -408,24 +443,24 @@ impl Engine for SubsteppedEngine {
             // k₁ at the sample's start comes with the truth's evaluation of the same state.
             let SampleStart { anchor, terms, .. } =
                 if step == 0 { *start } else { p.sample_start(x) };
-            p.derivative_given(x, u, ext, terms, &mut self.k1);
-            for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k1) {
-                *t = xi + 0.5 * h * k;
+            p.derivative_of::<N>(x, u, ext, terms, k1);
+            for j in 0..len {
+                tmp[j] = x[j] + 0.5 * h * k1[j];
             }
-            let terms = stage(&anchor, self.tmp[0], 0.5 * h * self.k1[0], self.tmp[nd]);
-            p.derivative_given(&self.tmp, u, ext, terms, &mut self.k2);
-            for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k2) {
-                *t = xi + 0.5 * h * k;
+            let terms = stage(&anchor, tmp[0], 0.5 * h * k1[0], tmp[nd]);
+            p.derivative_of::<N>(tmp, u, ext, terms, k2);
+            for j in 0..len {
+                tmp[j] = x[j] + 0.5 * h * k2[j];
             }
-            let terms = stage(&anchor, self.tmp[0], 0.5 * h * self.k2[0], self.tmp[nd]);
-            p.derivative_given(&self.tmp, u, ext, terms, &mut self.k3);
-            for ((t, xi), k) in self.tmp.iter_mut().zip(x.iter()).zip(&self.k3) {
-                *t = xi + h * k;
+            let terms = stage(&anchor, tmp[0], 0.5 * h * k2[0], tmp[nd]);
+            p.derivative_of::<N>(tmp, u, ext, terms, k3);
+            for j in 0..len {
+                tmp[j] = x[j] + h * k3[j];
             }
-            let terms = stage(&anchor, self.tmp[0], h * self.k3[0], self.tmp[nd]);
-            p.derivative_given(&self.tmp, u, ext, terms, &mut self.k4);
-            for (j, xi) in x.iter_mut().enumerate() {
-                *xi += h / 6.0 * (self.k1[j] + 2.0 * (self.k2[j] + self.k3[j]) + self.k4[j]);
+            let terms = stage(&anchor, tmp[0], h * k3[0], tmp[nd]);
+            p.derivative_of::<N>(tmp, u, ext, terms, k4);
+            for j in 0..len {
+                x[j] += h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]);
             }
         }
     }
@@ -460,6 +495,69 @@ mod tests {
         }
     }
 
+    /// The fixed-size RK4 engines (one per chain up to `EXACT_MAX_MASSES` masses) give the
+    /// any-size engine's numbers bit for bit: chains of 0 to 12 masses with a nonlinear
+    /// actuator, a current loop, ground springs and a contact stop, a signal torque on the
+    /// tip, one and three substeps.
+    #[test]
+    fn fixed_size_rk4_is_the_any_size_engine() {
+        use crate::config::{ContactStop, ExternalTorque};
+        use crate::params::Ground;
+        for n in 0..=EXACT_MAX_MASSES {
+            let inertias: Vec<f64> = (0..n).map(|i| 4e-4 * (1.0 + 0.3 * i as f64)).collect();
+            let mut chain = Chain::uniform(inertias, 1.5, 1e-3);
+            let h = |order, cos, sin| Harmonic { order, cos, sin };
+            for variant in 0..2 {
+                if variant == 1 && n > 0 {
+                    chain.ground = vec![
+                        Ground {
+                            stiffness: 0.2,
+                            damping: 1e-4
+                        };
+                        n
+                    ];
+                }
+                let mut c = SimConfig::new(chain.clone(), Signal::Constant(0.0));
+                c.actuator.ripple = vec![h(6, 0.02, -0.012)];
+                c.actuator.cogging = vec![h(24, 2e-3, 1e-3)];
+                c.actuator.friction.coulomb = 1e-3;
+                c.actuator.friction.coulomb_velocity_scale = 0.1;
+                if variant == 1 {
+                    c.actuator.current_loop_bandwidth = Some(2000.0);
+                    if n > 0 {
+                        c.external = vec![ExternalTorque::ContactStop(ContactStop {
+                            angle: 0.05,
+                            ..ContactStop::default()
+                        })];
+                    }
+                }
+                let p = Plant::new(&c);
+                let nd = p.dofs();
+                let mut ext = vec![0.0; nd];
+                for substeps in [1, 3] {
+                    let mut fixed = substepped(p.clone(), 1e-4, substeps);
+                    let mut any = SubsteppedEngine::<0>::new(p.clone(), 1e-4, substeps);
+                    let mut x = vec![0.0; p.state_len()];
+                    x[nd] = 3.0;
+                    let mut y = x.clone();
+                    for k in 0..2000 {
+                        let u = 0.8 * (k as f64 * 3e-3).sin();
+                        ext[nd - 1] = if nd > 1 {
+                            0.01 * (k as f64 * 1e-3).cos()
+                        } else {
+                            0.0
+                        };
+                        let (sx, sy) = (p.sample_start(&x), p.sample_start(&y));
+                        fixed.advance(&mut x, u, &ext, &sx);
+                        any.advance(&mut y, u, &ext, &sy);
+                    }
+                    assert!(x.iter().all(|v| v.is_finite()));
+                    assert_eq!(x, y, "n = {n}, variant {variant}, {substeps} substeps");
+                }
+            }
+        }
+    }
+
     /// The engine's shortcuts (the first stage from the truth's `SampleStart`, the later
     /// stages' harmonics by a turn of the anchor, `tanh` by `exp`) give RK4's answer: a
     /// spinning rotor with ripple, cogging and Coulomb friction, through zero speed, on one
@@ -475,7 +573,7 @@ mod tests {
         let p = Plant::new(&c);
         let (dt, nd) = (1e-4, p.dofs());
         for substeps in [1, 3] {
-            let mut engine = SubsteppedEngine::new(p.clone(), dt, substeps);
+            let mut engine = substepped(p.clone(), dt, substeps);
             let mut x = vec![0.0; p.state_len()];
             x[nd] = 40.0; // rad/s: the base angle turns ~0.1 rad per stage
             let mut reference = x.clone();

@@ -8,7 +8,7 @@
 //!
 //! With gears the state is the chain referred to the motor ([`crate::Chain::referred`]):
 //! `x[i] = θ'_i = G_i θ_i`, and the signal torques the engines take are referred too
-//! (`τ / G_i`). [`Plant::truth`] takes the physical signal torques and reports every
+//! (`τ / G_i`). [`Plant::truth_of`] takes the physical signal torques and reports every
 //! quantity in its body's own units.
 
 use crate::config::{ContactStop, ExternalTorque, SimConfig, StopSide};
@@ -107,6 +107,9 @@ pub(crate) struct Plant {
     pub nominal_inertia: f64,
     pub nominal_torque_constant: f64,
 }
+
+/// [`Plant::truth_of`]'s signature, for [`Plant::truth_fn`].
+pub(crate) type TruthFn = fn(&Plant, &[f64], f64, &[f64], &SampleStart, &mut Truth);
 
 impl Plant {
     pub(crate) fn new(c: &SimConfig) -> Self {
@@ -259,10 +262,29 @@ impl Plant {
         x: &[f64],
         u: f64,
         ext: &[f64],
+        terms: [f64; 3],
+        dx: &mut [f64],
+    ) {
+        self.derivative_of::<0>(x, u, ext, terms, dx);
+    }
+
+    /// [`Plant::derivative_given`] for a plant of `N` degrees of freedom (`N = 0`: any,
+    /// read from the plant). With `N` fixed every loop has a constant trip count and is
+    /// unrolled (the RK4 engine's small chains, [`crate::engine`]); the arithmetic, and so
+    /// the result, is the same for every `N`.
+    #[inline(always)]
+    pub(crate) fn derivative_of<const N: usize>(
+        &self,
+        x: &[f64],
+        u: f64,
+        ext: &[f64],
         [ripple, cogging, coulomb]: [f64; 3],
         dx: &mut [f64],
     ) {
-        let (nd, n) = (self.dofs(), self.n);
+        let nd = if N == 0 { self.dofs() } else { N };
+        debug_assert_eq!(nd, self.dofs());
+        let n = nd - 1;
+        let (x, dx) = (&x[..2 * nd + 1], &mut dx[..2 * nd + 1]);
         let (theta, rest) = x.split_at(nd);
         let omega = &rest[..nd];
         let (pos, rest) = dx.split_at_mut(nd);
@@ -270,14 +292,10 @@ impl Plant {
         pos.copy_from_slice(omega);
         // The link torques first (acc[l] = τ_{l+1} of link l), then each mass's balance
         // from the last one down, in place.
-        for ((((a, k), b), t), w) in acc[..n]
-            .iter_mut()
-            .zip(&self.stiffness)
-            .zip(&self.damping)
-            .zip(theta.windows(2))
-            .zip(omega.windows(2))
-        {
-            *a = k * (t[0] - t[1]) + b * (w[0] - w[1]);
+        let (stiffness, damping) = (&self.stiffness[..n], &self.damping[..n]);
+        for l in 0..n {
+            acc[l] =
+                stiffness[l] * (theta[l] - theta[l + 1]) + damping[l] * (omega[l] - omega[l + 1]);
         }
         let (inv, ext) = (&self.inv_inertia[..nd], &ext[..nd]);
         let mut next = 0.0;
@@ -325,9 +343,21 @@ impl Plant {
     /// Fills the ground truth at state `x` (sample `t_k`, referred coordinates) with
     /// command `u_k` and held signal torques `ext` (physical, N·m on each body). Every
     /// reported quantity is in its body's own physical units. O(n), no allocation.
-    pub(crate) fn truth(&self, x: &[f64], u: f64, ext: &[f64], start: &SampleStart, t: &mut Truth) {
-        let nd = self.dofs();
-        let n = self.n;
+    ///
+    /// `N` is the plant's degrees of freedom when fixed at compile time (loops unrolled),
+    /// 0 for any; the same numbers for every `N`. [`Plant::truth_fn`] picks it.
+    fn truth_of<const N: usize>(
+        &self,
+        x: &[f64],
+        u: f64,
+        ext: &[f64],
+        start: &SampleStart,
+        t: &mut Truth,
+    ) {
+        let nd = if N == 0 { self.dofs() } else { N };
+        debug_assert_eq!(nd, self.dofs());
+        let n = nd - 1;
+        let (x, ext) = (&x[..2 * nd + 1], &ext[..nd]);
         let i = self.current(x, u);
         t.motor_angle = x[0];
         t.motor_velocity = x[nd];
@@ -402,6 +432,20 @@ impl Plant {
         a.parameter_variation =
             a.inertia_mismatch + a.friction - (a.torque_constant_error + a.ripple + a.cogging);
         a.total_disturbance = self.nominal_torque_constant * i - self.nominal_inertia * acc_m;
+    }
+
+    /// [`Plant::truth_of`], fixed-size for this plant's chain when it has at most 12 masses
+    /// (the simulator calls it once per sample).
+    pub(crate) fn truth_fn(&self) -> TruthFn {
+        macro_rules! sized {
+            ($($n:literal)*) => {
+                match self.dofs() {
+                    $($n => Self::truth_of::<$n>,)*
+                    _ => Self::truth_of::<0>,
+                }
+            };
+        }
+        sized!(1 2 3 4 5 6 7 8 9 10 11 12 13)
     }
 
     /// The actuator's nonlinear terms at a sample's start state `x` (one `sin_cos`, one
@@ -691,6 +735,74 @@ pub(crate) const TANH_BY_EXP: f64 = 0.55;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fixed-size truths ([`Plant::truth_fn`], chains up to 12 masses) are the any-size
+    /// one's, bit for bit: plain, geared and grounded chains with a nonlinear actuator, a
+    /// current loop and a contact stop, at states that engage the stop.
+    #[test]
+    fn fixed_size_truth_is_the_any_size_truth() {
+        use crate::config::ContactStop;
+        use crate::params::{Chain, Ground};
+        use crate::signal::Signal;
+        let h = |order, cos, sin| Harmonic { order, cos, sin };
+        for n in 0..=14usize {
+            for variant in 0..3 {
+                let inertias: Vec<f64> = (0..n).map(|i| 4e-4 * (1.0 + 0.3 * i as f64)).collect();
+                let mut chain = Chain::uniform(inertias, 1.5, 1e-3);
+                if variant == 1 {
+                    chain.gear_ratios = (0..n).map(|i| 1.0 + 0.5 * i as f64).collect();
+                }
+                if variant == 2 {
+                    chain.ground = vec![
+                        Ground {
+                            stiffness: 0.2,
+                            damping: 1e-4
+                        };
+                        n
+                    ];
+                }
+                let mut c = SimConfig::new(chain, Signal::Constant(0.0));
+                c.actuator.ripple = vec![h(6, 0.02, -0.012)];
+                c.actuator.cogging = vec![h(24, 2e-3, 1e-3)];
+                c.actuator.friction.coulomb = 1e-3;
+                c.actuator.friction.coulomb_velocity_scale = 0.1;
+                c.actuator.current_loop_bandwidth = (variant > 0).then_some(2000.0);
+                if n > 0 {
+                    c.external = vec![ExternalTorque::ContactStop(ContactStop::default())];
+                }
+                let p = Plant::new(&c);
+                let nd = p.dofs();
+                let fresh = || Truth {
+                    angles: vec![0.0; n],
+                    velocities: vec![0.0; n],
+                    accelerations: vec![0.0; n],
+                    link_torques: vec![0.0; n],
+                    external_torques: vec![0.0; n],
+                    ground_torques: vec![0.0; n],
+                    ..Truth::default()
+                };
+                let mut x: Vec<f64> = (0..p.state_len())
+                    .map(|j| 0.3 * (j as f64 + 1.0).sin())
+                    .collect();
+                let ext: Vec<f64> = (0..nd).map(|j| 0.01 * j as f64).collect();
+                if n > 0 {
+                    x[n] = 0.2; // the tip inside its stop (positive side of 0)
+                }
+                let start = p.sample_start(&x);
+                let (mut fixed, mut any) = (fresh(), fresh());
+                (p.truth_fn())(&p, &x, 0.7, &ext, &start, &mut fixed);
+                p.truth_of::<0>(&x, 0.7, &ext, &start, &mut any);
+                assert_eq!(fixed, any, "n = {n}, variant {variant}");
+                assert!(fixed.motor_acceleration.is_finite() && fixed.motor_acceleration != 0.0);
+                if n > 0 {
+                    assert!(
+                        fixed.external_torques[n - 1] < ext[n],
+                        "the stop pushes back"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn tanh_by_exp_is_within_two_ulp_of_the_library() {

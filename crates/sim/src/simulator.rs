@@ -5,12 +5,12 @@ use crate::config::{EngineChoice, ExternalTorque, SimConfig, validate_parameters
 use crate::config::{RapierSettings, validate_rapier};
 use crate::engine::{
     AUTO_LAMBDA_H, BodyPose, ContactPoint, EXACT_MAX_MASSES, Engine, EngineKind, ExactEngine,
-    SubsteppedEngine, choose_substeps, fastest_rate,
+    choose_substeps, fastest_rate, substepped,
 };
 use crate::error::SimError;
 use crate::exponential_engine::{EXPONENTIAL_LAMBDA_H, ExponentialEngine, nonlinear_rate};
 use crate::modal::{Modes, modal_analysis};
-use crate::plant::Plant;
+use crate::plant::{Plant, TruthFn};
 use crate::record::Record;
 use crate::sample::{Sample, Truth};
 use crate::sensors::{ExtraSensorModel, SensorModel};
@@ -25,6 +25,8 @@ use crate::signal::SignalGenerator;
 pub struct Simulator {
     config: SimConfig,
     plant: Plant,
+    /// [`Plant::truth_of`], sized for this chain ([`Plant::truth_fn`]).
+    truth: TruthFn,
     engine: Box<dyn Engine>,
     input: SignalGenerator,
     /// (degree of freedom, generator) of each signal torque.
@@ -115,7 +117,7 @@ impl Simulator {
             }
             EngineChoice::Substepped | EngineChoice::Auto => {
                 let s = choose_substeps(rate, dt, config.timing.substeps, AUTO_LAMBDA_H)?;
-                Box::new(SubsteppedEngine::new(plant.clone(), dt, s))
+                substepped(plant.clone(), dt, s)
             }
         };
 
@@ -151,6 +153,7 @@ impl Simulator {
         };
         let mut sim = Self {
             config,
+            truth: plant.truth_fn(),
             plant,
             engine,
             input,
@@ -219,7 +222,8 @@ impl Simulator {
             } else {
                 self.engine.environment_torques(&mut self.ext_truth);
             }
-            self.plant.truth(
+            (self.truth)(
+                &self.plant,
                 &self.previous,
                 u,
                 &self.ext_truth,
@@ -227,8 +231,14 @@ impl Simulator {
                 &mut self.sample.truth,
             );
         } else {
-            self.plant
-                .truth(&self.state, u, &self.ext, &start, &mut self.sample.truth);
+            (self.truth)(
+                &self.plant,
+                &self.state,
+                u,
+                &self.ext,
+                &start,
+                &mut self.sample.truth,
+            );
             self.engine.advance(&mut self.state, u, ext, &start);
         }
         let t = &self.sample.truth;
