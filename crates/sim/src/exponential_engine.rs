@@ -100,24 +100,24 @@ struct Channel {
 struct Level {
     /// Substeps per control sample.
     substeps: u32,
-    /// `e^{Ah}` (d × d) and `h φ₁(Ah) B` (d × m).
-    phi: Vec<f64>,
-    gamma: Vec<f64>,
-    /// Rows of `e^{Ah/2}` (r × d) and of `(h/2) φ₁(Ah/2) B` (r × m).
-    phi_half: Vec<f64>,
-    gamma_half: Vec<f64>,
+    /// `[e^{Ah}, h φ₁(Ah) B]` (d × (d + m)): the exact linear flow of `[x; w]`.
+    flow: Vec<f64>,
+    /// Rows of `[e^{Ah/2}, (h/2) φ₁(Ah/2) B]` (r × (d + m)).
+    flow_half: Vec<f64>,
     /// Rows of `Q` and of `e^{Ah/2} Q` (r × c).
     q: Vec<f64>,
     phi_q: Vec<f64>,
-    /// `F₁`, `F₂`, `F₃` (d × c).
-    f1: Vec<f64>,
-    f2: Vec<f64>,
-    f3: Vec<f64>,
+    /// `[F₁, F₂, F₃]` (d × 3c).
+    f: Vec<f64>,
 }
 
 /// ETDRK4 with the exact linear part; see the module docs.
+///
+/// `D` is the integrated state's length when fixed at compile time ([`exponential`] builds
+/// one for every chain up to [`crate::engine::EXACT_MAX_MASSES`] masses: the dense mat-vecs are then
+/// unrolled), 0 for any. Both give the same numbers.
 #[derive(Debug, Clone)]
-pub struct ExponentialEngine {
+pub struct ExponentialEngine<const D: usize = 0> {
     plant: Plant,
     d: usize,
     /// Substep lengths, fewest substeps first: one level for fixed substeps; the automatic
@@ -139,14 +139,15 @@ pub struct ExponentialEngine {
     rows: Vec<usize>,
     input_dofs: Vec<usize>,
     // Scratch.
-    w: Vec<f64>,
+    /// `[x; w]`: the state (shifted, module docs) and the held inputs.
+    xw: Vec<f64>,
     lin: Vec<f64>,
     half: Vec<f64>,
     stage: Vec<f64>,
-    g0: Vec<f64>,
+    /// `[g(x); g(a) + g(b); g(c)]` (3c), what `[F₁, F₂, F₃]` multiplies.
+    g: Vec<f64>,
     ga: Vec<f64>,
     gb: Vec<f64>,
-    gc: Vec<f64>,
     /// The actuator harmonics' anchor and the stage row value it was taken at.
     anchor: (Anchor, f64),
 }
@@ -260,22 +261,46 @@ impl Level {
         let f3 = &phi3 * 4.0 - &phi2;
         let q = cols(&half, p1);
         let phi_q = half.columns(0, d) * &q;
+        let mut f = DMatrix::zeros(d, 3 * c);
+        f.columns_mut(0, c).copy_from(&f1);
+        f.columns_mut(c, c).copy_from(&f2);
+        f.columns_mut(2 * c, c).copy_from(&f3);
         Self {
             substeps,
-            phi: block(&full, &all, 0, d),
-            gamma: block(&full, &all, d, m),
-            phi_half: block(&half, rows, 0, d),
-            gamma_half: block(&half, rows, d, m),
+            flow: block(&full, &all, 0, d + m),
+            flow_half: block(&half, rows, 0, d + m),
             q: block(&q, rows, 0, c),
             phi_q: block(&phi_q, rows, 0, c),
-            f1: block(&f1, &all, 0, c),
-            f2: block(&f2, &all, 0, c),
-            f3: block(&f3, &all, 0, c),
+            f: block(&f, &all, 0, 3 * c),
         }
     }
 }
 
-impl ExponentialEngine {
+/// The exponential engine (arguments as [`ExponentialEngine::new`]), fixed-size for chains
+/// of up to [`crate::engine::EXACT_MAX_MASSES`] masses.
+pub(crate) fn exponential(
+    plant: Plant,
+    dt: f64,
+    substeps: u32,
+    adaptive: bool,
+    input_dofs: Vec<usize>,
+) -> Box<dyn Engine> {
+    macro_rules! sized {
+        ($($d:literal)*) => {
+            match integrated_len(&plant) {
+                $($d => Box::new(ExponentialEngine::<$d>::new(plant, dt, substeps, adaptive, input_dofs)),)*
+                _ => Box::new(ExponentialEngine::<0>::new(plant, dt, substeps, adaptive, input_dofs)),
+            }
+        };
+    }
+    const _: () = assert!(
+        2 * (crate::engine::EXACT_MAX_MASSES + 1) + 1 == 27,
+        "an arm per chain"
+    );
+    sized!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27)
+}
+
+impl<const D: usize> ExponentialEngine<D> {
     /// Discretises `plant` for `substeps` substeps per sample period `dt`; the signal
     /// torques act on `input_dofs`. `adaptive` (automatic substeps): each sample takes the
     /// fewest of `substeps·2^k` substeps that keep the ripple's and the cogging's phase
@@ -289,6 +314,7 @@ impl ExponentialEngine {
     ) -> Self {
         let (a, b) = linear_matrices(&linear_part(&plant), &input_dofs);
         let d = integrated_len(&plant);
+        assert!(D == 0 || D == d, "engine built for another chain");
         let m = b.ncols();
         let nd = plant.dofs();
         let (channels, rows) = channels(&plant);
@@ -338,14 +364,13 @@ impl ExponentialEngine {
             dt,
             d,
             input_dofs,
-            w: vec![0.0; m],
+            xw: vec![0.0; d + m],
             lin: vec![0.0; d],
             half: vec![0.0; r],
             stage: vec![0.0; r],
-            g0: vec![0.0; c],
+            g: vec![0.0; 3 * c],
             ga: vec![0.0; c],
             gb: vec![0.0; c],
-            gc: vec![0.0; c],
             anchor: (plant.harmonics.anchor(0.0), 0.0),
             channels,
             rows,
@@ -367,7 +392,7 @@ impl ExponentialEngine {
     /// The nonlinear torques `g` (N·m), one per channel, from the stage rows `s` whose
     /// angles are `shift` below the plant's. The actuator's harmonics are evaluated from
     /// `anchor` (its [`Anchor`] and the stage row value it was taken at).
-    #[inline]
+    #[inline(always)]
     fn nonlinear(
         plant: &Plant,
         channels: &[Channel],
@@ -429,18 +454,46 @@ impl ExponentialEngine {
     }
 }
 
-/// `out += Σ_c cols[c] v[c]` over column-major `cols` (out.len() × v.len()).
-#[inline]
-fn add_columns(out: &mut [f64], cols: &[f64], v: &[f64]) {
-    let d = out.len();
-    for (c, &vc) in v.iter().enumerate() {
-        for (o, p) in out.iter_mut().zip(&cols[c * d..(c + 1) * d]) {
-            *o += p * vc;
+/// `out += Σ_c cols[c] v[c]` over column-major `cols` (`R` rows, or `out.len()` when `R` is
+/// 0; `v.len()` columns), each entry summed in column order. Four rows at a time are
+/// accumulated in registers: every row is an independent chain (no store-to-load
+/// dependency from one column to the next).
+#[inline(always)]
+fn gemv<const R: usize>(out: &mut [f64], cols: &[f64], v: &[f64]) {
+    let rows = if R == 0 { out.len() } else { R };
+    let out = &mut out[..rows];
+    let cols = &cols[..rows * v.len()];
+    let mut r = 0;
+    while r + 4 <= rows {
+        let mut acc = [out[r], out[r + 1], out[r + 2], out[r + 3]];
+        for (col, &vc) in cols.chunks_exact(rows).zip(v) {
+            let col = &col[r..r + 4];
+            for i in 0..4 {
+                acc[i] += col[i] * vc;
+            }
         }
+        out[r..r + 4].copy_from_slice(&acc);
+        r += 4;
+    }
+    if r + 2 <= rows {
+        let mut acc = [out[r], out[r + 1]];
+        for (col, &vc) in cols.chunks_exact(rows).zip(v) {
+            acc[0] += col[r] * vc;
+            acc[1] += col[r + 1] * vc;
+        }
+        out[r..r + 2].copy_from_slice(&acc);
+        r += 2;
+    }
+    if r < rows {
+        let mut acc = out[r];
+        for (col, &vc) in cols.chunks_exact(rows).zip(v) {
+            acc += col[r] * vc;
+        }
+        out[r] = acc;
     }
 }
 
-impl Engine for ExponentialEngine {
+impl<const D: usize> Engine for ExponentialEngine<D> {
     fn kind(&self) -> EngineKind {
         EngineKind::Exponential {
             substeps: self.levels[0].substeps,
@@ -448,25 +501,29 @@ impl Engine for ExponentialEngine {
     }
 
     fn advance(&mut self, x: &mut [f64], u: f64, ext: &[f64], start: &SampleStart) {
-        let d = self.d;
-        self.w[0] = u;
-        for (c, &dof) in self.input_dofs.iter().enumerate() {
-            self.w[c + 1] = ext[dof];
+        let d = if D == 0 { self.d } else { D };
+        let x = &mut x[..d];
+        let (p, ch) = (&self.plant, &self.channels);
+        let c = ch.len();
+        {
+            let (state, w) = self.xw.split_at_mut(d);
+            state.copy_from_slice(x);
+            w[0] = u;
+            for (c, &dof) in self.input_dofs.iter().enumerate() {
+                w[c + 1] = ext[dof];
+            }
         }
         // g(x) at the start of the sample, then the substep length (module docs).
-        let (p, ch) = (&self.plant, &self.channels);
         for (s, &r) in self.stage.iter_mut().zip(&self.rows) {
             *s = x[r];
         }
         self.anchor = (start.anchor, start.theta);
-        Self::nonlinear_at_start(p, ch, &self.stage, u, start, &mut self.g0);
+        Self::nonlinear_at_start(p, ch, &self.stage, u, start, &mut self.g[..c]);
         let nd = p.dofs();
         let level = if self.levels.len() > 1 {
-            let (row_x, row_w) = self.acc_row.split_at(d);
-            let mut acc: f64 = row_x.iter().zip(&x[..d]).map(|(a, x)| a * x).sum();
-            acc += row_w.iter().zip(&self.w).map(|(b, w)| b * w).sum::<f64>();
+            let mut acc: f64 = self.acc_row.iter().zip(&self.xw).map(|(a, x)| a * x).sum();
             if ch[0].actuator {
-                acc += self.g0[0] * p.inv_inertia[0];
+                acc += self.g[0] * p.inv_inertia[0];
             }
             let change = acc.abs() * self.dt;
             let speed = x[nd].abs() + change;
@@ -489,6 +546,7 @@ impl Engine for ExponentialEngine {
             for v in &mut x[..nd] {
                 *v -= shift;
             }
+            self.xw[..d].copy_from_slice(x);
             if step == 0 {
                 // The sample's anchor, taken before the shift: its row value in the
                 // shifted frame (later substeps take theirs in it).
@@ -496,46 +554,119 @@ impl Engine for ExponentialEngine {
             }
             // The exact linear flows: E(h) x in full, E(h/2) x on the stage rows.
             self.lin.fill(0.0);
-            add_columns(&mut self.lin, &level.phi, &x[..d]);
-            add_columns(&mut self.lin, &level.gamma, &self.w);
+            gemv::<D>(&mut self.lin, &level.flow, &self.xw);
             self.half.fill(0.0);
-            add_columns(&mut self.half, &level.phi_half, &x[..d]);
-            add_columns(&mut self.half, &level.gamma_half, &self.w);
+            gemv::<0>(&mut self.half, &level.flow_half, &self.xw);
             // g(x) (already evaluated for the first substep), then the stages a, b, c on
             // the stage rows.
+            let (g0, rest) = self.g.split_at_mut(c);
+            let (gsum, gc) = rest.split_at_mut(c);
             if step > 0 {
                 for (s, &r) in self.stage.iter_mut().zip(&self.rows) {
                     *s = x[r];
                 }
                 self.anchor = Self::anchor(p, ch, &self.stage, shift);
-                Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, &mut self.g0);
+                Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, g0);
             }
             self.stage.copy_from_slice(&self.half);
-            add_columns(&mut self.stage, &level.q, &self.g0);
+            gemv::<0>(&mut self.stage, &level.q, g0);
             Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, &mut self.ga);
             self.stage.copy_from_slice(&self.half);
-            add_columns(&mut self.stage, &level.q, &self.ga);
+            gemv::<0>(&mut self.stage, &level.q, &self.ga);
             Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, &mut self.gb);
             // c = E(h) x + e^{Ah/2} Q g(x) + Q (2 g(b) − g(x)) on the stage rows.
             for (s, &r) in self.stage.iter_mut().zip(&self.rows) {
                 *s = self.lin[r];
             }
-            add_columns(&mut self.stage, &level.phi_q, &self.g0);
-            for (gc, (gb, g0)) in self.gc.iter_mut().zip(self.gb.iter().zip(&self.g0)) {
-                *gc = 2.0 * gb - g0;
+            gemv::<0>(&mut self.stage, &level.phi_q, g0);
+            for (t, (gb, g0)) in gc.iter_mut().zip(self.gb.iter().zip(g0.iter())) {
+                *t = 2.0 * gb - g0;
             }
-            add_columns(&mut self.stage, &level.q, &self.gc);
-            Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, &mut self.gc);
+            gemv::<0>(&mut self.stage, &level.q, gc);
+            Self::nonlinear(p, ch, (&self.stage, shift), u, &self.anchor, gc);
             // x_next = E(h) x + F₁ g(x) + F₂ (g(a) + g(b)) + F₃ g(c).
-            for (ga, gb) in self.ga.iter_mut().zip(&self.gb) {
-                *ga += gb;
+            for (t, (ga, gb)) in gsum.iter_mut().zip(self.ga.iter().zip(&self.gb)) {
+                *t = ga + gb;
             }
-            x[..d].copy_from_slice(&self.lin);
-            add_columns(&mut x[..d], &level.f1, &self.g0);
-            add_columns(&mut x[..d], &level.f2, &self.ga);
-            add_columns(&mut x[..d], &level.f3, &self.gc);
+            x.copy_from_slice(&self.lin);
+            gemv::<D>(x, &level.f, &self.g);
             for v in &mut x[..nd] {
                 *v += shift;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{ContactStop, ExternalTorque, SimConfig};
+    use crate::engine::EXACT_MAX_MASSES;
+    use crate::params::{Chain, Ground, Harmonic};
+    use crate::signal::Signal;
+
+    /// The fixed-size engines (one per state length up to `EXACT_MAX_MASSES` masses) give
+    /// the any-size engine's numbers bit for bit: chains of 0 to 12 masses with a nonlinear
+    /// actuator; with a current loop, ground springs and a contact stop; a signal torque on
+    /// the tip; fixed and automatic substeps.
+    #[test]
+    fn fixed_size_engine_is_the_any_size_engine() {
+        let h = |order, cos, sin| Harmonic { order, cos, sin };
+        for n in 0..=EXACT_MAX_MASSES {
+            for variant in 0..2 {
+                let inertias: Vec<f64> = (0..n).map(|i| 4e-4 * (1.0 + 0.3 * i as f64)).collect();
+                let mut chain = Chain::uniform(inertias, 1.5, 1e-3);
+                let mut c = SimConfig::new(chain.clone(), Signal::Constant(0.0));
+                if variant == 1 {
+                    if n > 0 {
+                        chain.ground = vec![
+                            Ground {
+                                stiffness: 0.2,
+                                damping: 1e-4
+                            };
+                            n
+                        ];
+                        c.external = vec![ExternalTorque::ContactStop(ContactStop {
+                            angle: 0.05,
+                            ..ContactStop::default()
+                        })];
+                    }
+                    c.chain = chain;
+                    c.actuator.current_loop_bandwidth = Some(2000.0);
+                }
+                c.actuator.ripple = vec![h(6, 0.02, -0.012)];
+                c.actuator.cogging = vec![h(24, 2e-3, 1e-3)];
+                c.actuator.friction.coulomb = 1e-3;
+                c.actuator.friction.coulomb_velocity_scale = 0.1;
+                let p = Plant::new(&c);
+                let nd = p.dofs();
+                let inputs: Vec<usize> = if n > 0 { vec![n] } else { vec![] };
+                let mut ext = vec![0.0; nd];
+                for (substeps, adaptive) in [(1, false), (2, true)] {
+                    let mut fixed =
+                        exponential(p.clone(), 1e-4, substeps, adaptive, inputs.clone());
+                    let mut any = ExponentialEngine::<0>::new(
+                        p.clone(),
+                        1e-4,
+                        substeps,
+                        adaptive,
+                        inputs.clone(),
+                    );
+                    let mut x = vec![0.0; p.state_len()];
+                    x[nd] = 3.0;
+                    let mut y = x.clone();
+                    for k in 0..2000 {
+                        let u = 0.8 * (k as f64 * 3e-3).sin();
+                        if n > 0 {
+                            ext[n] = 0.01 * (k as f64 * 1e-3).cos();
+                        }
+                        let (sx, sy) = (p.sample_start(&x), p.sample_start(&y));
+                        fixed.advance(&mut x, u, &ext, &sx);
+                        any.advance(&mut y, u, &ext, &sy);
+                    }
+                    assert!(x.iter().all(|v| v.is_finite()) && x[nd] != 3.0);
+                    assert_eq!(x, y, "n = {n}, variant {variant}, {substeps} substeps");
+                }
             }
         }
     }

@@ -8,7 +8,7 @@ use crate::engine::{
     choose_substeps, fastest_rate, substepped,
 };
 use crate::error::SimError;
-use crate::exponential_engine::{EXPONENTIAL_LAMBDA_H, ExponentialEngine, nonlinear_rate};
+use crate::exponential_engine::{EXPONENTIAL_LAMBDA_H, exponential, nonlinear_rate};
 use crate::modal::{Modes, modal_analysis};
 use crate::plant::{Plant, TruthFn};
 use crate::record::Record;
@@ -107,13 +107,7 @@ impl Simulator {
                     EXPONENTIAL_LAMBDA_H,
                 )?;
                 let adaptive = config.timing.substeps == crate::params::Substeps::Auto;
-                Box::new(ExponentialEngine::new(
-                    plant.clone(),
-                    dt,
-                    s,
-                    adaptive,
-                    signal_dofs(),
-                ))
+                exponential(plant.clone(), dt, s, adaptive, signal_dofs())
             }
             EngineChoice::Substepped | EngineChoice::Auto => {
                 let s = choose_substeps(rate, dt, config.timing.substeps, AUTO_LAMBDA_H)?;
