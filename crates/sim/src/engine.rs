@@ -436,9 +436,10 @@ impl<const N: usize> Engine for SubsteppedEngine<N> {
         let tmp = &mut self.tmp[..len];
         // The harmonics at a stage: a small turn of the substep's anchor by the stage's
         // angle step (passed apart from the angle, module `plant`: `Harmonics::eval_near`).
-        let stage = |anchor: &Anchor, theta: f64, delta: f64, omega: f64| {
+        #[inline(always)]
+        fn stage(p: &Plant, anchor: &Anchor, theta: f64, delta: f64, omega: f64) -> [f64; 3] {
             p.actuator_terms(p.harmonics.eval_near(theta, (anchor, delta)), omega)
-        };
+        }
         for step in 0..self.substeps {
             // k₁ at the sample's start comes with the truth's evaluation of the same state.
             let SampleStart { anchor, terms, .. } =
@@ -447,17 +448,17 @@ impl<const N: usize> Engine for SubsteppedEngine<N> {
             for j in 0..len {
                 tmp[j] = x[j] + 0.5 * h * k1[j];
             }
-            let terms = stage(&anchor, tmp[0], 0.5 * h * k1[0], tmp[nd]);
+            let terms = stage(p, &anchor, tmp[0], 0.5 * h * k1[0], tmp[nd]);
             p.derivative_of::<N>(tmp, u, ext, terms, k2);
             for j in 0..len {
                 tmp[j] = x[j] + 0.5 * h * k2[j];
             }
-            let terms = stage(&anchor, tmp[0], 0.5 * h * k2[0], tmp[nd]);
+            let terms = stage(p, &anchor, tmp[0], 0.5 * h * k2[0], tmp[nd]);
             p.derivative_of::<N>(tmp, u, ext, terms, k3);
             for j in 0..len {
                 tmp[j] = x[j] + h * k3[j];
             }
-            let terms = stage(&anchor, tmp[0], h * k3[0], tmp[nd]);
+            let terms = stage(p, &anchor, tmp[0], h * k3[0], tmp[nd]);
             p.derivative_of::<N>(tmp, u, ext, terms, k4);
             for j in 0..len {
                 x[j] += h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]);
