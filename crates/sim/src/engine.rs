@@ -444,24 +444,30 @@ impl<const N: usize> Engine for SubsteppedEngine<N> {
             // k₁ at the sample's start comes with the truth's evaluation of the same state.
             let SampleStart { anchor, terms, .. } =
                 if step == 0 { *start } else { p.sample_start(x) };
-            p.derivative_of::<N>(x, u, ext, terms, k1);
-            for j in 0..len {
-                tmp[j] = x[j] + 0.5 * h * k1[j];
+            p.derivative_sized::<N>(x, u, ext, terms, k1);
+            for ((t, xi), k) in tmp.iter_mut().zip(x.iter()).zip(k1.iter()) {
+                *t = xi + 0.5 * h * k;
             }
             let terms = stage(p, &anchor, tmp[0], 0.5 * h * k1[0], tmp[nd]);
-            p.derivative_of::<N>(tmp, u, ext, terms, k2);
-            for j in 0..len {
-                tmp[j] = x[j] + 0.5 * h * k2[j];
+            p.derivative_sized::<N>(tmp, u, ext, terms, k2);
+            for ((t, xi), k) in tmp.iter_mut().zip(x.iter()).zip(k2.iter()) {
+                *t = xi + 0.5 * h * k;
             }
             let terms = stage(p, &anchor, tmp[0], 0.5 * h * k2[0], tmp[nd]);
-            p.derivative_of::<N>(tmp, u, ext, terms, k3);
-            for j in 0..len {
-                tmp[j] = x[j] + h * k3[j];
+            p.derivative_sized::<N>(tmp, u, ext, terms, k3);
+            for ((t, xi), k) in tmp.iter_mut().zip(x.iter()).zip(k3.iter()) {
+                *t = xi + h * k;
             }
             let terms = stage(p, &anchor, tmp[0], h * k3[0], tmp[nd]);
-            p.derivative_of::<N>(tmp, u, ext, terms, k4);
-            for j in 0..len {
-                x[j] += h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]);
+            p.derivative_sized::<N>(tmp, u, ext, terms, k4);
+            for ((((xi, a), b), c), d) in x
+                .iter_mut()
+                .zip(k1.iter())
+                .zip(k2.iter())
+                .zip(k3.iter())
+                .zip(k4.iter())
+            {
+                *xi += h / 6.0 * (a + 2.0 * (b + c) + d);
             }
         }
     }

@@ -226,7 +226,7 @@ impl Plant {
     }
 
     /// Link torque `τ_{l+1}` of link `l` (0-based).
-    #[inline]
+    #[inline(always)]
     fn link_torque(&self, x: &[f64], l: usize) -> f64 {
         let nd = self.dofs();
         self.stiffness[l] * (x[l] - x[l + 1]) + self.damping[l] * (x[nd + l] - x[nd + l + 1])
@@ -256,7 +256,7 @@ impl Plant {
     /// [`Plant::derivative`] with the actuator's nonlinear terms at `x` given
     /// ([`Plant::actuator_terms`]): the engines evaluate them once per stage, by
     /// [`Harmonics::eval_near`] or from a [`SampleStart`].
-    #[inline]
+    #[inline(never)]
     pub(crate) fn derivative_given(
         &self,
         x: &[f64],
@@ -266,6 +266,25 @@ impl Plant {
         dx: &mut [f64],
     ) {
         self.derivative_of::<0>(x, u, ext, terms, dx);
+    }
+
+    /// [`Plant::derivative_of`] inlined for a fixed `N`; for `N = 0` (long chains) the
+    /// out-of-line [`Plant::derivative_given`], which measured faster there than four
+    /// inlined copies of its loops.
+    #[inline(always)]
+    pub(crate) fn derivative_sized<const N: usize>(
+        &self,
+        x: &[f64],
+        u: f64,
+        ext: &[f64],
+        terms: [f64; 3],
+        dx: &mut [f64],
+    ) {
+        if N == 0 {
+            self.derivative_given(x, u, ext, terms, dx);
+        } else {
+            self.derivative_of::<N>(x, u, ext, terms, dx);
+        }
     }
 
     /// [`Plant::derivative_given`] for a plant of `N` degrees of freedom (`N = 0`: any,
