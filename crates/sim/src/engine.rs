@@ -26,7 +26,9 @@
 //!   `sin_cos` per substep (on the first, the one the simulator took for the truth,
 //!   [`SampleStart`]); the later stages turn it by the stage's small angle step
 //!   (a Taylor polynomial, exact to rounding within 0.25 rad of base angle,
-//!   `Harmonics::NEAR`).
+//!   `Harmonics::NEAR`). For chains of up to [`EXACT_MAX_MASSES`] masses it is built
+//!   fixed-size (`SubsteppedEngine<N>`, every loop unrolled; the exponential engine and
+//!   the truth likewise), with the any-size code's numbers bit for bit.
 //!
 //! - `ExponentialEngine` (module `exponential_engine`): the nonlinear plant (ripple,
 //!   cogging, Coulomb friction, contact stops) with the exact linear part and the
@@ -361,7 +363,7 @@ impl Engine for ExactEngine {
 
 /// Classical RK4 with a fixed number of substeps per control sample; O(n) per substep.
 ///
-/// `N` is the plant's degrees of freedom when fixed at compile time ([`substepped`] builds
+/// `N` is the plant's degrees of freedom when fixed at compile time (`substepped` builds
 /// one for every chain up to [`EXACT_MAX_MASSES`] masses: its loops are then unrolled), 0
 /// for any chain. Both give the same numbers.
 #[derive(Debug, Clone)]

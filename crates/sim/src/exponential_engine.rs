@@ -55,8 +55,8 @@
 //! kink where no fixed-step method keeps its order. Through one, the engine is as far from
 //! fine RK4 as RK4 at its own automatic substeps is (both 2.8e-4 rad in the test).
 //!
-//! Cost (crate README, benchmark): 283 ns against RK4's 207 ns per 10 kHz sample on the
-//! paper plant (one substep each); at 1 kHz 482 ns against 1.07 µs, RK4 taking 6
+//! Cost (crate README, benchmark): 240 ns against RK4's 174 ns per 10 kHz sample on the
+//! paper plant (one substep each); at 1 kHz 412 ns against 858 ns, RK4 taking 6
 //! substeps. [`EngineChoice::Auto`](crate::EngineChoice::Auto) keeps RK4 (the crate
 //! README says why); this engine is chosen explicitly.
 
@@ -113,7 +113,7 @@ struct Level {
 
 /// ETDRK4 with the exact linear part; see the module docs.
 ///
-/// `D` is the integrated state's length when fixed at compile time ([`exponential`] builds
+/// `D` is the integrated state's length when fixed at compile time (`exponential` builds
 /// one for every chain up to [`crate::engine::EXACT_MAX_MASSES`] masses: the dense mat-vecs are then
 /// unrolled), 0 for any. Both give the same numbers.
 #[derive(Debug, Clone)]
