@@ -791,15 +791,7 @@ mod tests {
                 }
                 let p = Plant::new(&c);
                 let nd = p.dofs();
-                let fresh = || Truth {
-                    angles: vec![0.0; n],
-                    velocities: vec![0.0; n],
-                    accelerations: vec![0.0; n],
-                    link_torques: vec![0.0; n],
-                    external_torques: vec![0.0; n],
-                    ground_torques: vec![0.0; n],
-                    ..Truth::default()
-                };
+                let fresh = || Truth::zeroed(n);
                 let mut x: Vec<f64> = (0..p.state_len())
                     .map(|j| 0.3 * (j as f64 + 1.0).sin())
                     .collect();

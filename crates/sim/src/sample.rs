@@ -70,6 +70,22 @@ pub struct Truth {
     pub actuator: ActuatorTruth,
 }
 
+impl Truth {
+    /// Every quantity 0, sized for `masses` masses (what the simulator fills each sample).
+    pub(crate) fn zeroed(masses: usize) -> Self {
+        let zeros = || vec![0.0; masses];
+        Self {
+            angles: zeros(),
+            velocities: zeros(),
+            accelerations: zeros(),
+            link_torques: zeros(),
+            external_torques: zeros(),
+            ground_torques: zeros(),
+            ..Self::default()
+        }
+    }
+}
+
 /// The actuator-only part of the disturbance, term by term (all N·m), with
 /// `τ_par = inertia_mismatch + friction - (torque_constant_error + ripple + cogging)`
 /// and `τ_dis = k_to i - J_mo θ̈_m = τ_ref + τ_par` (Ohnishi's sign convention).

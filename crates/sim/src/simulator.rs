@@ -136,15 +136,7 @@ impl Simulator {
         }
         initial_state[2 * nd] = init.current;
 
-        let truth = Truth {
-            angles: vec![0.0; n],
-            velocities: vec![0.0; n],
-            accelerations: vec![0.0; n],
-            link_torques: vec![0.0; n],
-            external_torques: vec![0.0; n],
-            ground_torques: vec![0.0; n],
-            ..Truth::default()
-        };
+        let truth = Truth::zeroed(n);
         let mut sim = Self {
             config,
             truth: plant.truth_fn(),
