@@ -187,7 +187,9 @@ fn auto_sg_window(
             format!("cannot place the window at the first mode {w1:.4} rad/s: {e}"),
         )
     })?;
-    Ok((2 * m + 1).min(AUTO_SG_MAX_WINDOW))
+    Ok(m.saturating_mul(2)
+        .saturating_add(1)
+        .min(AUTO_SG_MAX_WINDOW))
 }
 
 fn positive(src: &Source<'_>, path: &str, v: f64) -> Result<f64, ScenarioError> {

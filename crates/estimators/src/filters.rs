@@ -433,7 +433,7 @@ pub struct SavitzkyGolay {
 impl SavitzkyGolay {
     /// Filter with half window `M ≥ 1` and polynomial order `2 ≤ order < 2M+1`.
     pub fn new(half_window: usize, order: usize) -> Result<Self, EstimatorError> {
-        let len = 2 * half_window + 1;
+        let len = half_window.saturating_mul(2).saturating_add(1);
         if half_window == 0 || order < 2 || order >= len {
             return Err(EstimatorError::InvalidParameter {
                 name: "Savitzky-Golay order",
@@ -496,7 +496,8 @@ impl SavitzkyGolay {
                 requirement: "below the Nyquist rate, with order >= 2",
             });
         }
-        let m = (((order + 1) as f64 * nyquist / cutoff + 4.6) / 3.2).ceil();
+        // In f64 and saturating: an absurd order or cutoff gives a huge window, not an overflow.
+        let m = (((order as f64 + 1.0) * nyquist / cutoff + 4.6) / 3.2).ceil();
         Ok((m as usize).max(order / 2 + 1))
     }
 
@@ -621,6 +622,10 @@ mod tests {
         }
         assert!(SavitzkyGolay::half_window_for_cutoff(4000.0, 2, dt).is_err());
         assert!(SavitzkyGolay::half_window_for_cutoff(f64::NAN, 2, dt).is_err());
+        // Absurd orders and cutoffs (a fuzzed scenario) saturate instead of overflowing.
+        assert!(SavitzkyGolay::half_window_for_cutoff(1.0, usize::MAX, dt).unwrap() > 1 << 60);
+        assert!(SavitzkyGolay::half_window_for_cutoff(1e-300, 2, dt).unwrap() > 1 << 60);
+        assert!(SavitzkyGolay::new(usize::MAX, usize::MAX).is_err());
     }
 
     #[test]
