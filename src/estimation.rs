@@ -20,7 +20,7 @@ use flexsense_estimators::filters::{
     Differentiator, LowPass, LowPassCascade, LowPassDerivative, SavitzkyGolay,
 };
 use flexsense_estimators::flexible_motion_observer::{
-    ChainInput, ChainParameters, observe_offline,
+    ChainInput, ChainParameters, observe_offline, torque_noise_gains,
 };
 use flexsense_estimators::fullband_identification::{
     Excitation, ExcitationDesign, FullbandIdentification, FullbandReport, Parameterization,
@@ -1023,6 +1023,9 @@ pub fn run_estimators(
                 None,
             ));
         }
+        let (row, warning) = paper_noise_gain(params, differentiator, dt);
+        tuned.extend(row);
+        warnings.extend(warning);
         match observe_offline(params, differentiator, &inputs, dt) {
             Ok(out) => {
                 for i in 0..n {
@@ -1477,6 +1480,108 @@ fn kalman_channels(
         "N·m",
         torque.iter().map(|e| e.external_torque_std).collect(),
     ));
+}
+
+/// Above this peak noise gain of the paper chain (its external torque's, from the
+/// reflected torque) the run warns. Measured on the shipped scenarios: see
+/// [`paper_noise_gain`].
+pub(crate) const PAPER_NOISE_GAIN_WARNING: f64 = 100.0;
+
+/// The paper chain's noise gain (`torque_noise_gains`: the peak over frequency of the
+/// transfer from `τ̂_ref` to each mass's passed-on torque) as a row of the tuned
+/// settings, and a warning when the external torque's exceeds
+/// [`PAPER_NOISE_GAIN_WARNING`]: where along the chain it is crossed and the
+/// differentiator bandwidth that would bring it back.
+pub(crate) fn paper_noise_gain(
+    params: &ChainParameters,
+    differentiator: Differentiator,
+    dt: f64,
+) -> (Option<ParameterResult>, Option<String>) {
+    let gains = match torque_noise_gains(params, differentiator, dt) {
+        Ok(g) => g,
+        Err(e) => {
+            return (
+                None,
+                Some(format!("paper: its noise gain is not available ({e})")),
+            );
+        }
+    };
+    let Some(last) = gains.last() else {
+        return (None, None);
+    };
+    let per_mass = gains
+        .iter()
+        .enumerate()
+        .map(|(i, g)| format!("mass {} {}", i + 1, gain_text(g.gain)))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let note = format!(
+        "peak over frequency of |τ̂_ext/τ̂_ref|, from the chain's k, B, J and the differentiator (at {:.0} rad/s); per mass: {per_mass}",
+        last.frequency
+    );
+    let row = ParameterResult::new("noise_gain", Method::Paper.as_str(), None, last.gain, None)
+        .with_identified(true, Some(note));
+    let warning = (last.gain > PAPER_NOISE_GAIN_WARNING).then(|| {
+        let first = gains
+            .iter()
+            .position(|g| g.gain > PAPER_NOISE_GAIN_WARNING)
+            .unwrap_or(gains.len() - 1);
+        let remedy = match differentiator {
+            Differentiator::Filtered { bandwidth } => match quiet_bandwidth(params, bandwidth, dt) {
+                Some(g) => format!(
+                    "[estimators] differentiator = {{ kind = \"filtered\", bandwidth_rad_per_s = {g:.3} }} (now {bandwidth}) brings it to {PAPER_NOISE_GAIN_WARNING}, at the price of more lag (P² per stage); or use the kalman method"
+                ),
+                None => format!(
+                    "no differentiator bandwidth down to {:.3} rad/s brings it to {PAPER_NOISE_GAIN_WARNING}: use the kalman method",
+                    bandwidth * 1e-3
+                ),
+            },
+            Differentiator::SavitzkyGolay { .. } => {
+                "a longer Savitzky-Golay window, or the kalman method, does better".to_owned()
+            }
+        };
+        format!(
+            "paper: its chain amplifies the reflected torque's noise up to {} times in the external torque (at {:.0} rad/s; past {PAPER_NOISE_GAIN_WARNING} from mass {} on), because each stage differentiates twice: expect its estimates there to be noise. {remedy}",
+            gain_text(last.gain),
+            last.frequency,
+            first + 1
+        )
+    });
+    (Some(row), warning)
+}
+
+/// A gain for a message: 4 significant digits, in exponent form past 10⁴.
+fn gain_text(g: f64) -> String {
+    if g.abs() >= 1e4 {
+        format!("{g:.3e}")
+    } else {
+        format!("{g:.4}")
+    }
+}
+
+/// The largest filtered-differentiator bandwidth in `[g_d/1000, g_d]` whose external-torque
+/// noise gain is at most [`PAPER_NOISE_GAIN_WARNING`] (bisection on `log g_d`, 40 steps);
+/// `None` when even the lowest is above it.
+fn quiet_bandwidth(params: &ChainParameters, bandwidth: f64, dt: f64) -> Option<f64> {
+    let gain = |g: f64| {
+        torque_noise_gains(params, Differentiator::Filtered { bandwidth: g }, dt)
+            .ok()
+            .and_then(|v| v.last().map(|x| x.gain))
+            .unwrap_or(f64::INFINITY)
+    };
+    let (mut lo, mut hi) = ((bandwidth * 1e-3).ln(), bandwidth.ln());
+    if gain(lo.exp()) > PAPER_NOISE_GAIN_WARNING {
+        return None;
+    }
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if gain(mid.exp()) > PAPER_NOISE_GAIN_WARNING {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Some(lo.exp())
 }
 
 /// A momentum observer of `order` on the main run's observer settings, with the

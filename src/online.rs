@@ -227,6 +227,10 @@ impl OnlineEstimators {
             if let (true, Some(params), Differentiator::Filtered { bandwidth }) =
                 (settings.has(Method::Paper), chain, settings.differentiator)
             {
+                let (row, warning) =
+                    estimation::paper_noise_gain(params, settings.differentiator, dt);
+                tuned.extend(row);
+                warnings.extend(warning);
                 match FlexibleMotionObserver::new(params.clone(), settings.differentiator, dt) {
                     Ok(observer) => {
                         let p = LowPass::new(bandwidth, dt)

@@ -191,6 +191,23 @@ fn random_chains_of_one_to_eight_masses_complete_with_a_full_report() {
                 "n = {n}: external torque {m}: {:.1} % NRMSE",
                 100.0 * s.nrmse.unwrap()
             );
+            if m == "paper" {
+                let g = outcome
+                    .parameters
+                    .iter()
+                    .find(|p| p.name == "noise_gain" && p.method == "paper")
+                    .expect("the paper chain's noise gain");
+                println!("n = {n}: paper noise gain {:.3}", g.estimate);
+                // The default differentiator keeps the chain quiet (measured: at most 3.3).
+                assert!(g.estimate < 6.6, "n = {n}: {g:?}");
+                assert!(
+                    !outcome
+                        .warnings
+                        .iter()
+                        .any(|w| w.starts_with("paper: its chain amplifies")),
+                    "n = {n}"
+                );
+            }
             if m == "kalman" {
                 assert!(s.nrmse.unwrap() < KALMAN_BOUND, "n = {n}: {s:?}");
             }
@@ -215,4 +232,90 @@ fn random_chains_of_one_to_eight_masses_complete_with_a_full_report() {
     }
     println!("worst |k error| {:.2} %", 100.0 * worst);
     assert!(worst < STIFFNESS_BOUND, "worst k error {worst}");
+}
+
+/// A chain too long for the differentiator it was given: the sweep scenario's plant with
+/// 13 equal masses and the external torque on the last, `g_d` = 150 rad/s. Each paper
+/// stage multiplies the reflected torque's noise by about `J g_d²/k` ≈ 7.5, so the
+/// external torque's noise gain is about 5.5e10 and the paper's estimate is noise
+/// (measured: 1.3e8 × the zero estimate's error). The run must say so, and the
+/// bandwidth the warning names must bring the paper's external torque back below the
+/// zero estimate's error (measured there: NRMSE 73 %, Kalman 16 %).
+#[test]
+fn a_chain_too_long_for_its_differentiator_is_named_with_a_bandwidth_that_works() {
+    let base = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/sweep_small.toml"),
+    )
+    .unwrap();
+    let masses = |j: &str| format!("[{}]", vec![j; 13].join(", "));
+    let text = base
+        .replace(
+            "inertias_kgm2 = [5.1529e-4, 5.1529e-4, 6.1927e-4]",
+            &format!("inertias_kgm2 = {}", masses("5.1529e-4")),
+        )
+        .replace(
+            "inertias_kgm2 = [5.2508e-4, 5.0498e-4, 6.3475e-4]",
+            &format!("inertias_kgm2 = {}", masses("5.2e-4")),
+        )
+        .replace("mass = 3\n", "mass = 13\n");
+    assert!(text.contains("mass = 13") && text.contains("bandwidth_rad_per_s = 150.0 }"));
+    let run = |text: &str| {
+        let s = scenario::parse(
+            std::path::Path::new("thirteen.toml"),
+            text.as_bytes().to_vec(),
+        )
+        .unwrap();
+        let plan = convert::plan(&s, None).unwrap();
+        simulated::execute(&plan, &mut |_, _| {}).unwrap()
+    };
+    let paper_nrmse = |o: &simulated::Outcome| {
+        o.signals
+            .iter()
+            .find(|s| s.name == "external_torque" && s.method == "paper")
+            .and_then(|s| s.nrmse)
+            .expect("the paper's external torque")
+    };
+    let gain = |o: &simulated::Outcome| {
+        o.parameters
+            .iter()
+            .find(|p| p.name == "noise_gain" && p.method == "paper")
+            .expect("the paper chain's noise gain")
+            .estimate
+    };
+    let loud = run(&text);
+    let warning = loud
+        .warnings
+        .iter()
+        .find(|w| w.starts_with("paper: its chain amplifies"))
+        .unwrap_or_else(|| panic!("no noise-gain warning in {:?}", loud.warnings));
+    println!("{warning}");
+    assert!(gain(&loud) > 1e10, "gain {}", gain(&loud));
+    assert!(paper_nrmse(&loud) > 1e3, "{}", paper_nrmse(&loud));
+    let suggested: f64 = warning
+        .split("bandwidth_rad_per_s = ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no bandwidth in: {warning}"));
+    assert!(suggested > 30.0 && suggested < 150.0, "{suggested}");
+    let quiet = run(&text.replace(
+        "bandwidth_rad_per_s = 150.0 }",
+        &format!("bandwidth_rad_per_s = {suggested} }}"),
+    ));
+    assert!(
+        !quiet
+            .warnings
+            .iter()
+            .any(|w| w.starts_with("paper: its chain amplifies")),
+        "{:?}",
+        quiet.warnings
+    );
+    assert!(
+        gain(&quiet) <= 100.0 && gain(&quiet) > 50.0,
+        "{}",
+        gain(&quiet)
+    );
+    let nrmse = paper_nrmse(&quiet);
+    println!("at g_d = {suggested}: paper external torque NRMSE {nrmse}");
+    assert!(nrmse < 1.0, "{nrmse}");
 }

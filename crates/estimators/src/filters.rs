@@ -24,6 +24,7 @@
 //! a filter transient.
 
 use crate::error::{EstimatorError, positive};
+use nalgebra::Complex;
 
 /// Coefficients `(a, b0, b1)` of the exact first-order-hold discretization of
 /// `λ/(s+λ)` with sample period `dt` (see the module docs).
@@ -125,6 +126,12 @@ impl LowPass {
         f.reset();
         input.iter().map(|&x| f.step(x)).collect()
     }
+
+    /// Frequency response of the discrete filter at `z⁻¹` (`e^{-jω dt}` on the unit circle):
+    /// `gain (b0 + b1 z⁻¹)/(1 - a z⁻¹)`.
+    pub fn response(&self, z_inv: Complex<f64>) -> Complex<f64> {
+        (z_inv * self.b1 + self.b0) * self.gain / (-z_inv * self.a + 1.0)
+    }
 }
 
 /// `Q[s·x] = g (x - Q[x])`: the derivative of `x` seen through `Q`, computed
@@ -158,6 +165,11 @@ impl LowPassDerivative {
     /// `Q[x]` after the last step (the filter's own state).
     pub fn low_passed(&self) -> f64 {
         self.low_pass.output()
+    }
+
+    /// Frequency response at `z⁻¹` (as [`LowPass::response`]): `g (1 - Q(z))`.
+    pub fn response(&self, z_inv: Complex<f64>) -> Complex<f64> {
+        (-self.low_pass.response(z_inv) + 1.0) * self.low_pass.bandwidth
     }
 
     /// Forget the state.
@@ -195,6 +207,14 @@ impl Compliance {
             Some(LowPass::with_gain(pole, inv_k, dt)?)
         };
         Ok(Self { stage, inv_k })
+    }
+
+    /// Frequency response at `z⁻¹` (as [`LowPass::response`]), rad per N·m.
+    pub fn response(&self, z_inv: Complex<f64>) -> Complex<f64> {
+        match &self.stage {
+            Some(s) => s.response(z_inv),
+            None => Complex::new(self.inv_k, 0.0),
+        }
     }
 
     /// One sample of the link torque; returns the deflection at the same instant.
@@ -509,6 +529,22 @@ impl SavitzkyGolay {
     /// Polynomial order.
     pub fn order(&self) -> usize {
         self.order
+    }
+
+    /// Frequency response of the interior (centred) window for the `derivative`-th
+    /// derivative (0, 1 or 2; others give 0) at `ω` (rad/s) and sample period `dt` (s):
+    /// `Σ_w c_w e^{jω (w - M) dt} / dt^d`, the filter the record's inside sees.
+    pub fn response(&self, derivative: usize, omega: f64, dt: f64) -> Complex<f64> {
+        let Some(w) = self.weights.get(derivative) else {
+            return Complex::new(0.0, 0.0);
+        };
+        let m = self.half_window;
+        let sum: Complex<f64> = w[m]
+            .iter()
+            .enumerate()
+            .map(|(i, c)| Complex::from_polar(*c, omega * (i as f64 - m as f64) * dt))
+            .sum();
+        sum * dt.powi(-(derivative as i32))
     }
 
     /// The `derivative`-th derivative (0, 1 or 2) of `input` sampled at `dt`.

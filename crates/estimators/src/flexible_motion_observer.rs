@@ -32,6 +32,9 @@
 //! through that low-pass ([`FlexibleMotionObserver::reference_filter`]) up to
 //! discretization error. The chain's gain grows like `(J ω²/k)^i` above the
 //! first mode: noise, not bias, is its limit, and `g_d` is its main knob.
+//! [`torque_noise_gains`] computes that gain for a given chain and differentiator
+//! (the peak over frequency, mass by mass), so a caller can tell before a run
+//! whether the chain is too long for the differentiator.
 //!
 //! The zero-phase [`Differentiator::SavitzkyGolay`] is non-causal: use
 //! [`observe_offline`] for it (no lag; the window's smoothing instead).
@@ -40,6 +43,7 @@ use crate::error::EstimatorError;
 use crate::filters::{
     Compliance, Differentiator, LowPass, LowPassCascade, LowPassDerivative, SavitzkyGolay,
 };
+use nalgebra::Complex;
 
 /// The chain as the observers know it: inertias, and one link per mass.
 #[derive(Debug, Clone, PartialEq)]
@@ -306,6 +310,146 @@ impl FlexibleMotionObserver {
     }
 }
 
+/// How strongly the chain amplifies what is wrong in its torque input, at one mass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseGain {
+    /// Peak over frequency of `|H(jω)|`, `H` the transfer from the reflected-torque
+    /// input `τ̂_ref` to the torque the stage of this mass passes on (`τ̂_{i+1}`; after
+    /// the last mass, `-τ̂_ext`): dimensionless.
+    pub gain: f64,
+    /// Where that peak is, rad/s.
+    pub frequency: f64,
+}
+
+/// The chain's noise gain for each mass (module docs: noise, not bias, is its limit),
+/// computed from the discrete filters the observer runs (the Savitzky-Golay
+/// differentiator: its centred window), on 600 log-spaced frequencies from 10⁻⁶ of
+/// the Nyquist rate `π/dt` up to it.
+///
+/// At low frequency the gain is about 1 (the chain passes a slow torque on); above the
+/// differentiator's bandwidth each stage multiplies it by up to about `J_i g_d²/k_i`, so
+/// it grows geometrically along the chain. White noise on `τ̂_ref` (and anything the
+/// reflected-torque observer gets wrong at high frequency) reaches mass `i`'s torque
+/// scaled by up to `gains[i-1].gain`; the same factor, divided by `k`, reaches its
+/// angle. Entry `n-1` is the external torque's.
+pub fn torque_noise_gains(
+    params: &ChainParameters,
+    differentiator: Differentiator,
+    dt: f64,
+) -> Result<Vec<NoiseGain>, EstimatorError> {
+    let response = ChainResponse::new(params, differentiator, dt)?;
+    let nyquist = std::f64::consts::PI / dt;
+    const POINTS: usize = 600;
+    let mut peaks = vec![
+        NoiseGain {
+            gain: 0.0,
+            frequency: nyquist,
+        };
+        params.len()
+    ];
+    let mut torques = vec![Complex::new(0.0, 0.0); params.len()];
+    for k in 0..POINTS {
+        let omega = nyquist * 10f64.powf(-6.0 * k as f64 / (POINTS - 1) as f64);
+        response.torques(omega, &mut torques);
+        for (peak, t) in peaks.iter_mut().zip(&torques) {
+            let g = t.norm();
+            if g > peak.gain || !g.is_finite() {
+                *peak = NoiseGain {
+                    gain: g,
+                    frequency: omega,
+                };
+            }
+        }
+    }
+    Ok(peaks)
+}
+
+/// The transfer from the reflected-torque input to each torque the chain passes on
+/// (module docs of [`torque_noise_gains`]), at one frequency `omega` (rad/s): entry
+/// `i` is mass `i+1`'s (`τ̂_{i+2}/τ̂_ref`; the last, `-τ̂_ext/τ̂_ref`), in the
+/// steady state of a sinusoid. The motor-angle input is held at zero.
+pub fn torque_response(
+    params: &ChainParameters,
+    differentiator: Differentiator,
+    dt: f64,
+    omega: f64,
+) -> Result<Vec<Complex<f64>>, EstimatorError> {
+    crate::error::positive("frequency", omega)?;
+    let mut out = vec![Complex::new(0.0, 0.0); params.len()];
+    ChainResponse::new(params, differentiator, dt)?.torques(omega, &mut out);
+    Ok(out)
+}
+
+/// The chain's discrete filters, for their frequency responses.
+struct ChainResponse<'a> {
+    params: &'a ChainParameters,
+    compliances: Vec<Compliance>,
+    differentiator: ResponseDifferentiator,
+    dt: f64,
+}
+
+enum ResponseDifferentiator {
+    Filtered(LowPass, LowPassDerivative),
+    SavitzkyGolay(SavitzkyGolay),
+}
+
+impl<'a> ChainResponse<'a> {
+    fn new(
+        params: &'a ChainParameters,
+        differentiator: Differentiator,
+        dt: f64,
+    ) -> Result<Self, EstimatorError> {
+        params.validate()?;
+        crate::error::positive("sample period", dt)?;
+        let compliances = (0..params.len())
+            .map(|i| Compliance::new(params.stiffness[i], params.damping[i], dt))
+            .collect::<Result<Vec<_>, _>>()?;
+        let differentiator = match differentiator {
+            Differentiator::Filtered { bandwidth } => ResponseDifferentiator::Filtered(
+                LowPass::new(bandwidth, dt)?,
+                LowPassDerivative::new(bandwidth, dt)?,
+            ),
+            Differentiator::SavitzkyGolay { half_window, order } => {
+                ResponseDifferentiator::SavitzkyGolay(SavitzkyGolay::new(half_window, order)?)
+            }
+        };
+        Ok(Self {
+            params,
+            compliances,
+            differentiator,
+            dt,
+        })
+    }
+
+    /// The stage recursion of [`FlexibleMotionObserver::step`] (or of
+    /// [`observe_offline`]'s zero-phase stages) with `θ_0 = 0`, `τ_1 = 1`.
+    fn torques(&self, omega: f64, out: &mut [Complex<f64>]) {
+        let z_inv = Complex::from_polar(1.0, -omega * self.dt);
+        // Per stage: the acceleration's response to the angle, and the lag passed on.
+        let (d2, lag) = match &self.differentiator {
+            ResponseDifferentiator::Filtered(p, d) => {
+                let (d, p) = (d.response(z_inv), p.response(z_inv));
+                (d * d, p * p)
+            }
+            ResponseDifferentiator::SavitzkyGolay(sg) => {
+                (sg.response(2, omega, self.dt), Complex::new(1.0, 0.0))
+            }
+        };
+        let (mut theta_prev, mut tau) = (Complex::new(0.0, 0.0), Complex::new(1.0, 0.0));
+        for ((c, j), o) in self
+            .compliances
+            .iter()
+            .zip(&self.params.inertias)
+            .zip(out.iter_mut())
+        {
+            let theta = theta_prev - c.response(z_inv) * tau;
+            theta_prev = lag * theta;
+            tau = lag * tau - d2 * theta * *j;
+            *o = tau;
+        }
+    }
+}
+
 /// A whole record of chain estimates (one entry per input sample).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ChainRecord {
@@ -386,7 +530,6 @@ pub fn observe_offline(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Complex;
 
     /// `y = x/(Bs+k)` for `x = sin(ωt)` from rest: steady state minus its decaying start.
     #[test]
@@ -480,6 +623,104 @@ mod tests {
             worst_ext / tau1.norm() < 1e-4,
             "{worst_ext} vs {}",
             tau1.norm()
+        );
+    }
+
+    /// The frequency response is the observer's own: a sinusoidal reflected torque
+    /// (motor angle held at 0) gives every passed-on torque in the steady state with the
+    /// amplitude and phase [`torque_response`] predicts, for both differentiators.
+    #[test]
+    fn torque_response_is_the_observers_steady_state() {
+        let dt = 1e-4;
+        let params = ChainParameters {
+            inertias: vec![5e-4, 6e-4, 4e-4],
+            stiffness: vec![1.5, 1.2, 2.0],
+            damping: vec![1e-3, 5e-4, 2e-3],
+        };
+        let filtered = Differentiator::Filtered { bandwidth: 150.0 };
+        let sg = Differentiator::SavitzkyGolay {
+            half_window: 40,
+            order: 3,
+        };
+        for &omega in &[3.0, 80.0, 900.0, 6000.0] {
+            for differentiator in [filtered, sg] {
+                let samples = 200_000;
+                let inputs: Vec<ChainInput> = (0..samples)
+                    .map(|k| ChainInput {
+                        motor_angle: 0.0,
+                        reflected_torque: (omega * k as f64 * dt).sin(),
+                    })
+                    .collect();
+                let rec = observe_offline(&params, differentiator, &inputs, dt).unwrap();
+                let h = torque_response(&params, differentiator, dt, omega).unwrap();
+                // The torque stage i passes on: link torque i+2, the last -τ_ext.
+                let mut passed: Vec<Vec<f64>> = rec.link_torques[1..].to_vec();
+                passed.push(rec.external_torque.iter().map(|t| -t).collect());
+                for (i, (y, h)) in passed.iter().zip(&h).enumerate() {
+                    // Steady state only (away from both ends): from 10 s to 18 s.
+                    let (from, to) = (100_000, 180_000);
+                    let want: f64 = (from..to)
+                        .map(|k| {
+                            let t = k as f64 * dt;
+                            let e = (h * Complex::new(0.0, omega * t).exp()).im;
+                            (y[k] - e).abs()
+                        })
+                        .fold(0.0, f64::max);
+                    assert!(
+                        want <= 1e-6 * h.norm().max(1.0),
+                        "{differentiator:?}, ω = {omega}, stage {}: off by {want:e} (|H| = {:e})",
+                        i + 1,
+                        h.norm()
+                    );
+                }
+            }
+        }
+    }
+
+    /// Above the differentiator's bandwidth each stage multiplies the gain by about
+    /// `J g_d²/k`, and white noise through the chain comes out no larger than the peak
+    /// gain allows (and not far below it: the peak is broad).
+    #[test]
+    fn noise_gain_grows_by_j_gd2_over_k_per_stage_and_bounds_white_noise() {
+        let (dt, gd) = (1e-4, 150.0);
+        let (j, k) = (5e-4, 1.5);
+        let params = ChainParameters::uniform(vec![j; 5], k, 0.0);
+        let differentiator = Differentiator::Filtered { bandwidth: gd };
+        let gains = torque_noise_gains(&params, differentiator, dt).unwrap();
+        let per_stage = j * gd * gd / k; // 7.5
+        for w in gains.windows(2) {
+            let ratio = w[1].gain / w[0].gain;
+            assert!(
+                (ratio / per_stage - 1.0).abs() < 0.1,
+                "{ratio} per stage, want about {per_stage} ({gains:?})"
+            );
+        }
+        assert!(gains[0].gain > 0.5 * per_stage && gains[0].gain < 2.0 * per_stage);
+        // White noise: the output RMS is at most the peak gain times the input's.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut noise = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let inputs: Vec<ChainInput> = (0..100_000)
+            .map(|_| ChainInput {
+                motor_angle: 0.0,
+                reflected_torque: noise(),
+            })
+            .collect();
+        let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+        let rms_in = rms(&inputs
+            .iter()
+            .map(|i| i.reflected_torque)
+            .collect::<Vec<_>>());
+        let rec = observe_offline(&params, differentiator, &inputs, dt).unwrap();
+        let ratio = rms(&rec.external_torque[1000..]) / rms_in;
+        let peak = gains[4].gain;
+        assert!(
+            ratio <= peak && ratio > 0.3 * peak,
+            "white noise amplified {ratio}, peak gain {peak}"
         );
     }
 }
