@@ -32,6 +32,11 @@ use flexsense_estimators::sample::MeasuredSample;
 /// The columns a log may have, in the order [`write()`] emits them.
 pub const COLUMNS: &[&str] = &["time", "current", "position", "velocity"];
 
+/// Largest magnitude a log's current (A), velocity (rad/s), truth or non-encoder sensor
+/// cell (SI) may have: no drive comes near it, and below it no sum of squares over a
+/// run can overflow. A cell past it is refused with its line and column.
+pub const CELL_MAGNITUDE_CAP: f64 = 1e9;
+
 /// The unit of the `position` column.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Encoder {
@@ -555,10 +560,29 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             }
             Ok(v)
         };
+        // A current, velocity, torque or deflection past this is a corrupt cell, not a drive:
+        // refused here, where its line is known, instead of overflowing a sum of squares
+        // into an `inf` RMS later.
+        let physical = |c: usize, v: f64, unit: &str| -> Result<f64, LogError> {
+            if v.abs() > CELL_MAGNITUDE_CAP {
+                return Err(err(
+                    Some(n),
+                    Some(names[c]),
+                    format!(
+                        "{}{unit} is beyond any drive (the reader refuses magnitudes past {CELL_MAGNITUDE_CAP:e} in SI units): a corrupt cell?",
+                        cells[c]
+                    ),
+                ));
+            }
+            Ok(v)
+        };
         let t = number(ti)?;
         let current = match spec.input {
-            Input::Current => number(ci)?,
-            Input::Torque { torque_constant } => number(ci)? / torque_constant,
+            Input::Current => physical(ci, number(ci)?, " A")?,
+            Input::Torque { torque_constant } => {
+                let v = number(ci)? / torque_constant;
+                physical(ci, v, &format!(" N·m ({v:e} A after the torque constant)"))?
+            }
         };
         let position = match spec.encoder {
             Encoder::Counts(_) => {
@@ -588,11 +612,11 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             Encoder::Rad | Encoder::Deg | Encoder::Rev => number(pi)?,
         };
         let velocity = match vi {
-            Some(v) => Some(number(v)?),
+            Some(v) => Some(physical(v, number(v)?, " rad/s")?),
             None => None,
         };
         for ((c, _), column) in truth_columns.iter().zip(truth.iter_mut()) {
-            column.push(number(*c)?);
+            column.push(physical(*c, number(*c)?, "")?);
         }
         for ((c, s), column) in sensor_columns
             .iter()
@@ -624,6 +648,9 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                         ),
                     ));
                 }
+            }
+            if s.encoder.is_none() {
+                physical(*c, v * s.scale, "")?;
             }
             column.push(v * s.scale);
         }
@@ -971,7 +998,12 @@ fn unit_check(samples: &[MeasuredSample], spec: &LogSpec) -> Option<String> {
         .map(|(w, _)| format!(": the position looks like {w} (log.position = \"{w}\")"))
         .unwrap_or_else(|| ": check the units of both columns".to_owned());
     Some(format!(
-        "the velocity column is {ratio:.4} times the differenced position (log.position = \"{}\"){named}",
+        "the velocity column is {} times the differenced position (log.position = \"{}\"){named}",
+        if ratio.abs() >= 1e4 || ratio.abs() < 1e-3 {
+            format!("{ratio:.3e}")
+        } else {
+            format!("{ratio:.4}")
+        },
         spec.encoder.word()
     ))
 }

@@ -140,6 +140,14 @@ fn round_trip(name: &str, shipped_dir: &str) {
 /// The malformed logs and the substrings their error must contain (file:line, column, reason).
 const MALFORMED: &[(&str, &[&str])] = &[
     (
+        "absurd_velocity.csv",
+        &[
+            ":31:",
+            "column `velocity`",
+            "1e300 rad/s is beyond any drive",
+        ],
+    ),
+    (
         "binary_garbage.csv",
         &["binary_garbage.csv:2:", "not UTF-8"],
     ),
