@@ -189,11 +189,15 @@ fn log_excerpt(file: &Path, line: usize, column: Option<&str>) -> Option<Excerpt
         let t = h.trim();
         (!t.is_empty() && !t.starts_with('#')).then_some(h)
     })?;
-    let Some(index) = header.split(',').position(|c| c.trim() == column) else {
+    let separator = crate::logs::separator(&header);
+    let Some(index) = header
+        .split(separator)
+        .position(|c| crate::logs::cell_text(c) == column)
+    else {
         return Some(whole);
     };
     let mut start = 0;
-    for (i, cell) in text.split(',').enumerate() {
+    for (i, cell) in text.split(separator).enumerate() {
         let n = cell.chars().count();
         if i == index {
             return Some(window(&text, start, n));
@@ -267,6 +271,16 @@ mod tests {
         });
         let s = render(&e, false);
         let source = s.lines().find(|l| l.contains("0.001,abc,0")).unwrap();
+        let carets = s.lines().find(|l| l.contains("^^^")).unwrap();
+        assert_eq!(carets.find('^'), source.find("abc"), "{s}");
+        // On a semicolon-separated log with a quoted header, the same cell.
+        std::fs::write(
+            &f,
+            "# c\n\"time\";\"current\";\"position\"\n0;0,1;0\n0,001;abc;0\n",
+        )
+        .unwrap();
+        let s = render(&e, false);
+        let source = s.lines().find(|l| l.contains("0,001;abc;0")).unwrap();
         let carets = s.lines().find(|l| l.contains("^^^")).unwrap();
         assert_eq!(carets.find('^'), source.find("abc"), "{s}");
     }

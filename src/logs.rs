@@ -12,7 +12,10 @@
 //! `time` in s, `current` in A, `position` in encoder counts, rad, deg or rev (the rig
 //! file says which), `velocity` in rad/s (optional: without it the velocity is the backward
 //! difference of the position, exactly as the simulator's sensor computes it, 0 at the
-//! first sample). Cells are separated by commas, surrounding spaces are ignored.
+//! first sample). Cells are separated by commas, or, when the header has no comma, by
+//! semicolons or tabs ([`separator`]); surrounding spaces and one pair of surrounding
+//! double quotes are ignored ([`cell_text`]); decimals are `.` (a decimal comma is
+//! refused, named as such).
 //!
 //! Every problem is an error located at file, line (the file's own 1-based line numbers:
 //! the header is line 1 unless comment lines precede it), column name and reason. What is
@@ -31,6 +34,29 @@ use flexsense_estimators::sample::MeasuredSample;
 
 /// The columns a log may have, in the order [`write()`] emits them.
 pub const COLUMNS: &[&str] = &["time", "current", "position", "velocity"];
+
+/// A log's cell separator, read off its header: `,`, unless the header has none and has
+/// `;` (a spreadsheet export where the decimal separator is a comma) or a tab (TSV).
+pub fn separator(header: &str) -> char {
+    if header.contains(',') {
+        ','
+    } else if header.contains(';') {
+        ';'
+    } else if header.contains('\t') {
+        '\t'
+    } else {
+        ','
+    }
+}
+
+/// A cell's text: trimmed, and without one pair of surrounding double quotes (a quoted
+/// header or number, as some exports write them; a quote inside a cell is not unescaped).
+pub fn cell_text(cell: &str) -> &str {
+    let c = cell.trim();
+    c.strip_prefix('"')
+        .and_then(|c| c.strip_suffix('"'))
+        .map_or(c, str::trim)
+}
 
 /// Largest magnitude a log's current (A), velocity (rad/s), truth or non-encoder sensor
 /// cell (SI) may have: no drive comes near it, and below it no sum of squares over a
@@ -329,7 +355,8 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             Some((n, l)) => break (n, l),
         }
     };
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let separator = separator(header);
+    let names: Vec<&str> = header.split(separator).map(cell_text).collect();
     let mut index = [None::<usize>; 4];
     // `truth.<quantity>` columns: the rig's own truth sensors, for `estimate`'s errors.
     let mut truth_columns: Vec<(usize, String)> = Vec::new();
@@ -526,15 +553,20 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         }
         last_data_line = n;
         cells.clear();
-        cells.extend(l.split(',').map(str::trim));
+        cells.extend(l.split(separator).map(cell_text));
         if cells.len() != names.len() {
             return Err(err(
                 Some(n),
                 None,
                 format!(
-                    "{} cells, the header has {} columns",
+                    "{} cells, the header has {} columns{}",
                     cells.len(),
-                    names.len()
+                    names.len(),
+                    if separator == ',' && cells.len() > names.len() {
+                        " (decimal commas? the reader needs '.' decimals)"
+                    } else {
+                        ""
+                    }
                 ),
             ));
         }
@@ -546,6 +578,11 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                     Some(names[c]),
                     if cell.is_empty() {
                         "empty cell".to_owned()
+                    } else if cell.contains(',') && cell.replacen(',', ".", 1).parse::<f64>().is_ok()
+                    {
+                        format!(
+                            "not a number: {cell:?} has a decimal comma; the reader needs '.' decimals (export the log with '.' as the decimal separator)"
+                        )
                     } else {
                         format!("not a number: {cell:?}")
                     },

@@ -301,6 +301,61 @@ fn tolerated_oddities_are_warnings() {
     assert_eq!(a.samples, b.samples);
 }
 
+/// Semicolon- and tab-separated exports and quoted cells read as the comma-separated log;
+/// a decimal comma is refused and named, with the cell located on its own separator.
+#[test]
+fn other_separators_and_quoted_cells_read_as_commas_and_a_decimal_comma_is_named() {
+    let mut plain = String::from("time,current,position,velocity\n");
+    for k in 0..200 {
+        plain.push_str(&format!(
+            "{},{},{k},{}\n",
+            k as f64 * 1e-3,
+            0.1 + 1e-3 * k as f64,
+            0.5
+        ));
+    }
+    let (a, _) = logs::parse(Path::new("w.csv"), &plain, &malformed_spec()).unwrap();
+    let quoted: String = plain
+        .lines()
+        .map(|l| {
+            l.split(',')
+                .map(|c| format!("\"{c}\""))
+                .collect::<Vec<_>>()
+                .join(",")
+                + "\n"
+        })
+        .collect();
+    for (what, text) in [
+        ("semicolons", plain.replace(',', ";")),
+        ("tabs", plain.replace(',', "\t")),
+        ("quoted", quoted.clone()),
+        ("quoted, semicolons", quoted.replace(',', ";")),
+    ] {
+        let (b, _) = logs::parse(Path::new("w.csv"), &text, &malformed_spec())
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert_eq!(a.samples, b.samples, "{what}");
+    }
+    // A European export: semicolons and decimal commas.
+    let european = plain.replace(',', ";").replace('.', ",");
+    let e = logs::parse(Path::new("w.csv"), &european, &malformed_spec())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("w.csv:2: column `current`") && e.contains("\"0,1\" has a decimal comma"),
+        "{e}"
+    );
+    // Decimal commas in a comma-separated file: more cells than the header names.
+    let mut broken = plain.clone();
+    broken = broken.replacen("0.101", "0,101", 1);
+    let e = logs::parse(Path::new("w.csv"), &broken, &malformed_spec())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("5 cells, the header has 4 columns (decimal commas?"),
+        "{e}"
+    );
+}
+
 #[test]
 fn a_bad_rig_file_gives_a_located_error() {
     let text = std::fs::read_to_string(root().join("scenarios/logs/rig.toml"))
