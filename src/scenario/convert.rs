@@ -125,6 +125,20 @@ fn never_produced(
         Some(i) if i == 0 || i > masses => Some(format!(
             "{head}: the chain has {masses} masses (1-based), so the bound could never be checked"
         )),
+        Some(i) if b.metric == Metric::NrmseFiltered => {
+            // The paper chain's lag on mass i (FlexibleMotionObserver::reference_order):
+            // P^{2(i-1)} on the deflection and twist, one more on the deflection rate.
+            let order = 2 * (i - 1) + usize::from(b.quantity.ends_with(".deflection_rate"));
+            (order > crate::simulated::LAGGED_ORDER_MAX).then(|| {
+                format!(
+                    "nrmse_filtered is not computed for {}: its lagged truth would pass {order} differentiator low-passes, past the {} kept (up to mass {}'s deflection and twist, mass {}'s deflection rate); bound its nrmse instead",
+                    b.quantity,
+                    crate::simulated::LAGGED_ORDER_MAX,
+                    crate::simulated::LAGGED_ORDER_MAX / 2 + 1,
+                    (crate::simulated::LAGGED_ORDER_MAX - 1) / 2 + 1,
+                )
+            })
+        }
         _ => None,
     }
 }
@@ -880,6 +894,18 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         let bound = crate::metrics::Bound::parse(k).map_err(|m| ctx.err(&path, m))?;
         if let Some(why) = never_produced(&bound, &estimators.methods, chain.len()) {
             return Err(ctx.err(&path, why));
+        }
+        if bound.metric == crate::metrics::Metric::NrmseFiltered
+            && bound.method == crate::setup::Method::Paper.as_str()
+            && matches!(
+                estimators.differentiator,
+                flexsense_estimators::filters::Differentiator::SavitzkyGolay { .. }
+            )
+        {
+            return Err(ctx.err(
+                &path,
+                "nrmse_filtered is not computed for paper with the Savitzky-Golay differentiator: it is zero-phase, so the chain carries no lag to pass the truth through; bound its nrmse instead",
+            ));
         }
     }
 
