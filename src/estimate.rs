@@ -88,16 +88,30 @@ struct JsonReport<'a> {
     expectations: [(); 0],
 }
 
+/// Read one log. The logs share the memory limit: `taken` holds what the logs read
+/// before took (and gets this one's); `copies` is how many times the run's data is kept
+/// (2 when `--band` or `--detrend` condition a copy of it).
 fn read_log(
     rig: &Rig,
     path: &Path,
     kind: LogKind,
     resample: logs::Resample,
+    (taken, copies): (&mut u64, u64),
     warnings: &mut Vec<Warning>,
 ) -> Result<logs::Log> {
     let mut spec = rig.log_spec(kind);
     spec.resample = resample;
-    let (log, w) = logs::read(path, &spec)?;
+    spec.memory_taken = *taken;
+    spec.row_bytes = spec.row_bytes.saturating_mul(copies);
+    let (log, w) = logs::read(path, &spec).map_err(|mut e| {
+        if copies > 1 && e.reason.starts_with("more than ") {
+            e.reason.push_str(
+                "; --band and --detrend keep a second copy of the run's data, counted here",
+            );
+        }
+        e
+    })?;
+    *taken = taken.saturating_add(spec.charged_bytes(&log));
     warnings.extend(w);
     Ok(log)
 }
@@ -131,6 +145,8 @@ pub fn estimate_logs_streaming(
     let mut warnings = Vec::new();
     let mut phases = Vec::new();
     let measured_actuator = matches!(setup.actuator, ActuatorSetup::Measured { .. });
+    // The memory the logs read so far take (they share the limit).
+    let mut taken = 0u64;
     let unloaded = match (measured_actuator, &paths.unloaded) {
         (true, None) => bail!(
             "the rig file fits phase 1 to a log (identification.actuator has no `known`): give --unloaded LOG.csv"
@@ -141,7 +157,14 @@ pub fn estimate_logs_streaming(
         ),
         (false, None) => None,
         (true, Some(p)) => {
-            let log = read_log(rig, p, LogKind::Unloaded, paths.resample, &mut warnings)?;
+            let log = read_log(
+                rig,
+                p,
+                LogKind::Unloaded,
+                paths.resample,
+                (&mut taken, 1),
+                &mut warnings,
+            )?;
             phases.push(phase_record(Phase::Actuator, &log));
             Some(log.samples)
         }
@@ -160,13 +183,32 @@ pub fn estimate_logs_streaming(
             p.display()
         ),
         (_, true, Some(p)) => {
-            let log = read_log(rig, p, LogKind::Rigid, paths.resample, &mut warnings)?;
+            let log = read_log(
+                rig,
+                p,
+                LogKind::Rigid,
+                paths.resample,
+                (&mut taken, 1),
+                &mut warnings,
+            )?;
             phases.push(phase_record(Phase::Chain, &log));
             Some(log.samples)
         }
         _ => None,
     };
-    let run = read_log(rig, &paths.run, LogKind::Run, paths.resample, &mut warnings)?;
+    let copies = if paths.band.is_some() || paths.detrend {
+        2
+    } else {
+        1
+    };
+    let run = read_log(
+        rig,
+        &paths.run,
+        LogKind::Run,
+        paths.resample,
+        (&mut taken, copies),
+        &mut warnings,
+    )?;
     if run.time.len() > 1 {
         let len = run.time.len() - 1;
         let column = |quantity: &str, unit: &'static str, v: Vec<f64>| Channel {

@@ -56,9 +56,19 @@ pub fn bytes_per_sample(masses: usize) -> u64 {
 /// phases, so 256 MiB with the margin.
 pub const BOUNDED_RUN_BYTES: u64 = 256 << 20;
 
-/// `GiB` with one decimal, for messages.
+/// `GiB` for messages: one decimal, or three significant digits below 1 GiB (a limit of
+/// 0.12 GiB does not read "0.1 GiB").
 pub fn gib(bytes: u64) -> String {
-    format!("{:.1} GiB", bytes as f64 / (1u64 << 30) as f64)
+    let g = bytes as f64 / (1u64 << 30) as f64;
+    if g < 1.0 && g > 0.0 {
+        format!(
+            "{:.*} GiB",
+            (2 - g.log10().floor() as i32).max(0) as usize,
+            g
+        )
+    } else {
+        format!("{g:.1} GiB")
+    }
 }
 
 /// Refuse a file that is not a regular file or is larger than [`MAX_FILE_BYTES`]

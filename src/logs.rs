@@ -133,6 +133,9 @@ pub struct LogSpec {
     /// accepted are this over a row's bytes, [`LogSpec::row_bytes`] plus 16 for each
     /// truth and sensor column (8 as read, 8 as the run's channel).
     pub memory_bytes: u64,
+    /// The part of [`LogSpec::memory_bytes`] already taken by the logs read before this
+    /// one (the identification phases' logs, for the run log), bytes.
+    pub memory_taken: u64,
     /// What a row costs without its truth and sensor columns, bytes (the estimators'
     /// memory per sample: [`crate::limits::bytes_per_sample`]).
     pub row_bytes: u64,
@@ -267,6 +270,15 @@ pub struct Log {
     /// The extra sensors' readings, one column per [`LogSpec::sensors`] entry, in SI
     /// units (rad, N·m).
     pub sensors: Vec<Vec<f64>>,
+}
+
+impl LogSpec {
+    /// The memory `log` is charged against [`LogSpec::memory_bytes`] under this spec,
+    /// bytes: its rows at [`LogSpec::row_bytes`] plus 16 per truth and sensor column.
+    pub fn charged_bytes(&self, log: &Log) -> u64 {
+        let columns = (log.truth.len() + log.sensors.len()) as u64;
+        (log.time.len() as u64).saturating_mul(self.row_bytes.saturating_add(16 * columns))
+    }
 }
 
 /// The prefix of a truth column's name.
@@ -514,7 +526,8 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     // own 8 bytes a row, kept twice (as read, then as the run's channel).
     let columns = truth_columns.len() + spec.sensors.len();
     let max_rows = usize::try_from(
-        spec.memory_bytes / spec.row_bytes.saturating_add(16 * columns as u64).max(1),
+        spec.memory_bytes.saturating_sub(spec.memory_taken)
+            / spec.row_bytes.saturating_add(16 * columns as u64).max(1),
     )
     .unwrap_or(usize::MAX);
     // Rows.
@@ -784,8 +797,16 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 Some(n),
                 None,
                 format!(
-                    "more than {max_rows} rows: the memory limit of {} holds no more for this rig{} (split the log, or raise the limit with --memory-limit)",
+                    "more than {max_rows} rows: the memory limit of {}{} holds no more for this rig{} (split the log, or raise the limit with --memory-limit)",
                     crate::limits::gib(spec.memory_bytes),
+                    if spec.memory_taken > 0 {
+                        format!(
+                            ", {} of it taken by the logs read before,",
+                            crate::limits::gib(spec.memory_taken)
+                        )
+                    } else {
+                        String::new()
+                    },
                     if columns > 0 {
                         format!(" and the log's {columns} truth and sensor columns")
                     } else {
@@ -1133,6 +1154,7 @@ mod tests {
     fn spec() -> LogSpec {
         LogSpec {
             memory_bytes: u64::MAX,
+            memory_taken: 0,
             row_bytes: 1,
             sample_period: 0.001,
             tolerance: 0.01,

@@ -658,6 +658,7 @@ impl Rig {
         };
         LogSpec {
             memory_bytes: crate::limits::memory_limit(),
+            memory_taken: 0,
             row_bytes: crate::limits::bytes_per_sample(s.model.masses()),
             sample_period: s.sample_period,
             tolerance: self.tolerance,

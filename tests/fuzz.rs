@@ -249,6 +249,7 @@ proptest! {
                 min_duration: 0.05,
                 velocity_required: false,
                 memory_bytes: 1000 * 2600,
+                memory_taken: 0,
                 row_bytes: 2600,
                 resample,
                 input: logs::Input::Current,

@@ -220,6 +220,7 @@ const MALFORMED: &[(&str, &[&str])] = &[
 fn malformed_spec() -> LogSpec {
     LogSpec {
         memory_bytes: u64::MAX,
+        memory_taken: 0,
         row_bytes: 1,
         sample_period: 1e-3,
         tolerance: 0.01,
@@ -368,6 +369,55 @@ fn a_bad_rig_file_gives_a_located_error() {
         e.contains("rig.toml:") && e.contains("did you mean `sample_period_s`"),
         "{e}"
     );
+}
+
+/// The three logs share the memory limit, and `--band` counts the conditioned copy of
+/// the run. On the shipped logs (3 masses, 2600 bytes a row; 6000 + 40 000 rows in the
+/// phase logs, 0.111 GiB, and 8000 in the run log at 2712 bytes with its 7 truth
+/// columns): 0.15 GiB holds all three, not with `--band`; 0.12 GiB holds each log
+/// alone but not the run after the phase logs.
+#[test]
+fn the_logs_share_the_memory_limit_and_band_counts_its_copy() {
+    let bin = env!("CARGO_BIN_EXE_flexsense");
+    let logs = root().join("scenarios/logs");
+    let run = |limit: &str, band: bool| {
+        let mut c = Command::new(bin);
+        c.current_dir(&logs).args([
+            "estimate",
+            "--memory-limit",
+            limit,
+            "--no-rerun",
+            "--rig",
+            "rig.toml",
+            "--unloaded",
+            "unloaded.csv",
+            "--rigid",
+            "rigid.csv",
+            "--run",
+            "run.csv",
+        ]);
+        if band {
+            c.args(["--band", "1..100"]);
+        }
+        let o = c.output().unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let (code, err) = run("0.15", false);
+    assert_eq!(code, Some(0), "{err}");
+    let (code, err) = run("0.15", true);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("run.csv")
+            && err.contains("0.111 GiB of it taken by the logs read before")
+            && err.contains("--band and --detrend keep a second copy"),
+        "{err}"
+    );
+    let (code, err) = run("0.12", false);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("more than 3410 rows"), "{err}");
 }
 
 #[test]
@@ -919,6 +969,7 @@ fn the_row_cap_counts_the_truth_columns() {
     };
     let spec = LogSpec {
         memory_bytes: 200 * 2600,
+        memory_taken: 0,
         row_bytes: 2600,
         ..malformed_spec()
     };
