@@ -945,13 +945,17 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
 }
 
 /// The message for a log whose median step is not the rig's sample period, with the likely
-/// cause: time stamps in ms, a log at a whole fraction of the rig's rate, or a clock of
+/// cause: time stamps in ms, µs or ns, a log at a whole fraction of the rig's rate, or a clock of
 /// its own (the one `--resample linear` fixes).
 fn time_base_error(median: f64, period: f64) -> String {
     let ratio = median / period;
     let near = |x: f64, k: f64| (x / k - 1.0).abs() < 0.01;
     let cause = if near(median, 1000.0 * period) {
         "time stamps in ms? the time column is in s".to_owned()
+    } else if near(median, 1e6 * period) {
+        "time stamps in µs? the time column is in s".to_owned()
+    } else if near(median, 1e9 * period) {
+        "time stamps in ns? the time column is in s".to_owned()
     } else if ratio >= 1.5 && near(ratio, ratio.round()) {
         format!(
             "a log at 1/{} of the rig's rate? log at the rig's period, or give the rig file the log's period",

@@ -1010,6 +1010,10 @@ fn a_log_on_another_time_base_is_named_for_its_cause() {
     assert!(e.contains("a log at 1/2 of the rig's rate"), "{e}");
     let e = error(log(&|k| k as f64));
     assert!(e.contains("time stamps in ms"), "{e}");
+    let e = error(log(&|k| 1e3 * k as f64));
+    assert!(e.contains("time stamps in µs"), "{e}");
+    let e = error(log(&|k| 1e6 * k as f64));
+    assert!(e.contains("time stamps in ns"), "{e}");
     // The shipped rig's tolerance, 1e-6 of the period (at 0.01 the stamps would do).
     let e = error_at(log(&|k| 1.735e9 + 1e-3 * k as f64), 1e-6);
     assert!(

@@ -1874,11 +1874,24 @@ fn signal_key(path: &str) -> String {
     ];
     let mut out = String::new();
     let mut kind = "";
+    // Where a shaper's `.modes_rad_per_s[i]` starts in `out`: its damping ratio is the
+    // signal's one `damping_ratio` key instead.
+    let mut shaper_at = None;
     for part in path.split('.') {
         let (name, index) = match part.split_once('[') {
             Some((n, rest)) => (n, Some(rest.trim_end_matches(']'))),
             None => (part, None),
         };
+        if kind == "Shaped" && name == "damping_ratio" {
+            if let Some(at) = shaper_at.take() {
+                out.truncate(at);
+                out.push_str(".damping_ratio");
+            }
+            continue;
+        }
+        if kind == "Shaped" && name == "shapers" {
+            shaper_at = Some(out.len());
+        }
         let is_kind = SIGNAL_KINDS.contains(&name);
         let key = match (kind, name) {
             (_, "Sum") => Some("terms"),
@@ -1966,4 +1979,31 @@ pub fn scenario_field(sim_field: &str, phase: &str) -> String {
         }
     }
     format!("{phase}: {sim_field}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::signal_key;
+
+    /// The simulator's signal paths map onto the scenario's keys; a shaper's frequency is
+    /// its entry of `modes_rad_per_s`, its damping ratio the signal's `damping_ratio`.
+    #[test]
+    fn signal_paths_name_the_scenario_keys() {
+        assert_eq!(
+            signal_key("Sum[1].Chirp.end_frequency"),
+            ".terms[1].end_frequency_rad_per_s"
+        );
+        assert_eq!(
+            signal_key("Shaped.shapers[2].Zvd.frequency"),
+            ".modes_rad_per_s[2]"
+        );
+        assert_eq!(
+            signal_key("Shaped.shapers[2].Zvd.damping_ratio"),
+            ".damping_ratio"
+        );
+        assert_eq!(
+            signal_key("Shaped.signal.Sine.frequency"),
+            ".signal.frequency_rad_per_s"
+        );
+    }
 }
