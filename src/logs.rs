@@ -774,7 +774,16 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             // Across a gap the motor may have turned any amount: the gap is the error.
             if !is_gap && (position - prev_p).abs() > half_rev {
                 let jump = position - prev_p;
-                let hint = if spec.encoder == Encoder::Rad && jump.abs() <= 180.0 {
+                let whole = positions
+                    .iter()
+                    .chain([&position])
+                    .all(|p| p.fract() == 0.0);
+                let hint = if (jump.abs() / (2.0 * half_rev) - 1.0).abs() < 0.05 {
+                    // About one revolution: the wrap of a single-turn encoder.
+                    " (it jumps by about one revolution: a single-turn position)"
+                } else if spec.encoder == Encoder::Rad && whole {
+                    " (or encoder counts logged as rad: every position so far is a whole number; log.position = \"counts\")"
+                } else if spec.encoder == Encoder::Rad && jump.abs() <= 180.0 {
                     " (or degrees logged as rad: log.position = \"deg\")"
                 } else {
                     ""

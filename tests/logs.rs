@@ -420,6 +420,43 @@ fn the_logs_share_the_memory_limit_and_band_counts_its_copy() {
     assert!(err.contains("more than 3410 rows"), "{err}");
 }
 
+/// An encoder jump names its likely cause: a single-turn wrap (one revolution), counts
+/// logged as rad (whole numbers), degrees logged as rad.
+#[test]
+fn an_encoder_jump_names_its_likely_cause() {
+    let spec = LogSpec {
+        encoder: Encoder::Rad,
+        ..malformed_spec()
+    };
+    let log = |position: &dyn Fn(usize) -> f64| {
+        let mut text = String::from("time,current,position\n");
+        for k in 0..200 {
+            text.push_str(&format!("{:?},0.01,{:?}\n", k as f64 * 1e-3, position(k)));
+        }
+        text
+    };
+    let error = |text: String| {
+        logs::parse(Path::new("j.csv"), &text, &spec)
+            .unwrap_err()
+            .to_string()
+    };
+    // A single-turn position: 5.5 rad, 0.05 rad a sample, wrapping past 2π at sample 16.
+    let e = error(log(&|k| (5.5 + 0.05 * k as f64) % std::f64::consts::TAU));
+    assert!(
+        e.contains("j.csv:18:") && e.contains("about one revolution") && !e.contains("degrees"),
+        "{e}"
+    );
+    // Counts logged as rad: 7 counts a sample.
+    let e = error(log(&|k| (7 * k) as f64));
+    assert!(
+        e.contains("encoder counts logged as rad") && !e.contains("degrees"),
+        "{e}"
+    );
+    // Degrees logged as rad: 4.5° a sample.
+    let e = error(log(&|k| 4.5 * k as f64 + 0.25));
+    assert!(e.contains("degrees logged as rad"), "{e}");
+}
+
 #[test]
 fn estimate_command_exit_statuses() {
     let bin = env!("CARGO_BIN_EXE_flexsense");
