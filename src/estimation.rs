@@ -1529,21 +1529,22 @@ pub(crate) fn paper_noise_gain(
         let remedy = match differentiator {
             Differentiator::Filtered { bandwidth } => match quiet_bandwidth(params, bandwidth, dt) {
                 Some(g) => format!(
-                    "[estimators] differentiator = {{ kind = \"filtered\", bandwidth_rad_per_s = {g:.3} }} (now {bandwidth}) brings it to {PAPER_NOISE_GAIN_WARNING}, at the price of more lag (P² per stage); or use the kalman method"
+                    "A lower differentiator bandwidth lowers the gain ([estimators] differentiator = {{ kind = \"filtered\", bandwidth_rad_per_s = {g:.3} }} gives {PAPER_NOISE_GAIN_WARNING}; now {bandwidth}) but adds the lag P² per stage, which can cost more than the noise (compare the NRMSE with the NRMSE vs Q[.] where a truth exists); the kalman method does not differentiate"
                 ),
                 None => format!(
-                    "no differentiator bandwidth down to {:.3} rad/s brings it to {PAPER_NOISE_GAIN_WARNING}: use the kalman method",
+                    "No differentiator bandwidth down to {:.3} rad/s brings the gain to {PAPER_NOISE_GAIN_WARNING}; the kalman method does not differentiate",
                     bandwidth * 1e-3
                 ),
             },
             Differentiator::SavitzkyGolay { .. } => {
-                "a longer Savitzky-Golay window, or the kalman method, does better".to_owned()
+                "A longer Savitzky-Golay window lowers the gain; the kalman method does not differentiate".to_owned()
             }
         };
         format!(
-            "paper: its chain amplifies the reflected torque's noise up to {} times in the external torque (at {:.0} rad/s; past {PAPER_NOISE_GAIN_WARNING} from mass {} on), because each stage differentiates twice: expect its estimates there to be noise. {remedy}",
+            "paper: its chain amplifies the reflected torque up to {} times in the external torque (at {:.0} rad/s; past {PAPER_NOISE_GAIN_WARNING} from mass {} on), because each stage differentiates twice: where the reflected torque carries noise or unmodelled torque there, the paper's estimates from mass {} on are dominated by it. {remedy}",
             gain_text(last.gain),
             last.frequency,
+            first + 1,
             first + 1
         )
     });
