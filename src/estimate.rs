@@ -89,28 +89,19 @@ struct JsonReport<'a> {
 }
 
 /// Read one log. The logs share the memory limit: `taken` holds what the logs read
-/// before took (and gets this one's); `copies` is how many times the run's data is kept
-/// (2 when `--band` or `--detrend` condition a copy of it).
+/// before took, and gets this one's.
 fn read_log(
     rig: &Rig,
     path: &Path,
     kind: LogKind,
     resample: logs::Resample,
-    (taken, copies): (&mut u64, u64),
+    taken: &mut u64,
     warnings: &mut Vec<Warning>,
 ) -> Result<logs::Log> {
     let mut spec = rig.log_spec(kind);
     spec.resample = resample;
     spec.memory_taken = *taken;
-    spec.row_bytes = spec.row_bytes.saturating_mul(copies);
-    let (log, w) = logs::read(path, &spec).map_err(|mut e| {
-        if copies > 1 && e.reason.starts_with("more than ") {
-            e.reason.push_str(
-                "; --band and --detrend keep a second copy of the run's data, counted here",
-            );
-        }
-        e
-    })?;
+    let (log, w) = logs::read(path, &spec)?;
     *taken = taken.saturating_add(spec.charged_bytes(&log));
     warnings.extend(w);
     Ok(log)
@@ -162,7 +153,7 @@ pub fn estimate_logs_streaming(
                 p,
                 LogKind::Unloaded,
                 paths.resample,
-                (&mut taken, 1),
+                &mut taken,
                 &mut warnings,
             )?;
             phases.push(phase_record(Phase::Actuator, &log));
@@ -188,7 +179,7 @@ pub fn estimate_logs_streaming(
                 p,
                 LogKind::Rigid,
                 paths.resample,
-                (&mut taken, 1),
+                &mut taken,
                 &mut warnings,
             )?;
             phases.push(phase_record(Phase::Chain, &log));
@@ -196,19 +187,31 @@ pub fn estimate_logs_streaming(
         }
         _ => None,
     };
-    let copies = if paths.band.is_some() || paths.detrend {
-        2
-    } else {
-        1
-    };
+    let before_run = taken;
     let run = read_log(
         rig,
         &paths.run,
         LogKind::Run,
         paths.resample,
-        (&mut taken, copies),
+        &mut taken,
         &mut warnings,
     )?;
+    // --band and --detrend judge a conditioned copy of the run's data (when the log has
+    // truth columns to judge against): it must fit too.
+    if (paths.band.is_some() || paths.detrend) && !run.truth.is_empty() {
+        let limit = crate::limits::memory_limit();
+        let copy = taken - before_run;
+        if taken.saturating_add(copy) > limit {
+            bail!(
+                "{}: {} rows fit the memory limit of {} once ({} taken by the logs read before), but --band and --detrend keep a second copy of the run's data ({} more): split the log, drop the flag, or raise the limit with --memory-limit",
+                paths.run.display(),
+                run.time.len(),
+                crate::limits::gib(limit),
+                crate::limits::gib(before_run),
+                crate::limits::gib(copy)
+            );
+        }
+    }
     if run.time.len() > 1 {
         let len = run.time.len() - 1;
         let column = |quantity: &str, unit: &'static str, v: Vec<f64>| Channel {

@@ -1528,6 +1528,7 @@ pub(crate) fn paper_noise_gain(
             .unwrap_or(gains.len() - 1);
         let remedy = match differentiator {
             Differentiator::Filtered { bandwidth } => match quiet_bandwidth(params, bandwidth, dt) {
+                // Rounded down, so the value as printed keeps the gain at or below the mark.
                 Some(g) => format!(
                     "A lower differentiator bandwidth lowers the gain ([estimators] differentiator = {{ kind = \"filtered\", bandwidth_rad_per_s = {g:.3} }} gives {PAPER_NOISE_GAIN_WARNING}; now {bandwidth}) but adds the lag P² per stage, which can cost more than the noise (compare the NRMSE with the NRMSE vs Q[.] where a truth exists); the kalman method does not differentiate"
                 ),
@@ -1582,7 +1583,8 @@ fn quiet_bandwidth(params: &ChainParameters, bandwidth: f64, dt: f64) -> Option<
             lo = mid;
         }
     }
-    Some(lo.exp())
+    // Three decimals, rounded down (the message prints it so).
+    Some((lo.exp() * 1e3).floor() / 1e3).filter(|g| *g > 0.0)
 }
 
 /// A momentum observer of `order` on the main run's observer settings, with the
@@ -1942,4 +1944,56 @@ fn stiffness_markdown(paper: &StiffnessReport, corrected: &StiffnessReport, used
         row(Mode::Corrected.as_str(), corrected),
         corrected.model_total_inertia,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A channel that stops being finite is refused at its first bad sample.
+    #[test]
+    fn an_estimate_that_is_not_finite_is_refused_at_its_sample() {
+        let time = [0.0, 0.001, 0.002, 0.003];
+        let ok = Channel {
+            quantity: "external_torque".into(),
+            source: Source::Estimate("paper".into()),
+            unit: "N·m",
+            values: vec![0.0, 1.0, 2.0, 3.0],
+        };
+        assert!(check_finite(std::slice::from_ref(&ok), &time).is_ok());
+        let bad = Channel {
+            values: vec![0.0, 1.0, f64::INFINITY, f64::NAN],
+            ..ok.clone()
+        };
+        let e = check_finite(&[ok, bad], &time).unwrap_err().to_string();
+        assert!(
+            e.contains(
+                "paper estimate of external_torque is not finite from sample 2 (t = 0.002000 s)"
+            ),
+            "{e}"
+        );
+    }
+
+    /// The bandwidth the noise-gain warning names, as printed, keeps the gain at the mark.
+    #[test]
+    fn the_named_bandwidth_as_printed_keeps_the_gain_at_the_mark() {
+        let params = ChainParameters::uniform(vec![5.2e-4; 13], 1.454, 1.012e-3);
+        let dt = 1e-3;
+        let g = quiet_bandwidth(&params, 150.0, dt).expect("a bandwidth");
+        let printed: f64 = format!("{g:.3}").parse().unwrap();
+        let gain = |g: f64| {
+            torque_noise_gains(&params, Differentiator::Filtered { bandwidth: g }, dt).unwrap()[12]
+                .gain
+        };
+        assert!(
+            gain(printed) <= PAPER_NOISE_GAIN_WARNING,
+            "{printed}: {}",
+            gain(printed)
+        );
+        assert!(gain(printed + 0.01) > PAPER_NOISE_GAIN_WARNING, "{printed}");
+        // A chain so soft (its modes far below g_d/1000: each stage J g²/k ≈ 1e7 even
+        // there) that no bandwidth down to g_d/1000 quiets it.
+        let soft = ChainParameters::uniform(vec![5.2e-4; 3], 1e-12, 0.0);
+        assert_eq!(quiet_bandwidth(&soft, 150.0, dt), None);
+    }
 }

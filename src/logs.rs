@@ -59,9 +59,10 @@ pub fn cell_text(cell: &str) -> &str {
 }
 
 /// Largest magnitude a log's current (A), velocity (rad/s), truth or non-encoder sensor
-/// cell (SI) may have: no drive comes near it, and below it no sum of squares over a
-/// run can overflow. A cell past it is refused with its line and column.
-pub const CELL_MAGNITUDE_CAP: f64 = 1e9;
+/// cell (SI) may have: no drive comes near it (a velocity logged in counts/s by a
+/// 24-bit encoder at 10 000 rev/s is 1.7e11, and gets the unit warning instead), and
+/// below it no sum of squares over a run can overflow. A cell past it is refused with its line and column.
+pub const CELL_MAGNITUDE_CAP: f64 = 1e12;
 
 /// The unit of the `position` column.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -700,7 +701,12 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 }
             }
             if s.encoder.is_none() {
-                physical(*c, v * s.scale, "")?;
+                let si = v * s.scale;
+                if si == v {
+                    physical(*c, si, "")?;
+                } else {
+                    physical(*c, si, &format!(" ({si:e} after the sensor's scale)"))?;
+                }
             }
             column.push(v * s.scale);
         }

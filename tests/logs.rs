@@ -374,8 +374,8 @@ fn a_bad_rig_file_gives_a_located_error() {
 /// The three logs share the memory limit, and `--band` counts the conditioned copy of
 /// the run. On the shipped logs (3 masses, 2600 bytes a row; 6000 + 40 000 rows in the
 /// phase logs, 0.111 GiB, and 8000 in the run log at 2712 bytes with its 7 truth
-/// columns): 0.15 GiB holds all three, not with `--band`; 0.12 GiB holds each log
-/// alone but not the run after the phase logs.
+/// columns, 0.020 GiB): 0.15 GiB holds all three, not with `--band`'s second copy;
+/// 0.12 GiB does not hold the run after the phase logs (each log alone would fit).
 #[test]
 fn the_logs_share_the_memory_limit_and_band_counts_its_copy() {
     let bin = env!("CARGO_BIN_EXE_flexsense");
@@ -410,8 +410,7 @@ fn the_logs_share_the_memory_limit_and_band_counts_its_copy() {
     let (code, err) = run("0.15", true);
     assert_eq!(code, Some(2), "{err}");
     assert!(
-        err.contains("run.csv")
-            && err.contains("0.111 GiB of it taken by the logs read before")
+        err.contains("run.csv: 8000 rows fit the memory limit of 0.150 GiB once (0.111 GiB taken by the logs read before)")
             && err.contains("--band and --detrend keep a second copy"),
         "{err}"
     );

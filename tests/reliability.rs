@@ -2,7 +2,7 @@
 //! by `tests/resources.rs` (limits) and `tests/cli_surface.rs` (output errors): an
 //! output over an input, a CSV path out of the scenario's tree, a misspelled sweep
 //! field, a non-numeric merge cell, a viewer that does not answer, a log whose values
-//! make the estimators diverge, and no partial file after a failure.
+//! would make the estimators diverge, and no partial file after a failure.
 
 mod common;
 
@@ -187,6 +187,9 @@ fn a_viewer_that_does_not_answer_is_an_error_within_seconds() {
     assert!(start.elapsed() < Duration::from_secs(15));
 }
 
+/// Currents of 1e308 A (which made the estimators diverge, refused then at the first
+/// non-finite estimate) are now refused by the log reader, at their cell; either way no
+/// report is left. The estimators' own guard is `estimation::tests`.
 #[test]
 fn a_log_that_makes_the_estimators_diverge_is_refused_and_no_partial_file_is_left() {
     let dir = tempfile::tempdir().unwrap();
@@ -216,7 +219,11 @@ fn a_log_that_makes_the_estimators_diverge_is_refused_and_no_partial_file_is_lef
         .unwrap();
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("not finite"), "{err}");
+    assert!(
+        err.contains("column `current`: 1e308 A is beyond any drive")
+            && err.contains("run.csv:4:3"),
+        "{err}"
+    );
     assert!(!report.exists(), "no report of a failed run");
 }
 

@@ -329,9 +329,9 @@ pub struct NoiseGain {
 /// At low frequency the gain is about 1 (the chain passes a slow torque on); above the
 /// differentiator's bandwidth each stage multiplies it by up to about `J_i g_d²/k_i`, so
 /// it grows geometrically along the chain. White noise on `τ̂_ref` (and anything the
-/// reflected-torque observer gets wrong at high frequency) reaches mass `i`'s torque
-/// scaled by up to `gains[i-1].gain`; the same factor, divided by `k`, reaches its
-/// angle. Entry `n-1` is the external torque's.
+/// reflected-torque observer gets wrong at high frequency) reaches the torque mass `i`
+/// passes on (`τ̂_{i+1}`) scaled by up to `gains[i-1].gain`, and mass `i+1`'s angle
+/// through that torque and `1/(B s + k_{i+1})`. Entry `n-1` is the external torque's.
 pub fn torque_noise_gains(
     params: &ChainParameters,
     differentiator: Differentiator,
@@ -352,8 +352,10 @@ pub fn torque_noise_gains(
         let omega = nyquist * 10f64.powf(-6.0 * k as f64 / (POINTS - 1) as f64);
         response.torques(omega, &mut torques);
         for (peak, t) in peaks.iter_mut().zip(&torques) {
+            // An overflowed response (a very long chain) is an infinite gain, never a NaN.
             let g = t.norm();
-            if g > peak.gain || !g.is_finite() {
+            let g = if g.is_nan() { f64::INFINITY } else { g };
+            if g > peak.gain {
                 *peak = NoiseGain {
                     gain: g,
                     frequency: omega,
@@ -722,5 +724,10 @@ mod tests {
             ratio <= peak && ratio > 0.3 * peak,
             "white noise amplified {ratio}, peak gain {peak}"
         );
+        // A response that overflows (300 stages of 5e7) is an infinite gain, not a NaN.
+        let long = ChainParameters::uniform(vec![5e-4; 300], 1e-3, 1e-6);
+        let gains =
+            torque_noise_gains(&long, Differentiator::Filtered { bandwidth: 1e4 }, dt).unwrap();
+        assert_eq!(gains[299].gain, f64::INFINITY, "{:?}", gains[299]);
     }
 }
