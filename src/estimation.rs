@@ -1530,7 +1530,7 @@ pub(crate) fn paper_noise_gain(
             Differentiator::Filtered { bandwidth } => match quiet_bandwidth(params, bandwidth, dt) {
                 // Rounded down, so the value as printed keeps the gain at or below the mark.
                 Some(g) => format!(
-                    "A lower differentiator bandwidth lowers the gain ([estimators] differentiator = {{ kind = \"filtered\", bandwidth_rad_per_s = {g:.3} }} gives {PAPER_NOISE_GAIN_WARNING}; now {bandwidth}) but adds the lag P² per stage, which can cost more than the noise (compare the NRMSE with the NRMSE vs Q[.] where a truth exists); the kalman method does not differentiate"
+                    "A lower differentiator bandwidth lowers the gain ([estimators] differentiator = {{ kind = \"filtered\", bandwidth_rad_per_s = {g:.3} }} gives {PAPER_NOISE_GAIN_WARNING}; now {bandwidth}) but adds lag (the differentiator's low-pass, twice per stage), which can cost more than the noise: where a truth exists, the NRMSE against the lagged truth (NRMSE vs Q[.]) shows how much of the error is lag; the kalman method does not differentiate"
                 ),
                 None => format!(
                     "No differentiator bandwidth down to {:.3} rad/s brings the gain to {PAPER_NOISE_GAIN_WARNING}; the kalman method does not differentiate",

@@ -649,7 +649,16 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                         number(pi)?
                     }
                     Err(_) => {
-                        number(pi)?; // non-numeric or non-finite: say so first
+                        let v = number(pi)?; // non-numeric or non-finite: say so first
+                        if v.fract() == 0.0 {
+                            return Err(err(
+                                Some(n),
+                                Some("position"),
+                                format!(
+                                    "{cell} counts: beyond 2^53, where a count is no longer exact in an f64 (a corrupt cell, or a position that was never reset?)"
+                                ),
+                            ));
+                        }
                         return Err(err(
                             Some(n),
                             Some("position"),
@@ -850,6 +859,33 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             });
         }
     }
+    // One corrupt cell under the magnitude cap still ruins every estimate after it: said,
+    // with its line (rows are consecutive lines after the header).
+    let mut spiky = |column: &str, values: &mut dyn Iterator<Item = f64>| {
+        if let Some((k, v, typical)) = spike(values) {
+            warnings.push(Warning {
+                file: path.to_path_buf(),
+                line: Some(header_line + 1 + k),
+                column: Some(column.to_owned()),
+                message: format!(
+                    "{v:e} is {:.1e} times the column's typical magnitude (its 99th percentile, {typical:.4e}): a corrupt cell? every estimate after it is affected",
+                    v.abs() / typical
+                ),
+            });
+        }
+    };
+    spiky(spec.input.column(), &mut samples.iter().map(|s| s.current));
+    if vi.is_some() {
+        spiky("velocity", &mut samples.iter().map(|s| s.velocity));
+    }
+    for ((_, q), column) in truth_columns.iter().zip(&truth) {
+        spiky(&format!("{TRUTH_PREFIX}{q}"), &mut column.iter().copied());
+    }
+    for (s, column) in spec.sensors.iter().zip(&sensors) {
+        if s.encoder.is_none() {
+            spiky(&s.name, &mut column.iter().copied());
+        }
+    }
     if let Some((line, reason)) = gap {
         let period = spec.sample_period;
         let median = median_step(&time);
@@ -957,6 +993,25 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         },
         warnings,
     ))
+}
+
+/// A cell this many times a column's 99th-percentile magnitude is warned about as a
+/// likely corrupt cell, with its line.
+pub const SPIKE_FACTOR: f64 = 1e4;
+
+/// The largest-magnitude value of `values` when it is more than [`SPIKE_FACTOR`] times the
+/// 99th percentile of the magnitudes (which must be positive: a column of zeros with a
+/// few pulses is not judged): `(index, value, percentile)`.
+fn spike(values: &mut dyn Iterator<Item = f64>) -> Option<(usize, f64, f64)> {
+    let values: Vec<f64> = values.collect();
+    let (k, &value) = values
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))?;
+    let mut magnitudes: Vec<f64> = values.iter().map(|v| v.abs()).collect();
+    let at = (magnitudes.len() - 1) * 99 / 100;
+    let typical = *magnitudes.select_nth_unstable_by(at, f64::total_cmp).1;
+    (typical > 0.0 && value.abs() > SPIKE_FACTOR * typical).then_some((k, value, typical))
 }
 
 /// The message for a log whose median step is not the rig's sample period, with the likely

@@ -456,6 +456,60 @@ fn an_encoder_jump_names_its_likely_cause() {
     assert!(e.contains("degrees logged as rad"), "{e}");
 }
 
+/// One corrupt cell under the magnitude cap is warned about at its line; a column of
+/// zeros with pulses, and an ordinary signal, are not. An integer count too large for an
+/// f64 is named as such.
+#[test]
+fn a_spike_is_named_at_its_line_and_a_huge_count_is_too_large_not_fractional() {
+    let log = |velocity: &dyn Fn(usize) -> f64| {
+        let mut text = String::from("time,current,position,velocity\n");
+        for k in 0..400 {
+            let v = velocity(k);
+            text.push_str(&format!(
+                "{:?},{:?},{},{v:?}\n",
+                k as f64 * 1e-3,
+                0.1 + 0.01 * (k % 7) as f64,
+                k % 3
+            ));
+        }
+        text
+    };
+    let spikes = |text: String| -> Vec<String> {
+        let (_, w) = logs::parse(Path::new("s.csv"), &text, &malformed_spec()).unwrap();
+        w.iter()
+            .map(|w| w.to_string())
+            .filter(|w| w.contains("typical magnitude"))
+            .collect()
+    };
+    let sine = |k: usize| (0.01 * k as f64).sin();
+    assert!(spikes(log(&sine)).is_empty());
+    // Pulses on a zero background: the percentile is 0, nothing is judged.
+    assert!(spikes(log(&|k| if k % 100 == 0 { 50.0 } else { 0.0 })).is_empty());
+    let w = spikes(log(&|k| if k == 250 { 1e11 } else { sine(k) }));
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].contains("s.csv:252: column `velocity`: 1e11 is") && w[0].contains("a corrupt cell?"),
+        "{w:?}"
+    );
+    // A whole count past 2^53.
+    let mut text = String::from("time,current,position\n");
+    for k in 0..200 {
+        let p = if k == 50 {
+            "100000000000000000000".to_owned()
+        } else {
+            k.to_string()
+        };
+        text.push_str(&format!("{:?},0.1,{p}\n", k as f64 * 1e-3));
+    }
+    let e = logs::parse(Path::new("c.csv"), &text, &malformed_spec())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("c.csv:52: column `position`") && e.contains("beyond 2^53"),
+        "{e}"
+    );
+}
+
 #[test]
 fn estimate_command_exit_statuses() {
     let bin = env!("CARGO_BIN_EXE_flexsense");

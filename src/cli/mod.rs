@@ -22,7 +22,7 @@ pub struct Cli {
     pub command: Command,
     /// Memory a run may plan to use, GiB: `validate` and every command refuse an experiment
     /// whose records would not fit, naming the phase to shorten [default: 8].
-    #[arg(long, global = true, value_name = "GiB", value_parser = gib)]
+    #[arg(long, global = true, value_name = "GiB", value_parser = gib, allow_negative_numbers = true)]
     pub memory_limit: Option<u64>,
 }
 
