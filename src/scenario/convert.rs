@@ -126,9 +126,15 @@ fn never_produced(
             "{head}: the chain has {masses} masses (1-based), so the bound could never be checked"
         )),
         Some(i) if b.metric == Metric::NrmseFiltered => {
-            // The paper chain's lag on mass i (FlexibleMotionObserver::reference_order):
-            // P^{2(i-1)} on the deflection and twist, one more on the deflection rate.
-            let order = 2 * (i - 1) + usize::from(b.quantity.ends_with(".deflection_rate"));
+            // The paper chain's lag on mass i: its deflection and twist carry the angle's,
+            // its deflection rate the velocity's.
+            use flexsense_estimators::flexible_motion_observer::Quantity;
+            let order = if b.quantity.ends_with(".deflection_rate") {
+                Quantity::Velocity(i)
+            } else {
+                Quantity::Angle(i)
+            }
+            .lag_order(masses);
             (order > crate::simulated::LAGGED_ORDER_MAX).then(|| {
                 format!(
                     "nrmse_filtered is not computed for {}: its lagged truth would pass {order} differentiator low-passes, past the {} kept (up to mass {}'s deflection and twist, mass {}'s deflection rate); bound its nrmse instead",

@@ -161,6 +161,21 @@ pub enum Quantity {
     ExternalTorque,
 }
 
+impl Quantity {
+    /// How many differentiator low-passes `P` this output of a chain of `masses` masses
+    /// carries after `Q` ([`FlexibleMotionObserver::reference_order`], which needs no
+    /// observer for it): `2(i-1)` for mass `i`'s angle and link torque, one more for its
+    /// velocity, `2i` for its acceleration, `2n` for the external torque.
+    pub fn lag_order(self, masses: usize) -> usize {
+        match self {
+            Quantity::Angle(i) | Quantity::LinkTorque(i) => 2 * (i.max(1) - 1),
+            Quantity::Velocity(i) => 2 * (i.max(1) - 1) + 1,
+            Quantity::Acceleration(i) => 2 * i.max(1),
+            Quantity::ExternalTorque => 2 * masses,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 struct Stage {
     inertia: f64,
@@ -295,12 +310,7 @@ impl FlexibleMotionObserver {
     /// `2(i-1)` for mass `i`'s angle and link torque, one more for its velocity, `2i`
     /// for its acceleration, `2n` for the external torque.
     pub fn reference_order(&self, quantity: Quantity) -> usize {
-        match quantity {
-            Quantity::Angle(i) | Quantity::LinkTorque(i) => 2 * (i.max(1) - 1),
-            Quantity::Velocity(i) => 2 * (i.max(1) - 1) + 1,
-            Quantity::Acceleration(i) => 2 * i.max(1),
-            Quantity::ExternalTorque => 2 * self.params.len(),
-        }
+        quantity.lag_order(self.params.len())
     }
 
     /// The differentiator's low-pass `P = g_d/(s+g_d)`, at rest.
