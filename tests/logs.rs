@@ -378,24 +378,12 @@ fn a_bad_rig_file_gives_a_located_error() {
 /// 0.12 GiB does not hold the run after the phase logs (each log alone would fit).
 #[test]
 fn the_logs_share_the_memory_limit_and_band_counts_its_copy() {
-    let bin = env!("CARGO_BIN_EXE_flexsense");
-    let logs = root().join("scenarios/logs");
     let run = |limit: &str, band: bool| {
-        let mut c = Command::new(bin);
-        c.current_dir(&logs).args([
-            "estimate",
-            "--memory-limit",
-            limit,
-            "--no-rerun",
-            "--rig",
-            "rig.toml",
-            "--unloaded",
-            "unloaded.csv",
-            "--rigid",
-            "rigid.csv",
-            "--run",
-            "run.csv",
-        ]);
+        let mut c = Command::new(env!("CARGO_BIN_EXE_flexsense"));
+        c.args(common::estimate_shipped_logs(
+            &root().join("scenarios/logs/run.csv"),
+        ))
+        .args(["--memory-limit", limit]);
         if band {
             c.args(["--band", "1..100"]);
         }
