@@ -176,6 +176,16 @@ fn scenario_excerpt(file: &Path, line: usize, column: usize, width: usize) -> Op
     Some(window(&text, column.saturating_sub(1), width))
 }
 
+/// A dimensionless figure (a gain, a ratio) for a message: four decimals, or four
+/// significant digits in exponent form from 10⁴ up and below 10⁻³.
+pub fn figure(x: f64) -> String {
+    if x.abs() >= 1e4 || (x != 0.0 && x.abs() < 1e-3) {
+        format!("{x:.3e}")
+    } else {
+        format!("{x:.4}")
+    }
+}
+
 /// The cell of `column` on `line` of a log (the whole line when the column is unknown).
 fn log_excerpt(file: &Path, line: usize, column: Option<&str>) -> Option<Excerpt> {
     let text = read_line(file, line)?;

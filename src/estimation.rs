@@ -1512,7 +1512,7 @@ pub(crate) fn paper_noise_gain(
     let per_mass = gains
         .iter()
         .enumerate()
-        .map(|(i, g)| format!("mass {} {}", i + 1, gain_text(g.gain)))
+        .map(|(i, g)| format!("mass {} {}", i + 1, crate::diagnostics::figure(g.gain)))
         .collect::<Vec<_>>()
         .join(", ");
     let note = format!(
@@ -1543,22 +1543,13 @@ pub(crate) fn paper_noise_gain(
         };
         format!(
             "paper: its chain amplifies the reflected torque up to {} times in the external torque (at {:.0} rad/s; past {PAPER_NOISE_GAIN_WARNING} from mass {} on), because each stage differentiates twice: where the reflected torque carries noise or unmodelled torque there, the paper's estimates from mass {} on are dominated by it. {remedy}",
-            gain_text(last.gain),
+            crate::diagnostics::figure(last.gain),
             last.frequency,
             first + 1,
             first + 1
         )
     });
     (Some(row), warning)
-}
-
-/// A gain for a message: 4 significant digits, in exponent form past 10⁴.
-fn gain_text(g: f64) -> String {
-    if g.abs() >= 1e4 {
-        format!("{g:.3e}")
-    } else {
-        format!("{g:.4}")
-    }
 }
 
 /// The largest filtered-differentiator bandwidth in `[g_d/1000, g_d]` whose external-torque

@@ -1003,12 +1003,17 @@ pub const SPIKE_FACTOR: f64 = 1e4;
 /// 99th percentile of the magnitudes (which must be positive: a column of zeros with a
 /// few pulses is not judged): `(index, value, percentile)`.
 fn spike(values: &mut dyn Iterator<Item = f64>) -> Option<(usize, f64, f64)> {
-    let values: Vec<f64> = values.collect();
-    let (k, &value) = values
-        .iter()
+    let mut largest: Option<(usize, f64)> = None;
+    let mut magnitudes: Vec<f64> = values
         .enumerate()
-        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))?;
-    let mut magnitudes: Vec<f64> = values.iter().map(|v| v.abs()).collect();
+        .map(|(k, v)| {
+            if largest.is_none_or(|(_, l)| v.abs() >= l.abs()) {
+                largest = Some((k, v));
+            }
+            v.abs()
+        })
+        .collect();
+    let (k, value) = largest?;
     let at = (magnitudes.len() - 1) * 99 / 100;
     let typical = *magnitudes.select_nth_unstable_by(at, f64::total_cmp).1;
     (typical > 0.0 && value.abs() > SPIKE_FACTOR * typical).then_some((k, value, typical))
@@ -1131,11 +1136,7 @@ fn unit_check(samples: &[MeasuredSample], spec: &LogSpec) -> Option<String> {
         .unwrap_or_else(|| ": check the units of both columns".to_owned());
     Some(format!(
         "the velocity column is {} times the differenced position (log.position = \"{}\"){named}",
-        if ratio.abs() >= 1e4 || ratio.abs() < 1e-3 {
-            format!("{ratio:.3e}")
-        } else {
-            format!("{ratio:.4}")
-        },
+        crate::diagnostics::figure(ratio),
         spec.encoder.word()
     ))
 }
