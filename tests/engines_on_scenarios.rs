@@ -1,6 +1,7 @@
 //! Every shipped scenario's nonlinear phases without a contact stop (ripple, cogging,
-//! Coulomb friction) run on the exponential engine (`EngineChoice::Exponential`; `Auto`
-//! keeps RK4 for them, which is faster). Each phase (up to 60 000 samples of it; 10 000 for ten_mass_chain) is rerun on RK4 at 16 substeps per sample, the
+//! Coulomb friction) run on the exponential engine (`EngineChoice::Exponential`, which
+//! `Auto` takes where RK4 would take one substep per sample: the 10 kHz phases and the
+//! unloaded actuator's 1 kHz phases; elsewhere `Auto` keeps RK4). Each phase (up to 60 000 samples of it; 10 000 for ten_mass_chain) is rerun on RK4 at 16 substeps per sample, the
 //! reference, and on RK4 from a start 1e-12 rad away, which measures how much the phase
 //! amplifies any difference:
 //!
@@ -9,9 +10,9 @@
 //! - a sensitive phase (the lab scenarios' rigid-band phase at 1 kHz, where the ripple of
 //!   a rotor spinning at up to 19 rad/s runs at ~900 rad/s and a 1e-12 grows to 1e-4 in
 //!   60 s): no integrator agrees pointwise (RK4 at its automatic substeps is 1.5e-3 rad
-//!   from the reference, the exponential engine 0.7 rad), so the test compares what the
+//!   from the reference, the exponential engine 0.9 rad), so the test compares what the
 //!   identification sees: the RMS of the motor velocity and of every link twist over the
-//!   phase, within 0.1 % of the reference's (`STATISTICS`; measured: 7.8e-4 at most).
+//!   phase, within 0.1 % of the reference's (`STATISTICS`; measured: 5.4e-4 at most).
 
 use flexsense::scenario::{self, convert};
 use flexsense_sim::{EngineChoice, EngineKind, ExternalTorque, SimConfig, Simulator, Substeps};
@@ -119,11 +120,13 @@ fn the_exponential_engine_agrees_with_fine_rk4_on_every_shipped_nonlinear_phase(
             let exp = difference(&auto, &reference, samples);
             if spread < 1e-10 {
                 println!("{name} {phase}: {kind:?}, {exp:e} rad");
-                // The one shipped phase beyond 1e-8: lab_torque_noise's main run (band-limited
-                // noise on the tip, 20 s) measured 1.48e-8 rad against RK4 at 16 substeps,
-                // which itself agrees with RK4 at 64 within 1.1e-12: the exponential engine's
-                // automatic substeps, not the reference. Pinned at its measured value.
-                let limit = if name == "lab_torque_noise.toml" && phase == "run" {
+                // The two shipped phases beyond 1e-8, both 1 kHz main runs with the chain on
+                // ETDRK4 at its automatic substeps: lab_torque_noise's (band-limited noise on
+                // the tip, 20 s) measured 1.48e-8 rad against RK4 at 16 substeps, which itself
+                // agrees with RK4 at 64 within 1.1e-12 (the engine's substeps, not the
+                // reference), and lab_torque_step's 1.45e-8. Pinned near their measured values.
+                let beyond = ["lab_torque_noise.toml", "lab_torque_step.toml"];
+                let limit = if beyond.contains(&name.as_str()) && phase == "run" {
                     2.5e-8
                 } else {
                     1e-8

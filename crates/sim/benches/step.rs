@@ -63,11 +63,12 @@ fn bench(cr: &mut Criterion) {
         }
     }
     // The paper scenarios' true actuator (ripple 6 and 12, viscous and Coulomb friction,
-    // +15 % inertia) on Table I's chain at 10 kHz: the exponential engine against RK4
-    // (Auto, its automatic substeps).
-    // The same at 1 kHz, where RK4's rule (from the linear modes) takes 6 substeps.
+    // +15 % inertia) on Table I's chain at 10 kHz: the exponential engine (its Taylor path;
+    // what `Auto` takes there) against RK4 at its automatic substeps.
+    // The same at 1 kHz, where RK4's rule (from the linear modes) takes 6 substeps and the
+    // exponential engine's one substep is ETDRK4 (`Auto` takes RK4 there).
     for (rate, dt) in [("", 1e-4), (" 1 kHz", 1e-3)] {
-        for engine in [EngineChoice::Exponential, EngineChoice::Auto] {
+        for engine in [EngineChoice::Exponential, EngineChoice::Substepped] {
             let mut c = paper(engine);
             c.timing.sample_period = dt;
             let mut sim = Simulator::new(c).unwrap();

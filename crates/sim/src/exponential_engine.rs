@@ -28,7 +28,7 @@
 //! (global `O(h⁴)`; `tests/engines_agree.rs` measures the order), zero when `g` is
 //! constant; with `g = 0` the engine *is* the exact engine. Cost per substep: one dense
 //! mat-vec and four evaluations of `g`, against RK4's four evaluations of the whole
-//! derivative.
+//! derivative; the Taylor path below evaluates `g` once.
 //!
 //! Substeps. The base count is `⌈L dt / EXPONENTIAL_LAMBDA_H⌉`, `L` the fastest rate of
 //! the nonlinear terms alone at their stiffest (the Coulomb slope at zero speed over `J_m`,
@@ -39,30 +39,70 @@
 //!
 //! - the fastest ripple or cogging harmonic advances at most [`EXPONENTIAL_PHASE_STEP`] rad
 //!   per substep (its frequency is `p·h·|ω_m|`, unknown before the run), and
-//! - while the speed is within [`COULOMB_BAND`] `ω_s` of zero, the Coulomb term's argument
-//!   `ω/ω_s` changes by at most [`EXPONENTIAL_COULOMB_STEP`] per substep.
+//! - while the speed is within [`COULOMB_BAND`] `ω_s` of zero ([`TAYLOR_COULOMB_BAND`] for
+//!   a plant the Taylor path serves), the Coulomb term's argument `ω/ω_s` changes by at
+//!   most [`EXPONENTIAL_COULOMB_STEP`] per substep.
 //!
 //! A fixed count ([`Substeps::Fixed`](crate::Substeps::Fixed)) is used as given.
+//!
+//! **The Taylor path.** When the actuator is the plant's one nonlinear channel (no contact
+//! stop, no current loop, harmonics on one base angle: the paper's plant), `g` varies over
+//! a substep only through the motor's own motion, and every time derivative of it is known
+//! at the substep's start: those of the motor angle are its speed and accelerations,
+//! `ω⁽ᵏ⁾ = e_ωᵀAᵏ⁻¹(A x + B w) + Σ_{j<k} e_ωᵀA^{k−1−j}G g⁽ʲ⁾` (rows precomputed), the
+//! harmonics' derivatives in the angle are closed forms, and those of `τ_c tanh(ω/ω_s)`
+//! polynomials in the tanh. With `g` and its first four time derivatives (Faà di Bruno's
+//! formula), the forcing's Taylor polynomial is integrated exactly against the linear flow:
+//!
+//! ```text
+//! x_next = E(h) x + Σ_{k=0..4} h^k · hφ_{k+1}(Ah) G g⁽ᵏ⁾
+//! ```
+//!
+//! One evaluation of `g` per substep (on the first, the sample's own, taken for the truth)
+//! and no stages: three small mat-vecs and about sixty flops. Its error is the polynomial's
+//! remainder, `O(h⁶)` per substep (fifth order; `tests/engines_agree.rs` measures 31× per
+//! halved substep). The polynomial follows the chain's motion through `ω⁽ᵏ⁾` as a Taylor
+//! series does, so a substep length takes this path only where `|λ|max h ≤`
+//! [`AUTO_LAMBDA_H`], RK4's own rule (`|λ|max` of
+//! `fastest_rate`): on the paper plant every level at 10 kHz, from 8 substeps on at 1 kHz.
+//! Other levels, and every other plant, take ETDRK4. It reaches `tanh` only through its
+//! derivatives at the start, which are still ~1e-5 at 4 `ω_s`, so on this plant the Coulomb
+//! rule above holds within [`TAYLOR_COULOMB_BAND`] (8 `ω_s`) instead of [`COULOMB_BAND`].
+//! [`EngineChoice::Auto`](crate::EngineChoice::Auto) takes this engine where the Taylor
+//! path serves the whole sample period (RK4 would take one substep there).
 //!
 //! Rounding: without a spring to ground, turning every angle by the same amount leaves the
 //! linear part unchanged, so each substep propagates the angles relative to the motor's and
 //! adds the motor angle back. A spinning rotor's absolute angle (hundreds of rad) would
-//! otherwise meet the rounding of `Φ`'s entries at every substep.
+//! otherwise meet the rounding of `Φ`'s entries at every substep. Both paths store
+//! `e^{Ah} − I` rather than `e^{Ah}` (`flow_less_identity`) and add the state back: the
+//! stored `e^{Ah}` held a rotor's slow viscous decay `1 − e^{−bh}` in the digits left beside
+//! the 1, a fixed relative error of `1e-16/(bh)` in the decay rate that every substep
+//! repeated (the unloaded actuator under its identification input at 1 kHz: 1.1e-9 rad
+//! from fine RK4 at 128 fixed substeps before, 1.5e-10 now). Open: under a constant
+//! current that spins it to 100 rad/s, the error still grows with the substep count
+//! (8.5e-10 rad at 8 substeps, 5.6e-9 at 128), on both paths.
 //!
-//! Accuracy (`tests/engines_agree.rs`, `tests/engines_on_scenarios.rs`): fourth order (the
-//! error ratio for a halved substep is 16.1); on every shipped phase that is not
-//! chaotic, within 1e-8 rad of RK4 at 16 substeps (at most 8.0e-9). Contact stops have a
-//! kink where no fixed-step method keeps its order. Through one, the engine is as far from
-//! fine RK4 as RK4 at its own automatic substeps is (both 2.8e-4 rad in the test).
+//! Accuracy (`tests/engines_agree.rs`, `tests/engines_on_scenarios.rs`): ETDRK4 is fourth
+//! order (error ratio 16.1 for a halved substep), the Taylor path fifth (31). Against RK4
+//! at 16 substeps: every paper scenario's phase within 2.4e-10 rad (10 kHz, the Taylor
+//! path), the unloaded actuator's 1 kHz phases within 8.5e-10, the lab scenarios' 1 kHz
+//! main runs (ETDRK4) within 6.8e-9 but two at 1.5e-8 (`lab_torque_noise`,
+//! `lab_torque_step`). Contact stops have a kink where no fixed-step method keeps its
+//! order. Through one, the engine is as far from fine RK4 as RK4 at its own automatic
+//! substeps is (both 2.8e-4 rad in the test).
 //!
-//! Cost (crate README, benchmark): 240 ns against RK4's 174 ns per 10 kHz sample on the
-//! paper plant (one substep each); at 1 kHz 412 ns against 858 ns, RK4 taking 6
-//! substeps. [`EngineChoice::Auto`](crate::EngineChoice::Auto) keeps RK4 (the crate
-//! README says why); this engine is chosen explicitly.
+//! Cost (crate README, benchmark; this machine, 2026-12-24, shared and noisy): the paper
+//! plant at 10 kHz 169 ns per sample on the Taylor path against RK4's 189 ns (one substep
+//! each; the linear exact engine 91 ns in the same run); at 1 kHz 430 ns (ETDRK4, one
+//! substep) against 952 ns (RK4, six).
 
 use nalgebra::DMatrix;
 
-use crate::engine::{Engine, EngineKind, MAX_AUTO_SUBSTEPS, integrated_len, linear_matrices};
+use crate::engine::{
+    AUTO_LAMBDA_H, Engine, EngineKind, MAX_AUTO_SUBSTEPS, fastest_rate, integrated_len,
+    linear_matrices,
+};
 use crate::plant::{Anchor, Contact, Plant, SampleStart};
 
 /// Target `L h` of the automatic substep choice (see the module docs).
@@ -76,6 +116,10 @@ pub const EXPONENTIAL_PHASE_STEP: f64 = 0.1;
 pub const EXPONENTIAL_COULOMB_STEP: f64 = 0.1;
 /// Half-width, in units of `ω_s`, of the speed band where the Coulomb term is steep.
 pub const COULOMB_BAND: f64 = 4.0;
+/// [`COULOMB_BAND`] for a plant the Taylor path serves (module docs): its polynomial in
+/// time reaches `tanh` only through its derivatives at the substep's start, which are
+/// still ~1e-5 at 4 `ω_s` (8e-7 at 8).
+pub const TAYLOR_COULOMB_BAND: f64 = 8.0;
 
 /// A nonlinear torque channel: the degree of freedom it acts on, what acts there, and
 /// where its inputs sit among the stage rows.
@@ -100,15 +144,88 @@ struct Channel {
 struct Level {
     /// Substeps per control sample.
     substeps: u32,
-    /// `[e^{Ah}, h φ₁(Ah) B]` (d × (d + m)): the exact linear flow of `[x; w]`.
+    /// `[e^{Ah} − I, h φ₁(Ah) B]` (d × (d + m)): the exact linear flow of `[x; w]` is `x`
+    /// plus this times `[x; w]` (see [`flow_less_identity`]).
     flow: Vec<f64>,
-    /// Rows of `[e^{Ah/2}, (h/2) φ₁(Ah/2) B]` (r × (d + m)).
+    /// Rows of `[e^{Ah/2} − I, (h/2) φ₁(Ah/2) B]` (r × (d + m)).
     flow_half: Vec<f64>,
     /// Rows of `Q` and of `e^{Ah/2} Q` (r × c).
     q: Vec<f64>,
     phi_q: Vec<f64>,
     /// `[F₁, F₂, F₃]` (d × 3c).
     f: Vec<f64>,
+    /// The Taylor path's `[hφ₁(Ah)G, h²φ₂(Ah)G, …, h⁵φ₅(Ah)G]` (d × 5, one channel), what
+    /// `g` and its first four time derivatives multiply; empty on the ETDRK4 path.
+    taylor: Vec<f64>,
+}
+
+/// Terms of the Taylor path's polynomial in time: `g` and its first four derivatives.
+const TAYLOR_TERMS: usize = 5;
+
+/// The Taylor path's constants (module docs): the motor acceleration's first four time
+/// derivatives are `rows[k]·[x; w] + Σ_{j ≤ k} gain[k − j] g⁽ʲ⁾`.
+#[derive(Debug, Clone)]
+struct Taylor {
+    /// The rows `e_ωᵀ Aᵏ [A, B]` for k = 0..3 (`e_ω` picks the motor velocity's row), as a
+    /// column-major 4 × (d + m) matrix.
+    rows: Vec<f64>,
+    /// `e_ωᵀ Aᵏ G` for k = 0..3 (1/(kg·m²·sᵏ)).
+    gain: [f64; 4],
+    /// `1/τ_c` (0 without Coulomb friction) and `τ_c/ω_sᵏ` for k = 1..4.
+    inv_coulomb: f64,
+    coulomb_scales: [f64; 4],
+}
+
+impl Taylor {
+    /// The constants for `plant` (linear part `a`, `b`; channel column `g`), or `None` when
+    /// the Taylor path does not apply: it needs the actuator as the only nonlinear channel,
+    /// without a current loop, and its harmonics by one base angle.
+    fn new(
+        plant: &Plant,
+        channels: &[Channel],
+        (a, b, g): (&DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>),
+    ) -> Option<Self> {
+        if !taylor_applies(plant) {
+            return None;
+        }
+        debug_assert!(matches!(channels, [ch] if ch.actuator));
+        let (d, m) = (a.nrows(), b.ncols());
+        let mut ab = DMatrix::zeros(d, d + m);
+        ab.view_mut((0, 0), (d, d)).copy_from(a);
+        ab.view_mut((0, d), (d, m)).copy_from(b);
+        let nd = plant.dofs();
+        let mut e = DMatrix::zeros(1, d);
+        e[(0, nd)] = 1.0;
+        let mut rows = DMatrix::zeros(4, d + m);
+        let mut gain = [0.0; 4];
+        for k in 0..4 {
+            rows.row_mut(k).copy_from(&(&e * &ab));
+            gain[k] = (&e * g)[(0, 0)];
+            e = &e * a;
+        }
+        let rows = rows.as_slice().to_vec();
+        Some(Self {
+            rows,
+            gain,
+            inv_coulomb: if plant.coulomb != 0.0 {
+                1.0 / plant.coulomb
+            } else {
+                0.0
+            },
+            coulomb_scales: [1, 2, 3, 4].map(|k| plant.coulomb / plant.coulomb_scale.powi(k)),
+        })
+    }
+}
+
+/// True when the Taylor path (module docs) can serve `plant`: its actuator is its one
+/// nonlinear channel (ripple, cogging or Coulomb friction; no contact stop), without a
+/// current loop, and its harmonics share a base angle (no direct sum).
+pub(crate) fn taylor_applies(plant: &Plant) -> bool {
+    let actuator = !plant.ripple.is_empty() || !plant.cogging.is_empty() || plant.coulomb != 0.0;
+    actuator
+        && plant.contacts.is_empty()
+        && plant.current_loop.is_none()
+        && !plant.harmonics.is_direct()
 }
 
 /// ETDRK4 with the exact linear part; see the module docs.
@@ -123,11 +240,13 @@ pub struct ExponentialEngine<const D: usize = 0> {
     /// Substep lengths, fewest substeps first: one level for fixed substeps; the automatic
     /// count and its doublings up to [`MAX_AUTO_SUBSTEPS`] otherwise.
     levels: Vec<Level>,
-    /// Rad of ripple/cogging phase per rad of motor angle (`p·max ripple order`, `max
-    /// cogging order`); 0 when the substeps are fixed or nothing rotates with the angle.
-    phase_rate: f64,
-    /// `1/ω_s` when the substeps adapt to the Coulomb term, else 0.
-    coulomb_rate: f64,
+    /// Substeps the ripple's phase rule needs per rad/s of motor speed,
+    /// `phase_rate · dt / EXPONENTIAL_PHASE_STEP` (`phase_rate`: rad of ripple/cogging phase
+    /// per rad of motor angle, `p·max ripple order` or `max cogging order`), and the Coulomb
+    /// rule per rad/s of speed change over the sample, `(1/ω_s) / EXPONENTIAL_COULOMB_STEP`;
+    /// 0 when the substeps are fixed or the term is absent.
+    phase_substeps: f64,
+    coulomb_substeps: f64,
     /// The motor acceleration's row of `[A, B]` (d + m), for the substep choice.
     acc_row: Vec<f64>,
     /// True when the linear part is unchanged by turning every angle by the same amount
@@ -150,6 +269,13 @@ pub struct ExponentialEngine<const D: usize = 0> {
     gb: Vec<f64>,
     /// The actuator harmonics' anchor and the stage row value it was taken at.
     anchor: (Anchor, f64),
+    /// The Taylor path's constants, when the plant allows it (module docs); the levels
+    /// short enough for it carry its matrix.
+    taylor: Option<Taylor>,
+    /// Half-width (units of `ω_s`) of the speed band where the Coulomb argument's change per
+    /// substep is limited: [`COULOMB_BAND`], or [`TAYLOR_COULOMB_BAND`] for a plant the
+    /// Taylor path serves.
+    coulomb_band: f64,
 }
 
 /// The plant with every nonlinear term removed (ripple, cogging, Coulomb, contacts).
@@ -216,20 +342,44 @@ pub(crate) fn nonlinear_rate(plant: &Plant) -> f64 {
     rate
 }
 
-/// `exp` of `[[τA, τB, τG, 0, 0], [0, 0, 0, 0, 0], [0, 0, 0, I, 0], [0, 0, 0, 0, I], [0; 5]]`:
-/// its top block row is `[e^{Aτ}, τφ₁(Aτ)B, τφ₁(Aτ)G, τφ₂(Aτ)G, τφ₃(Aτ)G]` (d rows).
-fn phi_blocks(a: &DMatrix<f64>, b: &DMatrix<f64>, g: &DMatrix<f64>, tau: f64) -> DMatrix<f64> {
+/// `exp` of `[[τA, τB, τG, 0, …], [0, 0, 0, 0, …], [0, 0, 0, I, 0, …], …, [0; …]]` with
+/// `orders` blocks of `G`'s width after `B` (a chain of identities between them): its top
+/// block row is `[e^{Aτ}, τφ₁(Aτ)B, τφ₁(Aτ)G, τφ₂(Aτ)G, …, τφ_orders(Aτ)G]` (d rows).
+fn phi_blocks(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+    tau: f64,
+    orders: usize,
+) -> DMatrix<f64> {
     let (d, m, c) = (a.nrows(), b.ncols(), g.ncols());
-    let size = d + m + 3 * c;
+    let size = d + m + orders * c;
     let mut aug = DMatrix::zeros(size, size);
     aug.view_mut((0, 0), (d, d)).copy_from(&(a * tau));
     aug.view_mut((0, d), (d, m)).copy_from(&(b * tau));
     aug.view_mut((0, d + m), (d, c)).copy_from(&(g * tau));
-    for k in 0..c {
-        aug[(d + m + k, d + m + c + k)] = 1.0;
-        aug[(d + m + c + k, d + m + 2 * c + k)] = 1.0;
+    for j in 1..orders {
+        for k in 0..c {
+            aug[(d + m + (j - 1) * c + k, d + m + j * c + k)] = 1.0;
+        }
     }
     aug.exp().rows(0, d).into_owned()
+}
+
+/// `blocks` ([`phi_blocks`] at `tau`) with its `e^{Aτ}` replaced by `e^{Aτ} − I`, computed
+/// as `A · τφ₁(Aτ)`: its entries keep their digits. `e^{Aτ}` itself stores a slow decay
+/// `1 − e^{−bτ}` (a rotor's viscous rate `b` ~1/s, τ ~10 µs) with only the digits left
+/// beside the 1, a fixed relative error of `1e-16/(bτ)` in the decay rate that every
+/// substep repeats (a drift that grows with the substep count).
+fn flow_less_identity(a: &DMatrix<f64>, blocks: &DMatrix<f64>, tau: f64) -> DMatrix<f64> {
+    let d = a.nrows();
+    let mut aug = DMatrix::zeros(2 * d, 2 * d);
+    aug.view_mut((0, 0), (d, d)).copy_from(&(a * tau));
+    aug.view_mut((0, d), (d, d)).fill_with_identity();
+    let phi1 = aug.exp().view((0, d), (d, d)).into_owned() * tau;
+    let mut out = blocks.clone();
+    out.view_mut((0, 0), (d, d)).copy_from(&(a * phi1));
+    out
 }
 
 /// Column-major copy of `rows` × columns `col0..col0 + cols` of `e`.
@@ -241,17 +391,18 @@ fn block(e: &DMatrix<f64>, rows: &[usize], col0: usize, cols: usize) -> Vec<f64>
 }
 
 impl Level {
-    /// The matrices for `substeps` substeps of `dt`.
+    /// The matrices for `substeps` substeps of `dt` (with the Taylor path's when `taylor`).
     fn new(
         (a, b, g): (&DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>),
         rows: &[usize],
         dt: f64,
         substeps: u32,
+        taylor: bool,
     ) -> Self {
         let h = dt / f64::from(substeps);
         let (d, m, c) = (a.nrows(), b.ncols(), g.ncols());
-        let full = phi_blocks(a, b, g, h);
-        let half = phi_blocks(a, b, g, 0.5 * h);
+        let full = phi_blocks(a, b, g, h, 3);
+        let half = phi_blocks(a, b, g, 0.5 * h, 3);
         let all: Vec<usize> = (0..d).collect();
         let (p1, p2, p3) = (d + m, d + m + c, d + m + 2 * c);
         let cols = |e: &DMatrix<f64>, col0: usize| e.columns(col0, c).into_owned();
@@ -265,13 +416,28 @@ impl Level {
         f.columns_mut(0, c).copy_from(&f1);
         f.columns_mut(c, c).copy_from(&f2);
         f.columns_mut(2 * c, c).copy_from(&f3);
+        let taylor = if taylor {
+            // Column k of the top block row past [e^{Ah}, hφ₁B] is hφ_{k+1}(Ah)G; scaled by
+            // h^k it multiplies the k-th time derivative of g (module docs).
+            let e = phi_blocks(a, b, g, h, TAYLOR_TERMS);
+            let mut t = DMatrix::zeros(d, TAYLOR_TERMS * c);
+            for k in 0..TAYLOR_TERMS {
+                let scale = h.powi(k as i32);
+                t.columns_mut(k * c, c)
+                    .copy_from(&(e.columns(d + m + k * c, c) * scale));
+            }
+            block(&t, &all, 0, TAYLOR_TERMS * c)
+        } else {
+            Vec::new()
+        };
         Self {
             substeps,
-            flow: block(&full, &all, 0, d + m),
-            flow_half: block(&half, rows, 0, d + m),
+            flow: block(&flow_less_identity(a, &full, h), &all, 0, d + m),
+            flow_half: block(&flow_less_identity(a, &half, 0.5 * h), rows, 0, d + m),
             q: block(&q, rows, 0, c),
             phi_q: block(&phi_q, rows, 0, c),
             f: block(&f, &all, 0, 3 * c),
+            taylor,
         }
     }
 }
@@ -350,15 +516,27 @@ impl<const D: usize> ExponentialEngine<D> {
             .take_while(|&s| s == u64::from(substeps) || (adapts && s <= MAX_AUTO_SUBSTEPS))
             .map(|s| s as u32)
             .collect();
+        let taylor = Taylor::new(&plant, &channels, (&a, &b, &g));
+        // The Taylor path's polynomial in time follows the chain's motion as RK4 does: it
+        // takes a substep only where RK4's automatic rule would (module docs).
+        let rate = if taylor.is_some() {
+            fastest_rate(&plant)
+        } else {
+            0.0
+        };
         let levels = counts
             .into_iter()
-            .map(|s| Level::new((&a, &b, &g), &rows, dt, s))
+            .map(|s| {
+                let h = dt / f64::from(s);
+                let taylor = taylor.is_some() && rate * h <= AUTO_LAMBDA_H;
+                Level::new((&a, &b, &g), &rows, dt, s, taylor)
+            })
             .collect();
         let r = rows.len();
         Self {
             levels,
-            phase_rate,
-            coulomb_rate,
+            phase_substeps: phase_rate * dt / EXPONENTIAL_PHASE_STEP,
+            coulomb_substeps: coulomb_rate / EXPONENTIAL_COULOMB_STEP,
             acc_row,
             shift_invariant,
             dt,
@@ -375,6 +553,12 @@ impl<const D: usize> ExponentialEngine<D> {
             channels,
             rows,
             plant,
+            coulomb_band: if taylor.is_some() {
+                TAYLOR_COULOMB_BAND
+            } else {
+                COULOMB_BAND
+            },
+            taylor,
         }
     }
 
@@ -454,6 +638,145 @@ impl<const D: usize> ExponentialEngine<D> {
     }
 }
 
+impl<const D: usize> ExponentialEngine<D> {
+    /// The sample's level (index into `levels`) at motor speed `omega` and acceleration
+    /// `acc` (module docs, "Substeps").
+    #[inline(always)]
+    fn level_for(&self, acc: f64, omega: f64) -> usize {
+        if self.levels.len() == 1 {
+            return 0;
+        }
+        let change = acc.abs() * self.dt;
+        let speed = omega.abs() + change;
+        // Substeps for the ripple's phase advance at the sample's fastest speed, and for the
+        // Coulomb argument's change while the speed is in the steep band.
+        let mut needed = self.phase_substeps * speed;
+        if omega.abs() < self.coulomb_band * self.plant.coulomb_scale + change {
+            needed = needed.max(self.coulomb_substeps * change);
+        }
+        self.levels
+            .iter()
+            .position(|l| f64::from(l.substeps) >= needed)
+            .unwrap_or(self.levels.len() - 1)
+    }
+
+    /// The Taylor path (module docs) over one sample: `level`'s substeps, each
+    /// `x ← E(h)[x; w] + Σ_k h^k·hφ_{k+1}(Ah)G g⁽ᵏ⁾` with `g` and its first four time
+    /// derivatives at the substep's start. `self.xw[d..]` holds the inputs.
+    #[inline(always)]
+    /// On entry `self.xw` holds the start state with its angles relative to the motor's
+    /// and the inputs, and `y0` the first substep's `rows · xw`.
+    fn advance_taylor(
+        &mut self,
+        x: &mut [f64],
+        u: f64,
+        start: &SampleStart,
+        level: usize,
+        y0: [f64; 4],
+    ) {
+        let d = if D == 0 { self.d } else { D };
+        let p = &self.plant;
+        let t = self.taylor.as_ref().expect("the Taylor path's constants");
+        let level = &self.levels[level];
+        let nd = p.dofs();
+        let ku = p.torque_constant * u;
+        // With the shift the motor's relative angle is 0: its column adds nothing (exactly).
+        let skip = usize::from(self.shift_invariant);
+        for step in 0..level.substeps {
+            // The harmonics' θ-derivatives and the Coulomb friction at the substep's start:
+            // the sample's own (evaluated for the truth) on the first.
+            let omega = x[nd];
+            let (harm, coulomb) = if step == 0 {
+                let harm = if p.harmonics.is_empty() {
+                    [[0.0; 2]; 5]
+                } else {
+                    let mut h = p.harmonics.derivatives_at_anchor(&start.anchor);
+                    h[0] = [start.terms[0], start.terms[1]];
+                    h
+                };
+                (harm, start.terms[2])
+            } else {
+                let harm = if p.harmonics.is_empty() {
+                    [[0.0; 2]; 5]
+                } else {
+                    p.harmonics.derivatives_at_anchor(&p.harmonics.anchor(x[0]))
+                };
+                let coulomb = if p.coulomb != 0.0 {
+                    p.coulomb_friction(omega)
+                } else {
+                    0.0
+                };
+                (harm, coulomb)
+            };
+            // The harmonic torque's θ-derivatives, k_t u R⁽ᵏ⁾ + K⁽ᵏ⁾ (u is held).
+            let mut hv = [0.0; 5];
+            for (h, [r, k]) in hv.iter_mut().zip(harm) {
+                *h = ku * r + k;
+            }
+            // Coulomb friction F(ω) = τ_c tanh(ω/ω_s) and its ω-derivatives: with T = tanh,
+            // S = 1 − T², d/dz T = S, S (−2T), S (6T² − 2), S T (16 − 24T²).
+            let f = if p.coulomb != 0.0 {
+                let th = coulomb * t.inv_coulomb;
+                let t2 = th * th;
+                let sech2 = 1.0 - t2;
+                let [s1, s2, s3, s4] = t.coulomb_scales;
+                [
+                    coulomb,
+                    s1 * sech2,
+                    -2.0 * s2 * th * sech2,
+                    s3 * sech2 * (6.0 * t2 - 2.0),
+                    s4 * sech2 * th * (16.0 - 24.0 * t2),
+                ]
+            } else {
+                [0.0; 5]
+            };
+            // The angles relative to the motor's (module docs: rounding); the first
+            // substep's are in `xw` already.
+            let shift = if self.shift_invariant { x[0] } else { 0.0 };
+            let y = if step == 0 {
+                y0
+            } else {
+                for (v, &s) in self.xw[..nd].iter_mut().zip(x.iter()) {
+                    *v = s - shift;
+                }
+                self.xw[nd..d].copy_from_slice(&x[nd..]);
+                let mut y = [0.0; 4];
+                gemv::<4>(&mut y, &t.rows[4 * skip..], &self.xw[skip..]);
+                y
+            };
+            // The exact linear flow first: it does not wait for the derivatives. With the
+            // shift the motor's own relative angle is 0: its column adds nothing.
+            x.copy_from_slice(&self.xw[..d]);
+            gemv::<D>(x, &level.flow[d * skip..], &self.xw[skip..]);
+            let [c1, c2, c3, c4] = t.gain;
+            // g = H(θ) − F(ω) and its time derivatives along the motion (Faà di Bruno, with
+            // θ' = ω), where ω⁽ᵏ⁾ = y_k + Σ_{j<k} c_{k−j} g⁽ʲ⁾.
+            let w = omega;
+            let g0 = hv[0] - f[0];
+            let w1 = y[0] + c1 * g0;
+            let g1 = hv[1] * w - f[1] * w1;
+            let w2 = y[1] + c2 * g0 + c1 * g1;
+            let g2 = hv[2] * w * w + hv[1] * w1 - (f[2] * w1 * w1 + f[1] * w2);
+            let w3 = y[2] + c3 * g0 + c2 * g1 + c1 * g2;
+            let g3 = hv[3] * w * w * w + 3.0 * hv[2] * w * w1 + hv[1] * w2
+                - (f[3] * w1 * w1 * w1 + 3.0 * f[2] * w1 * w2 + f[1] * w3);
+            let w4 = y[3] + c4 * g0 + c3 * g1 + c2 * g2 + c1 * g3;
+            let g4 = hv[4] * w * w * w * w
+                + 6.0 * hv[3] * w * w * w1
+                + hv[2] * (4.0 * w * w2 + 3.0 * w1 * w1)
+                + hv[1] * w3
+                - (f[4] * w1 * w1 * w1 * w1
+                    + 6.0 * f[3] * w1 * w1 * w2
+                    + f[2] * (4.0 * w1 * w3 + 3.0 * w2 * w2)
+                    + f[1] * w4);
+            gemv::<D>(x, &level.taylor, &[g0, g1, g2, g3, g4]);
+            for v in &mut x[..nd] {
+                *v += shift;
+            }
+        }
+    }
+}
+
 /// `out += Σ_c cols[c] v[c]` over column-major `cols` (`R` rows, or `out.len()` when `R` is
 /// 0; `v.len()` columns), each entry summed in column order. Four rows at a time are
 /// accumulated in registers: every row is an independent chain (no store-to-load
@@ -513,33 +836,50 @@ impl<const D: usize> Engine for ExponentialEngine<D> {
                 w[c + 1] = ext[dof];
             }
         }
+        let nd = p.dofs();
+        // The Taylor path (module docs) when the sample's substep length allows it.
+        let mut taylor_level = None;
+        if let Some(t) = &self.taylor {
+            let shift = if self.shift_invariant { x[0] } else { 0.0 };
+            for (v, &s) in self.xw[..nd].iter_mut().zip(x.iter()) {
+                *v = s - shift;
+            }
+            let mut y = [0.0; 4];
+            // The motor's relative angle is 0 with the shift: its column adds nothing.
+            let skip = usize::from(self.shift_invariant);
+            gemv::<4>(&mut y, &t.rows[4 * skip..], &self.xw[skip..]);
+            // The actuator is the only channel: its torque from the terms taken for the truth.
+            let [ripple, cogging, coulomb] = start.terms;
+            let g0 = p.torque_constant * u * ripple + cogging - coulomb;
+            let level = self.level_for(y[0] + t.gain[0] * g0, x[nd]);
+            if !self.levels[level].taylor.is_empty() {
+                self.advance_taylor(x, u, start, level, y);
+                return;
+            }
+            self.xw[..nd].copy_from_slice(&x[..nd]);
+            taylor_level = Some(level);
+        }
         // g(x) at the start of the sample, then the substep length (module docs).
+        let (p, ch) = (&self.plant, &self.channels);
         for (s, &r) in self.stage.iter_mut().zip(&self.rows) {
             *s = x[r];
         }
         self.anchor = (start.anchor, start.theta);
         Self::nonlinear_at_start(p, ch, &self.stage, u, start, &mut self.g[..c]);
-        let nd = p.dofs();
-        let level = if self.levels.len() > 1 {
-            let mut acc: f64 = self.acc_row.iter().zip(&self.xw).map(|(a, x)| a * x).sum();
-            if ch[0].actuator {
-                acc += self.g[0] * p.inv_inertia[0];
+        let level = match taylor_level {
+            Some(level) => level,
+            None if self.levels.len() > 1 => {
+                // More than one level: the substeps adapt to a nonlinear channel.
+                let mut acc: f64 = self.acc_row.iter().zip(&self.xw).map(|(a, x)| a * x).sum();
+                if self.channels[0].actuator {
+                    acc += self.g[0] * self.plant.inv_inertia[0];
+                }
+                self.level_for(acc, x[nd])
             }
-            let change = acc.abs() * self.dt;
-            let speed = x[nd].abs() + change;
-            // Substeps for the ripple's phase advance at the sample's fastest speed, and for
-            // the Coulomb argument's change while the speed is in the steep band.
-            let mut needed = self.phase_rate * speed * self.dt / EXPONENTIAL_PHASE_STEP;
-            if x[nd].abs() < COULOMB_BAND * p.coulomb_scale + change {
-                needed = needed.max(self.coulomb_rate * change / EXPONENTIAL_COULOMB_STEP);
-            }
-            self.levels
-                .iter()
-                .find(|l| f64::from(l.substeps) >= needed)
-                .unwrap_or(&self.levels[self.levels.len() - 1])
-        } else {
-            &self.levels[0]
+            None => 0,
         };
+        let (p, ch) = (&self.plant, &self.channels);
+        let level = &self.levels[level];
         for step in 0..level.substeps {
             // Propagate the angles relative to the motor's (module docs: rounding).
             let shift = if self.shift_invariant { x[0] } else { 0.0 };
@@ -553,9 +893,11 @@ impl<const D: usize> Engine for ExponentialEngine<D> {
                 self.anchor.1 -= shift;
             }
             // The exact linear flows: E(h) x in full, E(h/2) x on the stage rows.
-            self.lin.fill(0.0);
+            self.lin.copy_from_slice(&self.xw[..d]);
             gemv::<D>(&mut self.lin, &level.flow, &self.xw);
-            self.half.fill(0.0);
+            for (v, &r) in self.half.iter_mut().zip(&self.rows) {
+                *v = self.xw[r];
+            }
             gemv::<0>(&mut self.half, &level.flow_half, &self.xw);
             // g(x) (already evaluated for the first substep), then the stages a, b, c on
             // the stage rows.
@@ -668,6 +1010,46 @@ mod tests {
                     assert_eq!(x, y, "n = {n}, variant {variant}, {substeps} substeps");
                 }
             }
+        }
+    }
+
+    /// The Taylor path's matrices exist on exactly the levels where `fastest_rate · h ≤
+    /// AUTO_LAMBDA_H` (RK4's automatic rule would take one substep of that length), and only
+    /// for plants whose one nonlinear channel is the actuator without a current loop.
+    #[test]
+    fn the_taylor_path_serves_the_short_substeps_of_an_actuator_only_plant() {
+        let h = |order, cos, sin| Harmonic { order, cos, sin };
+        let mut c = SimConfig::new(
+            Chain::uniform(vec![5.1529e-4; 3], 1.5465, 8.433e-4),
+            Signal::Constant(0.0),
+        );
+        c.actuator.ripple = vec![h(6, 0.02, -0.012), h(12, 0.006, 0.004)];
+        c.actuator.friction.coulomb = 1e-4;
+        c.actuator.friction.coulomb_velocity_scale = 0.1;
+        let rate = fastest_rate(&Plant::new(&c));
+        for dt in [1e-4, 1e-3] {
+            let e = ExponentialEngine::<0>::new(Plant::new(&c), dt, 1, true, vec![]);
+            assert!(e.taylor.is_some());
+            for l in &e.levels {
+                let short = rate * dt / f64::from(l.substeps) <= AUTO_LAMBDA_H;
+                assert_eq!(
+                    !l.taylor.is_empty(),
+                    short,
+                    "dt {dt}, {} substeps",
+                    l.substeps
+                );
+            }
+            // 10 kHz: every level; 1 kHz (rate·dt ≈ 0.3): from 8 substeps on.
+            let first = e.levels.iter().position(|l| !l.taylor.is_empty());
+            assert_eq!(first, Some(if dt < 1e-3 { 0 } else { 3 }), "dt {dt}");
+        }
+        let mut looped = c.clone();
+        looped.actuator.current_loop_bandwidth = Some(2000.0);
+        let mut stopped = c.clone();
+        stopped.external = vec![ExternalTorque::ContactStop(ContactStop::default())];
+        for other in [looped, stopped] {
+            let e = ExponentialEngine::<0>::new(Plant::new(&other), 1e-4, 1, true, vec![]);
+            assert!(e.taylor.is_none() && e.levels.iter().all(|l| l.taylor.is_empty()));
         }
     }
 }

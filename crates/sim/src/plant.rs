@@ -598,6 +598,44 @@ impl Harmonics {
         self.sum(anchor.s, anchor.c)
     }
 
+    /// True when each harmonic takes its own `sin_cos` (no anchor: see the type's docs).
+    #[inline]
+    pub(crate) fn is_direct(&self) -> bool {
+        self.direct
+    }
+
+    /// `(ripple factor, cogging torque)` at the anchor's angle and their first four
+    /// derivatives in the motor angle: `[value, d/dθ, …, d⁴/dθ⁴]`, each
+    /// `[ripple, cogging]` (1/rad^k and N·m/rad^k). A harmonic `a cos wθ + b sin wθ`
+    /// (`w` = multiple × base order) gives `V`, `w W`, `−w² V`, `−w³ W`, `w⁴ V` with
+    /// `W = b cos wθ − a sin wθ`. The value is [`Harmonics::at_anchor`]'s, bit for bit.
+    /// Not for the direct sum.
+    #[inline(always)]
+    pub(crate) fn derivatives_at_anchor(&self, anchor: &Anchor) -> [[f64; 2]; 5] {
+        debug_assert!(!self.direct);
+        let mut out = [[0.0; 2]; 5];
+        let (s1, c1) = (anchor.s, anchor.c);
+        let (mut s, mut c, mut at) = (s1, c1, 1u64);
+        for &(k, rc, rs, cc, cs) in &self.terms {
+            while at < k {
+                (c, s) = (c * c1 - s * s1, s * c1 + c * s1);
+                at += 1;
+            }
+            let w = self.base * k as f64;
+            let w2 = w * w;
+            let v = [rc * c + rs * s, cc * c + cs * s];
+            let d = [rs * c - rc * s, cs * c - cc * s];
+            for j in 0..2 {
+                out[0][j] += v[j];
+                out[1][j] += w * d[j];
+                out[2][j] -= w2 * v[j];
+                out[3][j] -= w2 * w * d[j];
+                out[4][j] += w2 * w2 * v[j];
+            }
+        }
+        out
+    }
+
     /// The anchor for [`Harmonics::eval_near`] at motor angle `theta_m` (one `sin_cos`).
     #[inline]
     pub(crate) fn anchor(&self, theta_m: f64) -> Anchor {
@@ -879,6 +917,48 @@ mod tests {
                         (r - r0).abs() < tol && (c - c0).abs() < tol,
                         "p {p}: near {theta} + {delta}: {r} vs {r0}, {c} vs {c0}"
                     );
+                }
+            }
+        }
+    }
+
+    /// The exponential engine's Taylor path takes the harmonics' derivatives in the motor
+    /// angle from `derivatives_at_anchor`: each against `d^k/dθ^k (a cos wθ + b sin wθ) =
+    /// w^k (a cos(wθ + kπ/2) + b sin(wθ + kπ/2))` summed from the definition, and the value
+    /// against `at_anchor` bit for bit.
+    #[test]
+    fn harmonic_derivatives_match_their_definition() {
+        let cases = [
+            (4, vec![h(6, 0.02, -0.012), h(12, 0.006, 0.004)], vec![]),
+            (2, vec![h(6, 0.02, 0.01)], vec![h(18, 1e-3, -2e-4)]),
+        ];
+        for (p, ripple, cogging) in cases {
+            let hs = Harmonics::new(p, &ripple, &cogging);
+            for theta in [0.0, 0.3, -2.0, 123.456, -987.6] {
+                let anchor = hs.anchor(theta);
+                let got = hs.derivatives_at_anchor(&anchor);
+                let (r, c) = hs.at_anchor(&anchor);
+                assert_eq!(got[0], [r, c], "value at {theta}");
+                for (k, got) in got.iter().enumerate() {
+                    let term = |hs: &[Harmonic], scale: u32| -> (f64, f64) {
+                        hs.iter().fold((0.0, 0.0), |(v, m), h| {
+                            let w = f64::from(h.order * scale);
+                            let phase = w * theta + k as f64 * std::f64::consts::FRAC_PI_2;
+                            let x = w.powi(k as i32) * (h.cos * phase.cos() + h.sin * phase.sin());
+                            (v + x, m.max(w.powi(k as i32) * h.cos.hypot(h.sin)))
+                        })
+                    };
+                    for (j, (want, size)) in [term(&ripple, p), term(&cogging, 1)]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let tol = 1e-13 * size * (1.0 + theta.abs());
+                        assert!(
+                            (got[j] - want).abs() <= tol,
+                            "p {p}, θ {theta}, d^{k}: {} vs {want}",
+                            got[j]
+                        );
+                    }
                 }
             }
         }

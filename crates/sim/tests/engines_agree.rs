@@ -194,34 +194,78 @@ fn exponential_engine_agrees_with_fine_rk4_on_a_harsh_actuator() {
     }
 }
 
+/// The exponential engine's largest motor error over `steps` samples at each of
+/// `substeps` (fixed), against RK4 at `reference` fixed substeps: the motor velocity's when
+/// `velocity`, else the angle's.
+fn errors_at(
+    c: &SimConfig,
+    steps: usize,
+    reference: u32,
+    substeps: [u32; 3],
+    velocity: bool,
+) -> [f64; 3] {
+    let motor = |r: &flexsense_sim::Record| {
+        if velocity {
+            r.truth.motor_velocity.clone()
+        } else {
+            r.truth.motor_angle.clone()
+        }
+    };
+    let mut r = with_engine(c.clone(), EngineChoice::Substepped);
+    r.timing.substeps = Substeps::Fixed(reference);
+    let reference = motor(&Simulator::new(r).unwrap().run(steps));
+    substeps.map(|s| {
+        let mut e = with_engine(c.clone(), EngineChoice::Exponential);
+        e.timing.substeps = Substeps::Fixed(s);
+        let got = motor(&Simulator::new(e).unwrap().run(steps));
+        got.iter()
+            .zip(&reference)
+            .fold(0.0f64, |w, (a, b)| w.max((a - b).abs()))
+    })
+}
+
+/// Asserts that each halving of the substep divides the error by a factor in `range`.
+fn assert_halving_ratios(errors: [f64; 3], range: std::ops::Range<f64>, order: &str) {
+    for pair in errors.windows(2) {
+        let ratio = pair[0] / pair[1];
+        assert!(
+            range.contains(&ratio),
+            "error ratio {ratio} for a halved step ({order})"
+        );
+    }
+}
+
 #[test]
 fn exponential_engine_is_fourth_order() {
     // At 1 kHz the error is far above rounding: halving the substep divides it by ~16.
+    // With the chain, 1 to 4 substeps are too long for the Taylor path: ETDRK4.
     let mut c = paper_nonlinear(Signal::Sine(Sine::new(0.3, 20.0)));
     c.timing.sample_period = 1e-3;
-    let steps = 5_000;
-    let reference = {
-        let mut r = with_engine(c.clone(), EngineChoice::Substepped);
-        r.timing.substeps = Substeps::Fixed(64);
-        Simulator::new(r).unwrap().run(steps)
-    };
-    let error = |s: u32| {
-        let mut e = with_engine(c.clone(), EngineChoice::Exponential);
-        e.timing.substeps = Substeps::Fixed(s);
-        let r = Simulator::new(e).unwrap().run(steps);
-        (0..steps).fold(0.0f64, |w, k| {
-            w.max((r.truth.motor_angle[k] - reference.truth.motor_angle[k]).abs())
-        })
-    };
-    let (e1, e2, e4) = (error(1), error(2), error(4));
-    println!("max |Δθ_m|: {e1:e} (1 substep), {e2:e} (2), {e4:e} (4)");
-    for (coarse, fine) in [(e1, e2), (e2, e4)] {
-        let ratio = coarse / fine;
-        assert!(
-            (10.0..24.0).contains(&ratio),
-            "error ratio {ratio} for a halved step (4th order: 16)"
-        );
-    }
+    let e = errors_at(&c, 5_000, 64, [1, 2, 4], false);
+    println!(
+        "max |Δθ_m|: {:e} (1 substep), {:e} (2), {:e} (4)",
+        e[0], e[1], e[2]
+    );
+    assert_halving_ratios(e, 10.0..24.0, "4th order: 16");
+}
+
+#[test]
+fn the_taylor_path_is_fifth_order() {
+    // The paper's actuator alone (an unloaded rotor, as its identification phase runs it)
+    // spinning at 40 rad/s, 1 kHz: the fastest rate (the Coulomb slope) is far below
+    // 0.05/h, so every substep takes the Taylor path, which carries the actuator's torque and
+    // its first four time derivatives: the error over a fixed run falls ~32x per halved
+    // substep (ETDRK4's would fall 16x).
+    let mut c = paper_nonlinear(Signal::Sine(Sine::new(0.2, 20.0)));
+    c.chain = flexsense_sim::Chain::uniform(vec![], 1.0, 0.0);
+    c.timing.sample_period = 1e-3;
+    c.initial.motor_velocity = 40.0;
+    let e = errors_at(&c, 20, 1024, [2, 4, 8], true);
+    println!(
+        "max |Δω_m|: {:e} (2 substeps), {:e} (4), {:e} (8)",
+        e[0], e[1], e[2]
+    );
+    assert_halving_ratios(e, 20.0..48.0, "5th order: 32");
 }
 
 #[test]
