@@ -16,8 +16,9 @@
 //!   cost `(2N)² + 2N·m` multiply-adds per sample (`m` = 1 + masses driven by
 //!   a signal torque), so it is used for `n ≤` [`EXACT_MAX_MASSES`].
 //! - [`SubsteppedEngine`]: classical RK4 with `s` substeps per sample, O(n)
-//!   per substep (the tridiagonal chain is never assembled). `Auto` uses it for every
-//!   nonlinear plant and for chains longer than [`EXACT_MAX_MASSES`]. With
+//!   per substep (the tridiagonal chain is never assembled). `Auto` uses it for the
+//!   nonlinear plants the exponential engine's Taylor path does not serve at one substep
+//!   (below) and for chains longer than [`EXACT_MAX_MASSES`]. With
 //!   [`Substeps::Auto`], `s = ⌈|λ|max dt / AUTO_LAMBDA_H⌉`, from the fastest
 //!   eigenvalue `λ` of the plant linearised with every nonlinear term at its
 //!   stiffest (Coulomb slope at zero speed, cogging slope, contact stops
@@ -32,9 +33,13 @@
 //!
 //! - `ExponentialEngine` (module `exponential_engine`): the nonlinear plant (ripple,
 //!   cogging, Coulomb friction, contact stops) with the exact linear part and the
-//!   nonlinear torques as an input over each substep (fourth-order exponential
-//!   Runge-Kutta). Chosen explicitly ([`crate::EngineChoice::Exponential`]); `Auto`
-//!   does not pick it (crate README, "Engines").
+//!   nonlinear torques as an input over each substep: fourth-order exponential
+//!   Runge-Kutta, or, when the actuator is the only nonlinear channel and the substep is
+//!   short enough for RK4's rule, the torque's fifth-order Taylor polynomial in time (one
+//!   evaluation per substep). `Auto` takes it for a chain of up to [`EXACT_MAX_MASSES`]
+//!   masses when that Taylor path serves the whole sample (`|λ|max dt ≤`
+//!   [`AUTO_LAMBDA_H`], where RK4 would take one substep): the paper's plant at 10 kHz,
+//!   the unloaded actuator at 1 kHz (crate README, "Engines").
 //!
 //! - `RapierEngine` (module `rapier_engine`, crate feature `rapier`): the chain as
 //!   rapier3d-f64 rigid disks, with an optional lever-and-obstacle contact. It keeps

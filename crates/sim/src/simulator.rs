@@ -8,7 +8,9 @@ use crate::engine::{
     choose_substeps, fastest_rate, substepped,
 };
 use crate::error::SimError;
-use crate::exponential_engine::{EXPONENTIAL_LAMBDA_H, exponential, nonlinear_rate};
+use crate::exponential_engine::{
+    EXPONENTIAL_LAMBDA_H, exponential, nonlinear_rate, taylor_applies,
+};
 use crate::modal::{Modes, modal_analysis};
 use crate::plant::{Plant, TruthFn};
 use crate::record::Record;
@@ -82,14 +84,24 @@ impl Simulator {
         let plant = Plant::new(&config);
         let n = plant.n;
         let modes = modal_analysis(config.actuator.inertia, &config.chain);
+        let rate = fastest_rate(&plant);
         let choice = match config.engine {
             EngineChoice::Auto if n <= EXACT_MAX_MASSES && config.is_linear() => {
                 EngineChoice::Exact
             }
+            // Where RK4 would take one substep per sample, the exponential engine's Taylor
+            // path takes it too, for about the cost of the linear step (crate README).
+            EngineChoice::Auto
+                if n <= EXACT_MAX_MASSES
+                    && config.timing.substeps == crate::params::Substeps::Auto
+                    && taylor_applies(&plant)
+                    && rate * dt <= AUTO_LAMBDA_H =>
+            {
+                EngineChoice::Exponential
+            }
             EngineChoice::Auto => EngineChoice::Substepped,
             other => other,
         };
-        let rate = fastest_rate(&plant);
         let signal_dofs = || {
             let mut dofs: Vec<usize> = externals.iter().map(|(m, _)| *m).collect();
             dofs.sort_unstable();

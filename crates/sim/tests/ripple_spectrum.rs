@@ -49,7 +49,7 @@ fn ripple_and_cogging_harmonics_at_configured_amplitudes() {
         ..Timing::default()
     };
     let mut sim = Simulator::new(c).unwrap();
-    assert!(matches!(sim.engine_kind(), EngineKind::Substepped { .. }));
+    assert!(matches!(sim.engine_kind(), EngineKind::Exponential { .. }));
     let revolutions = 10;
     let n = (revolutions as f64 / dt).round() as usize; // 1 rev/s
     let r = sim.run(n);
