@@ -56,8 +56,9 @@ pub struct Meta {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Plant {
-    /// Simulation engine of the main run: `"exact"` (default) or `"rapier"`. The two
-    /// identification phases always run on the exact engine.
+    /// Simulation engine of the main run: `"exact"` (default: the simulator's automatic
+    /// choice, exact, exponential or RK4 by the plant) or `"rapier"`. The identification
+    /// phases always run on the automatic choice.
     #[serde(default)]
     pub engine: EngineChoice,
     /// `[plant.rapier]`: settings of the rapier engine. Ignored by the exact engine, so a
@@ -81,7 +82,8 @@ pub struct Plant {
 #[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum EngineChoice {
-    /// The exact/ZOH + substepped reference engine (default).
+    /// The simulator's automatic choice (default): exact ZOH for a linear plant, the
+    /// exponential engine or RK4 for a nonlinear one (`crates/sim/README.md`, "Engines").
     #[default]
     Exact,
     /// The chain as rapier3d-f64 rigid disks (`[plant.rapier]`); with `[run.contact]`, a

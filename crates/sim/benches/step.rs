@@ -68,11 +68,26 @@ fn bench(cr: &mut Criterion) {
     // The same at 1 kHz, where RK4's rule (from the linear modes) takes 6 substeps and the
     // exponential engine's one substep is ETDRK4 (`Auto` takes RK4 there).
     for (rate, dt) in [("", 1e-4), (" 1 kHz", 1e-3)] {
-        for engine in [EngineChoice::Exponential, EngineChoice::Substepped] {
+        for engine in [
+            EngineChoice::Auto,
+            EngineChoice::Exponential,
+            EngineChoice::Substepped,
+        ] {
+            if engine == EngineChoice::Auto && dt > 1e-4 {
+                continue; // RK4 there, the Substepped row
+            }
             let mut c = paper(engine);
             c.timing.sample_period = dt;
             let mut sim = Simulator::new(c).unwrap();
-            let id = format!("step/n=3/paper_nonlinear{rate} ({:?})", sim.engine_kind());
+            let auto = if engine == EngineChoice::Auto {
+                ", Auto"
+            } else {
+                ""
+            };
+            let id = format!(
+                "step/n=3/paper_nonlinear{rate} ({:?}{auto})",
+                sim.engine_kind()
+            );
             cr.bench_function(&id, |b| b.iter(|| black_box(sim.step().truth.motor_angle)));
         }
     }

@@ -193,18 +193,18 @@ impl Default for RapierSettings {
 pub enum EngineChoice {
     /// [`EngineChoice::Exact`] when the plant is linear (actuator linear, no contact stop)
     /// and `n ≤` [`crate::engine::EXACT_MAX_MASSES`]; [`EngineChoice::Exponential`] when
-    /// its Taylor path serves the plant at one substep per sample (`n ≤ 12`, the actuator
-    /// the only nonlinear channel, no current loop, automatic substeps, `|λ|max dt ≤`
-    /// [`crate::engine::AUTO_LAMBDA_H`]: where RK4 would take one substep); otherwise
-    /// [`EngineChoice::Substepped`] (default; crate README, "Engines").
+    /// its Taylor path can serve the whole sample period (`n ≤ 12`, the actuator the only
+    /// nonlinear channel, no current loop, harmonics on one base angle, automatic
+    /// substeps, `|λ|max dt ≤` [`crate::engine::AUTO_LAMBDA_H`]: where RK4 would take one
+    /// substep); otherwise [`EngineChoice::Substepped`] (default; crate README, "Engines").
     #[default]
     Auto,
     /// Exact zero-order-hold discretisation (matrix exponential). Refused for a nonlinear plant.
     Exact,
     /// The exact linear part with the nonlinear terms (ripple, cogging, Coulomb friction,
     /// contact stops) as an input over each substep: fourth-order exponential Runge-Kutta
-    /// (ETDRK4), or the actuator torque's fifth-order Taylor polynomial in time where the
-    /// actuator is the only nonlinear channel and the substep short enough; substeps
+    /// (ETDRK4), or the actuator torque's degree-4 Taylor polynomial in time (fifth order)
+    /// where the actuator is the only nonlinear channel and the substep short enough; substeps
     /// ([`Timing::substeps`]) chosen from the nonlinear terms alone. Dense in the state:
     /// `(2n + 2)²` multiply-adds per substep.
     Exponential,

@@ -35,8 +35,8 @@
 //!   cogging, Coulomb friction, contact stops) with the exact linear part and the
 //!   nonlinear torques as an input over each substep: fourth-order exponential
 //!   Runge-Kutta, or, when the actuator is the only nonlinear channel and the substep is
-//!   short enough for RK4's rule, the torque's fifth-order Taylor polynomial in time (one
-//!   evaluation per substep). `Auto` takes it for a chain of up to [`EXACT_MAX_MASSES`]
+//!   short enough for RK4's rule, the torque's degree-4 Taylor polynomial in time (fifth
+//!   order, one evaluation per substep). `Auto` takes it for a chain of up to [`EXACT_MAX_MASSES`]
 //!   masses when that Taylor path serves the whole sample (`|λ|max dt ≤`
 //!   [`AUTO_LAMBDA_H`], where RK4 would take one substep): the paper's plant at 10 kHz,
 //!   the unloaded actuator at 1 kHz (crate README, "Engines").
@@ -71,7 +71,8 @@ pub const MAX_AUTO_SUBSTEPS: u64 = 10_000;
 pub enum EngineKind {
     /// Exact ZOH discretisation of the linear plant.
     Exact,
-    /// The exact linear part with the nonlinear terms as an input (ETD2RK), this many
+    /// The exact linear part with the nonlinear terms as an input (ETDRK4 or the Taylor
+    /// path), this many
     /// substeps per control sample (module `exponential_engine`).
     Exponential {
         /// Substeps per control sample.

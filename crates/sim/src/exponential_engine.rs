@@ -65,8 +65,10 @@
 //! series does, so a substep length takes this path only where `|λ|max h ≤`
 //! [`AUTO_LAMBDA_H`], RK4's own rule (`|λ|max` of
 //! `fastest_rate`): on the paper plant every level at 10 kHz, from 8 substeps on at 1 kHz.
-//! Other levels, and every other plant, take ETDRK4. It reaches `tanh` only through its
-//! derivatives at the start, which are still ~1e-5 at 4 `ω_s`, so on this plant the Coulomb
+//! Other levels, and every other plant, take ETDRK4. The polynomial extrapolates, so the
+//! substep rules below guard it under fixed substeps too: a sample whose fixed substep is
+//! too long for them takes ETDRK4. It reaches `tanh` only through its
+//! derivatives at the start, still 1e-3 to 1e-2 (in units of `τ_c/ω_sᵏ`) at 4 `ω_s`, so on this plant the Coulomb
 //! rule above holds within [`TAYLOR_COULOMB_BAND`] (8 `ω_s`) instead of [`COULOMB_BAND`].
 //! [`EngineChoice::Auto`](crate::EngineChoice::Auto) takes this engine where the Taylor
 //! path serves the whole sample period (RK4 would take one substep there).
@@ -118,7 +120,7 @@ pub const EXPONENTIAL_COULOMB_STEP: f64 = 0.1;
 pub const COULOMB_BAND: f64 = 4.0;
 /// [`COULOMB_BAND`] for a plant the Taylor path serves (module docs): its polynomial in
 /// time reaches `tanh` only through its derivatives at the substep's start, which are
-/// still ~1e-5 at 4 `ω_s` (8e-7 at 8).
+/// still 1e-3 to 1e-2 (in units of `τ_c/ω_sᵏ`, first to fourth) at 4 `ω_s`, below 4e-6 at 8.
 pub const TAYLOR_COULOMB_BAND: f64 = 8.0;
 
 /// A nonlinear torque channel: the degree of freedom it acts on, what acts there, and
@@ -162,8 +164,8 @@ struct Level {
 /// Terms of the Taylor path's polynomial in time: `g` and its first four derivatives.
 const TAYLOR_TERMS: usize = 5;
 
-/// The Taylor path's constants (module docs): the motor acceleration's first four time
-/// derivatives are `rows[k]·[x; w] + Σ_{j ≤ k} gain[k − j] g⁽ʲ⁾`.
+/// The Taylor path's constants (module docs): the motor acceleration and its first three
+/// time derivatives, `ω⁽ᵏ⁺¹⁾ = rows[k]·[x; w] + Σ_{j ≤ k} gain[k − j] g⁽ʲ⁾` for k = 0..3.
 #[derive(Debug, Clone)]
 struct Taylor {
     /// The rows `e_ωᵀ Aᵏ [A, B]` for k = 0..3 (`e_ω` picks the motor velocity's row), as a
@@ -244,7 +246,7 @@ pub struct ExponentialEngine<const D: usize = 0> {
     /// `phase_rate · dt / EXPONENTIAL_PHASE_STEP` (`phase_rate`: rad of ripple/cogging phase
     /// per rad of motor angle, `p·max ripple order` or `max cogging order`), and the Coulomb
     /// rule per rad/s of speed change over the sample, `(1/ω_s) / EXPONENTIAL_COULOMB_STEP`;
-    /// 0 when the substeps are fixed or the term is absent.
+    /// 0 when the term is absent. Under fixed substeps they only guard the Taylor path.
     phase_substeps: f64,
     coulomb_substeps: f64,
     /// The motor acceleration's row of `[A, B]` (d + m), for the substep choice.
@@ -276,6 +278,9 @@ pub struct ExponentialEngine<const D: usize = 0> {
     /// substep is limited: [`COULOMB_BAND`], or [`TAYLOR_COULOMB_BAND`] for a plant the
     /// Taylor path serves.
     coulomb_band: f64,
+    /// Takes the Taylor path on its levels whatever the substep rules say (the unit test
+    /// of its order only; always false otherwise).
+    unguarded: bool,
 }
 
 /// The plant with every nonlinear term removed (ripple, cogging, Coulomb, contacts).
@@ -492,12 +497,11 @@ impl<const D: usize> ExponentialEngine<D> {
         let max_order = |h: &[crate::params::Harmonic]| {
             h.iter().map(|h| f64::from(h.order)).fold(0.0, f64::max)
         };
-        let phase_rate = if adaptive {
-            (plant.pole_pairs * max_order(&plant.ripple)).max(max_order(&plant.cogging))
-        } else {
-            0.0
-        };
-        let coulomb_rate = if adaptive && plant.coulomb != 0.0 {
+        // The rates the substep rules read (module docs, "Substeps"); with fixed substeps
+        // they only guard the Taylor path.
+        let phase_rate =
+            (plant.pole_pairs * max_order(&plant.ripple)).max(max_order(&plant.cogging));
+        let coulomb_rate = if plant.coulomb != 0.0 {
             1.0 / plant.coulomb_scale
         } else {
             0.0
@@ -511,7 +515,7 @@ impl<const D: usize> ExponentialEngine<D> {
         let shift_invariant =
             (0..d).all(|r| (0..nd).map(|j| a[(r, j)]).sum::<f64>().abs() <= 1e-12 * scale);
         // The automatic ladder: substeps, 2·substeps, 4·substeps, ... up to the cap.
-        let adapts = phase_rate > 0.0 || coulomb_rate > 0.0;
+        let adapts = adaptive && (phase_rate > 0.0 || coulomb_rate > 0.0);
         let counts: Vec<u32> = std::iter::successors(Some(u64::from(substeps)), |s| Some(s * 2))
             .take_while(|&s| s == u64::from(substeps) || (adapts && s <= MAX_AUTO_SUBSTEPS))
             .map(|s| s as u32)
@@ -524,7 +528,7 @@ impl<const D: usize> ExponentialEngine<D> {
         } else {
             0.0
         };
-        let levels = counts
+        let levels: Vec<Level> = counts
             .into_iter()
             .map(|s| {
                 let h = dt / f64::from(s);
@@ -532,6 +536,8 @@ impl<const D: usize> ExponentialEngine<D> {
                 Level::new((&a, &b, &g), &rows, dt, s, taylor)
             })
             .collect();
+        // No level short enough: ETDRK4 throughout, without the Taylor path's start work.
+        let taylor = taylor.filter(|_| levels.iter().any(|l| !l.taylor.is_empty()));
         let r = rows.len();
         Self {
             levels,
@@ -559,6 +565,7 @@ impl<const D: usize> ExponentialEngine<D> {
                 COULOMB_BAND
             },
             taylor,
+            unguarded: false,
         }
     }
 
@@ -639,20 +646,26 @@ impl<const D: usize> ExponentialEngine<D> {
 }
 
 impl<const D: usize> ExponentialEngine<D> {
-    /// The sample's level (index into `levels`) at motor speed `omega` and acceleration
-    /// `acc` (module docs, "Substeps").
+    /// Substeps the sample needs at motor speed `omega` and acceleration `acc` (module
+    /// docs, "Substeps"): for the ripple's phase advance at the sample's fastest speed and
+    /// for the Coulomb argument's change while the speed is in the steep band.
     #[inline(always)]
-    fn level_for(&self, acc: f64, omega: f64) -> usize {
-        if self.levels.len() == 1 {
-            return 0;
-        }
+    fn needed(&self, acc: f64, omega: f64) -> f64 {
         let change = acc.abs() * self.dt;
         let speed = omega.abs() + change;
-        // Substeps for the ripple's phase advance at the sample's fastest speed, and for the
-        // Coulomb argument's change while the speed is in the steep band.
         let mut needed = self.phase_substeps * speed;
         if omega.abs() < self.coulomb_band * self.plant.coulomb_scale + change {
             needed = needed.max(self.coulomb_substeps * change);
+        }
+        needed
+    }
+
+    /// The sample's level (index into `levels`) for `needed` substeps: the fewest that
+    /// suffice, or the finest.
+    #[inline(always)]
+    fn level_for(&self, needed: f64) -> usize {
+        if self.levels.len() == 1 {
+            return 0;
         }
         self.levels
             .iter()
@@ -851,8 +864,12 @@ impl<const D: usize> Engine for ExponentialEngine<D> {
             // The actuator is the only channel: its torque from the terms taken for the truth.
             let [ripple, cogging, coulomb] = start.terms;
             let g0 = p.torque_constant * u * ripple + cogging - coulomb;
-            let level = self.level_for(y[0] + t.gain[0] * g0, x[nd]);
-            if !self.levels[level].taylor.is_empty() {
+            let needed = self.needed(y[0] + t.gain[0] * g0, x[nd]);
+            let level = self.level_for(needed);
+            // The Taylor polynomial extrapolates: it takes the sample only where the rules
+            // hold at this level's substep (under fixed substeps too, which do not adapt).
+            let l = &self.levels[level];
+            if !l.taylor.is_empty() && (f64::from(l.substeps) >= needed || self.unguarded) {
                 self.advance_taylor(x, u, start, level, y);
                 return;
             }
@@ -874,7 +891,7 @@ impl<const D: usize> Engine for ExponentialEngine<D> {
                 if self.channels[0].actuator {
                     acc += self.g[0] * self.plant.inv_inertia[0];
                 }
-                self.level_for(acc, x[nd])
+                self.level_for(self.needed(acc, x[nd]))
             }
             None => 0,
         };
@@ -1051,5 +1068,67 @@ mod tests {
             let e = ExponentialEngine::<0>::new(Plant::new(&other), 1e-4, 1, true, vec![]);
             assert!(e.taylor.is_none() && e.levels.iter().all(|l| l.taylor.is_empty()));
         }
+    }
+
+    /// The Taylor path alone is fifth order. The paper's actuator unloaded, spinning at
+    /// 40 rad/s under a 0.2 A sine at 1 kHz, at 2, 4 and 8 fixed substeps with the substep
+    /// rules set aside (they send these substeps to ETDRK4: the 12th ripple harmonic turns
+    /// ~1 rad per substep), against RK4 at 1024: the velocity error over 20 samples falls
+    /// ~32x per halved substep (ETDRK4's falls 16x).
+    #[test]
+    fn the_taylor_path_is_fifth_order() {
+        let h = |order, cos, sin| Harmonic { order, cos, sin };
+        let mut c = SimConfig::new(Chain::uniform(vec![], 1.0, 0.0), Signal::Constant(0.0));
+        c.actuator.inertia = 2.4035e-5;
+        c.actuator.torque_constant = 0.0418;
+        c.actuator.ripple = vec![h(6, 0.02, -0.012), h(12, 0.006, 0.004)];
+        c.actuator.friction.viscous = 2e-5;
+        c.actuator.friction.coulomb = 1e-4;
+        c.actuator.friction.coulomb_velocity_scale = 0.1;
+        let p = Plant::new(&c);
+        let (dt, steps) = (1e-3, 20);
+        let run = |engine: &mut dyn Engine| {
+            let mut x = vec![0.0; p.state_len()];
+            x[p.dofs()] = 40.0;
+            let ext = vec![0.0; p.dofs()];
+            (0..steps)
+                .map(|k| {
+                    let u = 0.2 * (20.0 * dt * k as f64).sin();
+                    let start = p.sample_start(&x);
+                    engine.advance(&mut x, u, &ext, &start);
+                    x[p.dofs()]
+                })
+                .collect::<Vec<f64>>()
+        };
+        let worst = |got: &[f64], want: &[f64]| {
+            got.iter()
+                .zip(want)
+                .fold(0.0f64, |w, (a, b)| w.max((a - b).abs()))
+        };
+        let reference = run(crate::engine::substepped(p.clone(), dt, 1024).as_mut());
+        let errors: Vec<f64> = [2, 4, 8]
+            .iter()
+            .map(|&s| {
+                let mut e = ExponentialEngine::<0>::new(p.clone(), dt, s, false, vec![]);
+                assert_eq!(e.levels[0].taylor.len(), e.d * TAYLOR_TERMS);
+                e.unguarded = true;
+                worst(&run(&mut e), &reference)
+            })
+            .collect();
+        for pair in errors.windows(2) {
+            let ratio = pair[0] / pair[1];
+            assert!(
+                (20.0..48.0).contains(&ratio),
+                "{errors:?}: ratio {ratio} for a halved substep (fifth order: 32)"
+            );
+        }
+        // With the rules in force the same 2 substeps go to ETDRK4, which is closer here.
+        let mut e = ExponentialEngine::<0>::new(p.clone(), dt, 2, false, vec![]);
+        let etd = worst(&run(&mut e), &reference);
+        assert!(
+            etd < errors[0],
+            "guarded {etd:e} vs unguarded {:e}",
+            errors[0]
+        );
     }
 }

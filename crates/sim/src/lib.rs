@@ -68,17 +68,21 @@
 //!   stop): the state is advanced by the exact ZOH discretisation
 //!   `x_{k+1} = Φ x_k + Γ w_k` (matrix exponential computed once). Exact up
 //!   to rounding at any sample period.
-//! - **Exponential** ([`EngineChoice::Exponential`], chosen explicitly): the linear chain
-//!   propagated exactly and the nonlinear torques (ripple, cogging, Coulomb friction,
-//!   stops) treated as an input over each substep (fourth-order exponential Runge-Kutta,
-//!   [`exponential_engine`]). Substeps adapt per sample to the ripple's phase advance and
+//! - **Exponential** ([`EngineChoice::Exponential`]): the linear chain propagated exactly
+//!   and the nonlinear torques (ripple, cogging, Coulomb friction, stops) treated as an
+//!   input over each substep ([`exponential_engine`]): fourth-order exponential
+//!   Runge-Kutta, or, where the actuator is the one nonlinear channel and the substep
+//!   short enough, the torque's degree-4 Taylor polynomial in time (fifth order, one
+//!   evaluation per substep). Substeps adapt per sample to the ripple's phase advance and
 //!   to the Coulomb term near zero speed. Within 1e-8 rad of fine RK4 on the shipped
-//!   scenarios' non-chaotic phases; faster than RK4 at 1 kHz, slower at 10 kHz. `Auto`
-//!   does not pick it (crate README, "Engines", says why).
+//!   scenarios' non-chaotic phases but two (1.5e-8). `Auto` takes it where the Taylor path
+//!   serves the whole sample period: the paper plant at 10 kHz (0.86× RK4's cost), the
+//!   unloaded actuator at 1 kHz.
 //! - **Substepped**: RK4 with substeps chosen from the fastest eigenvalue of
 //!   the plant linearised at its stiffest, O(n) per substep (the tridiagonal
-//!   chain is never assembled). Used for every nonlinear plant (actuator or contact
-//!   stop) and for chains longer than [`engine::EXACT_MAX_MASSES`] masses.
+//!   chain is never assembled). Used for the other nonlinear plants (contact stop,
+//!   current loop, coarser sample periods) and for chains longer than
+//!   [`engine::EXACT_MAX_MASSES`] masses.
 //!
 //! [`EngineChoice::Auto`] picks between them; they hold the inputs the same
 //! way, and exact and RK4 agree to 1e-10 rad on Table I's chain.

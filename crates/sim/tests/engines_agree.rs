@@ -196,7 +196,8 @@ fn exponential_engine_agrees_with_fine_rk4_on_a_harsh_actuator() {
 
 /// The exponential engine's largest motor error over `steps` samples at each of
 /// `substeps` (fixed), against RK4 at `reference` fixed substeps: the motor velocity's when
-/// `velocity`, else the angle's.
+/// `velocity`, else the angle's. (The Taylor path's fifth order is the engine module's
+/// unit test: at fixed substeps too coarse for its rules the engine takes ETDRK4.)
 fn errors_at(
     c: &SimConfig,
     steps: usize,
@@ -247,25 +248,6 @@ fn exponential_engine_is_fourth_order() {
         e[0], e[1], e[2]
     );
     assert_halving_ratios(e, 10.0..24.0, "4th order: 16");
-}
-
-#[test]
-fn the_taylor_path_is_fifth_order() {
-    // The paper's actuator alone (an unloaded rotor, as its identification phase runs it)
-    // spinning at 40 rad/s, 1 kHz: the fastest rate (the Coulomb slope) is far below
-    // 0.05/h, so every substep takes the Taylor path, which carries the actuator's torque and
-    // its first four time derivatives: the error over a fixed run falls ~32x per halved
-    // substep (ETDRK4's would fall 16x).
-    let mut c = paper_nonlinear(Signal::Sine(Sine::new(0.2, 20.0)));
-    c.chain = flexsense_sim::Chain::uniform(vec![], 1.0, 0.0);
-    c.timing.sample_period = 1e-3;
-    c.initial.motor_velocity = 40.0;
-    let e = errors_at(&c, 20, 1024, [2, 4, 8], true);
-    println!(
-        "max |Δω_m|: {:e} (2 substeps), {:e} (4), {:e} (8)",
-        e[0], e[1], e[2]
-    );
-    assert_halving_ratios(e, 20.0..48.0, "5th order: 32");
 }
 
 #[test]
