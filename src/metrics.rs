@@ -228,14 +228,21 @@ fn accumulated(
     truth: &[f64],
     start: usize,
 ) -> ErrorAccumulator {
-    for (e, t) in estimate.iter().zip(truth).skip(start) {
-        acc.push(*e, *t);
-    }
+    let start = start.min(estimate.len()).min(truth.len());
+    let len = estimate.len().min(truth.len());
+    acc.extend(&estimate[start..len], &truth[start..len], None);
     acc
 }
 
-/// Running means and co-moments of a `D`-vector (Welford's update, stable against
-/// offsets: the centred sums never subtract two large numbers).
+/// Samples a [`Moments`] sums before it merges them into its centred moments.
+const MOMENTS_BLOCK: usize = 128;
+
+/// Running means and co-moments of a `D`-vector, stable against offsets: the samples
+/// are summed in blocks of [`MOMENTS_BLOCK`], each block relative to its first sample
+/// (so the sums never subtract two large numbers), and each block is merged into the
+/// centred moments by Chan, Golub and LeVeque's pairwise update. That costs a few
+/// multiply-adds per sample and no division; read the moments through
+/// [`Moments::merged`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Moments<const D: usize> {
     count: f64,
@@ -243,6 +250,12 @@ struct Moments<const D: usize> {
     /// `Σ (z_i - mean_i)(z_j - mean_j)`, kept for `i ≤ j` only (it is symmetric; read it
     /// through [`Moments::co`]).
     co: [[f64; D]; D],
+    /// The block not yet merged: its sample count, its first sample, and the sums of
+    /// `d = z - shift` and of `d_i d_j` (`i ≤ j`).
+    pending: usize,
+    shift: [f64; D],
+    sum: [f64; D],
+    products: [[f64; D]; D],
 }
 
 impl<const D: usize> Default for Moments<D> {
@@ -251,36 +264,84 @@ impl<const D: usize> Default for Moments<D> {
             count: 0.0,
             mean: [0.0; D],
             co: [[0.0; D]; D],
+            pending: 0,
+            shift: [0.0; D],
+            sum: [0.0; D],
+            products: [[0.0; D]; D],
         }
     }
 }
 
 impl<const D: usize> Moments<D> {
+    /// Samples the pending block can still take before [`Moments::merge_block`].
     #[inline]
-    fn push(&mut self, z: [f64; D]) {
-        self.count += 1.0;
-        let weight = 1.0 / self.count;
-        let mut before = [0.0; D];
-        let mut after = [0.0; D];
+    fn room(&self) -> usize {
+        MOMENTS_BLOCK - self.pending
+    }
+
+    /// The next sample, into the pending block; the caller merges the block when it is
+    /// full ([`Moments::room`] is 0).
+    #[inline(always)]
+    fn add(&mut self, z: [f64; D]) {
+        if self.pending == 0 {
+            self.shift = z;
+        }
+        let mut d = [0.0; D];
         for i in 0..D {
-            before[i] = z[i] - self.mean[i];
-            self.mean[i] += before[i] * weight;
-            after[i] = z[i] - self.mean[i];
+            d[i] = z[i] - self.shift[i];
+            self.sum[i] += d[i];
         }
         for i in 0..D {
             for j in i..D {
-                self.co[i][j] += before[i] * after[j];
+                self.products[i][j] += d[i] * d[j];
             }
         }
+        self.pending += 1;
     }
 
-    /// `Σ (z_i - mean_i)(z_j - mean_j)`.
+    /// Merge the pending block into the centred moments.
+    fn merge_block(&mut self) {
+        if self.pending == 0 {
+            return;
+        }
+        let nb = self.pending as f64;
+        let na = self.count;
+        let n = na + nb;
+        let mut delta = [0.0; D];
+        for (i, d) in delta.iter_mut().enumerate() {
+            *d = self.shift[i] + self.sum[i] / nb - self.mean[i];
+        }
+        let cross = na * nb / n;
+        for i in 0..D {
+            for j in i..D {
+                let block = self.products[i][j] - self.sum[i] * self.sum[j] / nb;
+                self.co[i][j] += block + delta[i] * delta[j] * cross;
+            }
+        }
+        for (m, d) in self.mean.iter_mut().zip(delta) {
+            *m += d * nb / n;
+        }
+        self.count = n;
+        self.pending = 0;
+        self.sum = [0.0; D];
+        self.products = [[0.0; D]; D];
+    }
+
+    /// These moments with the pending block merged: the ones to read.
+    fn merged(&self) -> Self {
+        let mut m = *self;
+        m.merge_block();
+        m
+    }
+
+    /// `Σ (z_i - mean_i)(z_j - mean_j)`, of the merged samples.
     #[inline]
     fn co(&self, i: usize, j: usize) -> f64 {
         self.co[i.min(j)][i.max(j)]
     }
 
-    /// `Σ u v` over the samples for the linear forms `u = α·z + a`, `v = β·z + b`.
+    /// `Σ u v` over the merged samples for the linear forms `u = α·z + a`,
+    /// `v = β·z + b`.
     fn sum_of_products(&self, alpha: [f64; D], a: f64, beta: [f64; D], b: f64) -> f64 {
         let mut s = 0.0;
         for i in 0..D {
@@ -292,8 +353,9 @@ impl<const D: usize> Moments<D> {
         s + self.count * mean(alpha, a) * mean(beta, b)
     }
 
-    /// The moments of `z' = M z + c`.
+    /// The moments of `z' = M z + c` (every sample merged first).
     fn transform(&mut self, m: [[f64; D]; D], c: [f64; D]) {
+        self.merge_block();
         let mut mean = c;
         let mut co = [[0.0; D]; D];
         for i in 0..D {
@@ -311,36 +373,366 @@ impl<const D: usize> Moments<D> {
     }
 }
 
+/// The co-moments of one scalar `w` with the coordinates of a [`Moments<D>`] it is
+/// pushed beside, sample for sample: `Σ (w - mean_w)(z_j - mean_j)` and `mean_w`, summed
+/// in the same blocks as those moments and merged with them ([`Cross::merge_with`]):
+/// what an estimate adds to the moments its truth keeps once for all its estimates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Cross<const D: usize> {
+    mean: f64,
+    co: [f64; D],
+    /// The block not yet merged (as [`Moments`]' own).
+    pending: usize,
+    shift: f64,
+    sum: f64,
+    products: [f64; D],
+}
+
+impl<const D: usize> Default for Cross<D> {
+    fn default() -> Self {
+        Self {
+            mean: 0.0,
+            co: [0.0; D],
+            pending: 0,
+            shift: 0.0,
+            sum: 0.0,
+            products: [0.0; D],
+        }
+    }
+}
+
+impl<const D: usize> Cross<D> {
+    /// The next sample: `w`, beside the coordinates' offsets `d` from their block's
+    /// first sample (what [`Moments::add`] summed).
+    #[inline(always)]
+    fn add(&mut self, w: f64, d: [f64; D]) {
+        if self.pending == 0 {
+            self.shift = w;
+        }
+        let dw = w - self.shift;
+        self.sum += dw;
+        for (p, d) in self.products.iter_mut().zip(d) {
+            *p += dw * d;
+        }
+        self.pending += 1;
+    }
+
+    /// Merge the pending block; `z` is the coordinates' moments before they merge theirs
+    /// (the same block: call this first).
+    fn merge_with(&mut self, z: &Moments<D>) {
+        debug_assert_eq!(self.pending, z.pending, "a cross block out of step");
+        if self.pending == 0 {
+            return;
+        }
+        let nb = self.pending as f64;
+        let na = z.count;
+        let n = na + nb;
+        let delta = self.shift + self.sum / nb - self.mean;
+        let cross = na * nb / n;
+        for j in 0..D {
+            let delta_j = z.shift[j] + z.sum[j] / nb - z.mean[j];
+            let block = self.products[j] - self.sum * z.sum[j] / nb;
+            self.co[j] += block + delta * delta_j * cross;
+        }
+        self.mean += delta * nb / n;
+        self.pending = 0;
+        self.sum = 0.0;
+        self.products = [0.0; D];
+    }
+
+    /// These co-moments with the pending block merged, beside `z` (not yet merged).
+    fn merged(&self, z: &Moments<D>) -> Self {
+        let mut c = *self;
+        c.merge_with(z);
+        c
+    }
+
+    /// The co-moments with `z' = M z + c` (both merged).
+    fn transform(&mut self, m: [[f64; D]; D]) {
+        debug_assert_eq!(self.pending, 0, "transform a merged cross only");
+        let mut co = [0.0; D];
+        for (i, c) in co.iter_mut().enumerate() {
+            *c = (0..D).map(|j| m[i][j] * self.co[j]).sum();
+        }
+        self.co = co;
+    }
+}
+
+/// The truth's half of an [`ErrorAccumulator`], the same for every estimate of that
+/// truth (a [`SignalStream`] keeps one per truth).
+#[derive(Debug, Clone, PartialEq)]
+struct TruthSums {
+    samples: usize,
+    /// `Σ t²`.
+    squared_truth: f64,
+    /// (sample index, truth) over every sample: the truth's least-squares line.
+    line: Moments<2>,
+    /// (index, truth, central difference of the truth) over the samples that have both
+    /// neighbours: the truth's part of the lag's normal equations; not kept when
+    /// `with_lag` is false ([`ErrorAccumulator::without_lag`]).
+    inner: Moments<3>,
+    with_lag: bool,
+    /// The two truths before the current one.
+    previous: [f64; 2],
+    /// The moments are of the truth less this line `a + b k` (re-fitted as the samples
+    /// come: a truth that is a steep line plus a small oscillation keeps its digits).
+    reference: (f64, f64),
+}
+
+/// The estimate's half of an [`ErrorAccumulator`].
+#[derive(Debug, Clone, PartialEq)]
+struct ErrorSums {
+    /// `Σ e²` (e the error).
+    squared_error: f64,
+    max_error: f64,
+    finite: bool,
+    /// The error at the samples of [`TruthSums::inner`], with its coordinates.
+    inner: Cross<3>,
+    /// The error of the sample before.
+    previous: f64,
+    /// Samples inside ±2σ, and `Σ σ`, of the samples pushed with a σ.
+    inside: usize,
+    std_sum: f64,
+    std_samples: usize,
+    std_finite: bool,
+}
+
+impl TruthSums {
+    fn new(with_lag: bool) -> Self {
+        Self {
+            samples: 0,
+            squared_truth: 0.0,
+            line: Moments::default(),
+            inner: Moments::default(),
+            with_lag,
+            previous: [0.0; 2],
+            reference: (0.0, 0.0),
+        }
+    }
+
+    /// How many of the next `left` samples can be pushed before an event: a re-fit, a
+    /// full block of moments, or (in the first two samples) the start of the lag's
+    /// moments.
+    fn quiet_run(&self, left: usize) -> usize {
+        let s = self.samples;
+        if s < 2 {
+            return 1;
+        }
+        let refit = (s + 1).next_power_of_two().min((s / (1 << 16) + 1) << 16);
+        let mut run = left.min(refit - s).min(self.line.room());
+        if self.with_lag {
+            run = run.min(self.inner.room());
+        }
+        run
+    }
+
+    /// True when the samples pushed next add to the lag's moments.
+    fn lags(&self) -> bool {
+        self.with_lag && self.samples >= 2
+    }
+
+    /// Samples without an event in them ([`TruthSums::quiet_run`]); when
+    /// [`TruthSums::lags`], `offsets` gets each sample's offsets of the lag's coordinates
+    /// from their block's first sample, for the estimates' [`Cross`].
+    #[inline(always)]
+    fn push_quiet(&mut self, truths: &[f64], offsets: &mut [[f64; 3]]) {
+        let (ra, rb) = self.reference;
+        let at = |k: f64| ra + rb * k;
+        let mut line = self.line;
+        let mut inner = self.inner;
+        let mut squared_truth = self.squared_truth;
+        let mut previous = self.previous;
+        let lag = self.lags();
+        let mut k = self.samples as f64;
+        for (&truth, offset) in truths.iter().zip(offsets.iter_mut()) {
+            squared_truth += truth * truth;
+            line.add([k, truth - at(k)]);
+            if lag {
+                // The sample before this one now has both neighbours.
+                let z = [
+                    k - 1.0,
+                    previous[1] - at(k - 1.0),
+                    0.5 * (truth - previous[0]) - rb,
+                ];
+                inner.add(z);
+                for j in 0..3 {
+                    offset[j] = z[j] - inner.shift[j];
+                }
+            }
+            previous = [previous[1], truth];
+            k += 1.0;
+        }
+        self.line = line;
+        self.inner = inner;
+        self.squared_truth = squared_truth;
+        self.previous = previous;
+        self.samples += truths.len();
+    }
+
+    /// After a quiet run: merge the full blocks (the estimates' first), and re-fit the
+    /// reference line at the sample counts that are a power of two or a multiple of
+    /// 2¹⁶.
+    fn after_run(&mut self, errors: &mut [Member<'_>]) {
+        let refit = self.samples.is_power_of_two() || self.samples.is_multiple_of(1 << 16);
+        if refit || self.inner.room() == 0 {
+            for e in errors.iter_mut() {
+                e.sums.inner.merge_with(&self.inner);
+            }
+            self.inner.merge_block();
+        }
+        if refit || self.line.room() == 0 {
+            self.line.merge_block();
+        }
+        if refit {
+            self.refit_reference(errors);
+        }
+    }
+
+    /// Move the reference line onto the truth's current least-squares line: the moments
+    /// are then of what is left, which is small when the truth is nearly a line. Every
+    /// block merged.
+    fn refit_reference(&mut self, errors: &mut [Member<'_>]) {
+        let (a, b) = self.line_fit();
+        if !(a.is_finite() && b.is_finite()) {
+            return;
+        }
+        self.reference.0 += a;
+        self.reference.1 += b;
+        self.line.transform([[1.0, 0.0], [-b, 1.0]], [0.0, -a]);
+        let m = [[1.0, 0.0, 0.0], [-b, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        self.inner.transform(m, [0.0, -a, -b]);
+        for e in errors.iter_mut() {
+            e.sums.inner.transform(m);
+        }
+    }
+
+    /// The least-squares line of the truth less the reference line, against the sample
+    /// index, `t - reference ≈ a + b k`: `(a, b)`.
+    fn line_fit(&self) -> (f64, f64) {
+        let l = &self.line.merged();
+        let slope = if l.co[0][0] > 0.0 {
+            l.co[0][1] / l.co[0][0]
+        } else {
+            0.0
+        };
+        (l.mean[1] - slope * l.mean[0], slope)
+    }
+}
+
+impl ErrorSums {
+    fn new() -> Self {
+        Self {
+            squared_error: 0.0,
+            max_error: 0.0,
+            finite: true,
+            inner: Cross::default(),
+            previous: 0.0,
+            inside: 0,
+            std_sum: 0.0,
+            std_samples: 0,
+            std_finite: true,
+        }
+    }
+
+    /// The quiet run [`TruthSums::push_quiet`] just took, `truths`, with these
+    /// `estimates`; `offsets` its offsets when it [`TruthSums::lags`].
+    #[inline(always)]
+    fn push_quiet(&mut self, estimates: &[f64], truths: &[f64], offsets: Option<&[[f64; 3]]>) {
+        let mut squared_error = self.squared_error;
+        let mut max_error = self.max_error;
+        let mut finite = self.finite;
+        let mut previous = self.previous;
+        match offsets {
+            Some(offsets) => {
+                let mut inner = self.inner;
+                for ((&estimate, &truth), &d) in estimates.iter().zip(truths).zip(offsets) {
+                    let e = estimate - truth;
+                    // A finite difference has finite operands.
+                    finite &= e.is_finite();
+                    squared_error += e * e;
+                    max_error = max_error.max(e.abs());
+                    // The sample before this one, where the truth's lag moments are.
+                    inner.add(previous, d);
+                    previous = e;
+                }
+                self.inner = inner;
+            }
+            None => {
+                for (&estimate, &truth) in estimates.iter().zip(truths) {
+                    let e = estimate - truth;
+                    finite &= e.is_finite();
+                    squared_error += e * e;
+                    max_error = max_error.max(e.abs());
+                    previous = e;
+                }
+            }
+        }
+        self.squared_error = squared_error;
+        self.max_error = max_error;
+        self.finite = finite;
+        self.previous = previous;
+    }
+
+    /// The σ the method reports for each sample ([`coverage`]).
+    fn push_stds(&mut self, estimates: &[f64], truths: &[f64], stds: &[f64]) {
+        for ((&estimate, &truth), &std) in estimates.iter().zip(truths).zip(stds) {
+            let e = estimate - truth;
+            self.std_finite &= e.is_finite() && std.is_finite();
+            self.inside += usize::from(e.abs() <= 2.0 * std);
+            self.std_sum += std;
+        }
+        self.std_samples += stds.len();
+    }
+}
+
+/// One estimate of a shared truth, for [`extend_shared`]: its sums and its samples.
+struct Member<'a> {
+    sums: &'a mut ErrorSums,
+    estimates: &'a [f64],
+    stds: Option<&'a [f64]>,
+}
+
+/// The next samples of one truth and of every estimate of it, in time order (each
+/// slice as long as `truths`): the truth's sums are kept once.
+fn extend_shared(truth: &mut TruthSums, truths: &[f64], members: &mut [Member<'_>]) {
+    for m in members.iter_mut() {
+        assert_eq!(
+            m.estimates.len(),
+            truths.len(),
+            "estimates and truths differ in length"
+        );
+        if let Some(stds) = m.stds {
+            assert_eq!(stds.len(), truths.len(), "stds and truths differ in length");
+            m.sums.push_stds(m.estimates, truths, stds);
+        }
+    }
+    let mut offsets = [[0.0; 3]; MOMENTS_BLOCK];
+    let mut from = 0;
+    while from < truths.len() {
+        let run = truth.quiet_run(truths.len() - from);
+        let to = from + run;
+        let lags = truth.lags();
+        truth.push_quiet(&truths[from..to], &mut offsets[..run]);
+        for m in members.iter_mut() {
+            m.sums.push_quiet(
+                &m.estimates[from..to],
+                &truths[from..to],
+                lags.then_some(&offsets[..run]),
+            );
+        }
+        truth.after_run(members);
+        from = to;
+    }
+}
+
 /// The errors of one estimate against its truth in a single pass, sample by sample,
 /// without keeping the samples: what [`errors`], [`lag`] and [`coverage`] compute
 /// (they are this accumulator over a slice), for runs too long to keep. Push the
 /// samples after the settling window, in time order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ErrorAccumulator {
-    samples: usize,
-    /// `Σ e²`, `Σ t²` (e the error, t the truth).
-    squared_error: f64,
-    squared_truth: f64,
-    max_error: f64,
-    finite: bool,
-    /// (sample index, truth) over every sample: the truth's least-squares line.
-    line: Moments<2>,
-    /// (index, truth, estimate, central difference of the truth) over the samples that
-    /// have both neighbours: the lag's normal equations; not kept when `with_lag` is
-    /// false ([`ErrorAccumulator::without_lag`]).
-    inner: Moments<4>,
-    with_lag: bool,
-    /// The two samples before the current one, (truth, estimate).
-    previous: [(f64, f64); 2],
-    /// The moments are of the truth and the estimate less this line `a + b k`
-    /// (re-fitted as the samples come: a truth that is a steep line plus a small
-    /// oscillation keeps its digits).
-    reference: (f64, f64),
-    /// Samples inside ±2σ, and `Σ σ`, of the samples pushed with a σ.
-    inside: usize,
-    std_sum: f64,
-    std_samples: usize,
-    std_finite: bool,
+    truth: TruthSums,
+    error: ErrorSums,
 }
 
 impl Default for ErrorAccumulator {
@@ -353,115 +745,61 @@ impl ErrorAccumulator {
     /// No samples yet.
     pub fn new() -> Self {
         Self {
-            samples: 0,
-            squared_error: 0.0,
-            squared_truth: 0.0,
-            max_error: 0.0,
-            finite: true,
-            line: Moments::default(),
-            inner: Moments::default(),
-            with_lag: true,
-            previous: [(0.0, 0.0); 2],
-            reference: (0.0, 0.0),
-            inside: 0,
-            std_sum: 0.0,
-            std_samples: 0,
-            std_finite: true,
+            truth: TruthSums::new(true),
+            error: ErrorSums::new(),
         }
     }
 
-    /// No samples yet, and no lag: [`ErrorAccumulator::lag`] is `None`. About half the
-    /// cost per sample, for the errors against a lagged truth (NRMSE vs Q[.]), where
-    /// only the errors are reported.
+    /// No samples yet, and no lag: [`ErrorAccumulator::lag`] is `None`. It keeps no lag
+    /// moments, for the errors against a lagged truth (NRMSE vs Q[.]), where only the
+    /// errors are reported.
     pub fn without_lag() -> Self {
         Self {
-            with_lag: false,
-            ..Self::new()
+            truth: TruthSums::new(false),
+            error: ErrorSums::new(),
         }
     }
 
     /// The next sample: an estimate and its truth.
     pub fn push(&mut self, estimate: f64, truth: f64) {
-        let e = estimate - truth;
-        self.finite &= e.is_finite() && estimate.is_finite() && truth.is_finite();
-        self.squared_error += e * e;
-        self.squared_truth += truth * truth;
-        self.max_error = self.max_error.max(e.abs());
-        let k = self.samples as f64;
-        let (ra, rb) = self.reference;
-        let at = |k: f64| ra + rb * k;
-        self.line.push([k, truth - at(k)]);
-        if self.with_lag && self.samples >= 2 {
-            // The sample before this one now has both neighbours.
-            let (t_mid, e_mid) = self.previous[1];
-            let (t_before, _) = self.previous[0];
-            let mid = at(k - 1.0);
-            self.inner.push([
-                k - 1.0,
-                t_mid - mid,
-                e_mid - mid,
-                0.5 * (truth - t_before) - rb,
-            ]);
-        }
-        self.previous = [self.previous[1], (truth, estimate)];
-        self.samples += 1;
-        if self.samples.is_power_of_two() || self.samples.is_multiple_of(1 << 16) {
-            self.refit_reference();
-        }
-    }
-
-    /// Move the reference line onto the truth's current least-squares line: the moments
-    /// are then of what is left, which is small when the truth is nearly a line.
-    fn refit_reference(&mut self) {
-        let (a, b) = self.truth_line();
-        if !(a.is_finite() && b.is_finite()) {
-            return;
-        }
-        self.reference.0 += a;
-        self.reference.1 += b;
-        self.line.transform([[1.0, 0.0], [-b, 1.0]], [0.0, -a]);
-        self.inner.transform(
-            [
-                [1.0, 0.0, 0.0, 0.0],
-                [-b, 1.0, 0.0, 0.0],
-                [-b, 0.0, 1.0, 0.0],
-                [0.0, 0.0, 0.0, 1.0],
-            ],
-            [0.0, -a, -a, -b],
-        );
+        self.extend(&[estimate], &[truth], None);
     }
 
     /// The next sample with the σ the method reports for it ([`coverage`]).
     pub fn push_with_std(&mut self, estimate: f64, truth: f64, std: f64) {
-        self.push(estimate, truth);
-        let e = estimate - truth;
-        self.std_finite &= e.is_finite() && std.is_finite();
-        self.inside += usize::from(e.abs() <= 2.0 * std);
-        self.std_sum += std;
-        self.std_samples += 1;
+        self.extend(&[estimate], &[truth], Some(&[std]));
+    }
+
+    /// The next samples, in time order: `estimates[i]` against `truths[i]` and, with
+    /// `stds`, the σ the method reports for each ([`ErrorAccumulator::push_with_std`]).
+    /// The same as pushing them one at a time, bit for bit, and several times faster:
+    /// between a re-fit of the reference line and a merge of a block of moments, the
+    /// sums stay in registers.
+    ///
+    /// # Panics
+    /// When the slices differ in length.
+    pub fn extend(&mut self, estimates: &[f64], truths: &[f64], stds: Option<&[f64]>) {
+        extend_shared(
+            &mut self.truth,
+            truths,
+            &mut [Member {
+                sums: &mut self.error,
+                estimates,
+                stds,
+            }],
+        );
     }
 
     /// Samples pushed.
     pub fn samples(&self) -> usize {
-        self.samples
-    }
-
-    /// The least-squares line of the truth less the reference line, against the sample
-    /// index, `t - reference ≈ a + b k`: `(a, b)`.
-    fn truth_line(&self) -> (f64, f64) {
-        let l = &self.line;
-        let slope = if l.co[0][0] > 0.0 {
-            l.co[0][1] / l.co[0][0]
-        } else {
-            0.0
-        };
-        (l.mean[1] - slope * l.mean[0], slope)
+        self.truth.samples
     }
 
     /// RMSE, NRMSE, max error and the zero baseline ([`errors`]); `detrend`: normalise
     /// by the RMS of the detrended truth.
     pub fn errors(&self, detrend: bool) -> Errors {
-        if self.samples == 0 {
+        let (truth, error) = (&self.truth, &self.error);
+        if truth.samples == 0 {
             // Nothing judged: no error is known, and NaN fails every bound.
             return Errors {
                 rmse: f64::NAN,
@@ -470,43 +808,59 @@ impl ErrorAccumulator {
                 baseline_nrmse: Some(f64::NAN),
             };
         }
-        let count = self.samples as f64;
+        let count = truth.samples as f64;
         let sd = if detrend {
-            let l = &self.line;
+            let l = &truth.line.merged();
             if l.co[0][0] > 0.0 {
                 (l.co[1][1] - l.co[0][1] * l.co[0][1] / l.co[0][0]).max(0.0)
             } else {
                 l.co[1][1]
             }
         } else {
-            self.squared_truth
+            truth.squared_truth
         };
-        let rmse = (self.squared_error / count).sqrt();
-        let rms = (self.squared_truth / count).sqrt();
+        let rmse = (error.squared_error / count).sqrt();
+        let rms = (truth.squared_truth / count).sqrt();
         let norm = (sd / count).sqrt();
         let ratio = |x: f64| (norm > 0.0 && norm.is_finite()).then(|| x / norm);
-        let finite = self.finite;
+        let finite = error.finite;
         Errors {
             rmse: if finite { rmse } else { f64::NAN },
             nrmse: ratio(if finite { rmse } else { f64::NAN }),
-            max_error: if finite { self.max_error } else { f64::NAN },
+            max_error: if finite { error.max_error } else { f64::NAN },
             baseline_nrmse: ratio(rms),
         }
     }
 
     /// The lag of the estimate behind its truth, samples ([`lag`]).
     pub fn lag(&self) -> Option<f64> {
-        if self.samples < 8 || !self.finite || !self.with_lag {
+        let (truth, error) = (&self.truth, &self.error);
+        if truth.samples < 8 || !error.finite || !truth.with_lag {
             return None;
         }
-        let (a, b) = self.truth_line();
-        // x = t - a - b k and y = e - a - b k (both detrended by the truth's line),
-        // d = ẋ = D - b (D the truth's central difference).
+        let (a, b) = truth.line_fit();
+        // The moments of z = (k, x, d, w) over the samples with both neighbours: k the
+        // index, x = t - reference, d the truth's central difference less the
+        // reference's slope, w = ε the error (the truth's three, and the error's with
+        // them; the error's own co-moment is not kept, and no sum below reads it).
+        let t = truth.inner.merged();
+        let w = error.inner.merged(&truth.inner);
+        let mut z = Moments::<4> {
+            count: t.count,
+            ..Moments::default()
+        };
+        for i in 0..3 {
+            z.mean[i] = t.mean[i];
+            z.co[i][..3].copy_from_slice(&t.co[i]);
+            z.co[i][3] = w.co[i];
+        }
+        z.mean[3] = w.mean;
+        // x = t - a - b k and y = ŷ - a - b k = x + ε (ŷ the estimate; both detrended by
+        // the truth's line), and ẋ = d - b.
         let x = ([-b, 1.0, 0.0, 0.0], -a);
-        let y = ([-b, 0.0, 1.0, 0.0], -a);
-        let d = ([0.0, 0.0, 0.0, 1.0], -b);
-        let s =
-            |u: ([f64; 4], f64), v: ([f64; 4], f64)| self.inner.sum_of_products(u.0, u.1, v.0, v.1);
+        let y = ([-b, 1.0, 0.0, 1.0], -a);
+        let d = ([0.0, 0.0, 1.0, 0.0], -b);
+        let s = |u: ([f64; 4], f64), v: ([f64; 4], f64)| z.sum_of_products(u.0, u.1, v.0, v.1);
         let (sxx, sxd, sdd, sxy, sdy) = (s(x, x), s(x, d), s(d, d), s(x, y), s(d, y));
         let det = sxx * sdd - sxd * sxd;
         if !(sdd > 0.0 && det > 1e-12 * sxx * sdd) {
@@ -522,11 +876,12 @@ impl ErrorAccumulator {
     /// The share of the samples pushed with a σ whose error lies within ±2σ, and the
     /// mean σ ([`coverage`]).
     pub fn coverage(&self) -> Option<(f64, f64)> {
-        if self.std_samples == 0 || !self.std_finite {
+        let e = &self.error;
+        if e.std_samples == 0 || !e.std_finite {
             return None;
         }
-        let count = self.std_samples as f64;
-        Some((self.inside as f64 / count, self.std_sum / count))
+        let count = e.std_samples as f64;
+        Some((e.inside as f64 / count, e.std_sum / count))
     }
 }
 
@@ -616,24 +971,51 @@ struct StreamedSignal {
     estimate: usize,
     truth: usize,
     std: Option<usize>,
-    filtered: Option<usize>,
-    errors: ErrorAccumulator,
-    errors_filtered: ErrorAccumulator,
+    /// Where the sums of its truth and of its lagged truth are
+    /// ([`SignalStream::truth_sums`], [`SignalStream::lagged_sums`]).
+    group: usize,
+    lagged_group: Option<usize>,
+    errors: ErrorSums,
+    errors_filtered: ErrorSums,
     impulses: Option<ImpulseAccumulator>,
 }
 
 /// [`signal_results`] without the samples: rows of estimates, truths and lagged truths
 /// go in one sample at a time and the same results come out at the end. Memory is
-/// bounded by the number of signals (and per external torque, [`IMPULSE_BUDGET`]
-/// samples and one sum per impact once past it).
+/// bounded by the number of signals: a block of at most [`STREAM_BLOCK`] rows (and
+/// at most about [`STREAM_BUFFER`] values) waits to be judged column by column, and
+/// per external torque, [`IMPULSE_BUDGET`] samples and one sum per impact once past
+/// it.
 #[derive(Debug, Clone)]
 pub struct SignalStream {
     signals: Vec<StreamedSignal>,
+    /// Each judged truth's column and sums, kept once for all its estimates; and each
+    /// lagged truth's.
+    truth_sums: Vec<(usize, TruthSums)>,
+    lagged_sums: Vec<(usize, TruthSums)>,
     settle: f64,
     sample_period: f64,
     samples: usize,
     first_times: [f64; 2],
+    /// The rows not yet judged, by column: estimate `j` at `estimates[j * block..]`,
+    /// and likewise the truths and the lagged truths; `filled` rows of `block`.
+    block: usize,
+    filled: usize,
+    times: Vec<f64>,
+    estimates: Vec<f64>,
+    truths: Vec<f64>,
+    filtered: Vec<f64>,
 }
+
+/// The values between a [`SignalStream`]'s columns: columns a power of two apart
+/// would share cache sets, and writing a row would then evict its own columns.
+const STREAM_PAD: usize = 8;
+
+/// The most rows a [`SignalStream`] keeps before it judges them.
+pub const STREAM_BLOCK: usize = 256;
+/// About the most values a [`SignalStream`] keeps before it judges them (fewer rows
+/// for wide rows, down to 16).
+pub const STREAM_BUFFER: usize = 1 << 16;
 
 impl SignalStream {
     /// The pairing of `estimates` (quantity, method; `<quantity>.std` a method's σ)
@@ -650,6 +1032,17 @@ impl SignalStream {
     ) -> Self {
         let position = |names: &[String], q: &str| names.iter().position(|n| n == q);
         let mut signals = Vec::new();
+        let mut truth_sums: Vec<(usize, TruthSums)> = Vec::new();
+        let mut lagged_sums: Vec<(usize, TruthSums)> = Vec::new();
+        let group = |groups: &mut Vec<(usize, TruthSums)>, column: usize, with_lag: bool| {
+            groups
+                .iter()
+                .position(|g| g.0 == column)
+                .unwrap_or_else(|| {
+                    groups.push((column, TruthSums::new(with_lag)));
+                    groups.len() - 1
+                })
+        };
         for (j, (quantity, method)) in estimates.iter().enumerate() {
             if !is_judged(quantity) {
                 continue;
@@ -658,6 +1051,8 @@ impl SignalStream {
                 continue;
             };
             let std_name = format!("{quantity}.std");
+            let filtered =
+                position(filtered, quantity).filter(|_| filtered_for.iter().any(|m| m == method));
             signals.push(StreamedSignal {
                 quantity: quantity.clone(),
                 method: method.clone(),
@@ -666,27 +1061,38 @@ impl SignalStream {
                 std: estimates
                     .iter()
                     .position(|(q, m)| *q == std_name && m == method),
-                filtered: position(filtered, quantity)
-                    .filter(|_| filtered_for.iter().any(|m| m == method)),
-                errors: ErrorAccumulator::new(),
-                errors_filtered: ErrorAccumulator::without_lag(),
+                group: group(&mut truth_sums, truth, true),
+                lagged_group: filtered.map(|f| group(&mut lagged_sums, f, false)),
+                errors: ErrorSums::new(),
+                errors_filtered: ErrorSums::new(),
                 impulses: (quantity == "external_torque")
                     .then(|| ImpulseAccumulator::new(sample_period, IMPULSE_BUDGET)),
             });
         }
+        let columns = 1 + estimates.len() + truths.len() + filtered.len();
+        let block = (STREAM_BUFFER / columns).clamp(16, STREAM_BLOCK);
         Self {
             signals,
+            truth_sums,
+            lagged_sums,
             settle,
             sample_period,
             samples: 0,
             first_times: [f64::NAN; 2],
+            block,
+            filled: 0,
+            times: vec![0.0; block],
+            estimates: vec![0.0; (block + STREAM_PAD) * estimates.len()],
+            truths: vec![0.0; (block + STREAM_PAD) * truths.len()],
+            filtered: vec![0.0; (block + STREAM_PAD) * filtered.len()],
         }
     }
 
     /// True when some signal's impacts could not be judged in this pass only because a
     /// larger peak came after their windows were fixed
     /// ([`ImpulseAccumulator::needs_peak`]): a second pass at
-    /// [`SignalStream::impulse_peaks`] judges them.
+    /// [`SignalStream::impulse_peaks`] judges them. Read after
+    /// [`SignalStream::finish`].
     pub fn impacts_need_peaks(&self) -> bool {
         self.signals.iter().any(|s| {
             s.impulses
@@ -696,7 +1102,8 @@ impl SignalStream {
     }
 
     /// The largest `|τ|` of each signal's truth so far, for the signals judged by their
-    /// impacts (`None` for the others), in the signals' order.
+    /// impacts (`None` for the others), in the signals' order. Read after
+    /// [`SignalStream::finish`].
     pub fn impulse_peaks(&self) -> Vec<Option<f64>> {
         self.signals
             .iter()
@@ -717,8 +1124,11 @@ impl SignalStream {
         self
     }
 
-    /// The next sample: its time and its rows (`filtered` may be empty when no lagged
-    /// truth is judged).
+    /// The next sample: its time and its rows, as long as the names
+    /// [`SignalStream::new`] was given.
+    ///
+    /// # Panics
+    /// When a row is shorter than its names.
     pub fn push(&mut self, time: f64, estimates: &[f64], truths: &[f64], filtered: &[f64]) {
         if self.samples < 2 {
             self.first_times[self.samples] = time;
@@ -727,27 +1137,93 @@ impl SignalStream {
         if time < self.settle {
             return;
         }
-        for s in &mut self.signals {
-            let (e, t) = (estimates[s.estimate], truths[s.truth]);
-            match s.std {
-                Some(j) => s.errors.push_with_std(e, t, estimates[j]),
-                None => s.errors.push(e, t),
+        let (b, i) = (self.block + STREAM_PAD, self.filled);
+        self.times[i] = time;
+        let put = |columns: &mut [f64], row: &[f64]| {
+            for (column, &v) in columns.chunks_exact_mut(b).zip(row) {
+                column[i] = v;
             }
-            if let Some(f) = s.filtered {
-                s.errors_filtered.push(e, filtered[f]);
-            }
-            if let Some(i) = s.impulses.as_mut() {
-                i.push(time, e, t);
+        };
+        assert!(
+            estimates.len() * b >= self.estimates.len(),
+            "a short row of estimates"
+        );
+        assert!(
+            truths.len() * b >= self.truths.len(),
+            "a short row of truths"
+        );
+        assert!(
+            filtered.len() * b >= self.filtered.len(),
+            "a short row of lagged truths"
+        );
+        put(&mut self.estimates, estimates);
+        put(&mut self.truths, truths);
+        put(&mut self.filtered, filtered);
+        self.filled += 1;
+        if self.filled == self.block {
+            self.judge_block();
+        }
+    }
+
+    /// Judge the rows kept so far, truth by truth.
+    fn judge_block(&mut self) {
+        fn column(columns: &[f64], j: usize, b: usize, len: usize) -> &[f64] {
+            &columns[j * b..j * b + len]
+        }
+        let (b, len) = (self.block + STREAM_PAD, self.filled);
+        let Self {
+            signals,
+            truth_sums,
+            lagged_sums,
+            times,
+            estimates,
+            truths,
+            filtered,
+            ..
+        } = self;
+        for (g, (truth, sums)) in truth_sums.iter_mut().enumerate() {
+            let mut members: Vec<Member<'_>> = signals
+                .iter_mut()
+                .filter(|s| s.group == g)
+                .map(|s| Member {
+                    sums: &mut s.errors,
+                    estimates: column(estimates, s.estimate, b, len),
+                    stds: s.std.map(|j| column(estimates, j, b, len)),
+                })
+                .collect();
+            extend_shared(sums, column(truths, *truth, b, len), &mut members);
+        }
+        for (g, (lagged, sums)) in lagged_sums.iter_mut().enumerate() {
+            let mut members: Vec<Member<'_>> = signals
+                .iter_mut()
+                .filter(|s| s.lagged_group == Some(g))
+                .map(|s| Member {
+                    sums: &mut s.errors_filtered,
+                    estimates: column(estimates, s.estimate, b, len),
+                    stds: None,
+                })
+                .collect();
+            extend_shared(sums, column(filtered, *lagged, b, len), &mut members);
+        }
+        for s in signals.iter_mut() {
+            if let Some(imp) = s.impulses.as_mut() {
+                let e = column(estimates, s.estimate, b, len);
+                let t = column(truths, s.truth, b, len);
+                for ((&time, &e), &t) in times[..len].iter().zip(e).zip(t) {
+                    imp.push(time, e, t);
+                }
             }
         }
+        self.filled = 0;
     }
 
     /// The results, in the estimates' order, and what could not be computed;
     /// `oracle_of(method)` lists the oracle fields an estimate depends on.
     pub fn finish(
-        &self,
+        &mut self,
         oracle_of: &dyn Fn(&str) -> Vec<String>,
     ) -> (Vec<SignalResult>, Vec<String>) {
+        self.judge_block();
         let dt = if self.samples >= 2 {
             self.first_times[1] - self.first_times[0]
         } else {
@@ -759,7 +1235,13 @@ impl SignalStream {
             .iter()
             .map(|s| {
                 let detrend = is_kinematic(&s.quantity);
-                let e = s.errors.errors(detrend);
+                let accumulator =
+                    |sums: &(usize, TruthSums), errors: &ErrorSums| ErrorAccumulator {
+                        truth: sums.1.clone(),
+                        error: errors.clone(),
+                    };
+                let errors = accumulator(&self.truth_sums[s.group], &s.errors);
+                let e = errors.errors(detrend);
                 let skill = match (e.nrmse, e.baseline_nrmse) {
                     (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
                     _ => None,
@@ -772,7 +1254,7 @@ impl SignalStream {
                     }
                     None => Vec::new(),
                 };
-                let (coverage_2sigma, mean_std) = s.errors.coverage().unzip();
+                let (coverage_2sigma, mean_std) = errors.coverage().unzip();
                 SignalResult {
                     name: s.quantity.clone(),
                     method: s.method.clone(),
@@ -781,17 +1263,18 @@ impl SignalStream {
                     max_error: e.max_error,
                     // Not applicable where the plain NRMSE is not (a zero truth: its
                     // lagged copy's RMS is no scale either).
-                    nrmse_filtered: s
-                        .filtered
-                        .filter(|_| e.nrmse.is_some())
-                        .and_then(|_| s.errors_filtered.errors(detrend).nrmse),
+                    nrmse_filtered: s.lagged_group.filter(|_| e.nrmse.is_some()).and_then(|g| {
+                        accumulator(&self.lagged_sums[g], &s.errors_filtered)
+                            .errors(detrend)
+                            .nrmse
+                    }),
                     baseline: "zero",
                     baseline_nrmse: e.baseline_nrmse,
                     skill,
                     coverage_2sigma,
                     mean_std,
                     impulse_errors,
-                    lag_s: s.errors.lag().map(|l| l * dt),
+                    lag_s: errors.lag().map(|l| l * dt),
                     oracle: oracle_of(&s.method),
                 }
             })
@@ -1275,10 +1758,14 @@ fn near_marks(kept: &[(usize, f64, f64)], threshold: f64, pad: usize) -> Vec<boo
 /// The share of samples from `start` with `|estimate - truth| ≤ 2σ`, and the mean σ;
 /// `None` without samples or with a non-finite value (never a pass by default).
 pub fn coverage(estimate: &[f64], truth: &[f64], std: &[f64], start: usize) -> Option<(f64, f64)> {
-    let mut acc = ErrorAccumulator::new();
-    for ((e, t), s) in estimate.iter().zip(truth).zip(std).skip(start) {
-        acc.push_with_std(*e, *t, *s);
-    }
+    let len = estimate.len().min(truth.len()).min(std.len());
+    let start = start.min(len);
+    let mut acc = ErrorAccumulator::without_lag();
+    acc.extend(
+        &estimate[start..len],
+        &truth[start..len],
+        Some(&std[start..len]),
+    );
     acc.coverage()
 }
 
@@ -1884,6 +2371,124 @@ mod tests {
         assert_eq!(results[0].nrmse, None);
         assert_eq!(results[0].nrmse_filtered, None);
         assert!((results[0].rmse - 0.1).abs() < 1e-15);
+    }
+
+    /// A steep ramp with a small sine on it, and three estimates of it: its sine two
+    /// samples late, scaled with noise, and one that turns NaN near the end (after a
+    /// re-fit at 2¹⁶).
+    fn ramp_and_estimates(n: usize) -> (Vec<f64>, [Vec<f64>; 3], Vec<f64>) {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let truth: Vec<f64> = (0..n)
+            .map(|k| 3e3 + 0.02 * k as f64 + 1e-3 * (0.01 * k as f64).sin())
+            .collect();
+        let late: Vec<f64> = (0..n)
+            .map(|k| 3e3 + 0.02 * k as f64 + 1e-3 * (0.01 * (k as f64 - 2.0)).sin())
+            .collect();
+        let noisy: Vec<f64> = truth
+            .iter()
+            .map(|t| t * (1.0 + 1e-9 * rng.random_range(-1.0..1.0)))
+            .collect();
+        let mut poisoned = noisy.clone();
+        poisoned[n - 5] = f64::NAN;
+        let std: Vec<f64> = (0..n).map(|k| 1e-6 * (1.0 + (k % 7) as f64)).collect();
+        (truth, [late, noisy, poisoned], std)
+    }
+
+    /// `extend` over any split of the samples is pushing them one at a time, bit for
+    /// bit: its runs end where the sample count says, not where a slice does.
+    #[test]
+    fn extending_in_any_chunks_is_pushing_one_at_a_time() {
+        let n = 70_001;
+        let (truth, [late, noisy, _], std) = ramp_and_estimates(n);
+        for estimate in [&late, &noisy] {
+            let mut one = ErrorAccumulator::new();
+            for k in 0..n {
+                one.push_with_std(estimate[k], truth[k], std[k]);
+            }
+            for chunk in [1, 2, 3, 127, 128, 129, 1000, 65_537, n] {
+                let mut chunked = ErrorAccumulator::new();
+                for ((e, t), s) in estimate
+                    .chunks(chunk)
+                    .zip(truth.chunks(chunk))
+                    .zip(std.chunks(chunk))
+                {
+                    chunked.extend(e, t, Some(s));
+                }
+                assert_eq!(chunked, one, "chunks of {chunk}");
+            }
+            assert!(one.lag().is_some());
+        }
+    }
+
+    /// The stream keeps a truth's sums once for all its estimates: each estimate's
+    /// results are those of its own accumulator over the same samples, bit for bit
+    /// (lag, coverage, the NRMSE against a lagged truth), and a NaN in one estimate
+    /// leaves the others of its truth judged.
+    #[test]
+    fn a_shared_truth_judges_each_estimate_as_its_own_accumulator() {
+        let n = 70_001;
+        let (truth, estimates, std) = ramp_and_estimates(n);
+        let lagged: Vec<f64> = (0..n).map(|k| truth[k.saturating_sub(3)]).collect();
+        let q = |s: &str| s.to_owned();
+        let names = [
+            (q("mass1.deflection"), q("paper")),
+            (q("mass1.deflection"), q("kalman")),
+            (q("mass1.deflection.std"), q("kalman")),
+            (q("mass1.deflection"), q("rigid")),
+        ];
+        let mut stream = SignalStream::new(
+            &names,
+            &[q("mass1.deflection")],
+            &[q("mass1.deflection")],
+            &[q("paper"), q("kalman")],
+            0.0,
+            1e-3,
+        );
+        for k in 0..n {
+            let row = [estimates[0][k], estimates[1][k], std[k], estimates[2][k]];
+            stream.push(k as f64 * 1e-3, &row, &[truth[k]], &[lagged[k]]);
+        }
+        let (results, _) = stream.finish(&|_| Vec::new());
+        assert_eq!(results.len(), 3);
+        for (r, (estimate, stds)) in results.iter().zip([
+            (&estimates[0], None),
+            (&estimates[1], Some(&std)),
+            (&estimates[2], None),
+        ]) {
+            let mut own = ErrorAccumulator::new();
+            own.extend(estimate, &truth, stds.map(Vec::as_slice));
+            let e = own.errors(true);
+            // Bit for bit, NaN included.
+            let bits =
+                |x: f64, y: Option<f64>, z: f64| (x.to_bits(), y.map(f64::to_bits), z.to_bits());
+            assert_eq!(
+                bits(r.rmse, r.nrmse, r.max_error),
+                bits(e.rmse, e.nrmse, e.max_error),
+                "{}",
+                r.method
+            );
+            assert_eq!(r.lag_s, own.lag().map(|l| l * 1e-3), "{}", r.method);
+            assert_eq!(r.coverage_2sigma, own.coverage().map(|c| c.0));
+            let mut against_lagged = ErrorAccumulator::without_lag();
+            against_lagged.extend(estimate, &lagged, None);
+            let filtered = (r.method != "rigid")
+                .then(|| against_lagged.errors(true).nrmse)
+                .flatten();
+            assert_eq!(r.nrmse_filtered, filtered, "{}", r.method);
+        }
+        // And the definition's: the stream's lag is the two-pass fit's, two samples.
+        let want = two_pass_lag(&estimates[0], &truth, 0).expect("a lag") * 1e-3;
+        assert!((want / 2e-3 - 1.0).abs() < 1e-3, "{want}");
+        assert!(
+            results[0]
+                .lag_s
+                .is_some_and(|l| (l / want - 1.0).abs() < 1e-7),
+            "{:?} against {want}",
+            results[0].lag_s
+        );
+        assert!(results[1].coverage_2sigma.is_some());
+        assert!(results[2].rmse.is_nan() && results[2].lag_s.is_none());
     }
 
     #[test]
