@@ -907,6 +907,45 @@ fn posterior(prior: &DMatrix<f64>, c: &DMatrix<f64>, r: &DVector<f64>) -> Option
 }
 
 /// `P ← (P + Pᵀ)/2` in place.
+/// `y ← α A x + β y`, bit for bit what nalgebra's `gemv` gives (column by column,
+/// `(α a_ij) x_j + β y_i` for the first and `+ y_i` after it; `β = 0` ignores `y`),
+/// without its call per column: for the filter's few rows and columns, those calls cost
+/// more than the products.
+fn gemv_small(y: &mut DVector<f64>, alpha: f64, a: &DMatrix<f64>, x: &DVector<f64>, beta: f64) {
+    assert!(
+        a.nrows() == y.len() && a.ncols() == x.len(),
+        "gemv_small: dimensions mismatch"
+    );
+    let rows = a.nrows();
+    if rows == 0 {
+        return;
+    }
+    let y = y.as_mut_slice();
+    if a.ncols() == 0 {
+        for v in y.iter_mut() {
+            *v = if beta == 0.0 { 0.0 } else { *v * beta };
+        }
+        return;
+    }
+    let mut columns = a.as_slice().chunks_exact(rows).zip(x.iter());
+    if let Some((column, &xj)) = columns.next() {
+        if beta == 0.0 {
+            for (v, &aij) in y.iter_mut().zip(column) {
+                *v = alpha * aij * xj;
+            }
+        } else {
+            for (v, &aij) in y.iter_mut().zip(column) {
+                *v = alpha * aij * xj + beta * *v;
+            }
+        }
+    }
+    for (column, &xj) in columns {
+        for (v, &aij) in y.iter_mut().zip(column) {
+            *v += alpha * aij * xj;
+        }
+    }
+}
+
 fn symmetrize(p: &mut DMatrix<f64>) {
     let n = p.nrows();
     for j in 0..n {
@@ -1129,7 +1168,7 @@ impl KalmanEstimator {
             }
         }
         // ν = y - C x̂⁻ (row 0 the main encoder).
-        self.nu.gemv(-1.0, &self.model.measurement, &self.x, 0.0);
+        gemv_small(&mut self.nu, -1.0, &self.model.measurement, &self.x, 0.0);
         self.nu[0] += y;
         for j in 1..self.nu.len() {
             match extra.get(j - 1) {
@@ -1156,7 +1195,7 @@ impl KalmanEstimator {
                 self.gain = k;
             }
         }
-        self.x.gemv(1.0, &self.gain, &self.nu, 1.0);
+        gemv_small(&mut self.x, 1.0, &self.gain, &self.nu, 1.0);
         let e = &mut self.estimate;
         e.motor_angle = self.x[0];
         e.motor_velocity = self.x[n + 1];
@@ -1199,7 +1238,7 @@ impl KalmanEstimator {
                 self.x_next.fill(0.0);
                 spmm_csr_dense(0.0, &mut self.x_next, 1.0, Op::NoOp(phi), Op::NoOp(&self.x));
             }
-            None => self.x_next.gemv(1.0, &self.model.transition, &self.x, 0.0),
+            None => gemv_small(&mut self.x_next, 1.0, &self.model.transition, &self.x, 0.0),
         }
         self.x_next.axpy(u, &self.model.input, 1.0);
         std::mem::swap(&mut self.x, &mut self.x_next);
@@ -1608,6 +1647,41 @@ impl KalmanEstimator {
 mod tests {
     use super::*;
     use crate::disturbance_observer::ObserverConfig;
+
+    /// The filter's mat-vec against nalgebra's, bit for bit: shapes from empty to wide,
+    /// β zero (a NaN in y ignored), one and neither, and a non-finite entry.
+    #[test]
+    fn gemv_small_is_nalgebra_gemv_bit_for_bit() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for (rows, cols) in [(0, 3), (3, 0), (1, 1), (1, 10), (10, 1), (10, 10), (12, 7)] {
+            for (alpha, beta) in [(1.0, 0.0), (-1.0, 0.0), (1.0, 1.0), (0.7, -1.3)] {
+                let a = DMatrix::from_fn(rows, cols, |_, _| next() * 1e3);
+                let mut a_inf = a.clone();
+                if rows > 0 && cols > 0 {
+                    a_inf[(rows - 1, cols - 1)] = f64::INFINITY;
+                }
+                for a in [&a, &a_inf] {
+                    let x = DVector::from_fn(cols, |_, _| next());
+                    let mut y0 = DVector::from_fn(rows, |_, _| next());
+                    if beta == 0.0 && rows > 0 {
+                        y0[0] = f64::NAN;
+                    }
+                    let mut want = y0.clone();
+                    want.gemv(alpha, a, &x, beta);
+                    let mut got = y0.clone();
+                    gemv_small(&mut got, alpha, a, &x, beta);
+                    let bits = |v: &DVector<f64>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&got), bits(&want), "{rows}x{cols} α {alpha} β {beta}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn dominant_frequency_of_a_sine_in_noise_and_a_trend() {
