@@ -20,7 +20,7 @@ use flexsense_estimators::filters::{
     Differentiator, LowPass, LowPassCascade, LowPassDerivative, SavitzkyGolay,
 };
 use flexsense_estimators::flexible_motion_observer::{
-    ChainInput, ChainParameters, observe_offline, torque_noise_gains,
+    ChainInput, ChainParameters, external_noise_gain_exceeds, observe_offline, torque_noise_gains,
 };
 use flexsense_estimators::fullband_identification::{
     Excitation, ExcitationDesign, FullbandIdentification, FullbandReport, Parameterization,
@@ -1556,26 +1556,33 @@ pub(crate) fn paper_noise_gain(
 /// noise gain is at most [`PAPER_NOISE_GAIN_WARNING`] (bisection on `log g_d`, 40 steps);
 /// `None` when even the lowest is above it.
 fn quiet_bandwidth(params: &ChainParameters, bandwidth: f64, dt: f64) -> Option<f64> {
-    let gain = |g: f64| {
-        torque_noise_gains(params, Differentiator::Filtered { bandwidth: g }, dt)
-            .ok()
-            .and_then(|v| v.last().map(|x| x.gain))
-            .unwrap_or(f64::INFINITY)
+    let loud = |g: f64| {
+        external_noise_gain_exceeds(
+            params,
+            Differentiator::Filtered { bandwidth: g },
+            dt,
+            PAPER_NOISE_GAIN_WARNING,
+        )
     };
     let (mut lo, mut hi) = ((bandwidth * 1e-3).ln(), bandwidth.ln());
-    if gain(lo.exp()) > PAPER_NOISE_GAIN_WARNING {
+    if loud(lo.exp()) {
         return None;
     }
+    // Three decimals, rounded down (the message prints it so): the bisection stops when
+    // both ends round down to the same, which no further halving can change.
+    let printed = |x: f64| (x.exp() * 1e3).floor();
     for _ in 0..40 {
+        if printed(lo) == printed(hi) {
+            break;
+        }
         let mid = 0.5 * (lo + hi);
-        if gain(mid.exp()) > PAPER_NOISE_GAIN_WARNING {
+        if loud(mid.exp()) {
             hi = mid;
         } else {
             lo = mid;
         }
     }
-    // Three decimals, rounded down (the message prints it so).
-    Some((lo.exp() * 1e3).floor() / 1e3).filter(|g| *g > 0.0)
+    Some(printed(lo) / 1e3).filter(|g| *g > 0.0)
 }
 
 /// A momentum observer of `order` on the main run's observer settings, with the

@@ -44,7 +44,9 @@ pub struct Outcome {
     /// Samples of the main run's estimates (one short of the simulated samples).
     pub samples: usize,
     /// False when the main run was estimated and judged sample by sample
-    /// ([`execute_bounded`]): `data` then holds no series and `run_record` no samples.
+    /// ([`execute_bounded`]): `data` then holds no series, `run_record` no samples, and
+    /// `data.reports` no text reports (only a recording shows them, and a recording keeps
+    /// the run).
     pub kept: bool,
 }
 
@@ -664,8 +666,10 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         fullband,
         chain,
     };
-    let (parameters, reports) = parameters_with_truth(plan, &identified, &bank.tuned);
-    let (expectations, reports) = judged(plan, &parameters, &signals, &warnings, reports);
+    // No sink of a bounded run reads the text reports (the run summary, the scorecard):
+    // not rendered, they cost a sweep's short runs a fifth of their setup.
+    let (parameters, _) = parameters_with_truth(plan, &identified, &bank.tuned);
+    let expectations = metrics::check(&plan.expect, &parameters, &signals);
     let mut oracle_methods: Vec<(String, Vec<String>)> = Vec::new();
     for (_, m) in &estimates {
         let fields = model.oracles_for(m);
@@ -680,7 +684,7 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
             inertias: run_cfg.chain.inertias.clone(),
             motor_inertia: run_cfg.actuator.inertia,
             channels: Vec::new(),
-            reports,
+            reports: Vec::new(),
             filtered_for,
             oracle_methods,
             bodies: Vec::new(),

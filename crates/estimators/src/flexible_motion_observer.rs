@@ -349,7 +349,6 @@ pub fn torque_noise_gains(
 ) -> Result<Vec<NoiseGain>, EstimatorError> {
     let response = ChainResponse::new(params, differentiator, dt)?;
     let nyquist = std::f64::consts::PI / dt;
-    const POINTS: usize = 600;
     let mut peaks = vec![
         NoiseGain {
             gain: 0.0,
@@ -358,13 +357,10 @@ pub fn torque_noise_gains(
         params.len()
     ];
     let mut torques = vec![Complex::new(0.0, 0.0); params.len()];
-    for k in 0..POINTS {
-        let omega = nyquist * 10f64.powf(-6.0 * k as f64 / (POINTS - 1) as f64);
+    for omega in noise_gain_grid(dt) {
         response.torques(omega, &mut torques);
         for (peak, t) in peaks.iter_mut().zip(&torques) {
-            // An overflowed response (a very long chain) is an infinite gain, never a NaN.
-            let g = t.norm();
-            let g = if g.is_nan() { f64::INFINITY } else { g };
+            let g = noise_gain(t);
             if g > peak.gain {
                 *peak = NoiseGain {
                     gain: g,
@@ -374,6 +370,40 @@ pub fn torque_noise_gains(
         }
     }
     Ok(peaks)
+}
+
+/// True when the external torque's gain of [`torque_noise_gains`] exceeds `mark`: the
+/// same frequencies, from the Nyquist frequency down, stopping at the first above the
+/// mark (a bisection on the differentiator's bandwidth needs no more); true when the
+/// gains cannot be computed.
+pub fn external_noise_gain_exceeds(
+    params: &ChainParameters,
+    differentiator: Differentiator,
+    dt: f64,
+    mark: f64,
+) -> bool {
+    let Ok(response) = ChainResponse::new(params, differentiator, dt) else {
+        return true;
+    };
+    let mut torques = vec![Complex::new(0.0, 0.0); params.len()];
+    noise_gain_grid(dt).any(|omega| {
+        response.torques(omega, &mut torques);
+        torques.last().is_some_and(|t| noise_gain(t) > mark)
+    })
+}
+
+/// The frequencies [`torque_noise_gains`] searches, rad/s: 600 log-spaced over six
+/// decades below the Nyquist frequency, from the top.
+fn noise_gain_grid(dt: f64) -> impl Iterator<Item = f64> {
+    const POINTS: usize = 600;
+    let nyquist = std::f64::consts::PI / dt;
+    (0..POINTS).map(move |k| nyquist * 10f64.powf(-6.0 * k as f64 / (POINTS - 1) as f64))
+}
+
+/// `|t|`, an overflowed response (a very long chain) an infinite gain, never a NaN.
+fn noise_gain(t: &Complex<f64>) -> f64 {
+    let g = t.norm();
+    if g.is_nan() { f64::INFINITY } else { g }
 }
 
 /// The transfer from the reflected-torque input to each torque the chain passes on
@@ -683,6 +713,34 @@ mod tests {
                         "{differentiator:?}, ω = {omega}, stage {}: off by {want:e} (|H| = {:e})",
                         i + 1,
                         h.norm()
+                    );
+                }
+            }
+        }
+    }
+
+    /// The early-stopping test is the full search's answer: marks just below and just
+    /// above the external torque's peak, on chains of 1 to 13 masses and both
+    /// differentiators.
+    #[test]
+    fn the_gain_test_stops_early_with_the_full_searchs_answer() {
+        let dt = 1e-3;
+        for n in [1, 3, 13] {
+            let params = ChainParameters::uniform(vec![5.2e-4; n], 1.454, 1.012e-3);
+            for differentiator in [
+                Differentiator::Filtered { bandwidth: 150.0 },
+                Differentiator::Filtered { bandwidth: 3.0 },
+                Differentiator::SavitzkyGolay {
+                    half_window: 10,
+                    order: 3,
+                },
+            ] {
+                let peak = torque_noise_gains(&params, differentiator, dt).unwrap()[n - 1].gain;
+                for mark in [0.5 * peak, peak * (1.0 - 1e-12), peak, 2.0 * peak] {
+                    assert_eq!(
+                        external_noise_gain_exceeds(&params, differentiator, dt, mark),
+                        peak > mark,
+                        "{n} masses, {differentiator:?}, peak {peak}, mark {mark}"
                     );
                 }
             }

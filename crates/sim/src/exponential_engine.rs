@@ -230,6 +230,17 @@ pub(crate) fn taylor_applies(plant: &Plant) -> bool {
         && !plant.harmonics.is_direct()
 }
 
+/// A level of the substep ladder: its substeps, whether it takes the Taylor path (its
+/// substep is short enough, module docs), and its matrices once a sample has taken it
+/// (most runs take one or two of the ladder's levels, and each costs a few matrix
+/// exponentials).
+#[derive(Debug, Clone)]
+struct Rung {
+    substeps: u32,
+    taylor: bool,
+    level: Option<Level>,
+}
+
 /// ETDRK4 with the exact linear part; see the module docs.
 ///
 /// `D` is the integrated state's length when fixed at compile time (`exponential` builds
@@ -240,8 +251,11 @@ pub struct ExponentialEngine<const D: usize = 0> {
     plant: Plant,
     d: usize,
     /// Substep lengths, fewest substeps first: one level for fixed substeps; the automatic
-    /// count and its doublings up to [`MAX_AUTO_SUBSTEPS`] otherwise.
-    levels: Vec<Level>,
+    /// count and its doublings up to [`MAX_AUTO_SUBSTEPS`] otherwise. A level's matrices
+    /// are built on the first sample that takes it ([`Rung`]).
+    levels: Vec<Rung>,
+    /// The linear part `A`, `B` and the channels' columns `G`, for the levels not built yet.
+    linear: (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>),
     /// Substeps the ripple's phase rule needs per rad/s of motor speed,
     /// `phase_rate · dt / EXPONENTIAL_PHASE_STEP` (`phase_rate`: rad of ripple/cogging phase
     /// per rad of motor angle, `p·max ripple order` or `max cogging order`), and the Coulomb
@@ -528,19 +542,28 @@ impl<const D: usize> ExponentialEngine<D> {
         } else {
             0.0
         };
-        let levels: Vec<Level> = counts
+        let mut levels: Vec<Rung> = counts
             .into_iter()
-            .map(|s| {
-                let h = dt / f64::from(s);
-                let taylor = taylor.is_some() && rate * h <= AUTO_LAMBDA_H;
-                Level::new((&a, &b, &g), &rows, dt, s, taylor)
+            .map(|substeps| Rung {
+                substeps,
+                taylor: taylor.is_some() && rate * dt / f64::from(substeps) <= AUTO_LAMBDA_H,
+                level: None,
             })
             .collect();
+        // The first level serves most samples: built now.
+        levels[0].level = Some(Level::new(
+            (&a, &b, &g),
+            &rows,
+            dt,
+            levels[0].substeps,
+            levels[0].taylor,
+        ));
         // No level short enough: ETDRK4 throughout, without the Taylor path's start work.
-        let taylor = taylor.filter(|_| levels.iter().any(|l| !l.taylor.is_empty()));
+        let taylor = taylor.filter(|_| levels.iter().any(|l| l.taylor));
         let r = rows.len();
         Self {
             levels,
+            linear: (a, b, g),
             phase_substeps: phase_rate * dt / EXPONENTIAL_PHASE_STEP,
             coulomb_substeps: coulomb_rate / EXPONENTIAL_COULOMB_STEP,
             acc_row,
@@ -660,6 +683,21 @@ impl<const D: usize> ExponentialEngine<D> {
         needed
     }
 
+    /// Build level `i`'s matrices if no sample has taken it yet.
+    fn build(&mut self, i: usize) {
+        let rung = &mut self.levels[i];
+        if rung.level.is_none() {
+            let (a, b, g) = &self.linear;
+            rung.level = Some(Level::new(
+                (a, b, g),
+                &self.rows,
+                self.dt,
+                rung.substeps,
+                rung.taylor,
+            ));
+        }
+    }
+
     /// The sample's level (index into `levels`) for `needed` substeps: the fewest that
     /// suffice, or the finest.
     #[inline(always)]
@@ -690,7 +728,7 @@ impl<const D: usize> ExponentialEngine<D> {
         let d = if D == 0 { self.d } else { D };
         let p = &self.plant;
         let t = self.taylor.as_ref().expect("the Taylor path's constants");
-        let level = &self.levels[level];
+        let level = self.levels[level].level.as_ref().expect("a built level");
         let nd = p.dofs();
         let ku = p.torque_constant * u;
         // With the shift the motor's relative angle is 0: its column adds nothing (exactly).
@@ -869,7 +907,8 @@ impl<const D: usize> Engine for ExponentialEngine<D> {
             // The Taylor polynomial extrapolates: it takes the sample only where the rules
             // hold at this level's substep (under fixed substeps too, which do not adapt).
             let l = &self.levels[level];
-            if !l.taylor.is_empty() && (f64::from(l.substeps) >= needed || self.unguarded) {
+            if l.taylor && (f64::from(l.substeps) >= needed || self.unguarded) {
+                self.build(level);
                 self.advance_taylor(x, u, start, level, y);
                 return;
             }
@@ -895,8 +934,9 @@ impl<const D: usize> Engine for ExponentialEngine<D> {
             }
             None => 0,
         };
+        self.build(level);
         let (p, ch) = (&self.plant, &self.channels);
-        let level = &self.levels[level];
+        let level = self.levels[level].level.as_ref().expect("a built level");
         for step in 0..level.substeps {
             // Propagate the angles relative to the motor's (module docs: rounding).
             let shift = if self.shift_invariant { x[0] } else { 0.0 };
@@ -1045,9 +1085,12 @@ mod tests {
         c.actuator.friction.coulomb_velocity_scale = 0.1;
         let rate = fastest_rate(&Plant::new(&c));
         for dt in [1e-4, 1e-3] {
-            let e = ExponentialEngine::<0>::new(Plant::new(&c), dt, 1, true, vec![]);
+            let mut e = ExponentialEngine::<0>::new(Plant::new(&c), dt, 1, true, vec![]);
             assert!(e.taylor.is_some());
-            for l in &e.levels {
+            for i in 0..e.levels.len() {
+                e.build(i);
+            }
+            for l in e.levels.iter().map(|r| r.level.as_ref().expect("built")) {
                 let short = rate * dt / f64::from(l.substeps) <= AUTO_LAMBDA_H;
                 assert_eq!(
                     !l.taylor.is_empty(),
@@ -1057,7 +1100,7 @@ mod tests {
                 );
             }
             // 10 kHz: every level; 1 kHz (rate·dt ≈ 0.3): from 8 substeps on.
-            let first = e.levels.iter().position(|l| !l.taylor.is_empty());
+            let first = e.levels.iter().position(|l| l.taylor);
             assert_eq!(first, Some(if dt < 1e-3 { 0 } else { 3 }), "dt {dt}");
         }
         let mut looped = c.clone();
@@ -1065,8 +1108,16 @@ mod tests {
         let mut stopped = c.clone();
         stopped.external = vec![ExternalTorque::ContactStop(ContactStop::default())];
         for other in [looped, stopped] {
-            let e = ExponentialEngine::<0>::new(Plant::new(&other), 1e-4, 1, true, vec![]);
-            assert!(e.taylor.is_none() && e.levels.iter().all(|l| l.taylor.is_empty()));
+            let mut e = ExponentialEngine::<0>::new(Plant::new(&other), 1e-4, 1, true, vec![]);
+            for i in 0..e.levels.len() {
+                e.build(i);
+            }
+            assert!(e.taylor.is_none());
+            assert!(
+                e.levels
+                    .iter()
+                    .all(|l| !l.taylor && l.level.as_ref().is_some_and(|l| l.taylor.is_empty()))
+            );
         }
     }
 
@@ -1110,7 +1161,8 @@ mod tests {
             .iter()
             .map(|&s| {
                 let mut e = ExponentialEngine::<0>::new(p.clone(), dt, s, false, vec![]);
-                assert_eq!(e.levels[0].taylor.len(), e.d * TAYLOR_TERMS);
+                let first = e.levels[0].level.as_ref().expect("the first level, built");
+                assert_eq!(first.taylor.len(), e.d * TAYLOR_TERMS);
                 e.unguarded = true;
                 worst(&run(&mut e), &reference)
             })
