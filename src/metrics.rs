@@ -693,8 +693,14 @@ struct Member<'a> {
 }
 
 /// The next samples of one truth and of every estimate of it, in time order (each
-/// slice as long as `truths`): the truth's sums are kept once.
-fn extend_shared(truth: &mut TruthSums, truths: &[f64], members: &mut [Member<'_>]) {
+/// slice as long as `truths`): the truth's sums are kept once. `offsets` is scratch
+/// (not empty; runs are no longer than it, which changes no bit).
+fn extend_shared(
+    truth: &mut TruthSums,
+    truths: &[f64],
+    members: &mut [Member<'_>],
+    offsets: &mut [[f64; 3]],
+) {
     for m in members.iter_mut() {
         assert_eq!(
             m.estimates.len(),
@@ -706,10 +712,9 @@ fn extend_shared(truth: &mut TruthSums, truths: &[f64], members: &mut [Member<'_
             m.sums.push_stds(m.estimates, truths, stds);
         }
     }
-    let mut offsets = [[0.0; 3]; MOMENTS_BLOCK];
     let mut from = 0;
     while from < truths.len() {
-        let run = truth.quiet_run(truths.len() - from);
+        let run = truth.quiet_run(truths.len() - from).min(offsets.len());
         let to = from + run;
         let lags = truth.lags();
         truth.push_quiet(&truths[from..to], &mut offsets[..run]);
@@ -779,6 +784,7 @@ impl ErrorAccumulator {
     /// # Panics
     /// When the slices differ in length.
     pub fn extend(&mut self, estimates: &[f64], truths: &[f64], stds: Option<&[f64]>) {
+        let mut offsets = vec![[0.0; 3]; truths.len().clamp(1, MOMENTS_BLOCK)];
         extend_shared(
             &mut self.truth,
             truths,
@@ -787,6 +793,7 @@ impl ErrorAccumulator {
                 estimates,
                 stds,
             }],
+            &mut offsets,
         );
     }
 
@@ -971,13 +978,95 @@ struct StreamedSignal {
     estimate: usize,
     truth: usize,
     std: Option<usize>,
-    /// Where the sums of its truth and of its lagged truth are
-    /// ([`SignalStream::truth_sums`], [`SignalStream::lagged_sums`]).
+    /// Where the sums of its truth, and of its lagged truth, are: the truth's, and the
+    /// slot of its own errors ([`SignalStream::truth_sums`], [`SignalStream::lagged_sums`]).
     group: usize,
-    lagged_group: Option<usize>,
-    errors: ErrorSums,
-    errors_filtered: ErrorSums,
+    slot: usize,
+    lagged: Option<(usize, usize)>,
     impulses: Option<ImpulseAccumulator>,
+}
+
+/// Truths shared by estimates: each truth's column and sums, and the sums of its
+/// estimates' errors side by side (`ranges[g]`, the slots of truth `g`'s; `signal`,
+/// the signal of each slot), so that a block judges each truth once, then its
+/// estimates, without a search.
+#[derive(Debug, Clone, Default)]
+struct SharedTruths {
+    truths: Vec<(usize, TruthSums)>,
+    ranges: Vec<std::ops::Range<usize>>,
+    errors: Vec<ErrorSums>,
+    signal: Vec<usize>,
+    /// Scratch for [`extend_shared`].
+    offsets: Vec<[f64; 3]>,
+}
+
+impl SharedTruths {
+    /// A truth's index among these for the truth in `column` (added if new).
+    fn group(&mut self, column: usize, with_lag: bool) -> usize {
+        self.truths
+            .iter()
+            .position(|g| g.0 == column)
+            .unwrap_or_else(|| {
+                self.truths.push((column, TruthSums::new(with_lag)));
+                self.truths.len() - 1
+            })
+    }
+
+    /// Slots for `members` (signal, group), in their groups' order (each group's in the
+    /// members' order); the slot of each member.
+    fn place(&mut self, members: &[(usize, usize)]) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..members.len()).collect();
+        order.sort_by_key(|&m| members[m].1);
+        self.ranges = vec![0..0; self.truths.len()];
+        let mut slots = vec![0; members.len()];
+        for (slot, &m) in order.iter().enumerate() {
+            let range = &mut self.ranges[members[m].1];
+            if range.start == range.end {
+                *range = slot..slot;
+            }
+            range.end = slot + 1;
+            slots[m] = slot;
+        }
+        self.errors = vec![ErrorSums::new(); members.len()];
+        self.signal = order.iter().map(|&m| members[m].0).collect();
+        self.offsets = vec![[0.0; 3]; MOMENTS_BLOCK];
+        slots
+    }
+
+    /// `len` rows of a block (columns `b` apart): every truth, then its estimates (with
+    /// their σ when `stds`).
+    fn judge(
+        &mut self,
+        signals: &[StreamedSignal],
+        truths: &[f64],
+        estimates: &[f64],
+        (b, len): (usize, usize),
+        stds: bool,
+    ) {
+        let column = |j: usize| j * b..j * b + len;
+        let Self {
+            truths: sums,
+            ranges,
+            errors,
+            signal,
+            offsets,
+        } = self;
+        for ((truth, sums), range) in sums.iter_mut().zip(ranges.iter()) {
+            let mut members: Vec<Member<'_>> = errors[range.clone()]
+                .iter_mut()
+                .zip(&signal[range.clone()])
+                .map(|(e, &i)| {
+                    let s = &signals[i];
+                    Member {
+                        sums: e,
+                        estimates: &estimates[column(s.estimate)],
+                        stds: s.std.filter(|_| stds).map(|j| &estimates[column(j)]),
+                    }
+                })
+                .collect();
+            extend_shared(sums, &truths[column(*truth)], &mut members, offsets);
+        }
+    }
 }
 
 /// [`signal_results`] without the samples: rows of estimates, truths and lagged truths
@@ -989,10 +1078,10 @@ struct StreamedSignal {
 #[derive(Debug, Clone)]
 pub struct SignalStream {
     signals: Vec<StreamedSignal>,
-    /// Each judged truth's column and sums, kept once for all its estimates; and each
+    /// Each judged truth's sums, kept once for all its estimates, and theirs; and each
     /// lagged truth's.
-    truth_sums: Vec<(usize, TruthSums)>,
-    lagged_sums: Vec<(usize, TruthSums)>,
+    truth_sums: SharedTruths,
+    lagged_sums: SharedTruths,
     settle: f64,
     sample_period: f64,
     samples: usize,
@@ -1032,17 +1121,11 @@ impl SignalStream {
     ) -> Self {
         let position = |names: &[String], q: &str| names.iter().position(|n| n == q);
         let mut signals = Vec::new();
-        let mut truth_sums: Vec<(usize, TruthSums)> = Vec::new();
-        let mut lagged_sums: Vec<(usize, TruthSums)> = Vec::new();
-        let group = |groups: &mut Vec<(usize, TruthSums)>, column: usize, with_lag: bool| {
-            groups
-                .iter()
-                .position(|g| g.0 == column)
-                .unwrap_or_else(|| {
-                    groups.push((column, TruthSums::new(with_lag)));
-                    groups.len() - 1
-                })
-        };
+        let mut truth_sums = SharedTruths::default();
+        let mut lagged_sums = SharedTruths::default();
+        // (signal, group) of every signal, and of those judged against a lagged truth.
+        let mut members = Vec::new();
+        let mut lagged_members = Vec::new();
         for (j, (quantity, method)) in estimates.iter().enumerate() {
             if !is_judged(quantity) {
                 continue;
@@ -1053,6 +1136,13 @@ impl SignalStream {
             let std_name = format!("{quantity}.std");
             let filtered =
                 position(filtered, quantity).filter(|_| filtered_for.iter().any(|m| m == method));
+            let group = truth_sums.group(truth, true);
+            members.push((signals.len(), group));
+            let lagged = filtered.map(|f| {
+                let g = lagged_sums.group(f, false);
+                lagged_members.push((signals.len(), g));
+                g
+            });
             signals.push(StreamedSignal {
                 quantity: quantity.clone(),
                 method: method.clone(),
@@ -1061,13 +1151,23 @@ impl SignalStream {
                 std: estimates
                     .iter()
                     .position(|(q, m)| *q == std_name && m == method),
-                group: group(&mut truth_sums, truth, true),
-                lagged_group: filtered.map(|f| group(&mut lagged_sums, f, false)),
-                errors: ErrorSums::new(),
-                errors_filtered: ErrorSums::new(),
+                group,
+                slot: 0,
+                lagged: lagged.map(|g| (g, 0)),
                 impulses: (quantity == "external_torque")
                     .then(|| ImpulseAccumulator::new(sample_period, IMPULSE_BUDGET)),
             });
+        }
+        for (&(i, _), slot) in members.iter().zip(truth_sums.place(&members)) {
+            signals[i].slot = slot;
+        }
+        for (&(i, _), slot) in lagged_members
+            .iter()
+            .zip(lagged_sums.place(&lagged_members))
+        {
+            if let Some(l) = signals[i].lagged.as_mut() {
+                l.1 = slot;
+            }
         }
         let columns = 1 + estimates.len() + truths.len() + filtered.len();
         let block = (STREAM_BUFFER / columns).clamp(16, STREAM_BLOCK);
@@ -1181,30 +1281,8 @@ impl SignalStream {
             filtered,
             ..
         } = self;
-        for (g, (truth, sums)) in truth_sums.iter_mut().enumerate() {
-            let mut members: Vec<Member<'_>> = signals
-                .iter_mut()
-                .filter(|s| s.group == g)
-                .map(|s| Member {
-                    sums: &mut s.errors,
-                    estimates: column(estimates, s.estimate, b, len),
-                    stds: s.std.map(|j| column(estimates, j, b, len)),
-                })
-                .collect();
-            extend_shared(sums, column(truths, *truth, b, len), &mut members);
-        }
-        for (g, (lagged, sums)) in lagged_sums.iter_mut().enumerate() {
-            let mut members: Vec<Member<'_>> = signals
-                .iter_mut()
-                .filter(|s| s.lagged_group == Some(g))
-                .map(|s| Member {
-                    sums: &mut s.errors_filtered,
-                    estimates: column(estimates, s.estimate, b, len),
-                    stds: None,
-                })
-                .collect();
-            extend_shared(sums, column(filtered, *lagged, b, len), &mut members);
-        }
+        truth_sums.judge(signals, truths, estimates, (b, len), true);
+        lagged_sums.judge(signals, filtered, estimates, (b, len), false);
         for s in signals.iter_mut() {
             if let Some(imp) = s.impulses.as_mut() {
                 let e = column(estimates, s.estimate, b, len);
@@ -1230,55 +1308,57 @@ impl SignalStream {
             0.0
         };
         let mut warnings = Vec::new();
-        let results = self
-            .signals
-            .iter()
-            .map(|s| {
-                let detrend = is_kinematic(&s.quantity);
-                let accumulator =
-                    |sums: &(usize, TruthSums), errors: &ErrorSums| ErrorAccumulator {
-                        truth: sums.1.clone(),
-                        error: errors.clone(),
+        let results =
+            self.signals
+                .iter()
+                .map(|s| {
+                    let detrend = is_kinematic(&s.quantity);
+                    let accumulator =
+                        |shared: &SharedTruths, group: usize, slot: usize| ErrorAccumulator {
+                            truth: shared.truths[group].1.clone(),
+                            error: shared.errors[slot].clone(),
+                        };
+                    let errors = accumulator(&self.truth_sums, s.group, s.slot);
+                    let e = errors.errors(detrend);
+                    let skill = match (e.nrmse, e.baseline_nrmse) {
+                        (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
+                        _ => None,
                     };
-                let errors = accumulator(&self.truth_sums[s.group], &s.errors);
-                let e = errors.errors(detrend);
-                let skill = match (e.nrmse, e.baseline_nrmse) {
-                    (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
-                    _ => None,
-                };
-                let impulse_errors = match s.impulses.as_ref().map(ImpulseAccumulator::finish) {
-                    Some(Ok(v)) => v,
-                    Some(Err(why)) => {
-                        warnings.push(format!("{} ({}): {why}", s.quantity, s.method));
-                        Vec::new()
+                    let impulse_errors = match s.impulses.as_ref().map(ImpulseAccumulator::finish) {
+                        Some(Ok(v)) => v,
+                        Some(Err(why)) => {
+                            warnings.push(format!("{} ({}): {why}", s.quantity, s.method));
+                            Vec::new()
+                        }
+                        None => Vec::new(),
+                    };
+                    let (coverage_2sigma, mean_std) = errors.coverage().unzip();
+                    SignalResult {
+                        name: s.quantity.clone(),
+                        method: s.method.clone(),
+                        rmse: e.rmse,
+                        nrmse: e.nrmse,
+                        max_error: e.max_error,
+                        // Not applicable where the plain NRMSE is not (a zero truth: its
+                        // lagged copy's RMS is no scale either).
+                        nrmse_filtered: s.lagged.filter(|_| e.nrmse.is_some()).and_then(
+                            |(g, slot)| {
+                                accumulator(&self.lagged_sums, g, slot)
+                                    .errors(detrend)
+                                    .nrmse
+                            },
+                        ),
+                        baseline: "zero",
+                        baseline_nrmse: e.baseline_nrmse,
+                        skill,
+                        coverage_2sigma,
+                        mean_std,
+                        impulse_errors,
+                        lag_s: errors.lag().map(|l| l * dt),
+                        oracle: oracle_of(&s.method),
                     }
-                    None => Vec::new(),
-                };
-                let (coverage_2sigma, mean_std) = errors.coverage().unzip();
-                SignalResult {
-                    name: s.quantity.clone(),
-                    method: s.method.clone(),
-                    rmse: e.rmse,
-                    nrmse: e.nrmse,
-                    max_error: e.max_error,
-                    // Not applicable where the plain NRMSE is not (a zero truth: its
-                    // lagged copy's RMS is no scale either).
-                    nrmse_filtered: s.lagged_group.filter(|_| e.nrmse.is_some()).and_then(|g| {
-                        accumulator(&self.lagged_sums[g], &s.errors_filtered)
-                            .errors(detrend)
-                            .nrmse
-                    }),
-                    baseline: "zero",
-                    baseline_nrmse: e.baseline_nrmse,
-                    skill,
-                    coverage_2sigma,
-                    mean_std,
-                    impulse_errors,
-                    lag_s: errors.lag().map(|l| l * dt),
-                    oracle: oracle_of(&s.method),
-                }
-            })
-            .collect();
+                })
+                .collect();
         (results, warnings)
     }
 }
