@@ -1553,8 +1553,9 @@ pub(crate) fn paper_noise_gain(
 }
 
 /// The largest filtered-differentiator bandwidth in `[g_d/1000, g_d]` whose external-torque
-/// noise gain is at most [`PAPER_NOISE_GAIN_WARNING`] (bisection on `log g_d`, 40 steps);
-/// `None` when even the lowest is above it.
+/// noise gain is at most [`PAPER_NOISE_GAIN_WARNING`] (bisection on `log g_d`, at most 40
+/// steps, stopping once both ends print the same three decimals); `None` when even the
+/// lowest is above it.
 fn quiet_bandwidth(params: &ChainParameters, bandwidth: f64, dt: f64) -> Option<f64> {
     let loud = |g: f64| {
         external_noise_gain_exceeds(

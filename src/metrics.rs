@@ -103,6 +103,40 @@ impl ParameterResult {
 }
 
 impl SignalResult {
+    /// The result of one estimate of `name` by `method` from its sums (the batch and the
+    /// streamed paths both build it here): the RMSE, NRMSE, maximum, baseline, skill and
+    /// lag (`dt` the sample period, s). The filtered NRMSE, the coverage and the impulse
+    /// errors are left empty for the caller, who knows whether it has them.
+    fn from_sums(
+        name: &str,
+        method: &str,
+        sums: &ErrorAccumulator,
+        dt: f64,
+        oracle: Vec<String>,
+    ) -> Self {
+        let e = sums.errors(is_kinematic(name));
+        let skill = match (e.nrmse, e.baseline_nrmse) {
+            (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
+            _ => None,
+        };
+        Self {
+            name: name.to_string(),
+            method: method.to_string(),
+            rmse: e.rmse,
+            nrmse: e.nrmse,
+            max_error: e.max_error,
+            nrmse_filtered: None,
+            baseline: "zero",
+            baseline_nrmse: e.baseline_nrmse,
+            skill,
+            coverage_2sigma: None,
+            mean_std: None,
+            impulse_errors: Vec::new(),
+            lag_s: sums.lag().map(|l| l * dt),
+            oracle,
+        }
+    }
+
     /// The worst impact's impulse error (`None` without impacts; NaN if any is NaN,
     /// so a bound on it fails).
     pub fn worst_impulse_error(&self) -> Option<f64> {
@@ -701,6 +735,11 @@ fn extend_shared(
     members: &mut [Member<'_>],
     offsets: &mut [[f64; 3]],
 ) {
+    // A run is at most `offsets.len()` samples long: none would never advance.
+    assert!(
+        !offsets.is_empty(),
+        "extend_shared needs scratch for offsets"
+    );
     for m in members.iter_mut() {
         assert_eq!(
             m.estimates.len(),
@@ -928,44 +967,22 @@ pub fn signal_results(
         let Some(truth) = data.channel(&c.quantity, &Source::Truth) else {
             continue;
         };
-        let detrend = is_kinematic(&c.quantity);
         let acc = accumulated(ErrorAccumulator::new(), &c.values, &truth.values, start);
-        let e = acc.errors(detrend);
+        let mut result = SignalResult::from_sums(&c.quantity, method, &acc, dt, oracle_of(method));
         // Not applicable where the plain NRMSE is not ([`SignalStream::finish`]).
-        let nrmse_filtered = data
+        result.nrmse_filtered = data
             .channel(&c.quantity, &Source::TruthFiltered)
-            .filter(|_| e.nrmse.is_some() && data.filtered_for.iter().any(|m| m == method))
-            .and_then(|f| errors(&c.values, &f.values, start, detrend).nrmse);
-        let skill = match (e.nrmse, e.baseline_nrmse) {
-            (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
-            _ => None,
-        };
-        let impulse_errors = if c.quantity == "external_torque" {
+            .filter(|_| result.nrmse.is_some() && data.filtered_for.iter().any(|m| m == method))
+            .and_then(|f| errors(&c.values, &f.values, start, is_kinematic(&c.quantity)).nrmse);
+        if c.quantity == "external_torque" {
             let windows = impacts(&truth.values, &data.time, start);
-            impulse_errors(&c.values, &truth.values, &windows)
-        } else {
-            Vec::new()
-        };
-        let (coverage_2sigma, mean_std) = data
+            result.impulse_errors = impulse_errors(&c.values, &truth.values, &windows);
+        }
+        (result.coverage_2sigma, result.mean_std) = data
             .channel(&format!("{}.std", c.quantity), &c.source)
             .and_then(|std| coverage(&c.values, &truth.values, &std.values, start))
             .unzip();
-        out.push(SignalResult {
-            name: c.quantity.clone(),
-            method: method.clone(),
-            rmse: e.rmse,
-            nrmse: e.nrmse,
-            max_error: e.max_error,
-            nrmse_filtered,
-            baseline: "zero",
-            baseline_nrmse: e.baseline_nrmse,
-            skill,
-            coverage_2sigma,
-            mean_std,
-            impulse_errors,
-            lag_s: acc.lag().map(|l| l * dt),
-            oracle: oracle_of(method),
-        });
+        out.push(result);
     }
     out
 }
@@ -1308,57 +1325,44 @@ impl SignalStream {
             0.0
         };
         let mut warnings = Vec::new();
-        let results =
-            self.signals
-                .iter()
-                .map(|s| {
-                    let detrend = is_kinematic(&s.quantity);
-                    let accumulator =
-                        |shared: &SharedTruths, group: usize, slot: usize| ErrorAccumulator {
-                            truth: shared.truths[group].1.clone(),
-                            error: shared.errors[slot].clone(),
-                        };
-                    let errors = accumulator(&self.truth_sums, s.group, s.slot);
-                    let e = errors.errors(detrend);
-                    let skill = match (e.nrmse, e.baseline_nrmse) {
-                        (Some(n), Some(b)) if b > 0.0 => Some(1.0 - n / b),
-                        _ => None,
+        let results = self
+            .signals
+            .iter()
+            .map(|s| {
+                let accumulator =
+                    |shared: &SharedTruths, group: usize, slot: usize| ErrorAccumulator {
+                        truth: shared.truths[group].1.clone(),
+                        error: shared.errors[slot].clone(),
                     };
-                    let impulse_errors = match s.impulses.as_ref().map(ImpulseAccumulator::finish) {
-                        Some(Ok(v)) => v,
-                        Some(Err(why)) => {
-                            warnings.push(format!("{} ({}): {why}", s.quantity, s.method));
-                            Vec::new()
-                        }
-                        None => Vec::new(),
-                    };
-                    let (coverage_2sigma, mean_std) = errors.coverage().unzip();
-                    SignalResult {
-                        name: s.quantity.clone(),
-                        method: s.method.clone(),
-                        rmse: e.rmse,
-                        nrmse: e.nrmse,
-                        max_error: e.max_error,
-                        // Not applicable where the plain NRMSE is not (a zero truth: its
-                        // lagged copy's RMS is no scale either).
-                        nrmse_filtered: s.lagged.filter(|_| e.nrmse.is_some()).and_then(
-                            |(g, slot)| {
-                                accumulator(&self.lagged_sums, g, slot)
-                                    .errors(detrend)
-                                    .nrmse
-                            },
-                        ),
-                        baseline: "zero",
-                        baseline_nrmse: e.baseline_nrmse,
-                        skill,
-                        coverage_2sigma,
-                        mean_std,
-                        impulse_errors,
-                        lag_s: errors.lag().map(|l| l * dt),
-                        oracle: oracle_of(&s.method),
+                let errors = accumulator(&self.truth_sums, s.group, s.slot);
+                let mut result = SignalResult::from_sums(
+                    &s.quantity,
+                    &s.method,
+                    &errors,
+                    dt,
+                    oracle_of(&s.method),
+                );
+                match s.impulses.as_ref().map(ImpulseAccumulator::finish) {
+                    Some(Ok(v)) => result.impulse_errors = v,
+                    Some(Err(why)) => {
+                        warnings.push(format!("{} ({}): {why}", s.quantity, s.method))
                     }
-                })
-                .collect();
+                    None => {}
+                }
+                (result.coverage_2sigma, result.mean_std) = errors.coverage().unzip();
+                // Not applicable where the plain NRMSE is not (a zero truth: its lagged
+                // copy's RMS is no scale either).
+                result.nrmse_filtered =
+                    s.lagged
+                        .filter(|_| result.nrmse.is_some())
+                        .and_then(|(g, slot)| {
+                            accumulator(&self.lagged_sums, g, slot)
+                                .errors(is_kinematic(&s.quantity))
+                                .nrmse
+                        });
+                result
+            })
+            .collect();
         (results, warnings)
     }
 }
