@@ -12,6 +12,11 @@
 //! the run's setup included). `run_bounded_setup` times the same runs 0.01 s long
 //! (100 samples): the setup (the plant's and the estimators' matrices, O(n³) once),
 //! so that the cost per sample of a long run is `(run − setup) / 9 900`.
+//! `run_bounded_loop` times the 1 s runs' main loop alone (from the progress report
+//! of its first sample to that of its end, every sample through the simulator, the
+//! estimators and the metrics), so that its time / 9 999 is the cost per sample
+//! without the subtraction: at long chains the setup's noise (seconds, ±10 %) would
+//! swamp the difference. Its "elem/s" is samples per second of that loop.
 
 // `criterion_group!` generates an undocumented public function.
 #![allow(missing_docs)]
@@ -19,7 +24,11 @@
 #[path = "../tests/common/long_chain.rs"]
 mod long_chain;
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use std::time::{Duration, Instant};
+
+use criterion::{
+    BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
+};
 use flexsense::scenario;
 use flexsense::simulated;
 
@@ -88,6 +97,37 @@ fn bench(c: &mut Criterion) {
         }
         g.finish();
     }
+    let mut g = c.benchmark_group("run_bounded_loop");
+    g.sample_size(10);
+    // One run per sample: each also pays its setup, which the loop's time leaves out.
+    g.sampling_mode(SamplingMode::Flat);
+    for (n, methods, label) in cases {
+        let p = plan(n, methods, false);
+        let samples = simulated::recorded_samples(&p) as u64;
+        g.throughput(Throughput::Elements(samples));
+        g.bench_with_input(BenchmarkId::new(label, n), &p, |b, p| {
+            b.iter_custom(|iters| (0..iters).map(|_| main_loop(p)).sum())
+        });
+    }
+    g.finish();
+}
+
+/// The time of `p`'s main loop: from the progress report of its first sample to that of
+/// its end (`execute_bounded` reports `("main run", 0.0)` before the first sample and
+/// `("main run", 1.0)` after the last).
+fn main_loop(p: &scenario::convert::Plan) -> Duration {
+    let mut start = None;
+    let mut took = None;
+    let o = simulated::execute_bounded(p, &mut |what, done| {
+        if what == "main run" && done == 0.0 {
+            start = Some(Instant::now());
+        } else if what == "main run" && done == 1.0 {
+            took = start.map(|s| s.elapsed());
+        }
+    })
+    .expect("run");
+    assert!(!o.kept && !o.signals.is_empty());
+    took.expect("the main run reports its start and its end")
 }
 
 criterion_group!(benches, bench);

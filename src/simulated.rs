@@ -599,9 +599,12 @@ pub fn execute_bounded(plan: &Plan, progress: Progress<'_>) -> Result<Outcome> {
         let mut lagged_row = vec![0.0; lagged.len()];
         let mut extra = vec![0.0; plan.sensor_map.len()];
         let every = (total / 100).max(1);
+        // The next sample that reports progress (a comparison per sample, not a division).
+        let mut report_at = 0;
         for k in 0..total {
-            if k % every == 0 {
+            if k == report_at {
                 progress(what, k as f64 / total as f64);
+                report_at += every;
             }
             let sample = s.step();
             diverged(sample, what)?;
