@@ -1359,6 +1359,20 @@ fn kalman_estimates(
     // The filter's pass: the `kalman` method's output, and the first stage of the
     // frequency detection; not run for the smoother alone without detection (its own
     // forward pass is the filter).
+    // Both methods on the same steady-state filter: one forward pass serves both (the
+    // smoother's forward pass is the filter).
+    if methods.contains(&Method::Kalman)
+        && methods.contains(&Method::KalmanRts)
+        && kalman.detect_frequency_after.is_none()
+        && config.gain == GainMode::SteadyState
+    {
+        let (filtered, smoothed) =
+            KalmanEstimator::new(config, actuator)?.filter_and_smooth_with(run, extra)?;
+        return Ok(vec![
+            (Method::Kalman, filtered, 1),
+            (Method::KalmanRts, smoothed, 0),
+        ]);
+    }
     let filtered = match kalman.detect_frequency_after {
         None if !methods.contains(&Method::Kalman) => None,
         None => Some(KalmanEstimator::new(config.clone(), actuator)?.filter_with(run, extra)?),

@@ -1343,6 +1343,30 @@ impl KalmanEstimator {
         record: &[MeasuredSample],
         extra: &[&[f64]],
     ) -> Result<Vec<KalmanEstimate>, KalmanError> {
+        self.smooth_keeping_filter(record, extra, false)
+            .map(|(smoothed, _)| smoothed)
+    }
+
+    /// The filter's and the smoother's estimates of one record from one forward pass:
+    /// `(filter_with, smooth_with)`, the same values as the two calls (the smoother's
+    /// forward pass is the filter), for the cost of one pass and a copy of its
+    /// estimates. Needs [`GainMode::SteadyState`], as [`KalmanEstimator::smooth`].
+    pub fn filter_and_smooth_with(
+        &mut self,
+        record: &[MeasuredSample],
+        extra: &[&[f64]],
+    ) -> Result<(Vec<KalmanEstimate>, Vec<KalmanEstimate>), KalmanError> {
+        self.smooth_keeping_filter(record, extra, true)
+            .map(|(smoothed, filtered)| (filtered, smoothed))
+    }
+
+    /// The smoothed estimates, and the filtered ones when `keep_filtered` (else empty).
+    fn smooth_keeping_filter(
+        &mut self,
+        record: &[MeasuredSample],
+        extra: &[&[f64]],
+        keep_filtered: bool,
+    ) -> Result<(Vec<KalmanEstimate>, Vec<KalmanEstimate>), KalmanError> {
         self.check_extra(record, extra)?;
         if self.config.gain != GainMode::SteadyState {
             return Err(EstimatorError::Unsupported(
@@ -1388,8 +1412,13 @@ impl KalmanEstimator {
             // After `step`, `x_next` holds x̂_{k|k} (swapped with the prediction).
             filtered.extend_from_slice(self.x_next.as_slice());
         }
+        let kept = if keep_filtered {
+            out.clone()
+        } else {
+            Vec::new()
+        };
         let Some(last) = record.len().checked_sub(1) else {
-            return Ok(out);
+            return Ok((out, kept));
         };
         // Backward: states, and the smoothed covariance's torque and deflection variances.
         let mut xs = DVector::from_column_slice(&filtered[last * big_n..]);
@@ -1430,7 +1459,7 @@ impl KalmanEstimator {
             }
             set(&mut out[k], &xs, &ps);
         }
-        Ok(out)
+        Ok((out, kept))
     }
 }
 
@@ -2141,7 +2170,19 @@ mod tests {
         }
         let cols: Vec<&[f64]> = columns.iter().map(|c| c.as_slice()).collect();
         let out = if smooth {
-            f.smooth_with(&record, &cols).unwrap()
+            let smoothed = f.smooth_with(&record, &cols).unwrap();
+            // One forward pass gives both, bit for bit.
+            let (filtered, both) = f.filter_and_smooth_with(&record, &cols).unwrap();
+            assert_eq!(
+                both, smoothed,
+                "filter_and_smooth_with: the smoother's estimates"
+            );
+            assert_eq!(
+                filtered,
+                f.filter_with(&record, &cols).unwrap(),
+                "filter_and_smooth_with: the filter's estimates"
+            );
+            smoothed
         } else {
             f.filter_with(&record, &cols).unwrap()
         };
