@@ -27,7 +27,7 @@ use flexsense_estimators::fullband_identification::{
     chain_resonances, first_free_mode,
 };
 use flexsense_estimators::kalman::{
-    GainMode, KalmanConfig, KalmanError, KalmanEstimate, KalmanEstimator, TorqueModel,
+    GainMode, KalmanConfig, KalmanError, KalmanEstimate, KalmanEstimator, KalmanTuning, TorqueModel,
 };
 use flexsense_estimators::kalman_tuning::{TuningSearch, tune_by_likelihood};
 use flexsense_estimators::momentum_observer::{MomentumObserver, MomentumOrder};
@@ -1232,9 +1232,31 @@ pub(crate) fn kalman_config(setup: &Setup, params: &ChainParameters) -> KalmanCo
     }
 }
 
-/// What the Kalman methods' σ leaves out under this setup, as warnings.
+/// True when the Kalman filter's torque model is chosen by the innovation likelihood
+/// over the main run (which then has to be kept whole): asked for
+/// (`torque_model = "likelihood"`), and the sensors' noise declared. The likelihood
+/// weighs the innovations against that noise: with none declared they are the model's
+/// own errors, which a fast torque model buys, so the configured tuning is used
+/// ([`kalman_notes`] says so).
+pub(crate) fn tunes_by_likelihood(setup: &Setup) -> bool {
+    let kalman = &setup.estimators.kalman;
+    kalman.tune_after.is_some() && !declares_no_noise(&kalman.tuning)
+}
+
+/// No encoder quantization and no current noise (ideal sensors).
+fn declares_no_noise(tuning: &KalmanTuning) -> bool {
+    tuning.encoder.counts_per_rev.is_none() && tuning.current_noise_std == 0.0
+}
+
+/// What the Kalman methods' σ leaves out under this setup, and a likelihood tuning
+/// that cannot run, as warnings.
 pub(crate) fn kalman_notes(setup: &Setup, config: &KalmanConfig) -> Vec<String> {
     let mut warnings = Vec::new();
+    if setup.estimators.kalman.tune_after.is_some() && declares_no_noise(&config.tuning) {
+        warnings.push(
+            "kalman: torque_model = \"likelihood\" needs the sensors' noise, and the model declares none (no encoder quantization, no current noise: ideal sensors), so the innovations are the model's own errors, which the likelihood would buy with a fast torque model (measured on the ideal preset, band-limited noise: 233 % NRMSE tuned, with a bank of lines at the chain's top mode, 212-230 rad/s; 42 % with the default tuning); the configured tuning is used instead".to_owned(),
+        );
+    }
     // The datasheet torque constant scales every torque estimate by an error no
     // measurement reveals: without its tolerance the torque σ covers the noise only.
     let datasheet_anchor = matches!(
@@ -1281,16 +1303,7 @@ fn kalman_estimates(
     warnings.extend(kalman_notes(setup, &config));
     // A settling time in s as a sample count of the run.
     let samples = |seconds: f64| ((seconds / dt).round() as usize).min(run.len());
-    // The likelihood weighs the innovations against the sensors' noise: with none
-    // declared they are the model's own errors, which a fast torque model buys.
-    let noiseless =
-        config.tuning.encoder.counts_per_rev.is_none() && config.tuning.current_noise_std == 0.0;
-    if kalman.tune_after.is_some() && noiseless {
-        warnings.push(
-            "kalman: torque_model = \"likelihood\" needs the sensors' noise, and the model declares none (no encoder quantization, no current noise: ideal sensors), so the innovations are the model's own errors, which the likelihood would buy with a fast torque model (measured on the ideal preset, band-limited noise: 233 % NRMSE tuned, with a bank of lines at the chain's top mode, 212-230 rad/s; 42 % with the default tuning); the configured tuning is used instead".to_owned(),
-        );
-    }
-    if let (Some(skip), false) = (kalman.tune_after, noiseless) {
+    if let (Some(skip), true) = (kalman.tune_after, tunes_by_likelihood(setup)) {
         let t = tune_by_likelihood(&config, actuator, run, &TuningSearch::new(samples(skip)))?;
         let c = t.chosen;
         let name = c.family.intensity_name();

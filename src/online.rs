@@ -47,8 +47,10 @@ pub fn refusal(setup: &Setup) -> Option<String> {
     {
         why.push("the paper's chain with the zero-phase Savitzky-Golay differentiator works on the whole run");
     }
+    // A likelihood tuning without declared sensor noise does not run (the configured
+    // tuning is used, with a warning): the filter is then causal.
     if settings.has(Method::Kalman)
-        && (settings.kalman.tune_after.is_some()
+        && (crate::estimation::tunes_by_likelihood(setup)
             || settings.kalman.detect_frequency_after.is_some())
     {
         why.push("the Kalman filter's torque model is tuned over the whole run (torque_model = \"likelihood\" or \"harmonic_detect\")");

@@ -196,6 +196,37 @@ fn the_bounded_path_agrees_on_momentum_gears_extra_sensors_and_an_encoder_off_th
     }
 }
 
+/// `torque_model = "likelihood"` with ideal sensors does not tune (no declared noise to
+/// weigh the innovations against: the configured tuning, with a warning), so the filter
+/// is causal and the run streams, with the batch path's results and warning; with the
+/// lab sensors the same scenario tunes on the whole run and is kept.
+#[test]
+fn a_likelihood_tuning_that_cannot_run_does_not_keep_the_run() {
+    let methods = "[\"rigid\", \"kalman\"]";
+    let kalman = Some("kalman = { torque_model = \"likelihood\" }");
+    let ideal = |t: String| {
+        phases_known(&t)
+            .replace("preset = \"lab\"", "preset = \"ideal\"")
+            .replace("current_noise_std_a = 0.004", "")
+    };
+    let p = variant("lab_torque_sine", methods, kalman, &ideal);
+    assert_eq!(flexsense::online::refusal(&p.setup), None);
+    let bounded = simulated::execute_bounded(&p, &mut |_, _| {}).unwrap();
+    let batch = simulated::execute(&p, &mut |_, _| {}).unwrap();
+    assert_same("likelihood, ideal sensors", &bounded, &batch);
+    assert!(
+        bounded
+            .warnings
+            .iter()
+            .any(|w| w.contains("needs the sensors' noise") && w.contains("configured tuning")),
+        "{:?}",
+        bounded.warnings
+    );
+    let lab = variant("lab_torque_sine", methods, kalman, &|t| phases_known(&t));
+    let why = flexsense::online::refusal(&lab.setup).expect("tuned on the whole run");
+    assert!(why.contains("likelihood"), "{why}");
+}
+
 /// Impacts that outgrow the one-pass windows: 30 equal pulses, each with a low shoulder
 /// (6 % of its height, above the 5 % threshold), fill more than the 2^18 samples the
 /// accumulator keeps near the peaks, so it fixes their windows; then a pulse 1.5 times
