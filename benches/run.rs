@@ -99,7 +99,8 @@ fn bench(c: &mut Criterion) {
     }
     let mut g = c.benchmark_group("run_bounded_loop");
     g.sample_size(10);
-    // One run per sample: each also pays its setup, which the loop's time leaves out.
+    // The same number of runs in every sample (as many as the warm-up's wall time per
+    // run allows: one at long chains, whose setup the loop's time leaves out).
     g.sampling_mode(SamplingMode::Flat);
     for (n, methods, label) in cases {
         let p = plan(n, methods, false);

@@ -1252,11 +1252,6 @@ fn declares_no_noise(tuning: &KalmanTuning) -> bool {
 /// that cannot run, as warnings.
 pub(crate) fn kalman_notes(setup: &Setup, config: &KalmanConfig) -> Vec<String> {
     let mut warnings = Vec::new();
-    if setup.estimators.kalman.tune_after.is_some() && declares_no_noise(&config.tuning) {
-        warnings.push(
-            "kalman: torque_model = \"likelihood\" needs the sensors' noise, and the model declares none (no encoder quantization, no current noise: ideal sensors), so the innovations are the model's own errors, which the likelihood would buy with a fast torque model (measured on the ideal preset, band-limited noise: 233 % NRMSE tuned, with a bank of lines at the chain's top mode, 212-230 rad/s; 42 % with the default tuning); the configured tuning is used instead".to_owned(),
-        );
-    }
     // The datasheet torque constant scales every torque estimate by an error no
     // measurement reveals: without its tolerance the torque σ covers the noise only.
     let datasheet_anchor = matches!(
@@ -1275,6 +1270,11 @@ pub(crate) fn kalman_notes(setup: &Setup, config: &KalmanConfig) -> Vec<String> 
     if datasheet_anchor && !exact_constant && config.tuning.torque_scale_uncertainty == 0.0 {
         warnings.push(
             "kalman: the external torque's σ covers the noise and the model only: the datasheet torque constant's tolerance, which scales every torque estimate, is not in it (measured on the coarse preset: the truth inside ±2σ on 6-12 % of the samples); declare it as [estimators.kalman] torque_scale_uncertainty (e.g. 0.05 for ±5 %)".to_owned(),
+        );
+    }
+    if setup.estimators.kalman.tune_after.is_some() && declares_no_noise(&config.tuning) {
+        warnings.push(
+            "kalman: torque_model = \"likelihood\" needs the sensors' noise, and the model declares none (no encoder quantization, no current noise: ideal sensors), so the innovations are the model's own errors, which the likelihood would buy with a fast torque model (measured on the ideal preset, band-limited noise: 233 % NRMSE tuned, with a bank of lines at the chain's top mode, 212-230 rad/s; 42 % with the default tuning); the configured tuning is used instead".to_owned(),
         );
     }
     warnings
@@ -1369,9 +1369,6 @@ fn kalman_estimates(
             config = t.config;
         }
     }
-    // The filter's pass: the `kalman` method's output, and the first stage of the
-    // frequency detection; not run for the smoother alone without detection (its own
-    // forward pass is the filter).
     // Both methods on the same steady-state filter: one forward pass serves both (the
     // smoother's forward pass is the filter).
     if methods.contains(&Method::Kalman)
@@ -1386,6 +1383,9 @@ fn kalman_estimates(
             (Method::KalmanRts, smoothed, 0),
         ]);
     }
+    // The filter's pass: the `kalman` method's output, and the first stage of the
+    // frequency detection; not run for the smoother alone without detection (its own
+    // forward pass is the filter).
     let filtered = match kalman.detect_frequency_after {
         None if !methods.contains(&Method::Kalman) => None,
         None => Some(KalmanEstimator::new(config.clone(), actuator)?.filter_with(run, extra)?),
