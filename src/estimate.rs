@@ -104,7 +104,83 @@ fn read_log(
     let (log, w) = logs::read(path, &spec)?;
     *taken = taken.saturating_add(spec.charged_bytes(&log));
     warnings.extend(w);
+    warnings.extend(current_noise_warning(
+        path,
+        &log.samples,
+        spec.input,
+        rig.setup.model.current_noise_std,
+    ));
     Ok(log)
+}
+
+/// A logged current whose sample-to-sample noise is more than this many times the
+/// current noise the model declares is warned about: a unit slip (mA logged as A shows
+/// 1000×), or a model whose noise figure, and with it the Kalman filter's weighting, is
+/// far from the drive. Measured on the shipped lab logs: 1.1× (4.4 mA seen, 4 mA declared).
+pub const CURRENT_NOISE_RATIO_WARNING: f64 = 100.0;
+
+/// The white-noise σ a signal shows from sample to sample: the median absolute second
+/// difference over `0.6745·√6` (a white noise's second difference has variance `6σ²`,
+/// and the median of its magnitude is `0.6745` of its σ; the median sets steps and
+/// spikes aside, and a signal slow against the sample rate adds little to it). From at
+/// most 65 536 evenly spaced differences, so its memory is bounded on any log. `None`
+/// for fewer than 16 samples or a non-finite difference among those taken.
+pub fn sample_noise(x: &[f64]) -> Option<f64> {
+    const TAKEN: usize = 1 << 16;
+    if x.len() < 16 {
+        return None;
+    }
+    let differences = x.len() - 2;
+    let stride = differences.div_ceil(TAKEN);
+    let mut d2: Vec<f64> = (0..differences)
+        .step_by(stride)
+        .map(|k| (x[k + 2] - 2.0 * x[k + 1] + x[k]).abs())
+        .collect();
+    if d2.iter().any(|d| !d.is_finite()) {
+        return None;
+    }
+    let mid = d2.len() / 2;
+    let (_, median, _) = d2.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*median / (0.6745 * 6f64.sqrt()))
+}
+
+/// The warning of [`CURRENT_NOISE_RATIO_WARNING`] for a log's samples (`None` when the
+/// model declares no current noise, or the noise is within the ratio).
+fn current_noise_warning(
+    path: &Path,
+    samples: &[MeasuredSample],
+    input: logs::Input,
+    declared: f64,
+) -> Option<Warning> {
+    if declared.is_nan() || declared <= 0.0 {
+        return None;
+    }
+    let current: Vec<f64> = samples.iter().map(|s| s.current).collect();
+    let seen = sample_noise(&current)?;
+    let ratio = seen / declared;
+    (ratio > CURRENT_NOISE_RATIO_WARNING).then(|| {
+        let (what, slip) = match input {
+            logs::Input::Current => (
+                format!("σ ≈ {} A", crate::diagnostics::figure(seen)),
+                "the current logged in mA rather than A?",
+            ),
+            logs::Input::Torque { torque_constant } => (
+                format!(
+                    "σ ≈ {} N·m",
+                    crate::diagnostics::figure(seen * torque_constant)
+                ),
+                "the torque logged in mN·m rather than N·m?",
+            ),
+        };
+        Warning {
+            file: path.to_path_buf(),
+            line: None,
+            column: Some(input.column().to_owned()),
+            message: format!(
+                "its sample-to-sample noise ({what}, from its second differences) is {ratio:.0}× the current noise the model declares ([model.sensors] current_noise_std_a = {declared} A): {slip} Or a model whose noise figure is far from the drive's (the Kalman filter weighs the current by it), or a current with content near the sample rate"
+            ),
+        }
+    })
 }
 
 fn phase_record(phase: Phase, log: &logs::Log) -> PhaseRecord {
@@ -779,4 +855,58 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
         write(p)?;
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A Gaussian white noise of unit σ (Box-Muller on a fixed xorshift sequence).
+    fn white(n: usize) -> Vec<f64> {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| {
+                let (u, v) = (uniform(), uniform());
+                (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_sample_noise_is_the_white_noises_sigma_and_ignores_slow_signals_and_steps() {
+        // σ recovered within 3 % (measured: 1.3 %, and 1.1 % on the long log below).
+        let noise: Vec<f64> = white(20_000).iter().map(|x| 0.005 * x).collect();
+        let seen = sample_noise(&noise).unwrap();
+        assert!((seen / 0.005 - 1.0).abs() < 0.03, "{seen}");
+        // A 1 A sine at a hundredth of the sample rate, with steps every 1000 samples,
+        // on the same noise: the signal adds little (measured: 3.4 % above the noise's σ).
+        let signal: Vec<f64> = noise
+            .iter()
+            .enumerate()
+            .map(|(k, e)| {
+                let t = k as f64;
+                (std::f64::consts::TAU * t / 100.0).sin() + f64::from((k / 1000) as u32 % 2) + e
+            })
+            .collect();
+        let seen = sample_noise(&signal).unwrap();
+        assert!(seen < 0.005 * 1.07, "{seen}");
+        // The same noise in mA: 1000×, past the warning's ratio.
+        let milli: Vec<f64> = noise.iter().map(|x| 1e3 * x).collect();
+        assert!(sample_noise(&milli).unwrap() / 0.005 > CURRENT_NOISE_RATIO_WARNING);
+        // Too short, or not finite: no figure.
+        assert_eq!(sample_noise(&noise[..15]), None);
+        let mut bad = noise.clone();
+        bad[7] = f64::NAN;
+        assert_eq!(sample_noise(&bad), None);
+        // A log longer than the differences taken: the same figure from a subsample.
+        let long: Vec<f64> = white(300_000).iter().map(|x| 0.005 * x).collect();
+        let seen = sample_noise(&long).unwrap();
+        assert!((seen / 0.005 - 1.0).abs() < 0.03, "{seen}");
+    }
 }

@@ -1028,6 +1028,51 @@ fn a_log_no_motor_could_give_is_rejected_with_its_likely_cause() {
     );
 }
 
+/// A run log alone (the rig file knows the actuator and the chain, so no identification
+/// guard sees the logs) with its current in mA: the log's noise, 1000× what the model
+/// declares, is named with the likely slip. The shipped logs are not warned about.
+#[test]
+fn a_current_in_milliamps_is_named_from_its_noise_in_the_run_log_alone() {
+    let shipped = root().join("scenarios/logs");
+    let known = |rig: &str| {
+        let start = rig.find("[identification.actuator]").unwrap();
+        let end = rig.find("[run]").unwrap();
+        format!(
+            "{}[identification.actuator]\nknown = \"nominal\"\n\n[identification.chain]\nknown = \"prior\"\n\n{}",
+            &rig[..start],
+            &rig[end..]
+        )
+    };
+    let rig_text = known(&std::fs::read_to_string(shipped.join("rig.toml")).unwrap());
+    let run_alone = |dir: &Path| LogPaths {
+        unloaded: None,
+        rigid: None,
+        ..paths(dir)
+    };
+    let warned = |dir: &Path| {
+        std::fs::write(dir.join("rig.toml"), &rig_text).unwrap();
+        let rig = rig::load(&dir.join("rig.toml")).unwrap();
+        let est = estimate::estimate_logs(&rig, &run_alone(dir), &mut |_, _| {}).unwrap();
+        est.warnings
+            .iter()
+            .map(|w| w.to_string())
+            .filter(|w| w.contains("sample-to-sample noise"))
+            .collect::<Vec<_>>()
+    };
+    let milli = tempfile::tempdir().unwrap();
+    current_rewritten(milli.path(), "current", &|i| 1e3 * i);
+    let w = warned(milli.path());
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].contains("run.csv") && w[0].contains("mA rather than A") && w[0].contains("current"),
+        "{}",
+        w[0]
+    );
+    let plain = tempfile::tempdir().unwrap();
+    current_rewritten(plain.path(), "current", &|i| i);
+    assert!(warned(plain.path()).is_empty());
+}
+
 /// The row cap counts a log's truth columns: each keeps 16 bytes a row. Before, a log
 /// of 400 truth columns took 8 GB under a 2 GiB limit.
 #[test]
