@@ -123,18 +123,19 @@ pub const CURRENT_NOISE_RATIO_WARNING: f64 = 100.0;
 /// difference over `0.6745·√6` (a white noise's second difference has variance `6σ²`,
 /// and the median of its magnitude is `0.6745` of its σ; the median sets steps and
 /// spikes aside, and a signal slow against the sample rate adds little to it). From at
-/// most 65 536 evenly spaced differences, so its memory is bounded on any log. `None`
-/// for fewer than 16 samples or a non-finite difference among those taken.
-pub fn sample_noise(x: &[f64]) -> Option<f64> {
+/// most 65 536 evenly spaced differences, so its memory is bounded on any log. The
+/// signal is `len` samples, sample `k` being `at(k)`. `None` for fewer than 16 samples
+/// or a non-finite difference among those taken.
+pub fn sample_noise(len: usize, at: impl Fn(usize) -> f64) -> Option<f64> {
     const TAKEN: usize = 1 << 16;
-    if x.len() < 16 {
+    if len < 16 {
         return None;
     }
-    let differences = x.len() - 2;
+    let differences = len - 2;
     let stride = differences.div_ceil(TAKEN);
     let mut d2: Vec<f64> = (0..differences)
         .step_by(stride)
-        .map(|k| (x[k + 2] - 2.0 * x[k + 1] + x[k]).abs())
+        .map(|k| (at(k + 2) - 2.0 * at(k + 1) + at(k)).abs())
         .collect();
     if d2.iter().any(|d| !d.is_finite()) {
         return None;
@@ -155,8 +156,7 @@ fn current_noise_warning(
     if declared.is_nan() || declared <= 0.0 {
         return None;
     }
-    let current: Vec<f64> = samples.iter().map(|s| s.current).collect();
-    let seen = sample_noise(&current)?;
+    let seen = sample_noise(samples.len(), |k| samples[k].current)?;
     let ratio = seen / declared;
     (ratio > CURRENT_NOISE_RATIO_WARNING).then(|| {
         let (what, slip) = match input {
@@ -878,11 +878,15 @@ mod tests {
             .collect()
     }
 
+    fn noise_of(x: &[f64]) -> Option<f64> {
+        sample_noise(x.len(), |k| x[k])
+    }
+
     #[test]
     fn the_sample_noise_is_the_white_noises_sigma_and_ignores_slow_signals_and_steps() {
         // σ recovered within 3 % (measured: 1.3 %, and 1.1 % on the long log below).
         let noise: Vec<f64> = white(20_000).iter().map(|x| 0.005 * x).collect();
-        let seen = sample_noise(&noise).unwrap();
+        let seen = noise_of(&noise).unwrap();
         assert!((seen / 0.005 - 1.0).abs() < 0.03, "{seen}");
         // A 1 A sine at a hundredth of the sample rate, with steps every 1000 samples,
         // on the same noise: the signal adds little (measured: 3.4 % above the noise's σ).
@@ -894,19 +898,19 @@ mod tests {
                 (std::f64::consts::TAU * t / 100.0).sin() + f64::from((k / 1000) as u32 % 2) + e
             })
             .collect();
-        let seen = sample_noise(&signal).unwrap();
+        let seen = noise_of(&signal).unwrap();
         assert!(seen < 0.005 * 1.07, "{seen}");
         // The same noise in mA: 1000×, past the warning's ratio.
         let milli: Vec<f64> = noise.iter().map(|x| 1e3 * x).collect();
-        assert!(sample_noise(&milli).unwrap() / 0.005 > CURRENT_NOISE_RATIO_WARNING);
+        assert!(noise_of(&milli).unwrap() / 0.005 > CURRENT_NOISE_RATIO_WARNING);
         // Too short, or not finite: no figure.
-        assert_eq!(sample_noise(&noise[..15]), None);
+        assert_eq!(noise_of(&noise[..15]), None);
         let mut bad = noise.clone();
         bad[7] = f64::NAN;
-        assert_eq!(sample_noise(&bad), None);
+        assert_eq!(noise_of(&bad), None);
         // A log longer than the differences taken: the same figure from a subsample.
         let long: Vec<f64> = white(300_000).iter().map(|x| 0.005 * x).collect();
-        let seen = sample_noise(&long).unwrap();
+        let seen = noise_of(&long).unwrap();
         assert!((seen / 0.005 - 1.0).abs() < 0.03, "{seen}");
     }
 }
