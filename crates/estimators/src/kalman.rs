@@ -906,7 +906,6 @@ fn posterior(prior: &DMatrix<f64>, c: &DMatrix<f64>, r: &DVector<f64>) -> Option
     Some(p)
 }
 
-/// `P ← (P + Pᵀ)/2` in place.
 /// `y ← α A x + β y`, bit for bit what nalgebra's `gemv` gives (column by column,
 /// `(α a_ij) x_j + β y_i` for the first and `+ y_i` after it; `β = 0` ignores `y`),
 /// without its call per column: for the filter's few rows and columns, those calls cost
@@ -946,6 +945,7 @@ fn gemv_small(y: &mut DVector<f64>, alpha: f64, a: &DMatrix<f64>, x: &DVector<f6
     }
 }
 
+/// `P ← (P + Pᵀ)/2` in place.
 fn symmetrize(p: &mut DMatrix<f64>) {
     let n = p.nrows();
     for j in 0..n {
