@@ -542,7 +542,7 @@ impl<const D: usize> ExponentialEngine<D> {
         } else {
             0.0
         };
-        let mut levels: Vec<Rung> = counts
+        let levels: Vec<Rung> = counts
             .into_iter()
             .map(|substeps| Rung {
                 substeps,
@@ -550,18 +550,10 @@ impl<const D: usize> ExponentialEngine<D> {
                 level: None,
             })
             .collect();
-        // The first level serves most samples: built now.
-        levels[0].level = Some(Level::new(
-            (&a, &b, &g),
-            &rows,
-            dt,
-            levels[0].substeps,
-            levels[0].taylor,
-        ));
         // No level short enough: ETDRK4 throughout, without the Taylor path's start work.
         let taylor = taylor.filter(|_| levels.iter().any(|l| l.taylor));
         let r = rows.len();
-        Self {
+        let mut engine = Self {
             levels,
             linear: (a, b, g),
             phase_substeps: phase_rate * dt / EXPONENTIAL_PHASE_STEP,
@@ -589,7 +581,10 @@ impl<const D: usize> ExponentialEngine<D> {
             },
             taylor,
             unguarded: false,
-        }
+        };
+        // The first level serves most samples: built now.
+        engine.build(0);
+        engine
     }
 
     /// Takes the anchor of the actuator's harmonics at the stage rows `s` (angles `shift`
