@@ -823,7 +823,7 @@ impl ErrorAccumulator {
     /// # Panics
     /// When the slices differ in length.
     pub fn extend(&mut self, estimates: &[f64], truths: &[f64], stds: Option<&[f64]>) {
-        let mut offsets = vec![[0.0; 3]; truths.len().clamp(1, MOMENTS_BLOCK)];
+        let mut offsets = [[0.0; 3]; MOMENTS_BLOCK];
         extend_shared(
             &mut self.truth,
             truths,
@@ -1003,6 +1003,11 @@ struct StreamedSignal {
     impulses: Option<ImpulseAccumulator>,
 }
 
+/// Column `j` of a [`SignalStream`]'s block: its first `len` rows, columns `b` apart.
+fn column(columns: &[f64], j: usize, b: usize, len: usize) -> &[f64] {
+    &columns[j * b..j * b + len]
+}
+
 /// Truths shared by estimates: each truth's column and sums, and the sums of its
 /// estimates' errors side by side (`ranges[g]`, the slots of truth `g`'s; `signal`,
 /// the signal of each slot), so that a block judges each truth once, then its
@@ -1060,7 +1065,6 @@ impl SharedTruths {
         (b, len): (usize, usize),
         stds: bool,
     ) {
-        let column = |j: usize| j * b..j * b + len;
         let Self {
             truths: sums,
             ranges,
@@ -1076,12 +1080,12 @@ impl SharedTruths {
                     let s = &signals[i];
                     Member {
                         sums: e,
-                        estimates: &estimates[column(s.estimate)],
-                        stds: s.std.filter(|_| stds).map(|j| &estimates[column(j)]),
+                        estimates: column(estimates, s.estimate, b, len),
+                        stds: s.std.filter(|_| stds).map(|j| column(estimates, j, b, len)),
                     }
                 })
                 .collect();
-            extend_shared(sums, &truths[column(*truth)], &mut members, offsets);
+            extend_shared(sums, column(truths, *truth, b, len), &mut members, offsets);
         }
     }
 }
@@ -1284,9 +1288,6 @@ impl SignalStream {
 
     /// Judge the rows kept so far, truth by truth.
     fn judge_block(&mut self) {
-        fn column(columns: &[f64], j: usize, b: usize, len: usize) -> &[f64] {
-            &columns[j * b..j * b + len]
-        }
         let (b, len) = (self.block + STREAM_PAD, self.filled);
         let Self {
             signals,
