@@ -146,9 +146,19 @@ fn read_line(file: &Path, line: usize) -> Option<String> {
 }
 
 /// The window of at most [`MAX_SHOWN`] characters of `text` around characters
-/// `start..start + width` (0-based), as an excerpt with a byte span.
+/// `start..start + width` (0-based), as an excerpt with a byte span. A tab is shown as
+/// a space and every other control character (an escape sequence's ESC, a NUL, a
+/// binary file's bytes) as U+FFFD, one for one, so a line never drives the terminal it
+/// is printed on.
 fn window(text: &str, start: usize, width: usize) -> Excerpt {
-    let chars: Vec<char> = text.chars().collect();
+    let chars: Vec<char> = text
+        .chars()
+        .map(|c| match c {
+            '\t' => ' ',
+            c if c.is_control() => '\u{fffd}',
+            c => c,
+        })
+        .collect();
     let start = start.min(chars.len());
     let width = width.clamp(1, MAX_SHOWN);
     let from = start.saturating_sub(MAX_SHOWN / 3);
@@ -293,6 +303,20 @@ mod tests {
         let source = s.lines().find(|l| l.contains("0,001;abc;0")).unwrap();
         let carets = s.lines().find(|l| l.contains("^^^")).unwrap();
         assert_eq!(carets.find('^'), source.find("abc"), "{s}");
+    }
+
+    #[test]
+    fn control_characters_are_never_echoed() {
+        // An escape sequence that would retitle the terminal and clear it, a NUL and a
+        // backspace: shown as U+FFFD, the caret still under the same characters.
+        let text = "1.0,\u{1b}]0;PWNED\u{7}\u{1b}[2J0,\u{0}\u{8}x";
+        let e = window(text, 4, 15);
+        assert!(!e.text.chars().any(char::is_control), "{:?}", e.text);
+        assert_eq!(e.text.chars().count(), text.chars().count());
+        assert_eq!(
+            &e.text[e.span.clone()],
+            "\u{fffd}]0;PWNED\u{fffd}\u{fffd}[2J0"
+        );
     }
 
     #[test]

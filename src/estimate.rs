@@ -113,6 +113,88 @@ fn read_log(
     Ok(log)
 }
 
+/// The least-squares slope an extra encoder's motor-side angle may have against the main
+/// encoder's over the run log and still be fused: a sensor that moves with the chain
+/// gives about 1 (its mass's deflection is what is left), a sign flip −1, a wrong unit
+/// or gear ratio their factor, a dead sensor 0. Outside this range the sensor is left
+/// out of the Kalman methods, with a note.
+pub const EXTRA_ENCODER_SLOPE: (f64, f64) = (0.5, 2.0);
+
+/// The least-squares slope of `y` on `x` over the `len` pairs `at(i) = (x, y)` where both
+/// are finite (`None` with fewer than two such pairs, or when `x` does not vary over
+/// them). Three passes, no copy.
+pub fn follow_slope(len: usize, at: impl Fn(usize) -> (f64, f64)) -> Option<f64> {
+    let pairs = || {
+        (0..len)
+            .map(&at)
+            .filter(|(a, b)| a.is_finite() && b.is_finite())
+    };
+    let count = pairs().count();
+    if count < 2 {
+        return None;
+    }
+    let (sx, sy) = pairs().fold((0.0, 0.0), |(sx, sy), (a, b)| (sx + a, sy + b));
+    let (mx, my) = (sx / count as f64, sy / count as f64);
+    let (sxx, sxy) = pairs().fold((0.0, 0.0), |(sxx, sxy), (a, b)| {
+        (sxx + (a - mx) * (a - mx), sxy + (a - mx) * (b - my))
+    });
+    let slope = sxy / sxx;
+    (sxx > 0.0 && slope.is_finite()).then_some(slope)
+}
+
+/// The setup and the extra sensors' columns (`sensors`, the run log's) the run log's
+/// estimators get: `setup`'s, less every extra encoder whose motor-side angle does not
+/// follow the main encoder's ([`EXTRA_ENCODER_SLOPE`]; a note for each, naming its
+/// slope). The link-torque transducers are not checked (what they read depends on the
+/// stiffness being identified), nor is an encoder when the main one does not move.
+fn checked_extra_sensors(
+    setup: &crate::setup::Setup,
+    samples: &[MeasuredSample],
+    sensors: Vec<Vec<f64>>,
+    path: &Path,
+    notes: &mut Vec<String>,
+) -> (Option<crate::setup::Setup>, Vec<Vec<f64>>) {
+    let model = &setup.model;
+    let chain = &model.physical;
+    let main_ratio = chain.ratio_of(model.encoder_mass);
+    let main = |i: usize| samples[i].angle * main_ratio;
+    let len = samples.len();
+    let main_moves = follow_slope(len, |i| (main(i), main(i))).is_some();
+    let mut kept_specs = Vec::new();
+    let mut kept = Vec::new();
+    for (spec, column) in model.extra_sensors.iter().zip(sensors) {
+        if let crate::setup::SensorSpec::Encoder { mass, .. } = *spec {
+            let ratio = chain.ratio_of(mass);
+            let (low, high) = EXTRA_ENCODER_SLOPE;
+            let slope = follow_slope(len.min(column.len()), |i| (main(i), column[i] * ratio));
+            let follows = match slope {
+                Some(s) => (low..=high).contains(&s),
+                None => !main_moves,
+            };
+            if !follows {
+                notes.push(format!(
+                    "{}: the extra encoder `{}` does not follow the main encoder: the least-squares slope of its angle against the motor's, both referred to the motor side, is {} where a sensor on the chain gives about 1 (accepted: {low}..{high}); a sign, a unit, a gear ratio or the counts per revolution off, or a dead sensor? It is left out of the Kalman methods, which run without it",
+                    path.display(),
+                    spec.column(),
+                    slope.map_or_else(
+                        || "undefined (it never moves or has no finite reading)".to_owned(),
+                        crate::diagnostics::figure
+                    ),
+                ));
+                continue;
+            }
+        }
+        kept_specs.push(spec.clone());
+        kept.push(column);
+    }
+    if kept_specs.len() == model.extra_sensors.len() {
+        return (None, kept);
+    }
+    let mut checked = setup.clone();
+    checked.model.extra_sensors = kept_specs;
+    (Some(checked), kept)
+}
+
 /// A logged current whose sample-to-sample noise is more than this many times the
 /// current noise the model declares is warned about: a unit slip (mA logged as A shows
 /// 1000×), or a model whose noise figure, and with it the Kalman filter's weighting, is
@@ -264,7 +346,7 @@ pub fn estimate_logs_streaming(
         _ => None,
     };
     let before_run = taken;
-    let run = read_log(
+    let mut run = read_log(
         rig,
         &paths.run,
         LogKind::Run,
@@ -314,9 +396,12 @@ pub fn estimate_logs_streaming(
             ],
         )?;
     }
+    let mut notes = Vec::new();
+    let sensors = std::mem::take(&mut run.sensors);
+    let (checked_setup, run_sensors) =
+        checked_extra_sensors(setup, &run.samples, sensors, &paths.run, &mut notes);
     let actuator = estimation::identify_actuator(setup, unloaded.as_deref())
         .with_context(|| unloaded_context(paths))?;
-    let mut notes = Vec::new();
     if let Some((_, why)) = &actuator.rejected {
         notes.push(match &paths.unloaded {
             Some(p) => format!("{}: {why}", p.display()),
@@ -332,12 +417,12 @@ pub fn estimate_logs_streaming(
     };
     let chain = estimation::choose_chain(setup, &actuator.report, stiffness.as_ref(), None);
     let est = estimation::run_estimators(
-        setup,
+        checked_setup.as_ref().unwrap_or(setup),
         &actuator.report,
         &chain,
         &run.time,
         &run.samples,
-        &run.sensors,
+        &run_sensors,
         progress,
     )
     .with_context(|| format!("{}: the estimators failed", paths.run.display()))?;
@@ -860,6 +945,26 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The slope of a line, a flipped one and a constant; the non-finite pairs left out;
+    /// no slope against a still or too short `x`.
+    #[test]
+    fn the_follow_slope_is_the_least_squares_slope_of_the_finite_pairs() {
+        let x: Vec<f64> = (0..200).map(|i| (i as f64 * 0.05).sin() * 3.0 + 0.01 * i as f64).collect();
+        let slope = |f: &dyn Fn(f64) -> f64| follow_slope(x.len(), |i| (x[i], f(x[i])));
+        for k in [1.0, -1.0, 8.0, 1.0 / 57.3] {
+            let s = slope(&|v| k * v + 4.0).unwrap();
+            assert!((s - k).abs() < 1e-12 * k.abs().max(1.0), "{k}: {s}");
+        }
+        assert_eq!(slope(&|_| 2.5), Some(0.0));
+        let mut y: Vec<f64> = x.iter().map(|v| -v).collect();
+        y[3] = f64::NAN;
+        y[7] = f64::INFINITY;
+        assert!((follow_slope(x.len(), |i| (x[i], y[i])).unwrap() + 1.0).abs() < 1e-12);
+        assert_eq!(follow_slope(x.len(), |i| (1.0, x[i])), None);
+        assert_eq!(follow_slope(1, |i| (x[i], x[i])), None);
+        assert_eq!(follow_slope(x.len(), |_| (f64::NAN, 1.0)), None);
+    }
 
     /// A Gaussian white noise of unit σ (Box-Muller on a fixed xorshift sequence).
     fn white(n: usize) -> Vec<f64> {

@@ -1073,6 +1073,66 @@ fn a_current_in_milliamps_is_named_from_its_noise_in_the_run_log_alone() {
     assert!(warned(plain.path()).is_empty());
 }
 
+/// A tip encoder mounted the other way, in the wrong unit or dead is named and left out
+/// of the Kalman methods, which then run on the motor's encoder: before, the filter
+/// fused it and gave 3e1 N·m of external torque (220 000 % NRMSE) without a word.
+#[test]
+fn an_extra_encoder_that_does_not_follow_the_motor_is_named_and_left_out() {
+    let shipped = root().join("scenarios/logs_geared");
+    let run = |factor: f64| {
+        let dir = tempfile::tempdir().unwrap();
+        for f in ["rig.toml", "unloaded.csv", "rigid.csv"] {
+            std::fs::copy(shipped.join(f), dir.path().join(f)).unwrap();
+        }
+        let text = std::fs::read_to_string(shipped.join("run.csv")).unwrap();
+        let mut column = None;
+        let mut out = String::new();
+        for line in text.lines() {
+            let mut cells: Vec<String> = line.split(',').map(str::to_owned).collect();
+            if !line.starts_with('#') {
+                match column {
+                    None => column = cells.iter().position(|c| c == "mass3.position"),
+                    Some(j) => {
+                        let v: f64 = cells[j].parse().unwrap();
+                        cells[j] = format!("{}", (factor * v).round());
+                    }
+                }
+            }
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        std::fs::write(dir.path().join("run.csv"), out).unwrap();
+        let rig = rig::load(&dir.path().join("rig.toml")).unwrap();
+        let est = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();
+        let nrmse = est
+            .errors
+            .iter()
+            .find(|e| e.name == "external_torque" && e.method == "kalman")
+            .and_then(|e| e.nrmse)
+            .unwrap();
+        let notes: Vec<String> = est
+            .notes
+            .into_iter()
+            .filter(|n| n.contains("does not follow the main encoder"))
+            .collect();
+        (nrmse, notes)
+    };
+    let (fused, notes) = run(1.0);
+    assert!(notes.is_empty(), "{notes:?}");
+    for (factor, slope) in [(-1.0, "-0.9997"), (8.0, "7.9977"), (0.0, "0.0000")] {
+        let (alone, notes) = run(factor);
+        assert_eq!(notes.len(), 1, "{factor}: {notes:?}");
+        assert!(
+            notes[0].contains("mass3.position") && notes[0].contains(slope),
+            "{}",
+            notes[0]
+        );
+        // Measured: 4.5 % fused, 5.2 % without it (220 000 % when the flipped one was
+        // fused).
+        assert!(alone < 0.10 && fused < alone, "{factor}: {alone} (fused {fused})");
+    }
+}
+
 /// The row cap counts a log's truth columns: each keeps 16 bytes a row. Before, a log
 /// of 400 truth columns took 8 GB under a 2 GiB limit.
 #[test]
