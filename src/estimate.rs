@@ -184,7 +184,7 @@ fn checked_extra_sensors(
                 continue;
             }
         }
-        kept_specs.push(spec.clone());
+        kept_specs.push(*spec);
         kept.push(column);
     }
     if kept_specs.len() == model.extra_sensors.len() {
@@ -950,7 +950,9 @@ mod tests {
     /// no slope against a still or too short `x`.
     #[test]
     fn the_follow_slope_is_the_least_squares_slope_of_the_finite_pairs() {
-        let x: Vec<f64> = (0..200).map(|i| (i as f64 * 0.05).sin() * 3.0 + 0.01 * i as f64).collect();
+        let x: Vec<f64> = (0..200)
+            .map(|i| (i as f64 * 0.05).sin() * 3.0 + 0.01 * i as f64)
+            .collect();
         let slope = |f: &dyn Fn(f64) -> f64| follow_slope(x.len(), |i| (x[i], f(x[i])));
         for k in [1.0, -1.0, 8.0, 1.0 / 57.3] {
             let s = slope(&|v| k * v + 4.0).unwrap();

@@ -113,6 +113,19 @@ fn rejected_fit(model: &Model, fit: &StiffnessFit) -> Option<String> {
     )
 }
 
+/// Why phase 2's identified B (`b`, link 1's physical one) is not used, if it is not:
+/// more than [`PLAUSIBLE_RATIO`] from the model's prior (`None` without a prior). Its k
+/// may still be used: the damping is the fit's weakest part (a tenth of a percent of
+/// the spring's torque in the rigid band), and a drag the model leaves out lands in it.
+fn implausible_damping(model: &Model, b: f64) -> Option<String> {
+    let p = *model.damping_prior.as_ref()?.first()?;
+    (p.is_finite() && p > 0.0 && !plausible(b, p)).then(|| {
+        format!(
+            "{b:.4e} N·m·s/rad is more than {PLAUSIBLE_RATIO}x from the model's {p:.4e}: a drag the model lacks (bearing or ground damping?), or a fit the noise carried"
+        )
+    })
+}
+
 /// Why phase 1's fit cannot be a motor's, if it cannot ([`ActuatorModel::rejected`]).
 fn implausible_actuator(report: &ActuatorReport) -> Option<String> {
     let (j, kt) = (report.rotor_inertia(), report.torque_constant());
@@ -485,11 +498,12 @@ pub fn choose_chain(
                 full_k,
                 model.stiffness_prior.clone(),
             );
+            let b_off = implausible_damping(model, r.damping);
             let b = pick(
                 "damping",
-                r.damping_identified()
+                (r.damping_identified() && b_off.is_none())
                     .then(|| (r.link_damping.clone(), format!("phase 2 ({mode})"))),
-                Some(why(r.damping, r.damping_se)),
+                Some(b_off.unwrap_or_else(|| why(r.damping, r.damping_se))),
                 full_b,
                 model.damping_prior.clone(),
             );
@@ -1776,24 +1790,38 @@ pub fn identification_results(
     if let Some(fit) = &id.stiffness {
         let (paper, corrected) = (&fit.paper, &fit.corrected);
         // The printed eq. 30 measures the compliance from the motor to the centroid: k/C.
-        parameters.push(ParameterResult::new(
-            "centroid_stiffness",
-            Method::Paper.as_str(),
-            None,
-            paper.stiffness,
-            Some(paper.stiffness_se),
-        ));
         // A rejected fit's rows are reported, none identified.
         let off = rejected_fit(model, fit);
+        let centroid_ok = paper.stiffness_identified() && off.is_none();
+        parameters.push(
+            ParameterResult::new(
+                "centroid_stiffness",
+                Method::Paper.as_str(),
+                None,
+                paper.stiffness,
+                Some(paper.stiffness_se),
+            )
+            .with_identified(
+                centroid_ok,
+                (!centroid_ok).then(|| match &off {
+                    Some(off) => format!("not used: {off}"),
+                    None => "not identified".to_owned(),
+                }),
+            ),
+        );
         let mut rows = |name: &str, method: &str, r: &StiffnessReport| {
             let note = |identified: bool| match &off {
                 Some(off) => Some(format!("not used: {off}")),
                 None => (!identified).then(|| "not identified".to_owned()),
             };
             let k_ok = r.stiffness_identified() && off.is_none();
-            let b_ok = r.damping_identified() && off.is_none();
+            let b_off = implausible_damping(model, r.damping);
+            let b_ok = r.damping_identified() && off.is_none() && b_off.is_none();
             let k_note = note(r.stiffness_identified());
-            let b_note = note(r.damping_identified());
+            let b_note = match (&off, b_off) {
+                (None, Some(b_off)) if r.damping_identified() => Some(format!("not used: {b_off}")),
+                _ => note(r.damping_identified()),
+            };
             parameters.push(
                 ParameterResult::new("stiffness", method, None, r.stiffness, Some(r.stiffness_se))
                     .with_model(prior_k)
@@ -1809,7 +1837,8 @@ pub fn identification_results(
                 for (i, j) in r.inertias().iter().enumerate() {
                     parameters.push(
                         ParameterResult::new(&format!("inertia{}", i + 1), method, None, *j, None)
-                            .with_model(model.inertias.get(i).copied()),
+                            .with_model(model.inertias.get(i).copied())
+                            .with_identified(ok, (!ok).then(|| "not identified".to_owned())),
                     );
                 }
                 parameters.push(

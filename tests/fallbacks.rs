@@ -53,6 +53,14 @@ fn chain_report(o: &Outcome) -> &str {
         .markdown
 }
 
+/// Phase 2's corrected damping row.
+fn damping_row(o: &Outcome) -> &flexsense::metrics::ParameterResult {
+    o.parameters
+        .iter()
+        .find(|p| p.name == "damping" && p.method == "corrected")
+        .expect("the corrected damping row")
+}
+
 fn assert_every_method_reports(o: &Outcome) {
     for m in ["paper", "rigid", "kalman"] {
         let s = o
@@ -69,11 +77,7 @@ fn an_unidentified_damping_falls_back_to_full_band_then_prior_then_a_damping_rat
     // The full-band fit runs (but is not the estimators' chain): its B is the fallback.
     let text = base().replace("use_for_estimators = true", "use_for_estimators = false");
     let o = run(&text);
-    let b = o
-        .parameters
-        .iter()
-        .find(|p| p.name == "damping" && p.method == "corrected")
-        .unwrap();
+    let b = damping_row(&o);
     assert!(!b.identified, "{b:?}");
     assert_eq!(b.note.as_deref(), Some("not identified"));
     let w = o
@@ -153,4 +157,55 @@ fn a_failed_phase_is_a_warning_and_the_run_goes_on() {
         o.warnings
     );
     assert_every_method_reports(&o);
+}
+
+/// Phase 2's link damping more than 10× from the model's is reported, marked not used,
+/// and the estimators keep the model's: on the geared joint, the rigid-band fit's B
+/// absorbs the bearing drag the model gets slightly wrong (33× the model's guess). The
+/// guard reads the ratio, not the value: with the model's guess 20× higher, about the
+/// same fitted B is within 10× and used.
+#[test]
+fn a_damping_far_from_the_models_is_reported_and_not_used() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/geared_joint.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let o = run(&text);
+    let b = damping_row(&o);
+    assert!(!b.identified, "{b:?}");
+    let note = b.note.as_deref().unwrap_or_default();
+    assert!(
+        note.starts_with("not used: ") && note.contains("more than 10x from the model's 1.0120e-3"),
+        "{note}"
+    );
+    assert!(b.estimate > 10.0 * 1.012e-3, "{b:?}");
+    assert!(
+        o.warnings.iter().any(
+            |w| w.contains("rigid-band damping is not identified") && w.contains("model prior")
+        ),
+        "{:?}",
+        o.warnings
+    );
+    assert!(
+        chain_report(&o).contains("damping from the model prior"),
+        "{}",
+        chain_report(&o)
+    );
+    let fitted = b.estimate;
+
+    let line = "damping_nms_per_rad = [1.012e-3, 1.619e-2, 6.477e-2]";
+    assert!(text.contains(line));
+    let o = run(&text.replace(line, "damping_nms_per_rad = [2.024e-2, 3.238e-1, 1.2954]"));
+    let b = damping_row(&o);
+    assert!(b.identified && b.note.is_none(), "{b:?}");
+    // The fit takes the model's damping ratios into account: B moves by 10 %, still
+    // 30× the old guess.
+    assert!(
+        (b.estimate - fitted).abs() < 0.2 * fitted && b.estimate > 10.0 * 1.012e-3,
+        "{} vs {fitted}",
+        b.estimate
+    );
+    assert!(
+        chain_report(&o).contains("damping from the phase 2 (corrected)"),
+        "{}",
+        chain_report(&o)
+    );
 }

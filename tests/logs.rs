@@ -1127,9 +1127,12 @@ fn an_extra_encoder_that_does_not_follow_the_motor_is_named_and_left_out() {
             "{}",
             notes[0]
         );
-        // Measured: 4.5 % fused, 5.2 % without it (220 000 % when the flipped one was
+        // Measured: 1.96 % fused, 3.02 % without it (220 000 % when the flipped one was
         // fused).
-        assert!(alone < 0.10 && fused < alone, "{factor}: {alone} (fused {fused})");
+        assert!(
+            alone < 0.045 && fused < alone,
+            "{factor}: {alone} (fused {fused})"
+        );
     }
 }
 
