@@ -319,3 +319,95 @@ fn a_chain_too_long_for_its_differentiator_is_named_with_a_bandwidth_that_works(
     println!("at g_d = {suggested}: paper external torque NRMSE {nrmse}");
     assert!(nrmse < 1.0, "{nrmse}");
 }
+
+/// A fast, heavily damped end mass (1e-6 kg·m² on 2 N·m/rad and 0.16 N·m·s/rad: a real
+/// pole at -1.6e5 rad/s, 160 times the 1 kHz sample rate). Both Kalman gains track the
+/// tip torque and report a finite σ. Before, the process noise came out indefinite
+/// (Van Loan's exponential over the whole step holds e^160): the steady-state gain
+/// ended with "residual inf", the time-varying one with τ̂ = 0 and a deflection σ of
+/// 7e25 rad. Measured: the external torque 3.5 % with both gains (the paper's 5.9 %),
+/// the end mass's deflection 9.4 %.
+#[test]
+fn a_fast_overdamped_end_mass_is_tracked_by_both_kalman_gains() {
+    let base = r#"
+[scenario]
+name = "fast_overdamped"
+seed = 7
+
+[plant.actuator]
+inertia_kgm2 = 2.4e-5
+torque_constant_nm_per_a = 0.0418
+ripple = [{ order = 6, cos = 0.02, sin = -0.012 }]
+viscous_friction_nms_per_rad = 2e-5
+coulomb_friction_nm = 1e-4
+coulomb_velocity_scale_rad_per_s = 0.1
+
+[plant.chain]
+inertias_kgm2 = [0.001, 1e-06]
+stiffness_nm_per_rad = 2.0
+damping_nms_per_rad = 0.16
+
+[plant.sensors]
+preset = "lab"
+
+[model.actuator]
+inertia_kgm2 = 2.09e-5
+torque_constant_nm_per_a = 0.0406
+basis = ["current", "velocity", "acceleration", "coulomb", "ripple:6"]
+coulomb_velocity_scale_rad_per_s = 0.05
+
+[model.chain]
+inertias_kgm2 = [0.00102, 1.02e-06]
+stiffness_nm_per_rad = 1.9
+damping_nms_per_rad = 0.192
+
+[model.sensors]
+preset = "lab"
+
+[run]
+duration_s = 4.0
+settle_s = 1.0
+input = { kind = "sine", amplitude = 0.1, frequency_rad_per_s = 1.3 }
+
+[[run.external_torques]]
+mass = 2
+signal = { kind = "sine", amplitude = 0.02, frequency_rad_per_s = 2.0 }
+
+[estimators]
+methods = ["paper", "kalman"]
+"#;
+    for gain in ["steady_state", "time_varying"] {
+        let text =
+            format!("{base}kalman = {{ torque_scale_uncertainty = 0.05, gain = \"{gain}\" }}\n");
+        let s = scenario::parse(
+            std::path::Path::new("fast_overdamped.toml"),
+            text.into_bytes(),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let plan = convert::plan(&s, None).unwrap_or_else(|e| panic!("{e}"));
+        let o = simulated::execute(&plan, &mut |_, _| {})
+            .unwrap_or_else(|e| panic!("{gain}: the run failed: {e:#}"));
+        let signal = |name: &str, method: &str| {
+            o.signals
+                .iter()
+                .find(|s| s.name == name && s.method == method)
+                .unwrap_or_else(|| panic!("{gain}: no {name} from {method}"))
+        };
+        let tau = signal("external_torque", "kalman");
+        let paper = signal("external_torque", "paper").nrmse.unwrap();
+        let nrmse = tau.nrmse.unwrap();
+        assert!(
+            nrmse < 0.07 && nrmse < paper,
+            "{gain}: {nrmse} (paper {paper})"
+        );
+        let d = signal("mass2.deflection", "kalman");
+        assert!(d.nrmse.is_some_and(|e| e < 0.19), "{gain}: {d:?}");
+        for s in [tau, d] {
+            assert!(
+                s.mean_std
+                    .is_some_and(|m| m.is_finite() && m < 10.0 * s.rmse),
+                "{gain}: {s:?}"
+            );
+        }
+    }
+}

@@ -70,7 +70,10 @@
 //! The current (and the external torque of a sampled simulation) is held over
 //! `[t_k, t_{k+1})` ([`crate::sample`]), so the model is discretized exactly by
 //! the matrix exponential with a zero-order hold on `u`; the process noise by
-//! Van Loan's method. [`GainMode::SteadyState`] solves the discrete algebraic
+//! Van Loan's method over a substep with `‖A h‖₁ ≤ 1/2`, doubled up to the sample
+//! period (exact for a mode however fast and damped: a 1e-6 kg·m² mass on 0.16
+//! N·m·s/rad at 1 ms, whose whole-step Van Loan exponential holds `e^{160}`, once
+//! gave an indefinite `Q_d` and a diverged filter). [`GainMode::SteadyState`] solves the discrete algebraic
 //! Riccati equation once (structured doubling, quadratic convergence; a
 //! [`KalmanError::RiccatiNotConverged`] if it does not converge) and the
 //! filter is then a fixed gain: `O(N(N + m))` per sample for `N = 2n + 3` states and
@@ -787,7 +790,12 @@ fn measurement_model(
     Ok((cm, r))
 }
 
-/// Exact ZOH discretization (`Φ`, `Γ`) and Van Loan process noise.
+/// Exact ZOH discretization (`Φ`, `Γ`) and the process noise `Q_d = ∫₀^dt e^{Aτ} Q_c
+/// e^{Aᵀτ} dτ`: Van Loan's method over a substep `h = dt/2^k` short enough that
+/// `‖A h‖₁ ≤ 1/2`, then doubled `k` times (`Q(2h) = Q(h) + Φ(h) Q(h) Φ(h)ᵀ`). Van Loan's
+/// block exponential over the whole `dt` holds `e^{-A dt}`: for a fast damped mode
+/// (pole `-1.6e5` rad/s at `dt = 1 ms`) that is `e^{160}`, and `Q_d` came out as the
+/// difference of numbers 1e69 apart, indefinite, and the filter diverged.
 fn discretize(
     a: &DMatrix<f64>,
     b: &DVector<f64>,
@@ -801,17 +809,31 @@ fn discretize(
     let e = m.exp();
     let phi = e.view((0, 0), (n, n)).into_owned();
     let gamma = e.view((0, n), (n, 1)).column(0).into_owned();
-    // Van Loan: exp([[-A, Qc], [0, Aᵀ]] dt) = [[·, Φ⁻¹Q_d], [0, Φᵀ]].
-    let mut v = DMatrix::<f64>::zeros(2 * n, 2 * n);
-    v.view_mut((0, 0), (n, n)).copy_from(&(-a * dt));
-    for i in 0..n {
-        v[(i, n + i)] = qc[i] * dt;
+    // The substep: ‖A h‖₁ ≤ 1/2 (at most 2^60 halvings: A is finite, checked by the caller).
+    let norm1 = (0..n)
+        .map(|j| a.column(j).iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0, f64::max)
+        * dt;
+    let mut halvings = 0u32;
+    while halvings < 60 && norm1 / f64::powi(2.0, halvings as i32) > 0.5 {
+        halvings += 1;
     }
-    v.view_mut((n, n), (n, n)).copy_from(&(a.transpose() * dt));
+    let h = dt / f64::powi(2.0, halvings as i32);
+    // Van Loan over h: exp([[-A, Qc], [0, Aᵀ]] h) = [[·, Φ(h)⁻¹Q(h)], [0, Φ(h)ᵀ]].
+    let mut v = DMatrix::<f64>::zeros(2 * n, 2 * n);
+    v.view_mut((0, 0), (n, n)).copy_from(&(-a * h));
+    for i in 0..n {
+        v[(i, n + i)] = qc[i] * h;
+    }
+    v.view_mut((n, n), (n, n)).copy_from(&(a.transpose() * h));
     let ev = v.exp();
     let e12 = ev.view((0, n), (n, n)).into_owned();
-    let phi_v = ev.view((n, n), (n, n)).transpose();
-    let mut qd = &phi_v * e12;
+    let mut phi_h = ev.view((n, n), (n, n)).transpose();
+    let mut qd = &phi_h * e12;
+    for _ in 0..halvings {
+        qd = &qd + &phi_h * &qd * phi_h.transpose();
+        phi_h = &phi_h * &phi_h;
+    }
     qd = 0.5 * (&qd + qd.transpose());
     (phi, gamma, qd)
 }
@@ -1674,6 +1696,80 @@ impl KalmanEstimator {
 
 #[cfg(test)]
 mod tests {
+
+    /// The process noise of a scalar mode `ẋ = -λx + w` is `q (1 - e^{-2λ dt}) / (2λ)`:
+    /// to 1e-12 for a slow and a fast mode alike. For `λ dt = 160` (a 1e-6 kg·m² mass on
+    /// 0.16 N·m·s/rad at 1 ms), Van Loan's method over the whole step gave a `Q_d` off by
+    /// orders of magnitude, and the filter's σ reached 1e25.
+    #[test]
+    fn the_process_noise_of_a_fast_damped_mode_is_exact() {
+        let dt = 1e-3;
+        for lambda in [0.0, 3.0, 1e3, 1.6e5, 1e7] {
+            let a = DMatrix::from_element(1, 1, -lambda);
+            let b = DVector::from_element(1, 1.0);
+            let q = DVector::from_element(1, 2.5);
+            let (phi, gamma, qd) = discretize(&a, &b, &q, dt);
+            let expect = if lambda == 0.0 {
+                2.5 * dt
+            } else {
+                2.5 * (-(-2.0 * lambda * dt).exp_m1()) / (2.0 * lambda)
+            };
+            assert!(
+                (qd[(0, 0)] - expect).abs() <= 1e-12 * expect,
+                "λ {lambda}: {} vs {expect}",
+                qd[(0, 0)]
+            );
+            assert!((phi[(0, 0)] - (-lambda * dt).exp()).abs() < 1e-14);
+            let g = if lambda == 0.0 {
+                dt
+            } else {
+                -(-lambda * dt).exp_m1() / lambda
+            };
+            assert!(
+                (gamma[0] - g).abs() <= 1e-12 * g,
+                "λ {lambda}: Γ {}",
+                gamma[0]
+            );
+        }
+        // A two-mass chain with a fast overdamped mode: Q_d symmetric positive
+        // semi-definite and within 1e-9 of the sum of 2^20 short Van Loan steps.
+        let (j1, j2, k, c) = (1e-3, 1e-6, 2.0, 0.16);
+        let a = DMatrix::from_row_slice(
+            4,
+            4,
+            &[
+                0.0,
+                0.0,
+                1.0,
+                0.0, //
+                0.0,
+                0.0,
+                0.0,
+                1.0, //
+                -k / j1,
+                k / j1,
+                -c / j1,
+                c / j1, //
+                k / j2,
+                -k / j2,
+                c / j2,
+                -c / j2,
+            ],
+        );
+        let b = DVector::from_column_slice(&[0.0, 0.0, 1.0 / j1, 0.0]);
+        let q = DVector::from_column_slice(&[0.0, 0.0, 1.0, 4.0]);
+        let (_, _, qd) = discretize(&a, &b, &q, dt);
+        let eig = qd.clone().symmetric_eigen().eigenvalues;
+        let scale = eig.amax();
+        assert!(eig.iter().all(|e| *e >= -1e-12 * scale), "{eig}");
+        let (_, _, fine) = discretize(&a, &b, &q, dt / f64::powi(2.0, 20));
+        let (mut phi_h, mut sum) = ((&a * (dt / f64::powi(2.0, 20))).exp(), fine.clone());
+        for _ in 0..20 {
+            sum = &sum + &phi_h * &sum * phi_h.transpose();
+            phi_h = &phi_h * &phi_h;
+        }
+        assert!((&qd - &sum).amax() <= 1e-9 * scale, "{qd} vs {sum}");
+    }
     use super::*;
     use crate::disturbance_observer::ObserverConfig;
 
