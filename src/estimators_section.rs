@@ -313,7 +313,7 @@ pub fn validate(
         None if masses == 0 => Vec::new(),
         None => vec![Method::Paper, Method::Rigid],
     };
-    let kalman = kalman_plan(src, e.kalman.as_ref(), model, masses, run_settle)?;
+    let kalman = kalman_plan(src, e.kalman.as_ref(), model, masses, dt, run_settle)?;
     let momentum_gain = match e.momentum_gain_rad_per_s {
         None => None,
         Some(g) => {
@@ -346,9 +346,28 @@ fn kalman_plan(
     k: Option<&KalmanSpec>,
     model: &Model,
     masses: usize,
+    dt: f64,
     run_settle: f64,
 ) -> Result<KalmanPlan, ScenarioError> {
     let default = KalmanSpec::default();
+    // A torque line the sampled filter can hold: below Nyquist (π/dt); at or above it,
+    // its samples are those of an alias, which the model would then fit as this line.
+    let line = |path: &str, w: f64| -> Result<f64, ScenarioError> {
+        let w = non_negative(src, path, w)?;
+        let nyquist = std::f64::consts::PI / dt;
+        if w >= nyquist {
+            let alias = (w % (2.0 * nyquist) - 2.0 * nyquist)
+                .abs()
+                .min(w % (2.0 * nyquist));
+            return Err(src.field_error(
+                path,
+                format!(
+                    "{w} rad/s is at or above Nyquist ({nyquist:.1} rad/s at the {dt} s sample period): its samples are those of a line at {alias:.1} rad/s; give the line as sampled, or a shorter sample period"
+                ),
+            ));
+        }
+        Ok(w)
+    };
     let k = k.unwrap_or(&default);
     let pre = "estimators.kalman";
     let acceleration = positive(
@@ -376,8 +395,7 @@ fn kalman_plan(
             )?,
         },
         Some(TorqueModelSpec::Harmonic { harmonic_rad_per_s }) => TorqueModel::Harmonic {
-            frequency: non_negative(
-                src,
+            frequency: line(
                 &format!("{pre}.torque_model.harmonic_rad_per_s"),
                 harmonic_rad_per_s,
             )?,
@@ -398,7 +416,7 @@ fn kalman_plan(
             }
             let mut frequencies = [0.0; MAX_HARMONIC_LINES];
             for (j, &w) in harmonics_rad_per_s.iter().enumerate() {
-                frequencies[j] = non_negative(src, &format!("{path}[{j}]"), w)?;
+                frequencies[j] = line(&format!("{path}[{j}]"), w)?;
             }
             TorqueModel::Harmonics {
                 frequencies,

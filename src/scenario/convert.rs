@@ -506,7 +506,8 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         }
         Ok(s)
     };
-    let sig = |path: &str, s: &SignalSpec| signal(&ctx, path, s, modes.as_ref(), seed);
+    let nyquist = std::f64::consts::PI / sample_period;
+    let sig = |path: &str, s: &SignalSpec| signal(&ctx, path, s, modes.as_ref(), nyquist, seed);
 
     // An identification experiment: its length in samples, settling window and input.
     let experiment = |pre: &str,
@@ -1589,6 +1590,7 @@ fn signal(
     path: &str,
     s: &SignalSpec,
     modes: Option<&sim::Modes>,
+    nyquist: f64,
     seed: u64,
 ) -> Result<sim::Signal, ScenarioError> {
     Ok(match s {
@@ -1727,7 +1729,7 @@ fn signal(
             terms
                 .iter()
                 .enumerate()
-                .map(|(i, t)| signal(ctx, &format!("{path}.terms[{i}]"), t, modes, seed))
+                .map(|(i, t)| signal(ctx, &format!("{path}.terms[{i}]"), t, modes, nyquist, seed))
                 .collect::<Result<_, _>>()?,
         ),
         SignalSpec::Shaped {
@@ -1736,7 +1738,7 @@ fn signal(
             modes_rad_per_s,
             damping_ratio,
         } => {
-            let inner = signal(ctx, &format!("{path}.signal"), inner, modes, seed)?;
+            let inner = signal(ctx, &format!("{path}.signal"), inner, modes, nyquist, seed)?;
             let targets: Vec<(f64, f64)> = match modes_rad_per_s {
                 Some(list) => list
                     .iter()
@@ -1748,15 +1750,44 @@ fn signal(
                         ))
                     })
                     .collect::<Result<_, ScenarioError>>()?,
-                None => modes
-                    .ok_or_else(|| {
-                        ctx.err(
+                None => {
+                    let flexible = &modes
+                        .ok_or_else(|| {
+                            ctx.err(
+                                &format!("{path}.modes_rad_per_s"),
+                                "the default is every flexible mode of the model's chain, and the model has no stiffness: give model.chain.stiffness_nm_per_rad (and damping_nms_per_rad), or list the modes",
+                            )
+                        })?
+                        .flexible;
+                    // A mode at or above Nyquist has no shaper (its impulses would be
+                    // closer than a sample): name it, on the key the user left out.
+                    if let Some((i, m)) = flexible
+                        .iter()
+                        .enumerate()
+                        .find(|(_, m)| m.natural_frequency >= nyquist)
+                    {
+                        let below: Vec<String> = flexible
+                            .iter()
+                            .filter(|m| m.natural_frequency < nyquist)
+                            .map(|m| format!("{:.4}", m.natural_frequency))
+                            .collect();
+                        return Err(ctx.err(
                             &format!("{path}.modes_rad_per_s"),
-                            "the default is every flexible mode of the model's chain, and the model has no stiffness: give model.chain.stiffness_nm_per_rad (and damping_nms_per_rad), or list the modes",
-                        )
-                    })?
-                    .flexible
-                    .iter()
+                            format!(
+                                "not given, so every flexible mode of the model's chain is shaped, and its mode {} at {:.4} rad/s is at or above Nyquist ({nyquist:.4} rad/s), where no shaper acts: {}, or a shorter plant.timing.sample_period_s",
+                                i + 1,
+                                m.natural_frequency,
+                                if below.is_empty() {
+                                    "no mode of the model is below it: drop the shaper".to_owned()
+                                } else {
+                                    format!("list the modes to shape (the model's below Nyquist: [{}])", below.join(", "))
+                                }
+                            ),
+                        ));
+                    }
+                    flexible
+                }
+                .iter()
                     .map(|m| {
                         (
                             m.natural_frequency,
