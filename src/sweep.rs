@@ -430,6 +430,16 @@ pub fn run(spec: &SweepSpec, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
     if spec.seeds == Some(0) {
         bail!("--seeds must be >= 1");
     }
+    for (i, v) in spec.vary.iter().enumerate() {
+        if spec.vary[..i].iter().any(|w| w.field == v.field) {
+            bail!("--vary {}: given twice (one range per field)", v.field);
+        }
+        if v.field == "scenario.seed" {
+            bail!(
+                "--vary scenario.seed: each run's seed is the sweep's (run i takes seed i mod M of M = --seeds, derived from --seed): give --seeds and --seed instead"
+            );
+        }
+    }
     let base = scenario::load(&spec.scenario)?;
     // Validate the unperturbed scenario up front: its errors are the user's, not a run's.
     scenario::convert::plan(&base, None)?;
@@ -454,26 +464,7 @@ pub fn run(spec: &SweepSpec, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
             .map(drop)
             .map_err(anyhow::Error::from);
         if let Err(e) = varied {
-            // Lines of the rewritten text are not the user's: name fields, not lines.
-            let why = match e.downcast_ref::<scenario::ScenarioErrors>() {
-                Some(all) => all
-                    .0
-                    .iter()
-                    .map(|x| {
-                        let field = x
-                            .field
-                            .as_deref()
-                            .map_or(String::new(), |f| format!("{f}: "));
-                        let hint = x
-                            .hint
-                            .as_deref()
-                            .map_or(String::new(), |h| format!(" ({h})"));
-                        format!("{field}{}{hint}", x.message)
-                    })
-                    .collect::<Vec<_>>()
-                    .join("; "),
-                None => format!("{e:#}"),
-            };
+            let why = fields_not_lines(&e);
             bail!(
                 "--vary {}: the scenario with the varied values is refused: {why}",
                 fields.join(", ")
@@ -504,6 +495,29 @@ pub fn run(spec: &SweepSpec, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
         rows,
         shard: spec.shard,
     })
+}
+
+/// A varied scenario's error, by field and without a line: the lines are those of the
+/// rewritten text, not of the user's file.
+fn fields_not_lines(e: &anyhow::Error) -> String {
+    let one = |x: &scenario::ScenarioError| {
+        let field = x
+            .field
+            .as_deref()
+            .map_or(String::new(), |f| format!("{f}: "));
+        let hint = x
+            .hint
+            .as_deref()
+            .map_or(String::new(), |h| format!(" ({h})"));
+        format!("{field}{}{hint}", x.message)
+    };
+    if let Some(all) = e.downcast_ref::<scenario::ScenarioErrors>() {
+        all.0.iter().map(one).collect::<Vec<_>>().join("; ")
+    } else if let Some(x) = e.downcast_ref::<scenario::ScenarioError>() {
+        one(x)
+    } else {
+        format!("{e:#}")
+    }
 }
 
 fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u64) -> Row {
@@ -537,10 +551,19 @@ fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u
     }));
     match result {
         Ok(Ok((params, signals, expect))) => {
+            // A metric that is not finite is no number to summarise: the row names it
+            // in its error (the run failed there) and leaves its cell empty.
+            let mut not_finite = Vec::new();
+            let mut put = |c: Column, v: f64| {
+                if v.is_finite() {
+                    row.metrics.insert(c, num(v));
+                } else {
+                    not_finite.push(format!("{} = {v}", c.key()));
+                }
+            };
             for p in &params {
                 if let Some(e) = p.rel_error {
-                    row.metrics
-                        .insert(Column::new(&p.name, &p.method, "rel_error"), num(e));
+                    put(Column::new(&p.name, &p.method, "rel_error"), e);
                 }
             }
             for s in &signals {
@@ -553,16 +576,18 @@ fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u
                 ] {
                     // A zero truth has no NRMSE or skill: the cell stays empty ("n/a").
                     if let Some(v) = v {
-                        row.metrics
-                            .insert(Column::new(&s.name, &s.method, m), num(v));
+                        put(Column::new(&s.name, &s.method, m), v);
                     }
                 }
+            }
+            if !not_finite.is_empty() {
+                row.error = format!("metrics not finite: {}", not_finite.join(", "));
             }
             if !expect.is_empty() {
                 row.pass = expect.iter().all(|e| e.pass).to_string();
             }
         }
-        Ok(Err(e)) => row.error = format!("{e:#}"),
+        Ok(Err(e)) => row.error = fields_not_lines(&e),
         Err(panic) => {
             let msg = panic
                 .downcast_ref::<String>()
@@ -648,15 +673,26 @@ impl Sweep {
         for rec in rd.records() {
             let rec = rec.with_context(ctx)?;
             let line = rec.position().map_or(0, |p| p.line() + 1);
-            // Every varied value and metric is a number (or empty: not applicable).
+            // Every varied value and metric is a finite number (or empty: not
+            // applicable), and `pass` is empty, `true` or `false`, as a sweep writes them.
             for (i, v) in rec.iter().enumerate() {
                 let numeric = (2..pass_at).contains(&i) || i >= pass_at + 2;
-                if numeric && !v.is_empty() && v.parse::<f64>().is_err() {
+                let bad = if numeric {
+                    !v.is_empty() && !v.parse::<f64>().is_ok_and(f64::is_finite)
+                } else {
+                    i == pass_at && !matches!(v, "" | "true" | "false")
+                };
+                if bad {
                     bail!(
-                        "{}:{line}: column `{}`: {:?} is not a number",
+                        "{}:{line}: column `{}`: {:?} is not {}",
                         ctx(),
                         head.get(i).map_or("?", String::as_str),
-                        v.chars().take(40).collect::<String>()
+                        v.chars().take(40).collect::<String>(),
+                        if numeric {
+                            "a finite number"
+                        } else {
+                            "empty, true or false"
+                        }
                     );
                 }
             }
@@ -705,6 +741,20 @@ impl Sweep {
             })
     }
 
+    /// An error when every run failed (the CSV and summary are written first): a
+    /// sweep with no result is not a success.
+    pub fn refuse_all_failed(&self) -> Result<()> {
+        match self.rows.iter().find(|r| r.error.is_empty()) {
+            None if !self.rows.is_empty() => bail!(
+                "every one of the {} runs failed; the first (run {}): {}",
+                self.rows.len(),
+                self.rows[0].index,
+                self.rows[0].error
+            ),
+            _ => Ok(()),
+        }
+    }
+
     /// The percentile summary (p5, p50, p95, max per metric column, grouped by method).
     pub fn summary(&self) -> String {
         let mut s = String::new();
@@ -751,7 +801,8 @@ impl Sweep {
             v.sort_by(f64::total_cmp);
             let pct = |p: f64| percentile(&v, p);
             let fmt = |x: f64| {
-                if c.metric == 0 || c.metric == 2 {
+                // The relative error and both NRMSEs are ratios: in percent.
+                if matches!(c.metric, 0 | 2 | 4) {
                     format!("{:.3}%", 100.0 * x)
                 } else {
                     format!("{x:.3e}")

@@ -187,3 +187,88 @@ fn vary_reaches_the_plant_and_the_model_separately() {
         assert_eq!(kept, 1.0, "{field}");
     }
 }
+
+/// What a sweep refuses or flags: a field varied twice and `scenario.seed` up front; a
+/// run's error names the field, not a line of the rewritten scenario; a sweep whose
+/// every run fails writes its CSV and exits 2; `sweep merge` refuses a cell no sweep
+/// writes (a metric that is not finite, a `pass` other than empty, true or false).
+#[test]
+fn a_sweep_refuses_what_it_cannot_mean_and_fails_when_every_run_does() {
+    let mut s = spec(None);
+    s.samples = 2;
+    for (vary, why) in [
+        (
+            vec![
+                "plant.chain.stiffness_nm_per_rad=-1%..1%",
+                "plant.chain.stiffness_nm_per_rad=1..2",
+            ],
+            "given twice",
+        ),
+        (
+            vec!["scenario.seed=1..100"],
+            "each run's seed is the sweep's",
+        ),
+    ] {
+        s.vary = vary.iter().map(|v| Vary::parse(v).unwrap()).collect();
+        let err = format!("{:#}", sweep::run(&s, &|| {}).unwrap_err());
+        assert!(err.contains(why), "{err}");
+    }
+
+    let bin = env!("CARGO_BIN_EXE_flexsense");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fail.csv");
+    let o = std::process::Command::new(bin)
+        .arg("sweep")
+        .arg(&s.scenario)
+        .args(["--vary", "run.duration_s=1e9..2e9", "--samples", "2"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("every one of the 2 runs failed"), "{err}");
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let row = csv.lines().nth(2).unwrap();
+    assert!(
+        row.contains("run.duration_s: ") && !row.contains(".toml:"),
+        "{row}"
+    );
+
+    // A good shard, then its cells corrupted.
+    let good = dir.path().join("good.csv");
+    let o = std::process::Command::new(bin)
+        .arg("sweep")
+        .arg(&s.scenario)
+        .args(["--vary", "plant.chain.stiffness_nm_per_rad=-5%..5%"])
+        .args(["--samples", "2"])
+        .arg("--out")
+        .arg(&good)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&good).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let head: Vec<&str> = lines[1].split(',').collect();
+    let (pass, metric) = (
+        head.iter().position(|h| *h == "pass").unwrap(),
+        head.len() - 1,
+    );
+    for (col, value, why) in [
+        (metric, "inf", "is not a finite number"),
+        (metric, "NaN", "is not a finite number"),
+        (pass, "maybe", "is not empty, true or false"),
+    ] {
+        let mut cells: Vec<String> = lines[2].split(',').map(str::to_owned).collect();
+        cells[col] = value.to_owned();
+        let saved = std::mem::replace(&mut lines[2], cells.join(","));
+        let bad = dir.path().join("bad.csv");
+        std::fs::write(&bad, lines.join("\n") + "\n").unwrap();
+        lines[2] = saved;
+        let err = format!("{:#}", sweep::merge(&[bad]).unwrap_err());
+        assert!(
+            err.contains(why) && err.contains(&format!("{value:?}")),
+            "{err}"
+        );
+    }
+}

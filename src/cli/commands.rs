@@ -464,6 +464,7 @@ pub fn sweep(a: SweepArgs, out: &mut Out) -> Result<ExitCode> {
             )?;
         }
         out.flush()?;
+        merged.refuse_all_failed()?;
         return Ok(ExitCode::SUCCESS);
     }
     let scenario = a.scenario.context("sweep needs a scenario file")?;
@@ -500,6 +501,7 @@ pub fn sweep(a: SweepArgs, out: &mut Out) -> Result<ExitCode> {
         csv.display()
     )?;
     out.flush()?;
+    result.refuse_all_failed()?;
     Ok(ExitCode::SUCCESS)
 }
 
