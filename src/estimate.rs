@@ -596,14 +596,15 @@ fn conditioned(data: &RunData, band: Option<(f64, f64)>, detrend: bool) -> Resul
             hi <= nyquist,
             "--band: {hi} rad/s is above the logs' Nyquist frequency ({nyquist:.1} rad/s)"
         );
-        // The record's DFT bins, k·2π/(n dt): one must fall in the band, or every
-        // conditioned series is zero and every error with it.
+        // The record's DFT bins, k·2π/(n dt): one besides the DC bin must fall in the
+        // band, or every conditioned series is zero, or a constant (its mean), and every
+        // error with it.
         let n = data.time.len();
         let bin = std::f64::consts::TAU / (n as f64 * dt);
-        let first = (lo / bin).ceil();
+        let first = (lo / bin).ceil().max(1.0);
         anyhow::ensure!(
             first * bin <= hi && first <= (n / 2) as f64,
-            "--band: {lo}..{hi} rad/s holds none of the run log's frequencies (its DFT bins are {bin:.4} rad/s apart over its {:.3} s): widen the band",
+            "--band: {lo}..{hi} rad/s holds none of the run log's frequencies but 0 (its DFT bins are {bin:.4} rad/s apart over its {:.3} s): widen the band",
             n as f64 * dt
         );
     }

@@ -929,13 +929,16 @@ fn errors_in_a_band_and_detrended_are_on_request() {
     assert!(format!("{e:#}").contains("Nyquist"), "{e:#}");
     // A band between two of the 8 s log's bins (0.785 rad/s apart) would zero every
     // series, and every error with it.
-    let mut empty = paths(&shipped);
-    empty.band = Some((0.001, 0.002));
-    let e = estimate::estimate_logs(&rig, &empty, &mut |_, _| {}).unwrap_err();
-    assert!(
-        format!("{e:#}").contains("holds none of the run log's frequencies"),
-        "{e:#}"
-    );
+    // So would one that holds the DC bin alone (each series its mean).
+    for band in [(0.001, 0.002), (0.0, 0.5)] {
+        let mut empty = paths(&shipped);
+        empty.band = Some(band);
+        let e = estimate::estimate_logs(&rig, &empty, &mut |_, _| {}).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("holds none of the run log's frequencies but 0"),
+            "{band:?}: {e:#}"
+        );
+    }
 }
 
 #[test]
