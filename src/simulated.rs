@@ -795,6 +795,39 @@ fn torque_location_note(plan: &Plan) -> Option<String> {
     })
 }
 
+/// A contact stop whose contact lasts fewer than [`CONTACT_SAMPLES`] samples: its truth
+/// torque (the stop's torque at each sample instant, as every truth is) then misses
+/// most of each impact, reading 0 between them, and no estimate can be judged on it.
+/// The contact time is the mass alone on the stop's spring, `π √(J / k)` (the chain's
+/// springs are softer; gears refer `J` and `k` alike).
+fn contact_speed_notes(plan: &Plan) -> Vec<String> {
+    let chain = &plan.run.chain;
+    let dt = plan.run.timing.sample_period;
+    plan.run
+        .external
+        .iter()
+        .enumerate()
+        .filter_map(|(j, e)| match e {
+            sim::ExternalTorque::ContactStop(c) => {
+                let mass = c.mass.unwrap_or(chain.inertias.len());
+                let inertia = *chain.inertias.get(mass.checked_sub(1)?)?;
+                let contact = std::f64::consts::PI * (inertia / c.stiffness).sqrt();
+                (contact < CONTACT_SAMPLES * dt).then(|| {
+                    format!(
+                        "run.external_torques[{j}].contact: a contact lasts about {contact:.3e} s (π√(J/k), mass {mass}), under {CONTACT_SAMPLES} samples of {dt} s: its truth torque, the stop's torque at each sample instant, misses most of every impact (it reads 0 between them), so the errors against it (NRMSE, impulse errors) say little; lower contact.stiffness_nm_per_rad below {:.3e} N·m/rad or shorten plant.timing.sample_period_s below {:.3e} s",
+                        inertia * (std::f64::consts::PI / (CONTACT_SAMPLES * dt)).powi(2),
+                        contact / CONTACT_SAMPLES
+                    )
+                })
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// The samples a contact stop's contact must last for its truth to show it.
+const CONTACT_SAMPLES: f64 = 4.0;
+
 /// What the identification phases found, with their records and warnings.
 struct Identification {
     actuator: estimation::ActuatorModel,
@@ -836,6 +869,7 @@ fn identification_phases(plan: &Plan, progress: Progress<'_>) -> Result<Identifi
         warnings.push(why.clone());
     }
     warnings.extend(torque_location_note(plan));
+    warnings.extend(contact_speed_notes(plan));
     // A fit that fails is a phase that identified nothing: say so, and go on with the
     // fallbacks (estimation::choose_chain).
     let stiffness = match estimation::identify_chain(setup, &actuator.report, rigid.as_deref()) {

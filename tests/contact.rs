@@ -148,3 +148,45 @@ fn exact_engine_penalty_stop_acts_only_past_the_contact_angle() {
         }
     }
 }
+
+/// A penalty stop whose contact is shorter than a few samples is named, with what to
+/// change: its truth is the stop's torque at the sample instants, which misses the
+/// impacts (1e6 N·m/rad on the last mass: about 78 µs at 1 kHz, and the truth reads 0
+/// on nearly every sample). The same stop at 100 N·m/rad (about 7.8 ms) is not named.
+#[test]
+fn a_contact_shorter_than_the_samples_is_named() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/stiff_stop.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let go = |text: &str| {
+        let s = scenario::parse(&path, text.as_bytes().to_vec()).unwrap_or_else(|e| panic!("{e}"));
+        let plan = convert::plan(&s, None).unwrap_or_else(|e| panic!("{e}"));
+        experiment::execute(&plan, &mut |_, _| {}).unwrap_or_else(|e| panic!("{e:#}"))
+    };
+    let o = go(&text);
+    let w: Vec<&String> = o
+        .warnings
+        .iter()
+        .filter(|w| w.contains("a contact lasts about"))
+        .collect();
+    assert_eq!(w.len(), 1, "{:?}", o.warnings);
+    assert!(
+        w[0].starts_with("run.external_torques[0].contact: a contact lasts about 7.8")
+            && w[0].contains("mass 3"),
+        "{}",
+        w[0]
+    );
+    let tau = truth(&o.data, "external_torque");
+    let touching = tau.iter().filter(|t| **t != 0.0).count();
+    assert!(touching * 100 < tau.len(), "{touching} of {}", tau.len());
+
+    let soft = text.replace("stiffness_nm_per_rad = 1e6", "stiffness_nm_per_rad = 1e2");
+    assert_ne!(soft, text);
+    let o = go(&soft);
+    assert!(
+        !o.warnings
+            .iter()
+            .any(|w| w.contains("a contact lasts about")),
+        "{:?}",
+        o.warnings
+    );
+}
