@@ -369,6 +369,20 @@ fn a_bad_rig_file_gives_a_located_error() {
         e.contains("rig.toml:") && e.contains("did you mean `sample_period_s`"),
         "{e}"
     );
+    // A phasor line given twice: named where it is (the fit was rank-deficient).
+    let text = std::fs::read_to_string(root().join("scenarios/logs/rig.toml"))
+        .unwrap()
+        .replace(
+            "lines_rad_per_s = [2.0, 4.0, 6.0]",
+            "lines_rad_per_s = [2.0, 4.0, 2.0]",
+        );
+    let e = rig::parse(Path::new("rig.toml"), &text)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("rig.toml:41:") && e.contains("lines_rad_per_s[2]: 2 rad/s is line [0] again"),
+        "{e}"
+    );
 }
 
 /// The three logs share the memory limit, and `--band` counts the conditioned copy of
