@@ -308,7 +308,7 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
         (PositionWord::Counts, None) => {
             return Err(src.field_error(
                 "log.position",
-                "\"counts\" needs model.sensors.encoder_counts_per_rev (the counts per revolution)",
+                "\"counts\" needs model.sensors.encoder_counts_per_rev, the counts per revolution (the model gives none: the key is absent, or 0, an encoder without quantization)",
             ));
         }
         (PositionWord::Rad, _) => Encoder::Rad,
