@@ -161,7 +161,7 @@ fn a_misspelled_sweep_field_and_a_bad_merge_cell_are_refused() {
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("shard.csv:3") && err.contains("\"hello\" is not a number"),
+        err.contains("shard.csv:3") && err.contains("\"hello\" is not a finite number"),
         "{err}"
     );
 }

@@ -84,7 +84,7 @@ fn hostile_inputs_are_refused_quickly_with_the_field_named() {
         ("duration", base().replace("duration_s = 1.0", "duration_s = 2e3"), &["run", "--no-rerun", "--csv", "csv"], "run.duration_s"),
         ("duration_kept", base().replace("duration_s = 1.0", "duration_s = 2e3").replace("methods = [\"paper\", \"rigid\"]", "methods = [\"paper\", \"rigid\", \"kalman_rts\"]"), &["check"], "kept whole: kalman_rts smooths"),
         ("devzero", base().replace("input = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 3.0 }", "input = { kind = \"csv\", path = \"/dev/zero\", value_column = \"value\" }"), &["run", "--no-rerun"], "run.input.path"),
-        ("amplitude", base().replace("amplitude = 0.1,", "amplitude = 1e308,"), &["run", "--no-rerun"], "diverged"),
+        ("amplitude", base().replace("amplitude = 0.1,", "amplitude = 1e308,"), &["run", "--no-rerun"], "at most 1e12 in magnitude"),
     ];
     for (name, text, args, expect) in cases {
         let file = dir.path().join(format!("{name}.toml"));

@@ -64,7 +64,7 @@ fn csv_bad_number_names_file_line_and_column() {
     assert_eq!(
         e.to_string(),
         format!(
-            "{}:17: column 2 `current`: `abc` is not a number",
+            "{}:17: column 2 `current`: `abc` is not a number (finite, at most 1e12 in magnitude)",
             p.display()
         )
     );
@@ -72,14 +72,18 @@ fn csv_bad_number_names_file_line_and_column() {
         e.to_string()
             .contains("inputs.csv:17: column 2 `current`: `abc` is not a number")
     );
-    // Non-finite numbers are refused too.
-    let p = write("nan.csv", "t,v\n0,1\n1,NaN\n");
-    assert!(
-        SampledSignal::from_csv(&p, "t", "v")
-            .unwrap_err()
-            .to_string()
-            .ends_with("nan.csv:3: column 2 `v`: `NaN` is not a number")
-    );
+    // Non-finite numbers are refused too, and so are those past 1e12.
+    for (name, v) in [("nan.csv", "NaN"), ("big.csv", "1e300")] {
+        let p = write(name, &format!("t,v\n0,1\n1,{v}\n"));
+        assert!(
+            SampledSignal::from_csv(&p, "t", "v")
+                .unwrap_err()
+                .to_string()
+                .ends_with(&format!(
+                    "{name}:3: column 2 `v`: `{v}` is not a number (finite, at most 1e12 in magnitude)"
+                ))
+        );
+    }
 }
 
 #[test]
@@ -168,9 +172,20 @@ fn sampled_signal_new_validates() {
         "samples: no samples (at least one is needed)"
     );
     let e = SampledSignal::new(vec![0.0, f64::NAN], vec![1.0, 2.0]).unwrap_err();
-    assert_eq!(e.to_string(), "samples: sample 1: time NaN is not finite");
+    assert_eq!(
+        e.to_string(),
+        "samples: sample 1: time NaN is not finite, or past 1e12 in magnitude"
+    );
     let e = SampledSignal::new(vec![0.0, 1.0], vec![1.0, f64::INFINITY]).unwrap_err();
-    assert_eq!(e.to_string(), "samples: sample 1: value inf is not finite");
+    assert_eq!(
+        e.to_string(),
+        "samples: sample 1: value inf is not finite, or past 1e12 in magnitude"
+    );
+    let e = SampledSignal::new(vec![0.0, 1.0], vec![1.0, -1e300]).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "samples: sample 1: value -1e300 is not finite, or past 1e12 in magnitude"
+    );
     let e = SampledSignal::new(vec![0.0, 2.0, 1.0], vec![1.0; 3]).unwrap_err();
     assert!(matches!(e, SignalError::NonMonotonicTime { index: 2, .. }));
     assert_eq!(

@@ -398,12 +398,25 @@ fn check(
     ok: bool,
     requirement: &str,
 ) -> Result<f64, SignalError> {
+    if value.is_finite() && value.abs() > MAX_MAGNITUDE {
+        return Err(invalid(
+            &format!("{path}.{field}"),
+            format!("{value:e}"),
+            &format!(
+                "must be at most {MAX_MAGNITUDE:e} in magnitude (no drive's current, torque or time is near it, and the squares of the errors of such a run overflow)"
+            ),
+        ));
+    }
     if value.is_finite() && ok {
         Ok(value)
     } else {
         Err(invalid(&format!("{path}.{field}"), value, requirement))
     }
 }
+
+/// The largest magnitude a signal parameter may have (A, N·m, s, rad/s, a gain): an
+/// amplitude of 1e160 ran, and every error came out `inf`, every NRMSE `n/a`.
+pub const MAX_MAGNITUDE: f64 = 1e12;
 
 fn finite(path: &str, field: &str, value: f64) -> Result<f64, SignalError> {
     check(path, field, value, true, "must be finite")
@@ -850,6 +863,32 @@ fn build_shaped(inner: Node, shapers: &[Shaper], p: &str, dt: f64) -> Result<Nod
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A parameter past [`MAX_MAGNITUDE`] is refused by name, at its limit it is not.
+    #[test]
+    fn a_parameter_past_the_magnitude_limit_is_refused() {
+        let sine = |amplitude: f64| {
+            Signal::Sine(Sine {
+                amplitude,
+                frequency: 3.0,
+                phase: 0.0,
+            })
+        };
+        assert!(SignalGenerator::new(&sine(MAX_MAGNITUDE), 1e-3).is_ok());
+        for bad in [1e160, -2e12] {
+            let e = SignalGenerator::new(&sine(bad), 1e-3)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("Sine.amplitude") && e.contains("at most 1e12"),
+                "{e}"
+            );
+        }
+        let e = SignalGenerator::new(&Signal::Constant(-1e13), 1e-3)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("at most 1e12"), "{e}");
+    }
 
     /// An hour into a 10 kHz run `t = k·dt` rounds to more than `10⁻⁹ dt` from the last
     /// time plus `dt`: the rotor still counts the samples as consecutive and turns (no

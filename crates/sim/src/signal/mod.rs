@@ -23,7 +23,7 @@ mod fft;
 mod generator;
 mod samples;
 
-pub use generator::{MAX_EXACT_IMPULSES, MAX_SHAPER_SAMPLES, SignalGenerator};
+pub use generator::{MAX_EXACT_IMPULSES, MAX_MAGNITUDE, MAX_SHAPER_SAMPLES, SignalGenerator};
 pub use samples::SampledSignal;
 
 use std::path::PathBuf;
@@ -276,8 +276,11 @@ pub enum SignalError {
     /// No samples at all.
     #[error("samples: no samples (at least one is needed)")]
     NoSamples,
-    /// A time or value that is NaN or infinite.
-    #[error("samples: sample {index}: {what} {value} is not finite")]
+    /// A time or value that is NaN or infinite, or past [`MAX_MAGNITUDE`].
+    #[error(
+        "samples: sample {index}: {what} {value:e} is not finite, or past {max:e} in magnitude",
+        max = MAX_MAGNITUDE
+    )]
     NonFiniteSample {
         /// Sample index (0-based).
         index: usize,
@@ -339,7 +342,7 @@ pub enum SignalError {
         fields: usize,
     },
     /// A field that is not a finite number.
-    #[error("{}:{line}: column {number} `{column}`: `{text}` is not a number", path.display())]
+    #[error("{}:{line}: column {number} `{column}`: `{text}` is not a number (finite, at most {max:e} in magnitude)", path.display(), max = MAX_MAGNITUDE)]
     CsvBadNumber {
         /// The file.
         path: PathBuf,

@@ -28,14 +28,14 @@ impl SampledSignal {
             return Err(SignalError::NoSamples);
         }
         for (index, (&t, &v)) in times.iter().zip(&values).enumerate() {
-            if !t.is_finite() {
+            if !(t.is_finite() && t.abs() <= super::MAX_MAGNITUDE) {
                 return Err(SignalError::NonFiniteSample {
                     index,
                     what: "time",
                     value: t,
                 });
             }
-            if !v.is_finite() {
+            if !(v.is_finite() && v.abs() <= super::MAX_MAGNITUDE) {
                 return Err(SignalError::NonFiniteSample {
                     index,
                     what: "value",
@@ -139,7 +139,7 @@ impl SampledSignal {
                 *slot = text
                     .parse::<f64>()
                     .ok()
-                    .filter(|v| v.is_finite())
+                    .filter(|v| v.is_finite() && v.abs() <= super::MAX_MAGNITUDE)
                     .ok_or_else(|| SignalError::CsvBadNumber {
                         path: path.to_owned(),
                         line,
