@@ -604,7 +604,7 @@ fn conditioned(data: &RunData, band: Option<(f64, f64)>, detrend: bool) -> Resul
         let first = (lo / bin).ceil().max(1.0);
         anyhow::ensure!(
             first * bin <= hi && first <= (n / 2) as f64,
-            "--band: {lo}..{hi} rad/s holds none of the run log's frequencies but 0 (its DFT bins are {bin:.4} rad/s apart over its {:.3} s): widen the band",
+            "--band: {lo}..{hi} rad/s holds none of the run log's frequencies above 0 (its DFT bins are {bin:.4} rad/s apart over its {:.3} s): widen the band",
             n as f64 * dt
         );
     }

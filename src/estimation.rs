@@ -113,7 +113,8 @@ fn rejected_fit(model: &Model, fit: &StiffnessFit) -> Option<String> {
     )
 }
 
-/// Why phase 2's identified B (`b`, link 1's physical one) is not used, if it is not:
+/// Why phase 2's identified B (`b`, link 1's physical one: the corrected fit's) is not
+/// used, if it is not:
 /// more than [`PLAUSIBLE_RATIO`] from the model's prior (`None` without a prior). Its k
 /// may still be used: the damping is the fit's weakest part (a tenth of a percent of
 /// the spring's torque in the rigid band), and a drag the model leaves out lands in it.
@@ -498,7 +499,12 @@ pub fn choose_chain(
                 full_k,
                 model.stiffness_prior.clone(),
             );
-            let b_off = implausible_damping(model, r.damping);
+            // The physical B (the corrected fit's, as `rejected_fit` reads the corrected
+            // k): the paper's B' = B/C is not the prior's quantity.
+            let b_off = r
+                .damping_identified()
+                .then(|| implausible_damping(model, f.corrected.damping))
+                .flatten();
             let b = pick(
                 "damping",
                 (r.damping_identified() && b_off.is_none())
@@ -1809,13 +1815,13 @@ pub fn identification_results(
                 }),
             ),
         );
-        let mut rows = |name: &str, method: &str, r: &StiffnessReport| {
+        let mut rows = |name: &str, method: &str, r: &StiffnessReport, physical_b: f64| {
             let note = |identified: bool| match &off {
                 Some(off) => Some(format!("not used: {off}")),
                 None => (!identified).then(|| "not identified".to_owned()),
             };
             let k_ok = r.stiffness_identified() && off.is_none();
-            let b_off = implausible_damping(model, r.damping);
+            let b_off = implausible_damping(model, physical_b);
             let b_ok = r.damping_identified() && off.is_none() && b_off.is_none();
             let k_note = note(r.stiffness_identified());
             let b_note = match (&off, b_off) {
@@ -1855,11 +1861,11 @@ pub fn identification_results(
             }
         };
         let (p, c) = (Mode::Paper.as_str(), Mode::Corrected.as_str());
-        rows(p, p, paper);
-        rows(c, c, corrected);
+        rows(p, p, paper, corrected.damping);
+        rows(c, c, corrected, corrected.damping);
         for (suffix, paper, corrected) in &fit.extra {
-            rows(p, &format!("{p}_{suffix}"), paper);
-            rows(c, &format!("{c}_{suffix}"), corrected);
+            rows(p, &format!("{p}_{suffix}"), paper, corrected.damping);
+            rows(c, &format!("{c}_{suffix}"), corrected, corrected.damping);
         }
         let failed: String = fit
             .extra_failed

@@ -431,8 +431,21 @@ pub fn run(spec: &SweepSpec, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
         bail!("--seeds must be >= 1");
     }
     for (i, v) in spec.vary.iter().enumerate() {
-        if spec.vary[..i].iter().any(|w| w.field == v.field) {
-            bail!("--vary {}: given twice (one range per field)", v.field);
+        // The same field, or one inside the other (`a.b` and `a.b[1]`: the second
+        // would override the first's draw unseen).
+        if let Some(w) = spec.vary[..i].iter().find(|w| {
+            let n = w.path.len().min(v.path.len());
+            w.path[..n] == v.path[..n]
+        }) {
+            bail!(
+                "--vary {}: {} (one range per field, and no field inside another)",
+                v.field,
+                if w.field == v.field {
+                    "given twice".to_owned()
+                } else {
+                    format!("overlaps --vary {}", w.field)
+                }
+            );
         }
         if v.field == "scenario.seed" {
             bail!(
@@ -551,8 +564,8 @@ fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u
     }));
     match result {
         Ok(Ok((params, signals, expect))) => {
-            // A metric that is not finite is no number to summarise: the row names it
-            // in its error (the run failed there) and leaves its cell empty.
+            // A metric that is not finite is no number to summarise: the run failed
+            // there, and the row names it in its error.
             let mut not_finite = Vec::new();
             let mut put = |c: Column, v: f64| {
                 if v.is_finite() {
@@ -581,9 +594,10 @@ fn one_run(spec: &SweepSpec, path: &Path, doc: &toml::Table, index: u64, seed: u
                 }
             }
             if !not_finite.is_empty() {
+                // A failed run, like any other: its error, no metrics and no `pass`.
                 row.error = format!("metrics not finite: {}", not_finite.join(", "));
-            }
-            if !expect.is_empty() {
+                row.metrics.clear();
+            } else if !expect.is_empty() {
                 row.pass = expect.iter().all(|e| e.pass).to_string();
             }
         }

@@ -163,9 +163,9 @@ fn what_the_tip_encoder_buys_on_the_geared_joint() {
             "{method}"
         );
     }
-    // The Kalman methods: the load's motion three times better (measured 1.72 % vs
-    // 4.96 % filtered, 1.46 % vs 4.17 % smoothed); the torque a little (4.54 % vs
-    // 5.16 %, 2.92 % vs 2.98 %): its floor is the datasheet torque constant's 2.9 %.
+    // The Kalman methods: the load's motion 2.6 to 3.2 times better (measured 0.62 % vs
+    // 1.97 % filtered, 0.37 % vs 0.96 % smoothed); the torque less (1.96 % vs 3.02 %,
+    // 2.60 % vs 2.82 %).
     for method in ["kalman", "kalman_rts"] {
         let (a, b) = (
             nrmse(&with_tip, "mass3.deflection", method),

@@ -949,7 +949,7 @@ fn errors_in_a_band_and_detrended_are_on_request() {
         empty.band = Some(band);
         let e = estimate::estimate_logs(&rig, &empty, &mut |_, _| {}).unwrap_err();
         assert!(
-            format!("{e:#}").contains("holds none of the run log's frequencies but 0"),
+            format!("{e:#}").contains("holds none of the run log's frequencies above 0"),
             "{band:?}: {e:#}"
         );
     }

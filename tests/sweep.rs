@@ -205,6 +205,13 @@ fn a_sweep_refuses_what_it_cannot_mean_and_fails_when_every_run_does() {
             "given twice",
         ),
         (
+            vec![
+                "plant.chain.inertias_kgm2=-1%..1%",
+                "plant.chain.inertias_kgm2[1]=-1%..1%",
+            ],
+            "overlaps --vary plant.chain.inertias_kgm2",
+        ),
+        (
             vec!["scenario.seed=1..100"],
             "each run's seed is the sweep's",
         ),

@@ -809,7 +809,8 @@ fn discretize(
     let e = m.exp();
     let phi = e.view((0, 0), (n, n)).into_owned();
     let gamma = e.view((0, n), (n, 1)).column(0).into_owned();
-    // The substep: ‖A h‖₁ ≤ 1/2 (at most 2^60 halvings: A is finite, checked by the caller).
+    // The substep: ‖A h‖₁ ≤ 1/2 (at most 60 halvings, h = dt/2^60: A is finite, checked by
+    // the caller, and the plant's rates are bounded, so the cap is never reached).
     let norm1 = (0..n)
         .map(|j| a.column(j).iter().map(|x| x.abs()).sum::<f64>())
         .fold(0.0, f64::max)

@@ -16,7 +16,8 @@ pub struct SampledSignal {
 }
 
 impl SampledSignal {
-    /// From times (s, finite, strictly increasing) and finite values of the same, non-zero length.
+    /// From times (s, finite, strictly increasing) and finite values of the same, non-zero
+    /// length, each at most [`super::MAX_MAGNITUDE`] in magnitude.
     pub fn new(times: Vec<f64>, values: Vec<f64>) -> Result<Self, SignalError> {
         if times.len() != values.len() {
             return Err(SignalError::SampleLengthMismatch {
