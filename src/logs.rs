@@ -780,7 +780,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                         n,
                         format!(
                             "irregular sampling: {dt:e} s since the previous sample, the sample period is {period} s (tolerance ±{} %; `estimate --resample linear` interpolates onto the period)",
-                            significant(100.0 * spec.tolerance)
+                            crate::diagnostics::figure(100.0 * spec.tolerance)
                         ),
                     )
                 });
@@ -1222,35 +1222,8 @@ pub fn write(
         .commit()
 }
 
-/// `x` to 4 significant digits, without trailing zeros (`1e-4`, not `0.00009999999`).
-fn significant(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() {
-        return format!("{x}");
-    }
-    let digits = (3 - x.abs().log10().floor() as i32).max(0) as usize;
-    let s = format!("{x:.digits$}");
-    if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_owned()
-    } else {
-        s
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn significant_keeps_four_digits_and_no_trailing_zeros() {
-        for (x, want) in [
-            (1.0, "1"),
-            (0.0000999999, "0.0001"),
-            (1.25, "1.25"),
-            (12345.6, "12346"),
-            (0.0, "0"),
-        ] {
-            assert_eq!(super::significant(x), want);
-        }
-    }
-
     use super::*;
 
     fn spec() -> LogSpec {
