@@ -110,6 +110,12 @@ fn read_log(
         spec.input,
         rig.setup.model.current_noise_std,
     ));
+    warnings.extend(position_unit_warning(
+        path,
+        &log.samples,
+        spec.encoder,
+        rig.setup.model.encoder_counts_per_rev,
+    ));
     Ok(log)
 }
 
@@ -262,6 +268,94 @@ fn current_noise_warning(
                 "its sample-to-sample noise ({what}, from its second differences) is {ratio:.0}× the current noise the model declares ([model.sensors] current_noise_std_a = {declared} A): {slip} Or a model whose noise figure is far from the drive's (the Kalman filter weighs the current by it), or a current with content near the sample rate"
             ),
         }
+    })
+}
+
+/// How close (relative) a position's smallest step must come to the encoder's resolution
+/// times another unit's factor to be reported as logged in that unit
+/// ([`position_unit_warning`]).
+pub const POSITION_STEP_MATCH: f64 = 0.03;
+
+/// The share of a position's steps that must be whole multiples of its smallest one
+/// (within 5 % of it) for the log to count as quantized ([`position_unit_warning`]).
+pub const POSITION_GRID_SHARE: f64 = 0.9;
+
+/// The warning for a position logged in another unit than the rig file says: a quantized
+/// encoder's angle moves in steps of its resolution `2π/N` rad, so the log's smallest
+/// nonzero step, read in the declared unit, is that resolution; degrees logged as rad
+/// show steps 57.3× it, revolutions 1/2π of it, and the angle (and every torque from its
+/// accelerations) is off by that factor, silently. Checked when the position is not in
+/// counts and the model gives the counts per revolution, on at most 65 536 evenly spaced
+/// steps, once at least 90 % of them are whole multiples of the smallest
+/// ([`POSITION_GRID_SHARE`]). A smallest step a power of two (2 to 64) times the
+/// resolution is reported too: an encoder coarser than the model's (the Kalman filter's
+/// quantization noise is then too small).
+fn position_unit_warning(
+    path: &Path,
+    samples: &[MeasuredSample],
+    encoder: Encoder,
+    counts_per_rev: Option<u64>,
+) -> Option<Warning> {
+    const TAKEN: usize = 1 << 16;
+    let counts = counts_per_rev.filter(|&c| c > 0)?;
+    if matches!(encoder, Encoder::Counts(_)) || samples.len() < 3 {
+        return None;
+    }
+    let resolution = std::f64::consts::TAU / counts as f64;
+    let stride = (samples.len() - 1).div_ceil(TAKEN);
+    // Steps far below any resolution (rounding in the logger's digits) are not steps.
+    let floor = resolution * 1e-3;
+    let steps: Vec<f64> = (0..samples.len() - 1)
+        .step_by(stride)
+        .map(|k| (samples[k + 1].angle - samples[k].angle).abs())
+        .filter(|d| d.is_finite() && *d > floor)
+        .collect();
+    let smallest = steps.iter().copied().fold(f64::INFINITY, f64::min);
+    if steps.len() < 16 || !smallest.is_finite() {
+        return None;
+    }
+    let on_grid = steps
+        .iter()
+        .filter(|&&d| {
+            let m = d / smallest;
+            (m - m.round()).abs() < 0.05
+        })
+        .count();
+    if (on_grid as f64) < POSITION_GRID_SHARE * steps.len() as f64 {
+        return None;
+    }
+    let ratio = smallest / resolution;
+    let near = |want: f64| (ratio / want - 1.0).abs() < POSITION_STEP_MATCH;
+    let declared = encoder.to_rad();
+    let figure = crate::diagnostics::figure;
+    let message = if let Some(unit) = [Encoder::Rad, Encoder::Deg, Encoder::Rev]
+        .into_iter()
+        .find(|u| *u != encoder && near(declared / u.to_rad()))
+    {
+        format!(
+            "its smallest step is {} rad, {}× the encoder's resolution (2π/{counts} rad, [model.sensors] encoder_counts_per_rev): as if it were logged in {} and read as {} (the rig file's log.position = \"{}\"), which puts every angle and every torque from its accelerations {}× off. Log the unit the rig file says, or set log.position = \"{}\"",
+            figure(smallest),
+            figure(ratio),
+            unit.word(),
+            encoder.word(),
+            encoder.word(),
+            figure(ratio),
+            unit.word(),
+        )
+    } else if let Some(power) = (1..=6).map(|p| (1u64 << p) as f64).find(|&p| near(p)) {
+        format!(
+            "its smallest step is {} rad, {power}× the encoder's resolution (2π/{counts} rad): an encoder of {} counts per revolution rather than the model's {counts}? The Kalman filter's quantization noise would then be {power}× too small ([model.sensors] encoder_counts_per_rev)",
+            figure(smallest),
+            counts as f64 / power,
+        )
+    } else {
+        return None;
+    };
+    Some(Warning {
+        file: path.to_path_buf(),
+        line: None,
+        column: Some("position".to_owned()),
+        message,
     })
 }
 
@@ -946,6 +1040,67 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A slow sine through an encoder of `counts` per revolution, its angle in rad read
+    /// as `unit` (a log in `unit` whose rig file says rad, or the reverse).
+    fn quantized(counts: f64, scale: f64) -> Vec<MeasuredSample> {
+        let q = std::f64::consts::TAU / counts;
+        (0..5000)
+            .map(|k| MeasuredSample {
+                current: 0.0,
+                angle: ((0.3 * (k as f64 * 2e-3).sin()) / q).round() * q * scale,
+                velocity: 0.0,
+            })
+            .collect()
+    }
+
+    /// Degrees or revolutions read as rad, and rad read as degrees, are named with their
+    /// factor; an encoder 4× coarser than the model's is named; the declared unit, an
+    /// unquantized angle, a log in counts and a model without counts give nothing.
+    #[test]
+    fn a_position_in_another_unit_than_declared_is_named_by_its_smallest_step() {
+        let path = Path::new("run.csv");
+        let warn = |samples: &[MeasuredSample], encoder: Encoder, counts: Option<u64>| {
+            position_unit_warning(path, samples, encoder, counts).map(|w| w.message)
+        };
+        let deg = 180.0 / std::f64::consts::PI;
+        let rad = quantized(65536.0, 1.0);
+        assert_eq!(warn(&rad, Encoder::Rad, Some(65536)), None);
+        let m = warn(&quantized(65536.0, deg), Encoder::Rad, Some(65536)).unwrap();
+        assert!(
+            m.contains("logged in deg and read as rad") && m.contains("57.29"),
+            "{m}"
+        );
+        let m = warn(&quantized(65536.0, 1.0 / deg), Encoder::Deg, Some(65536)).unwrap();
+        assert!(m.contains("logged in rad and read as deg"), "{m}");
+        let rev = 1.0 / std::f64::consts::TAU;
+        let m = warn(&quantized(65536.0, rev), Encoder::Rad, Some(65536)).unwrap();
+        assert!(m.contains("logged in rev and read as rad"), "{m}");
+        let m = warn(&quantized(16384.0, 1.0), Encoder::Rad, Some(65536)).unwrap();
+        assert!(
+            m.contains("4× the encoder's resolution") && m.contains("16384 counts"),
+            "{m}"
+        );
+        // Not quantized (an interpolating encoder, a filtered angle): no grid, no claim.
+        let smooth: Vec<MeasuredSample> = (0..5000)
+            .map(|k| MeasuredSample {
+                current: 0.0,
+                angle: 0.3 * (k as f64 * 2e-3).sin() * deg,
+                velocity: 0.0,
+            })
+            .collect();
+        assert_eq!(warn(&smooth, Encoder::Rad, Some(65536)), None);
+        assert_eq!(warn(&quantized(65536.0, deg), Encoder::Rad, None), None);
+        assert_eq!(
+            warn(
+                &quantized(65536.0, deg),
+                Encoder::Counts(65536),
+                Some(65536)
+            ),
+            None
+        );
+        assert_eq!(warn(&rad[..2], Encoder::Rad, Some(65536)), None);
+    }
 
     /// The slope of a line, a flipped one and a constant; the non-finite pairs left out;
     /// no slope against a still or too short `x`.
