@@ -949,22 +949,42 @@ fn gemv_small(y: &mut DVector<f64>, alpha: f64, a: &DMatrix<f64>, x: &DVector<f6
         }
         return;
     }
-    let mut columns = a.as_slice().chunks_exact(rows).zip(x.iter());
-    if let Some((column, &xj)) = columns.next() {
+    // Four rows at a time, their sums in registers across the columns (the same
+    // operations in the same order per element as column by column).
+    let a = a.as_slice();
+    let x = x.as_slice();
+    let first = |aij: f64, xj: f64, v: f64| {
         if beta == 0.0 {
-            for (v, &aij) in y.iter_mut().zip(column) {
-                *v = alpha * aij * xj;
-            }
+            alpha * aij * xj
         } else {
-            for (v, &aij) in y.iter_mut().zip(column) {
-                *v = alpha * aij * xj + beta * *v;
+            alpha * aij * xj + beta * v
+        }
+    };
+    let mut at = 0;
+    for chunk in y.chunks_mut(4) {
+        let width = chunk.len();
+        if width == 4 {
+            let mut acc = [0.0; 4];
+            for (i, v) in acc.iter_mut().enumerate() {
+                *v = first(a[at + i], x[0], chunk[i]);
+            }
+            for (column, &xj) in a.chunks_exact(rows).zip(x).skip(1) {
+                let c = &column[at..at + 4];
+                for i in 0..4 {
+                    acc[i] += alpha * c[i] * xj;
+                }
+            }
+            chunk.copy_from_slice(&acc);
+        } else {
+            for (i, v) in chunk.iter_mut().enumerate() {
+                let mut sum = first(a[at + i], x[0], *v);
+                for (column, &xj) in a.chunks_exact(rows).zip(x).skip(1) {
+                    sum += alpha * column[at + i] * xj;
+                }
+                *v = sum;
             }
         }
-    }
-    for (column, &xj) in columns {
-        for (v, &aij) in y.iter_mut().zip(column) {
-            *v += alpha * aij * xj;
-        }
+        at += width;
     }
 }
 
