@@ -80,6 +80,9 @@ pub struct Vary {
     /// The range.
     pub range: Range,
     spec: String,
+    /// The field is absent from the file and the scenario reads it as a whole number
+    /// (found by [`run`]'s probe): its draws are inserted rounded.
+    whole: bool,
 }
 
 impl Vary {
@@ -124,6 +127,7 @@ impl Vary {
             path,
             range,
             spec: format!("{field}={lo}..{hi}"),
+            whole: false,
         })
     }
 }
@@ -219,6 +223,22 @@ fn apply_value(root: &mut toml::Value, vary: &Vary, u: f64) -> Result<f64> {
     }
 }
 
+/// True when `vary`'s field is not in `root` (its parents may be missing too).
+fn leaf_absent(root: &toml::Value, vary: &Vary) -> bool {
+    let mut node = root;
+    for seg in &vary.path {
+        let next = match seg {
+            Segment::Key(k) => node.as_table().and_then(|t| t.get(k.as_str())),
+            Segment::Index(i) => node.as_array().and_then(|a| a.get(*i)),
+        };
+        match next {
+            Some(n) => node = n,
+            None => return true,
+        }
+    }
+    false
+}
+
 /// Set a number (or every number of a list) from the draw `u` in `[0, 1)`.
 fn set_leaf(
     slot: Option<&mut toml::Value>,
@@ -248,8 +268,9 @@ fn set_leaf(
     match slot {
         None => match vary.range {
             Range::Absolute(..) => {
-                let x = draw(0.0);
-                insert(toml::Value::Float(x));
+                let v = make(draw(0.0), vary.whole);
+                let x = number(&v).expect("just made").0;
+                insert(v);
                 Ok(x)
             }
             Range::Relative(..) => bail!(
@@ -460,6 +481,29 @@ pub fn run(spec: &SweepSpec, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
         .text
         .parse()
         .with_context(|| format!("{}: not a TOML table", spec.scenario.display()))?;
+    // A field the file leaves out is inserted as a float, unless the scenario reads it
+    // as a whole number (`plant.sensors.encoder_counts_per_rev`): found by inserting
+    // it alone and reading the scenario, whose error then says so.
+    let mut vary = spec.vary.clone();
+    let root = toml::Value::Table(doc.clone());
+    for v in vary.iter_mut() {
+        if !leaf_absent(&root, v) || !matches!(v.range, Range::Absolute(..)) {
+            continue;
+        }
+        let mut probe = doc.clone();
+        apply(&mut probe, v, 0.5)?;
+        let text = toml::to_string(&probe).context("writing the varied scenario")?;
+        if let Err(e) = scenario::parse(&spec.scenario, text.into_bytes()) {
+            let why = fields_not_lines(&anyhow::Error::from(e));
+            v.whole = why
+                .split("; ")
+                .any(|w| w.starts_with(&format!("{}: invalid type: floating point", v.field)));
+        }
+    }
+    let spec = &SweepSpec {
+        vary,
+        ..spec.clone()
+    };
     // Check every path against the file once (a typo would otherwise fail every run).
     {
         let mut probe = doc.clone();

@@ -102,6 +102,33 @@ fn an_invalid_perturbation_is_a_row_with_an_error() {
     assert!(sweep::run(&s, &|| {}).is_err());
 }
 
+/// A field the file leaves out is inserted as the scenario reads it: a whole number for
+/// the encoder's counts (a float had been refused), a float for the sample period.
+#[test]
+fn a_field_left_out_of_the_file_is_drawn_in_its_own_type() {
+    let mut s = spec(None);
+    s.samples = 3;
+    s.vary = vec![
+        Vary::parse("plant.sensors.encoder_counts_per_rev=4096..65536").unwrap(),
+        Vary::parse("plant.timing.sample_period_s=5e-4..1e-3").unwrap(),
+    ];
+    let r = sweep::run(&s, &|| {}).expect("sweep");
+    for row in &r.rows {
+        assert!(row.error.is_empty(), "{}", row.error);
+        let counts: f64 = row.values[0].parse().unwrap();
+        assert_eq!(counts.fract(), 0.0, "{}", row.values[0]);
+        assert!((4096.0..=65536.0).contains(&counts), "{counts}");
+        let period: f64 = row.values[1].parse().unwrap();
+        assert!(
+            period.fract() != 0.0 && (5e-4..=1e-3).contains(&period),
+            "{period}"
+        );
+    }
+    let periods: std::collections::BTreeSet<&str> =
+        r.rows.iter().map(|r| r.values[1].as_str()).collect();
+    assert_eq!(periods.len(), 3, "the period is drawn, not rounded");
+}
+
 #[test]
 fn the_cli_shards_merges_and_names_missing_runs() {
     let bin = env!("CARGO_BIN_EXE_flexsense");
