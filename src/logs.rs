@@ -337,7 +337,14 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         ));
     }
     let mut warnings = Vec::new();
-    let mut lines = text.split('\n').enumerate().map(|(i, l)| {
+    // Lines end in LF or CRLF; a file with no LF at all and a CR (the old Mac line end)
+    // is read line by line at its CRs.
+    let end = if !text.contains('\n') && text.contains('\r') {
+        '\r'
+    } else {
+        '\n'
+    };
+    let mut lines = text.split(end).enumerate().map(|(i, l)| {
         (
             i + 1,
             l.strip_suffix('\r').unwrap_or(l), // CRLF files are fine
@@ -849,7 +856,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     }
     if let Some(first) = trailing_empty {
         // An empty last line is just the final newline; more are tolerated, and said.
-        let count = empty_lines_from(text, first);
+        let count = empty_lines_from(text, first, end);
         if count > 0 {
             warnings.push(Warning {
                 file: path.to_path_buf(),
@@ -1141,11 +1148,11 @@ fn unit_check(samples: &[MeasuredSample], spec: &LogSpec) -> Option<String> {
     ))
 }
 
-/// Number of lines of `text` from line `first` on (a final newline ends the last line, it
-/// does not start an empty one).
-fn empty_lines_from(text: &str, first: usize) -> usize {
-    let pieces = text.split('\n').count();
-    (pieces + 1).saturating_sub(first + usize::from(text.ends_with('\n')))
+/// Number of lines of `text` (lines ending in `end`) from line `first` on (a final line
+/// end ends the last line, it does not start an empty one).
+fn empty_lines_from(text: &str, first: usize, end: char) -> usize {
+    let pieces = text.split(end).count();
+    (pieces + 1).saturating_sub(first + usize::from(text.ends_with(end)))
 }
 
 /// Write a log: a comment line, the header, one row per sample. Every number is written in
@@ -1276,6 +1283,35 @@ mod tests {
         assert!(warnings.is_empty(), "{warnings:?}");
         assert_eq!(log.time, time);
         assert_eq!(log.samples, samples);
+    }
+
+    /// LF, CRLF and CR-only (old Mac) line ends read the same samples; a CR-only file's
+    /// trailing empty lines are counted in CRs.
+    #[test]
+    fn lf_crlf_and_cr_only_logs_read_the_same() {
+        let mut lf = String::from("# a comment\ntime,current,position,velocity\n");
+        for k in 0..20 {
+            lf.push_str(&format!(
+                "{:?},{:?},{k},0\n",
+                k as f64 * 0.001,
+                k as f64 * 0.1
+            ));
+        }
+        let path = Path::new("log.csv");
+        let (want, warnings) = parse(path, &lf, &spec()).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(want.samples.len(), 20);
+        for text in [lf.replace('\n', "\r\n"), lf.replace('\n', "\r")] {
+            let (got, warnings) = parse(path, &text, &spec()).unwrap();
+            assert!(warnings.is_empty(), "{warnings:?}");
+            assert_eq!((&got.time, &got.samples), (&want.time, &want.samples));
+        }
+        let (_, warnings) = parse(path, &(lf.replace('\n', "\r") + "\r\r"), &spec()).unwrap();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(
+            warnings[0].message.starts_with("2 trailing"),
+            "{warnings:?}"
+        );
     }
 
     #[test]
