@@ -1919,9 +1919,13 @@ impl Bound {
             }
             if !is_judged(&quantity) {
                 return Err(format!(
-                    "{key:?}: {quantity:?} is not a judged signal; known: external_torque, reflected_torque, centroid.deflection, mass<i>.deflection, mass<i>.deflection_rate, link<i>.twist"
+                    "{key:?}: {quantity:?} is not a judged signal; known: external_torque, reflected_torque, centroid.deflection, mass<i>.deflection, mass<i>.deflection_rate, link<i>.twist, link<i>.torque"
                 ));
             }
+        } else if is_judged(&quantity) {
+            return Err(format!(
+                "{key:?}: rel_error is an identified parameter's metric, and {quantity} is an estimated signal: bound its rmse, nrmse, nrmse_filtered, max_error or impulse_error"
+            ));
         }
         Ok(Self {
             quantity,

@@ -116,6 +116,18 @@ fn never_produced(
             b.method
         ));
     }
+    let kalman = [Method::Kalman.as_str(), Method::KalmanRts.as_str()];
+    if b.quantity.starts_with("link")
+        && b.quantity.ends_with(".torque")
+        && !kalman.contains(&b.method.as_str())
+    {
+        return Some(format!(
+            "{} is estimated by the Kalman methods ({}) only, not {}",
+            b.quantity,
+            kalman.join(", "),
+            b.method
+        ));
+    }
     let head = b.quantity.split('.').next().unwrap_or("");
     let index = ["mass", "link"]
         .iter()
