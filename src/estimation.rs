@@ -102,14 +102,14 @@ fn plausible(x: f64, given: f64) -> bool {
 /// centroid's compliance `C` grows with the chain.) Its B and ΣJ come from the same
 /// record, so none of the fit is used.
 fn rejected_fit(model: &Model, fit: &StiffnessFit) -> Option<String> {
-    let p = *model.stiffness_prior.as_ref()?.first()?;
-    let k = fit.corrected.stiffness;
-    (fit.corrected.stiffness_identified() && p.is_finite() && p > 0.0 && !plausible(k, p)).then(
-        || {
-            format!(
-                "{k:.4e} N·m/rad is more than {PLAUSIBLE_RATIO}x from the model's {p:.4e}: a wrong log (current in mA? a sign flipped?), or a restraint the model lacks (a spring to ground?)"
-            )
-        },
+    if !fit.corrected.stiffness_identified() {
+        return None;
+    }
+    far_from_prior(
+        fit.corrected.stiffness,
+        model.stiffness_prior.as_deref(),
+        "N·m/rad",
+        "a wrong log (current in mA? a sign flipped?), or a restraint the model lacks (a spring to ground?)",
     )
 }
 
@@ -119,10 +119,21 @@ fn rejected_fit(model: &Model, fit: &StiffnessFit) -> Option<String> {
 /// may still be used: the damping is the fit's weakest part (a tenth of a percent of
 /// the spring's torque in the rigid band), and a drag the model leaves out lands in it.
 fn implausible_damping(model: &Model, b: f64) -> Option<String> {
-    let p = *model.damping_prior.as_ref()?.first()?;
-    (p.is_finite() && p > 0.0 && !plausible(b, p)).then(|| {
+    far_from_prior(
+        b,
+        model.damping_prior.as_deref(),
+        "N·m·s/rad",
+        "a drag the model lacks (bearing or ground damping?), or a fit the noise carried",
+    )
+}
+
+/// "`value` `unit` is more than 10x from the model's prior: `causes`" when link 1's
+/// `prior` is positive and `value` is not [`plausible`] against it; `None` otherwise.
+fn far_from_prior(value: f64, prior: Option<&[f64]>, unit: &str, causes: &str) -> Option<String> {
+    let p = *prior?.first()?;
+    (p.is_finite() && p > 0.0 && !plausible(value, p)).then(|| {
         format!(
-            "{b:.4e} N·m·s/rad is more than {PLAUSIBLE_RATIO}x from the model's {p:.4e}: a drag the model lacks (bearing or ground damping?), or a fit the noise carried"
+            "{value:.4e} {unit} is more than {PLAUSIBLE_RATIO}x from the model's {p:.4e}: {causes}"
         )
     })
 }

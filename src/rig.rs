@@ -598,13 +598,8 @@ fn chain_setup(
             for (i, l) in lines.iter().enumerate() {
                 let here = format!("{pre}.lines_rad_per_s[{i}]");
                 positive(src, &here, *l)?;
-                if let Some(j) = lines[..i].iter().position(|w| w == l) {
-                    return Err(src.field_error(
-                        &here,
-                        format!(
-                            "{l} rad/s is line [{j}] again: the fit needs two or more distinct lines"
-                        ),
-                    ));
+                if let Some((_, why)) = crate::setup::repeated_line(&lines[..=i]) {
+                    return Err(src.field_error(&here, why));
                 }
                 if *l >= nyquist {
                     return Err(src.field_error(

@@ -73,6 +73,22 @@ impl BasisTerm {
         "current, velocity, acceleration, coulomb, offset, ripple:<h>, cogging:<h>";
 }
 
+/// The first phasor-fit line that repeats one before it, `(i, j)` with `lines[i] ==
+/// lines[j]`, `j < i`, and the message that says so (a scenario and a rig file refuse it
+/// at `lines_rad_per_s[i]`: the fit's columns would be equal, a rank-deficient system).
+pub fn repeated_line(lines: &[f64]) -> Option<(usize, String)> {
+    (0..lines.len()).find_map(|i| {
+        let j = lines[..i].iter().position(|w| *w == lines[i])?;
+        Some((
+            i,
+            format!(
+                "{} rad/s is line [{j}] again: the fit needs two or more distinct lines",
+                lines[i]
+            ),
+        ))
+    })
+}
+
 /// The estimators' regressor basis of a list of terms.
 pub fn build_basis(terms: &[BasisTerm], pole_pairs: u32) -> Basis {
     let mut b = Basis {

@@ -715,18 +715,9 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
                                 ),
                             ));
                         }
-                        if let Some((i, j)) = (0..lines.len()).find_map(|i| {
-                            Some((i, lines[..i].iter().position(|w| *w == lines[i])?))
-                        }) {
-                            return Err(ctx.err(
-                                &format!("{pre}.lines_rad_per_s[{i}]"),
-                                format!(
-                                    "{} rad/s is line [{j}] again: the fit needs two or more distinct lines",
-                                    lines[i]
-                                ),
-                            ));
+                        if let Some((i, why)) = crate::setup::repeated_line(&lines) {
+                            return Err(ctx.err(&format!("{pre}.lines_rad_per_s[{i}]"), why));
                         }
-                        let nyquist = std::f64::consts::PI / sample_period;
                         if let Some(w) = lines.iter().find(|w| **w >= nyquist) {
                             return Err(ctx.err(
                                 &format!("{pre}.lines_rad_per_s"),
