@@ -122,6 +122,9 @@ impl Vary {
         if a > b {
             bail!("--vary {spec:?}: LO must be <= HI");
         }
+        if !(b - a).is_finite() {
+            bail!("--vary {spec:?}: HI - LO overflows (past 1.8e308): give a narrower range");
+        }
         Ok(Self {
             field: field.to_owned(),
             path,
@@ -247,9 +250,18 @@ fn set_leaf(
     insert: impl FnOnce(toml::Value),
 ) -> Result<f64> {
     let field = &vary.field;
-    let draw = |base: f64| match vary.range {
-        Range::Absolute(lo, hi) => lo + u * (hi - lo),
-        Range::Relative(lo, hi) => base * (1.0 + lo + u * (hi - lo)),
+    let draw = |base: f64| {
+        let x = match vary.range {
+            Range::Absolute(lo, hi) => lo + u * (hi - lo),
+            Range::Relative(lo, hi) => base * (1.0 + lo + u * (hi - lo)),
+        };
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            Err(anyhow!(
+                "{field}: the draw from {base:e} is {x} (the range overflows a float)"
+            ))
+        }
     };
     let number = |v: &toml::Value| -> Option<(f64, bool)> {
         match v {
@@ -258,17 +270,19 @@ fn set_leaf(
             _ => None,
         }
     };
-    let make = |x: f64, integer: bool| {
-        if integer {
-            toml::Value::Integer(x.round() as i64)
+    let make = |x: f64, integer: bool| -> Result<toml::Value> {
+        if !integer {
+            Ok(toml::Value::Float(x))
+        } else if x.round().abs() < i64::MAX as f64 {
+            Ok(toml::Value::Integer(x.round() as i64))
         } else {
-            toml::Value::Float(x)
+            bail!("{field}: the draw {x:e} is past the largest whole number a scenario holds")
         }
     };
     match slot {
         None => match vary.range {
             Range::Absolute(..) => {
-                let v = make(draw(0.0), vary.whole);
+                let v = make(draw(0.0)?, vary.whole)?;
                 let x = number(&v).expect("just made").0;
                 insert(v);
                 Ok(x)
@@ -282,15 +296,15 @@ fn set_leaf(
             for (i, item) in items.iter_mut().enumerate() {
                 let (base, integer) =
                     number(item).ok_or_else(|| anyhow!("{field}[{i}]: not a number"))?;
-                let x = draw(base);
-                *item = make(x, integer);
+                let x = draw(base)?;
+                *item = make(x, integer)?;
                 first.get_or_insert(number(item).expect("just set").0);
             }
             first.ok_or_else(|| anyhow!("{field}: an empty list"))
         }
         Some(v) => {
             let (base, integer) = number(v).ok_or_else(|| anyhow!("{field}: not a number"))?;
-            *v = make(draw(base), integer);
+            *v = make(draw(base)?, integer)?;
             Ok(number(v).expect("just set").0)
         }
     }
@@ -1078,6 +1092,21 @@ mod tests {
         assert_eq!(set(&mut doc, "q.r.s=1..1", 0.3).unwrap(), 1.0);
         assert!(set(&mut doc, "p.absent=-1%..1%", 0.3).is_err());
         assert!(set(&mut doc, "p.l[5]=0..1", 0.3).is_err());
+        // A range whose width, or a draw, overflows a float is refused, not written as inf.
+        let wide = Vary::parse("p.k=-1e308..1e308").unwrap_err().to_string();
+        assert!(wide.contains("HI - LO overflows"), "{wide}");
+        let mut big: toml::Table = "[p]\nk = 1e308\nn = 9000000000000000000\n".parse().unwrap();
+        let e = set(&mut big, "p.k=+80%..+99%", 0.5)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("p.k: the draw from 1e308 is inf"), "{e}");
+        let e = set(&mut big, "p.n=+50%..+90%", 0.5)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("p.n: the draw") && e.contains("largest whole number"),
+            "{e}"
+        );
     }
 
     #[test]
