@@ -155,6 +155,31 @@ fn implausible_actuator(report: &ActuatorReport) -> Option<String> {
     })
 }
 
+/// The most distinct velocities a record may take and still be called too coarse for a fit
+/// ([`coarse_angle_hint`]).
+const COARSE_VELOCITIES: usize = 64;
+
+/// A failed fit's hint when its record's velocity takes fewer than [`COARSE_VELOCITIES`]
+/// distinct values (an encoder of few counts per sample of motion, differenced): the
+/// velocity terms of the basis (viscous, Coulomb) cannot then be told apart. Empty
+/// otherwise.
+fn coarse_velocity_hint(samples: &[MeasuredSample], counts_per_rev: Option<u64>) -> String {
+    let mut seen = std::collections::BTreeSet::new();
+    for s in samples {
+        seen.insert(s.velocity.to_bits());
+        if seen.len() >= COARSE_VELOCITIES {
+            return String::new();
+        }
+    }
+    let encoder = counts_per_rev.map_or(String::new(), |c| {
+        format!(" ([model.sensors] encoder_counts_per_rev = {c})")
+    });
+    format!(
+        " (the record's velocity takes only {} distinct values{encoder}: too few counts per sample to tell the velocity terms apart; a finer encoder, a faster motion in the phase's input, or fewer velocity terms in model.actuator.basis)",
+        seen.len()
+    )
+}
+
 /// Phase 1 from its record (`samples`, required when the setup measures it).
 pub fn identify_actuator(
     setup: &Setup,
@@ -195,9 +220,12 @@ pub fn identify_actuator(
                 AnchorPlan::Inertia(j) => Anchor::Inertia(*j),
             };
             ident.settle_time = *settle;
-            let report = ident
-                .identify(samples)
-                .context("identification.actuator: the actuator fit failed")?;
+            let report = ident.identify(samples).map_err(|e| {
+                let hint = coarse_velocity_hint(samples, model.encoder_counts_per_rev);
+                anyhow::Error::from(e).context(format!(
+                    "identification.actuator: the actuator fit failed{hint}"
+                ))
+            })?;
             match implausible_actuator(&report) {
                 None => ActuatorModel {
                     report,
@@ -2021,6 +2049,29 @@ fn stiffness_markdown(paper: &StiffnessReport, corrected: &StiffnessReport, used
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A differenced velocity of a 16-count encoder takes a handful of values and gets
+    /// the hint, naming the counts; a fine one's takes thousands and gets none.
+    #[test]
+    fn a_failed_fit_on_a_coarse_encoder_says_so() {
+        let record = |counts: f64| -> Vec<MeasuredSample> {
+            let q = std::f64::consts::TAU / counts;
+            let angle = |k: usize| ((20.0 * (k as f64 * 1e-3).sin()) / q).round() * q;
+            (1..5000)
+                .map(|k| MeasuredSample {
+                    current: 0.0,
+                    angle: angle(k),
+                    velocity: (angle(k) - angle(k - 1)) / 1e-3,
+                })
+                .collect()
+        };
+        let hint = coarse_velocity_hint(&record(16.0), Some(16));
+        assert!(
+            hint.contains("distinct values ([model.sensors] encoder_counts_per_rev = 16)"),
+            "{hint}"
+        );
+        assert_eq!(coarse_velocity_hint(&record(65536.0), Some(65536)), "");
+    }
 
     /// A channel that stops being finite is refused at its first bad sample.
     #[test]
