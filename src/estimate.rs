@@ -274,11 +274,11 @@ fn current_noise_warning(
 /// How close (relative) a position's smallest step must come to the encoder's resolution
 /// times another unit's factor to be reported as logged in that unit
 /// ([`position_unit_warning`]).
-pub const POSITION_STEP_MATCH: f64 = 0.03;
+const POSITION_STEP_MATCH: f64 = 0.03;
 
 /// The share of a position's steps that must be whole multiples of its smallest one
 /// (within 5 % of it) for the log to count as quantized ([`position_unit_warning`]).
-pub const POSITION_GRID_SHARE: f64 = 0.9;
+const POSITION_GRID_SHARE: f64 = 0.9;
 
 /// The warning for a position logged in another unit than the rig file says: a quantized
 /// encoder's angle moves in steps of its resolution `2π/N` rad, so the log's smallest
