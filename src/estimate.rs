@@ -277,7 +277,7 @@ fn current_noise_warning(
 const POSITION_STEP_MATCH: f64 = 0.03;
 
 /// The share of a position's steps that must be whole multiples of its smallest one
-/// (within 5 % of it) for the log to count as quantized ([`position_unit_warning`]).
+/// (within 1 % of it) for the log to count as quantized ([`position_unit_warning`]).
 const POSITION_GRID_SHARE: f64 = 0.9;
 
 /// The warning for a position logged in another unit than the rig file says: a quantized
@@ -318,7 +318,7 @@ fn position_unit_warning(
         .iter()
         .filter(|&&d| {
             let m = d / smallest;
-            (m - m.round()).abs() < 0.05
+            (m - m.round()).abs() < 0.01
         })
         .count();
     if (on_grid as f64) < POSITION_GRID_SHARE * steps.len() as f64 {
@@ -1090,6 +1090,17 @@ mod tests {
             })
             .collect();
         assert_eq!(warn(&smooth, Encoder::Rad, Some(65536)), None);
+        // A shaft that never slows below 56 counts a sample (56 to 58, never 57.3 of a
+        // grid): no degrees claimed.
+        let q = std::f64::consts::TAU / 65536.0;
+        let fast: Vec<MeasuredSample> = (0..5000)
+            .map(|k| MeasuredSample {
+                current: 0.0,
+                angle: (57 * k + (k * 7919) % 2) as f64 * q,
+                velocity: 0.0,
+            })
+            .collect();
+        assert_eq!(warn(&fast, Encoder::Rad, Some(65536)), None);
         assert_eq!(warn(&quantized(65536.0, deg), Encoder::Rad, None), None);
         assert_eq!(
             warn(
