@@ -344,9 +344,16 @@ fn position_unit_warning(
         )
     } else if let Some(power) = (1..=6).map(|p| (1u64 << p) as f64).find(|&p| near(p)) {
         format!(
-            "its smallest step is {} rad, {power}× the encoder's resolution (2π/{counts} rad): an encoder of {} counts per revolution rather than the model's {counts}? The Kalman filter's quantization noise would then be {power}× too small ([model.sensors] encoder_counts_per_rev)",
+            "its smallest step is {} rad, {power}× the encoder's resolution (2π/{counts} rad): an encoder of {} counts per revolution rather than the model's {counts} ([model.sensors] encoder_counts_per_rev), or a logger that rounds the angle? The Kalman filter's quantization noise, from the model's counts, would then be {power}× too small",
             figure(smallest),
-            counts as f64 / power,
+            {
+                let c = counts as f64 / power;
+                if c.fract() == 0.0 {
+                    format!("{c:.0}")
+                } else {
+                    format!("{c:.2}")
+                }
+            },
         )
     } else {
         return None;
@@ -1041,8 +1048,9 @@ pub fn export_logs(dir: &Path, plan: &Plan, outcome: &Outcome) -> Result<Vec<Pat
 mod tests {
     use super::*;
 
-    /// A slow sine through an encoder of `counts` per revolution, its angle in rad read
-    /// as `unit` (a log in `unit` whose rig file says rad, or the reverse).
+    /// A slow sine through an encoder of `counts` per revolution, its angle in rad times
+    /// `scale` (a log in another unit than the rig file says: `180/π` for degrees read
+    /// as rad).
     fn quantized(counts: f64, scale: f64) -> Vec<MeasuredSample> {
         let q = std::f64::consts::TAU / counts;
         (0..5000)

@@ -156,26 +156,34 @@ fn implausible_actuator(report: &ActuatorReport) -> Option<String> {
 }
 
 /// The most distinct velocities a record may take and still be called too coarse for a fit
-/// ([`coarse_angle_hint`]).
+/// ([`coarse_velocity_hint`]).
 const COARSE_VELOCITIES: usize = 64;
 
 /// A failed fit's hint when its record's velocity takes fewer than [`COARSE_VELOCITIES`]
 /// distinct values (an encoder of few counts per sample of motion, differenced): the
-/// velocity terms of the basis (viscous, Coulomb) cannot then be told apart. Empty
-/// otherwise.
+/// velocity terms of the basis (viscous, Coulomb) cannot then be told apart; a record
+/// whose velocity never changes says that the motor did not move. Empty otherwise.
 fn coarse_velocity_hint(samples: &[MeasuredSample], counts_per_rev: Option<u64>) -> String {
     let mut seen = std::collections::BTreeSet::new();
     for s in samples {
-        seen.insert(s.velocity.to_bits());
+        // 0.0 and -0.0 are one velocity.
+        seen.insert((s.velocity + 0.0).to_bits());
         if seen.len() >= COARSE_VELOCITIES {
             return String::new();
         }
     }
-    let encoder = counts_per_rev.map_or(String::new(), |c| {
-        format!(" ([model.sensors] encoder_counts_per_rev = {c})")
-    });
+    if seen.len() <= 1 {
+        return " (the record's velocity never changes: did the motor move? Check the phase's input and the position column)".to_owned();
+    }
+    let (encoder, finer) = match counts_per_rev {
+        Some(c) => (
+            format!(" ([model.sensors] encoder_counts_per_rev = {c})"),
+            "too few counts per sample to tell the velocity terms apart; a finer encoder, ",
+        ),
+        None => (String::new(), "too few to tell the velocity terms apart; "),
+    };
     format!(
-        " (the record's velocity takes only {} distinct values{encoder}: too few counts per sample to tell the velocity terms apart; a finer encoder, a faster motion in the phase's input, or fewer velocity terms in model.actuator.basis)",
+        " (the record's velocity takes only {} distinct values{encoder}: {finer}a faster motion in the phase's input, or fewer velocity terms in model.actuator.basis)",
         seen.len()
     )
 }
@@ -2071,6 +2079,18 @@ mod tests {
             "{hint}"
         );
         assert_eq!(coarse_velocity_hint(&record(65536.0), Some(65536)), "");
+        let still: Vec<MeasuredSample> = (0..100)
+            .map(|k| MeasuredSample {
+                current: 0.0,
+                angle: 0.0,
+                velocity: if k % 2 == 0 { 0.0 } else { -0.0 },
+            })
+            .collect();
+        let hint = coarse_velocity_hint(&still, Some(16));
+        assert!(
+            hint.contains("never changes: did the motor move?"),
+            "{hint}"
+        );
     }
 
     /// A channel that stops being finite is refused at its first bad sample.

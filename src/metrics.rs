@@ -1924,7 +1924,7 @@ impl Bound {
             }
         } else if is_judged(&quantity) {
             return Err(format!(
-                "{key:?}: rel_error is an identified parameter's metric, and {quantity} is an estimated signal: bound its rmse, nrmse, nrmse_filtered, max_error or impulse_error"
+                "{key:?}: rel_error is an identified parameter's metric, and {quantity} is an estimated signal: bound its rmse, nrmse or max_error"
             ));
         }
         Ok(Self {

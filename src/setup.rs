@@ -73,8 +73,8 @@ impl BasisTerm {
         "current, velocity, acceleration, coulomb, offset, ripple:<h>, cogging:<h>";
 }
 
-/// The first phasor-fit line that repeats one before it, `(i, j)` with `lines[i] ==
-/// lines[j]`, `j < i`, and the message that says so (a scenario and a rig file refuse it
+/// The first phasor-fit line that repeats one before it: its index `i` (`lines[i] ==
+/// lines[j]` for some `j < i`) and the message that names `j` (a scenario and a rig file refuse it
 /// at `lines_rad_per_s[i]`: the fit's columns would be equal, a rank-deficient system).
 pub fn repeated_line(lines: &[f64]) -> Option<(usize, String)> {
     (0..lines.len()).find_map(|i| {

@@ -11,8 +11,10 @@
 //!   `[-0.3, 0.3]`). A relative range on a list (a per-link stiffness) scales
 //!   every element by the same factor; an absolute one sets every element. An
 //!   absolute range may create a field the file leaves at its default; a
-//!   relative one needs the value in the file. A field that holds an integer
-//!   gets the draw rounded.
+//!   relative one needs the value in the file. Each field is drawn in the type
+//!   the scenario reads there, whatever the file's literal: a whole number
+//!   (the draw rounded) for an integer field, a float otherwise
+//!   (`duration_s = 6` varies continuously).
 //! - **Sampling.** Run `i` of `--samples N` draws its values, in `--vary`
 //!   order, from ChaCha8 seeded with `--seed S` on stream `i`: the draw of a
 //!   run depends only on `(S, i)`, never on the thread or the shard that runs it.
@@ -80,9 +82,10 @@ pub struct Vary {
     /// The range.
     pub range: Range,
     spec: String,
-    /// The field is absent from the file and the scenario reads it as a whole number
-    /// (found by [`run`]'s probe): its draws are inserted rounded.
-    whole: bool,
+    /// Whether the scenario reads the field as a whole number (found by [`run`]'s probe:
+    /// its draws are then rounded) or a float; `None` before the probe: as the file's
+    /// literal (a float for a field it leaves out).
+    whole: Option<bool>,
 }
 
 impl Vary {
@@ -130,7 +133,7 @@ impl Vary {
             path,
             range,
             spec: format!("{field}={lo}..{hi}"),
-            whole: false,
+            whole: None,
         })
     }
 }
@@ -226,22 +229,6 @@ fn apply_value(root: &mut toml::Value, vary: &Vary, u: f64) -> Result<f64> {
     }
 }
 
-/// True when `vary`'s field is not in `root` (its parents may be missing too).
-fn leaf_absent(root: &toml::Value, vary: &Vary) -> bool {
-    let mut node = root;
-    for seg in &vary.path {
-        let next = match seg {
-            Segment::Key(k) => node.as_table().and_then(|t| t.get(k.as_str())),
-            Segment::Index(i) => node.as_array().and_then(|a| a.get(*i)),
-        };
-        match next {
-            Some(n) => node = n,
-            None => return true,
-        }
-    }
-    false
-}
-
 /// Set a number (or every number of a list) from the draw `u` in `[0, 1)`.
 fn set_leaf(
     slot: Option<&mut toml::Value>,
@@ -282,7 +269,7 @@ fn set_leaf(
     match slot {
         None => match vary.range {
             Range::Absolute(..) => {
-                let v = make(draw(0.0)?, vary.whole)?;
+                let v = make(draw(0.0)?, vary.whole.unwrap_or(false))?;
                 let x = number(&v).expect("just made").0;
                 insert(v);
                 Ok(x)
@@ -297,14 +284,14 @@ fn set_leaf(
                 let (base, integer) =
                     number(item).ok_or_else(|| anyhow!("{field}[{i}]: not a number"))?;
                 let x = draw(base)?;
-                *item = make(x, integer)?;
+                *item = make(x, vary.whole.unwrap_or(integer))?;
                 first.get_or_insert(number(item).expect("just set").0);
             }
             first.ok_or_else(|| anyhow!("{field}: an empty list"))
         }
         Some(v) => {
             let (base, integer) = number(v).ok_or_else(|| anyhow!("{field}: not a number"))?;
-            *v = make(draw(base)?, integer)?;
+            *v = make(draw(base)?, vary.whole.unwrap_or(integer))?;
             Ok(number(v).expect("just set").0)
         }
     }
@@ -495,24 +482,25 @@ pub fn run(spec: &SweepSpec, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
         .text
         .parse()
         .with_context(|| format!("{}: not a TOML table", spec.scenario.display()))?;
-    // A field the file leaves out is inserted as a float, unless the scenario reads it
-    // as a whole number (`plant.sensors.encoder_counts_per_rev`): found by inserting
-    // it alone and reading the scenario, whose error then says so.
+    // Each field is drawn in the type the scenario reads, whatever the file's literal
+    // (`duration_s = 6` is a float, `pole_pairs` a whole number; a field the file leaves
+    // out has no literal): a float if the scenario reads one there, else a whole number
+    // if it reads that, else as the literal (the check below then refuses the field).
     let mut vary = spec.vary.clone();
-    let root = toml::Value::Table(doc.clone());
     for v in vary.iter_mut() {
-        if !leaf_absent(&root, v) || !matches!(v.range, Range::Absolute(..)) {
-            continue;
-        }
-        let mut probe = doc.clone();
-        apply(&mut probe, v, 0.5)?;
-        let text = toml::to_string(&probe).context("writing the varied scenario")?;
-        if let Err(e) = scenario::parse(&spec.scenario, text.into_bytes()) {
-            let why = fields_not_lines(&anyhow::Error::from(e));
-            v.whole = why
-                .split("; ")
-                .any(|w| w.starts_with(&format!("{}: invalid type: floating point", v.field)));
-        }
+        let reads = |v: &Vary| -> Result<bool> {
+            let mut probe = doc.clone();
+            apply(&mut probe, v, 0.5)?;
+            let text = toml::to_string(&probe).context("writing the varied scenario")?;
+            Ok(scenario::parse(&spec.scenario, text.into_bytes()).is_ok())
+        };
+        v.whole = [false, true].into_iter().find_map(|whole| {
+            let probe = Vary {
+                whole: Some(whole),
+                ..v.clone()
+            };
+            reads(&probe).ok()?.then_some(whole)
+        });
     }
     let spec = &SweepSpec {
         vary,

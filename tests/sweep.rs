@@ -127,6 +127,26 @@ fn a_field_left_out_of_the_file_is_drawn_in_its_own_type() {
     let periods: std::collections::BTreeSet<&str> =
         r.rows.iter().map(|r| r.values[1].as_str()).collect();
     assert_eq!(periods.len(), 3, "the period is drawn, not rounded");
+    // A model field (a number or the word "truth") too, and a float field the file writes
+    // as a whole number (`duration_s = 6.0` rewritten `6`) varies continuously.
+    let text = std::fs::read_to_string(&s.scenario)
+        .unwrap()
+        .replace("duration_s = 6.0", "duration_s = 6");
+    let dir = tempfile::tempdir().unwrap();
+    s.scenario = dir.path().join("sweep_small.toml");
+    std::fs::write(&s.scenario, text).unwrap();
+    s.vary = vec![
+        Vary::parse("model.sensors.encoder_counts_per_rev=4096..65536").unwrap(),
+        Vary::parse("run.duration_s=-20%..+20%").unwrap(),
+    ];
+    let r = sweep::run(&s, &|| {}).expect("sweep");
+    for row in &r.rows {
+        assert!(row.error.is_empty(), "{}", row.error);
+        let counts: f64 = row.values[0].parse().unwrap();
+        assert_eq!(counts.fract(), 0.0, "{}", row.values[0]);
+        let duration: f64 = row.values[1].parse().unwrap();
+        assert!(duration.fract() != 0.0, "{duration}: rounded");
+    }
 }
 
 #[test]
