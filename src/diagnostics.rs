@@ -9,7 +9,7 @@
 //! [`MAX_SHOWN`] characters of it around the span, so an error never echoes more of a
 //! file than the offending line.
 
-use std::io::{BufRead, BufReader, Read};
+use std::io::Read;
 use std::ops::Range;
 use std::path::Path;
 
@@ -133,16 +133,20 @@ fn draw(
     renderer.render(message).to_string()
 }
 
-/// Line `line` (1-based) of `file`, read with a bound on what is read.
-fn read_line(file: &Path, line: usize) -> Option<String> {
+/// The start of `file` (at most 64 MiB of it) as text, invalid UTF-8 replaced.
+fn read_start(file: &Path) -> Option<String> {
     const MAX_READ: u64 = 64 << 20;
     let f = std::fs::File::open(file).ok()?;
-    let reader = BufReader::new(f.take(MAX_READ));
-    let text = reader.split(b'\n').nth(line.checked_sub(1)?)?.ok()?;
-    let text = String::from_utf8_lossy(&text)
-        .trim_end_matches('\r')
-        .to_owned();
-    Some(text)
+    let mut bytes = Vec::new();
+    f.take(MAX_READ).read_to_end(&mut bytes).ok()?;
+    Some(String::from_utf8_lossy(&bytes).into_owned())
+}
+
+/// Line `line` (1-based) of a scenario: TOML lines end in LF (a CR before it is dropped).
+fn read_line(file: &Path, line: usize) -> Option<String> {
+    let text = read_start(file)?;
+    let l = text.split('\n').nth(line.checked_sub(1)?)?;
+    Some(l.trim_end_matches('\r').to_owned())
 }
 
 /// The window of at most [`MAX_SHOWN`] characters of `text` around characters
@@ -198,18 +202,19 @@ pub fn figure(x: f64) -> String {
 
 /// The cell of `column` on `line` of a log (the whole line when the column is unknown).
 fn log_excerpt(file: &Path, line: usize, column: Option<&str>) -> Option<Excerpt> {
-    let text = read_line(file, line)?;
-    let whole = window(&text, 0, text.chars().count());
+    // A log's lines end as the log reader splits them (LF, CRLF or a lone CR).
+    let contents = read_start(file)?;
+    let text = crate::logs::lines(&contents).nth(line.checked_sub(1)?)?;
+    let whole = window(text, 0, text.chars().count());
     let Some(column) = column else {
         return Some(whole);
     };
     // The header: the first line that is neither blank nor a comment.
-    let header = (1..=line).find_map(|l| {
-        let h = read_line(file, l)?;
+    let header = crate::logs::lines(&contents).take(line).find(|h| {
         let t = h.trim();
-        (!t.is_empty() && !t.starts_with('#')).then_some(h)
+        !t.is_empty() && !t.starts_with('#')
     })?;
-    let separator = crate::logs::separator(&header);
+    let separator = crate::logs::separator(header);
     let Some(index) = header
         .split(separator)
         .position(|c| crate::logs::cell_text(c) == column)
@@ -220,7 +225,7 @@ fn log_excerpt(file: &Path, line: usize, column: Option<&str>) -> Option<Excerpt
     for (i, cell) in text.split(separator).enumerate() {
         let n = cell.chars().count();
         if i == index {
-            return Some(window(&text, start, n));
+            return Some(window(text, start, n));
         }
         start += n + 1;
     }
@@ -303,6 +308,23 @@ mod tests {
         let source = s.lines().find(|l| l.contains("0,001;abc;0")).unwrap();
         let carets = s.lines().find(|l| l.contains("^^^")).unwrap();
         assert_eq!(carets.find('^'), source.find("abc"), "{s}");
+        // CR-only line ends (the old Mac ones), and a file mixing all three: line 4 is
+        // the same line the log reader numbers 4.
+        for text in [
+            "# c\rtime,current,position\r0,0.1,0\r0.001,abc,0\r",
+            "# c\r\ntime,current,position\n0,0.1,0\r0.001,abc,0\n",
+        ] {
+            std::fs::write(&f, text).unwrap();
+            let s = render(&e, false);
+            let source = s.lines().find(|l| l.contains("0.001,abc,0"));
+            let carets = s.lines().find(|l| l.contains("^^^"));
+            assert!(source.is_some() && carets.is_some(), "{text:?}: {s}");
+            assert_eq!(
+                carets.unwrap().find('^'),
+                source.unwrap().find("abc"),
+                "{s}"
+            );
+        }
     }
 
     #[test]

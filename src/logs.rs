@@ -301,10 +301,8 @@ pub fn read(path: &Path, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError
     })?;
     let text = String::from_utf8(bytes).map_err(|e| {
         let valid = e.utf8_error().valid_up_to();
-        let line = 1 + e.as_bytes()[..valid]
-            .iter()
-            .filter(|&&b| b == b'\n')
-            .count();
+        let before = std::str::from_utf8(&e.as_bytes()[..valid]).unwrap_or_default();
+        let line = lines(before).count();
         LogError {
             file: path.to_path_buf(),
             line: Some(line),
@@ -313,6 +311,28 @@ pub fn read(path: &Path, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError
         }
     })?;
     parse(path, &text, spec)
+}
+
+/// The lines of log text. A line ends at LF, at CRLF or at a lone CR (the old Mac line
+/// end), so a file that mixes them is still read line by line. Every line number in a
+/// log's messages counts lines this way. Like `str::split`, text that ends in a line
+/// end yields an empty last line.
+pub(crate) fn lines(text: &str) -> impl Iterator<Item = &str> {
+    let mut rest = Some(text);
+    std::iter::from_fn(move || {
+        let t = rest?;
+        match t.find(['\r', '\n']) {
+            None => {
+                rest = None;
+                Some(t)
+            }
+            Some(i) => {
+                let end = if t[i..].starts_with("\r\n") { 2 } else { 1 };
+                rest = Some(&t[i + end..]);
+                Some(&t[..i])
+            }
+        }
+    })
 }
 
 /// Parse and check log text (the contents of `path`, named in messages). A UTF-8 byte
@@ -337,19 +357,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
         ));
     }
     let mut warnings = Vec::new();
-    // Lines end in LF or CRLF; a file with no LF at all and a CR (the old Mac line end)
-    // is read line by line at its CRs.
-    let end = if !text.contains('\n') && text.contains('\r') {
-        '\r'
-    } else {
-        '\n'
-    };
-    let mut lines = text.split(end).enumerate().map(|(i, l)| {
-        (
-            i + 1,
-            l.strip_suffix('\r').unwrap_or(l), // CRLF files are fine
-        )
-    });
+    let mut lines = lines(text).enumerate().map(|(i, l)| (i + 1, l));
 
     // Comment lines, then the header.
     let (header_line, header) = loop {
@@ -856,7 +864,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     }
     if let Some(first) = trailing_empty {
         // An empty last line is just the final newline; more are tolerated, and said.
-        let count = empty_lines_from(text, first, end);
+        let count = empty_lines_from(text, first);
         if count > 0 {
             warnings.push(Warning {
                 file: path.to_path_buf(),
@@ -1148,11 +1156,11 @@ fn unit_check(samples: &[MeasuredSample], spec: &LogSpec) -> Option<String> {
     ))
 }
 
-/// Number of lines of `text` (lines ending in `end`) from line `first` on (a final line
-/// end ends the last line, it does not start an empty one).
-fn empty_lines_from(text: &str, first: usize, end: char) -> usize {
-    let pieces = text.split(end).count();
-    (pieces + 1).saturating_sub(first + usize::from(text.ends_with(end)))
+/// Number of [`lines`] of `text` from line `first` on (a final line end ends the last
+/// line, it does not start an empty one).
+fn empty_lines_from(text: &str, first: usize) -> usize {
+    let pieces = lines(text).count();
+    (pieces + 1).saturating_sub(first + usize::from(text.ends_with(['\r', '\n'])))
 }
 
 /// Write a log: a comment line, the header, one row per sample. Every number is written in
@@ -1306,6 +1314,24 @@ mod tests {
             assert!(warnings.is_empty(), "{warnings:?}");
             assert_eq!((&got.time, &got.samples), (&want.time, &want.samples));
         }
+        // A CR file with one stray LF (an editor's last line) is still read at its CRs.
+        let mut mixed = lf.replace('\n', "\r");
+        mixed.truncate(mixed.len() - 1);
+        mixed.push('\n');
+        let (got, _) = parse(path, &mixed, &spec()).unwrap();
+        assert_eq!((&got.time, &got.samples), (&want.time, &want.samples));
+        // A byte that is not UTF-8 on line 5 of a CR file is said to be on line 5.
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("bad.csv");
+        let mut bytes = lf.replace('\n', "\r").into_bytes();
+        let at = (0..bytes.len())
+            .filter(|&i| bytes[i] == b'\r')
+            .nth(3)
+            .unwrap();
+        bytes.insert(at + 2, 0xff);
+        std::fs::write(&file, bytes).unwrap();
+        let e = read(&file, &spec()).unwrap_err();
+        assert_eq!(e.line, Some(5), "{e}");
         let (_, warnings) = parse(path, &(lf.replace('\n', "\r") + "\r\r"), &spec()).unwrap();
         assert_eq!(warnings.len(), 1, "{warnings:?}");
         assert!(
