@@ -103,6 +103,9 @@ fn read_log(
     spec.memory_taken = *taken;
     let (log, w) = logs::read(path, &spec)?;
     *taken = taken.saturating_add(spec.charged_bytes(&log));
+    // The reader has already named a unit slip of the position (against the velocity
+    // column, or integer angles): one warning for one mistake.
+    let position_named = w.iter().any(|w| w.column.as_deref() == Some("position"));
     warnings.extend(w);
     warnings.extend(current_noise_warning(
         path,
@@ -110,12 +113,14 @@ fn read_log(
         spec.input,
         rig.setup.model.current_noise_std,
     ));
-    warnings.extend(position_unit_warning(
-        path,
-        &log.samples,
-        spec.encoder,
-        rig.setup.model.encoder_counts_per_rev,
-    ));
+    if !position_named {
+        warnings.extend(position_unit_warning(
+            path,
+            &log.samples,
+            spec.encoder,
+            rig.setup.model.encoder_counts_per_rev,
+        ));
+    }
     Ok(log)
 }
 
@@ -314,17 +319,24 @@ fn position_unit_warning(
     if steps.len() < 16 || !smallest.is_finite() {
         return None;
     }
-    let on_grid = steps
-        .iter()
-        .filter(|&&d| {
-            let m = d / smallest;
-            (m - m.round()).abs() < 0.01
-        })
-        .count();
+    let (mut on_grid, mut one_value) = (0, true);
+    for d in &steps {
+        let m = d / smallest;
+        if (m - m.round()).abs() < 0.01 {
+            on_grid += 1;
+            one_value &= m.round() == 1.0;
+        }
+    }
     if (on_grid as f64) < POSITION_GRID_SHARE * steps.len() as f64 {
         return None;
     }
     let ratio = smallest / resolution;
+    // A shaft turning steadily by the same whole number of counts every sample shows one
+    // step, which says nothing of the resolution: only a step no whole number of counts
+    // can make (57.3, 2π) is read then.
+    if one_value && ratio > 0.5 && (ratio - ratio.round()).abs() < 0.05 {
+        return None;
+    }
     let near = |want: f64| (ratio / want - 1.0).abs() < POSITION_STEP_MATCH;
     let declared = encoder.to_rad();
     let figure = crate::diagnostics::figure;
@@ -1109,6 +1121,28 @@ mod tests {
             })
             .collect();
         assert_eq!(warn(&fast, Encoder::Rad, Some(65536)), None);
+        // A shaft turning steadily by 2 or 57 counts every sample (never 1): one step
+        // value, a whole number of counts, no claim; a degree log turning one count a
+        // sample is still named (57.3 counts is no whole number).
+        for n in [2, 4, 57] {
+            let steady: Vec<MeasuredSample> = (0..5000)
+                .map(|k| MeasuredSample {
+                    current: 0.0,
+                    angle: (n * k) as f64 * q,
+                    velocity: 0.0,
+                })
+                .collect();
+            assert_eq!(warn(&steady, Encoder::Rad, Some(65536)), None, "{n}");
+        }
+        let steady_deg: Vec<MeasuredSample> = (0..5000)
+            .map(|k| MeasuredSample {
+                current: 0.0,
+                angle: k as f64 * q * deg,
+                velocity: 0.0,
+            })
+            .collect();
+        let m = warn(&steady_deg, Encoder::Rad, Some(65536)).unwrap();
+        assert!(m.contains("logged in deg"), "{m}");
         assert_eq!(warn(&quantized(65536.0, deg), Encoder::Rad, None), None);
         assert_eq!(
             warn(
