@@ -68,6 +68,91 @@ fn stop_clear_of_start(
 /// cannot: its method is not selected (or is no method), or its mass or link is not in
 /// the chain. (Parameter bounds, `rel_error`, are left to the run: whether a phase
 /// reports a value depends on what it identifies.)
+/// Why a `rel_error` bound names no identified parameter with a true value: the
+/// parameter rows each phase writes (`identified`: phase 1's basis coefficients,
+/// `rotor_inertia` and `torque_constant`; `corrected` and `paper`: phase 2's k, B and the
+/// centroid stiffness; `fullband`: phase 2b's per-link k and B and the inertias), by the
+/// families the plant's truth is found for (`simulated::PlantTruth::of`), link and mass
+/// numbers within the chain. A typo here would only fail at `check`, as "no value".
+fn unknown_parameter(b: &crate::metrics::Bound, masses: usize) -> Option<String> {
+    use flexsense_estimators::actuator_identification::Regressor;
+    let numbered = |name: &str, family: &str| -> Option<Option<usize>> {
+        let rest = name.strip_prefix(family)?;
+        if rest.is_empty() {
+            return Some(None);
+        }
+        rest.parse::<usize>().ok().map(Some)
+    };
+    let within = |i: Option<usize>| i.is_none_or(|i| (1..=masses).contains(&i));
+    let q = b.quantity.as_str();
+    let (ok, known): (bool, Vec<String>) = match b.method.as_str() {
+        "identified" => (
+            matches!(q, "rotor_inertia" | "torque_constant")
+                || Regressor::from_key(q, 1.0).is_some(),
+            [
+                "rotor_inertia",
+                "torque_constant",
+                "inertia_mismatch",
+                "viscous_friction",
+                "coulomb_friction",
+                "torque_constant_error",
+                "ripple<h>_cos",
+                "ripple<h>_sin",
+                "cogging<h>_cos",
+                "cogging<h>_sin",
+                "offset",
+            ]
+            .map(str::to_owned)
+            .to_vec(),
+        ),
+        m @ ("corrected" | "paper") => {
+            let mut known = vec!["stiffness".to_owned(), "damping".to_owned()];
+            let ok = matches!(q, "stiffness" | "damping")
+                || if m == "corrected" {
+                    known.push("total_inertia".into());
+                    known.extend((1..=masses).map(|i| format!("inertia{i}")));
+                    q == "total_inertia"
+                        || numbered(q, "inertia").is_some_and(|i| i.is_some() && within(i))
+                } else {
+                    known.push("centroid_stiffness".into());
+                    q == "centroid_stiffness"
+                };
+            (ok, known)
+        }
+        m if m == crate::estimation::FULLBAND => {
+            // Link 1's rows are `stiffness` and `damping`, the others numbered.
+            let mut known = vec!["total_inertia".to_owned()];
+            for f in ["stiffness", "damping"] {
+                known.push(f.to_owned());
+                known.extend((2..=masses).map(|i| format!("{f}{i}")));
+            }
+            known.extend((1..=masses).map(|i| format!("inertia{i}")));
+            let ok = q == "total_inertia"
+                || ["stiffness", "damping"].iter().any(|f| {
+                    numbered(q, f).is_some_and(|i| i.is_none_or(|i| (2..=masses).contains(&i)))
+                })
+                || numbered(q, "inertia").is_some_and(|i| i.is_some() && within(i));
+            (ok, known)
+        }
+        other => {
+            return Some(format!(
+                "no phase identifies parameters by {other:?}: rel_error bounds read the methods identified (phase 1), corrected and paper (phase 2) and fullband (phase 2b)"
+            ));
+        }
+    };
+    if ok {
+        return None;
+    }
+    let hint = crate::scenario::locate::closest(q, &known)
+        .map(|h| format!("; did you mean `{h}`?"))
+        .unwrap_or_default();
+    Some(format!(
+        "{q:?} is not a parameter {} writes with a true value (known: {}; links and masses numbered 1 to {masses}){hint}",
+        b.method,
+        known.join(", ")
+    ))
+}
+
 fn never_produced(
     b: &crate::metrics::Bound,
     methods: &[crate::setup::Method],
@@ -76,7 +161,7 @@ fn never_produced(
     use crate::metrics::Metric;
     use crate::setup::{Method, OBSERVER};
     if b.metric == Metric::RelError {
-        return None;
+        return unknown_parameter(b, masses);
     }
     let selected: Vec<&str> = methods.iter().map(|m| m.as_str()).collect();
     if b.method != OBSERVER && !selected.contains(&b.method.as_str()) {
@@ -2034,7 +2119,44 @@ pub fn scenario_field(sim_field: &str, phase: &str) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::signal_key;
+    use super::{signal_key, unknown_parameter};
+
+    /// Every parameter row a five-mass run with every phase wrote (with a true value) is
+    /// a parameter a `rel_error` bound may name; typos, a link past the chain, link 1
+    /// numbered, and a method no phase writes are not.
+    #[test]
+    fn rel_error_bounds_name_the_parameters_the_phases_write() {
+        let check = |key: &str| {
+            let b = crate::metrics::Bound::parse(key).unwrap();
+            unknown_parameter(&b, 5)
+        };
+        // From `run --report` on scenarios/fullband_five_mass.toml and the paper scenario.
+        let written = "centroid_stiffness.paper coulomb_friction.identified damping.corrected \
+            damping.fullband damping.paper damping2.fullband damping5.fullband \
+            inertia1.corrected inertia5.corrected inertia1.fullband inertia5.fullband \
+            inertia_mismatch.identified ripple6_cos.identified ripple6_sin.identified \
+            rotor_inertia.identified stiffness.corrected stiffness.fullband stiffness.paper \
+            stiffness2.fullband stiffness5.fullband torque_constant.identified \
+            total_inertia.corrected total_inertia.fullband viscous_friction.identified";
+        for key in written.split_whitespace() {
+            assert_eq!(check(&format!("{key}.rel_error")), None, "{key}");
+        }
+        for (key, said) in [
+            ("stifness.corrected", "did you mean `stiffness`?"),
+            ("stiffness6.fullband", "numbered 1 to 5"),
+            ("stiffness1.fullband", "is not a parameter fullband writes"),
+            ("inertia0.corrected", "is not a parameter corrected writes"),
+            ("inertia6.fullband", "numbered 1 to 5"),
+            ("stiffness2.corrected", "is not a parameter corrected writes"),
+            ("centroid_stiffness.corrected", "is not a parameter corrected writes"),
+            ("ripple6_cos.fullband", "is not a parameter fullband writes"),
+            ("ripple6_coss.identified", "is not a parameter identified writes"),
+            ("stiffness.kalman", "no phase identifies parameters by \"kalman\""),
+        ] {
+            let m = check(&format!("{key}.rel_error")).unwrap_or_default();
+            assert!(m.contains(said), "{key}: {m}");
+        }
+    }
 
     /// The simulator's signal paths map onto the scenario's keys; a shaper's frequency is
     /// its entry of `modes_rad_per_s`, its damping ratio the signal's `damping_ratio`.
