@@ -383,6 +383,17 @@ fn a_bad_rig_file_gives_a_located_error() {
         e.contains("rig.toml:41:") && e.contains("lines_rad_per_s[2]: 2 rad/s is line [0] again"),
         "{e}"
     );
+    // A scenario given as the rig file: said once, with the command it belongs to.
+    let text =
+        std::fs::read_to_string(root().join("scenarios/paper_ivd_external_torque.toml")).unwrap();
+    let e = rig::parse(Path::new("rig.toml"), &text)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("this is a scenario (a simulated run)")
+            && e.matches("unknown section").count() == 1,
+        "{e}"
+    );
 }
 
 /// The three logs share the memory limit, and `--band` counts the conditioned copy of

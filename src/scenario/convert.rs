@@ -2147,11 +2147,23 @@ mod tests {
             ("stiffness1.fullband", "is not a parameter fullband writes"),
             ("inertia0.corrected", "is not a parameter corrected writes"),
             ("inertia6.fullband", "numbered 1 to 5"),
-            ("stiffness2.corrected", "is not a parameter corrected writes"),
-            ("centroid_stiffness.corrected", "is not a parameter corrected writes"),
+            (
+                "stiffness2.corrected",
+                "is not a parameter corrected writes",
+            ),
+            (
+                "centroid_stiffness.corrected",
+                "is not a parameter corrected writes",
+            ),
             ("ripple6_cos.fullband", "is not a parameter fullband writes"),
-            ("ripple6_coss.identified", "is not a parameter identified writes"),
-            ("stiffness.kalman", "no phase identifies parameters by \"kalman\""),
+            (
+                "ripple6_coss.identified",
+                "is not a parameter identified writes",
+            ),
+            (
+                "stiffness.kalman",
+                "no phase identifies parameters by \"kalman\"",
+            ),
         ] {
             let m = check(&format!("{key}.rel_error")).unwrap_or_default();
             assert!(m.contains(said), "{key}: {m}");

@@ -160,18 +160,34 @@ fn unknown_sections<T: serde::de::DeserializeOwned>(src: &Source<'_>) -> Vec<Sce
             continue;
         }
         let candidates = expected_list(&message);
-        let hint = closest(name, &candidates)
-            .map(|best| format!("did you mean `{best}`?"))
+        // A rig file given where a scenario goes, or the other way round.
+        let other_kind = match name {
+            "rig" if candidates.iter().any(|c| c == "scenario") => Some(
+                "this is a rig file (measured logs): `flexsense estimate --rig FILE --run LOG.csv`",
+            ),
+            "scenario" if candidates.iter().any(|c| c == "rig") => Some(
+                "this is a scenario (a simulated run): `flexsense run FILE`, `check` or `validate`",
+            ),
+            _ => None,
+        };
+        let hint = other_kind
+            .map(str::to_owned)
+            .or_else(|| closest(name, &candidates).map(|best| format!("did you mean `{best}`?")))
             .or_else(|| {
                 (!candidates.is_empty())
                     .then(|| format!("valid sections: {}", candidates.join(", ")))
             });
-        out.push(src.error_at(
+        let error = src.error_at(
             Some(key.span()),
             Some(name.to_owned()),
             format!("unknown section `{name}`"),
             hint,
-        ));
+        );
+        if other_kind.is_some() {
+            // The whole file is the other kind: its other sections say nothing more.
+            return vec![error];
+        }
+        out.push(error);
     }
     out
 }
