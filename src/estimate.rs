@@ -378,6 +378,165 @@ fn position_unit_warning(
     })
 }
 
+/// The chain's lowest natural frequency on the motor `motor_inertia`, rad/s (`None`
+/// when it has none: a detached or massless chain).
+fn first_mode(
+    motor_inertia: f64,
+    p: &flexsense_estimators::flexible_motion_observer::ChainParameters,
+) -> Option<f64> {
+    let chain = flexsense_sim::Chain {
+        links: p
+            .stiffness
+            .iter()
+            .zip(&p.damping)
+            .map(|(&stiffness, &damping)| flexsense_sim::Link { stiffness, damping })
+            .collect(),
+        inertias: p.inertias.clone(),
+        gear_ratios: Vec::new(),
+        ground: Vec::new(),
+    };
+    flexsense_sim::modal_analysis(motor_inertia, &chain)
+        .undamped_frequencies
+        .first()
+        .copied()
+        .filter(|w| w.is_finite() && *w > 0.0)
+}
+
+/// The fit of a run log's rigid-body balance: the least-squares slope of the torque the
+/// motor puts into the chain (the reflected torque, from the current) on the chain's
+/// total inertia times the encoder's acceleration, both averaged over a triangle two
+/// first-mode periods wide on each side (its response is zero at the first mode and
+/// falls as 1/ω² past it, so what is left is where the chain moves as one body), and its
+/// R². `None` when the log is shorter than 20 such widths or barely moves.
+fn rigid_balance(
+    samples: &[MeasuredSample],
+    reflected: &[f64],
+    total_inertia: f64,
+    first_mode: f64,
+    dt: f64,
+    resolution: f64,
+) -> Option<(f64, f64)> {
+    let len = samples.len().min(reflected.len());
+    let width = (2.0 * std::f64::consts::TAU / first_mode / dt).ceil();
+    if !(width.is_finite() && total_inertia > 0.0) || width * 20.0 > len as f64 {
+        return None;
+    }
+    let w = (width as usize).max(4);
+    // θ(c+W) − 2θ(c) + θ(c−W) is the triangle-weighted sum (weights W − |j|, |j| < W)
+    // of the second differences dt²·θ̈ around c, exactly: the same weights on the torque
+    // give its balance, J·θ̈, without differentiating the encoder's noise.
+    let theta = |k: usize| samples[k].angle;
+    let (mut boxed, mut triangle) = (0.0, 0.0);
+    let mut boxes = std::collections::VecDeque::with_capacity(w + 1);
+    let (mut n, mut mx, mut my, mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for k in 0..len {
+        boxed += reflected[k];
+        if k >= w {
+            boxed -= reflected[k - w];
+        }
+        boxes.push_back(boxed);
+        triangle += boxed;
+        if boxes.len() > w {
+            triangle -= boxes.pop_front().unwrap_or(0.0);
+        }
+        // `triangle` is centred on c = k − (W − 1) once 2W − 1 torques are in.
+        let Some(c) = (k + 1).checked_sub(w) else {
+            continue;
+        };
+        if k + 1 < 2 * w || c < w || c + w >= len {
+            continue;
+        }
+        let x = triangle;
+        let y = total_inertia * (theta(c + w) - 2.0 * theta(c) + theta(c - w)) / (dt * dt);
+        if !(x.is_finite() && y.is_finite()) {
+            return None;
+        }
+        // Welford's co-moments.
+        n += 1.0;
+        let (dx, dy) = (x - mx, y - my);
+        mx += dx / n;
+        my += dy / n;
+        sxx += dx * (x - mx);
+        syy += dy * (y - my);
+        sxy += dx * (y - my);
+    }
+    // The encoder's quantization alone moves a second difference by a few counts.
+    let moved = (syy / n.max(1.0)).sqrt() * dt * dt / total_inertia;
+    if n < 16.0 || !(moved > 20.0 * resolution.max(1e-9)) || sxx <= 0.0 {
+        return None;
+    }
+    Some((sxy / syy, sxy * sxy / (sxx * syy)))
+}
+
+/// The warning for a run log whose current and encoder disagree on the rigid-body
+/// balance ([`rigid_balance`]): a consistent log gives a slope about 1 (what is off is
+/// the environment's torque, which lowers the R² rather than the slope). Said when the
+/// fit's R² is at least [`BALANCE_R2`] and the slope is outside 0.5..2.
+/// A current read `h` times what it is gives the slope `(h·J_all − J_m)/J_tot` (the
+/// rotor's share is taken off by the observer with the encoder's acceleration), so `h`
+/// is named: about −1 for a sign flipped against the position's, 1000 for mA logged as
+/// A, `1/g` for angles `g` times too large (a unit, the counts per revolution). Phases
+/// identified from other, correct logs do not absorb it.
+/// The R² from which [`rigid_balance_warning`] speaks. Consistent logs measured: the
+/// runs the motor drives (paper IV.A, IV.C, on ideal and coarse sensors) fit with R²
+/// 0.995 to 0.9998 and slope 0.99 to 1.01, and with the current's sign flipped, ×1000 or
+/// the angles ×4, R² 0.995 and up; runs an environment drives fit far worse (IV.D 0.03,
+/// the ten-mass chain 0.38, the contact lever 0.23, the geared joint 0.02), which says
+/// nothing about the log.
+const BALANCE_R2: f64 = 0.8;
+
+#[allow(clippy::too_many_arguments)] // the log, its observer output and the chain's figures
+fn rigid_balance_warning(
+    path: &Path,
+    samples: &[MeasuredSample],
+    reflected: &[f64],
+    motor_inertia: f64,
+    total_inertia: f64,
+    first_mode: f64,
+    dt: f64,
+    counts_per_rev: Option<u64>,
+) -> Option<Warning> {
+    let resolution = counts_per_rev.map_or(0.0, |c| std::f64::consts::TAU / c.max(1) as f64);
+    let (slope, r2) = rigid_balance(
+        samples,
+        reflected,
+        total_inertia,
+        first_mode,
+        dt,
+        resolution,
+    )?;
+    if r2 < BALANCE_R2 || (0.5..=2.0).contains(&slope) {
+        return None;
+    }
+    let scale = (slope * total_inertia + motor_inertia) / (total_inertia + motor_inertia);
+    let figure = crate::diagnostics::figure;
+    let cause = if (-2.0..=-0.5).contains(&scale) {
+        "the current's sign is flipped against the position's".to_owned()
+    } else if scale.abs() < 0.5 {
+        format!(
+            "the angles read {}× too large: the position's unit (log.position) or the counts per revolution ([model.sensors] encoder_counts_per_rev)?",
+            figure(1.0 / scale.abs())
+        )
+    } else {
+        format!(
+            "the current reads {}× too large (mA logged as A?), or the angles that much too small",
+            figure(scale.abs())
+        )
+    };
+    Some(Warning {
+        file: path.to_path_buf(),
+        line: None,
+        column: None,
+        message: format!(
+            "the current and the position disagree on the chain's rigid-body motion: over the slow part of the run, the torque the current puts into the chain is {}× the total inertia ({} kg·m²) times the encoder's acceleration (R² {:.2}), where a consistent log gives about 1: as if the current were {}× what moves the motor. Likely {cause}; or the inertias are that far off. Every torque estimate is off with it",
+            figure(slope),
+            figure(total_inertia),
+            r2,
+            figure(scale),
+        ),
+    })
+}
+
 fn phase_record(phase: Phase, log: &logs::Log) -> PhaseRecord {
     PhaseRecord {
         phase,
@@ -539,6 +698,27 @@ pub fn estimate_logs_streaming(
         progress,
     )
     .with_context(|| format!("{}: the estimators failed", paths.run.display()))?;
+    let reflected = est
+        .channels
+        .iter()
+        .find(|c| c.quantity == "reflected_torque")
+        .map(|c| c.values.as_slice());
+    let first_mode = chain
+        .params
+        .as_ref()
+        .and_then(|p| first_mode(actuator.report.rotor_inertia(), p));
+    if let (Some(reflected), Some(mode)) = (reflected, first_mode) {
+        warnings.extend(rigid_balance_warning(
+            &paths.run,
+            &run.samples,
+            reflected,
+            actuator.report.rotor_inertia(),
+            chain.total_inertia,
+            mode,
+            setup.sample_period,
+            setup.model.encoder_counts_per_rev,
+        ));
+    }
     notes.extend(chain.warnings.iter().cloned());
     notes.extend(est.warnings.iter().cloned());
     let motor_inertia = actuator.report.rotor_inertia();
@@ -1072,6 +1252,63 @@ mod tests {
                 velocity: 0.0,
             })
             .collect()
+    }
+
+    /// A run a rigid body makes of the motor's torque: the reflected torque a current
+    /// read `h` times what it is gives (the observer takes the rotor's share off with
+    /// the encoder's acceleration), with the angles read `g` times what they are, plus an
+    /// environment's torque `env(t)`.
+    fn balance_log(h: f64, g: f64, env: &dyn Fn(f64) -> f64) -> (Vec<MeasuredSample>, Vec<f64>) {
+        let (jm, jt, dt) = (2e-5, 1.6e-3, 1e-3);
+        let theta = |t: f64| 0.5 * (1.3 * t).sin() + 0.2 * (3.1 * t).sin();
+        let accel = |t: f64| -0.5 * 1.69 * (1.3 * t).sin() - 0.2 * 9.61 * (3.1 * t).sin();
+        (0..20_000)
+            .map(|k| {
+                let t = k as f64 * dt;
+                let motor = (jm + jt) * accel(t) + env(t);
+                let sample = MeasuredSample {
+                    current: 0.0,
+                    angle: g * theta(t),
+                    velocity: 0.0,
+                };
+                (sample, h * motor - jm * g * accel(t))
+            })
+            .unzip()
+    }
+
+    /// A consistent log says nothing; a current flipped, in mA, or angles 4× too large
+    /// are named with their factor; a run an environment drives (the fit explains little)
+    /// says nothing even when flipped, and neither does a log too short for the mode.
+    #[test]
+    fn the_rigid_body_balance_names_a_flipped_or_scaled_current_or_angle() {
+        let path = Path::new("run.csv");
+        let warn = |h: f64, g: f64, env: &dyn Fn(f64) -> f64| {
+            let (samples, reflected) = balance_log(h, g, env);
+            rigid_balance_warning(path, &samples, &reflected, 2e-5, 1.6e-3, 50.0, 1e-3, None)
+                .map(|w| w.message)
+        };
+        let quiet = |_: f64| 0.0;
+        assert_eq!(warn(1.0, 1.0, &quiet), None);
+        // 30 % of an inertia unmodelled is not a slip.
+        assert_eq!(warn(1.3, 1.0, &quiet), None);
+        let m = warn(-1.0, 1.0, &quiet).unwrap();
+        assert!(
+            m.contains("sign is flipped") && m.contains("current were -1.00"),
+            "{m}"
+        );
+        let m = warn(1000.0, 1.0, &quiet).unwrap();
+        assert!(m.contains("current reads 1000.0"), "{m}");
+        let m = warn(1.0, 4.0, &quiet).unwrap();
+        assert!(m.contains("angles read 4.00"), "{m}");
+        // An environment's torque three times the motion's, at its own frequency.
+        let env = |t: f64| 3.0 * 1.6e-3 * 2.0 * (0.37 * t + 1.0).sin();
+        assert_eq!(warn(-1.0, 1.0, &env), None);
+        // Too short for a 0.5 rad/s first mode: not judged.
+        let (samples, reflected) = balance_log(-1.0, 1.0, &quiet);
+        assert_eq!(
+            rigid_balance_warning(path, &samples, &reflected, 2e-5, 1.6e-3, 0.5, 1e-3, None),
+            None
+        );
     }
 
     /// Degrees or revolutions read as rad, and rad read as degrees, are named with their
