@@ -462,7 +462,7 @@ fn rigid_balance(
     }
     // The encoder's quantization alone moves a second difference by a few counts.
     let moved = (syy / n.max(1.0)).sqrt() * dt * dt / total_inertia;
-    if n < 16.0 || !(moved > 20.0 * resolution.max(1e-9)) || sxx <= 0.0 {
+    if n < 16.0 || moved.is_nan() || moved <= 20.0 * resolution.max(1e-9) || sxx <= 0.0 {
         return None;
     }
     Some((sxy / syy, sxy * sxy / (sxx * syy)))
