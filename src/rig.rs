@@ -338,7 +338,7 @@ fn convert(src: &Source<'_>, f: RigFile) -> Result<Rig, ScenarioError> {
             settle: defaults::ACTUATOR_SETTLE_S,
             anchor: AnchorPlan::Nominal,
         },
-        Some(a) => actuator_setup(src, a, model.basis_coulomb_scale())?,
+        Some(a) => actuator_setup(src, a, model.basis_coulomb_scale(), &model.nominal)?,
     };
     if let ActuatorSetup::Measured { anchor, .. } = &actuator
         && let Some(why) = crate::setup::nothing_to_fit(&model.basis, anchor)
@@ -406,6 +406,7 @@ fn actuator_setup(
     src: &Source<'_>,
     a: &ActuatorIdentSection,
     coulomb_scale: f64,
+    nominal: &flexsense_estimators::disturbance_observer::NominalActuator,
 ) -> Result<ActuatorSetup, ScenarioError> {
     let pre = "identification.actuator";
     let measured_only = [
@@ -454,6 +455,35 @@ fn actuator_setup(
                         if !tv.value.is_finite() {
                             return Err(src
                                 .field_error(&format!("{here}.value"), "must be a finite number"));
+                        }
+                        // The rotor inertia and the torque constant are the datasheet's
+                        // plus these: each must stay positive.
+                        let derived = match r {
+                            Regressor::InertiaMismatch => Some((
+                                "rotor inertia",
+                                nominal.inertia,
+                                "model.actuator.inertia_kgm2",
+                                "kg·m²",
+                            )),
+                            Regressor::TorqueConstantError => Some((
+                                "torque constant",
+                                nominal.torque_constant,
+                                "model.actuator.torque_constant_nm_per_a",
+                                "N·m/A",
+                            )),
+                            _ => None,
+                        };
+                        if let Some((what, datasheet, field, unit)) = derived
+                            && datasheet + tv.value <= 0.0
+                        {
+                            return Err(src.field_error(
+                                &format!("{here}.value"),
+                                format!(
+                                    "the {what} would be {datasheet:e} + {:e} = {:e} {unit} ({field} plus this term): it must stay > 0",
+                                    tv.value,
+                                    datasheet + tv.value
+                                ),
+                            ));
                         }
                         regressors.push(r);
                         values.push(tv.value);

@@ -383,6 +383,20 @@ fn a_bad_rig_file_gives_a_located_error() {
         e.contains("rig.toml:41:") && e.contains("lines_rad_per_s[2]: 2 rad/s is line [0] again"),
         "{e}"
     );
+    // Known values that would make the rotor inertia negative are refused where they are.
+    let text = std::fs::read_to_string(root().join("scenarios/logs/rig.toml"))
+        .unwrap()
+        .replace(
+            "settle_s = 0.5\nanchor = \"nominal\"",
+            "known = \"values\"\nvalues = [{ term = \"inertia_mismatch\", value = -1 }]",
+        );
+    let e = rig::parse(Path::new("rig.toml"), &text)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("values[0].value") && e.contains("the rotor inertia would be"),
+        "{e}"
+    );
     // A scenario given as the rig file: said once, with the command it belongs to.
     let text =
         std::fs::read_to_string(root().join("scenarios/paper_ivd_external_torque.toml")).unwrap();

@@ -317,10 +317,29 @@ fn untagged_explanation(message: &str, field: Option<&str>) -> String {
         "PerLink" => "expected one number (uniform) or a list with one number per link",
         "SubstepsChoice" => "expected \"auto\" or a positive integer",
         "AnchorSpec" => {
-            "expected \"nominal\", \"truth\", or a table with torque_constant_nm_per_a or inertia_kgm2"
+            "expected \"nominal\", \"truth\" (scenarios only), or a table with torque_constant_nm_per_a or inertia_kgm2"
         }
         "KnownChain" => {
-            "expected \"truth\" or a table with stiffness_nm_per_rad and damping_nms_per_rad"
+            "expected \"prior\" (the model's k and B), \"truth\" (scenarios only), or a table with both stiffness_nm_per_rad and damping_nms_per_rad"
+        }
+        "Field" => {
+            // A model value, or (scenarios only) "truth": what the value is depends on
+            // the field.
+            let last = field.and_then(|f| f.rsplit('.').next()).unwrap_or("");
+            return format!(
+                "invalid value: expected {}, or (in a scenario) \"truth\"",
+                match last {
+                    "pole_pairs" | "encoder_counts_per_rev" | "encoder_mass" =>
+                        "a positive whole number",
+                    "basis" =>
+                        "a list of basis terms (\"current\", \"velocity\", \"ripple:6\", ...)",
+                    "velocity" => "\"backward_difference\" or \"instantaneous\"",
+                    "current" => "\"zero_order_hold\" or \"sampled\"",
+                    l if l.ends_with("_per_rad") =>
+                        "one number (uniform) or a list with one number per link",
+                    _ => "a number",
+                }
+            );
         }
         "TorqueModelSpec" => {
             "expected \"constant_rate\", \"random_walk\", \"harmonic_detect\" or { harmonic_rad_per_s = .. }"
