@@ -674,7 +674,12 @@ pub fn estimate_logs_streaming(
         checked_extra_sensors(setup, &run.samples, sensors, &paths.run, &mut notes);
     let actuator = estimation::identify_actuator(setup, unloaded.as_deref())
         .with_context(|| unloaded_context(paths))?;
-    if let Some((_, why)) = &actuator.rejected {
+    for why in actuator
+        .rejected
+        .iter()
+        .map(|(_, w)| w)
+        .chain(&actuator.doubt)
+    {
         notes.push(match &paths.unloaded {
             Some(p) => format!("{}: {why}", p.display()),
             None => why.clone(),

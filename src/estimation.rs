@@ -77,6 +77,46 @@ pub struct ActuatorModel {
     /// do not use: the rejected fit (its rows are reported, not identified) and why.
     /// `report` is then the nominal actuator.
     pub rejected: Option<(ActuatorReport, String)>,
+    /// A fit that is used but lies more than [`DOUBTFUL_RATIO`] from the datasheet
+    /// (rotor inertia or torque constant): what it may mean ([`doubtful_actuator`]).
+    pub doubt: Option<String>,
+}
+
+/// How far (a factor either way) phase 1's fitted rotor inertia or torque constant may
+/// lie from the datasheet's without a warning. Within [`PLAUSIBLE_RATIO`] it is still
+/// used (a rotor with a brake or a coupling on the shaft is heavier than its
+/// datasheet), but a drive is rarely more than tens of percent off: a factor of 4 is
+/// more often the log's (quadrature counts, a current scale).
+pub const DOUBTFUL_RATIO: f64 = 2.0;
+
+/// The warning for a used phase-1 fit more than [`DOUBTFUL_RATIO`] from the datasheet.
+fn doubtful_actuator(report: &ActuatorReport) -> Option<String> {
+    let (j_given, kt_given) = match report.anchor {
+        Anchor::Inertia(_) => (true, false),
+        Anchor::TorqueConstant(_) => (false, true),
+        Anchor::NominalTorqueConstant | Anchor::None => (false, false),
+    };
+    let off = |x: f64, given: f64| {
+        (given > 0.0 && x > 0.0 && !(given / DOUBTFUL_RATIO..=given * DOUBTFUL_RATIO).contains(&x))
+            .then_some(x / given)
+    };
+    let j = (!j_given)
+        .then(|| off(report.rotor_inertia(), report.nominal.inertia))
+        .flatten();
+    let kt = (!kt_given)
+        .then(|| off(report.torque_constant(), report.nominal.torque_constant))
+        .flatten();
+    let figure = crate::diagnostics::figure;
+    let what: Vec<String> = [("rotor inertia", j), ("torque constant", kt)]
+        .into_iter()
+        .filter_map(|(w, r)| r.map(|r| format!("{w} {}× the datasheet's", figure(r))))
+        .collect();
+    (!what.is_empty()).then(|| {
+        format!(
+            "identification.actuator: the fit gives a {}: used, but a drive is rarely more than tens of percent off its datasheet. If the motor is not loaded by more than its rotor (a brake, a coupling), the log may be off by that factor: the counts per revolution (×4 quadrature decoding?), the position's unit, or the current's scale",
+            what.join(" and a ")
+        )
+    })
 }
 
 /// How far (a factor either way) a fitted value may lie from the engineer's (phase 1's
@@ -200,6 +240,7 @@ pub fn identify_actuator(
             report: ActuatorReport::nominal(observer),
             identified: false,
             rejected: None,
+            doubt: None,
         },
         ActuatorSetup::Known { regressors, values } => {
             let mut report = ActuatorReport::nominal(observer);
@@ -214,6 +255,7 @@ pub fn identify_actuator(
                 report,
                 identified: false,
                 rejected: None,
+                doubt: None,
             }
         }
         ActuatorSetup::Measured { settle, anchor } => {
@@ -236,6 +278,7 @@ pub fn identify_actuator(
             })?;
             match implausible_actuator(&report) {
                 None => ActuatorModel {
+                    doubt: doubtful_actuator(&report),
                     report,
                     identified: true,
                     rejected: None,
@@ -244,6 +287,7 @@ pub fn identify_actuator(
                     report: ActuatorReport::nominal(observer),
                     identified: false,
                     rejected: Some((report, why)),
+                    doubt: None,
                 },
             }
         }

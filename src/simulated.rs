@@ -868,6 +868,7 @@ fn identification_phases(plan: &Plan, progress: Progress<'_>) -> Result<Identifi
     if let Some((_, why)) = &actuator.rejected {
         warnings.push(why.clone());
     }
+    warnings.extend(actuator.doubt.clone());
     warnings.extend(torque_location_note(plan));
     warnings.extend(contact_speed_notes(plan));
     // A fit that fails is a phase that identified nothing: say so, and go on with the

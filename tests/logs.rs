@@ -1337,3 +1337,54 @@ fn a_gap_stays_a_gap_and_a_late_clock_is_read() {
     };
     assert!(logs::parse(Path::new("l.csv"), &late, &tight).is_ok());
 }
+
+/// Counts logged at 4× the rig file's counts per revolution (quadrature decoded once more
+/// than the rig says) in every log, without a velocity column to compare with: the phases
+/// absorb it (the torques stay right, every angle is 4× off), and phase 1's rotor
+/// inertia, about a quarter of the datasheet's, says so. The same logs with the right
+/// counts get no such warning.
+#[test]
+fn counts_per_revolution_4x_off_in_every_log_is_named_by_the_rotor_inertia() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = root().join("scenarios/logs");
+    for f in ["unloaded.csv", "rigid.csv", "run.csv"] {
+        let text = std::fs::read_to_string(shipped.join(f)).unwrap();
+        let out: String = text
+            .lines()
+            .map(|line| {
+                if line.starts_with('#') {
+                    return format!("{line}\n");
+                }
+                let mut cells: Vec<&str> = line.split(',').collect();
+                cells.remove(3); // velocity
+                format!("{}\n", cells.join(","))
+            })
+            .collect();
+        assert!(text.contains("time,current,position,velocity"));
+        std::fs::write(dir.path().join(f), out).unwrap();
+    }
+    let said = |counts: &str| -> Vec<String> {
+        let text = std::fs::read_to_string(shipped.join("rig.toml")).unwrap();
+        assert!(text.contains("encoder_counts_per_rev = 65536"));
+        let text = text.replace("encoder_counts_per_rev = 65536", counts);
+        let rig = rig::parse(Path::new("rig.toml"), &text).unwrap();
+        let est = estimate::estimate_logs(&rig, &paths(dir.path()), &mut |_, _| {}).unwrap();
+        est.notes
+            .iter()
+            .cloned()
+            .chain(est.warnings.iter().map(|w| w.to_string()))
+            .collect()
+    };
+    let notes = said("encoder_counts_per_rev = 65536");
+    assert!(
+        !notes.iter().any(|n| n.contains("rarely more")),
+        "{notes:?}"
+    );
+    let notes = said("encoder_counts_per_rev = 16384");
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.contains("rotor inertia 0.2") && n.contains("quadrature")),
+        "{notes:?}"
+    );
+}
