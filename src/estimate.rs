@@ -182,6 +182,37 @@ fn checked_extra_sensors(
                 Some(s) => (low..=high).contains(&s),
                 None => !main_moves,
             };
+            let doubt = if follows {
+                slope.and_then(|s| {
+                    let resolution = |counts: Option<u64>| {
+                        counts.map_or(0.0, |c| std::f64::consts::TAU / c.max(1) as f64)
+                    };
+                    let counts = match *spec {
+                        crate::setup::SensorSpec::Encoder { counts_per_rev, .. } => counts_per_rev,
+                        _ => None,
+                    };
+                    implausible_deflection(
+                        model,
+                        samples,
+                        &column,
+                        mass,
+                        s,
+                        main_ratio,
+                        ratio,
+                        resolution(counts) * ratio + resolution(model.encoder_counts_per_rev),
+                    )
+                })
+            } else {
+                None
+            };
+            if let Some(why) = doubt {
+                notes.push(format!(
+                    "{}: the extra encoder `{}` {why}; it is left out of the Kalman methods, which run without it",
+                    path.display(),
+                    spec.column(),
+                ));
+                continue;
+            }
             if !follows {
                 notes.push(format!(
                     "{}: the extra encoder `{}` does not follow the main encoder: the least-squares slope of its angle against the motor's, both referred to the motor side, is {} where a sensor on the chain gives about 1 (accepted: {low}..{high}); a sign, a unit, a gear ratio or the counts per revolution off, or a dead sensor? It is left out of the Kalman methods, which run without it",
@@ -204,6 +235,86 @@ fn checked_extra_sensors(
     let mut checked = setup.clone();
     checked.model.extra_sensors = kept_specs;
     (Some(checked), kept)
+}
+
+/// How many times the largest deflection the run's motor torque could give an extra
+/// encoder's apparent deflection (its motor-side angle less the main encoder's) may
+/// reach, at the log's start or through a scale error, before the sensor is taken for
+/// unzeroed or mis-scaled ([`implausible_deflection`]). Measured on the shipped geared
+/// joint's run log: the tip deflection reaches 1.8× that bound (the environment's
+/// torque and the motion add to the motor's).
+pub const EXTRA_ENCODER_DEFLECTION: f64 = 4.0;
+
+/// Why an extra encoder on `mass` that follows the main one (least-squares slope `slope`
+/// of its motor-side angle against the main encoder's) cannot be fused, if it cannot:
+/// its apparent deflection `d = θ_extra·r − θ_main` at the log's start (an absolute
+/// encoder not zeroed with the motor's), or the part of it its slope carries over the
+/// run's motion (`|slope − 1|` times the motor's travel: a counts per revolution or a
+/// gear ratio slightly off), is more than [`EXTRA_ENCODER_DEFLECTION`] times the
+/// deflection the run's largest motor torque `k_t·max|i|` gives through the links'
+/// compliance up to `mass` (the model's prior stiffness), plus `floor` (the two
+/// encoders' counts). The Kalman methods read `d` as the links' twist, so `k·d` lands in
+/// every torque. `None` without a stiffness prior, or when nothing is off.
+#[allow(clippy::too_many_arguments)] // the sensor, its log column and its referral
+fn implausible_deflection(
+    model: &crate::setup::Model,
+    samples: &[MeasuredSample],
+    column: &[f64],
+    mass: usize,
+    slope: f64,
+    main_ratio: f64,
+    ratio: f64,
+    floor: f64,
+) -> Option<String> {
+    let stiffness = model.stiffness_prior.as_ref()?;
+    let compliance: f64 = stiffness.iter().take(mass).map(|k| 1.0 / k).sum();
+    let largest_current = samples
+        .iter()
+        .map(|s| s.current.abs())
+        .filter(|c| c.is_finite())
+        .fold(0.0, f64::max);
+    let torque = model.nominal.torque_constant.abs() * largest_current;
+    let bound = torque * compliance;
+    if !(bound.is_finite() && compliance > 0.0) {
+        return None;
+    }
+    let limit = EXTRA_ENCODER_DEFLECTION * bound + 10.0 * floor;
+    let len = samples.len().min(column.len());
+    let deflection = |k: usize| column[k] * ratio - samples[k].angle * main_ratio;
+    let start: Vec<f64> = (0..len.min(8))
+        .map(deflection)
+        .filter(|d| d.is_finite())
+        .collect();
+    let start = start.iter().sum::<f64>() / start.len().max(1) as f64;
+    let (low, high) = (0..len)
+        .map(|k| samples[k].angle * main_ratio)
+        .filter(|a| a.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), a| {
+            (l.min(a), h.max(a))
+        });
+    let drift = (slope - 1.0).abs() * (high - low).max(0.0);
+    let figure = crate::diagnostics::figure;
+    let against = format!(
+        "where the run's largest motor torque ({} N·m, k_t times the largest current) twists the links up to mass {mass} by at most {} rad (the model's prior stiffness)",
+        figure(torque),
+        figure(bound)
+    );
+    if start.abs() > limit {
+        return Some(format!(
+            "reads {} rad (referred to the motor) from the main encoder at the log's start, {against}: an absolute encoder not zeroed with the motor's? Its reading at rest is taken for a twist of the chain, and k times it for a torque; log it from the same zero as the main encoder",
+            figure(start)
+        ));
+    }
+    if drift > limit {
+        return Some(format!(
+            "follows the main encoder with slope {} (referred to the motor), so its apparent deflection grows by {} rad over the run's {} rad of motion, {against}: its counts per revolution or a gear ratio about {} % off?",
+            figure(slope),
+            figure(drift),
+            figure(high - low),
+            figure(100.0 * (slope - 1.0))
+        ));
+    }
+    None
 }
 
 /// A logged current whose sample-to-sample noise is more than this many times the

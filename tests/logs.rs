@@ -1117,11 +1117,13 @@ fn a_current_in_milliamps_is_named_from_its_noise_in_the_run_log_alone() {
 
 /// A tip encoder mounted the other way, in the wrong unit or dead is named and left out
 /// of the Kalman methods, which then run on the motor's encoder: before, the filter
-/// fused it and gave 3e1 N·m of external torque (220 000 % NRMSE) without a word.
+/// fused it and gave 3e1 N·m of external torque (220 000 % NRMSE) without a word. So
+/// is one not zeroed with the motor's (12 345 counts off) or 0.7 % off in scale (its
+/// counts per revolution 66 000 for 65 536), which had given 66 000 % and 940 %.
 #[test]
 fn an_extra_encoder_that_does_not_follow_the_motor_is_named_and_left_out() {
     let shipped = root().join("scenarios/logs_geared");
-    let run = |factor: f64| {
+    let run = |reading: &dyn Fn(f64) -> f64| {
         let dir = tempfile::tempdir().unwrap();
         for f in ["rig.toml", "unloaded.csv", "rigid.csv"] {
             std::fs::copy(shipped.join(f), dir.path().join(f)).unwrap();
@@ -1136,7 +1138,7 @@ fn an_extra_encoder_that_does_not_follow_the_motor_is_named_and_left_out() {
                     None => column = cells.iter().position(|c| c == "mass3.position"),
                     Some(j) => {
                         let v: f64 = cells[j].parse().unwrap();
-                        cells[j] = format!("{}", (factor * v).round());
+                        cells[j] = format!("{}", reading(v).round());
                     }
                 }
             }
@@ -1155,17 +1157,17 @@ fn an_extra_encoder_that_does_not_follow_the_motor_is_named_and_left_out() {
         let notes: Vec<String> = est
             .notes
             .into_iter()
-            .filter(|n| n.contains("does not follow the main encoder"))
+            .filter(|n| n.contains("the extra encoder `mass3.position`"))
             .collect();
         (nrmse, notes)
     };
-    let (fused, notes) = run(1.0);
+    let (fused, notes) = run(&|v| v);
     assert!(notes.is_empty(), "{notes:?}");
     for (factor, slope) in [(-1.0, "-0.9997"), (8.0, "7.9977"), (0.0, "0.0000")] {
-        let (alone, notes) = run(factor);
+        let (alone, notes) = run(&|v| factor * v);
         assert_eq!(notes.len(), 1, "{factor}: {notes:?}");
         assert!(
-            notes[0].contains("mass3.position") && notes[0].contains(slope),
+            notes[0].contains("does not follow the main encoder") && notes[0].contains(slope),
             "{}",
             notes[0]
         );
@@ -1174,6 +1176,25 @@ fn an_extra_encoder_that_does_not_follow_the_motor_is_named_and_left_out() {
         assert!(
             alone < 0.045 && fused < alone,
             "{factor}: {alone} (fused {fused})"
+        );
+    }
+    for (reading, said) in [
+        (
+            &(|v: f64| v + 12345.0) as &dyn Fn(f64) -> f64,
+            "not zeroed with the motor's",
+        ),
+        (&|v: f64| v * 66000.0 / 65536.0, "slope 1.006"),
+    ] {
+        let (alone, notes) = run(reading);
+        assert_eq!(notes.len(), 1, "{said}: {notes:?}");
+        assert!(
+            notes[0].contains(said) && notes[0].contains("left out"),
+            "{}",
+            notes[0]
+        );
+        assert!(
+            alone < 0.045 && fused < alone,
+            "{said}: {alone} (fused {fused})"
         );
     }
 }
