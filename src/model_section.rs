@@ -405,6 +405,15 @@ pub fn validate(
         t.torque_constant
     })?;
     let kt = c.positive(p, kt)?;
+    if kt > flexsense_sim::config::MAX_TORQUE_CONSTANT {
+        return Err(c.err(
+            p,
+            format!(
+                "{kt:e} N·m/A: at most {:e} N·m/A (is a value off by orders of magnitude?)",
+                flexsense_sim::config::MAX_TORQUE_CONSTANT
+            ),
+        ));
+    }
     let p = "model.actuator.pole_pairs";
     let pole_pairs = match &a.pole_pairs {
         None => 4,

@@ -2072,6 +2072,23 @@ pub fn scenario_field(sim_field: &str, phase: &str) -> String {
         ("timing.substeps", "plant.timing.substeps"),
         ("timing", "plant.timing"),
         ("sensors", "plant.sensors"),
+        ("actuator.inertia", "plant.actuator.inertia_kgm2"),
+        (
+            "actuator.torque_constant",
+            "plant.actuator.torque_constant_nm_per_a",
+        ),
+        (
+            "actuator.friction.viscous",
+            "plant.actuator.viscous_friction_nms_per_rad",
+        ),
+        (
+            "actuator.friction.coulomb",
+            "plant.actuator.coulomb_friction_nm",
+        ),
+        (
+            "actuator.current_loop_bandwidth",
+            "plant.actuator.current_loop_bandwidth_rad_per_s",
+        ),
         ("actuator", "plant.actuator"),
         ("nominal", "plant.nominal"),
     ];
@@ -2100,6 +2117,15 @@ pub fn scenario_field(sim_field: &str, phase: &str) -> String {
             "damping_nms_per_rad"
         } else {
             "stiffness_nm_per_rad"
+        };
+        return format!("plant.chain.{what}[{idx}]");
+    }
+    if let Some(rest) = sim_field.strip_prefix("chain.ground[") {
+        let idx = rest.split(']').next().unwrap_or("0");
+        let what = if rest.contains("damping") {
+            "ground_damping_nms_per_rad"
+        } else {
+            "ground_stiffness_nm_per_rad"
         };
         return format!("plant.chain.{what}[{idx}]");
     }

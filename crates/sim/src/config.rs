@@ -322,6 +322,15 @@ fn harmonics(field: &str, hs: &[Harmonic]) -> Result<(), SimError> {
     Ok(())
 }
 
+/// The largest torque constant a plant or its nominal actuator may have, N·m/A: past
+/// any motor's (tens of N·m/A) by far, and below where the exact engine's discretisation
+/// loses the plant's own rates to the input column's size.
+pub const MAX_TORQUE_CONSTANT: f64 = 1e4;
+
+/// The largest relative torque ripple of one harmonic, `|cos| + |sin|`: a ripple past 1
+/// would reverse the motor's torque.
+pub const MAX_RIPPLE: f64 = 1.0;
+
 /// Checks every parameter that does not need the signal/sensor modules or the
 /// eigenvalues (those are checked by [`crate::Simulator::new`]).
 pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
@@ -333,6 +342,32 @@ pub(crate) fn validate_parameters(c: &SimConfig) -> Result<(), SimError> {
     let a = &c.actuator;
     positive(|| "actuator.inertia".into(), a.inertia)?;
     positive(|| "actuator.torque_constant".into(), a.torque_constant)?;
+    for (field, kt) in [
+        ("nominal.torque_constant", c.nominal.torque_constant),
+        ("actuator.torque_constant", a.torque_constant),
+    ] {
+        if kt > MAX_TORQUE_CONSTANT {
+            return Err(SimError::Invalid {
+                field: field.into(),
+                reason: format!(
+                    "{kt:e} N·m/A: at most {MAX_TORQUE_CONSTANT:e} N·m/A (is a value off by orders of magnitude?)"
+                ),
+            });
+        }
+    }
+    for (j, h) in a.ripple.iter().enumerate() {
+        if h.cos.abs() + h.sin.abs() > MAX_RIPPLE {
+            return Err(SimError::Invalid {
+                field: format!("actuator.ripple[{j}]"),
+                reason: format!(
+                    "cos {:e}, sin {:e}: a ripple is relative to the torque constant, |cos| + |sin| at most {MAX_RIPPLE} (a torque swinging {:.0} % either way)",
+                    h.cos,
+                    h.sin,
+                    100.0 * MAX_RIPPLE
+                ),
+            });
+        }
+    }
     if a.pole_pairs == 0 {
         return Err(SimError::Invalid {
             field: "actuator.pole_pairs".into(),
@@ -607,6 +642,11 @@ pub fn rate_bound(a: &Actuator, chain: &Chain) -> Result<(), SimError> {
             worst = (rate, field);
         }
     };
+    let mut inertias: Vec<f64> = std::iter::once(a.inertia)
+        .chain(chain.inertias.iter().copied())
+        .collect();
+    inertias.sort_by(f64::total_cmp);
+    let median = inertias[inertias.len() / 2];
     // Body 0 is the motor; body i the chain's mass i (1-based), links i-1 and i around it.
     for body in 0..=n {
         let (j, jname) = if body == 0 {
@@ -617,38 +657,100 @@ pub fn rate_bound(a: &Actuator, chain: &Chain) -> Result<(), SimError> {
                 format!("chain.inertias[{}]", body - 1),
             )
         };
-        let mut k = 0.0;
-        let mut b = 0.0;
+        // Each sum with its largest term's field, which the message and the error's
+        // field name (a stiffness of 1e20 is that stiffness's fault, not the inertia's).
+        let (mut k, mut b) = (0.0, 0.0);
+        let (mut k_top, mut b_top) = ((0.0_f64, jname.clone()), (0.0_f64, jname.clone()));
+        let add = |sum: &mut f64, top: &mut (f64, String), v: f64, field: String| {
+            *sum += v;
+            if v.is_nan() || v.abs() > top.0 {
+                *top = (v.abs(), field);
+            }
+        };
         for l in [body.checked_sub(1), Some(body)].into_iter().flatten() {
-            if let Some(l) = link(l) {
-                k += l.stiffness;
-                b += l.damping;
+            if let Some(link) = link(l) {
+                add(
+                    &mut k,
+                    &mut k_top,
+                    link.stiffness,
+                    format!("chain.links[{l}].stiffness"),
+                );
+                add(
+                    &mut b,
+                    &mut b_top,
+                    link.damping,
+                    format!("chain.links[{l}].damping"),
+                );
             }
         }
         if body > 0
             && let Some(g) = chain.ground.get(body - 1)
         {
-            k += g.stiffness;
-            b += g.damping;
+            let i = body - 1;
+            add(
+                &mut k,
+                &mut k_top,
+                g.stiffness,
+                format!("chain.ground[{i}].stiffness"),
+            );
+            add(
+                &mut b,
+                &mut b_top,
+                g.damping,
+                format!("chain.ground[{i}].damping"),
+            );
         }
         if body == 0 {
-            b += a.friction.viscous;
+            add(
+                &mut b,
+                &mut b_top,
+                a.friction.viscous,
+                "actuator.friction.viscous".into(),
+            );
             if a.friction.coulomb > 0.0 {
-                b += a.friction.coulomb / a.friction.coulomb_velocity_scale;
+                add(
+                    &mut b,
+                    &mut b_top,
+                    a.friction.coulomb / a.friction.coulomb_velocity_scale,
+                    "actuator.friction.coulomb".into(),
+                );
             }
-            k += a
-                .cogging
-                .iter()
-                .map(|h| (h.cos.abs() + h.sin.abs()) * f64::from(h.order))
-                .sum::<f64>();
+            for (h, c) in a.cogging.iter().enumerate() {
+                add(
+                    &mut k,
+                    &mut k_top,
+                    (c.cos.abs() + c.sin.abs()) * f64::from(c.order),
+                    format!("actuator.cogging[{h}]"),
+                );
+            }
         }
+        // The inertia is to blame when the same terms on the bodies' median inertia
+        // would be within the limit (a 1e-308 kg·m² mass), the term otherwise.
+        let blame = |rate_on_median: f64, top: &str| {
+            if rate_on_median <= MAX_RATE {
+                jname.clone()
+            } else {
+                top.to_owned()
+            }
+        };
         see(
             (k / j).sqrt(),
-            format!("{jname} = {j:e} kg·m² with a stiffness of {k:e} N·m/rad around it"),
+            format!(
+                "{} ({jname} = {j:e} kg·m² with a stiffness of {k:.4e} N·m/rad around it)",
+                blame((k / median).sqrt(), &k_top.1)
+            ),
         );
         see(
             b / j,
-            format!("{jname} = {j:e} kg·m² with a damping of {b:e} N·m·s/rad around it"),
+            format!(
+                "{} ({jname} = {j:e} kg·m² with a damping of {b:.4e} N·m·s/rad around it{})",
+                blame(b / median, &b_top.1),
+                if b_top.1 == "actuator.friction.coulomb" {
+                    ", the Coulomb friction counted at its slope, the friction over its velocity scale"
+                } else {
+                    ""
+                }
+            ),
         );
     }
     if let Some(wc) = a.current_loop_bandwidth {

@@ -317,7 +317,7 @@ impl ExactEngine {
         let mut aug = DMatrix::zeros(d + m, d + m);
         aug.view_mut((0, 0), (d, d)).copy_from(&(a * dt));
         aug.view_mut((0, d), (d, m)).copy_from(&(b * dt));
-        let e = aug.exp();
+        let e = crate::expm::expm(&aug);
         // Column-major, as `advance` reads them.
         let phi = (0..d * d).map(|i| e[(i % d, i / d)]).collect();
         let gamma = (0..d * m).map(|i| e[(i % d, d + i / d)]).collect();

@@ -382,7 +382,7 @@ fn phi_blocks(
             aug[(d + m + (j - 1) * c + k, d + m + j * c + k)] = 1.0;
         }
     }
-    aug.exp().rows(0, d).into_owned()
+    crate::expm::expm(&aug).rows(0, d).into_owned()
 }
 
 /// `blocks` ([`phi_blocks`] at `tau`) with its `e^{Aτ}` replaced by `e^{Aτ} − I`, computed
@@ -395,7 +395,7 @@ fn flow_less_identity(a: &DMatrix<f64>, blocks: &DMatrix<f64>, tau: f64) -> DMat
     let mut aug = DMatrix::zeros(2 * d, 2 * d);
     aug.view_mut((0, 0), (d, d)).copy_from(&(a * tau));
     aug.view_mut((0, d), (d, d)).fill_with_identity();
-    let phi1 = aug.exp().view((0, d), (d, d)).into_owned() * tau;
+    let phi1 = crate::expm::expm(&aug).view((0, d), (d, d)).into_owned() * tau;
     let mut out = blocks.clone();
     out.view_mut((0, 0), (d, d)).copy_from(&(a * phi1));
     out

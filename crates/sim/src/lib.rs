@@ -142,6 +142,7 @@
 pub mod config;
 pub mod engine;
 pub mod error;
+mod expm;
 pub mod exponential_engine;
 pub mod modal;
 pub mod params;

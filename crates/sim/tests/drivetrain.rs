@@ -557,10 +557,11 @@ fn bad_gear_and_ground_fields_are_refused_naming_the_field() {
     let mut c = geared(false);
     c.chain.ground[0].damping = f64::INFINITY;
     assert_refused(c, "chain.ground[0].damping", "finite");
-    // A ground spring too stiff for any sample period: the rate bound names its mass.
+    // A ground spring too stiff for any sample period: the rate bound names the spring,
+    // and its mass in the message.
     let mut c = geared(false);
     c.chain.ground[0].stiffness = 1e20;
-    assert_refused(c, "chain.inertias[0]", "fastest rate");
+    assert_refused(c, "chain.ground[0].stiffness", "chain.inertias[0] = ");
 }
 
 #[test]
