@@ -135,6 +135,57 @@ fn plausible(x: f64, given: f64) -> bool {
             || (given / PLAUSIBLE_RATIO..=given * PLAUSIBLE_RATIO).contains(&x))
 }
 
+/// Why a full-band fit cannot be used, if it cannot: a link's k or B that is not
+/// [`significant`] (finite, positive, its standard error finite and below it), an
+/// inertia scale that is not, or a k or total inertia more than [`PLAUSIBLE_RATIO`]
+/// from the model's (a fit that wandered off: a 1-mass chain's inertia came out 67×
+/// below the model's, its standard errors infinite).
+fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
+    let link = |i: usize| {
+        if i == 0 {
+            String::new()
+        } else {
+            format!("{}", i + 1)
+        }
+    };
+    for i in 0..fb.stiffness.len() {
+        for (what, v, se) in [
+            ("stiffness", fb.stiffness[i], fb.stiffness_se[i]),
+            ("damping", fb.damping[i], fb.damping_se[i]),
+        ] {
+            if !significant(v, se) {
+                return Some(format!(
+                    "{what}{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below the value)",
+                    link(i)
+                ));
+            }
+        }
+        if let Some(why) = far_from_prior(
+            fb.stiffness[i],
+            model.stiffness_prior.as_deref().and_then(|p| p.get(i..)),
+            "N·m/rad",
+            "a fit that wandered off",
+        ) {
+            return Some(format!("stiffness{}: {why}", link(i)));
+        }
+    }
+    if fb.inertia_fitted {
+        if !significant(fb.inertia_scale, fb.inertia_scale_se) {
+            return Some(format!(
+                "its inertia scale {:.4e} ± {:.2e} is not identified",
+                fb.inertia_scale, fb.inertia_scale_se
+            ));
+        }
+        let (fitted, given) = (fb.inertias.iter().sum::<f64>(), model.total_inertia());
+        if !plausible(fitted, given) {
+            return Some(format!(
+                "its total inertia {fitted:.4e} kg·m² is more than {PLAUSIBLE_RATIO}x from the model's {given:.4e}"
+            ));
+        }
+    }
+    None
+}
+
 /// Why phase 2's fit is not used although it identified k, if it is not: its corrected
 /// `k` (link 1's, the physical one whichever form the observers use) more than
 /// [`PLAUSIBLE_RATIO`] from the model's prior (a wrong log, or a restraint the model
@@ -491,6 +542,17 @@ pub fn choose_chain(
         .and_then(|f| rejected_fit(model, f))
         .map(|why| format!("the fitted k is not used, nor the B and ΣJ of the same fit: {why}"));
     let fit = fit.filter(|_| rejected.is_none());
+    // A full-band fit with a parameter it did not identify is not used, nor offered as
+    // a fallback.
+    let fullband = match fullband.map(|fb| (fb, fullband_doubt(fb, model))) {
+        Some((_, Some(why))) => {
+            warnings.push(format!(
+                "identification.fullband: the fit is not used by the observers: {why}"
+            ));
+            None
+        }
+        other => other.map(|(fb, _)| fb),
+    };
     let use_fullband = setup
         .fullband
         .as_ref()
@@ -1997,7 +2059,12 @@ pub fn identification_results(
                     fb.stiffness[i],
                     Some(fb.stiffness_se[i]),
                 )
-                .with_model(pk),
+                .with_model(pk)
+                .with_identified(
+                    significant(fb.stiffness[i], fb.stiffness_se[i]),
+                    (!significant(fb.stiffness[i], fb.stiffness_se[i]))
+                        .then(|| "not identified".to_owned()),
+                ),
             );
             parameters.push(
                 ParameterResult::new(
@@ -2007,7 +2074,12 @@ pub fn identification_results(
                     fb.damping[i],
                     Some(fb.damping_se[i]),
                 )
-                .with_model(pb),
+                .with_model(pb)
+                .with_identified(
+                    significant(fb.damping[i], fb.damping_se[i]),
+                    (!significant(fb.damping[i], fb.damping_se[i]))
+                        .then(|| "not identified".to_owned()),
+                ),
             );
         }
         if fb.inertia_fitted {
@@ -2015,7 +2087,12 @@ pub fn identification_results(
             for (i, j) in fb.inertias.iter().enumerate() {
                 parameters.push(
                     ParameterResult::new(&format!("inertia{}", i + 1), FULLBAND, None, *j, None)
-                        .with_model(model.inertias.get(i).copied()),
+                        .with_model(model.inertias.get(i).copied())
+                        .with_identified(
+                            significant(fb.inertia_scale, fb.inertia_scale_se),
+                            (!significant(fb.inertia_scale, fb.inertia_scale_se))
+                                .then(|| "not identified: the inertia scale is not".to_owned()),
+                        ),
                 );
             }
             parameters.push(
@@ -2027,7 +2104,12 @@ pub fn identification_results(
                     // se of ΣJ_fit = scale · ΣJ_initial: se(scale) · ΣJ_initial.
                     Some(fb.inertia_scale_se * fb.inertias.iter().sum::<f64>() / fb.inertia_scale),
                 )
-                .with_model(Some(total)),
+                .with_model(Some(total))
+                .with_identified(
+                    significant(fb.inertia_scale, fb.inertia_scale_se),
+                    (!significant(fb.inertia_scale, fb.inertia_scale_se))
+                        .then(|| "not identified".to_owned()),
+                ),
             );
         }
         reports.push(TextReport {

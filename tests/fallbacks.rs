@@ -209,3 +209,46 @@ fn a_damping_far_from_the_models_is_reported_and_not_used() {
         chain_report(&o)
     );
 }
+
+/// A full-band fit whose standard errors are infinite (a one-mass chain with a very
+/// stiff link) is marked not identified, row by row, and the observers fall back to
+/// phase 2 or the prior, with a warning. Before, its rows read "yes" and the observers
+/// used k 5× off: the deflection's NRMSE went from 2.4 % (paper) and 4.3 % (Kalman) on
+/// the prior to 85 % and 139 %.
+#[test]
+fn a_full_band_fit_it_could_not_identify_is_marked_and_not_used() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fullband_unidentified.toml"),
+    )
+    .unwrap();
+    let o = run(&text);
+    assert!(
+        o.warnings
+            .iter()
+            .any(|w| w.starts_with("identification.fullband: the fit is not used")),
+        "{:?}",
+        o.warnings
+    );
+    let row = o
+        .parameters
+        .iter()
+        .find(|p| p.name == "stiffness" && p.method == "fullband")
+        .expect("the full-band stiffness row");
+    assert!(!row.identified, "{row:?}");
+    assert!(
+        !chain_report(&o).contains("full-band fit"),
+        "{}",
+        chain_report(&o)
+    );
+    // Measured: 2.4 % and 4.3 %; bounds within 2x.
+    for (m, bound) in [("paper", 0.045), ("kalman", 0.08)] {
+        let s = o
+            .signals
+            .iter()
+            .find(|s| s.name == "mass1.deflection" && s.method == m)
+            .unwrap();
+        let e = s.nrmse.unwrap();
+        assert!(e < bound, "{m}: {e}");
+    }
+}
