@@ -35,7 +35,7 @@ use flexsense_estimators::reflected_torque_observer::ReflectedTorqueObserver;
 use flexsense_estimators::rigid_motion::RigidMotion;
 use flexsense_estimators::sample::MeasuredSample;
 use flexsense_estimators::stiffness_identification::{
-    Mode, RigidRecord, StiffnessIdentification, StiffnessReport, significant,
+    Mode, RigidRecord, STIFFNESS_Z, StiffnessIdentification, StiffnessReport, significant,
 };
 
 use crate::channels::{Channel, Source, TextReport};
@@ -149,14 +149,24 @@ fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
         }
     };
     for i in 0..fb.stiffness.len() {
-        for (what, v, se) in [
-            ("stiffness", fb.stiffness[i], fb.stiffness_se[i]),
-            ("damping", fb.damping[i], fb.damping_se[i]),
+        for (what, v, se, z) in [
+            (
+                "stiffness",
+                fb.stiffness[i],
+                fb.stiffness_se[i],
+                STIFFNESS_Z,
+            ),
+            ("damping", fb.damping[i], fb.damping_se[i], 1.0),
         ] {
-            if !significant(v, se) {
+            if !significant(v, z * se) {
                 return Some(format!(
-                    "{what}{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below the value)",
-                    link(i)
+                    "{what}{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {} the value)",
+                    link(i),
+                    if z == 1.0 {
+                        String::new()
+                    } else {
+                        format!("1/{z} of")
+                    }
                 ));
             }
         }
@@ -193,7 +203,9 @@ fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
 /// centroid's compliance `C` grows with the chain.) Its B and ΣJ come from the same
 /// record, so none of the fit is used.
 fn rejected_fit(model: &Model, fit: &StiffnessFit) -> Option<String> {
-    if !fit.corrected.stiffness_identified() {
+    // Above one standard error (not the STIFFNESS_Z that identifies it): a k 100x off
+    // its prior says more about the log than about its noise.
+    if !significant(fit.corrected.stiffness, fit.corrected.stiffness_se) {
         return None;
     }
     far_from_prior(
@@ -628,9 +640,13 @@ pub fn choose_chain(
         }
         (v, from.to_owned())
     };
-    let why = |value: f64, se: f64| {
+    let why = |value: f64, se: f64, z: f64| {
         if value.is_finite() && value > 0.0 {
-            format!("{value:.4e}: its standard error {se:.2e} is not below its magnitude")
+            if z == 1.0 {
+                format!("{value:.4e}: its standard error {se:.2e} is not below its magnitude")
+            } else {
+                format!("{value:.4e}: its standard error {se:.2e} is not below 1/{z} of it")
+            }
         } else {
             format!("{value:.4e}: it is not positive")
         }
@@ -648,7 +664,7 @@ pub fn choose_chain(
                 "stiffness",
                 r.stiffness_identified()
                     .then(|| (r.link_stiffness.clone(), format!("phase 2 ({mode})"))),
-                Some(why(r.stiffness, r.stiffness_se)),
+                Some(why(r.stiffness, r.stiffness_se, STIFFNESS_Z)),
                 full_k,
                 model.stiffness_prior.clone(),
             );
@@ -662,7 +678,7 @@ pub fn choose_chain(
                 "damping",
                 (r.damping_identified() && b_off.is_none())
                     .then(|| (r.link_damping.clone(), format!("phase 2 ({mode})"))),
-                Some(b_off.unwrap_or_else(|| why(r.damping, r.damping_se))),
+                Some(b_off.unwrap_or_else(|| why(r.damping, r.damping_se, 1.0))),
                 full_b,
                 model.damping_prior.clone(),
             );
@@ -705,6 +721,21 @@ pub fn choose_chain(
             warnings,
         };
     };
+    // An identified k used although far from the datasheet's: said (a fit biased by
+    // something the model lacks looks like this; its standard error does not show it).
+    if stiffness_from.starts_with("phase 2")
+        && let (Some(k), Some(p)) = (
+            stiffness.first(),
+            model.stiffness_prior.as_ref().and_then(|p| p.first()),
+        )
+        && *p > 0.0
+        && !(p / DOUBTFUL_RATIO..=p * DOUBTFUL_RATIO).contains(k)
+    {
+        warnings.push(format!(
+            "identification.chain: the fitted k, {k:.4e} N·m/rad, is {}× the model's prior {p:.4e}: used, but a coupling is rarely that far off its datasheet. Something the model lacks (a spring or drag to ground, backlash, a load on the motor) or too little excitation in the rigid band may bias the fit; compare with the prior",
+            crate::diagnostics::figure(k / p)
+        ));
+    }
     let (damping, damping_from) = match damping {
         Some(d) => (d, damping_from),
         None => {
@@ -2061,8 +2092,8 @@ pub fn identification_results(
                 )
                 .with_model(pk)
                 .with_identified(
-                    significant(fb.stiffness[i], fb.stiffness_se[i]),
-                    (!significant(fb.stiffness[i], fb.stiffness_se[i]))
+                    significant(fb.stiffness[i], STIFFNESS_Z * fb.stiffness_se[i]),
+                    (!significant(fb.stiffness[i], STIFFNESS_Z * fb.stiffness_se[i]))
                         .then(|| "not identified".to_owned()),
                 ),
             );

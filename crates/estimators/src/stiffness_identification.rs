@@ -874,9 +874,10 @@ impl StiffnessReport {
             .collect()
     }
 
-    /// `k` is identified: finite, positive and larger than its standard error.
+    /// `k` is identified: finite, positive and more than [`STIFFNESS_Z`] standard
+    /// errors from zero.
     pub fn stiffness_identified(&self) -> bool {
-        significant(self.stiffness, self.stiffness_se)
+        significant(self.stiffness, STIFFNESS_Z * self.stiffness_se)
     }
 
     /// `B` is identified: finite, positive and larger than its standard error. In the
@@ -885,6 +886,13 @@ impl StiffnessReport {
         significant(self.damping, self.damping_se)
     }
 }
+
+/// How many of its standard errors a fitted `k` must lie from zero to be identified.
+/// One (as for B) let a `k` of 664 ± 630 N·m/rad replace a prior 4 % off (a one-mass
+/// chain with a stiff link under noise: deflection NRMSE 658 %); the standard errors
+/// assume white residuals and are lower bounds. The shipped scenarios' k lie 7 to 1000
+/// standard errors from zero (the coarse preset's 7.2).
+pub const STIFFNESS_Z: f64 = 3.0;
 
 /// A fitted value that means something: finite, positive and above its standard error.
 pub fn significant(value: f64, standard_error: f64) -> bool {
