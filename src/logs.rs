@@ -300,14 +300,33 @@ pub fn read(path: &Path, spec: &LogSpec) -> Result<(Log, Vec<Warning>), LogError
         reason: format!("cannot read the log: {e}"),
     })?;
     let text = String::from_utf8(bytes).map_err(|e| {
+        let bytes = e.as_bytes();
         let valid = e.utf8_error().valid_up_to();
-        let before = std::str::from_utf8(&e.as_bytes()[..valid]).unwrap_or_default();
+        let before = std::str::from_utf8(&bytes[..valid]).unwrap_or_default();
         let line = lines(before).count();
+        let column = 1 + lines(before).last().map_or(0, |l| l.chars().count());
+        let byte = bytes[valid];
+        // What the file is likely to be: UTF-16 (a spreadsheet's "Unicode text"), a
+        // single-byte code page (a ° or µ in Latin-1 or Windows-1252), or not text.
+        let sample = &bytes[..bytes.len().min(1 << 16)];
+        let controls = sample
+            .iter()
+            .filter(|&&b| b < 0x20 && !matches!(b, b'\n' | b'\r' | b'\t'))
+            .count();
+        let reason = if bytes.starts_with(&[0xff, 0xfe]) || bytes.starts_with(&[0xfe, 0xff]) {
+            "UTF-16 text (a spreadsheet's \"Unicode text\" export?): save it as UTF-8 CSV".to_owned()
+        } else if controls * 100 < sample.len() && byte >= 0x80 {
+            format!(
+                "byte 0x{byte:02x} at character {column} of the line is not UTF-8: Latin-1 or Windows-1252 text (a ° or µ in a comment or a header?); save the file as UTF-8"
+            )
+        } else {
+            format!("not UTF-8 text (byte {valid} is invalid): is this a binary file?")
+        };
         LogError {
             file: path.to_path_buf(),
             line: Some(line),
             column: None,
-            reason: format!("not UTF-8 text (byte {valid} is invalid): is this a binary file?"),
+            reason,
         }
     })?;
     parse(path, &text, spec)
@@ -878,12 +897,18 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
     // with its line (rows are consecutive lines after the header).
     let mut spiky = |column: &str, values: &mut dyn Iterator<Item = f64>| {
         if let Some((k, v, typical)) = spike(values) {
+            // A truth column feeds no estimate, only the errors against it.
+            let affected = if column.starts_with(TRUTH_PREFIX) {
+                "every error against this truth is affected (the estimates are not)"
+            } else {
+                "every estimate after it is affected"
+            };
             warnings.push(Warning {
                 file: path.to_path_buf(),
                 line: Some(header_line + 1 + k),
                 column: Some(column.to_owned()),
                 message: format!(
-                    "{v:e} is {:.1e} times the column's typical magnitude (its 99th percentile, {typical:.4e}): a corrupt cell? every estimate after it is affected",
+                    "{v:e} is {:.1e} times the column's typical magnitude (its 99th percentile, {typical:.4e}): a corrupt cell? {affected}",
                     v.abs() / typical
                 ),
             });
@@ -1046,19 +1071,34 @@ fn time_base_error(median: f64, period: f64) -> String {
         "time stamps in µs? the time column is in s".to_owned()
     } else if near(median, 1e9 * period) {
         "time stamps in ns? the time column is in s".to_owned()
-    } else if ratio >= 1.5 && near(ratio, ratio.round()) {
+    } else if (1.5..=1e4).contains(&ratio) && near(ratio, ratio.round()) {
         format!(
             "a log at 1/{} of the rig's rate? log at the rig's period, or give the rig file the log's period",
             ratio.round()
         )
     } else if (ratio - 1.0).abs() < 0.5 {
-        "a clock of its own, or another rig's log? `estimate --resample linear` interpolates it onto the rig's period".to_owned()
+        "a clock of its own, another rig's log, or time stamps that jitter (their median step then moves off the period by more than log.sample_tolerance)? `estimate --resample linear` interpolates it onto the rig's period".to_owned()
     } else {
         "another rig's log? give the rig file the log's sample period".to_owned()
     };
+    // Times to the picosecond where that reads well, else four digits and an exponent.
+    let seconds = |x: f64| {
+        if (1e-6..=1e3).contains(&x.abs()) {
+            format!("{}", (x * 1e12).round() / 1e12)
+        } else {
+            format!("{x:.4e}")
+        }
+    };
+    let off = 100.0 * (ratio - 1.0);
+    let off = if (0.01..1e4).contains(&off.abs()) {
+        format!("{off:+.2} %")
+    } else {
+        format!("{off:+.2e} %")
+    };
     format!(
-        "the log's time base is not the rig's: its median sample step is {median:e} s, the rig file's sample period {period} s ({:+.2} %): {cause}",
-        100.0 * (ratio - 1.0)
+        "the log's time base is not the rig's: its median sample step is {} s, the rig file's sample period {} s ({off}): {cause}",
+        seconds(median),
+        seconds(period)
     )
 }
 
@@ -1332,6 +1372,22 @@ mod tests {
         std::fs::write(&file, bytes).unwrap();
         let e = read(&file, &spec()).unwrap_err();
         assert_eq!(e.line, Some(5), "{e}");
+        // A ° in Latin-1 in the comment, and UTF-16, are named as such.
+        let mut latin1 = lf.clone().into_bytes();
+        latin1.splice(3..3, [0xb0u8]);
+        std::fs::write(&file, latin1).unwrap();
+        let e = read(&file, &spec()).unwrap_err();
+        assert!(
+            e.line == Some(1) && e.reason.contains("Latin-1") && e.reason.contains("character 4"),
+            "{e}"
+        );
+        let utf16: Vec<u8> = [0xffu8, 0xfe]
+            .into_iter()
+            .chain(lf.encode_utf16().flat_map(u16::to_le_bytes))
+            .collect();
+        std::fs::write(&file, utf16).unwrap();
+        let e = read(&file, &spec()).unwrap_err();
+        assert!(e.reason.contains("UTF-16"), "{e}");
         let (_, warnings) = parse(path, &(lf.replace('\n', "\r") + "\r\r"), &spec()).unwrap();
         assert_eq!(warnings.len(), 1, "{warnings:?}");
         assert!(

@@ -1001,6 +1001,12 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
         if let Some(why) = never_produced(&bound, &estimators.methods, chain.len()) {
             return Err(ctx.err(&path, why));
         }
+        if bound.method == crate::estimation::FULLBAND && f.identification.fullband.is_none() {
+            return Err(ctx.err(
+                &path,
+                "the fullband parameters come from phase 2b, and the scenario has no [identification.fullband]: the bound could never be checked",
+            ));
+        }
         if bound.metric == crate::metrics::Metric::NrmseFiltered
             && bound.method == crate::setup::Method::Paper.as_str()
             && matches!(
@@ -1653,6 +1659,13 @@ fn sensors(ctx: &Ctx<'_>, s: &Sensors, seed: u64) -> Result<(sim::Sensors, f64),
         ),
     };
     if let Some(c) = s.encoder_counts_per_rev {
+        if c == 1 {
+            // One count a revolution is no encoder (as the model's field says).
+            return Err(ctx.err(
+                &format!("{pre}.encoder_counts_per_rev"),
+                "must be 0 (none) or >= 2, got 1",
+            ));
+        }
         out.encoder_counts_per_rev = if c == 0 { None } else { Some(c) };
     }
     if let Some(v) = s.velocity {
