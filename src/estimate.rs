@@ -240,7 +240,7 @@ fn checked_extra_sensors(
 /// How many times the largest deflection the run's motor torque could give an extra
 /// encoder's apparent deflection (its motor-side angle less the main encoder's) may
 /// reach, at the log's start or through a scale error, before the sensor is taken for
-/// unzeroed or mis-scaled ([`implausible_deflection`]). Measured on the shipped geared
+/// unzeroed or mis-scaled (`implausible_deflection`). Measured on the shipped geared
 /// joint's run log: the tip deflection reaches 1.8× that bound (the environment's
 /// torque and the motion add to the motor's).
 pub const EXTRA_ENCODER_DEFLECTION: f64 = 4.0;

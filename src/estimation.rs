@@ -78,7 +78,7 @@ pub struct ActuatorModel {
     /// `report` is then the nominal actuator.
     pub rejected: Option<(ActuatorReport, String)>,
     /// A fit that is used but lies more than [`DOUBTFUL_RATIO`] from the datasheet
-    /// (rotor inertia or torque constant): what it may mean ([`doubtful_actuator`]).
+    /// (rotor inertia or torque constant): what it may mean (`doubtful_actuator`).
     pub doubt: Option<String>,
 }
 
