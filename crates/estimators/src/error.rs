@@ -21,6 +21,18 @@ pub enum EstimatorError {
         /// Samples given.
         got: usize,
     },
+    /// A phasor fit's record is too short to tell its lines apart.
+    #[error(
+        "the record's fitted window ({got_s:.3} s after the settle window) is shorter than a period of its lowest line or closest line spacing ({resolution:.4} rad/s: {needed_s:.3} s), so the lines cannot be told apart: record longer, or space the lines wider"
+    )]
+    LinesUnresolved {
+        /// Seconds the fit needs.
+        needed_s: f64,
+        /// Seconds it has.
+        got_s: f64,
+        /// The smallest of the lowest line and the line spacings, rad/s.
+        resolution: f64,
+    },
     /// Two series that must have one entry per sample differ in length.
     #[error("length mismatch: {what} has {got} entries, expected {expected}")]
     LengthMismatch {

@@ -440,6 +440,25 @@ impl StiffnessIdentification {
                 got: n,
             });
         }
+        // Lines closer than the record resolves share their columns' variance: the fit
+        // is then rank-deficient or lands anywhere (a 2.5 s record of 2, 4 and 6 rad/s
+        // gave a k 10x off). One period of the lowest line and of the closest spacing
+        // (the Rayleigh criterion, Δω T ≥ 2π).
+        let mut sorted = lines.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let resolution = sorted
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(sorted[0], f64::min);
+        let needed_s = std::f64::consts::TAU / resolution;
+        let got_s = m as f64 * dt;
+        if resolution.is_nan() || resolution <= 0.0 || got_s < needed_s {
+            return Err(EstimatorError::LinesUnresolved {
+                needed_s,
+                got_s,
+                resolution,
+            });
+        }
         let t0 = (skip + n - 1) as f64 * dt / 2.0;
         let span = (m as f64 * dt / 2.0).max(dt);
         let tk = |k: usize| (k as f64 * dt - t0) / span;
@@ -1094,6 +1113,26 @@ mod tests {
         let mut ident = StiffnessIdentification::new(model, dt);
         let r = ident.identify_phasor(&rec, &lines).unwrap();
         assert!((r.stiffness / k - 1.0).abs() < 3e-4, "{r}");
+        // A record shorter than a period of its closest lines is refused, saying so.
+        let mut lowest = lines.to_vec();
+        lowest.sort_by(f64::total_cmp);
+        let resolution = lowest
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(lowest[0], f64::min);
+        let keep = (0.9 * std::f64::consts::TAU / resolution / dt) as usize;
+        let mut short = rec.clone();
+        for v in [
+            &mut short.reflected_torque,
+            &mut short.motor_angle,
+            &mut short.motor_velocity,
+        ] {
+            v.truncate(keep);
+        }
+        assert!(matches!(
+            ident.identify_phasor(&short, &lines),
+            Err(EstimatorError::LinesUnresolved { .. })
+        ));
         assert!((r.total_inertia / total - 1.0).abs() < 1e-5, "{r}");
         ident.dynamic_correction = false;
         let r = ident.identify_phasor(&rec, &lines).unwrap();
