@@ -212,7 +212,11 @@ fn rejected_fit(model: &Model, fit: &StiffnessFit) -> Option<String> {
         fit.corrected.stiffness,
         model.stiffness_prior.as_deref(),
         "N·m/rad",
-        "a wrong log (current in mA? a sign flipped?), or a restraint the model lacks (a spring to ground?)",
+        if fit.phasor_lines.is_none() {
+            "a wrong log (current in mA? a sign flipped?), a restraint the model lacks (a spring to ground?), or the time-domain fit itself: it differentiates the quantized encoder twice and takes every unmodelled actuator torque (a ripple harmonic the basis lacks) into k; with an excitation of known lines, fit = \"phasor\" reads k at them alone"
+        } else {
+            "a wrong log (current in mA? a sign flipped?), or a restraint the model lacks (a spring to ground?)"
+        },
     )
 }
 
@@ -695,7 +699,11 @@ pub fn choose_chain(
             pick(
                 "damping",
                 None,
-                Some(rejected.clone().unwrap_or_else(|| "the fit failed".into())),
+                Some(if rejected.is_some() {
+                    "the fit is rejected with its k: see the stiffness".into()
+                } else {
+                    "the fit failed".into()
+                }),
                 full_b,
                 model.damping_prior.clone(),
             ),

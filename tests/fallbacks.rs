@@ -25,6 +25,16 @@ fn base() -> String {
     text
 }
 
+/// [`base`] without its full-band phase, and so without its bounds on it (which
+/// `validate` refuses when no phase 2b runs).
+fn without_fullband() -> String {
+    without(&base(), "[identification.fullband]")
+        .lines()
+        .filter(|l| !l.contains(".fullband."))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 fn without(text: &str, section: &str) -> String {
     let start = text.find(section).unwrap_or_else(|| panic!("no {section}"));
     let rest = &text[start + section.len()..];
@@ -97,7 +107,7 @@ fn an_unidentified_damping_falls_back_to_full_band_then_prior_then_a_damping_rat
     assert_every_method_reports(&o);
 
     // No full-band phase: the model's prior.
-    let text = without(&base(), "[identification.fullband]");
+    let text = without_fullband();
     let o = run(&text);
     assert!(
         o.warnings.iter().any(|w| w.contains("model prior")),
@@ -108,7 +118,7 @@ fn an_unidentified_damping_falls_back_to_full_band_then_prior_then_a_damping_rat
     assert_every_method_reports(&o);
 
     // No prior either: a 1 % damping ratio at the first mode.
-    let text = without(&base(), "[identification.fullband]")
+    let text = without_fullband()
         .lines()
         .filter(|l| !l.starts_with("damping_nms_per_rad = [1.800e-3"))
         .collect::<Vec<_>>()
