@@ -732,13 +732,36 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 if let Some(prev) = column.last()
                     && (v * s.scale - prev).abs() > PI
                 {
+                    // The column's own unit (its scale to rad), not the main encoder's.
+                    let near = |x: f64| (s.scale / x - 1.0).abs() < 1e-9;
+                    let word = if counts {
+                        "counts"
+                    } else if near(1.0) {
+                        "rad"
+                    } else if near(PI / 180.0) {
+                        "deg"
+                    } else if near(TAU) {
+                        "rev"
+                    } else {
+                        "units"
+                    };
+                    let whole = !counts
+                        && v.fract() == 0.0
+                        && column.iter().all(|c| (c / s.scale).fract() == 0.0);
+                    let hint = if whole {
+                        format!(
+                            " (or encoder counts logged as {word}: every reading so far is a whole number; {} takes unit = \"counts\" and counts_per_rev)",
+                            s.declared_by
+                        )
+                    } else {
+                        String::new()
+                    };
                     return Err(err(
                         Some(n),
                         Some(&s.name),
                         format!(
-                            "the encoder jumps by {} {} in one sample, more than half a revolution: a wrap-around or a glitch (unwrap the position before logging it)",
+                            "the encoder jumps by {} {word} in one sample, more than half a revolution: a wrap-around or a glitch (unwrap the position before logging it){hint}",
                             v - prev / s.scale,
-                            spec.encoder.word()
                         ),
                     ));
                 }
@@ -827,11 +850,18 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                     .iter()
                     .chain([&position])
                     .all(|p| p.fract() == 0.0);
-                let hint = if (jump.abs() / (2.0 * half_rev) - 1.0).abs() < 0.05 {
+                let one_rev = (jump.abs() / (2.0 * half_rev) - 1.0).abs() < 0.05;
+                // Whole numbers in rev are whole turns only: counts, whatever the jump.
+                let counts_hint = whole && (spec.encoder == Encoder::Rev || !one_rev);
+                let counts_hint_text = format!(
+                    " (or encoder counts logged as {}: every position so far is a whole number; log.position = \"counts\")",
+                    spec.encoder.word()
+                );
+                let hint = if counts_hint && !matches!(spec.encoder, Encoder::Counts(_)) {
+                    counts_hint_text.as_str()
+                } else if one_rev {
                     // About one revolution: the wrap of a single-turn encoder.
                     " (it jumps by about one revolution: a single-turn position)"
-                } else if spec.encoder == Encoder::Rad && whole {
-                    " (or encoder counts logged as rad: every position so far is a whole number; log.position = \"counts\")"
                 } else if spec.encoder == Encoder::Rad && jump.abs() <= 180.0 {
                     " (or degrees logged as rad: log.position = \"deg\")"
                 } else {
@@ -1394,6 +1424,25 @@ mod tests {
             warnings[0].message.starts_with("2 trailing"),
             "{warnings:?}"
         );
+    }
+
+    /// Whole-count positions read as rev or deg jump by "a revolution" at the first
+    /// count: named as counts, not as a single-turn wrap.
+    #[test]
+    fn counts_read_as_rev_or_deg_are_named_as_counts() {
+        let mut t = String::from("time,current,position,velocity\n");
+        for k in 0..20 {
+            t.push_str(&format!("{:?},0,{},0\n", k as f64 * 0.001, k * 200));
+        }
+        for encoder in [Encoder::Rev, Encoder::Deg] {
+            let spec = LogSpec { encoder, ..spec() };
+            let e = parse(Path::new("x.csv"), &t, &spec).unwrap_err();
+            assert!(
+                e.reason
+                    .contains(&format!("counts logged as {}", encoder.word())),
+                "{e}"
+            );
+        }
     }
 
     #[test]
