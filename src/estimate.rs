@@ -199,7 +199,8 @@ fn checked_extra_sensors(
                         s,
                         main_ratio,
                         ratio,
-                        resolution(counts) * ratio + resolution(model.encoder_counts_per_rev),
+                        resolution(counts) * ratio
+                            + resolution(model.encoder_counts_per_rev) * main_ratio,
                     )
                 })
             } else {
@@ -252,8 +253,8 @@ pub const EXTRA_ENCODER_DEFLECTION: f64 = 4.0;
 /// run's motion (`|slope − 1|` times the motor's travel: a counts per revolution or a
 /// gear ratio slightly off), is more than [`EXTRA_ENCODER_DEFLECTION`] times the
 /// deflection the run's largest motor torque `k_t·max|i|` gives through the links'
-/// compliance up to `mass` (the model's prior stiffness), plus `floor` (the two
-/// encoders' counts). The Kalman methods read `d` as the links' twist, so `k·d` lands in
+/// compliance up to `mass` (the model's prior stiffness), plus ten times `floor` (the
+/// two encoders' counts, referred to the motor). The Kalman methods read `d` as the links' twist, so `k·d` lands in
 /// every torque. `None` without a stiffness prior, or when nothing is off.
 #[allow(clippy::too_many_arguments)] // the sensor, its log column and its referral
 fn implausible_deflection(
@@ -579,15 +580,6 @@ fn rigid_balance(
     Some((sxy / syy, sxy * sxy / (sxx * syy)))
 }
 
-/// The warning for a run log whose current and encoder disagree on the rigid-body
-/// balance ([`rigid_balance`]): a consistent log gives a slope about 1 (what is off is
-/// the environment's torque, which lowers the R² rather than the slope). Said when the
-/// fit's R² is at least [`BALANCE_R2`] and the slope is outside 0.5..2.
-/// A current read `h` times what it is gives the slope `(h·J_all − J_m)/J_tot` (the
-/// rotor's share is taken off by the observer with the encoder's acceleration), so `h`
-/// is named: about −1 for a sign flipped against the position's, 1000 for mA logged as
-/// A, `1/g` for angles `g` times too large (a unit, the counts per revolution). Phases
-/// identified from other, correct logs do not absorb it.
 /// The R² from which [`rigid_balance_warning`] speaks. Consistent logs measured: the
 /// runs the motor drives (paper IV.A, IV.C, on ideal and coarse sensors) fit with R²
 /// 0.995 to 0.9998 and slope 0.99 to 1.01, and with the current's sign flipped, ×1000 or
@@ -596,6 +588,15 @@ fn rigid_balance(
 /// nothing about the log.
 const BALANCE_R2: f64 = 0.8;
 
+/// The warning for a run log whose current and encoder disagree on the rigid-body
+/// balance ([`rigid_balance`]): a consistent log gives a slope about 1 (what is off is
+/// the environment's torque, which lowers the R² rather than the slope). Said when the
+/// fit's R² is at least [`BALANCE_R2`] and the current's apparent factor `h` is
+/// outside 0.5..2: a current read `h` times what it is gives the slope
+/// `(h·J_all − J_m)/J_tot` (the rotor's share is taken off by the observer with the
+/// encoder's acceleration), so `h` is judged and named: about −1 for a sign flipped against the position's, 1000 for mA logged as
+/// A, `1/g` for angles `g` times too large (a unit, the counts per revolution). Phases
+/// identified from other, correct logs do not absorb it.
 #[allow(clippy::too_many_arguments)] // the log, its observer output and the chain's figures
 fn rigid_balance_warning(
     path: &Path,
@@ -616,21 +617,26 @@ fn rigid_balance_warning(
         dt,
         resolution,
     )?;
-    if r2 < BALANCE_R2 || (0.5..=2.0).contains(&slope) {
+    let scale = (slope * total_inertia + motor_inertia) / (total_inertia + motor_inertia);
+    if r2 < BALANCE_R2 || !scale.is_finite() || (0.5..=2.0).contains(&scale) {
         return None;
     }
-    let scale = (slope * total_inertia + motor_inertia) / (total_inertia + motor_inertia);
     let figure = crate::diagnostics::figure;
+    let sign = if scale < 0.0 {
+        "the current's sign is flipped against the position's, and "
+    } else {
+        ""
+    };
     let cause = if (-2.0..=-0.5).contains(&scale) {
         "the current's sign is flipped against the position's".to_owned()
     } else if scale.abs() < 0.5 {
         format!(
-            "the angles read {}× too large: the position's unit (log.position) or the counts per revolution ([model.sensors] encoder_counts_per_rev)?",
+            "{sign}the angles read {}× too large: the position's unit (log.position) or the counts per revolution ([model.sensors] encoder_counts_per_rev)?",
             figure(1.0 / scale.abs())
         )
     } else {
         format!(
-            "the current reads {}× too large (mA logged as A?), or the angles that much too small",
+            "{sign}the current reads {}× too large (mA logged as A?), or the angles that much too small",
             figure(scale.abs())
         )
     };
@@ -1416,6 +1422,12 @@ mod tests {
         assert!(m.contains("current reads 1000.0"), "{m}");
         let m = warn(1.0, 4.0, &quiet).unwrap();
         assert!(m.contains("angles read 4.00"), "{m}");
+        // mA with the sign flipped: both said.
+        let m = warn(-1000.0, 1.0, &quiet).unwrap();
+        assert!(
+            m.contains("sign is flipped") && m.contains("current reads 1000.0"),
+            "{m}"
+        );
         // An environment's torque three times the motion's, at its own frequency.
         let env = |t: f64| 3.0 * 1.6e-3 * 2.0 * (0.37 * t + 1.0).sin();
         assert_eq!(warn(-1.0, 1.0, &env), None);

@@ -160,12 +160,12 @@ fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
         ] {
             if !significant(v, z * se) {
                 return Some(format!(
-                    "{what}{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {} the value)",
+                    "{what}{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {}the value)",
                     link(i),
                     if z == 1.0 {
                         String::new()
                     } else {
-                        format!("1/{z} of")
+                        format!("1/{z} of ")
                     }
                 ));
             }

@@ -745,9 +745,10 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                     } else {
                         "units"
                     };
-                    let whole = !counts
-                        && v.fract() == 0.0
-                        && column.iter().all(|c| (c / s.scale).fract() == 0.0);
+                    // The readings so far back in the column's unit (within rounding).
+                    let is_whole = |x: f64| (x - x.round()).abs() <= 1e-9 * x.abs().max(1.0);
+                    let whole =
+                        !counts && is_whole(v) && column.iter().all(|c| is_whole(c / s.scale));
                     let hint = if whole {
                         format!(
                             " (or encoder counts logged as {word}: every reading so far is a whole number; {} takes unit = \"counts\" and counts_per_rev)",

@@ -64,10 +64,6 @@ fn stop_clear_of_start(
     Ok(angle)
 }
 
-/// Why a bound on an estimated signal can never be produced by this scenario, if it
-/// cannot: its method is not selected (or is no method), or its mass or link is not in
-/// the chain. (Parameter bounds, `rel_error`, are left to the run: whether a phase
-/// reports a value depends on what it identifies.)
 /// Why a `rel_error` bound names no identified parameter with a true value: the
 /// parameter rows each phase writes (`identified`: phase 1's basis coefficients,
 /// `rotor_inertia` and `torque_constant`; `corrected` and `paper`: phase 2's k, B and the
@@ -143,6 +139,19 @@ fn unknown_parameter(b: &crate::metrics::Bound, masses: usize) -> Option<String>
     if ok {
         return None;
     }
+    // A family's number past the chain: said as such.
+    let digits = q.trim_start_matches(|c: char| !c.is_ascii_digit());
+    if let (Ok(i), true) = (
+        digits.parse::<usize>(),
+        ["stiffness", "damping", "inertia"]
+            .iter()
+            .any(|f| q.strip_suffix(digits) == Some(f)),
+    ) && i > masses
+    {
+        return Some(format!(
+            "{q:?}: the chain has {masses} masses and links, numbered 1 to {masses}, and {i} is past it"
+        ));
+    }
     let hint = crate::scenario::locate::closest(q, &known)
         .map(|h| format!("; did you mean `{h}`?"))
         .unwrap_or_default();
@@ -153,6 +162,10 @@ fn unknown_parameter(b: &crate::metrics::Bound, masses: usize) -> Option<String>
     ))
 }
 
+/// Why a bound can never be produced by this scenario, if it cannot: a signal bound's
+/// method is not selected (or is no method), or its mass or link is not in the chain; a
+/// parameter bound (`rel_error`) names no parameter row a phase writes
+/// ([`unknown_parameter`]). Whether a phase identifies the value is left to the run.
 fn never_produced(
     b: &crate::metrics::Bound,
     methods: &[crate::setup::Method],
@@ -2182,10 +2195,10 @@ mod tests {
         }
         for (key, said) in [
             ("stifness.corrected", "did you mean `stiffness`?"),
-            ("stiffness6.fullband", "numbered 1 to 5"),
+            ("stiffness6.fullband", "6 is past it"),
             ("stiffness1.fullband", "is not a parameter fullband writes"),
             ("inertia0.corrected", "is not a parameter corrected writes"),
-            ("inertia6.fullband", "numbered 1 to 5"),
+            ("inertia6.fullband", "6 is past it"),
             (
                 "stiffness2.corrected",
                 "is not a parameter corrected writes",

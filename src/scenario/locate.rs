@@ -329,8 +329,10 @@ fn untagged_explanation(message: &str, field: Option<&str>) -> String {
             return format!(
                 "invalid value: expected {}, or (in a scenario) \"truth\"",
                 match last {
-                    "pole_pairs" | "encoder_counts_per_rev" | "encoder_mass" =>
-                        "a positive whole number",
+                    "pole_pairs" => "a positive whole number",
+                    "encoder_counts_per_rev" => "a whole number: 0 (none) or at least 2",
+                    "encoder_mass" => "a whole number (0: the motor)",
+                    "inertias_kgm2" | "gear_ratios" => "a list of numbers",
                     "basis" =>
                         "a list of basis terms (\"current\", \"velocity\", \"ripple:6\", ...)",
                     "velocity" => "\"backward_difference\" or \"instantaneous\"",
