@@ -137,7 +137,16 @@ fn actuator_phase() -> impl Strategy<Value = String> {
             let cells: Vec<String> = t
                 .iter()
                 .zip(&v)
-                .map(|(t, v)| format!("{{ term = {t:?}, value = {v:?} }}"))
+                // A negative mismatch could take the rotor below zero, which the rig
+                // refuses: a heavier rotor is always one.
+                .map(|(t, v)| {
+                    let v = if *t == "inertia_mismatch" {
+                        v.abs()
+                    } else {
+                        *v
+                    };
+                    format!("{{ term = {t:?}, value = {v:?} }}")
+                })
                 .collect();
             format!(
                 "[identification.actuator]\nknown = \"values\"\nvalues = [{}]\n",
