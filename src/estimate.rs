@@ -496,17 +496,7 @@ fn first_mode(
     motor_inertia: f64,
     p: &flexsense_estimators::flexible_motion_observer::ChainParameters,
 ) -> Option<f64> {
-    let chain = flexsense_sim::Chain {
-        links: p
-            .stiffness
-            .iter()
-            .zip(&p.damping)
-            .map(|(&stiffness, &damping)| flexsense_sim::Link { stiffness, damping })
-            .collect(),
-        inertias: p.inertias.clone(),
-        gear_ratios: Vec::new(),
-        ground: Vec::new(),
-    };
+    let chain = crate::model_section::modal_chain(p, &[], &[]);
     flexsense_sim::modal_analysis(motor_inertia, &chain)
         .undamped_frequencies
         .first()

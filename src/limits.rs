@@ -3,7 +3,7 @@
 //! "Limits" section lists the same values.
 //!
 //! - chains: at most [`flexsense_sim::MAX_MASSES`] masses; plants no faster than
-//!   [`flexsense_sim::MAX_RATE`] rad/s; at most 10 000 integrator or rapier substeps per
+//!   [`flexsense_sim::MAX_RATE`] rad/s, and so are the models (`model_section`); at most 10 000 integrator or rapier substeps per
 //!   sample (checked by the simulator's validation, before any eigenvalue problem);
 //! - memory: a run's samples times [`bytes_per_sample`] must fit under the memory limit
 //!   ([`memory_limit`], 8 GiB unless `--memory-limit` says otherwise); `validate` checks

@@ -8,6 +8,7 @@
 //! drive and has no truth, so the word is refused there.
 
 use flexsense_estimators::disturbance_observer::NominalActuator;
+use flexsense_estimators::flexible_motion_observer::ChainParameters;
 use flexsense_estimators::sample::{CurrentTiming, SampleTiming, VelocityTiming};
 use serde::{Deserialize, Serialize};
 
@@ -608,6 +609,7 @@ pub fn validate(
         ground_stiffness,
         ground_damping,
     };
+    rate_bound(&c, inertia, &physical)?;
     let referred = refer(&physical);
 
     // Sensors.
@@ -782,6 +784,81 @@ pub fn validate(
         extra_sensors,
         oracles: c.oracles,
     })
+}
+
+/// Refuse a model whose fastest rate (the simulator's bound: each body's `√(Σk/J)` and
+/// `ΣB/J` with the stiffness and damping priors, gears referred) is not finite or above
+/// [`flexsense_sim::MAX_RATE`], at the field that sets it: the estimators discretise the
+/// model exactly, and a stiffness typed 1e20 would otherwise reach them as a Riccati
+/// equation that does not converge or a shaper with no mode to shape for. Without a
+/// stiffness prior the links count with their damping alone.
+fn rate_bound(c: &Check<'_, '_>, rotor: f64, chain: &PhysicalChain) -> Result<(), ScenarioError> {
+    let n = chain.inertias.len();
+    let prior = |v: &Option<Vec<f64>>, i: usize| v.as_ref().map_or(0.0, |v| v[i]);
+    let sim_chain = flexsense_sim::Chain {
+        links: (0..n)
+            .map(|i| flexsense_sim::Link {
+                stiffness: prior(&chain.stiffness_prior, i),
+                damping: prior(&chain.damping_prior, i),
+            })
+            .collect(),
+        inertias: chain.inertias.clone(),
+        gear_ratios: chain.gear_ratios.clone(),
+        ground: ground_terms(&chain.ground_stiffness, &chain.ground_damping),
+    };
+    let actuator = flexsense_sim::Actuator {
+        inertia: rotor,
+        torque_constant: 1.0,
+        pole_pairs: 1,
+        ripple: Vec::new(),
+        cogging: Vec::new(),
+        friction: flexsense_sim::Friction::default(),
+        current_loop_bandwidth: None,
+        input: flexsense_sim::ActuatorInput::Current,
+    };
+    flexsense_sim::rate_bound_of("model", &actuator, &sim_chain).map_err(|e| {
+        let full = e.to_string();
+        let message = full
+            .strip_prefix(&format!("{}: ", e.field()))
+            .unwrap_or(&full);
+        let field = crate::scenario::convert::scenario_words(e.field(), "model");
+        c.err(
+            &field,
+            crate::scenario::convert::scenario_words(message, "model"),
+        )
+    })
+}
+
+/// One ground spring-damper per mass for the simulator's chain (a missing term is 0;
+/// none at all when both lists are empty).
+fn ground_terms(stiffness: &[f64], damping: &[f64]) -> Vec<flexsense_sim::Ground> {
+    (0..stiffness.len().max(damping.len()))
+        .map(|i| flexsense_sim::Ground {
+            stiffness: stiffness.get(i).copied().unwrap_or(0.0),
+            damping: damping.get(i).copied().unwrap_or(0.0),
+        })
+        .collect()
+}
+
+/// The simulator's chain with the parameters `p` (referred to the motor side) and the
+/// ground terms per mass: what the model's modes are computed on (the shaped inputs'
+/// design, the run log's rigid-body balance).
+pub fn modal_chain(
+    p: &ChainParameters,
+    ground_stiffness: &[f64],
+    ground_damping: &[f64],
+) -> flexsense_sim::Chain {
+    flexsense_sim::Chain {
+        links: p
+            .stiffness
+            .iter()
+            .zip(&p.damping)
+            .map(|(&stiffness, &damping)| flexsense_sim::Link { stiffness, damping })
+            .collect(),
+        inertias: p.inertias.clone(),
+        gear_ratios: Vec::new(),
+        ground: ground_terms(ground_stiffness, ground_damping),
+    }
 }
 
 /// The chain referred to the motor side (the [`Model`]'s fields; see its docs): with

@@ -405,25 +405,11 @@ fn g1_squared(model: &crate::setup::Model) -> f64 {
 /// stiffness prior.
 fn model_modes(setup_model: &crate::setup::Model) -> Option<sim::Modes> {
     let prior = setup_model.prior_chain()?;
-    let chain = sim::Chain {
-        links: prior
-            .stiffness
-            .iter()
-            .zip(&prior.damping)
-            .map(|(&stiffness, &damping)| sim::Link { stiffness, damping })
-            .collect(),
-        inertias: prior.inertias,
-        gear_ratios: Vec::new(),
-        ground: {
-            let (kg, cg) = (&setup_model.ground_stiffness, &setup_model.ground_damping);
-            (0..kg.len().max(cg.len()))
-                .map(|i| sim::Ground {
-                    stiffness: kg.get(i).copied().unwrap_or(0.0),
-                    damping: cg.get(i).copied().unwrap_or(0.0),
-                })
-                .collect()
-        },
-    };
+    let chain = crate::model_section::modal_chain(
+        &prior,
+        &setup_model.ground_stiffness,
+        &setup_model.ground_damping,
+    );
     Some(sim::modal_analysis(setup_model.nominal.inertia, &chain))
 }
 
@@ -461,9 +447,11 @@ fn independent_errors(scenario: &Scenario, seed_override: Option<u64>) -> Vec<Sc
         let full = e.to_string();
         let message = full
             .strip_prefix(&format!("{}: ", e.field()))
-            .unwrap_or(&full)
-            .to_owned();
-        keep(Err(ctx.err(&scenario_field(e.field(), "plant"), message)));
+            .unwrap_or(&full);
+        keep(Err(ctx.err(
+            &scenario_field(e.field(), "plant"),
+            scenario_words(message, "plant"),
+        )));
     }
     keep(a.map(drop));
     keep(c.map(drop));
@@ -2169,9 +2157,56 @@ pub fn scenario_field(sim_field: &str, phase: &str) -> String {
     format!("{phase}: {sim_field}")
 }
 
+/// `message` with the simulator's chain and actuator field names in it
+/// (`chain.links[0].stiffness`, `actuator.inertia`) said as the file's, in `section`
+/// (`"plant"` or `"model"`: `model.chain.stiffness_nm_per_rad[0]`).
+pub fn scenario_words(message: &str, section: &str) -> String {
+    let in_word = |c: char| c.is_alphanumeric() || "_.[]".contains(c);
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while !rest.is_empty() {
+        let start = rest.find(in_word).unwrap_or(rest.len());
+        out.push_str(&rest[..start]);
+        rest = &rest[start..];
+        let end = rest.find(|c| !in_word(c)).unwrap_or(rest.len());
+        let (word, tail) = rest[..end].split_at(rest[..end].trim_end_matches('.').len());
+        if word.starts_with("chain.") || word.starts_with("actuator.") {
+            let named = scenario_field(word, section);
+            match named.strip_prefix("plant.") {
+                Some(field) => out.push_str(&format!("{section}.{field}")),
+                None => out.push_str(&named),
+            }
+        } else {
+            out.push_str(word);
+        }
+        out.push_str(tail);
+        rest = &rest[end..];
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{signal_key, unknown_parameter};
+    use super::{scenario_words, signal_key, unknown_parameter};
+
+    /// The rate bound's simulator names become the file's, in its section; other words
+    /// stay as they are.
+    #[test]
+    fn simulator_field_names_are_said_as_the_files() {
+        let m = "the plant's fastest rate is 2e12 rad/s, set by chain.links[0].stiffness \
+            (actuator.inertia = 2e-5 kg·m² with a stiffness of 1e20 N·m/rad around it)";
+        assert_eq!(
+            scenario_words(m, "model"),
+            "the plant's fastest rate is 2e12 rad/s, set by \
+            model.chain.stiffness_nm_per_rad[0] (model.actuator.inertia_kgm2 = 2e-5 kg·m² \
+            with a stiffness of 1e20 N·m/rad around it)"
+        );
+        assert_eq!(
+            scenario_words("set by chain.inertias[2]. a cat", "plant"),
+            "set by plant.chain.inertias_kgm2[2]. a cat"
+        );
+        assert_eq!(scenario_words("", "plant"), "");
+    }
 
     /// Every parameter row a five-mass run with every phase wrote (with a true value) is
     /// a parameter a `rel_error` bound may name; typos, a link past the chain, link 1

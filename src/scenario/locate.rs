@@ -443,8 +443,9 @@ fn locate(root: &Spanned<DeTable<'_>>, path: &str) -> Option<Range<usize>> {
     let mut array: Option<&toml::de::DeArray<'_>> = None;
     for step in parse_path(path) {
         let value: &Spanned<DeValue<'_>> = match step {
+            // A step into a scalar (an index into a uniform value) stops at the scalar.
             Step::Key(k) => {
-                let t = table?;
+                let Some(t) = table else { return best };
                 match t.iter().find(|(key, _)| key.get_ref().as_ref() == k) {
                     Some((key, v)) => {
                         best = Some(if v.span().start < v.span().end {
@@ -458,7 +459,7 @@ fn locate(root: &Spanned<DeTable<'_>>, path: &str) -> Option<Range<usize>> {
                 }
             }
             Step::Index(i) => {
-                let a = array?;
+                let Some(a) = array else { return best };
                 match a.get(i) {
                     Some(v) => {
                         best = Some(v.span());

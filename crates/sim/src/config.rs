@@ -632,6 +632,13 @@ fn gear_ratios(chain: &Chain) -> Result<(), SimError> {
 /// included, the current loop, Coulomb and cogging slopes), is not finite or above
 /// [`MAX_RATE`]: the field that sets it is named.
 pub fn rate_bound(a: &Actuator, chain: &Chain) -> Result<(), SimError> {
+    rate_bound_of("plant", a, chain)
+}
+
+/// [`rate_bound`] for a drive the message calls `subject` (`"plant"`, `"model"`: "the
+/// model's fastest rate is ..."), e.g. the engineer's model of it, whose rates the
+/// estimators' discretisations take.
+pub fn rate_bound_of(subject: &str, a: &Actuator, chain: &Chain) -> Result<(), SimError> {
     gear_ratios(chain)?;
     let chain = &chain.referred();
     let n = chain.len();
@@ -764,7 +771,7 @@ pub fn rate_bound(a: &Actuator, chain: &Chain) -> Result<(), SimError> {
         return Err(SimError::Invalid {
             field: field.split(' ').next().unwrap_or("chain").to_owned(),
             reason: format!(
-                "the plant's fastest rate is {rate:.3e} rad/s, set by {field}: at most {MAX_RATE:e} rad/s (is a value off by orders of magnitude?)"
+                "the {subject}'s fastest rate is {rate:.3e} rad/s, set by {field}: at most {MAX_RATE:e} rad/s (is a value off by orders of magnitude?)"
             ),
         });
     }

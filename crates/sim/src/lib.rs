@@ -157,7 +157,7 @@ pub mod simulator;
 
 pub use config::{
     ContactStop, EngineChoice, ExternalTorque, InitialState, MAX_MASSES, MAX_RATE, RapierContact,
-    RapierSettings, RapierSprings, SimConfig, StopSide, rate_bound,
+    RapierSettings, RapierSprings, SimConfig, StopSide, rate_bound, rate_bound_of,
 };
 pub use engine::{BodyPose, BodyRole, BodyShape, ContactPoint, Engine, EngineKind};
 pub use error::SimError;
