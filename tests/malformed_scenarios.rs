@@ -70,3 +70,13 @@ fn every_malformed_scenario_gives_its_located_error() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A misspelled key is one mistake: the field it meant is not reported missing beside it
+/// (`[plant.chian]` had first said `plant.actuator: missing field chain`).
+#[test]
+fn a_misspelled_key_is_not_also_reported_missing() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/malformed");
+    let msg = error_of(&dir.join("plant_subsection_misspelled.toml")).expect("refused");
+    assert!(!msg.contains("missing field"), "{msg}");
+    assert!(!msg.contains("problems"), "one problem: {msg}");
+}

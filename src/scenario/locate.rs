@@ -86,6 +86,11 @@ pub fn from_toml_all<T: serde::de::DeserializeOwned>(
     ScenarioErrors::check(unknown_sections::<T>(src))?;
     let mut text = src.text.to_owned();
     let mut errors = Vec::new();
+    // The names the unknown keys were taken for and the tables holding them: once such a
+    // key is blanked, the field it meant is missing (`[plant.chian]`: no `chain`), and so
+    // is its table if it was the table's only key (no `plant`): the same mistake, not a
+    // second one.
+    let mut meant: Vec<String> = Vec::new();
     for _ in 0..50 {
         match toml::from_str::<T>(&text) {
             Ok(v) if errors.is_empty() => return Ok(v),
@@ -93,6 +98,22 @@ pub fn from_toml_all<T: serde::de::DeserializeOwned>(
             Err(e) => {
                 let located = src.from_toml_error(&e);
                 let unknown = e.message().starts_with("unknown field");
+                let missing = between_backticks(&first_line(e.message()), "missing field `");
+                if missing.is_some_and(|m| meant.contains(&m)) {
+                    break;
+                }
+                if let Some(best) = located
+                    .hint
+                    .as_deref()
+                    .and_then(|h| between_backticks(h, "did you mean `"))
+                {
+                    meant.push(best);
+                }
+                if unknown && let Some(field) = &located.field {
+                    let parents: Vec<&str> = field.split('.').collect();
+                    let parents = &parents[..parents.len().saturating_sub(1)];
+                    meant.extend(parents.iter().map(|p| p.to_string()));
+                }
                 errors.push(located);
                 let Some(span) = e.span().filter(|_| unknown) else {
                     break;
