@@ -413,10 +413,58 @@ fn model_modes(setup_model: &crate::setup::Model) -> Option<sim::Modes> {
     Some(sim::modal_analysis(setup_model.nominal.inertia, &chain))
 }
 
+/// The problem with one `[expect]` bound `key = value` (at `path`), if any: a negative
+/// or non-finite value, a key that does not parse, a signal, method or parameter the
+/// run never produces.
+fn expect_bound(
+    ctx: &Ctx<'_>,
+    f: &ScenarioFile,
+    estimators: &crate::setup::EstimatorSettings,
+    masses: usize,
+    path: &str,
+    k: &str,
+    v: f64,
+) -> Result<(), ScenarioError> {
+    ctx.non_negative(path, v)?;
+    let bound = crate::metrics::Bound::parse(k).map_err(|m| ctx.err(path, m))?;
+    if let Some(why) = never_produced(&bound, &estimators.methods, masses) {
+        return Err(ctx.err(path, why));
+    }
+    if bound.method == crate::estimation::FULLBAND && f.identification.fullband.is_none() {
+        return Err(ctx.err(
+            path,
+            "the fullband parameters come from phase 2b, and the scenario has no [identification.fullband]: the bound could never be checked",
+        ));
+    }
+    if bound.metric == crate::metrics::Metric::NrmseFiltered
+        && bound.method == crate::setup::Method::Paper.as_str()
+        && matches!(
+            estimators.differentiator,
+            flexsense_estimators::filters::Differentiator::SavitzkyGolay { .. }
+        )
+    {
+        return Err(ctx.err(
+            path,
+            "nrmse_filtered is not computed for paper with the Savitzky-Golay differentiator: it is zero-phase, so the chain carries no lag to pass the truth through; bound its nrmse instead",
+        ));
+    }
+    Ok(())
+}
+
 /// Convert and validate a parsed scenario. `seed_override` replaces `scenario.seed`.
 pub fn plan(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, ScenarioErrors> {
     ScenarioErrors::check(independent_errors(scenario, seed_override))?;
-    Ok(plan_one(scenario, seed_override)?)
+    // Errors that stop nothing after them (every `[expect]` bound's) are all reported,
+    // with the first of the rest.
+    let mut deferred = Vec::new();
+    let planned = plan_one(scenario, seed_override, &mut deferred);
+    match planned {
+        Ok(plan) => ScenarioErrors::check(deferred).map(|()| plan),
+        Err(e) => {
+            deferred.push(e);
+            Err(ScenarioErrors::check(deferred).expect_err("an error was pushed"))
+        }
+    }
 }
 
 /// The errors of the sections that are checked whatever the others hold (the name, the
@@ -486,7 +534,13 @@ fn check_name(ctx: &Ctx<'_>, name: &str) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, ScenarioError> {
+/// The plan, or its first error; `deferred` gets the errors checking goes on after
+/// (the `[expect]` bounds', each independent of the others).
+fn plan_one(
+    scenario: &Scenario,
+    seed_override: Option<u64>,
+    deferred: &mut Vec<ScenarioError>,
+) -> Result<Plan, ScenarioError> {
     let ctx = Ctx {
         src: Source::new(&scenario.path, &scenario.text),
         dir: scenario_dir(&scenario.path),
@@ -997,28 +1051,8 @@ fn plan_one(scenario: &Scenario, seed_override: Option<u64>) -> Result<Plan, Sce
     let expect: Vec<(String, f64)> = f.expect.iter().map(|(k, v)| (k.clone(), *v)).collect();
     for (k, v) in &expect {
         let path = format!("expect.\"{k}\"");
-        ctx.non_negative(&path, *v)?;
-        let bound = crate::metrics::Bound::parse(k).map_err(|m| ctx.err(&path, m))?;
-        if let Some(why) = never_produced(&bound, &estimators.methods, chain.len()) {
-            return Err(ctx.err(&path, why));
-        }
-        if bound.method == crate::estimation::FULLBAND && f.identification.fullband.is_none() {
-            return Err(ctx.err(
-                &path,
-                "the fullband parameters come from phase 2b, and the scenario has no [identification.fullband]: the bound could never be checked",
-            ));
-        }
-        if bound.metric == crate::metrics::Metric::NrmseFiltered
-            && bound.method == crate::setup::Method::Paper.as_str()
-            && matches!(
-                estimators.differentiator,
-                flexsense_estimators::filters::Differentiator::SavitzkyGolay { .. }
-            )
-        {
-            return Err(ctx.err(
-                &path,
-                "nrmse_filtered is not computed for paper with the Savitzky-Golay differentiator: it is zero-phase, so the chain carries no lag to pass the truth through; bound its nrmse instead",
-            ));
+        if let Err(e) = expect_bound(&ctx, f, &estimators, chain.len(), &path, k, *v) {
+            deferred.push(e);
         }
     }
 
