@@ -117,6 +117,9 @@ pub const SENSOR_PRESETS: [&str; 3] = ["ideal", "lab", "coarse"];
 /// preset's: 1e-4 s ideal, 1e-3 s lab and coarse).
 pub fn scenario_with_everything(path: &Path, sensors: Option<&str>) -> Result<scenario::Scenario> {
     let base = scenario::load(path)?;
+    // The file as written first: the variant below is re-serialized, so its errors' lines
+    // and columns would not be the file's.
+    scenario::convert::plan(&base, None)?;
     let mut doc: toml::Table = base
         .text
         .parse()

@@ -323,14 +323,25 @@ fn an_oracle_run_is_marked_in_the_console_json_csv_and_recording() {
 #[test]
 fn compare_of_several_scenarios_ends_with_a_table_by_scenario_and_method() {
     let files = [scenario("lab_torque_sine"), scenario("lab_torque_pulses")];
+    // A bad file among them: its error, located in the file as written (compare runs a
+    // re-serialized variant of each), then the others and their table, and status 2.
+    let bad = root().join("tests/malformed/model_absurdly_stiff.toml");
     let o = bin()
         .arg("compare")
         .arg("--no-rerun")
-        .args(&files)
+        .arg(&files[0])
+        .arg(&bad)
+        .arg(&files[1])
         .output()
         .unwrap();
     let (out, err) = text(&o);
-    assert!(o.status.success(), "{err}");
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("model_absurdly_stiff.toml:21:24"), "{err}");
+    assert!(
+        out.contains("1 of 3 runs could not be compared (errors above): ")
+            && out.contains("model_absurdly_stiff.toml"),
+        "{out}"
+    );
     let table = out
         .split("external torque by scenario")
         .nth(1)

@@ -356,12 +356,27 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
     let inputs: Vec<&Path> = a.scenarios.iter().map(|p| p.as_path()).collect();
     flexsense::files::refuse_inputs_as_outputs(&inputs, &outputs)?;
     let mut summary = Vec::new();
+    let mut failed = Vec::new();
     for path in &a.scenarios {
         for &preset in &presets {
             if !summary.is_empty() {
                 writeln!(out)?;
             }
-            summary.push(compare_one(&a, path, preset, out)?);
+            match compare_one(&a, path, preset, out) {
+                Ok(one) => summary.push(one),
+                // One run that cannot be compared does not stop the others (as `check`):
+                // its error now, the closing table of the rest, and exit status 2.
+                Err(e) if runs > 1 && !super::output::is_broken_pipe(&e) => {
+                    out.flush()?;
+                    super::output::print_error(&e);
+                    let label = match preset {
+                        Some(p) => format!("{} @ {p}", path.display()),
+                        None => path.display().to_string(),
+                    };
+                    failed.push(label);
+                }
+                Err(e) => return Err(e),
+            }
         }
     }
     if summary.len() > 1 {
@@ -370,6 +385,16 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
             "\nexternal torque by scenario: NRMSE after each settling window (worst impulse error where the torque is impulsive):\n{}",
             compare::scenario_table(&summary)
         )?;
+    }
+    if !failed.is_empty() {
+        writeln!(
+            out,
+            "{} of {runs} runs could not be compared (errors above): {}",
+            failed.len(),
+            failed.join(", ")
+        )?;
+        out.flush()?;
+        return Ok(ExitCode::from(2));
     }
     out.flush()?;
     Ok(ExitCode::SUCCESS)

@@ -197,7 +197,8 @@ pub struct CheckArgs {
 #[derive(Args, Debug)]
 pub struct CompareArgs {
     /// Scenario files (TOML). With several, each is compared in turn, then a table of
-    /// the external-torque error by scenario and method closes the output.
+    /// the external-torque error by scenario and method closes the output (one that
+    /// cannot be compared is reported and left out of it: exit status 2).
     #[arg(required = true)]
     scenarios: Vec<PathBuf>,
     #[command(flatten)]
