@@ -171,6 +171,7 @@ fn checked_extra_sensors(
     let main = |i: usize| samples[i].angle * main_ratio;
     let len = samples.len();
     let main_moves = follow_slope(len, |i| (main(i), main(i))).is_some();
+    let motor = MotorExtent::of(samples, main_ratio);
     let mut kept_specs = Vec::new();
     let mut kept = Vec::new();
     for (spec, column) in model.extra_sensors.iter().zip(sensors) {
@@ -194,6 +195,7 @@ fn checked_extra_sensors(
                     implausible_deflection(
                         model,
                         samples,
+                        &motor,
                         &column,
                         mass,
                         s,
@@ -238,6 +240,34 @@ fn checked_extra_sensors(
     (Some(checked), kept)
 }
 
+/// What the run log's motor did, once for every extra encoder: its largest finite
+/// current, A, and its travel (largest less smallest angle, referred to the motor), rad.
+struct MotorExtent {
+    largest_current: f64,
+    travel: f64,
+}
+
+impl MotorExtent {
+    fn of(samples: &[MeasuredSample], main_ratio: f64) -> Self {
+        let largest_current = samples
+            .iter()
+            .map(|s| s.current.abs())
+            .filter(|c| c.is_finite())
+            .fold(0.0, f64::max);
+        let (low, high) = samples
+            .iter()
+            .map(|s| s.angle * main_ratio)
+            .filter(|a| a.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), a| {
+                (l.min(a), h.max(a))
+            });
+        Self {
+            largest_current,
+            travel: (high - low).max(0.0),
+        }
+    }
+}
+
 /// How many times the largest deflection the run's motor torque could give an extra
 /// encoder's apparent deflection (its motor-side angle less the main encoder's) may
 /// reach, at the log's start or through a scale error, before the sensor is taken for
@@ -260,6 +290,7 @@ pub const EXTRA_ENCODER_DEFLECTION: f64 = 4.0;
 fn implausible_deflection(
     model: &crate::setup::Model,
     samples: &[MeasuredSample],
+    motor: &MotorExtent,
     column: &[f64],
     mass: usize,
     slope: f64,
@@ -269,12 +300,7 @@ fn implausible_deflection(
 ) -> Option<String> {
     let stiffness = model.stiffness_prior.as_ref()?;
     let compliance: f64 = stiffness.iter().take(mass).map(|k| 1.0 / k).sum();
-    let largest_current = samples
-        .iter()
-        .map(|s| s.current.abs())
-        .filter(|c| c.is_finite())
-        .fold(0.0, f64::max);
-    let torque = model.nominal.torque_constant.abs() * largest_current;
+    let torque = model.nominal.torque_constant.abs() * motor.largest_current;
     let bound = torque * compliance;
     if !(bound.is_finite() && compliance > 0.0) {
         return None;
@@ -287,13 +313,7 @@ fn implausible_deflection(
         .filter(|d| d.is_finite())
         .collect();
     let start = start.iter().sum::<f64>() / start.len().max(1) as f64;
-    let (low, high) = (0..len)
-        .map(|k| samples[k].angle * main_ratio)
-        .filter(|a| a.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), a| {
-            (l.min(a), h.max(a))
-        });
-    let drift = (slope - 1.0).abs() * (high - low).max(0.0);
+    let drift = (slope - 1.0).abs() * motor.travel;
     let figure = crate::diagnostics::figure;
     let against = format!(
         "where the run's largest motor torque ({} N·m, k_t times the largest current) twists the links up to mass {mass} by at most {} rad (the model's prior stiffness)",
@@ -311,7 +331,7 @@ fn implausible_deflection(
             "follows the main encoder with slope {} (referred to the motor), so its apparent deflection grows by {} rad over the run's {} rad of motion, {against}: its counts per revolution or a gear ratio about {} % off?",
             figure(slope),
             figure(drift),
-            figure(high - low),
+            figure(motor.travel),
             figure(100.0 * (slope - 1.0))
         ));
     }

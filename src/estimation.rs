@@ -89,13 +89,29 @@ pub struct ActuatorModel {
 /// more often the log's (quadrature counts, a current scale).
 pub const DOUBTFUL_RATIO: f64 = 2.0;
 
-/// The warning for a used phase-1 fit more than [`DOUBTFUL_RATIO`] from the datasheet.
-fn doubtful_actuator(report: &ActuatorReport) -> Option<String> {
-    let (j_given, kt_given) = match report.anchor {
+/// `what` itself for a significance `z` of 1, else `1/z of what`: how far below a value
+/// its standard error must be to count as identified.
+fn fraction_of(z: f64, what: &str) -> String {
+    if z == 1.0 {
+        what.to_owned()
+    } else {
+        format!("1/{z} of {what}")
+    }
+}
+
+/// Whether phase 1's rotor inertia and torque constant are the engineer's (the anchor
+/// they gave), not the log's: those are never judged against the datasheet.
+fn anchored(report: &ActuatorReport) -> (bool, bool) {
+    match report.anchor {
         Anchor::Inertia(_) => (true, false),
         Anchor::TorqueConstant(_) => (false, true),
         Anchor::NominalTorqueConstant | Anchor::None => (false, false),
-    };
+    }
+}
+
+/// The warning for a used phase-1 fit more than [`DOUBTFUL_RATIO`] from the datasheet.
+fn doubtful_actuator(report: &ActuatorReport) -> Option<String> {
+    let (j_given, kt_given) = anchored(report);
     let off = |x: f64, given: f64| {
         (given > 0.0 && x > 0.0 && !(given / DOUBTFUL_RATIO..=given * DOUBTFUL_RATIO).contains(&x))
             .then_some(x / given)
@@ -160,13 +176,9 @@ fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
         ] {
             if !significant(v, z * se) {
                 return Some(format!(
-                    "{what}{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {}the value)",
+                    "{what}{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {})",
                     link(i),
-                    if z == 1.0 {
-                        String::new()
-                    } else {
-                        format!("1/{z} of ")
-                    }
+                    fraction_of(z, "the value")
                 ));
             }
         }
@@ -249,12 +261,7 @@ fn far_from_prior(value: f64, prior: Option<&[f64]>, unit: &str, causes: &str) -
 fn implausible_actuator(report: &ActuatorReport) -> Option<String> {
     let (j, kt) = (report.rotor_inertia(), report.torque_constant());
     let (j0, kt0) = (report.nominal.inertia, report.nominal.torque_constant);
-    // A value the engineer gave as the anchor is theirs, not the log's.
-    let (j_given, kt_given) = match report.anchor {
-        Anchor::Inertia(_) => (true, false),
-        Anchor::TorqueConstant(_) => (false, true),
-        Anchor::NominalTorqueConstant | Anchor::None => (false, false),
-    };
+    let (j_given, kt_given) = anchored(report);
     ((!j_given && !plausible(j, j0)) || (!kt_given && !plausible(kt, kt0))).then(|| {
         format!(
             "identification.actuator: the fit gave a rotor inertia of {j:.4e} kg·m² (datasheet {j0:.4e}) and a torque constant of {kt:.4e} N·m/A (datasheet {kt0:.4e}): no motor within {PLAUSIBLE_RATIO}x of its datasheet, so the log is likely not what the rig says (current in mA, not A? the current's or the encoder's sign flipped? the loaded run's log given as the unloaded one?); not used: the estimators use the model's nominal actuator"
@@ -646,11 +653,10 @@ pub fn choose_chain(
     };
     let why = |value: f64, se: f64, z: f64| {
         if value.is_finite() && value > 0.0 {
-            if z == 1.0 {
-                format!("{value:.4e}: its standard error {se:.2e} is not below its magnitude")
-            } else {
-                format!("{value:.4e}: its standard error {se:.2e} is not below 1/{z} of it")
-            }
+            format!(
+                "{value:.4e}: its standard error {se:.2e} is not below {}",
+                fraction_of(z, if z == 1.0 { "its magnitude" } else { "it" })
+            )
         } else {
             format!("{value:.4e}: it is not positive")
         }

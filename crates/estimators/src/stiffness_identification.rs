@@ -1113,14 +1113,9 @@ mod tests {
         let mut ident = StiffnessIdentification::new(model, dt);
         let r = ident.identify_phasor(&rec, &lines).unwrap();
         assert!((r.stiffness / k - 1.0).abs() < 3e-4, "{r}");
-        // A record shorter than a period of its closest lines is refused, saying so.
-        let mut lowest = lines.to_vec();
-        lowest.sort_by(f64::total_cmp);
-        let resolution = lowest
-            .windows(2)
-            .map(|w| w[1] - w[0])
-            .fold(lowest[0], f64::min);
-        let keep = (0.9 * std::f64::consts::TAU / resolution / dt) as usize;
+        // A record shorter than a period of its closest lines is refused, saying so: the
+        // lines 2, 4 and 6 rad/s are 2 rad/s apart, so the fit needs 2π/2 = π s.
+        let keep = (0.9 * std::f64::consts::PI / dt) as usize;
         let mut short = rec.clone();
         for v in [
             &mut short.reflected_torque,
@@ -1129,10 +1124,21 @@ mod tests {
         ] {
             v.truncate(keep);
         }
-        assert!(matches!(
-            ident.identify_phasor(&short, &lines),
-            Err(EstimatorError::LinesUnresolved { .. })
-        ));
+        match ident.identify_phasor(&short, &lines) {
+            Err(EstimatorError::LinesUnresolved {
+                needed_s,
+                got_s,
+                resolution,
+            }) => {
+                assert_eq!(resolution, 2.0);
+                assert!(
+                    (needed_s - std::f64::consts::PI).abs() < 1e-12,
+                    "{needed_s}"
+                );
+                assert!(got_s < needed_s && got_s > 0.85 * needed_s, "{got_s}");
+            }
+            other => panic!("{other:?}"),
+        }
         assert!((r.total_inertia / total - 1.0).abs() < 1e-5, "{r}");
         ident.dynamic_correction = false;
         let r = ident.identify_phasor(&rec, &lines).unwrap();
