@@ -988,6 +988,8 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             });
             time = t;
             samples = s;
+        } else if let Some(why) = jitter(&time, period, spec.tolerance) {
+            return Err(err(None, Some("time"), why));
         } else if ((median - period) / period).abs() > spec.tolerance {
             return Err(err(None, Some("time"), time_base_error(median, period)));
         } else {
@@ -1131,6 +1133,51 @@ fn time_base_error(median: f64, period: f64) -> String {
         seconds(median),
         seconds(period)
     )
+}
+
+/// The message for a log whose time stamps jitter around the rig's period, if they do:
+/// the robust spread of its steps (1.4826 times their median absolute deviation, from at
+/// most 65 536 evenly spaced steps) is more than the tolerance allows and more than three
+/// times what its mean step (first to last stamp over the rows) is off the period. A
+/// clock of its own moves the mean step with the median; jitter leaves the mean on the
+/// period and spreads the steps (time stamps taken when a row was written, not when it
+/// was sampled).
+fn jitter(time: &[f64], period: f64, tolerance: f64) -> Option<String> {
+    const TAKEN: usize = 1 << 16;
+    let steps = time.len().checked_sub(1).filter(|&n| n >= 16)?;
+    let stride = steps.div_ceil(TAKEN);
+    let mut d: Vec<f64> = (0..steps)
+        .step_by(stride)
+        .map(|k| time[k + 1] - time[k])
+        .collect();
+    if d.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let mid = d.len() / 2;
+    let median = *d.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let mut deviations: Vec<f64> = d.iter().map(|x| (x - median).abs()).collect();
+    let spread = 1.4826 * *deviations.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let mean = (time[steps] - time[0]) / steps as f64;
+    let mean_off = (mean - period).abs();
+    if !(spread > tolerance * period && spread > 3.0 * mean_off) {
+        return None;
+    }
+    let (smallest, largest) = d
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+            (l.min(x), h.max(x))
+        });
+    let figure = crate::diagnostics::figure;
+    Some(format!(
+        "the time stamps jitter: their steps spread by {} s (σ, robust; {} % of the period; from {} to {} s) around a mean step of {} s, the rig file's sample period {} s within {} %, which log.sample_tolerance ({tolerance:e} of the period) does not allow. If they are the sampling instants, `estimate --resample linear` interpolates the log onto the period; if they are when each row was written and the drive sampled on its own clock, log the drive's sample counter or its time instead",
+        figure(spread),
+        figure(100.0 * spread / period),
+        figure(smallest),
+        figure(largest),
+        figure(mean),
+        figure(period),
+        figure(100.0 * mean_off / period),
+    ))
 }
 
 /// Unused columns warned about one by one; the rest are counted in one warning (also

@@ -190,6 +190,15 @@ const MALFORMED: &[(&str, &[&str])] = &[
         &[":52:", "column `time`", "irregular sampling"],
     ),
     (
+        "jittered_time.csv",
+        &[
+            "column `time`",
+            "the time stamps jitter",
+            "% of the period",
+            "--resample linear",
+        ],
+    ),
+    (
         "misnamed_column.csv",
         &[":1:", "column `current`", "missing column", "`curent`"],
     ),
