@@ -39,8 +39,8 @@ pub fn render(e: &anyhow::Error, color: bool) -> String {
         }
         if let Some(log) = cause.downcast_ref::<LogError>() {
             let title = match &log.column {
-                Some(c) => format!("column `{c}`: {}", log.reason),
-                None => log.reason.clone(),
+                Some(c) if !c.is_empty() => format!("column `{c}`: {}", log.reason),
+                _ => log.reason.clone(),
             };
             let place = log
                 .line
@@ -281,6 +281,50 @@ mod tests {
         let s = render(&anyhow::Error::new(all), false);
         assert!(s.contains("a = 1") && s.contains("b = 2"), "{s}");
         assert!(s.contains("2 problems in"), "{s}");
+    }
+
+    /// An empty header cell (what the log reader reports for `time,current,,velocity`):
+    /// one caret at that cell, not under the whole header, and no "column ``" title.
+    #[test]
+    fn an_empty_header_cell_gets_its_own_caret() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("run.csv");
+        std::fs::write(
+            &f,
+            "time,current,,velocity
+0,0.1,0,0
+",
+        )
+        .unwrap();
+        let log = crate::logs::read(
+            &f,
+            &crate::logs::LogSpec {
+                memory_bytes: u64::MAX,
+                memory_taken: 0,
+                row_bytes: 1,
+                sample_period: 1e-3,
+                tolerance: 0.01,
+                encoder: crate::logs::Encoder::Counts(65536),
+                min_duration: 0.0,
+                velocity_required: false,
+                resample: crate::logs::Resample::Refuse,
+                input: crate::logs::Input::Current,
+                sensors: Vec::new(),
+            },
+        );
+        let e = anyhow::Error::new(log.expect_err("an empty header cell"));
+        let s = render(&e, false);
+        assert!(
+            s.contains("header cell 3 is empty") && !s.contains("column ``"),
+            "{s}"
+        );
+        let source = s
+            .lines()
+            .find(|l| l.contains("time,current,,velocity"))
+            .unwrap();
+        let carets = s.lines().find(|l| l.trim_end().ends_with('^')).unwrap();
+        assert_eq!(carets.matches('^').count(), 1, "{s}");
+        assert_eq!(carets.find('^'), source.find(",,").map(|i| i + 1), "{s}");
     }
 
     #[test]

@@ -195,7 +195,8 @@ pub struct LogError {
     pub file: PathBuf,
     /// 1-based line of the file, when the problem has one.
     pub line: Option<usize>,
-    /// Column name, when the problem is in one column.
+    /// Column name, when the problem is in one column (empty for a header cell without
+    /// a name: the message says which).
     pub column: Option<String>,
     /// What is wrong.
     pub reason: String,
@@ -250,7 +251,7 @@ fn located(
         write!(f, ":{l}")?;
     }
     write!(f, ": ")?;
-    if let Some(c) = column {
+    if let Some(c) = column.filter(|c| !c.is_empty()) {
         write!(f, "column `{c}`: ")?;
     }
     write!(f, "{text}")
@@ -447,9 +448,10 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
             }
             Some(k) => index[k] = Some(c),
             None if name.is_empty() => {
+                // The empty name as the column: the excerpt's caret goes to that cell.
                 return Err(err(
                     Some(header_line),
-                    None,
+                    Some(""),
                     format!("header cell {} is empty", c + 1),
                 ));
             }
