@@ -89,6 +89,47 @@ pub struct ActuatorModel {
 /// more often the log's (quadrature counts, a current scale).
 pub const DOUBTFUL_RATIO: f64 = 2.0;
 
+/// A used full-band fit's damping: each link's B it identified ([`significant`]), and
+/// for one it did not (a link damped below what the record resolves drives its B to the
+/// boundary, 0) the model's prior for that link, or the fit's own value without a prior;
+/// with the warning that names them.
+fn fullband_damping(fb: &FullbandReport, model: &Model) -> (Vec<f64>, Option<String>) {
+    let mut damping = fb.damping.clone();
+    let mut said = Vec::new();
+    for (i, b) in damping.iter_mut().enumerate() {
+        if significant(*b, fb.damping_se[i]) {
+            continue;
+        }
+        let name = if i == 0 {
+            "damping".to_owned()
+        } else {
+            format!("damping{}", i + 1)
+        };
+        let prior = model.damping_prior.as_ref().and_then(|p| p.get(i).copied());
+        said.push(match prior {
+            Some(p) => {
+                let fitted = *b;
+                *b = p;
+                format!(
+                    "{name} ({fitted:.4e} ± {:.2e}): the model prior {p:.4e}",
+                    fb.damping_se[i]
+                )
+            }
+            None => format!(
+                "{name} ({b:.4e} ± {:.2e}): the fit's value, no prior being given",
+                fb.damping_se[i]
+            ),
+        });
+    }
+    let warning = (!said.is_empty()).then(|| {
+        format!(
+            "identification.fullband: the fit does not identify every damping (a standard error finite and below the value); its stiffness and inertias are used, and for {}",
+            said.join("; ")
+        )
+    });
+    (damping, warning)
+}
+
 /// `what` itself for a significance `z` of 1, else `1/z of what`: how far below a value
 /// its standard error must be to count as identified.
 fn fraction_of(z: f64, what: &str) -> String {
@@ -151,11 +192,12 @@ fn plausible(x: f64, given: f64) -> bool {
             || (given / PLAUSIBLE_RATIO..=given * PLAUSIBLE_RATIO).contains(&x))
 }
 
-/// Why a full-band fit cannot be used, if it cannot: a link's k or B that is not
-/// [`significant`] (finite, positive, its standard error finite and below it), an
-/// inertia scale that is not, or a k or total inertia more than [`PLAUSIBLE_RATIO`]
+/// Why a full-band fit cannot be used, if it cannot: a link's k that is not
+/// [`significant`] (finite, positive, its standard error finite and below 1/z of it),
+/// an inertia scale that is not, or a k or total inertia more than [`PLAUSIBLE_RATIO`]
 /// from the model's (a fit that wandered off: a 1-mass chain's inertia came out 67×
-/// below the model's, its standard errors infinite).
+/// below the model's, its standard errors infinite). A B it did not identify does not
+/// stop the rest ([`fullband_damping`]).
 fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
     let link = |i: usize| {
         if i == 0 {
@@ -165,22 +207,13 @@ fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
         }
     };
     for i in 0..fb.stiffness.len() {
-        for (what, v, se, z) in [
-            (
-                "stiffness",
-                fb.stiffness[i],
-                fb.stiffness_se[i],
-                STIFFNESS_Z,
-            ),
-            ("damping", fb.damping[i], fb.damping_se[i], 1.0),
-        ] {
-            if !significant(v, z * se) {
-                return Some(format!(
-                    "{what}{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {})",
-                    link(i),
-                    fraction_of(z, "the value")
-                ));
-            }
+        let (v, se, z) = (fb.stiffness[i], fb.stiffness_se[i], STIFFNESS_Z);
+        if !significant(v, z * se) {
+            return Some(format!(
+                "stiffness{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {})",
+                link(i),
+                fraction_of(z, "the value")
+            ));
         }
         if let Some(why) = far_from_prior(
             fb.stiffness[i],
@@ -576,6 +609,11 @@ pub fn choose_chain(
         }
         other => other.map(|(fb, _)| fb),
     };
+    let fullband_b = fullband.map(|fb| {
+        let (b, warning) = fullband_damping(fb, model);
+        warnings.extend(warning);
+        b
+    });
     let use_fullband = setup
         .fullband
         .as_ref()
@@ -591,7 +629,10 @@ pub fn choose_chain(
         };
     }
     if let (true, Some(fb)) = (use_fullband, fullband) {
-        let params = fb.chain();
+        let mut params = fb.chain();
+        if let Some(b) = &fullband_b {
+            params.damping.clone_from(b);
+        }
         return ChainChoice {
             total_inertia: params.inertias.iter().sum(),
             params: Some(params),
@@ -662,7 +703,7 @@ pub fn choose_chain(
         }
     };
     let full_k = fullband.map(|f| f.stiffness.clone());
-    let full_b = fullband.map(|f| f.damping.clone());
+    let full_b = fullband_b;
     let ((stiffness, stiffness_from), (damping, damping_from)) = match (&setup.chain, fit) {
         (Some(ChainSetup::Known { stiffness, damping }), _) => (
             (Some(stiffness.clone()), "known values".to_owned()),
@@ -2261,6 +2302,77 @@ mod tests {
         assert!(
             hint.contains("never changes: did the motor move?"),
             "{hint}"
+        );
+    }
+
+    /// A full-band fit that identified every k and the inertias but not one B (driven to
+    /// the boundary) is used, that B replaced by the model's prior for its link (kept,
+    /// and said, without a prior); an unidentified k still rejects the fit.
+    #[test]
+    fn a_full_band_damping_it_did_not_identify_takes_the_prior() {
+        let model = |damping: &str| {
+            let text = format!(
+                "[actuator]\ninertia_kgm2 = 2e-5\ntorque_constant_nm_per_a = 0.04\n[chain]\ninertias_kgm2 = [2e-4, 3e-4]\nstiffness_nm_per_rad = [3.0, 2.0]\n{damping}"
+            );
+            let section: crate::model_section::ModelSection = toml::from_str(&text).unwrap();
+            let src = crate::scenario::locate::Source::new(std::path::Path::new("m.toml"), &text);
+            crate::model_section::validate(&src, &section, None, None).unwrap()
+        };
+        let fb = FullbandReport {
+            parameterization:
+                flexsense_estimators::fullband_identification::Parameterization::PerLink,
+            inertias: vec![2e-4, 3e-4],
+            inertia_scale: 1.0,
+            inertia_scale_se: 1e-3,
+            inertia_fitted: true,
+            stiffness: vec![3.1, 1.9],
+            stiffness_se: vec![0.01, 0.01],
+            damping: vec![1.1e-3, 1e-240],
+            damping_se: vec![1e-5, f64::INFINITY],
+            condition_number: 1e3,
+            weighted_residual_variance: 1.0,
+            log_residual_rms: 1e-3,
+            iterations: 10,
+            converged: true,
+            periods: 5,
+            lines: Vec::new(),
+            model: Vec::new(),
+        };
+        let with_prior = model("damping_nms_per_rad = [1e-3, 2e-3]\n");
+        assert_eq!(fullband_doubt(&fb, &with_prior), None);
+        let (b, warning) = fullband_damping(&fb, &with_prior);
+        assert_eq!(b, vec![1.1e-3, 2e-3]);
+        let warning = warning.expect("the replaced row is said");
+        assert!(
+            warning.contains("damping2 (1.0000e-240 ± inf): the model prior 2.0000e-3"),
+            "{warning}"
+        );
+        let without = model("");
+        let (b, warning) = fullband_damping(&fb, &without);
+        assert_eq!(b, fb.damping);
+        assert!(
+            warning
+                .unwrap()
+                .contains("the fit's value, no prior being given")
+        );
+        // Every B identified: as fitted, nothing said.
+        let good = FullbandReport {
+            damping_se: vec![1e-5, 1e-245],
+            ..fb.clone()
+        };
+        assert_eq!(
+            fullband_damping(&good, &with_prior),
+            (good.damping.clone(), None)
+        );
+        // A k not identified rejects the whole fit, B or not.
+        let bad_k = FullbandReport {
+            stiffness_se: vec![0.01, 1.0],
+            ..fb.clone()
+        };
+        assert!(
+            fullband_doubt(&bad_k, &with_prior).is_some_and(|w| w.starts_with("stiffness2 = ")),
+            "{:?}",
+            fullband_doubt(&bad_k, &with_prior)
         );
     }
 

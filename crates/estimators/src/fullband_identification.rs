@@ -734,7 +734,7 @@ impl FullbandIdentification {
         }
         // Standard errors and conditioning at the optimum.
         let jm = jacobian(self, &theta);
-        let svd = nalgebra::SVD::try_new(jm.clone(), false, false, f64::EPSILON, 100_000).ok_or(
+        let svd = nalgebra::SVD::try_new(jm, false, true, f64::EPSILON, 100_000).ok_or(
             EstimatorError::InvalidParameter {
                 name: "full-band Jacobian",
                 value: f64::NAN,
@@ -751,12 +751,30 @@ impl FullbandIdentification {
         };
         let dof = (m - np) as f64;
         let sigma2 = f / dof;
-        let cov = (jm.transpose() * &jm)
-            .try_inverse()
-            .unwrap_or_else(|| DMatrix::from_element(np, np, f64::INFINITY))
-            * sigma2;
+        // The covariance σ² (JᵀJ)⁺ from the SVD J = U S Vᵀ: the variance of parameter q
+        // is σ² Σ_i V_qi² / s_i² over the resolved directions; a direction the record
+        // does not resolve (s_i at rounding level: a damping driven to the boundary,
+        // where its log parameter's column vanishes) makes every parameter in it
+        // unidentified (infinite), and only those: the inverse of the singular JᵀJ had
+        // made every standard error infinite.
+        let resolved = smax * (m.max(np) as f64) * f64::EPSILON;
+        let vt = svd.v_t.as_ref();
+        let se = |q: usize| -> f64 {
+            let Some(vt) = vt else {
+                return f64::INFINITY;
+            };
+            let mut var = 0.0;
+            for (i, &s) in sv.iter().enumerate() {
+                let c = vt[(i, q)];
+                if s > resolved {
+                    var += (c / s) * (c / s);
+                } else if c.abs() > 1e-6 {
+                    return f64::INFINITY;
+                }
+            }
+            (var * sigma2).max(0.0).sqrt()
+        };
         let (inertias, stiffness, damping) = self.expand(&theta);
-        let se = |q: usize| cov[(q, q)].max(0.0).sqrt();
         let (inertia_scale, inertia_scale_se) = if self.fit_inertia {
             let q = self.chain_parameters();
             (theta[q].exp(), theta[q].exp() * se(q))
@@ -955,6 +973,64 @@ mod tests {
                 "{w}: {z}"
             );
         }
+    }
+
+    /// A link without damping: the fit drives its B to the boundary (its log parameter
+    /// down, its Jacobian column to nothing), and that row alone is unidentified; the
+    /// other rows keep finite standard errors below their values (the inverse of the
+    /// singular JᵀJ had made every one infinite, and the whole fit was thrown away).
+    #[test]
+    fn a_damping_at_the_boundary_leaves_the_other_rows_identified() {
+        let truth = ChainParameters {
+            inertias: vec![2e-4, 4e-4, 3e-4],
+            stiffness: vec![3.0, 2.0, 2.5],
+            damping: vec![1.5e-3, 0.0, 1.2e-3],
+        };
+        let (free, clamped) = chain_resonances(2.4e-5, &truth);
+        let mut res = free.clone();
+        res.extend(&clamped);
+        let exc = ExcitationDesign::new(1e-3, 10.0, res, 1.0)
+            .design()
+            .unwrap();
+        // Noise of 1e-4 in log magnitude on every line, so the standard errors are finite.
+        let mut ph = synthetic(&truth, &exc.lines);
+        for (i, p) in ph.iter_mut().enumerate() {
+            p.torque *= Complex::from_polar(1.0 + 1e-4 * ((i * 7919) % 13) as f64 / 13.0, 1e-4);
+        }
+        let guess = ChainParameters {
+            inertias: truth.inertias.clone(),
+            stiffness: truth.stiffness.iter().map(|k| 1.3 * k).collect(),
+            damping: vec![2e-3; 3],
+        };
+        let ident = FullbandIdentification::new(1e-3, guess, &exc, 0.0)
+            .parameterization(Parameterization::PerLink);
+        let r = ident.identify_phasors(&ph).unwrap();
+        for i in 0..3 {
+            assert!(
+                (r.stiffness[i] / truth.stiffness[i] - 1.0).abs() < 1e-3,
+                "{r}"
+            );
+            assert!(
+                r.stiffness_se[i].is_finite() && r.stiffness_se[i] < 0.01 * r.stiffness[i],
+                "k{i}: {r}"
+            );
+        }
+        for i in [0, 2] {
+            assert!((r.damping[i] / truth.damping[i] - 1.0).abs() < 0.05, "{r}");
+            assert!(
+                r.damping_se[i].is_finite() && r.damping_se[i] < r.damping[i],
+                "{r}"
+            );
+        }
+        assert!(r.damping[1] < 1e-5, "{r}");
+        assert!(
+            !crate::stiffness_identification::significant(r.damping[1], r.damping_se[1]),
+            "B2 is not identified: {r}"
+        );
+        assert!(
+            r.inertia_scale_se.is_finite() && r.inertia_scale_se < 1e-3,
+            "{r}"
+        );
     }
 
     #[test]
