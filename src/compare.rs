@@ -106,6 +106,15 @@ pub fn scenario_table(reports: &[(String, CompareReport)]) -> String {
     text
 }
 
+/// The scenario at `path`, loaded and planned as written: `compare` runs a re-serialized
+/// variant of it ([`scenario_with_everything`]), whose errors' lines and columns would
+/// not be the file's, so the file's own errors are found first, where they are.
+pub fn check_as_written(path: &Path) -> Result<scenario::Scenario> {
+    let base = scenario::load(path)?;
+    scenario::convert::plan(&base, None)?;
+    Ok(base)
+}
+
 /// The sensor presets `compare --sensors` accepts.
 pub const SENSOR_PRESETS: [&str; 3] = ["ideal", "lab", "coarse"];
 
@@ -116,10 +125,7 @@ pub const SENSOR_PRESETS: [&str; 3] = ["ideal", "lab", "coarse"];
 /// file's `[plant.timing]` one (a file that leaves it to the preset gets the new
 /// preset's: 1e-4 s ideal, 1e-3 s lab and coarse).
 pub fn scenario_with_everything(path: &Path, sensors: Option<&str>) -> Result<scenario::Scenario> {
-    let base = scenario::load(path)?;
-    // The file as written first: the variant below is re-serialized, so its errors' lines
-    // and columns would not be the file's.
-    scenario::convert::plan(&base, None)?;
+    let base = check_as_written(path)?;
     let mut doc: toml::Table = base
         .text
         .parse()

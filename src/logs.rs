@@ -1164,9 +1164,10 @@ fn jitter(time: &[f64], period: f64, tolerance: f64) -> Option<String> {
     if !(spread > tolerance * period && spread > 3.0 * mean_off) {
         return None;
     }
-    let (smallest, largest) = d
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+    let (smallest, largest) = time
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
             (l.min(x), h.max(x))
         });
     let figure = crate::diagnostics::figure;

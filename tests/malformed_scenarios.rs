@@ -78,5 +78,6 @@ fn a_misspelled_key_is_not_also_reported_missing() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/malformed");
     let msg = error_of(&dir.join("plant_subsection_misspelled.toml")).expect("refused");
     assert!(!msg.contains("missing field"), "{msg}");
-    assert!(!msg.contains("problems"), "one problem: {msg}");
+    // `ScenarioErrors` displays one error per line.
+    assert_eq!(msg.lines().count(), 1, "one problem: {msg}");
 }

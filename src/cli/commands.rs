@@ -357,7 +357,23 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
     flexsense::files::refuse_inputs_as_outputs(&inputs, &outputs)?;
     let mut summary = Vec::new();
     let mut failed = Vec::new();
+    let mut failed_runs = 0;
     for path in &a.scenarios {
+        // A file that is not valid as written fails every preset alike: said once.
+        if runs > 1
+            && let Err(e) = compare::check_as_written(path)
+            && !super::output::is_broken_pipe(&e)
+        {
+            out.flush()?;
+            super::output::print_error(&e);
+            failed_runs += presets.len();
+            failed.push(if presets.len() > 1 {
+                format!("{} (every preset)", path.display())
+            } else {
+                path.display().to_string()
+            });
+            continue;
+        }
         for &preset in &presets {
             if !summary.is_empty() {
                 writeln!(out)?;
@@ -373,13 +389,14 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
                         Some(p) => format!("{} @ {p}", path.display()),
                         None => path.display().to_string(),
                     };
+                    failed_runs += 1;
                     failed.push(label);
                 }
                 Err(e) => return Err(e),
             }
         }
     }
-    if summary.len() > 1 {
+    if runs > 1 && !summary.is_empty() {
         writeln!(
             out,
             "\nexternal torque by scenario: NRMSE after each settling window (worst impulse error where the torque is impulsive):\n{}",
@@ -389,8 +406,7 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
     if !failed.is_empty() {
         writeln!(
             out,
-            "{} of {runs} runs could not be compared (errors above): {}",
-            failed.len(),
+            "{failed_runs} of {runs} runs could not be compared (errors above): {}",
             failed.join(", ")
         )?;
         out.flush()?;

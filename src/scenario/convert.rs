@@ -2116,6 +2116,7 @@ fn signal_key(path: &str) -> String {
 pub fn scenario_field(sim_field: &str, phase: &str) -> String {
     const MAP: &[(&str, &str)] = &[
         ("chain.inertias", "plant.chain.inertias_kgm2"),
+        ("chain.gear_ratios", "plant.chain.gear_ratios"),
         ("timing.sample_period", "plant.timing.sample_period_s"),
         ("timing.substeps", "plant.timing.substeps"),
         ("timing", "plant.timing"),

@@ -77,7 +77,9 @@ impl From<ScenarioError> for ScenarioErrors {
 
 /// Deserialize `T` from `text`, reporting every unknown (misspelled) key of the file at
 /// once, not only the first: each one's line is blanked and the text read again, up to
-/// 50 keys; any other error ends the search and is reported after them.
+/// 50 keys; any other error ends the search and is reported after them, unless it is
+/// a misspelled key's consequence (the field it was taken for, or its table, missing),
+/// which is the same mistake and is not reported twice.
 pub fn from_toml_all<T: serde::de::DeserializeOwned>(
     src: &Source<'_>,
 ) -> Result<T, ScenarioErrors> {

@@ -640,6 +640,12 @@ pub fn rate_bound(a: &Actuator, chain: &Chain) -> Result<(), SimError> {
 /// estimators' discretisations take.
 pub fn rate_bound_of(subject: &str, a: &Actuator, chain: &Chain) -> Result<(), SimError> {
     gear_ratios(chain)?;
+    // With gears the values are the motor side's (`J/G²`, `k/G²`), not the file's.
+    let referred = if chain.gear_ratios.iter().any(|&r| r != 1.0) {
+        ", referred to the motor side"
+    } else {
+        ""
+    };
     let chain = &chain.referred();
     let n = chain.len();
     let link = |i: usize| chain.links.get(i);
@@ -743,14 +749,14 @@ pub fn rate_bound_of(subject: &str, a: &Actuator, chain: &Chain) -> Result<(), S
         see(
             (k / j).sqrt(),
             format!(
-                "{} ({jname} = {j:e} kg·m² with a stiffness of {k:.4e} N·m/rad around it)",
+                "{} ({jname} = {j:e} kg·m² with a stiffness of {k:.4e} N·m/rad around it{referred})",
                 blame((k / median).sqrt(), &k_top.1)
             ),
         );
         see(
             b / j,
             format!(
-                "{} ({jname} = {j:e} kg·m² with a damping of {b:.4e} N·m·s/rad around it{})",
+                "{} ({jname} = {j:e} kg·m² with a damping of {b:.4e} N·m·s/rad around it{referred}{})",
                 blame(b / median, &b_top.1),
                 if b_top.1 == "actuator.friction.coulomb" {
                     ", the Coulomb friction counted at its slope, the friction over its velocity scale"
