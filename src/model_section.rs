@@ -829,6 +829,54 @@ fn rate_bound(c: &Check<'_, '_>, rotor: f64, chain: &PhysicalChain) -> Result<()
     })
 }
 
+/// Refuse known chain values (`known` = `{field}.stiffness_nm_per_rad` and
+/// `damping_nms_per_rad`, `stiffness` and `damping` referred to the motor as the model's
+/// chain is) that give the model's chain a fastest rate above
+/// [`flexsense_sim::MAX_RATE`], as [`validate`] refuses its priors: at the known value
+/// that sets it (or the model's inertia, when a mass is what is too light).
+pub fn known_rate_bound(
+    src: &Source<'_>,
+    model: &Model,
+    stiffness: &[f64],
+    damping: &[f64],
+    known: &str,
+) -> Result<(), ScenarioError> {
+    let p = ChainParameters {
+        inertias: model.inertias.clone(),
+        stiffness: stiffness.to_vec(),
+        damping: damping.to_vec(),
+    };
+    let chain = modal_chain(&p, &model.ground_stiffness, &model.ground_damping);
+    let actuator = flexsense_sim::Actuator {
+        inertia: model.nominal.inertia,
+        torque_constant: 1.0,
+        pole_pairs: 1,
+        ripple: Vec::new(),
+        cogging: Vec::new(),
+        friction: flexsense_sim::Friction::default(),
+        current_loop_bandwidth: None,
+        input: flexsense_sim::ActuatorInput::Current,
+    };
+    flexsense_sim::rate_bound_of("model", &actuator, &chain).map_err(|e| {
+        let full = e.to_string();
+        let message = full
+            .strip_prefix(&format!("{}: ", e.field()))
+            .unwrap_or(&full);
+        let words = |t: &str| {
+            crate::scenario::convert::scenario_words(t, "model")
+                .replace(
+                    "model.chain.stiffness_nm_per_rad",
+                    &format!("{known}.stiffness_nm_per_rad"),
+                )
+                .replace(
+                    "model.chain.damping_nms_per_rad",
+                    &format!("{known}.damping_nms_per_rad"),
+                )
+        };
+        src.field_error(&words(e.field()), words(message))
+    })
+}
+
 /// One ground spring-damper per mass for the simulator's chain (a missing term is 0;
 /// none at all when both lists are empty).
 fn ground_terms(stiffness: &[f64], damping: &[f64]) -> Vec<flexsense_sim::Ground> {

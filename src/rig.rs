@@ -582,18 +582,15 @@ fn chain_setup(
             };
         // Each link's own values, referred to the motor as the model's chain is.
         let chain = &model.physical;
-        return Ok(ChainSetup::Known {
-            stiffness: chain.refer_links(&per_link(
-                "stiffness_nm_per_rad",
-                stiffness_nm_per_rad,
-                false,
-            )?),
-            damping: chain.refer_links(&per_link(
-                "damping_nms_per_rad",
-                damping_nms_per_rad,
-                true,
-            )?),
-        });
+        let stiffness = chain.refer_links(&per_link(
+            "stiffness_nm_per_rad",
+            stiffness_nm_per_rad,
+            false,
+        )?);
+        let damping =
+            chain.refer_links(&per_link("damping_nms_per_rad", damping_nms_per_rad, true)?);
+        model_section::known_rate_bound(src, model, &stiffness, &damping, &format!("{pre}.known"))?;
+        return Ok(ChainSetup::Known { stiffness, damping });
     }
     let settle = non_negative(
         src,

@@ -803,19 +803,25 @@ fn plan_one(
                     "identification.chain.known.damping_nms_per_rad",
                     *damping_nms_per_rad,
                 )?;
-                ChainSetup::Known {
-                    // k and B are link 1's, on its own side: referred by G_1².
-                    stiffness: model
-                        .stiffness_ratios
-                        .iter()
-                        .map(|r| r * k / g1_squared(&model))
-                        .collect(),
-                    damping: model
-                        .stiffness_ratios
-                        .iter()
-                        .map(|r| r * b / g1_squared(&model))
-                        .collect(),
-                }
+                // k and B are link 1's, on its own side: referred by G_1².
+                let stiffness: Vec<f64> = model
+                    .stiffness_ratios
+                    .iter()
+                    .map(|r| r * k / g1_squared(&model))
+                    .collect();
+                let damping: Vec<f64> = model
+                    .stiffness_ratios
+                    .iter()
+                    .map(|r| r * b / g1_squared(&model))
+                    .collect();
+                crate::model_section::known_rate_bound(
+                    &ctx.src,
+                    &model,
+                    &stiffness,
+                    &damping,
+                    "identification.chain.known",
+                )?;
+                ChainSetup::Known { stiffness, damping }
             }
             Some(p) => {
                 let pre = "identification.chain";
