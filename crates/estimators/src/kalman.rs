@@ -790,6 +790,11 @@ fn measurement_model(
     Ok((cm, r))
 }
 
+/// The largest `max(‖A‖₁, ‖b‖₁)·dt` the filter discretizes ([`KalmanEstimator::new`]):
+/// well inside what Van Loan's 60 halvings resolve (`0.5·2⁶⁰ ≈ 5.8e17`) and nalgebra's
+/// `exp` survives (about 1e30).
+pub const MAX_DISCRETIZED_NORM: f64 = 1e15;
+
 /// Exact ZOH discretization (`Φ`, `Γ`) and the process noise `Q_d = ∫₀^dt e^{Aτ} Q_c
 /// e^{Aᵀτ} dτ`: Van Loan's method over a substep `h = dt/2^k` short enough that
 /// `‖A h‖₁ ≤ 1/2`, then doubled `k` times (`Q(2h) = Q(h) + Φ(h) Q(h) Φ(h)ᵀ`). Van Loan's
@@ -1031,6 +1036,22 @@ impl KalmanEstimator {
         let torque_constant = report.nominal.torque_constant;
         let (a, b, qc, t0) =
             continuous_model(&config, rotor_inertia, motor_viscous, torque_constant)?;
+        // nalgebra's `exp` sizes its squarings from norms of matrix powers, which
+        // overflow (and its loop never ends) past a one-norm near 1e30; Van Loan's
+        // substep halves at most 60 times. A model this fast is a value off by orders of
+        // magnitude (a stiffness, an inertia, the identified rotor), refused here.
+        let one_norm = (0..a.ncols())
+            .map(|j| a.column(j).iter().map(|x| x.abs()).sum::<f64>())
+            .fold(b.iter().map(|x| x.abs()).sum::<f64>(), f64::max);
+        let scaled = one_norm * config.sample_period;
+        if !(scaled <= MAX_DISCRETIZED_NORM) {
+            return Err(invalid(
+                "the model's one-norm times the sample period (its fastest rate, or k_t over the rotor inertia, per sample)",
+                scaled,
+                "at most 1e15: a model value off by orders of magnitude",
+            )
+            .into());
+        }
         let (phi, gamma, qd) = discretize(&a, &b, &qc, config.sample_period);
         let n_states = phi.nrows();
         let n = config.chain.len();
@@ -1988,6 +2009,24 @@ mod tests {
             stiffness: vec![1.5, 2.0, 1.2],
             damping: vec![8e-4, 1e-3, 6e-4],
         }
+    }
+
+    /// A model too fast to discretize (a stiffness typed 1e300, where nalgebra's `exp`
+    /// would never return) is refused, naming what, before any exponential; one that
+    /// is fast but finite is built.
+    #[test]
+    fn a_model_too_fast_to_discretize_is_refused_not_hung() {
+        let dt = 1e-3;
+        let report = nominal_report(dt);
+        let cfg = |k: f64| KalmanConfig::new(ChainParameters::uniform(vec![4e-4], k, 1e-3), dt);
+        let e = KalmanEstimator::new(cfg(1e300), &report)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("one-norm times the sample period") && e.contains("1e15"),
+            "{e}"
+        );
+        assert!(KalmanEstimator::new(cfg(1e6), &report).is_ok());
     }
 
     fn nominal_report(dt: f64) -> ActuatorReport {
