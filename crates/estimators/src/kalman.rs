@@ -1044,7 +1044,7 @@ impl KalmanEstimator {
             .map(|j| a.column(j).iter().map(|x| x.abs()).sum::<f64>())
             .fold(b.iter().map(|x| x.abs()).sum::<f64>(), f64::max);
         let scaled = one_norm * config.sample_period;
-        if !(scaled <= MAX_DISCRETIZED_NORM) {
+        if scaled.is_nan() || scaled > MAX_DISCRETIZED_NORM {
             return Err(invalid(
                 "the model's one-norm times the sample period (its fastest rate, or k_t over the rotor inertia, per sample)",
                 scaled,
