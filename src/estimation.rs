@@ -2310,13 +2310,38 @@ mod tests {
     /// and said, without a prior); an unidentified k still rejects the fit.
     #[test]
     fn a_full_band_damping_it_did_not_identify_takes_the_prior() {
-        let model = |damping: &str| {
-            let text = format!(
-                "[actuator]\ninertia_kgm2 = 2e-5\ntorque_constant_nm_per_a = 0.04\n[chain]\ninertias_kgm2 = [2e-4, 3e-4]\nstiffness_nm_per_rad = [3.0, 2.0]\n{damping}"
-            );
-            let section: crate::model_section::ModelSection = toml::from_str(&text).unwrap();
-            let src = crate::scenario::locate::Source::new(std::path::Path::new("m.toml"), &text);
-            crate::model_section::validate(&src, &section, None, None).unwrap()
+        // Built field by field: this module reads no format (tests/layout.rs).
+        let model = |damping_prior: Option<Vec<f64>>| {
+            let (inertias, stiffness) = (vec![2e-4, 3e-4], Some(vec![3.0, 2.0]));
+            Model {
+                nominal: flexsense_estimators::disturbance_observer::NominalActuator {
+                    inertia: 2e-5,
+                    torque_constant: 0.04,
+                },
+                pole_pairs: 4,
+                basis: Vec::new(),
+                inertias: inertias.clone(),
+                stiffness_ratios: vec![1.0, 2.0 / 3.0],
+                stiffness_prior: stiffness.clone(),
+                damping_prior: damping_prior.clone(),
+                ground_stiffness: Vec::new(),
+                ground_damping: Vec::new(),
+                physical: crate::setup::PhysicalChain {
+                    gear_ratios: vec![1.0; 2],
+                    inertias,
+                    stiffness_ratios: vec![1.0, 2.0 / 3.0],
+                    stiffness_prior: stiffness,
+                    damping_prior,
+                    ground_stiffness: Vec::new(),
+                    ground_damping: Vec::new(),
+                },
+                timing: flexsense_estimators::sample::SampleTiming::default(),
+                encoder_counts_per_rev: None,
+                current_noise_std: 5e-3,
+                encoder_mass: 0,
+                extra_sensors: Vec::new(),
+                oracles: Vec::new(),
+            }
         };
         let fb = FullbandReport {
             parameterization:
@@ -2338,7 +2363,7 @@ mod tests {
             lines: Vec::new(),
             model: Vec::new(),
         };
-        let with_prior = model("damping_nms_per_rad = [1e-3, 2e-3]\n");
+        let with_prior = model(Some(vec![1e-3, 2e-3]));
         assert_eq!(fullband_doubt(&fb, &with_prior), None);
         let (b, warning) = fullband_damping(&fb, &with_prior);
         assert_eq!(b, vec![1.1e-3, 2e-3]);
@@ -2347,7 +2372,7 @@ mod tests {
             warning.contains("damping2 (1.0000e-240 ± inf): the model prior 2.0000e-3"),
             "{warning}"
         );
-        let without = model("");
+        let without = model(None);
         let (b, warning) = fullband_damping(&fb, &without);
         assert_eq!(b, fb.damping);
         assert!(
