@@ -4,7 +4,7 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EstimatorError {
     /// A parameter is out of its domain.
-    #[error("invalid {name} = {value}: must be {requirement}")]
+    #[error("invalid {name} = {}: must be {requirement}", readable(*.value))]
     InvalidParameter {
         /// Which parameter.
         name: &'static str,
@@ -66,6 +66,16 @@ pub enum EstimatorError {
     Unsupported(&'static str),
 }
 
+/// A value as a message shows it: plainly between 1e-4 and 1e6 in magnitude (and 0, NaN,
+/// infinities), with an exponent otherwise (a 1.6e299 had printed its 300 digits).
+fn readable(value: f64) -> String {
+    if value == 0.0 || !value.is_finite() || (1e-4..1e6).contains(&value.abs()) {
+        format!("{value}")
+    } else {
+        format!("{value:e}")
+    }
+}
+
 /// `Ok` for a finite `value > 0`; else [`EstimatorError::InvalidParameter`] naming it
 /// (the check every estimator runs on its periods, bandwidths and inertias).
 pub(crate) fn positive(name: &'static str, value: f64) -> Result<(), EstimatorError> {
@@ -77,5 +87,28 @@ pub(crate) fn positive(name: &'static str, value: f64) -> Result<(), EstimatorEr
             value,
             requirement: "finite and > 0",
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A huge or tiny value is printed with an exponent, an ordinary one plainly.
+    #[test]
+    fn invalid_values_print_readably() {
+        let e = |value: f64| {
+            EstimatorError::InvalidParameter {
+                name: "x",
+                value,
+                requirement: "finite and > 0",
+            }
+            .to_string()
+        };
+        assert_eq!(e(1.6e299), "invalid x = 1.6e299: must be finite and > 0");
+        assert_eq!(e(-2.5e-9), "invalid x = -2.5e-9: must be finite and > 0");
+        assert_eq!(e(-3.0), "invalid x = -3: must be finite and > 0");
+        assert_eq!(e(0.0), "invalid x = 0: must be finite and > 0");
+        assert_eq!(e(f64::NAN), "invalid x = NaN: must be finite and > 0");
     }
 }
