@@ -806,6 +806,13 @@ fn rate_bound(c: &Check<'_, '_>, rotor: f64, chain: &PhysicalChain) -> Result<()
         gear_ratios: chain.gear_ratios.clone(),
         ground: ground_terms(&chain.ground_stiffness, &chain.ground_damping),
     };
+    model_rate(rotor, &sim_chain).map_err(|(field, message)| c.err(&field, message))
+}
+
+/// A model's chain (`rotor` the datasheet rotor inertia) against the simulator's rate
+/// bound, on a bare actuator (no friction, ripple or current loop: the model has none):
+/// `Err((field, message))`, both in the file's words.
+fn model_rate(rotor: f64, chain: &flexsense_sim::Chain) -> Result<(), (String, String)> {
     let actuator = flexsense_sim::Actuator {
         inertia: rotor,
         torque_constant: 1.0,
@@ -816,16 +823,13 @@ fn rate_bound(c: &Check<'_, '_>, rotor: f64, chain: &PhysicalChain) -> Result<()
         current_loop_bandwidth: None,
         input: flexsense_sim::ActuatorInput::Current,
     };
-    flexsense_sim::rate_bound_of("model", &actuator, &sim_chain).map_err(|e| {
+    flexsense_sim::rate_bound_of("model", &actuator, chain).map_err(|e| {
         let full = e.to_string();
         let message = full
             .strip_prefix(&format!("{}: ", e.field()))
             .unwrap_or(&full);
-        let field = crate::scenario::convert::scenario_words(e.field(), "model");
-        c.err(
-            &field,
-            crate::scenario::convert::scenario_words(message, "model"),
-        )
+        let words = |t: &str| crate::scenario::convert::scenario_words(t, "model");
+        (words(e.field()), words(message))
     })
 }
 
@@ -847,33 +851,18 @@ pub fn known_rate_bound(
         damping: damping.to_vec(),
     };
     let chain = modal_chain(&p, &model.ground_stiffness, &model.ground_damping);
-    let actuator = flexsense_sim::Actuator {
-        inertia: model.nominal.inertia,
-        torque_constant: 1.0,
-        pole_pairs: 1,
-        ripple: Vec::new(),
-        cogging: Vec::new(),
-        friction: flexsense_sim::Friction::default(),
-        current_loop_bandwidth: None,
-        input: flexsense_sim::ActuatorInput::Current,
-    };
-    flexsense_sim::rate_bound_of("model", &actuator, &chain).map_err(|e| {
-        let full = e.to_string();
-        let message = full
-            .strip_prefix(&format!("{}: ", e.field()))
-            .unwrap_or(&full);
+    model_rate(model.nominal.inertia, &chain).map_err(|(field, message)| {
         let words = |t: &str| {
-            crate::scenario::convert::scenario_words(t, "model")
-                .replace(
-                    "model.chain.stiffness_nm_per_rad",
-                    &format!("{known}.stiffness_nm_per_rad"),
-                )
-                .replace(
-                    "model.chain.damping_nms_per_rad",
-                    &format!("{known}.damping_nms_per_rad"),
-                )
+            t.replace(
+                "model.chain.stiffness_nm_per_rad",
+                &format!("{known}.stiffness_nm_per_rad"),
+            )
+            .replace(
+                "model.chain.damping_nms_per_rad",
+                &format!("{known}.damping_nms_per_rad"),
+            )
         };
-        src.field_error(&words(e.field()), words(message))
+        src.field_error(&words(&field), words(&message))
     })
 }
 

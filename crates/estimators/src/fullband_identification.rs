@@ -924,6 +924,17 @@ mod tests {
 
     const TABLE1: [f64; 3] = [5.1529e-4, 5.1529e-4, 6.1927e-4];
 
+    /// The multisine designed at `chain`'s free and clamped resonances on the paper's
+    /// rotor, 1 ms, 10 s periods.
+    fn excitation_at_resonances(chain: &ChainParameters) -> Excitation {
+        let (free, clamped) = chain_resonances(2.4e-5, chain);
+        let mut res = free.clone();
+        res.extend(&clamped);
+        ExcitationDesign::new(1e-3, 10.0, res, 1.0)
+            .design()
+            .unwrap()
+    }
+
     fn synthetic(chain: &ChainParameters, lines: &[f64]) -> Vec<LinePhasor> {
         lines
             .iter()
@@ -986,12 +997,7 @@ mod tests {
             stiffness: vec![3.0, 2.0, 2.5],
             damping: vec![1.5e-3, 0.0, 1.2e-3],
         };
-        let (free, clamped) = chain_resonances(2.4e-5, &truth);
-        let mut res = free.clone();
-        res.extend(&clamped);
-        let exc = ExcitationDesign::new(1e-3, 10.0, res, 1.0)
-            .design()
-            .unwrap();
+        let exc = excitation_at_resonances(&truth);
         // Noise of 1e-4 in log magnitude on every line, so the standard errors are finite.
         let mut ph = synthetic(&truth, &exc.lines);
         for (i, p) in ph.iter_mut().enumerate() {
@@ -1040,12 +1046,7 @@ mod tests {
             stiffness: vec![3.0, 2.0, 2.5, 1.5, 1.0],
             damping: vec![1.5e-3, 1.0e-3, 1.2e-3, 8e-4, 5e-4],
         };
-        let (free, clamped) = chain_resonances(2.4e-5, &truth);
-        let mut res = free.clone();
-        res.extend(&clamped);
-        let exc = ExcitationDesign::new(1e-3, 10.0, res, 1.0)
-            .design()
-            .unwrap();
+        let exc = excitation_at_resonances(&truth);
         let lines = exc.lines.clone();
         let ph = synthetic(&truth, &lines);
         let guess = ChainParameters {
