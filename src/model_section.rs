@@ -824,12 +824,8 @@ fn model_rate(rotor: f64, chain: &flexsense_sim::Chain) -> Result<(), (String, S
         input: flexsense_sim::ActuatorInput::Current,
     };
     flexsense_sim::rate_bound_of("model", &actuator, chain).map_err(|e| {
-        let full = e.to_string();
-        let message = full
-            .strip_prefix(&format!("{}: ", e.field()))
-            .unwrap_or(&full);
         let words = |t: &str| crate::scenario::convert::scenario_words(t, "model");
-        (words(e.field()), words(message))
+        (words(e.field()), words(&e.reason()))
     })
 }
 

@@ -492,13 +492,9 @@ fn independent_errors(scenario: &Scenario, seed_override: Option<u64>) -> Vec<Sc
     if let (Ok(a), Ok(c)) = (&a, &c)
         && let Err(e) = sim::rate_bound(a, c)
     {
-        let full = e.to_string();
-        let message = full
-            .strip_prefix(&format!("{}: ", e.field()))
-            .unwrap_or(&full);
         keep(Err(ctx.err(
             &scenario_field(e.field(), "plant"),
-            scenario_words(message, "plant"),
+            scenario_words(&e.reason(), "plant"),
         )));
     }
     keep(a.map(drop));
@@ -2031,12 +2027,7 @@ fn check_sim(ctx: &Ctx<'_>, cfg: &sim::SimConfig, phase: &str) -> Result<(), Sce
         }
         Err(e) => {
             let field = scenario_field(e.field(), phase);
-            let full = e.to_string();
-            let message = full
-                .strip_prefix(&format!("{}: ", e.field()))
-                .unwrap_or(&full)
-                .to_owned();
-            Err(ctx.err(&field, message))
+            Err(ctx.err(&field, e.reason()))
         }
     }
 }

@@ -140,4 +140,46 @@ impl SimError {
             SimError::Sensor(_) => "sensors",
         }
     }
+
+    /// What is wrong, without the field's path: the message after
+    /// `"{field}: "`, for a caller that names the field its own way (a scenario
+    /// file's key instead of the simulator's path).
+    pub fn reason(&self) -> String {
+        let full = self.to_string();
+        match full
+            .strip_prefix(self.field())
+            .and_then(|r| r.strip_prefix(": "))
+        {
+            Some(reason) => reason.to_owned(),
+            None => full,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_reason_is_the_message_without_its_field() {
+        let e = SimError::NotPositive {
+            field: "chain.inertias[2]".to_owned(),
+            value: -1.5,
+        };
+        assert_eq!(e.to_string(), "chain.inertias[2]: must be > 0, got -1.5e0");
+        assert_eq!(e.reason(), "must be > 0, got -1.5e0");
+        // A field that appears again inside the message keeps that occurrence.
+        let e = SimError::Invalid {
+            field: "input".to_owned(),
+            reason: "input: twice".to_owned(),
+        };
+        assert_eq!(e.reason(), "input: twice");
+        // A sensor error keeps its own path (`sensors.<field>`) after the prefix.
+        let e = SimError::Sensor(SensorError::InvalidParameter {
+            field: "encoder_cpr",
+            value: "0".to_owned(),
+            requirement: "must be > 0",
+        });
+        assert_eq!(e.reason(), "sensors.encoder_cpr = 0: must be > 0");
+    }
 }
