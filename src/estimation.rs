@@ -89,6 +89,16 @@ pub struct ActuatorModel {
 /// more often the log's (quadrature counts, a current scale).
 pub const DOUBTFUL_RATIO: f64 = 2.0;
 
+/// A link's parameter as the full-band report names it: `stiffness` for the first
+/// link's, `stiffness2` for the second's (likewise `damping`).
+fn link_name(parameter: &str, link: usize) -> String {
+    if link == 0 {
+        parameter.to_owned()
+    } else {
+        format!("{parameter}{}", link + 1)
+    }
+}
+
 /// A used full-band fit's damping: each link's B it identified ([`significant`]), and
 /// for one it did not (a link damped below what the record resolves drives its B to the
 /// boundary, 0) the model's prior for that link, or the fit's own value without a prior;
@@ -100,11 +110,7 @@ fn fullband_damping(fb: &FullbandReport, model: &Model) -> (Vec<f64>, Option<Str
         if significant(*b, fb.damping_se[i]) {
             continue;
         }
-        let name = if i == 0 {
-            "damping".to_owned()
-        } else {
-            format!("damping{}", i + 1)
-        };
+        let name = link_name("damping", i);
         let prior = model.damping_prior.as_ref().and_then(|p| p.get(i).copied());
         said.push(match prior {
             Some(p) => {
@@ -199,19 +205,12 @@ fn plausible(x: f64, given: f64) -> bool {
 /// below the model's, its standard errors infinite). A B it did not identify does not
 /// stop the rest ([`fullband_damping`]).
 fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
-    let link = |i: usize| {
-        if i == 0 {
-            String::new()
-        } else {
-            format!("{}", i + 1)
-        }
-    };
     for i in 0..fb.stiffness.len() {
         let (v, se, z) = (fb.stiffness[i], fb.stiffness_se[i], STIFFNESS_Z);
         if !significant(v, z * se) {
             return Some(format!(
-                "stiffness{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {})",
-                link(i),
+                "{} = {v:.4e} ± {se:.2e} is not identified (a standard error finite and below {})",
+                link_name("stiffness", i),
                 fraction_of(z, "the value")
             ));
         }
@@ -221,7 +220,7 @@ fn fullband_doubt(fb: &FullbandReport, model: &Model) -> Option<String> {
             "N·m/rad",
             "a fit that wandered off",
         ) {
-            return Some(format!("stiffness{}: {why}", link(i)));
+            return Some(format!("{}: {why}", link_name("stiffness", i)));
         }
     }
     if fb.inertia_fitted {
@@ -2127,11 +2126,6 @@ pub fn identification_results(
         let per_link = fb.parameterization == Parameterization::PerLink;
         let links = if per_link { fb.stiffness.len() } else { 1 };
         for i in 0..links {
-            let suffix = if i == 0 {
-                String::new()
-            } else {
-                format!("{}", i + 1)
-            };
             let pk = model
                 .stiffness_prior
                 .as_ref()
@@ -2139,7 +2133,7 @@ pub fn identification_results(
             let pb = model.damping_prior.as_ref().and_then(|b| b.get(i).copied());
             parameters.push(
                 ParameterResult::new(
-                    &format!("stiffness{suffix}"),
+                    &link_name("stiffness", i),
                     FULLBAND,
                     None,
                     fb.stiffness[i],
@@ -2154,7 +2148,7 @@ pub fn identification_results(
             );
             parameters.push(
                 ParameterResult::new(
-                    &format!("damping{suffix}"),
+                    &link_name("damping", i),
                     FULLBAND,
                     None,
                     fb.damping[i],
