@@ -118,14 +118,18 @@ pub fn check_as_written(path: &Path) -> Result<scenario::Scenario> {
 /// The sensor presets `compare --sensors` accepts.
 pub const SENSOR_PRESETS: [&str; 3] = ["ideal", "lab", "coarse"];
 
-/// The scenario with every method on (module docs). With `sensors`, the plant's
+/// The scenario with every method on (module docs), from `base` as
+/// [`check_as_written`] gave it. With `sensors`, the plant's
 /// `[plant.sensors]` and the model's `[model.sensors]` are replaced by that preset
 /// alone (the model then assumes the preset's figures) and the `[expect]` bounds,
 /// calibrated on the file's own sensors, are dropped; the sample period stays the
 /// file's `[plant.timing]` one (a file that leaves it to the preset gets the new
 /// preset's: 1e-4 s ideal, 1e-3 s lab and coarse).
-pub fn scenario_with_everything(path: &Path, sensors: Option<&str>) -> Result<scenario::Scenario> {
-    let base = check_as_written(path)?;
+pub fn scenario_with_everything(
+    base: &scenario::Scenario,
+    sensors: Option<&str>,
+) -> Result<scenario::Scenario> {
+    let path = base.path.as_path();
     let mut doc: toml::Table = base
         .text
         .parse()
@@ -365,19 +369,22 @@ pub fn execute(
     seed: Option<u64>,
     progress: Progress<'_>,
 ) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
-    execute_recorded(path, seed, None, progress, None)
+    let base = check_as_written(path)?;
+    execute_recorded(&base, seed, None, progress, None)
 }
 
-/// [`execute`] with the sensors replaced by a preset ([`scenario_with_everything`]),
-/// streaming to `recorder` (when its sink is a viewer).
+/// [`execute`] on `base` ([`check_as_written`]'s scenario: a file with several
+/// presets is checked once) with the sensors replaced by a preset
+/// ([`scenario_with_everything`]), streaming to `recorder` (when its sink is a viewer).
 pub fn execute_recorded(
-    path: &Path,
+    base: &scenario::Scenario,
     seed: Option<u64>,
     sensors: Option<&str>,
     progress: Progress<'_>,
     recorder: Option<&mut crate::recording::Recorder>,
 ) -> Result<(scenario::convert::Plan, Outcome, CompareReport)> {
-    let s = scenario_with_everything(path, sensors)?;
+    let path = base.path.as_path();
+    let s = scenario_with_everything(base, sensors)?;
     let mut plan = scenario::convert::plan(&s, seed)?;
     add_other_fit(&mut plan);
     let outcome =

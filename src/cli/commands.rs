@@ -359,26 +359,28 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
     let mut failed = Vec::new();
     let mut failed_runs = 0;
     for path in &a.scenarios {
-        // A file that is not valid as written fails every preset alike: said once.
-        if runs > 1
-            && let Err(e) = compare::check_as_written(path)
-            && !super::output::is_broken_pipe(&e)
-        {
-            out.flush()?;
-            super::output::print_error(&e);
-            failed_runs += presets.len();
-            failed.push(if presets.len() > 1 {
-                format!("{} (every preset)", path.display())
-            } else {
-                path.display().to_string()
-            });
-            continue;
-        }
+        // A file that is not valid as written fails every preset alike: said once, and
+        // checked once.
+        let base = match compare::check_as_written(path) {
+            Ok(base) => base,
+            Err(e) if runs > 1 && !super::output::is_broken_pipe(&e) => {
+                out.flush()?;
+                super::output::print_error(&e);
+                failed_runs += presets.len();
+                failed.push(if presets.len() > 1 {
+                    format!("{} (every preset)", path.display())
+                } else {
+                    path.display().to_string()
+                });
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
         for &preset in &presets {
             if !summary.is_empty() {
                 writeln!(out)?;
             }
-            match compare_one(&a, path, preset, out) {
+            match compare_one(&a, &base, preset, out) {
                 Ok(one) => summary.push(one),
                 // One run that cannot be compared does not stop the others (as `check`):
                 // its error now, the closing table of the rest, and exit status 2.
@@ -419,14 +421,14 @@ pub fn compare(a: CompareArgs, out: &mut Out) -> Result<ExitCode> {
 /// One scenario of `compare`: its tables, report and recording; its name and report.
 fn compare_one(
     a: &CompareArgs,
-    path: &Path,
+    base: &flexsense::scenario::Scenario,
     sensors: Option<&str>,
     out: &mut Out,
 ) -> Result<(String, compare::CompareReport)> {
     let mut recorder = a.recording.recorder();
     let bar = Progress::phases();
     let (plan, outcome, cmp) = compare::execute_recorded(
-        path,
+        base,
         a.seed,
         sensors,
         &mut |w, f| bar.phase(w, f),

@@ -212,7 +212,8 @@ pub struct CompareArgs {
     /// Run every scenario once per sensor preset (ideal, lab, coarse; comma-separated):
     /// the plant's and the model's sensors become that preset alone, the sample period
     /// stays the file's (or, left to the preset, becomes the new preset's), and the
-    /// file's bounds are not checked.
+    /// file's bounds are not checked. The file must still be valid as written (its own
+    /// sensors and bounds included): its errors are reported where they are.
     #[arg(long, value_delimiter = ',', value_name = "PRESET,...", value_parser = flexsense::compare::SENSOR_PRESETS)]
     sensors: Vec<String>,
 }
