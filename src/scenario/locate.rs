@@ -100,21 +100,32 @@ pub fn from_toml_all<T: serde::de::DeserializeOwned>(
             Err(e) => {
                 let located = src.from_toml_error(&e);
                 let unknown = e.message().starts_with("unknown field");
-                let missing = between_backticks(&first_line(e.message()), "missing field `");
+                // Paths in full (`plant.chain`), so that a `chain` missing from another
+                // table is still said.
+                let within = |table: Option<&str>, name: &str| match table {
+                    Some(t) if !t.is_empty() => format!("{t}.{name}"),
+                    _ => name.to_owned(),
+                };
+                let missing = between_backticks(&first_line(e.message()), "missing field `")
+                    .map(|m| within(located.field.as_deref(), &m));
                 if missing.is_some_and(|m| meant.contains(&m)) {
                     break;
                 }
-                if let Some(best) = located
-                    .hint
-                    .as_deref()
-                    .and_then(|h| between_backticks(h, "did you mean `"))
-                {
-                    meant.push(best);
-                }
                 if unknown && let Some(field) = &located.field {
-                    let parents: Vec<&str> = field.split('.').collect();
-                    let parents = &parents[..parents.len().saturating_sub(1)];
-                    meant.extend(parents.iter().map(|p| p.to_string()));
+                    let parts: Vec<&str> = field.split('.').collect();
+                    let table = parts[..parts.len().saturating_sub(1)].join(".");
+                    if let Some(best) = located
+                        .hint
+                        .as_deref()
+                        .and_then(|h| between_backticks(h, "did you mean `"))
+                    {
+                        meant.push(within(Some(&table), &best));
+                    }
+                    // Each table holding the key, from the outermost (`plant`, then
+                    // `plant.chain` for a key of `[plant.chain]`).
+                    for end in 1..parts.len() {
+                        meant.push(parts[..end].join("."));
+                    }
                 }
                 errors.push(located);
                 let Some(span) = e.span().filter(|_| unknown) else {
@@ -297,6 +308,11 @@ impl<'a> Source<'a> {
         let message = first_line(e.message());
         let span = e.span();
         let mut field = match (&self.table, &span) {
+            // A missing field's span is its table's: name that table, not a subtable
+            // that starts where it does (`[model.actuator]` is where `model` starts).
+            (Some(t), Some(s)) if message.starts_with("missing field") => {
+                path_of_span(t, s).or_else(|| path_at(t, s.start))
+            }
             (Some(t), Some(s)) => path_at(t, s.start),
             _ => None,
         };
@@ -504,6 +520,31 @@ fn locate(root: &Spanned<DeTable<'_>>, path: &str) -> Option<Range<usize>> {
 }
 
 /// The field path of the innermost key or value whose span contains `offset`.
+/// The shallowest value whose span is exactly `span`: the table a missing field's
+/// error points at (a table and its first subtable can share a span).
+fn path_of_span(root: &Spanned<DeTable<'_>>, span: &std::ops::Range<usize>) -> Option<String> {
+    fn walk(t: &DeTable<'_>, span: &std::ops::Range<usize>, prefix: &str) -> Option<String> {
+        let path = |name: &str| {
+            if prefix.is_empty() {
+                name.to_owned()
+            } else {
+                format!("{prefix}.{name}")
+            }
+        };
+        // Breadth first: a table before the subtables that share its span.
+        for (key, value) in t.iter() {
+            if value.span() == *span {
+                return Some(path(key.get_ref().as_ref()));
+            }
+        }
+        t.iter().find_map(|(key, value)| match value.get_ref() {
+            DeValue::Table(inner) => walk(inner, span, &path(key.get_ref().as_ref())),
+            _ => None,
+        })
+    }
+    walk(root.get_ref(), span, "")
+}
+
 fn path_at(root: &Spanned<DeTable<'_>>, offset: usize) -> Option<String> {
     fn walk_table(t: &DeTable<'_>, offset: usize, prefix: &str, out: &mut Option<String>) {
         for (key, value) in t.iter() {
