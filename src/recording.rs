@@ -573,18 +573,29 @@ impl Recorder {
                 } else {
                     path.clone()
                 };
-                if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                    std::fs::create_dir_all(dir)
-                        .with_context(|| format!("cannot create {}", dir.display()))?;
+                match crate::files::target(&p)? {
+                    // A pipe or a device: written into, as it is.
+                    crate::files::Target::Direct(to) => record(&Sink::File(to), data, self.options)
+                        .with_context(|| format!("cannot write the recording {}", p.display()))?,
+                    crate::files::Target::Replace(to) => {
+                        if let Some(dir) = to.parent().filter(|d| !d.as_os_str().is_empty()) {
+                            std::fs::create_dir_all(dir)
+                                .with_context(|| format!("cannot create {}", dir.display()))?;
+                        }
+                        // Whole or not at all: into a temporary file, renamed into place
+                        // (through a link, over the file it names).
+                        let tmp = crate::files::temporary(&to);
+                        if let Err(e) = record(&Sink::File(tmp.clone()), data, self.options) {
+                            let _ = std::fs::remove_file(&tmp);
+                            return Err(
+                                e.context(format!("cannot write the recording {}", p.display()))
+                            );
+                        }
+                        std::fs::rename(&tmp, &to).with_context(|| {
+                            format!("cannot write the recording {}", p.display())
+                        })?;
+                    }
                 }
-                // Whole or not at all: into a temporary file, renamed into place.
-                let tmp = crate::files::temporary(&p);
-                if let Err(e) = record(&Sink::File(tmp.clone()), data, self.options) {
-                    let _ = std::fs::remove_file(&tmp);
-                    return Err(e.context(format!("cannot write the recording {}", p.display())));
-                }
-                std::fs::rename(&tmp, &p)
-                    .with_context(|| format!("cannot write the recording {}", p.display()))?;
                 Ok(format!(
                     "recording written to {} (open it with: rerun {})",
                     p.display(),
