@@ -6,6 +6,11 @@
 use flexsense_estimators::filters::{Differentiator, SavitzkyGolay};
 use flexsense_estimators::fullband_identification::first_free_mode;
 use flexsense_estimators::kalman::{GainMode, KalmanTuning, MAX_HARMONIC_LINES, TorqueModel};
+
+/// The least relative distance between two lines of a Kalman harmonic bank (0.01 %):
+/// closer lines are one line over any run, and the bank's model of them is singular
+/// (measured: 1e-5 apart converged at 1 kHz, 1e-6 did not).
+const LINE_SEPARATION: f64 = 1e-4;
 use serde::{Deserialize, Serialize};
 
 use crate::defaults;
@@ -417,6 +422,28 @@ fn kalman_plan(
             let mut frequencies = [0.0; MAX_HARMONIC_LINES];
             for (j, &w) in harmonics_rad_per_s.iter().enumerate() {
                 frequencies[j] = line(&format!("{path}[{j}]"), w)?;
+                // Two lines that close are one line over any run (their beat is longer
+                // than hours), and the bank's model of them is singular: the Riccati
+                // equation fails later with advice that does not apply.
+                if let Some(i) = (0..j)
+                    .find(|&i| (frequencies[i] - w).abs() < LINE_SEPARATION * frequencies[i].max(w))
+                {
+                    let other = frequencies[i];
+                    let beat = if w == other {
+                        "the same line twice".to_owned()
+                    } else {
+                        format!(
+                            "{:.3e} s to tell them apart (2π over their difference)",
+                            std::f64::consts::TAU / (w - other).abs()
+                        )
+                    };
+                    return Err(src.field_error(
+                        &format!("{path}[{j}]"),
+                        format!(
+                            "{w} rad/s is within 0.01 % of line [{i}] ({other} rad/s): {beat}; list distinct lines (the bank models each with its own oscillator)"
+                        ),
+                    ));
+                }
             }
             TorqueModel::Harmonics {
                 frequencies,
