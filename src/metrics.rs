@@ -10,7 +10,7 @@
 //! **The numbers.** Over the samples after the settling window: RMSE; NRMSE = RMSE /
 //! RMS of the truth, the truth detrended (its least-squares line removed) for the
 //! kinematic quantities, so a static offset does not inflate the denominator; `None`
-//! ("n/a") when that RMS is zero; max error; where a lagged truth exists
+//! ("n/a") when that RMS is zero or flat at rounding level ([`FLAT_TRUTH`]); max error; where a lagged truth exists
 //! (`Source::TruthFiltered`), the NRMSE against it. Every signal has its naive
 //! **baseline** beside it: zero (external torque = 0; mass angle = motor angle, the
 //! rigid assumption, so zero deflection), whose NRMSE is `RMS(truth)/normaliser` (1
@@ -161,7 +161,8 @@ pub struct SignalResult {
     pub method: String,
     /// Root-mean-square error against the truth, SI unit of the quantity.
     pub rmse: f64,
-    /// RMSE / RMS of the (detrended) truth; `null` when that is zero.
+    /// RMSE / RMS of the (detrended) truth; `null` when that is zero or flat
+    /// ([`FLAT_TRUTH`]).
     pub nrmse: Option<f64>,
     /// Largest absolute error.
     pub max_error: f64,
@@ -247,6 +248,19 @@ pub struct Errors {
     pub max_error: f64,
     /// The zero estimate's NRMSE (`RMS(truth)/normaliser`).
     pub baseline_nrmse: Option<f64>,
+}
+
+/// A truth is flat, and has no NRMSE, when what it varies by (the RMS of its detrended
+/// values) is at most this share of its own RMS: rounding, as a chain settled onto a
+/// static deflection (measured: 2.5e-11 of it, 1.5 s after a step). Only the truth
+/// decides: an estimate however far off (a diverging one) keeps its NRMSE.
+pub const FLAT_TRUTH: f64 = 1e-9;
+
+/// `x / norm`, or `None` when `norm` is zero, not finite or flat ([`FLAT_TRUTH`]) for a
+/// truth of RMS `rms`.
+fn normaliser(rms: f64, norm: f64) -> impl Fn(f64) -> Option<f64> {
+    let flat = norm <= FLAT_TRUTH * rms;
+    move |x: f64| (norm > 0.0 && norm.is_finite() && !flat).then(|| x / norm)
 }
 
 /// RMSE, NRMSE, max error and the zero baseline of `estimate` against `truth` from index
@@ -868,7 +882,7 @@ impl ErrorAccumulator {
         let rmse = (error.squared_error / count).sqrt();
         let rms = (truth.squared_truth / count).sqrt();
         let norm = (sd / count).sqrt();
-        let ratio = |x: f64| (norm > 0.0 && norm.is_finite()).then(|| x / norm);
+        let ratio = normaliser(rms, norm);
         let finite = error.finite;
         Errors {
             rmse: if finite { rmse } else { f64::NAN },
@@ -1946,6 +1960,37 @@ pub struct Expectation {
     pub limit: f64,
     /// `value <= limit` (false for a missing or non-finite value).
     pub pass: bool,
+    /// Why there is no value, when there is none: the run did not produce the
+    /// quantity, or produced it with the metric undefined (a zero or flat truth).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub absent: Option<&'static str>,
+}
+
+/// Why `b` has no value in these results ([`Expectation::absent`]).
+fn absent_reason(b: &Bound, params: &[ParameterResult], signals: &[SignalResult]) -> &'static str {
+    const NOT_PRODUCED: &str = "not produced by this run";
+    match b.metric {
+        Metric::RelError => match params
+            .iter()
+            .find(|p| p.name == b.quantity && p.method == b.method)
+        {
+            Some(_) => "undefined in this run: the truth is zero or unknown",
+            None => NOT_PRODUCED,
+        },
+        m => match signals
+            .iter()
+            .find(|s| s.name == b.quantity && s.method == b.method)
+        {
+            None => NOT_PRODUCED,
+            Some(_) => match m {
+                Metric::NrmseFiltered => {
+                    "undefined in this run: no lagged truth for it, or its truth is zero or flat"
+                }
+                Metric::ImpulseError => "undefined in this run: no impact was judged",
+                _ => "undefined in this run: its truth is zero or flat, the NRMSE n/a",
+            },
+        },
+    }
 }
 
 /// The value a bound reads from the results.
@@ -1978,15 +2023,20 @@ pub fn check(
     expect
         .iter()
         .map(|(key, limit)| {
-            let value = Bound::parse(key)
-                .ok()
-                .and_then(|b| bound_value(&b, params, signals));
+            let bound = Bound::parse(key).ok();
+            let value = bound.as_ref().and_then(|b| bound_value(b, params, signals));
             let pass = value.is_some_and(|v| v.is_finite() && v <= *limit);
+            let absent = match (&bound, value) {
+                (_, Some(_)) => None,
+                (Some(b), None) => Some(absent_reason(b, params, signals)),
+                (None, None) => Some("not produced by this run"),
+            };
             Expectation {
                 bound: key.clone(),
                 value,
                 limit: *limit,
                 pass,
+                absent,
             }
         })
         .collect()
@@ -2022,7 +2072,7 @@ mod tests {
         let rmse = (se / count).sqrt();
         let rms = (st / count).sqrt();
         let norm = (sd / count).sqrt();
-        let ratio = |x: f64| (norm > 0.0 && norm.is_finite()).then(|| x / norm);
+        let ratio = normaliser(rms, norm);
         Errors {
             rmse: if finite { rmse } else { f64::NAN },
             nrmse: ratio(if finite { rmse } else { f64::NAN }),
@@ -2436,6 +2486,37 @@ mod tests {
         assert!(p.rel_error.unwrap().is_nan());
         p.set_truth(Some(0.0));
         assert_eq!(p.rel_error, None);
+    }
+
+    /// A truth flat at rounding level has no NRMSE (it would be 1e10 %): a static
+    /// deflection with 1e-14 of wobble. One that varies, however small against its
+    /// offset, keeps it, and so does an estimate however far off (a diverging one).
+    #[test]
+    fn a_flat_truth_has_no_nrmse_and_a_varying_one_keeps_it() {
+        let n = 2000;
+        let wobble = |k: usize, a: f64| a * (k as f64 * 0.37).sin();
+        let settled: Vec<f64> = (0..n).map(|k| 2.8e-3 + wobble(k, 7e-14)).collect();
+        let estimate: Vec<f64> = settled.iter().map(|t| t + 4.5e-5).collect();
+        let e = errors(&estimate, &settled, 0, true);
+        assert_eq!((e.nrmse, e.baseline_nrmse), (None, None), "{e:?}");
+        assert!((e.rmse - 4.5e-5).abs() < 1e-12, "the RMSE stays: {e:?}");
+        // Varying at 1e-6 of its offset (well above rounding): judged.
+        let small: Vec<f64> = (0..n).map(|k| 2.8e-3 + wobble(k, 2.8e-9)).collect();
+        let e = errors(&estimate, &small, 0, true);
+        let nrmse = e.nrmse.expect("a varying truth has an NRMSE");
+        assert!(
+            (nrmse / (4.5e-5 / (2.8e-9 / 2f64.sqrt())) - 1.0).abs() < 0.01,
+            "{e:?}"
+        );
+        // A diverging estimate of a truth that varies: its NRMSE (4e14) is said.
+        let truth: Vec<f64> = (0..n).map(|k| wobble(k, 3.7e-4)).collect();
+        let diverged: Vec<f64> = truth.iter().map(|t| t + 1e11).collect();
+        let nrmse = errors(&diverged, &truth, 0, true).nrmse.expect("judged");
+        assert!(nrmse > 1e14, "{nrmse}");
+        // A truth at rounding level throughout is no flatter than itself: kept.
+        let rate: Vec<f64> = (0..n).map(|k| wobble(k, 1.8e-11)).collect();
+        let noisy: Vec<f64> = (0..n).map(|k| rate[k] + wobble(k * 7 + 1, 5e-3)).collect();
+        assert!(errors(&noisy, &rate, 0, true).nrmse.is_some());
     }
 
     /// A truth that is zero after the settling window has no NRMSE, and none against its

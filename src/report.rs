@@ -228,6 +228,17 @@ pub fn signal_rows(signals: &[SignalResult]) -> Table {
     t
 }
 
+/// A bound's limit as written for plain numbers (`0.2`, `1.5`), with an exponent where
+/// the plain digits would run long (`1e300`, not its 301 digits).
+fn limit_text(limit: f64) -> String {
+    let plain = format!("{limit}");
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{limit:e}")
+    }
+}
+
 /// The bound table of `check`.
 pub fn expectation_table(expect: &[Expectation]) -> String {
     expectation_rows(expect).to_text()
@@ -245,15 +256,14 @@ pub fn expectation_rows(expect: &[Expectation]) -> Table {
         t.row([
             e.bound.clone(),
             fmt_opt(e.value, |v| format!("{v:.4e}")),
-            format!("{}", e.limit),
+            limit_text(e.limit),
             if e.pass {
-                "pass"
-            } else if e.value.is_none() {
-                "FAIL (not produced by this run)"
+                "pass".to_owned()
+            } else if let Some(why) = e.absent {
+                format!("FAIL ({why})")
             } else {
-                "FAIL"
-            }
-            .to_owned(),
+                "FAIL".to_owned()
+            },
         ]);
     }
     t
@@ -591,6 +601,42 @@ mod tests {
         let s = scorecard(&params, &[]);
         assert!(s.contains("no truth"), "{s}");
         assert!(s.contains("| stiffness | 1.4000e0 | 1.5000e0 |"), "{s}");
+    }
+
+    /// A bound without a value says why: not produced, or produced with the metric
+    /// undefined (a flat truth); a long limit is written with an exponent.
+    #[test]
+    fn a_failed_bound_says_why_it_has_no_value() {
+        let flat = SignalResult {
+            name: "external_torque".into(),
+            method: "kalman".into(),
+            rmse: 1e-4,
+            nrmse: None,
+            max_error: 3e-4,
+            nrmse_filtered: None,
+            baseline: "zero",
+            baseline_nrmse: None,
+            skill: None,
+            coverage_2sigma: None,
+            mean_std: None,
+            impulse_errors: Vec::new(),
+            lag_s: None,
+            oracle: Vec::new(),
+        };
+        let expect = [
+            ("external_torque.kalman.nrmse".to_owned(), 0.5),
+            ("external_torque.paper.nrmse".to_owned(), 0.5),
+            ("external_torque.kalman.max_error".to_owned(), 1e300),
+        ];
+        let e = crate::metrics::check(&expect, &[], &[flat]);
+        assert!(!e[0].pass && !e[1].pass && e[2].pass, "{e:?}");
+        let t = expectation_table(&e);
+        assert!(
+            t.contains("FAIL (undefined in this run: its truth is zero or flat"),
+            "{t}"
+        );
+        assert!(t.contains("FAIL (not produced by this run)"), "{t}");
+        assert!(t.contains(" 1e300 "), "{t}");
     }
 
     #[test]
