@@ -751,6 +751,45 @@ fn judged(
     (expectations, reports)
 }
 
+/// A sampled signal (a CSV file) that ends before its phase does: its last value is
+/// held from there to the end, which a file cut short would not mean.
+fn held_samples_notes(plan: &Plan) -> Vec<String> {
+    let dt = plan.run.timing.sample_period;
+    let mut phases: Vec<(&str, &sim::SimConfig, usize)> = Vec::new();
+    if let Some(p) = &plan.actuator_sim {
+        phases.push(("identification.actuator", &p.sim, p.samples));
+    }
+    if let Some(p) = &plan.chain_sim {
+        phases.push(("identification.chain", &p.sim, p.samples));
+    }
+    phases.push(("run", &plan.run, plan.run_samples));
+    let mut notes = Vec::new();
+    for (phase, cfg, samples) in phases {
+        // The last sample's time: a file that reaches it holds nothing.
+        let last = samples.saturating_sub(1) as f64 * dt;
+        let signals = std::iter::once(("input".to_owned(), &cfg.input)).chain(
+            cfg.external
+                .iter()
+                .enumerate()
+                .filter_map(|(i, e)| match e {
+                    sim::ExternalTorque::Signal { signal, .. } => {
+                        Some((format!("external_torques[{i}].signal"), signal))
+                    }
+                    sim::ExternalTorque::ContactStop(_) => None,
+                }),
+        );
+        for (field, signal) in signals {
+            if let Some(end) = signal.samples_end().filter(|&end| end < last - 0.5 * dt) {
+                notes.push(format!(
+                    "{phase}.{field}: its samples end at {end} s, before the phase's last sample at {last} s: the last value is held for the remaining {:.4} s",
+                    last - end
+                ));
+            }
+        }
+    }
+    notes
+}
+
 /// A warning when the main run's external torque acts on a mass where a chain method
 /// does not put it (the paper's chain: always the last mass; the Kalman methods: their
 /// `external_mass`, by default the last): their mass and torque estimates then carry the
@@ -871,6 +910,7 @@ fn identification_phases(plan: &Plan, progress: Progress<'_>) -> Result<Identifi
     warnings.extend(actuator.doubt.clone());
     warnings.extend(torque_location_note(plan));
     warnings.extend(contact_speed_notes(plan));
+    warnings.extend(held_samples_notes(plan));
     // A fit that fails is a phase that identified nothing: say so, and go on with the
     // fallbacks (estimation::choose_chain).
     let stiffness = match estimation::identify_chain(setup, &actuator.report, rigid.as_deref()) {

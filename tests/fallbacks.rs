@@ -262,3 +262,47 @@ fn a_full_band_fit_it_could_not_identify_is_marked_and_not_used() {
         assert!(e < bound, "{m}: {e}");
     }
 }
+
+/// A CSV input that ends before the run: its last value is held to the end, and both
+/// run paths say so, with where and for how long; one that covers the run says nothing.
+#[test]
+fn a_csv_input_shorter_than_the_run_is_held_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows: String = (0..=200)
+        .map(|k| format!("{},{}\n", k as f64 * 0.01, 0.05 * (k as f64 * 0.03).sin()))
+        .collect();
+    std::fs::write(dir.path().join("u.csv"), format!("time,current\n{rows}")).unwrap();
+    let scenario = |duration: f64| {
+        format!(
+            "[scenario]\nname = \"held\"\n\n[plant.chain]\ninertias_kgm2 = []\n\n\
+             [run]\nduration_s = {duration}\nsettle_s = 0.1\n\
+             input = {{ kind = \"csv\", path = \"u.csv\", value_column = \"current\" }}\n\n\
+             [model.actuator]\ninertia_kgm2 = 2.09e-5\ntorque_constant_nm_per_a = 0.0406\n\n\
+             [model.chain]\ninertias_kgm2 = []\n"
+        )
+    };
+    let warnings = |duration: f64| {
+        let path = dir.path().join("held.toml");
+        let text = scenario(duration);
+        std::fs::write(&path, &text).unwrap();
+        let s = scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let plan = convert::plan(&s, None).unwrap_or_else(|e| panic!("{e}"));
+        let batch = simulated::execute(&plan, &mut |_, _| {}).unwrap().warnings;
+        let bounded = simulated::execute_bounded(&plan, &mut |_, _| {})
+            .unwrap()
+            .warnings;
+        assert_eq!(batch, bounded, "both paths say the same");
+        batch
+    };
+    let held = warnings(5.0);
+    assert!(
+        held.iter()
+            .any(|w| w.starts_with("run.input: its samples end at 2 s")
+                && w.contains("held for the remaining 2.9999 s")),
+        "{held:?}"
+    );
+    assert!(
+        !warnings(2.0).iter().any(|w| w.contains("held")),
+        "a file that reaches the last sample holds nothing"
+    );
+}

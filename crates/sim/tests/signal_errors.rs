@@ -41,6 +41,31 @@ fn csv_reads_named_columns_and_interpolates() {
     }
 }
 
+/// A spreadsheet's byte-order mark, CRLF or lone-CR line ends, and semicolons or tabs
+/// between the fields read as the plain file does; line numbers stay the file's.
+#[test]
+fn csv_reads_a_bom_cr_line_ends_and_other_separators() {
+    let plain = "time,current\n0,0\n1,2\n2,4\n";
+    let want = SampledSignal::from_csv(&write("plain.csv", plain), "time", "current").unwrap();
+    let variants = [
+        ("bom.csv", format!("\u{feff}{plain}")),
+        ("crlf.csv", plain.replace('\n', "\r\n")),
+        ("cr.csv", plain.replace('\n', "\r")),
+        ("semi.csv", plain.replace(',', ";")),
+        ("tab.csv", plain.replace(',', "\t")),
+    ];
+    for (name, text) in variants {
+        let got = SampledSignal::from_csv(&write(name, &text), "time", "current")
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(got.times(), want.times(), "{name}");
+        assert_eq!(got.values(), want.values(), "{name}");
+    }
+    let e = SampledSignal::from_csv(&write("cr_bad.csv", "t,v\r0,0\r1,x\r"), "t", "v")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cr_bad.csv:3:"), "{e}");
+}
+
 #[test]
 fn csv_bad_number_names_file_line_and_column() {
     let mut text = String::from("time,current\n");

@@ -244,6 +244,25 @@ pub enum Signal {
 }
 
 impl Signal {
+    /// The earliest time (s, in this signal's time) at which sampled data inside it
+    /// ([`Signal::Samples`], e.g. a CSV file) ends and its last value is held from then
+    /// on; `None` without sampled data, or when a window closes before it ends.
+    pub fn samples_end(&self) -> Option<f64> {
+        match self {
+            Signal::Samples(s) => s.times().last().copied(),
+            Signal::Sum(terms) => terms
+                .iter()
+                .filter_map(Signal::samples_end)
+                .min_by(f64::total_cmp),
+            Signal::Shaped { signal, .. } | Signal::Scaled { signal, .. } => signal.samples_end(),
+            Signal::Delayed { delay, signal } => signal.samples_end().map(|t| t + delay),
+            Signal::Window { end, signal, .. } => {
+                signal.samples_end().filter(|&t| end.is_none_or(|e| t < e))
+            }
+            _ => None,
+        }
+    }
+
     /// Validates the signal for sample period `sample_period` (s, > 0) and
     /// builds its generator (precomputing tables and filters).
     pub fn generator(&self, sample_period: f64) -> Result<SignalGenerator, SignalError> {

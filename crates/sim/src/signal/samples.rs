@@ -59,9 +59,10 @@ impl SampledSignal {
 
     /// Reads two numeric columns of a CSV file with a header line.
     ///
-    /// Fields are separated by commas and trimmed; names and fields may be
-    /// double-quoted (`"time"`). Empty lines and lines starting with `#` are
-    /// skipped. Errors name the file, the line (1-based) and the column (name
+    /// Fields are separated by commas (or, when the header has none, by semicolons or
+    /// tabs) and trimmed; names and fields may be double-quoted (`"time"`). Lines end
+    /// in `\n`, `\r\n` or a lone `\r`; a UTF-8 byte-order mark is skipped. Empty lines
+    /// and lines starting with `#` are skipped. Errors name the file, the line (1-based) and the column (name
     /// and 1-based number), e.g. `inputs.csv:17: column 2 `current`: `abc` is not a number`.
     pub fn from_csv(
         path: &Path,
@@ -82,8 +83,11 @@ impl SampledSignal {
         time_column: &str,
         value_column: &str,
     ) -> Result<Self, SignalError> {
+        // A spreadsheet's byte-order mark, and an old Mac's lone carriage returns.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let cr_only = text.contains('\r') && !text.contains('\n');
         let mut lines = text
-            .lines()
+            .split(if cr_only { '\r' } else { '\n' })
             .enumerate()
             .map(|(i, l)| (i + 1, l.trim()))
             .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
@@ -93,7 +97,12 @@ impl SampledSignal {
                 what: "no header line",
             });
         };
-        let names: Vec<&str> = header.split(',').map(unquote).collect();
+        // The separator the header uses: a comma, else a semicolon or a tab.
+        let separator = [',', ';', '\t']
+            .into_iter()
+            .find(|&c| header.contains(c))
+            .unwrap_or(',');
+        let names: Vec<&str> = header.split(separator).map(unquote).collect();
         let find = |column: &str| {
             names
                 .iter()
@@ -125,7 +134,7 @@ impl SampledSignal {
         ];
         let (mut times, mut values) = (Vec::new(), Vec::new());
         for (line, row) in lines {
-            let fields: Vec<&str> = row.split(',').map(unquote).collect();
+            let fields: Vec<&str> = row.split(separator).map(unquote).collect();
             let mut parsed = [0.0; 2];
             for (slot, &(index, column)) in parsed.iter_mut().zip(&columns) {
                 let Some(text) = fields.get(index) else {
