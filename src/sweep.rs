@@ -700,10 +700,13 @@ impl Sweep {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
         let ctx = || format!("{}", path.display());
+        // A shard opened and saved in a spreadsheet may have gained a byte-order mark.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
         let (first, rest) = text
             .split_once('\n')
             .ok_or_else(|| anyhow!("{}: empty file", ctx()))?;
         let meta = first
+            .trim_end_matches('\r')
             .strip_prefix("# ")
             .filter(|m| m.starts_with("flexsense sweep "))
             .ok_or_else(|| anyhow!("{}: not a flexsense sweep CSV (no header comment)", ctx()))?;
@@ -1095,6 +1098,26 @@ mod tests {
             e.contains("p.n: the draw") && e.contains("largest whole number"),
             "{e}"
         );
+    }
+
+    /// A shard saved by a spreadsheet (a byte-order mark, CRLF line ends) reads as the
+    /// file flexsense wrote.
+    #[test]
+    fn a_shard_with_a_byte_order_mark_and_crlf_reads_alike() {
+        let dir = tempfile::tempdir().unwrap();
+        let original = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/sweep_shard.csv");
+        let text = std::fs::read_to_string(&original).unwrap();
+        let want = Sweep::from_csv(&original).unwrap();
+        for (name, variant) in [
+            ("bom.csv", format!("\u{feff}{text}")),
+            ("crlf.csv", format!("\u{feff}{}", text.replace('\n', "\r\n"))),
+        ] {
+            let p = dir.path().join(name);
+            std::fs::write(&p, variant).unwrap();
+            let got = Sweep::from_csv(&p).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+            assert_eq!(got, want, "{name}");
+        }
     }
 
     #[test]
