@@ -419,11 +419,14 @@ fn expected_list(message: &str) -> Vec<String> {
 
 /// The closest candidate to `typed` by normalized Damerau-Levenshtein similarity, if close enough.
 pub fn closest(typed: &str, candidates: &[String]) -> Option<String> {
+    // Case does not make a name far: `TIME` is `time`.
+    let typed = typed.to_lowercase();
     candidates
         .iter()
         .map(|c| {
-            let mut score = strsim::normalized_damerau_levenshtein(typed, c);
-            if c.starts_with(typed) || typed.starts_with(c.as_str()) {
+            let lower = c.to_lowercase();
+            let mut score = strsim::normalized_damerau_levenshtein(&typed, &lower);
+            if lower.starts_with(&typed) || typed.starts_with(lower.as_str()) {
                 score = score.max(0.8);
             }
             (score, c)
@@ -589,6 +592,14 @@ mod tests {
     fn line_col_counts_from_one() {
         assert_eq!(line_col("ab\ncd", 0), (1, 1));
         assert_eq!(line_col("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn closest_ignores_case() {
+        let c = vec!["time".to_owned(), "current".to_owned(), "position".to_owned()];
+        assert_eq!(closest("TIME", &c).as_deref(), Some("time"));
+        assert_eq!(closest("Current", &c).as_deref(), Some("current"));
+        assert_eq!(closest("VOLTAGE", &c), None);
     }
 
     #[test]
