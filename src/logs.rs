@@ -257,6 +257,19 @@ fn located(
     write!(f, "{text}")
 }
 
+/// A cell as an error quotes it: whole when short, else its first 24 and last 8
+/// characters and its length (a corrupt 100 000-digit cell is not echoed whole).
+fn clipped(cell: &str) -> String {
+    const MAX: usize = 40;
+    let count = cell.chars().count();
+    if count <= MAX {
+        return cell.to_owned();
+    }
+    let head: String = cell.chars().take(24).collect();
+    let tail: String = cell.chars().skip(count - 8).collect();
+    format!("{head}…{tail} ({count} characters)")
+}
+
 /// A log, read and checked.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Log {
@@ -631,10 +644,11 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                     } else if cell.contains(',') && cell.replacen(',', ".", 1).parse::<f64>().is_ok()
                     {
                         format!(
-                            "not a number: {cell:?} has a decimal comma; the reader needs '.' decimals (export the log with '.' as the decimal separator)"
+                            "not a number: {:?} has a decimal comma; the reader needs '.' decimals (export the log with '.' as the decimal separator)",
+                            clipped(cell)
                         )
                     } else {
-                        format!("not a number: {cell:?}")
+                        format!("not a number: {:?}", clipped(cell))
                     },
                 )
             })?;
@@ -642,7 +656,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                 return Err(err(
                     Some(n),
                     Some(names[c]),
-                    format!("{cell} is not a finite number"),
+                    format!("{} is not a finite number", clipped(cell)),
                 ));
             }
             Ok(v)
@@ -657,7 +671,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                     Some(names[c]),
                     format!(
                         "{}{unit} is beyond any drive (the reader refuses magnitudes past {CELL_MAGNITUDE_CAP:e} in SI units): a corrupt cell?",
-                        cells[c]
+                        clipped(cells[c])
                     ),
                 ));
             }
@@ -691,7 +705,8 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                                 Some(n),
                                 Some("position"),
                                 format!(
-                                    "{cell} counts: beyond 2^53, where a count is no longer exact in an f64 (a corrupt cell, or a position that was never reset?)"
+                                    "{} counts: beyond 2^53, where a count is no longer exact in an f64 (a corrupt cell, or a position that was never reset?)",
+                                    clipped(cell)
                                 ),
                             ));
                         }
@@ -699,7 +714,8 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                             Some(n),
                             Some("position"),
                             format!(
-                                "encoder counts must be integers, got {cell:?} (the rig file says log.position = \"counts\")"
+                                "encoder counts must be integers, got {:?} (the rig file says log.position = \"counts\")",
+                                clipped(cell)
                             ),
                         ));
                     }

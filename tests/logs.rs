@@ -1418,3 +1418,25 @@ fn counts_per_revolution_4x_off_in_every_log_is_named_by_the_rotor_inertia() {
         "{notes:?}"
     );
 }
+
+/// A corrupt cell thousands of characters long is quoted clipped, with its length: the
+/// error stays a few lines, not the cell twice.
+#[test]
+fn a_huge_cell_is_quoted_clipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let text =
+        std::fs::read_to_string(root().join("tests/malformed_logs/infinite_current.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    lines[5] = format!("0.004,{},4,1.0", "7".repeat(5000));
+    let path = dir.path().join("huge.csv");
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    let msg = logs::read(&path, &malformed_spec())
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("huge.csv:6:"), "{msg}");
+    assert!(
+        msg.contains("(5000 characters) is not a finite number"),
+        "{msg}"
+    );
+    assert!(msg.len() < 300, "{} bytes: {msg}", msg.len());
+}
