@@ -529,7 +529,8 @@ fn first_mode(
 /// total inertia times the encoder's acceleration, both averaged over a triangle two
 /// first-mode periods wide on each side (its response is zero at the first mode and
 /// falls as 1/ω² past it, so what is left is where the chain moves as one body), and its
-/// R². `None` when the log is shorter than 20 such widths or barely moves.
+/// R². `None` when the log is shorter than 20 such widths or barely moves (the RMS of
+/// its second differences at most [`BALANCE_COUNTS`] encoder counts).
 fn rigid_balance(
     samples: &[MeasuredSample],
     reflected: &[f64],
@@ -582,13 +583,21 @@ fn rigid_balance(
         syy += dy * (y - my);
         sxy += dx * (y - my);
     }
-    // The encoder's quantization alone moves a second difference by a few counts.
+    // The encoder's quantization alone moves a second difference by a count or two;
+    // below BALANCE_COUNTS the fit would be of that (and the R² gate alone would judge
+    // it). Measured on a 1-mass coarse-preset log (0.03 to 0.1 A): a flipped current's
+    // motion passed 5 counts and was named; at the 20 counts this was first, a flipped
+    // 0.1 A log passed unnamed.
     let moved = (syy / n.max(1.0)).sqrt() * dt * dt / total_inertia;
-    if n < 16.0 || moved.is_nan() || moved <= 20.0 * resolution.max(1e-9) || sxx <= 0.0 {
+    if n < 16.0 || moved.is_nan() || moved <= BALANCE_COUNTS * resolution.max(1e-9) || sxx <= 0.0 {
         return None;
     }
     Some((sxy / syy, sxy * sxy / (sxx * syy)))
 }
+
+/// The motion below which the balance is not judged, encoder counts (RMS of the
+/// second differences over the balance's width).
+const BALANCE_COUNTS: f64 = 5.0;
 
 /// The R² from which [`rigid_balance_warning`] speaks. Consistent logs measured: the
 /// runs the motor drives (paper IV.A, IV.C, on ideal and coarse sensors) fit with R²
@@ -1441,6 +1450,27 @@ mod tests {
         // An environment's torque three times the motion's, at its own frequency.
         let env = |t: f64| 3.0 * 1.6e-3 * 2.0 * (0.37 * t + 1.0).sin();
         assert_eq!(warn(-1.0, 1.0, &env), None);
+        // A coarse encoder: judged while the motion's second differences pass
+        // BALANCE_COUNTS counts (at 800 counts per revolution, which the first gate of
+        // 20 counts let pass unnamed: judged there from 1600), not at 200.
+        let coarse = |counts: u64| {
+            let (samples, reflected) = balance_log(-1.0, 1.0, &quiet);
+            rigid_balance_warning(
+                path,
+                &samples,
+                &reflected,
+                2e-5,
+                1.6e-3,
+                50.0,
+                1e-3,
+                Some(counts),
+            )
+        };
+        let m = coarse(800)
+            .expect("5 to 20 counts of motion: judged")
+            .message;
+        assert!(m.contains("sign is flipped"), "{m}");
+        assert_eq!(coarse(200), None, "under 5 counts: not judged");
         // Too short for a 0.5 rad/s first mode: not judged.
         let (samples, reflected) = balance_log(-1.0, 1.0, &quiet);
         assert_eq!(
