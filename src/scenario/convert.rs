@@ -1946,10 +1946,23 @@ fn signal(
                     .collect(),
             };
             if targets.is_empty() {
-                return Err(ctx.err(
-                    &format!("{path}.modes_rad_per_s"),
-                    "the chain has no flexible mode to shape for: list the frequencies",
-                ));
+                let list = |v: &[f64]| {
+                    v.iter()
+                        .map(|x| format!("{x:.4}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
+                // Modes there, all overdamped: say so, with what they are.
+                let why = match modes {
+                    Some(m) if !m.overdamped.is_empty() => format!(
+                        "the model's chain has no underdamped mode to shape for: its modes are overdamped (decay rates [{}] 1/s; undamped natural frequencies [{}] rad/s), and a shaper cancels a ringing mode only: list the frequencies to shape, or drop the shaper",
+                        list(&m.overdamped),
+                        list(&m.undamped_frequencies)
+                    ),
+                    _ => "the chain has no flexible mode to shape for: list the frequencies"
+                        .to_owned(),
+                };
+                return Err(ctx.err(&format!("{path}.modes_rad_per_s"), why));
             }
             if let Some(z) = damping_ratio
                 && !(0.0..1.0).contains(z)
