@@ -1105,13 +1105,16 @@ mod tests {
     #[test]
     fn a_shard_with_a_byte_order_mark_and_crlf_reads_alike() {
         let dir = tempfile::tempdir().unwrap();
-        let original = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/sweep_shard.csv");
+        let original =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/sweep_shard.csv");
         let text = std::fs::read_to_string(&original).unwrap();
         let want = Sweep::from_csv(&original).unwrap();
         for (name, variant) in [
             ("bom.csv", format!("\u{feff}{text}")),
-            ("crlf.csv", format!("\u{feff}{}", text.replace('\n', "\r\n"))),
+            (
+                "crlf.csv",
+                format!("\u{feff}{}", text.replace('\n', "\r\n")),
+            ),
         ] {
             let p = dir.path().join(name);
             std::fs::write(&p, variant).unwrap();

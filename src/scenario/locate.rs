@@ -596,7 +596,11 @@ mod tests {
 
     #[test]
     fn closest_ignores_case() {
-        let c = vec!["time".to_owned(), "current".to_owned(), "position".to_owned()];
+        let c = vec![
+            "time".to_owned(),
+            "current".to_owned(),
+            "position".to_owned(),
+        ];
         assert_eq!(closest("TIME", &c).as_deref(), Some("time"));
         assert_eq!(closest("Current", &c).as_deref(), Some("current"));
         assert_eq!(closest("VOLTAGE", &c), None);
