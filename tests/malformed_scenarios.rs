@@ -81,3 +81,53 @@ fn a_misspelled_key_is_not_also_reported_missing() {
     // `ScenarioErrors` displays one error per line.
     assert_eq!(msg.lines().count(), 1, "one problem: {msg}");
 }
+
+/// A misspelled key is one error, wherever its table's header sits: the consequence
+/// (the key it meant, missing) is found in the text as blanked, not in the original
+/// (a subtable header left after the blanked one, no comment line before the first
+/// header, the first element of an array of tables); a top-level missing field names
+/// no table.
+#[test]
+fn a_misspelled_key_is_one_error_wherever_its_table_starts() {
+    let tail = "\n[run]\nduration_s = 1.0\nsettle_s = 0.1\n\
+                input = { kind = \"sine\", amplitude = 0.1, frequency_rad_per_s = 2.0 }\n\n\
+                [model.actuator]\ninertia_kgm2 = 2.09e-5\ntorque_constant_nm_per_a = 0.0406\n\n\
+                [model.chain]\ninertias_kgm2 = [5e-4]\nstiffness_nm_per_rad = 1.5\n\
+                damping_nms_per_rad = 1e-3\n";
+    let chain = "inertias_kgm2 = [5e-4]\nstiffness_nm_per_rad = 1.5\ndamping_nms_per_rad = 1e-3\n";
+    let cases = [
+        (
+            format!(
+                "[scenario]\nname = \"m\"\n\n[plant.chian]\n{chain}\n[plant.sensors]\npreset = \"lab\"\n{tail}"
+            ),
+            "plant.chian",
+        ),
+        (
+            format!("[scenario]\nname = \"m\"\n\n[plant.chian]\n{chain}{tail}"),
+            "plant.chian",
+        ),
+        (
+            format!(
+                "[scenario]\nname = \"m\"\n\n[plant.chain]\n{chain}{tail}\n\
+                 [[run.external_torques]]\nmas = 1\nsignal = {{ kind = \"constant\", value = 0.1 }}\n"
+            ),
+            "run.external_torques[0].mas",
+        ),
+    ];
+    for (text, field) in cases {
+        let errors = scenario::parse(Path::new("m.toml"), text.clone().into_bytes())
+            .err()
+            .unwrap_or_else(|| panic!("accepted:\n{text}"));
+        let fields: Vec<Option<&str>> = errors.0.iter().map(|e| e.field.as_deref()).collect();
+        assert_eq!(fields, [Some(field)], "{errors}\n--\n{text}");
+    }
+    // A top-level section missing: no table named before it.
+    let text = format!("[scenario]\nname = \"m\"\n{tail}");
+    let errors = scenario::parse(Path::new("m.toml"), text.into_bytes()).unwrap_err();
+    assert_eq!(errors.0.len(), 1, "{errors}");
+    assert_eq!(errors.0[0].field, None, "{errors}");
+    assert!(
+        errors.to_string().contains("missing field `plant`"),
+        "{errors}"
+    );
+}

@@ -98,7 +98,12 @@ pub fn from_toml_all<T: serde::de::DeserializeOwned>(
             Ok(v) if errors.is_empty() => return Ok(v),
             Ok(_) => break,
             Err(e) => {
-                let located = src.from_toml_error(&e);
+                // Located in the text as blanked so far (its tables' spans moved with
+                // the blanked headers; its offsets did not).
+                let located = {
+                    let current = DeTable::parse(&text).ok();
+                    src.toml_error_in(&e, current.as_ref().or(src.table.as_ref()))
+                };
                 let unknown = e.message().starts_with("unknown field");
                 // Paths in full (`plant.chain`), so that a `chain` missing from another
                 // table is still said.
@@ -305,13 +310,29 @@ impl<'a> Source<'a> {
     /// Convert a serde/toml deserialization error: locate it, name the field path, and
     /// suggest the closest key for an unknown field.
     pub fn from_toml_error(&self, e: &toml::de::Error) -> ScenarioError {
+        self.toml_error_in(e, self.table.as_ref())
+    }
+
+    /// [`Source::from_toml_error`] for an error of `text` as `table` parsed it: a text
+    /// with lines blanked ([`from_toml_all`]) keeps every offset, but a table without a
+    /// header of its own starts at its first remaining subtable.
+    fn toml_error_in(
+        &self,
+        e: &toml::de::Error,
+        table: Option<&Spanned<DeTable<'_>>>,
+    ) -> ScenarioError {
         let message = first_line(e.message());
         let span = e.span();
-        let mut field = match (&self.table, &span) {
+        let mut field = match (table, &span) {
             // A missing field's span is its table's: name that table, not a subtable
-            // that starts where it does (`[model.actuator]` is where `model` starts).
+            // that starts where it does (`[model.actuator]` is where `model` starts);
+            // the document's own span is empty (a top-level field: no table).
             (Some(t), Some(s)) if message.starts_with("missing field") => {
-                path_of_span(t, s).or_else(|| path_at(t, s.start))
+                if s.is_empty() {
+                    None
+                } else {
+                    path_of_span(t, s).or_else(|| path_at(t, s.start))
+                }
             }
             (Some(t), Some(s)) => path_at(t, s.start),
             _ => None,
@@ -522,32 +543,50 @@ fn locate(root: &Spanned<DeTable<'_>>, path: &str) -> Option<Range<usize>> {
     best
 }
 
-/// The field path of the innermost key or value whose span contains `offset`.
-/// The shallowest value whose span is exactly `span`: the table a missing field's
-/// error points at (a table and its first subtable can share a span).
+/// The shallowest table whose span is exactly `span`: the table a missing field's
+/// error points at (a table and its first subtable can share a span; an array of
+/// tables shares its first element's, and the element is named, with its index).
 fn path_of_span(root: &Spanned<DeTable<'_>>, span: &std::ops::Range<usize>) -> Option<String> {
-    fn walk(t: &DeTable<'_>, span: &std::ops::Range<usize>, prefix: &str) -> Option<String> {
-        let path = |name: &str| {
-            if prefix.is_empty() {
-                name.to_owned()
-            } else {
-                format!("{prefix}.{name}")
-            }
-        };
-        // Breadth first: a table before the subtables that share its span.
-        for (key, value) in t.iter() {
-            if value.span() == *span {
-                return Some(path(key.get_ref().as_ref()));
+    // The tables of `t` by level: (path, table), breadth first.
+    let mut level: Vec<(String, &DeTable<'_>)> = vec![(String::new(), root.get_ref())];
+    while !level.is_empty() {
+        let mut next = Vec::new();
+        for (prefix, t) in level {
+            for (key, value) in t.iter() {
+                let name = key.get_ref().as_ref();
+                let path = if prefix.is_empty() {
+                    name.to_owned()
+                } else {
+                    format!("{prefix}.{name}")
+                };
+                match value.get_ref() {
+                    DeValue::Table(inner) => {
+                        if value.span() == *span {
+                            return Some(path);
+                        }
+                        next.push((path, inner));
+                    }
+                    DeValue::Array(items) => {
+                        for (i, item) in items.iter().enumerate() {
+                            if let DeValue::Table(inner) = item.get_ref() {
+                                let path = format!("{path}[{i}]");
+                                if item.span() == *span {
+                                    return Some(path);
+                                }
+                                next.push((path, inner));
+                            }
+                        }
+                    }
+                    _ => {}
+                }
             }
         }
-        t.iter().find_map(|(key, value)| match value.get_ref() {
-            DeValue::Table(inner) => walk(inner, span, &path(key.get_ref().as_ref())),
-            _ => None,
-        })
+        level = next;
     }
-    walk(root.get_ref(), span, "")
+    None
 }
 
+/// The field path of the innermost key or value whose span contains `offset`.
 fn path_at(root: &Spanned<DeTable<'_>>, offset: usize) -> Option<String> {
     fn walk_table(t: &DeTable<'_>, offset: usize, prefix: &str, out: &mut Option<String>) {
         for (key, value) in t.iter() {
