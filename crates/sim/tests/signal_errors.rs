@@ -60,6 +60,21 @@ fn csv_reads_a_bom_cr_line_ends_and_other_separators() {
         assert_eq!(got.times(), want.times(), "{name}");
         assert_eq!(got.values(), want.values(), "{name}");
     }
+    // A mix of line ends; a tab-separated table with an unnamed index column first; a
+    // quoted name holding a comma in a semicolon file.
+    let mixed = "time,current\r\n0,0\r1,2\n2,4\r\n";
+    let index = "\ttime\tcurrent\n0\t0\t0\n1\t1\t2\n2\t2\t4\n";
+    let quoted = "\"time\";\"current, A\"\n0;0\n1;2\n2;4\n";
+    for (name, text, column) in [
+        ("mixed.csv", mixed, "current"),
+        ("index.tsv", index, "current"),
+        ("quoted.csv", quoted, "current, A"),
+    ] {
+        let got = SampledSignal::from_csv(&write(name, text), "time", column)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(got.times(), want.times(), "{name}");
+        assert_eq!(got.values(), want.values(), "{name}");
+    }
     let e = SampledSignal::from_csv(&write("cr_bad.csv", "t,v\r0,0\r1,x\r"), "t", "v")
         .unwrap_err()
         .to_string();

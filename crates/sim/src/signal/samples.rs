@@ -83,25 +83,47 @@ impl SampledSignal {
         time_column: &str,
         value_column: &str,
     ) -> Result<Self, SignalError> {
-        // A spreadsheet's byte-order mark, and an old Mac's lone carriage returns.
+        // A spreadsheet's byte-order mark; line ends LF, CRLF or an old Mac's lone CR, in
+        // any mix (each one line).
         let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let cr_only = text.contains('\r') && !text.contains('\n');
+        let text: std::borrow::Cow<'_, str> = if text.contains('\r') {
+            text.replace("\r\n", "\n").replace('\r', "\n").into()
+        } else {
+            text.into()
+        };
+        // A line keeps its leading tabs: a tab-separated file's first cell may be empty
+        // (a table's unnamed index column), and the fields are trimmed one by one.
         let mut lines = text
-            .split(if cr_only { '\r' } else { '\n' })
+            .split('\n')
             .enumerate()
-            .map(|(i, l)| (i + 1, l.trim()))
-            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+            .map(|(i, l)| (i + 1, l.trim_matches(' ')))
+            .filter(|(_, l)| !l.trim().is_empty() && !l.trim().starts_with('#'));
         let Some((header_line, header)) = lines.next() else {
             return Err(SignalError::CsvEmpty {
                 path: path.to_owned(),
                 what: "no header line",
             });
         };
-        // The separator the header uses: a comma, else a semicolon or a tab.
+        // The separator the header uses most outside quotes: a comma, a semicolon or a
+        // tab (a comma on a tie).
+        let outside_quotes = |c: char| {
+            let mut quoted = false;
+            header
+                .chars()
+                .filter(|&h| {
+                    if h == '"' {
+                        quoted = !quoted;
+                    }
+                    h == c && !quoted
+                })
+                .count()
+        };
         let separator = [',', ';', '\t']
             .into_iter()
-            .find(|&c| header.contains(c))
-            .unwrap_or(',');
+            .map(|c| (outside_quotes(c), c))
+            .filter(|&(count, _)| count > 0)
+            .max_by_key(|&(count, c)| (count, c == ','))
+            .map_or(',', |(_, c)| c);
         let names: Vec<&str> = header.split(separator).map(unquote).collect();
         let find = |column: &str| {
             names
