@@ -751,6 +751,13 @@ fn judged(
     (expectations, reports)
 }
 
+/// A time, s, to 9 significant digits and without a float's noise (0.9999, not
+/// 0.9999000000000001).
+fn seconds(t: f64) -> String {
+    let s = format!("{t:.9}");
+    s.trim_end_matches('0').trim_end_matches('.').to_owned()
+}
+
 /// A sampled signal (a CSV file) that ends before its phase does: its last value is
 /// held from there to the end, which a file cut short would not mean.
 fn held_samples_notes(plan: &Plan) -> Vec<String> {
@@ -779,10 +786,22 @@ fn held_samples_notes(plan: &Plan) -> Vec<String> {
                 }),
         );
         for (field, signal) in signals {
-            if let Some(end) = signal.samples_end().filter(|&end| end < last - 0.5 * dt) {
+            if let Some((end, until)) = signal
+                .samples_end()
+                .filter(|&(end, _)| end < last - 0.5 * dt)
+            {
+                let held = match until.filter(|&u| u < last) {
+                    Some(u) => format!(
+                        "for {:.4} s, to its window's end at {} s",
+                        u - end,
+                        seconds(u)
+                    ),
+                    None => format!("for the remaining {:.4} s", last - end),
+                };
                 notes.push(format!(
-                    "{phase}.{field}: its samples end at {end} s, before the phase's last sample at {last} s: the last value is held for the remaining {:.4} s",
-                    last - end
+                    "{phase}.{field}: its samples end at {} s, before the phase's last sample at {} s: the last value is held {held}",
+                    seconds(end),
+                    seconds(last),
                 ));
             }
         }

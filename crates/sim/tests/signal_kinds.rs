@@ -590,3 +590,31 @@ fn reset_restarts_every_kind_bit_identically() {
         (0..400).map(|_| clone.next().to_bits()).collect::<Vec<_>>()
     );
 }
+
+/// Where a signal's sampled data runs out, through sums, delays and windows.
+#[test]
+fn samples_end_follows_delays_sums_and_windows() {
+    use flexsense_sim::signal::{SampledSignal, Signal};
+    let data = || Signal::Samples(SampledSignal::new(vec![0.0, 2.0], vec![1.0, 3.0]).unwrap());
+    assert_eq!(data().samples_end(), Some((2.0, None)));
+    assert_eq!(Signal::Constant(1.0).samples_end(), None);
+    let delayed = Signal::Delayed {
+        delay: 0.5,
+        signal: Box::new(data()),
+    };
+    assert_eq!(delayed.samples_end(), Some((2.5, None)));
+    let sum = Signal::Sum(vec![Signal::Constant(0.1), delayed, data()]);
+    assert_eq!(sum.samples_end(), Some((2.0, None)), "the earliest end");
+    let window = |end: Option<f64>| Signal::Window {
+        start: 0.0,
+        end,
+        signal: Box::new(data()),
+    };
+    assert_eq!(window(Some(3.0)).samples_end(), Some((2.0, Some(3.0))));
+    assert_eq!(
+        window(Some(1.5)).samples_end(),
+        None,
+        "closed before it ends"
+    );
+    assert_eq!(window(None).samples_end(), Some((2.0, None)));
+}

@@ -244,20 +244,31 @@ pub enum Signal {
 }
 
 impl Signal {
-    /// The earliest time (s, in this signal's time) at which sampled data inside it
-    /// ([`Signal::Samples`], e.g. a CSV file) ends and its last value is held from then
-    /// on; `None` without sampled data, or when a window closes before it ends.
-    pub fn samples_end(&self) -> Option<f64> {
+    /// Where sampled data inside this signal ([`Signal::Samples`], e.g. a CSV file)
+    /// runs out, in this signal's time: `(end, until)`, its last value held from `end`
+    /// s on, until `until` s when a window closes then (`None`: to the end). The
+    /// earliest such end over the signal's parts; `None` without sampled data, or when a
+    /// window closes before the data ends.
+    pub fn samples_end(&self) -> Option<(f64, Option<f64>)> {
         match self {
-            Signal::Samples(s) => s.times().last().copied(),
+            Signal::Samples(s) => s.times().last().map(|&t| (t, None)),
             Signal::Sum(terms) => terms
                 .iter()
                 .filter_map(Signal::samples_end)
-                .min_by(f64::total_cmp),
+                .min_by(|a, b| a.0.total_cmp(&b.0)),
             Signal::Shaped { signal, .. } | Signal::Scaled { signal, .. } => signal.samples_end(),
-            Signal::Delayed { delay, signal } => signal.samples_end().map(|t| t + delay),
+            Signal::Delayed { delay, signal } => signal
+                .samples_end()
+                .map(|(t, until)| (t + delay, until.map(|u| u + delay))),
             Signal::Window { end, signal, .. } => {
-                signal.samples_end().filter(|&t| end.is_none_or(|e| t < e))
+                signal
+                    .samples_end()
+                    .and_then(|(t, until)| match (until, *end) {
+                        (_, Some(e)) if t >= e => None,
+                        (Some(u), Some(e)) => Some((t, Some(u.min(e)))),
+                        (None, e) => Some((t, e)),
+                        (u, None) => Some((t, u)),
+                    })
             }
             _ => None,
         }
