@@ -422,12 +422,13 @@ fn kalman_plan(
             let mut frequencies = [0.0; MAX_HARMONIC_LINES];
             for (j, &w) in harmonics_rad_per_s.iter().enumerate() {
                 frequencies[j] = line(&format!("{path}[{j}]"), w)?;
-                // Two lines that close are one line over any run (their beat is longer
-                // than hours), and the bank's model of them is singular: the Riccati
-                // equation fails later with advice that does not apply.
-                if let Some(i) = (0..j)
-                    .find(|&i| (frequencies[i] - w).abs() < LINE_SEPARATION * frequencies[i].max(w))
-                {
+                // Two lines that close beat over 1e4 of their periods or more (one line
+                // over most runs), and the bank's model of them is singular: the Riccati
+                // equation fails later with advice that does not apply. Two lines at 0
+                // are the same line.
+                if let Some(i) = (0..j).find(|&i| {
+                    (frequencies[i] - w).abs() <= LINE_SEPARATION * frequencies[i].max(w)
+                }) {
                     let other = frequencies[i];
                     let beat = if w == other {
                         "the same line twice".to_owned()

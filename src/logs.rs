@@ -743,7 +743,7 @@ pub fn parse(path: &Path, text: &str, spec: &LogSpec) -> Result<(Log, Vec<Warnin
                         Some(&s.name),
                         format!(
                             "encoder counts must be integers, got {:?} (the rig file says log.position = \"counts\")",
-                            cells[*c]
+                            clipped(cells[*c])
                         ),
                     ));
                 }

@@ -242,7 +242,7 @@ pub fn trend(v: &[f64]) -> Vec<f64> {
 pub struct Errors {
     /// RMSE.
     pub rmse: f64,
-    /// RMSE / normaliser (`None` for a zero normaliser).
+    /// RMSE / normaliser (`None` for a zero or flat normaliser, [`FLAT_TRUTH`]).
     pub nrmse: Option<f64>,
     /// Largest absolute error (NaN when any error is not finite).
     pub max_error: f64,

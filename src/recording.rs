@@ -574,9 +574,13 @@ impl Recorder {
                     path.clone()
                 };
                 match crate::files::target(&p)? {
-                    // A pipe or a device: written into, as it is.
-                    crate::files::Target::Direct(to) => record(&Sink::File(to), data, self.options)
-                        .with_context(|| format!("cannot write the recording {}", p.display()))?,
+                    // A pipe or a device: written into, as it is (nothing to open after).
+                    crate::files::Target::Direct(to) => {
+                        record(&Sink::File(to), data, self.options).with_context(|| {
+                            format!("cannot write the recording {}", p.display())
+                        })?;
+                        return Ok(format!("recording written into {}", p.display()));
+                    }
                     crate::files::Target::Replace(to) => {
                         if let Some(dir) = to.parent().filter(|d| !d.as_os_str().is_empty()) {
                             std::fs::create_dir_all(dir)

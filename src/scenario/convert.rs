@@ -1954,6 +1954,10 @@ fn signal(
                 };
                 // Modes there, all overdamped: say so, with what they are.
                 let why = match modes {
+                    _ if modes_rad_per_s.is_some() => {
+                        "an empty list shapes nothing: list the modes to shape, or drop the shaper"
+                            .to_owned()
+                    }
                     Some(m) if !m.overdamped.is_empty() => format!(
                         "the model's chain has no underdamped mode to shape for: its modes are overdamped (decay rates [{}] 1/s; undamped natural frequencies [{}] rad/s), and a shaper cancels a ringing mode only: list the frequencies to shape, or drop the shaper",
                         list(&m.overdamped),
