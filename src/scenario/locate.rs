@@ -107,10 +107,8 @@ pub fn from_toml_all<T: serde::de::DeserializeOwned>(
                 let unknown = e.message().starts_with("unknown field");
                 // Paths in full (`plant.chain`), so that a `chain` missing from another
                 // table is still said.
-                let within = |table: Option<&str>, name: &str| match table {
-                    Some(t) if !t.is_empty() => format!("{t}.{name}"),
-                    _ => name.to_owned(),
-                };
+                let within =
+                    |table: Option<&str>, name: &str| child_path(table.unwrap_or(""), name);
                 let missing = between_backticks(&first_line(e.message()), "missing field `")
                     .map(|m| within(located.field.as_deref(), &m));
                 if missing.is_some_and(|m| meant.contains(&m)) {
@@ -543,6 +541,15 @@ fn locate(root: &Spanned<DeTable<'_>>, path: &str) -> Option<Range<usize>> {
     best
 }
 
+/// The path of key `name` in the table at `prefix` (`""`: the document).
+fn child_path(prefix: &str, name: &str) -> String {
+    if prefix.is_empty() {
+        name.to_owned()
+    } else {
+        format!("{prefix}.{name}")
+    }
+}
+
 /// The shallowest table whose span is exactly `span`: the table a missing field's
 /// error points at (a table and its first subtable can share a span; an array of
 /// tables shares its first element's, and the element is named, with its index).
@@ -553,12 +560,7 @@ fn path_of_span(root: &Spanned<DeTable<'_>>, span: &std::ops::Range<usize>) -> O
         let mut next = Vec::new();
         for (prefix, t) in level {
             for (key, value) in t.iter() {
-                let name = key.get_ref().as_ref();
-                let path = if prefix.is_empty() {
-                    name.to_owned()
-                } else {
-                    format!("{prefix}.{name}")
-                };
+                let path = child_path(&prefix, key.get_ref().as_ref());
                 match value.get_ref() {
                     DeValue::Table(inner) => {
                         if value.span() == *span {
@@ -590,12 +592,7 @@ fn path_of_span(root: &Spanned<DeTable<'_>>, span: &std::ops::Range<usize>) -> O
 fn path_at(root: &Spanned<DeTable<'_>>, offset: usize) -> Option<String> {
     fn walk_table(t: &DeTable<'_>, offset: usize, prefix: &str, out: &mut Option<String>) {
         for (key, value) in t.iter() {
-            let name = key.get_ref().as_ref();
-            let path = if prefix.is_empty() {
-                name.to_owned()
-            } else {
-                format!("{prefix}.{name}")
-            };
+            let path = child_path(prefix, key.get_ref().as_ref());
             if key.span().contains(&offset) {
                 *out = Some(path.clone());
             }
